@@ -1,0 +1,443 @@
+//! Rigid-body dynamics of a serial chain, in the world frame, on a preallocated [`Data`].
+//!
+//! The plant is `M(q) q̈ + C(q, q̇) q̇ + g(q) = τ`. Every algorithm is recursive over the
+//! chain, with spatial quantities expressed at the world origin:
+//!
+//! - [`forward_kinematics`]: body placements, joint motion subspaces `S_i`, twists
+//!   `v_i = v_{i−1} + S_i q̇_i` and `Ṡ_i = v_i × S_i`;
+//! - [`mass_matrix`]: composite rigid body algorithm, `M_ij = S_iᵀ I^c_j S_j` (i ≤ j);
+//! - [`coriolis_matrix`]: the Christoffel-consistent `C` (Echeandia & Wensing 2021), from
+//!   `C = Σ_b J_bᵀ (I_b J̇_b + B_b J_b)` with `B_b = ½[(v_b×*) I_b + (I_b v_b)×̄* − I_b (v_b×)]`;
+//! - [`nonlinear_effects`], [`inverse_dynamics`]: recursive Newton–Euler;
+//! - [`gravity_torque`]: `g_i = S_iᵀ I^c_i a_g` with `a_g = (−g, 0)`;
+//! - [`forward_dynamics`]: `q̈ = M⁻¹ (τ − C q̇ − g)` by Cholesky;
+//! - [`jacobian`], [`jacobian_time_derivative`]: the tip frame's world-aligned Jacobian
+//!   (linear rows, then angular) and its time derivative along q̇.
+//!
+//! All functions take `q`, `q̇` as slices of length `model.nq()` and panic on a length mismatch
+//! (a programming error; validate user input with [`RobotModel::check_vector`]). None allocates.
+
+use super::RobotModel;
+use super::linalg::{NotPositiveDefinite, cholesky_in_place, cholesky_solve};
+use super::spatial::{Force, Motion, SpatialInertia};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
+
+/// The workspace of the dynamics algorithms for one [`RobotModel`]: every intermediate and
+/// result, allocated once by [`Data::new`].
+#[derive(Clone, Debug)]
+pub struct Data {
+    n: usize,
+    /// World rotation and position of each body frame.
+    pub body_rotation: Vec<Matrix3<f64>>,
+    pub body_position: Vec<Vector3<f64>>,
+    /// Motion subspace of each joint (world frame, at the origin).
+    pub motion_subspace: Vec<Motion>,
+    /// Twist of each body.
+    pub twist: Vec<Motion>,
+    /// `Ṡ_i = v_i × S_i`.
+    pub motion_subspace_dot: Vec<Motion>,
+    inertia: Vec<SpatialInertia>,
+    composite: Vec<SpatialInertia>,
+    composite_dot: Vec<SpatialInertia>,
+    composite_momentum: Vec<Force>,
+    accel: Vec<Motion>,
+    force: Vec<Force>,
+    /// Mass matrix `M(q)` (after [`mass_matrix`] or [`compute_all_terms`]).
+    pub mass_matrix: DMatrix<f64>,
+    /// Christoffel-consistent Coriolis matrix `C(q, q̇)`.
+    pub coriolis_matrix: DMatrix<f64>,
+    /// Gravity torque `g(q)`.
+    pub gravity_torque: DVector<f64>,
+    /// `C(q, q̇) q̇ + g(q)`.
+    pub nonlinear_effects: DVector<f64>,
+    /// Result of [`inverse_dynamics`].
+    pub tau: DVector<f64>,
+    /// Result of [`forward_dynamics`].
+    pub qdd: DVector<f64>,
+    /// Tip frame Jacobian, world-aligned, at the tip point: rows vx vy vz wx wy wz.
+    pub jacobian: Matrix6xX<f64>,
+    /// Its time derivative along q̇.
+    pub jacobian_dot: Matrix6xX<f64>,
+    /// World placement of the tip frame.
+    pub tip_placement: Isometry3<f64>,
+    /// `J̇ q̇` of the tip (linear part: the classical acceleration of the tip point at q̈ = 0).
+    pub jacobian_dot_qd: Vector6<f64>,
+    /// Cholesky factor of M (lower triangle), after [`forward_dynamics`].
+    pub mass_matrix_cholesky: DMatrix<f64>,
+}
+
+impl Data {
+    /// Allocates the workspace for `model`.
+    pub fn new(model: &RobotModel) -> Self {
+        let n = model.nq();
+        Self {
+            n,
+            body_rotation: vec![Matrix3::identity(); n],
+            body_position: vec![Vector3::zeros(); n],
+            motion_subspace: vec![Motion::ZERO; n],
+            twist: vec![Motion::ZERO; n],
+            motion_subspace_dot: vec![Motion::ZERO; n],
+            inertia: vec![SpatialInertia::ZERO; n],
+            composite: vec![SpatialInertia::ZERO; n],
+            composite_dot: vec![SpatialInertia::ZERO; n],
+            composite_momentum: vec![Force::ZERO; n],
+            accel: vec![Motion::ZERO; n],
+            force: vec![Force::ZERO; n],
+            mass_matrix: DMatrix::zeros(n, n),
+            coriolis_matrix: DMatrix::zeros(n, n),
+            gravity_torque: DVector::zeros(n),
+            nonlinear_effects: DVector::zeros(n),
+            tau: DVector::zeros(n),
+            qdd: DVector::zeros(n),
+            jacobian: Matrix6xX::zeros(n),
+            jacobian_dot: Matrix6xX::zeros(n),
+            tip_placement: Isometry3::identity(),
+            jacobian_dot_qd: Vector6::zeros(),
+            mass_matrix_cholesky: DMatrix::zeros(n, n),
+        }
+    }
+
+    /// Number of degrees of freedom this workspace was made for.
+    pub fn nq(&self) -> usize {
+        self.n
+    }
+
+    /// World placement of a frame of the model, from the last forward kinematics.
+    pub fn frame_placement(&self, model: &RobotModel, frame: usize) -> Isometry3<f64> {
+        let f = &model.frames()[frame];
+        match f.body {
+            None => f.placement,
+            Some(b) => self.body_placement(b) * f.placement,
+        }
+    }
+
+    /// World placement of body `b`, from the last forward kinematics.
+    pub fn body_placement(&self, b: usize) -> Isometry3<f64> {
+        let r = nalgebra::Rotation3::from_matrix_unchecked(self.body_rotation[b]);
+        Isometry3::from_parts(Translation3::from(self.body_position[b]), UnitQuaternion::from_rotation_matrix(&r))
+    }
+
+    /// Linear velocity of the world point `p` rigidly attached to body `b` (after
+    /// [`forward_kinematics`] with velocities).
+    pub fn point_velocity(&self, b: usize, p: &Vector3<f64>) -> Vector3<f64> {
+        self.twist[b].point_velocity(p)
+    }
+
+    /// Fills `out` (3 × n) with the linear Jacobian of the world point `p` rigidly attached to
+    /// body `b`: `ṗ = out · q̇`; columns of joints after `b` are zero.
+    pub fn point_jacobian(&self, b: usize, p: &Vector3<f64>, out: &mut nalgebra::Matrix3xX<f64>) {
+        for k in 0..self.n {
+            let col = if k <= b {
+                self.motion_subspace[k].point_velocity(p)
+            } else {
+                Vector3::zeros()
+            };
+            out.set_column(k, &col);
+        }
+    }
+}
+
+#[inline]
+fn check(model: &RobotModel, data: &Data, v: &[f64], what: &str) {
+    assert_eq!(
+        v.len(),
+        model.nq(),
+        "{what} has {} entries, the model has {} degrees of freedom",
+        v.len(),
+        model.nq()
+    );
+    assert_eq!(data.n, model.nq(), "Data was made for another model");
+}
+
+/// `R = I + sin θ [a]× + (1 − cos θ) [a]×²` (Rodrigues).
+#[inline]
+fn axis_angle(a: &Vector3<f64>, theta: f64) -> Matrix3<f64> {
+    let (s, c) = theta.sin_cos();
+    let k = a.cross_matrix();
+    Matrix3::identity() + k * s + k * k * (1.0 - c)
+}
+
+/// Forward kinematics: body placements, motion subspaces and world inertias; with `qd`, also
+/// twists and `Ṡ`.
+pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) {
+    check(model, data, q, "q");
+    if let Some(qd) = qd {
+        check(model, data, qd, "qd");
+    }
+    let mut rot = Matrix3::identity();
+    let mut pos = Vector3::zeros();
+    let mut v_parent = Motion::ZERO;
+    for (i, (joint, body)) in model.joints().iter().zip(model.bodies()).enumerate() {
+        let o_rot = joint.origin.rotation.to_rotation_matrix();
+        pos += rot * joint.origin.translation.vector;
+        rot *= o_rot.matrix();
+        let axis_w = rot * joint.axis.into_inner();
+        let s = if joint.is_rotational() {
+            // The joint frame rotates about its own axis: origin unchanged.
+            rot *= axis_angle(&joint.axis, q[i]);
+            Motion::new(pos.cross(&axis_w), axis_w)
+        } else {
+            pos += axis_w * q[i];
+            Motion::new(axis_w, Vector3::zeros())
+        };
+        data.body_rotation[i] = rot;
+        data.body_position[i] = pos;
+        data.motion_subspace[i] = s;
+        let com_w = pos + rot * body.com;
+        let inertia_w = rot * body.inertia * rot.transpose();
+        data.inertia[i] = SpatialInertia::from_com(body.mass, &com_w, &inertia_w);
+        if let Some(qd) = qd {
+            data.motion_subspace_dot[i] = v_parent.cross(&s);
+            v_parent += s.scale(qd[i]);
+            data.twist[i] = v_parent;
+        }
+    }
+    data.tip_placement = data.frame_placement(model, model_tip_index(model));
+}
+
+fn model_tip_index(model: &RobotModel) -> usize {
+    let tip = model.tip();
+    model.frame_index(&tip.name).unwrap_or(0)
+}
+
+fn composite_inertias(data: &mut Data) {
+    let n = data.n;
+    let mut acc = SpatialInertia::ZERO;
+    for i in (0..n).rev() {
+        acc += data.inertia[i];
+        data.composite[i] = acc;
+    }
+}
+
+fn crba_from_kinematics(data: &mut Data) {
+    composite_inertias(data);
+    let n = data.n;
+    for j in 0..n {
+        let f = data.composite[j].mul(&data.motion_subspace[j]);
+        for i in 0..=j {
+            let mij = data.motion_subspace[i].dot(&f);
+            data.mass_matrix[(i, j)] = mij;
+            data.mass_matrix[(j, i)] = mij;
+        }
+    }
+}
+
+/// Mass matrix `M(q)` by the composite rigid body algorithm.
+pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d DMatrix<f64> {
+    forward_kinematics(model, data, q, None);
+    crba_from_kinematics(data);
+    &data.mass_matrix
+}
+
+fn coriolis_from_kinematics(data: &mut Data) {
+    // Composite sums over the subtree b ⪰ j of I_b, İ_b and the momenta I_b v_b.
+    let n = data.n;
+    let mut ic = SpatialInertia::ZERO;
+    let mut icd = SpatialInertia::ZERO;
+    let mut hc = Force::ZERO;
+    for b in (0..n).rev() {
+        let ib = data.inertia[b];
+        ic += ib;
+        icd += ib.derivative(&data.twist[b]);
+        hc += ib.mul(&data.twist[b]);
+        data.composite[b] = ic;
+        data.composite_dot[b] = icd;
+        data.composite_momentum[b] = hc;
+    }
+    // With B^c_j = ½[İ^c_j + (h^c_j)×̄*] (the sum of the B_b of the subtree):
+    //   C_ij = S_iᵀ (I^c_j Ṡ_j + B^c_j S_j)          for i ⪯ j
+    //   C_ji = Ṡ_iᵀ I^c_j S_j + S_iᵀ (B^c_j)ᵀ S_j     for i ≺ j
+    // where (f ×̄*) m = m ×* f and ×̄* is skew, so (B^c)ᵀ S = ½[İ^c S − S ×* h^c].
+    for j in 0..n {
+        let s = data.motion_subspace[j];
+        let sd = data.motion_subspace_dot[j];
+        let idot_s = data.composite_dot[j].mul(&s);
+        let s_x_h = s.cross_force(&data.composite_momentum[j]);
+        let f1 = data.composite[j].mul(&sd) + (idot_s + s_x_h).scale(0.5);
+        let f2 = data.composite[j].mul(&s);
+        let f3 = (idot_s - s_x_h).scale(0.5);
+        for i in 0..=j {
+            let si = data.motion_subspace[i];
+            data.coriolis_matrix[(i, j)] = si.dot(&f1);
+            if i < j {
+                data.coriolis_matrix[(j, i)] = data.motion_subspace_dot[i].dot(&f2) + si.dot(&f3);
+            }
+        }
+    }
+}
+
+/// The Christoffel-consistent Coriolis matrix `C(q, q̇)`, `C_ij = Σ_k Γ_ijk q̇_k`, so that
+/// `Ṁ = C + Cᵀ` (Echeandia & Wensing 2021; equals Pinocchio's `computeCoriolisMatrix`).
+pub fn coriolis_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> &'d DMatrix<f64> {
+    forward_kinematics(model, data, q, Some(qd));
+    coriolis_from_kinematics(data);
+    &data.coriolis_matrix
+}
+
+fn gravity_from_kinematics(model: &RobotModel, data: &mut Data) {
+    // Needs the composite inertias of the current kinematics.
+    let ag = Motion::new(-model.gravity(), Vector3::zeros());
+    for i in 0..data.n {
+        data.gravity_torque[i] = data.motion_subspace[i].dot(&data.composite[i].mul(&ag));
+    }
+}
+
+/// Gravity torque `g(q) = ∂V/∂q`: the torque that holds the arm still against gravity.
+pub fn gravity_torque<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d DVector<f64> {
+    forward_kinematics(model, data, q, None);
+    composite_inertias(data);
+    gravity_from_kinematics(model, data);
+    &data.gravity_torque
+}
+
+/// Recursive Newton–Euler on the current kinematics (with velocities), base acceleration
+/// `a_g = (−g, 0)` when `with_gravity`; writes `τ` into `data.tau`.
+fn rnea_from_kinematics(model: &RobotModel, data: &mut Data, qd: &[f64], qdd: Option<&[f64]>, with_gravity: bool) {
+    let n = data.n;
+    let mut a = if with_gravity {
+        Motion::new(-model.gravity(), Vector3::zeros())
+    } else {
+        Motion::ZERO
+    };
+    for i in 0..n {
+        a += data.motion_subspace_dot[i].scale(qd[i]);
+        if let Some(qdd) = qdd {
+            a += data.motion_subspace[i].scale(qdd[i]);
+        }
+        data.accel[i] = a;
+        let ib = &data.inertia[i];
+        let v = &data.twist[i];
+        data.force[i] = ib.mul(&a) + v.cross_force(&ib.mul(v));
+    }
+    let mut f = Force::ZERO;
+    for i in (0..n).rev() {
+        f += data.force[i];
+        data.tau[i] = data.motion_subspace[i].dot(&f);
+    }
+}
+
+/// `C(q, q̇) q̇ + g(q)` by recursive Newton–Euler (q̈ = 0).
+pub fn nonlinear_effects<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> &'d DVector<f64> {
+    forward_kinematics(model, data, q, Some(qd));
+    rnea_from_kinematics(model, data, qd, None, true);
+    data.nonlinear_effects.copy_from(&data.tau);
+    &data.nonlinear_effects
+}
+
+/// Inverse dynamics `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)` by recursive Newton–Euler.
+pub fn inverse_dynamics<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64], qdd: &[f64]) -> &'d DVector<f64> {
+    check(model, data, qdd, "qdd");
+    forward_kinematics(model, data, q, Some(qd));
+    rnea_from_kinematics(model, data, qd, Some(qdd), true);
+    &data.tau
+}
+
+/// Forward dynamics `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))`. Fails only if M is not positive
+/// definite (a chain with massless bodies at the end).
+pub fn forward_dynamics<'d>(
+    model: &RobotModel,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+    tau: &[f64],
+) -> Result<&'d DVector<f64>, NotPositiveDefinite> {
+    check(model, data, tau, "tau");
+    forward_kinematics(model, data, q, Some(qd));
+    rnea_from_kinematics(model, data, qd, None, true);
+    crba_from_kinematics(data);
+    data.mass_matrix_cholesky.copy_from(&data.mass_matrix);
+    cholesky_in_place(&mut data.mass_matrix_cholesky, data.n)?;
+    for i in 0..data.n {
+        data.qdd[i] = tau[i] - data.tau[i];
+    }
+    cholesky_solve(&data.mass_matrix_cholesky, &mut data.qdd);
+    Ok(&data.qdd)
+}
+
+/// Kinetic energy `½ q̇ᵀ M q̇ = ½ Σ_b v_bᵀ I_b v_b`.
+pub fn kinetic_energy(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f64]) -> f64 {
+    forward_kinematics(model, data, q, Some(qd));
+    (0..data.n)
+        .map(|b| 0.5 * data.twist[b].dot(&data.inertia[b].mul(&data.twist[b])))
+        .sum()
+}
+
+fn tip_jacobian_from_kinematics(model: &RobotModel, data: &mut Data, with_derivative: bool, qd: Option<&[f64]>) {
+    let tip = model.tip();
+    let p = data.tip_placement.translation.vector;
+    let last = tip.body.map(|b| b as isize).unwrap_or(-1);
+    let p_dot = if with_derivative && last >= 0 {
+        data.twist[last as usize].point_velocity(&p)
+    } else {
+        Vector3::zeros()
+    };
+    for k in 0..data.n {
+        let (col, dcol) = if (k as isize) <= last {
+            let s = &data.motion_subspace[k];
+            let lin = s.point_velocity(&p);
+            let col = Vector6::new(lin.x, lin.y, lin.z, s.ang.x, s.ang.y, s.ang.z);
+            let dcol = if with_derivative {
+                // d/dt (S_lin + S_ang × p) = Ṡ_lin + Ṡ_ang × p + S_ang × ṗ
+                let sd = &data.motion_subspace_dot[k];
+                let dl = sd.point_velocity(&p) + s.ang.cross(&p_dot);
+                Vector6::new(dl.x, dl.y, dl.z, sd.ang.x, sd.ang.y, sd.ang.z)
+            } else {
+                Vector6::zeros()
+            };
+            (col, dcol)
+        } else {
+            (Vector6::zeros(), Vector6::zeros())
+        };
+        data.jacobian.set_column(k, &col);
+        if with_derivative {
+            data.jacobian_dot.set_column(k, &dcol);
+        }
+    }
+    if let (true, Some(qd)) = (with_derivative, qd) {
+        let mut acc = Vector6::zeros();
+        for k in 0..data.n {
+            acc += data.jacobian_dot.column(k) * qd[k];
+        }
+        data.jacobian_dot_qd = acc;
+    }
+}
+
+/// The tip frame's Jacobian `J(q)` (6 × n), world-aligned axes at the tip point:
+/// `[ṗ; ω] = J q̇`.
+pub fn jacobian<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d Matrix6xX<f64> {
+    forward_kinematics(model, data, q, None);
+    tip_jacobian_from_kinematics(model, data, false, None);
+    &data.jacobian
+}
+
+/// The time derivative `J̇(q, q̇)` of the tip Jacobian along q̇ (also sets `data.jacobian` and
+/// `data.jacobian_dot_qd`).
+pub fn jacobian_time_derivative<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> &'d Matrix6xX<f64> {
+    forward_kinematics(model, data, q, Some(qd));
+    tip_jacobian_from_kinematics(model, data, true, Some(qd));
+    &data.jacobian_dot
+}
+
+/// Everything from one kinematics pass: M, C, g, `C q̇ + g` (= `C q̇ + g` from the matrix, which
+/// equals RNEA's), the tip placement, Jacobian, `J̇` and `J̇ q̇`.
+pub fn compute_all_terms(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f64]) {
+    forward_kinematics(model, data, q, Some(qd));
+    coriolis_from_kinematics(data); // also fills the composite inertias
+    for j in 0..data.n {
+        let f = data.composite[j].mul(&data.motion_subspace[j]);
+        for i in 0..=j {
+            let mij = data.motion_subspace[i].dot(&f);
+            data.mass_matrix[(i, j)] = mij;
+            data.mass_matrix[(j, i)] = mij;
+        }
+    }
+    gravity_from_kinematics(model, data);
+    for i in 0..data.n {
+        let mut s = data.gravity_torque[i];
+        for k in 0..data.n {
+            s += data.coriolis_matrix[(i, k)] * qd[k];
+        }
+        data.nonlinear_effects[i] = s;
+    }
+    tip_jacobian_from_kinematics(model, data, true, Some(qd));
+}

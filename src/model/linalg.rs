@@ -1,0 +1,101 @@
+//! Small allocation-free dense linear algebra on preallocated nalgebra storage: the Cholesky
+//! factorisation and solves that forward dynamics and the controller's weighted inverses use.
+
+use nalgebra::{DMatrix, DVector, Dyn, U1, ViewStorageMut};
+
+/// A matrix that should have been symmetric positive definite was not.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("matrix is not positive definite (pivot {pivot} is {value:.3e})")]
+pub struct NotPositiveDefinite {
+    pub pivot: usize,
+    pub value: f64,
+}
+
+/// Cholesky factorisation `A = L Lᵀ` in place: reads the lower triangle of the `n × n` leading
+/// block of `a`, writes `L` there and zeros the strict upper triangle.
+pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> Result<(), NotPositiveDefinite> {
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= a[(j, k)] * a[(j, k)];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return Err(NotPositiveDefinite { pivot: j, value: d });
+        }
+        let d = d.sqrt();
+        a[(j, j)] = d;
+        for i in j + 1..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= a[(i, k)] * a[(j, k)];
+            }
+            a[(i, j)] = s / d;
+        }
+        for i in 0..j {
+            a[(i, j)] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L Lᵀ x = b` in place for one right-hand side, with `L` from [`cholesky_in_place`].
+pub fn cholesky_solve_slice(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[(i, k)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= l[(k, i)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+}
+
+/// Solves `L Lᵀ x = b` in place for a vector.
+pub fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    let n = b.len();
+    cholesky_solve_slice(l, n, b.as_mut_slice());
+}
+
+/// Solves `L Lᵀ X = B` in place, column by column (`B` is `n × k`).
+pub fn cholesky_solve_matrix(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    let n = b.nrows();
+    for c in 0..b.ncols() {
+        let col: nalgebra::Matrix<f64, Dyn, U1, ViewStorageMut<f64, Dyn, U1, U1, Dyn>> = b.column_mut(c);
+        let mut col = col;
+        cholesky_solve_slice(l, n, col.as_mut_slice());
+    }
+}
+
+/// Inverse of an SPD matrix from its Cholesky factor, written into `out` (`n × n`).
+pub fn cholesky_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    out.fill(0.0);
+    out.fill_diagonal(1.0);
+    cholesky_solve_matrix(l, out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn cholesky_solves_spd_system() {
+        let a = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0]);
+        let mut l = a.clone();
+        cholesky_in_place(&mut l, 3).unwrap();
+        assert!((&l * l.transpose() - &a).abs().max() < 1e-14);
+        let b = DVector::from_vec(vec![1.0, -2.0, 0.3]);
+        let mut x = b.clone();
+        cholesky_solve(&l, &mut x);
+        assert!((&a * &x - &b).abs().max() < 1e-14);
+        let mut inv = DMatrix::zeros(3, 3);
+        cholesky_inverse(&l, &mut inv);
+        assert!((&a * &inv - DMatrix::identity(3, 3)).abs().max() < 1e-14);
+        let mut bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        assert_eq!(cholesky_in_place(&mut bad, 2).unwrap_err().pivot, 1);
+    }
+}

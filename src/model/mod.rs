@@ -1,0 +1,496 @@
+//! The robot model: an immutable description of a serial kinematic chain with its inertias,
+//! and ([`Data`]) the preallocated workspace that every dynamics algorithm writes into.
+//!
+//! The split follows Pinocchio and MuJoCo: a [`RobotModel`] is built once (from URDF with
+//! [`RobotModel::from_urdf_file`] or in code, e.g. [`RobotModel::planar_4r`]) and never changes;
+//! a [`Data`] made from it holds every intermediate and result, so evaluating the dynamics after
+//! setup allocates nothing.
+
+pub mod dynamics;
+pub mod linalg;
+pub mod spatial;
+mod urdf;
+
+pub use dynamics::Data;
+
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
+use std::path::PathBuf;
+
+/// Errors raised while building a [`RobotModel`]. Each names the source (file or `<code>`),
+/// the element and the reason.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: cannot read the file: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{source_name}: malformed URDF: {reason}")]
+    Urdf { source_name: String, reason: String },
+    #[error("{source_name}: unknown frame '{frame}' (links in the file: {available})")]
+    UnknownFrame {
+        source_name: String,
+        frame: String,
+        available: String,
+    },
+    #[error("{source_name}: joint '{joint}' has type '{kind}', which is not supported (revolute, continuous, prismatic and fixed are)")]
+    UnsupportedJoint { source_name: String, joint: String, kind: String },
+    #[error("{source_name}: there is no moving joint between the root link '{root}' and the tip frame '{tip}'")]
+    NoMovingJoint { source_name: String, root: String, tip: String },
+    #[error("{source_name}: {element} '{name}', field '{field}': {reason}")]
+    Invalid {
+        source_name: String,
+        element: &'static str,
+        name: String,
+        field: &'static str,
+        reason: String,
+    },
+    #[error("{source_name}: the URDF is not a tree: {reason}")]
+    NotATree { source_name: String, reason: String },
+}
+
+/// The kind of a moving joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKind {
+    /// Rotation about the axis, with position limits.
+    Revolute,
+    /// Rotation about the axis, without position limits.
+    Continuous,
+    /// Translation along the axis.
+    Prismatic,
+}
+
+/// Position, velocity and effort limits of a joint (infinite where the source gives none).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct JointLimits {
+    pub lower: f64,
+    pub upper: f64,
+    pub velocity: f64,
+    pub effort: f64,
+}
+
+impl JointLimits {
+    pub const NONE: JointLimits = JointLimits {
+        lower: f64::NEG_INFINITY,
+        upper: f64::INFINITY,
+        velocity: f64::INFINITY,
+        effort: f64::INFINITY,
+    };
+}
+
+/// One moving joint of the chain.
+#[derive(Clone, Debug)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointKind,
+    /// Placement of the joint frame in the frame of the previous body (the base for the first
+    /// joint), fixed joints in between already composed in.
+    pub origin: Isometry3<f64>,
+    /// Unit axis in the joint frame.
+    pub axis: Unit<Vector3<f64>>,
+    pub limits: JointLimits,
+}
+
+impl Joint {
+    /// A revolute joint about `axis` placed at `origin`, without limits.
+    pub fn revolute(name: impl Into<String>, origin: Isometry3<f64>, axis: Vector3<f64>) -> Self {
+        Self {
+            name: name.into(),
+            kind: JointKind::Revolute,
+            origin,
+            axis: Unit::new_normalize(axis),
+            limits: JointLimits::NONE,
+        }
+    }
+    /// A prismatic joint along `axis` placed at `origin`, without limits.
+    pub fn prismatic(name: impl Into<String>, origin: Isometry3<f64>, axis: Vector3<f64>) -> Self {
+        Self {
+            name: name.into(),
+            kind: JointKind::Prismatic,
+            origin,
+            axis: Unit::new_normalize(axis),
+            limits: JointLimits::NONE,
+        }
+    }
+    pub fn with_limits(mut self, limits: JointLimits) -> Self {
+        self.limits = limits;
+        self
+    }
+    /// True for revolute and continuous joints.
+    pub fn is_rotational(&self) -> bool {
+        !matches!(self.kind, JointKind::Prismatic)
+    }
+}
+
+/// Rigid-body inertia of one body, in the body (joint) frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Inertia {
+    pub mass: f64,
+    /// Centre of mass in the body frame.
+    pub com: Vector3<f64>,
+    /// Rotational inertia about the centre of mass, body axes. Zero is allowed (point mass).
+    pub inertia: Matrix3<f64>,
+}
+
+impl Inertia {
+    pub const ZERO: Inertia = Inertia {
+        mass: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    pub fn point_mass(mass: f64, com: Vector3<f64>) -> Self {
+        Self {
+            mass,
+            com,
+            inertia: Matrix3::zeros(),
+        }
+    }
+
+    /// This inertia expressed in another frame, given the placement of its frame in that one.
+    pub fn transformed(&self, placement: &Isometry3<f64>) -> Inertia {
+        let r = placement.rotation.to_rotation_matrix();
+        Inertia {
+            mass: self.mass,
+            com: (placement * nalgebra::Point3::from(self.com)).coords,
+            inertia: r.matrix() * self.inertia * r.matrix().transpose(),
+        }
+    }
+
+    /// The sum of two rigid bodies expressed in the same frame (parallel-axis theorem).
+    pub fn combined(&self, other: &Inertia) -> Inertia {
+        let m = self.mass + other.mass;
+        if m <= 0.0 {
+            return Inertia::ZERO;
+        }
+        let c = (self.com * self.mass + other.com * other.mass) / m;
+        let shift = |i: &Inertia| {
+            let d = i.com - c;
+            i.inertia + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * i.mass
+        };
+        Inertia {
+            mass: m,
+            com: c,
+            inertia: shift(self) + shift(other),
+        }
+    }
+}
+
+/// A named frame rigidly attached to a body of the chain (every URDF link becomes one).
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub name: String,
+    /// Index of the body it is attached to; `None` for frames fixed to the base.
+    pub body: Option<usize>,
+    /// Placement in the body frame (in the base frame if `body` is `None`).
+    pub placement: Isometry3<f64>,
+}
+
+/// An immutable model of a serial chain with a fixed base: joints, body inertias, named frames,
+/// the tip frame that tasks refer to, and gravity.
+#[derive(Clone, Debug)]
+pub struct RobotModel {
+    name: String,
+    joints: Vec<Joint>,
+    bodies: Vec<Inertia>,
+    frames: Vec<Frame>,
+    tip: usize,
+    gravity: Vector3<f64>,
+    excluded_joints: Vec<String>,
+}
+
+/// Gravity used by URDF models unless overridden: −9.81 m/s² along world z.
+pub const STANDARD_GRAVITY: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
+
+impl RobotModel {
+    /// Builds a model from its parts, checking every number.
+    ///
+    /// `frames` must contain a frame named `tip`; `bodies[i]` is the inertia of the body moved by
+    /// `joints[i]`, in that joint's frame.
+    pub fn new(
+        name: impl Into<String>,
+        joints: Vec<Joint>,
+        bodies: Vec<Inertia>,
+        frames: Vec<Frame>,
+        tip: &str,
+        gravity: Vector3<f64>,
+    ) -> Result<Self, ModelError> {
+        Self::assemble("<code>", name.into(), joints, bodies, frames, tip, gravity, Vec::new())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn assemble(
+        source_name: &str,
+        name: String,
+        joints: Vec<Joint>,
+        bodies: Vec<Inertia>,
+        frames: Vec<Frame>,
+        tip: &str,
+        gravity: Vector3<f64>,
+        excluded_joints: Vec<String>,
+    ) -> Result<Self, ModelError> {
+        let src = || source_name.to_string();
+        if joints.is_empty() {
+            return Err(ModelError::NoMovingJoint {
+                source_name: src(),
+                root: "base".into(),
+                tip: tip.into(),
+            });
+        }
+        if joints.len() != bodies.len() {
+            return Err(ModelError::Invalid {
+                source_name: src(),
+                element: "robot",
+                name: name.clone(),
+                field: "bodies",
+                reason: format!("{} bodies for {} joints", bodies.len(), joints.len()),
+            });
+        }
+        for j in &joints {
+            check_joint(&src(), j)?;
+        }
+        for (j, b) in joints.iter().zip(&bodies) {
+            check_inertia(&src(), &j.name, b)?;
+        }
+        if !gravity.iter().all(|g| g.is_finite()) {
+            return Err(ModelError::Invalid {
+                source_name: src(),
+                element: "robot",
+                name: name.clone(),
+                field: "gravity",
+                reason: "not finite".into(),
+            });
+        }
+        let tip_idx = frames.iter().position(|f| f.name == tip).ok_or_else(|| ModelError::UnknownFrame {
+            source_name: src(),
+            frame: tip.into(),
+            available: frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+        })?;
+        if frames.iter().any(|f| f.body.is_some_and(|b| b >= joints.len())) {
+            return Err(ModelError::Invalid {
+                source_name: src(),
+                element: "robot",
+                name: name.clone(),
+                field: "frames",
+                reason: "a frame refers to a body that does not exist".into(),
+            });
+        }
+        Ok(Self {
+            name,
+            joints,
+            bodies,
+            frames,
+            tip: tip_idx,
+            gravity,
+            excluded_joints,
+        })
+    }
+
+    /// The paper's planar 4R arm, identical to `robots/planar_4r.urdf`: four revolute joints
+    /// about z, links of 0.5 m, a 0.5 kg point mass at each link's centre, the end effector `ee`
+    /// at the end of link 4, gravity −9.81 m/s² along y (the arm moves in the vertical x-y
+    /// plane).
+    pub fn planar_4r() -> Self {
+        let link = 0.5;
+        let mut joints = Vec::new();
+        let mut bodies = Vec::new();
+        let mut frames = Vec::new();
+        for i in 0..4 {
+            let x = if i == 0 { 0.0 } else { link };
+            joints.push(
+                Joint::revolute(format!("joint{}", i + 1), Isometry3::translation(x, 0.0, 0.0), Vector3::z()).with_limits(JointLimits {
+                    lower: -6.2832,
+                    upper: 6.2832,
+                    velocity: 20.0,
+                    effort: 200.0,
+                }),
+            );
+            bodies.push(Inertia::point_mass(0.5, Vector3::new(link / 2.0, 0.0, 0.0)));
+            frames.push(Frame {
+                name: format!("link{}", i + 1),
+                body: Some(i),
+                placement: Isometry3::identity(),
+            });
+        }
+        frames.insert(
+            0,
+            Frame {
+                name: "base".into(),
+                body: None,
+                placement: Isometry3::identity(),
+            },
+        );
+        frames.push(Frame {
+            name: "ee".into(),
+            body: Some(3),
+            placement: Isometry3::translation(link, 0.0, 0.0),
+        });
+        Self::new("planar_4r", joints, bodies, frames, "ee", Vector3::new(0.0, -9.81, 0.0)).expect("the built-in 4R model is valid")
+    }
+
+    /// Loads the chain from the root link to the frame `tip` of a URDF file.
+    ///
+    /// Fixed joints are merged into their parent body (their links' inertias included, also off
+    /// the chain, such as fixed fingers); moving joints off the chain, and everything beyond
+    /// them, are left out and listed by [`RobotModel::excluded_joints`]. Gravity is
+    /// [`STANDARD_GRAVITY`]; change it with [`RobotModel::with_gravity`].
+    pub fn from_urdf_file(path: impl AsRef<std::path::Path>, tip: &str) -> Result<Self, ModelError> {
+        let path = path.as_ref();
+        let xml = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        urdf::from_urdf_str(&xml, tip, &path.display().to_string())
+    }
+
+    /// Like [`RobotModel::from_urdf_file`], from URDF text; `source_name` labels errors.
+    pub fn from_urdf_str(xml: &str, tip: &str, source_name: &str) -> Result<Self, ModelError> {
+        urdf::from_urdf_str(xml, tip, source_name)
+    }
+
+    /// The same model under another gravity vector (world frame, m/s²).
+    pub fn with_gravity(mut self, gravity: Vector3<f64>) -> Self {
+        self.gravity = gravity;
+        self
+    }
+
+    /// The same model with another tip frame.
+    pub fn with_tip(mut self, tip: &str) -> Result<Self, ModelError> {
+        self.tip = self.frame_index(tip).ok_or_else(|| ModelError::UnknownFrame {
+            source_name: self.name.clone(),
+            frame: tip.into(),
+            available: self.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+        })?;
+        Ok(self)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Number of degrees of freedom (moving joints).
+    pub fn nq(&self) -> usize {
+        self.joints.len()
+    }
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+    /// `bodies()[i]` is the inertia of the body moved by joint `i`, in its joint frame.
+    pub fn bodies(&self) -> &[Inertia] {
+        &self.bodies
+    }
+    pub fn frames(&self) -> &[Frame] {
+        &self.frames
+    }
+    pub fn frame_index(&self, name: &str) -> Option<usize> {
+        self.frames.iter().position(|f| f.name == name)
+    }
+    /// The tip frame the tasks and [`Data::jacobian`](dynamics::Data) refer to.
+    pub fn tip(&self) -> &Frame {
+        &self.frames[self.tip]
+    }
+    pub fn gravity(&self) -> Vector3<f64> {
+        self.gravity
+    }
+    /// Moving joints of the URDF that are not on the chain to the tip (left out of the model).
+    pub fn excluded_joints(&self) -> &[String] {
+        &self.excluded_joints
+    }
+    /// Total mass of the moving bodies.
+    pub fn total_mass(&self) -> f64 {
+        self.bodies.iter().map(|b| b.mass).sum()
+    }
+
+    /// Checks a state vector (q, q̇ or τ) given by a user: right length, finite entries.
+    pub fn check_vector(&self, what: &'static str, v: &[f64]) -> Result<(), StateError> {
+        if v.len() != self.nq() {
+            return Err(StateError::Length {
+                what,
+                expected: self.nq(),
+                got: v.len(),
+            });
+        }
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(StateError::NotFinite {
+                what,
+                index: i,
+                value: v[i],
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A state vector that does not fit the model.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum StateError {
+    #[error("{what} has {got} entries, the model has {expected} degrees of freedom")]
+    Length { what: &'static str, expected: usize, got: usize },
+    #[error("{what}[{index}] is {value}, not a finite number")]
+    NotFinite { what: &'static str, index: usize, value: f64 },
+}
+
+fn check_joint(src: &str, j: &Joint) -> Result<(), ModelError> {
+    let bad = |field, reason: String| ModelError::Invalid {
+        source_name: src.into(),
+        element: "joint",
+        name: j.name.clone(),
+        field,
+        reason,
+    };
+    if !j.axis.iter().all(|a| a.is_finite()) {
+        return Err(bad("axis", "the axis is zero or not finite".into()));
+    }
+    if !j.origin.translation.vector.iter().all(|a| a.is_finite()) || !j.origin.rotation.coords.iter().all(|a| a.is_finite()) {
+        return Err(bad("origin", "not finite".into()));
+    }
+    let l = &j.limits;
+    if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper {
+        return Err(bad("limit", format!("lower {} is above upper {}", l.lower, l.upper)));
+    }
+    if l.velocity.is_nan() || l.velocity < 0.0 || l.effort.is_nan() || l.effort < 0.0 {
+        return Err(bad("limit", "velocity and effort limits must be ≥ 0".into()));
+    }
+    Ok(())
+}
+
+fn check_inertia(src: &str, link: &str, b: &Inertia) -> Result<(), ModelError> {
+    let bad = |field, reason: String| ModelError::Invalid {
+        source_name: src.into(),
+        element: "link",
+        name: link.into(),
+        field,
+        reason,
+    };
+    if !b.mass.is_finite() || b.mass < 0.0 {
+        return Err(bad("mass", format!("{} is not a finite mass ≥ 0", b.mass)));
+    }
+    if !b.com.iter().all(|c| c.is_finite()) {
+        return Err(bad("origin", "centre of mass not finite".into()));
+    }
+    if !b.inertia.iter().all(|c| c.is_finite()) {
+        return Err(bad("inertia", "not finite".into()));
+    }
+    let sym = (b.inertia - b.inertia.transpose()).abs().max();
+    if sym > 1e-12 * (1.0 + b.inertia.abs().max()) {
+        return Err(bad("inertia", "not symmetric".into()));
+    }
+    let eig = b.inertia.symmetric_eigenvalues();
+    let scale = 1e-12 * (1.0 + b.inertia.abs().max());
+    if eig.iter().any(|&e| e < -scale) {
+        return Err(bad(
+            "inertia",
+            format!(
+                "not positive semi-definite (eigenvalues {:.3e}, {:.3e}, {:.3e})",
+                eig[0], eig[1], eig[2]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `origin xyz rpy` of URDF as an isometry (roll about x, then pitch about y, then yaw about z,
+/// in fixed axes: R = Rz(yaw) Ry(pitch) Rx(roll)).
+pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    )
+}
