@@ -1,0 +1,183 @@
+//! The energy tank: it stores the energy the dampers dissipate and pays for every non-passive
+//! action of the controller, so the controlled robot stays passive.
+//!
+//! `dS_t/dt = β₁ ẋ₁ᵀD₁ẋ₁ + β₂ v₂ᵀD₂v₂ + σ ẋ₁ᵀK₁d x̃₁ + γ v₂ᵀK₂d x̃₂ − νᵀK₂c x̃₂`, with valves
+//! `σ, γ, α = valve(S_t)` closing smoothly as `S_t` approaches `S_min`, and refill factors
+//! `β_i = κ_i` below `S_max`, 0 above (see `docs` of the crate and `controller.md`).
+
+use serde::{Deserialize, Serialize};
+
+/// One tank shared by both levels (the default), or one per level (no energy exchange across
+/// levels: level 1 pays the primary stiffness variation, level 2 the null-space stiffness
+/// variation and the projection).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum TankLayout {
+    #[default]
+    Shared,
+    PerLevel,
+}
+
+/// Parameters of the energy tank.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TankParams {
+    /// With `false` the tank is off: σ = γ = α = 1 and the tank is not integrated (case 1a).
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    #[serde(default)]
+    pub layout: TankLayout,
+    /// The tank never goes below this energy [J] (> 0).
+    pub s_min: f64,
+    /// Width of the valves' raised-cosine band above `s_min` [J].
+    pub band: f64,
+    /// Refills stop at this energy [J].
+    pub s_max: f64,
+    /// Initial energy [J] (of each tank with `PerLevel`).
+    pub initial: f64,
+    /// Refill factors κ₁, κ₂ ∈ [0, 1]: the share of the damper dissipation returned to the tank.
+    pub kappa: [f64; 2],
+    /// With `false`, the stiffness variations are not routed through the tank (σ = γ = 1, not
+    /// debited): only the projection is paid for (case 2a).
+    #[serde(default = "yes")]
+    pub route_stiffness: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for TankParams {
+    fn default() -> Self {
+        Self { enabled: true, layout: TankLayout::Shared, s_min: 0.1, band: 0.4, s_max: 40.0, initial: 20.0, kappa: [0.8, 0.8], route_stiffness: true }
+    }
+}
+
+impl TankParams {
+    /// The valve `valve(S)`: 0 at `S ≤ S_min`, 1 at `S ≥ S_min + band`, a raised cosine between
+    /// (continuously differentiable).
+    pub fn valve(&self, s: f64) -> f64 {
+        if s <= self.s_min {
+            0.0
+        } else if s >= self.s_min + self.band {
+            1.0
+        } else {
+            0.5 * (1.0 - (std::f64::consts::PI * (s - self.s_min) / self.band).cos())
+        }
+    }
+
+    /// Refill factor `β_i`: κ_i below `S_max`, 0 at or above.
+    pub fn beta(&self, level: usize, s: f64) -> f64 {
+        if s < self.s_max { self.kappa[level] } else { 0.0 }
+    }
+
+    /// Number of tanks (1 shared or 2 per level).
+    pub fn count(&self) -> usize {
+        match self.layout {
+            TankLayout::Shared => 1,
+            TankLayout::PerLevel => 2,
+        }
+    }
+
+    /// Index of the tank that level `level` (0 primary, 1 null space) uses.
+    pub fn tank_of(&self, level: usize) -> usize {
+        match self.layout {
+            TankLayout::Shared => 0,
+            TankLayout::PerLevel => level,
+        }
+    }
+
+    /// Checks the numbers: `s_min > 0`, `band > 0`, `s_max > s_min + band`,
+    /// `s_min ≤ initial ≤ s_max`, κ ∈ [0, 1]. Returns the offending field and reason.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (f, x) in [("s_min", self.s_min), ("band", self.band), ("s_max", self.s_max), ("initial", self.initial)] {
+            if !x.is_finite() {
+                return Err((f, format!("{x} is not a finite number")));
+            }
+        }
+        if self.s_min <= 0.0 {
+            return Err(("s_min", format!("{} must be > 0 (the tank state would be singular)", self.s_min)));
+        }
+        if self.band <= 0.0 {
+            return Err(("band", format!("{} must be > 0", self.band)));
+        }
+        if self.s_max <= self.s_min + self.band {
+            return Err(("s_max", format!("{} must be above s_min + band = {}", self.s_max, self.s_min + self.band)));
+        }
+        if self.initial < self.s_min {
+            return Err(("initial", format!("{} J is below s_min = {} J", self.initial, self.s_min)));
+        }
+        if self.initial > self.s_max {
+            return Err(("initial", format!("{} J is above s_max = {} J", self.initial, self.s_max)));
+        }
+        for k in self.kappa {
+            if !(0.0..=1.0).contains(&k) {
+                return Err(("kappa", format!("{k} is not in [0, 1]")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The tank energies and the discrete-time bookkeeping that keeps them in `[S_min, S_max]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnergyTank {
+    pub params: TankParams,
+    /// `S_t` of each tank (one entry used with the shared layout).
+    pub energy: [f64; 2],
+}
+
+impl EnergyTank {
+    pub fn new(params: TankParams) -> Self {
+        let e = params.initial;
+        Self { params, energy: [e, if params_is_per_level(&params) { e } else { 0.0 }] }
+    }
+
+    /// Total stored energy.
+    pub fn total(&self) -> f64 {
+        self.energy[..self.params.count()].iter().sum()
+    }
+
+    /// Scales for one step of length `dt` with inflow power `fill` (≥ 0) and outflow power
+    /// `drain` (≤ 0) into tank `i`: refills are credited first, capped so that the tank is not
+    /// filled above `S_max`, then the outflow is scaled down so that the tank ends at or above
+    /// `S_min`. Returns `(fill_scale, drain_scale)`, each in [0, 1].
+    pub fn step_scales(&self, i: usize, fill: f64, drain: f64, dt: f64) -> (f64, f64) {
+        let p = &self.params;
+        let s = self.energy[i];
+        let fill_scale = if fill > 0.0 && s + dt * fill > p.s_max { ((p.s_max - s) / (dt * fill)).clamp(0.0, 1.0) } else { 1.0 };
+        let after_fill = s + dt * fill * fill_scale;
+        let drain_scale = if drain < 0.0 && after_fill + dt * drain < p.s_min { ((after_fill - p.s_min) / (-dt * drain)).clamp(0.0, 1.0) } else { 1.0 };
+        (fill_scale, drain_scale)
+    }
+}
+
+fn params_is_per_level(p: &TankParams) -> bool {
+    p.layout == TankLayout::PerLevel
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn valve_is_smooth_and_bounded() {
+        let p = TankParams::default();
+        assert_eq!(p.valve(0.05), 0.0);
+        assert_eq!(p.valve(0.1), 0.0);
+        assert!((p.valve(0.3) - 0.5).abs() < 1e-15);
+        assert_eq!(p.valve(0.5), 1.0);
+        // derivative continuous at the ends: quadratic start
+        assert!(p.valve(0.1 + 1e-4) < 1e-6);
+    }
+    #[test]
+    fn step_scales_keep_the_tank_in_range() {
+        let mut t = EnergyTank::new(TankParams::default());
+        t.energy[0] = 0.2;
+        let (f, d) = t.step_scales(0, 1.0, -200.0, 1e-3);
+        assert_eq!(f, 1.0);
+        let end = 0.2 + 1e-3 * (1.0 * f - 200.0 * d);
+        assert!((end - 0.1).abs() < 1e-15 && d < 1.0);
+        t.energy[0] = 39.9999;
+        let (f, d) = t.step_scales(0, 1.0, 0.0, 1e-3);
+        assert!((39.9999 + 1e-3 * f - 40.0).abs() < 1e-12 && d == 1.0);
+    }
+}
