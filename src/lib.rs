@@ -7,6 +7,8 @@
 //! Layers, with dependencies pointing one way: [`model`] (robot models and rigid-body dynamics,
 //! checked against Pinocchio) ← control ← simulation, scenes and the rapier/ECS plant.
 
+pub mod control;
 pub mod model;
+pub mod sim;
 
 pub use model::{Data, RobotModel};

@@ -9,7 +9,12 @@ pub enum Profile {
     /// `k(t) = 0`: constant stiffness.
     Zero,
     /// `k(t) = amplitude · sin(omega t + phase)`: the paper's eq. (45) with amplitude 10, ω = 5.
-    Sinusoid { amplitude: f64, omega: f64, #[serde(default)] phase: f64 },
+    Sinusoid {
+        amplitude: f64,
+        omega: f64,
+        #[serde(default)]
+        phase: f64,
+    },
     /// The paper's eq. (46): 0 before `t_min`, `final_value` after `t_max`, and in between the
     /// raised cosine `K_f − (K_f/2 + K_f/2 · cos(π (t − t_min)/(t_max − t_min)))`.
     RaisedCosineRamp { final_value: f64, t_min: f64, t_max: f64 },
@@ -23,7 +28,11 @@ impl Profile {
         match self {
             Profile::Zero => 0.0,
             Profile::Sinusoid { amplitude, omega, phase } => amplitude * (omega * t + phase).sin(),
-            Profile::RaisedCosineRamp { final_value: kf, t_min, t_max } => {
+            Profile::RaisedCosineRamp {
+                final_value: kf,
+                t_min,
+                t_max,
+            } => {
                 if t <= *t_min {
                     0.0
                 } else if t >= *t_max {
@@ -54,13 +63,31 @@ impl Profile {
             Profile::Zero => 0.0,
             Profile::Sinusoid { amplitude, .. } => -amplitude.abs(),
             Profile::RaisedCosineRamp { final_value, .. } => final_value.min(0.0),
-            Profile::PiecewiseLinear { samples } => samples.iter().map(|s| s.1).fold(f64::INFINITY, f64::min).min(if samples.is_empty() { 0.0 } else { f64::INFINITY }),
+            Profile::PiecewiseLinear { samples } if samples.is_empty() => 0.0,
+            Profile::PiecewiseLinear { samples } => samples.iter().map(|s| s.1).fold(f64::INFINITY, f64::min),
+        }
+    }
+
+    /// The highest value the profile takes.
+    pub fn max_value(&self) -> f64 {
+        match self {
+            Profile::Zero => 0.0,
+            Profile::Sinusoid { amplitude, .. } => amplitude.abs(),
+            Profile::RaisedCosineRamp { final_value, .. } => final_value.max(0.0),
+            Profile::PiecewiseLinear { samples } if samples.is_empty() => 0.0,
+            Profile::PiecewiseLinear { samples } => samples.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max),
         }
     }
 
     /// Checks the numbers; the error says which field is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let finite = |name: &str, x: f64| if x.is_finite() { Ok(()) } else { Err(format!("{name} is {x}, not a finite number")) };
+        let finite = |name: &str, x: f64| {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} is {x}, not a finite number"))
+            }
+        };
         match self {
             Profile::Zero => Ok(()),
             Profile::Sinusoid { amplitude, omega, phase } => {
@@ -72,7 +99,11 @@ impl Profile {
                 finite("final_value", *final_value)?;
                 finite("t_min", *t_min)?;
                 finite("t_max", *t_max)?;
-                if t_max <= t_min { Err(format!("t_max ({t_max}) must be after t_min ({t_min})")) } else { Ok(()) }
+                if t_max <= t_min {
+                    Err(format!("t_max ({t_max}) must be after t_min ({t_min})"))
+                } else {
+                    Ok(())
+                }
             }
             Profile::PiecewiseLinear { samples } => {
                 for (i, (t, k)) in samples.iter().enumerate() {
@@ -93,15 +124,25 @@ mod tests {
     use super::*;
     #[test]
     fn paper_profiles() {
-        let s = Profile::Sinusoid { amplitude: 10.0, omega: 5.0, phase: 0.0 };
+        let s = Profile::Sinusoid {
+            amplitude: 10.0,
+            omega: 5.0,
+            phase: 0.0,
+        };
         assert!((s.value(0.1) - 10.0 * 0.5f64.sin()).abs() < 1e-15);
-        let r = Profile::RaisedCosineRamp { final_value: 5.0, t_min: 1.0, t_max: 2.0 };
+        let r = Profile::RaisedCosineRamp {
+            final_value: 5.0,
+            t_min: 1.0,
+            t_max: 2.0,
+        };
         assert_eq!(r.value(0.5), 0.0);
         assert!((r.value(1.5) - 2.5).abs() < 1e-12);
         assert_eq!(r.value(3.0), 5.0);
         // continuous at both ends
         assert!(r.value(1.0 + 1e-9).abs() < 1e-12 && (r.value(2.0 - 1e-9) - 5.0).abs() < 1e-12);
-        let p = Profile::PiecewiseLinear { samples: vec![(0.0, 1.0), (1.0, 3.0)] };
+        let p = Profile::PiecewiseLinear {
+            samples: vec![(0.0, 1.0), (1.0, 3.0)],
+        };
         assert_eq!(p.value(-1.0), 1.0);
         assert_eq!(p.value(0.5), 2.0);
         assert_eq!(p.value(5.0), 3.0);

@@ -48,7 +48,16 @@ fn yes() -> bool {
 
 impl Default for TankParams {
     fn default() -> Self {
-        Self { enabled: true, layout: TankLayout::Shared, s_min: 0.1, band: 0.4, s_max: 40.0, initial: 20.0, kappa: [0.8, 0.8], route_stiffness: true }
+        Self {
+            enabled: true,
+            layout: TankLayout::Shared,
+            s_min: 0.1,
+            band: 0.4,
+            s_max: 40.0,
+            initial: 20.0,
+            kappa: [0.8, 0.8],
+            route_stiffness: true,
+        }
     }
 }
 
@@ -89,7 +98,12 @@ impl TankParams {
     /// Checks the numbers: `s_min > 0`, `band > 0`, `s_max > s_min + band`,
     /// `s_min ≤ initial ≤ s_max`, κ ∈ [0, 1]. Returns the offending field and reason.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        for (f, x) in [("s_min", self.s_min), ("band", self.band), ("s_max", self.s_max), ("initial", self.initial)] {
+        for (f, x) in [
+            ("s_min", self.s_min),
+            ("band", self.band),
+            ("s_max", self.s_max),
+            ("initial", self.initial),
+        ] {
             if !x.is_finite() {
                 return Err((f, format!("{x} is not a finite number")));
             }
@@ -101,7 +115,10 @@ impl TankParams {
             return Err(("band", format!("{} must be > 0", self.band)));
         }
         if self.s_max <= self.s_min + self.band {
-            return Err(("s_max", format!("{} must be above s_min + band = {}", self.s_max, self.s_min + self.band)));
+            return Err((
+                "s_max",
+                format!("{} must be above s_min + band = {}", self.s_max, self.s_min + self.band),
+            ));
         }
         if self.initial < self.s_min {
             return Err(("initial", format!("{} J is below s_min = {} J", self.initial, self.s_min)));
@@ -129,7 +146,11 @@ pub struct EnergyTank {
 impl EnergyTank {
     pub fn new(params: TankParams) -> Self {
         let e = params.initial;
-        Self { params, energy: [e, if params_is_per_level(&params) { e } else { 0.0 }] }
+        let second = if params.layout == TankLayout::PerLevel { e } else { 0.0 };
+        Self {
+            params,
+            energy: [e, second],
+        }
     }
 
     /// Total stored energy.
@@ -138,21 +159,25 @@ impl EnergyTank {
     }
 
     /// Scales for one step of length `dt` with inflow power `fill` (≥ 0) and outflow power
-    /// `drain` (≤ 0) into tank `i`: refills are credited first, capped so that the tank is not
-    /// filled above `S_max`, then the outflow is scaled down so that the tank ends at or above
-    /// `S_min`. Returns `(fill_scale, drain_scale)`, each in [0, 1].
+    /// `drain` (≤ 0) into tank `i`: inflows are credited first, the part that would fill the
+    /// tank above `S_max` discarded (dissipated), then the outflow is scaled down so that the
+    /// tank ends at or above `S_min`. Returns `(fill_scale, drain_scale)`, each in [0, 1].
     pub fn step_scales(&self, i: usize, fill: f64, drain: f64, dt: f64) -> (f64, f64) {
         let p = &self.params;
         let s = self.energy[i];
-        let fill_scale = if fill > 0.0 && s + dt * fill > p.s_max { ((p.s_max - s) / (dt * fill)).clamp(0.0, 1.0) } else { 1.0 };
+        let fill_scale = if fill > 0.0 && s + dt * fill > p.s_max {
+            ((p.s_max - s) / (dt * fill)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         let after_fill = s + dt * fill * fill_scale;
-        let drain_scale = if drain < 0.0 && after_fill + dt * drain < p.s_min { ((after_fill - p.s_min) / (-dt * drain)).clamp(0.0, 1.0) } else { 1.0 };
+        let drain_scale = if drain < 0.0 && after_fill + dt * drain < p.s_min {
+            ((after_fill - p.s_min) / (-dt * drain)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         (fill_scale, drain_scale)
     }
-}
-
-fn params_is_per_level(p: &TankParams) -> bool {
-    p.layout == TankLayout::PerLevel
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! Small allocation-free dense linear algebra on preallocated nalgebra storage: the Cholesky
 //! factorisation and solves that forward dynamics and the controller's weighted inverses use.
 
-use nalgebra::{DMatrix, DVector, Dyn, U1, ViewStorageMut};
+use nalgebra::{DMatrix, DVector, Dim, Dyn, OMatrix};
 
 /// A matrix that should have been symmetric positive definite was not.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -62,13 +62,17 @@ pub fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     cholesky_solve_slice(l, n, b.as_mut_slice());
 }
 
-/// Solves `L Lᵀ X = B` in place, column by column (`B` is `n × k`).
-pub fn cholesky_solve_matrix(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+/// Solves `L Lᵀ X = B` in place, column by column (`B` is `n × k`, any column count type).
+pub fn cholesky_solve_matrix<C: Dim>(l: &DMatrix<f64>, b: &mut OMatrix<f64, Dyn, C>)
+where
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<Dyn, C>,
+{
     let n = b.nrows();
-    for c in 0..b.ncols() {
-        let col: nalgebra::Matrix<f64, Dyn, U1, ViewStorageMut<f64, Dyn, U1, U1, Dyn>> = b.column_mut(c);
-        let mut col = col;
-        cholesky_solve_slice(l, n, col.as_mut_slice());
+    if n == 0 {
+        return;
+    }
+    for col in b.as_mut_slice().chunks_mut(n) {
+        cholesky_solve_slice(l, n, col);
     }
 }
 

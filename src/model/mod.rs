@@ -419,7 +419,7 @@ impl RobotModel {
 }
 
 /// A state vector that does not fit the model.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum StateError {
     #[error("{what} has {got} entries, the model has {expected} degrees of freedom")]
     Length { what: &'static str, expected: usize, got: usize },
