@@ -7,8 +7,11 @@
 //! Layers, with dependencies pointing one way: [`model`] (robot models and rigid-body dynamics,
 //! checked against Pinocchio) ← control ← simulation, scenes and the rapier/ECS plant.
 
+pub mod claims;
 pub mod control;
 pub mod model;
+pub mod plot;
+pub mod scene;
 pub mod sim;
 
 pub use model::{Data, RobotModel};

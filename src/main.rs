@@ -1,6 +1,8 @@
 //! The `passive-impedance` command line: inspect a robot model, run scenes.
 
 use clap::{Parser, Subcommand};
+use passive_impedance::scene::{Scene, run};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 mod model_cmd;
@@ -20,12 +22,21 @@ struct Cli {
 enum Command {
     /// Print a robot's chain (joints, limits, masses) and, with --json, its dynamics at a state.
     Model(model_cmd::ModelArgs),
+    /// Run a scene: a CSV log per variant, summary.json and a figure in OUT/<scene name>/.
+    Run {
+        /// The scene file (RON).
+        scene: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Model(args)) => model_cmd::run(&args),
+        Some(Command::Run { scene, out }) => run_scene(&scene, &out).map(|_| ()),
         None => default_job(),
     };
     match result {
@@ -37,18 +48,61 @@ fn main() -> ExitCode {
     }
 }
 
-/// With no arguments: the main job on the built-in defaults.
-fn default_job() -> Result<(), String> {
-    for (robot, tip) in [("planar_4r", None), ("robots/panda_arm.urdf", Some("panda_hand_tcp"))] {
-        let args = model_cmd::ModelArgs {
-            robot: robot.into(),
-            tip: tip.map(String::from),
-            q: None,
-            qd: None,
-            json: false,
-        };
-        model_cmd::run(&args)?;
-        println!();
+fn run_scene(path: &Path, out: &Path) -> Result<run::SceneRun, String> {
+    let loaded = Scene::load(path).map_err(|e| e.to_string())?;
+    let result = run::simulate(&loaded).map_err(|e| format!("{}: {e}", path.display()))?;
+    let dir = run::write_outputs(&result, out).map_err(|e| e.to_string())?;
+    println!("{}: {} variant(s) → {}", loaded.scene.name, result.logs.len(), dir.display());
+    for l in &result.logs {
+        let s = &l.summary;
+        println!(
+            "  {:<4} final primary error {:.2e} m, null error {:.4}, tank min {:.3} J, S_o max step rise {:+.2e} J, {} steps in {:.3} s",
+            s.variant,
+            s.final_primary_error,
+            s.final_null_error,
+            s.min_tank_energy,
+            s.max_total_energy_step_increase,
+            s.steps,
+            s.wall_seconds
+        );
     }
-    Ok(())
+    Ok(result)
+}
+
+/// Finds a file shipped with the crate: relative to the current folder, else to the crate.
+fn shipped(rel: &str) -> PathBuf {
+    let here = PathBuf::from(rel);
+    if here.exists() {
+        here
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+    }
+}
+
+/// With no arguments: the paper's two experiments into `out/`, and the table of its claims.
+fn default_job() -> Result<(), String> {
+    let out = PathBuf::from("out");
+    let exp1 = run_scene(&shipped("scenes/paper_experiment_1.ron"), &out)?;
+    let exp2 = run_scene(&shipped("scenes/paper_experiment_2.ron"), &out)?;
+    let tank = Scene::load(shipped("scenes/paper_experiment_1.ron"))
+        .map_err(|e| e.to_string())?
+        .scene
+        .controller
+        .tank;
+    let claims = passive_impedance::claims::paper_claims(&exp1, &exp2, tank.s_min, tank.s_max)?;
+    println!("\nThe paper's claims, measured (RK4 reference, dt = 1 ms):");
+    for c in &claims {
+        println!(
+            "  [{}] {:<8} {}\n                {}",
+            if c.holds { "holds" } else { "FAILS" },
+            c.id,
+            c.statement,
+            c.measured
+        );
+    }
+    if claims.iter().all(|c| c.holds) {
+        Ok(())
+    } else {
+        Err("some of the paper's claims do not hold".into())
+    }
 }

@@ -1,0 +1,187 @@
+//! Figures drawn with `plotters` (bitmap backend, DejaVu Sans embedded so no system fonts are
+//! needed): the paper's Fig. 3 (tracking) and Fig. 4 (stiffness), variants overlaid.
+
+use crate::scene::FigureKind;
+use crate::scene::run::{Row, SceneRun};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // The font is a valid TTF shipped by the `dejavu` crate.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+/// A panel: title, y label, and the series of each variant (one or two per variant).
+struct Panel<'a> {
+    title: &'a str,
+    y_label: &'a str,
+    series: Vec<(&'a str, fn(&Row) -> f64, bool)>,
+}
+
+/// Draws the scene's figure into `path` (PNG).
+pub fn figure(run: &SceneRun, path: &Path) -> Result<(), String> {
+    register_font();
+    let panels: Vec<Panel> = match run.figure {
+        FigureKind::Tracking => vec![
+            Panel {
+                title: "primary error ‖x₁ − x₁d‖",
+                y_label: "m",
+                series: vec![("", |r| r.primary_error, false)],
+            },
+            Panel {
+                title: "null-space error ‖x₂ − x₂d‖",
+                y_label: "rad",
+                series: vec![("", |r| r.null_error, false)],
+            },
+            Panel {
+                title: "tank energy S_t",
+                y_label: "J",
+                series: vec![("", |r| r.tank_energy, false)],
+            },
+            Panel {
+                title: "total energy S_o",
+                y_label: "J",
+                series: vec![("", |r| r.total_energy, false)],
+            },
+            Panel {
+                title: "deviation ‖x₂ − x̂₂‖",
+                y_label: "rad",
+                series: vec![("", |r| r.deviation, false)],
+            },
+            Panel {
+                title: "valve α",
+                y_label: "",
+                series: vec![("", |r| r.alpha, false)],
+            },
+        ],
+        FigureKind::Stiffness => vec![
+            Panel {
+                title: "primary stiffness (dashed: desired)",
+                y_label: "N/m",
+                series: vec![
+                    ("", |r| r.primary_stiffness, false),
+                    ("desired", |r| r.primary_stiffness_desired, true),
+                ],
+            },
+            Panel {
+                title: "null-space stiffness (dashed: desired)",
+                y_label: "N m/rad",
+                series: vec![("", |r| r.null_stiffness, false), ("desired", |r| r.null_stiffness_desired, true)],
+            },
+            Panel {
+                title: "tank energy S_t",
+                y_label: "J",
+                series: vec![("", |r| r.tank_energy, false)],
+            },
+            Panel {
+                title: "total energy S_o",
+                y_label: "J",
+                series: vec![("", |r| r.total_energy, false)],
+            },
+            Panel {
+                title: "primary error ‖x₁ − x₁d‖",
+                y_label: "m",
+                series: vec![("", |r| r.primary_error, false)],
+            },
+            Panel {
+                title: "null-space error ‖x₂ − x₂d‖",
+                y_label: "rad",
+                series: vec![("", |r| r.null_error, false)],
+            },
+        ],
+    };
+    let root = BitMapBackend::new(path, (1500, 1300)).into_drawing_area();
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let root = root.titled(&run.scene, ("sans-serif", 30)).map_err(|x| e(&x))?;
+    let areas = root.split_evenly((3, 2));
+    let t_end = run
+        .logs
+        .iter()
+        .filter_map(|l| l.rows.last())
+        .map(|r| r.t)
+        .fold(0.0, f64::max)
+        .max(1e-9);
+    for (area, panel) in areas.iter().zip(&panels) {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for log in &run.logs {
+            for r in &log.rows {
+                for (_, f, _) in &panel.series {
+                    let v = f(r);
+                    if v.is_finite() {
+                        lo = lo.min(v);
+                        hi = hi.max(v);
+                    }
+                }
+            }
+        }
+        if !lo.is_finite() {
+            lo = 0.0;
+            hi = 1.0;
+        }
+        let pad = ((hi - lo) * 0.05).max(1e-9);
+        let mut chart = ChartBuilder::on(area)
+            .caption(panel.title, ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+            .map_err(|x| e(&x))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(panel.y_label)
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|x| e(&x))?;
+        for (i, log) in run.logs.iter().enumerate() {
+            let color = COLORS[i % COLORS.len()];
+            for (suffix, f, dashed) in &panel.series {
+                let pts: Vec<(f64, f64)> = log.rows.iter().map(|r| (r.t, f(r))).collect();
+                let label = if suffix.is_empty() {
+                    log.label.clone()
+                } else {
+                    format!("{} ({suffix})", log.label)
+                };
+                if *dashed {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1)))
+                        .map_err(|x| e(&x))?
+                        .label(label)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(1)));
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                        .map_err(|x| e(&x))?
+                        .label(label)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                }
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(|x| e(&x))?;
+    }
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}

@@ -1,0 +1,322 @@
+//! Running a scene: every variant simulated in memory, then the logs (CSV), the summary (JSON)
+//! and the figures (PNG) written through a staging folder, so that a failed run leaves nothing
+//! half-written in the output folder.
+
+use super::{Engine, FigureKind, LoadedScene};
+use crate::control::{ControlError, Controller, Diagnostics};
+use crate::sim::ReferenceSimulator;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// One logged step.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub t: f64,
+    pub primary_error: f64,
+    pub null_error: f64,
+    pub deviation: f64,
+    pub tank_energy: f64,
+    pub kinetic_energy: f64,
+    pub primary_spring_energy: f64,
+    pub null_spring_energy: f64,
+    pub total_energy: f64,
+    pub primary_stiffness: f64,
+    pub primary_stiffness_desired: f64,
+    pub null_stiffness: f64,
+    pub null_stiffness_desired: f64,
+    pub sigma: f64,
+    pub gamma: f64,
+    pub alpha: f64,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub tau: Vec<f64>,
+}
+
+impl Row {
+    fn from(d: &Diagnostics, q: &[f64], qd: &[f64]) -> Self {
+        Row {
+            t: d.t,
+            primary_error: d.primary_error,
+            null_error: d.null_error,
+            deviation: d.deviation,
+            tank_energy: d.tank_energy,
+            kinetic_energy: d.kinetic_energy,
+            primary_spring_energy: d.primary_spring_energy,
+            null_spring_energy: d.null_spring_energy,
+            total_energy: d.total_energy,
+            primary_stiffness: d.primary_stiffness,
+            primary_stiffness_desired: d.primary_stiffness_desired,
+            null_stiffness: d.null_stiffness,
+            null_stiffness_desired: d.null_stiffness_desired,
+            sigma: d.sigma,
+            gamma: d.gamma,
+            alpha: d.alpha,
+            q: q.to_vec(),
+            qd: qd.to_vec(),
+            tau: d.torque.as_slice().to_vec(),
+        }
+    }
+
+    fn finite(&self) -> bool {
+        [
+            self.total_energy,
+            self.primary_error,
+            self.null_error,
+            self.deviation,
+            self.tank_energy,
+        ]
+        .iter()
+        .all(|x| x.is_finite())
+            && self.q.iter().chain(&self.qd).chain(&self.tau).all(|x| x.is_finite())
+    }
+}
+
+/// Figures of one variant's run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub variant: String,
+    pub label: String,
+    pub steps: usize,
+    pub wall_seconds: f64,
+    pub final_primary_error: f64,
+    pub final_null_error: f64,
+    pub final_deviation: f64,
+    pub max_deviation: f64,
+    pub tank_enabled: bool,
+    pub min_tank_energy: f64,
+    pub max_tank_energy: f64,
+    /// First time the tank is below S_min + band (where the valves close), if ever.
+    pub tank_empty_at: Option<f64>,
+    /// max_k S_o(t_{k+1}) − S_o(t_k).
+    pub max_total_energy_step_increase: f64,
+    /// max_t S_o(t) − min_{s ≤ t} S_o(s): how far S_o climbs back up.
+    pub max_total_energy_rise: f64,
+    /// max_t |K(t) − K_des(t)| of each level.
+    pub max_primary_stiffness_departure: f64,
+    pub max_null_stiffness_departure: f64,
+    /// Steps in which the tank flows were scaled to keep the tank in range.
+    pub limited_steps: usize,
+}
+
+/// The log of one variant.
+#[derive(Clone, Debug)]
+pub struct VariantLog {
+    pub name: String,
+    pub label: String,
+    pub rows: Vec<Row>,
+    pub summary: Summary,
+}
+
+/// All variants of a scene.
+#[derive(Clone, Debug)]
+pub struct SceneRun {
+    pub scene: String,
+    pub figure: FigureKind,
+    pub joint_names: Vec<String>,
+    pub logs: Vec<VariantLog>,
+}
+
+impl SceneRun {
+    pub fn variant(&self, name: &str) -> Option<&VariantLog> {
+        self.logs.iter().find(|l| l.name == name)
+    }
+}
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("variant '{variant}' at t = {t} s: {source}")]
+    Control { variant: String, t: f64, source: ControlError },
+    #[error("variant '{variant}': {source}")]
+    Param {
+        variant: String,
+        source: crate::control::ParamError,
+    },
+    #[error("variant '{variant}': the state is no longer finite at t = {t} s (diverged; try a smaller dt)")]
+    Diverged { variant: String, t: f64 },
+    #[error("{path}: {reason}")]
+    Output { path: PathBuf, reason: String },
+}
+
+/// Simulates every variant of the scene.
+pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
+    let mut logs = Vec::new();
+    for (name, label, params) in &scene.variants {
+        let enabled = params.tank.enabled;
+        let empty_level = params.tank.s_min + params.tank.band;
+        let err = |t: f64| {
+            move |source| RunError::Control {
+                variant: name.clone(),
+                t,
+                source,
+            }
+        };
+        let controller = Controller::new(scene.model.clone(), params.clone(), &scene.q0).map_err(|source| RunError::Param {
+            variant: name.clone(),
+            source,
+        })?;
+        let steps = (scene.scene.duration / scene.scene.dt).round() as usize;
+        let dt = scene.scene.dt;
+        let started = std::time::Instant::now();
+        let mut rows = Vec::with_capacity(steps + 1);
+        let limited;
+        match scene.scene.engine {
+            Engine::Reference => {
+                let mut sim = ReferenceSimulator::new(controller, &scene.q0, &scene.qd0).map_err(err(0.0))?;
+                for _ in 0..steps {
+                    let (q, qd) = (sim.q.as_slice().to_vec(), sim.qd.as_slice().to_vec());
+                    let t = sim.t;
+                    let d = sim.step(dt).map_err(err(t))?;
+                    let row = Row::from(d, &q, &qd);
+                    if !row.finite() {
+                        return Err(RunError::Diverged { variant: name.clone(), t });
+                    }
+                    rows.push(row);
+                }
+                let t = sim.t;
+                let (q, qd) = (sim.q.as_slice().to_vec(), sim.qd.as_slice().to_vec());
+                let d = sim.observe().map_err(err(t))?;
+                let row = Row::from(d, &q, &qd);
+                if !row.finite() {
+                    return Err(RunError::Diverged { variant: name.clone(), t });
+                }
+                rows.push(row);
+                limited = sim.limited_steps;
+            }
+        }
+        let wall = started.elapsed().as_secs_f64();
+        let summary = summarize(name, label, &rows, enabled, empty_level, steps, wall, limited);
+        logs.push(VariantLog {
+            name: name.clone(),
+            label: label.clone(),
+            rows,
+            summary,
+        });
+    }
+    Ok(SceneRun {
+        scene: scene.scene.name.clone(),
+        figure: scene.scene.figure,
+        joint_names: scene.model.joints().iter().map(|j| j.name.clone()).collect(),
+        logs,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarize(name: &str, label: &str, rows: &[Row], enabled: bool, empty_level: f64, steps: usize, wall: f64, limited: usize) -> Summary {
+    let last = rows.last().expect("at least the initial row");
+    let mut s = Summary {
+        variant: name.into(),
+        label: label.into(),
+        steps,
+        wall_seconds: wall,
+        final_primary_error: last.primary_error,
+        final_null_error: last.null_error,
+        final_deviation: last.deviation,
+        max_deviation: 0.0,
+        tank_enabled: enabled,
+        min_tank_energy: f64::INFINITY,
+        max_tank_energy: f64::NEG_INFINITY,
+        tank_empty_at: None,
+        max_total_energy_step_increase: f64::NEG_INFINITY,
+        max_total_energy_rise: 0.0,
+        max_primary_stiffness_departure: 0.0,
+        max_null_stiffness_departure: 0.0,
+        limited_steps: limited,
+    };
+    let mut running_min = f64::INFINITY;
+    for (k, r) in rows.iter().enumerate() {
+        s.max_deviation = s.max_deviation.max(r.deviation);
+        s.min_tank_energy = s.min_tank_energy.min(r.tank_energy);
+        s.max_tank_energy = s.max_tank_energy.max(r.tank_energy);
+        if enabled && s.tank_empty_at.is_none() && r.tank_energy < empty_level {
+            s.tank_empty_at = Some(r.t);
+        }
+        if k > 0 {
+            s.max_total_energy_step_increase = s.max_total_energy_step_increase.max(r.total_energy - rows[k - 1].total_energy);
+        }
+        running_min = running_min.min(r.total_energy);
+        s.max_total_energy_rise = s.max_total_energy_rise.max(r.total_energy - running_min);
+        s.max_primary_stiffness_departure = s
+            .max_primary_stiffness_departure
+            .max((r.primary_stiffness - r.primary_stiffness_desired).abs());
+        s.max_null_stiffness_departure = s
+            .max_null_stiffness_departure
+            .max((r.null_stiffness - r.null_stiffness_desired).abs());
+    }
+    s
+}
+
+/// The CSV log of one variant: the named columns, then `q_*`, `qd_*`, `tau_*` per joint.
+pub fn csv(log: &VariantLog, joint_names: &[String]) -> String {
+    let mut out = String::from(
+        "t,primary_error,null_error,deviation,tank_energy,kinetic_energy,primary_spring_energy,null_spring_energy,total_energy,\
+primary_stiffness,primary_stiffness_desired,null_stiffness,null_stiffness_desired,sigma,gamma,alpha",
+    );
+    for prefix in ["q", "qd", "tau"] {
+        for j in joint_names {
+            out.push_str(&format!(",{prefix}_{j}"));
+        }
+    }
+    out.push('\n');
+    for r in &log.rows {
+        let fixed = [
+            r.t,
+            r.primary_error,
+            r.null_error,
+            r.deviation,
+            r.tank_energy,
+            r.kinetic_energy,
+            r.primary_spring_energy,
+            r.null_spring_energy,
+            r.total_energy,
+            r.primary_stiffness,
+            r.primary_stiffness_desired,
+            r.null_stiffness,
+            r.null_stiffness_desired,
+            r.sigma,
+            r.gamma,
+            r.alpha,
+        ];
+        let line: Vec<String> = fixed
+            .iter()
+            .chain(&r.q)
+            .chain(&r.qd)
+            .chain(&r.tau)
+            .map(|x| format!("{x}"))
+            .collect();
+        out.push_str(&line.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+/// Writes `<out>/<scene>/`: one CSV per variant, `summary.json` and the figure, through a
+/// staging folder next to it (renamed into place at the end). Returns the folder.
+pub fn write_outputs(run: &SceneRun, out: &Path) -> Result<PathBuf, RunError> {
+    let io = |path: &Path, e: std::io::Error| RunError::Output {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
+    let staging = tempfile::Builder::new()
+        .prefix(".staging-")
+        .tempdir_in(out)
+        .map_err(|e| io(out, e))?;
+    for log in &run.logs {
+        let p = staging.path().join(format!("{}.csv", log.name));
+        std::fs::write(&p, csv(log, &run.joint_names)).map_err(|e| io(&p, e))?;
+    }
+    let summaries: Vec<&Summary> = run.logs.iter().map(|l| &l.summary).collect();
+    let json = serde_json::json!({ "scene": run.scene, "variants": summaries });
+    let p = staging.path().join("summary.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&json).expect("summary serializes")).map_err(|e| io(&p, e))?;
+    let fig = staging.path().join(format!("{}.png", run.scene));
+    crate::plot::figure(run, &fig).map_err(|reason| RunError::Output { path: fig.clone(), reason })?;
+    let dest = out.join(&run.scene);
+    if dest.exists() {
+        std::fs::remove_dir_all(&dest).map_err(|e| io(&dest, e))?;
+    }
+    let staged = staging.keep();
+    std::fs::rename(&staged, &dest).map_err(|e| io(&dest, e))?;
+    Ok(dest)
+}
