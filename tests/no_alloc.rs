@@ -71,3 +71,79 @@ fn dynamics_allocate_nothing_after_setup() {
         assert_eq!(count, 0, "{}: {count} allocations in 10 evaluations", model.name());
     }
 }
+
+fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (passive_impedance::control::Controller, Vec<f64>) {
+    use passive_impedance::control::*;
+    let n = model.nq();
+    let coords = [Coordinate::X, Coordinate::Y, Coordinate::Z];
+    let q0: Vec<f64> = (0..n).map(|i| 0.4 - 0.25 * i as f64).collect();
+    let p = ControllerParams {
+        primary: PrimaryTask {
+            coordinates: coords[..m].to_vec(),
+            target: vec![0.4; m],
+            stiffness: Stiffness::varying(
+                100.0,
+                Profile::Sinusoid {
+                    amplitude: 10.0,
+                    omega: 5.0,
+                    phase: 0.0,
+                },
+            ),
+            damping: Gain::Isotropic(5.0),
+        },
+        null_space: NullSpaceTask {
+            target: vec![0.0; n],
+            stiffness: Stiffness::varying(
+                20.0,
+                Profile::PiecewiseLinear {
+                    samples: vec![(0.0, 0.0), (0.01, 5.0)],
+                },
+            ),
+            damping: Gain::Isotropic(1.0),
+            drift_gain: 5.0,
+        },
+        tank: TankParams {
+            initial,
+            kappa: [kappa; 2],
+            ..Default::default()
+        },
+        singularity: Default::default(),
+    };
+    (Controller::new(std::sync::Arc::new(model), p, &q0).unwrap(), q0)
+}
+
+#[test]
+fn controller_step_allocates_nothing() {
+    for (model, m) in [(RobotModel::planar_4r(), 2), (common::panda(), 3)] {
+        let name = model.name().to_string();
+        // A nearly empty tank, so that the steps go through the flow scaling.
+        let (mut c, q0) = controller_for(model, m, 0.12, 0.0);
+        let qd = vec![0.3; q0.len()];
+        c.step(0.0, &q0, &qd, 1e-3).unwrap(); // first call outside the count
+        let count = allocations(|| {
+            for k in 1..50 {
+                std::hint::black_box(c.step(k as f64 * 1e-3, &q0, &qd, 1e-3).unwrap());
+            }
+        });
+        assert_eq!(count, 0, "{name}: {count} allocations in 49 controller steps");
+    }
+}
+
+#[test]
+fn reference_simulator_step_allocates_nothing() {
+    for (model, m) in [(RobotModel::planar_4r(), 2), (common::panda(), 3)] {
+        let name = model.name().to_string();
+        // A nearly full tank with refill: the steps must cap the refill at S_max (bisection).
+        let (c, q0) = controller_for(model, m, 40.0 - 1e-7, 0.8);
+        let qd = vec![0.3; q0.len()];
+        let mut sim = passive_impedance::sim::ReferenceSimulator::new(c, &q0, &qd).unwrap();
+        sim.step(1e-3).unwrap();
+        let count = allocations(|| {
+            for _ in 0..50 {
+                std::hint::black_box(sim.step(1e-3).unwrap());
+            }
+        });
+        assert_eq!(count, 0, "{name}: {count} allocations in 50 RK4 steps");
+        assert!(sim.limited_steps > 0, "{name}: the flow scaling path was not exercised");
+    }
+}

@@ -218,6 +218,9 @@ struct Workspace {
     tmp_r: DVector<f64>,
     zf2: DVector<f64>,
     qdd: DVector<f64>,
+    tau_d: DVector<f64>,
+    x1: Vector3<f64>,
+    xd1: Vector3<f64>,
     split: [usize; 3],
     not_split: Vec<usize>,
     diag: Diagnostics,
@@ -311,6 +314,9 @@ impl Controller {
             tmp_r: DVector::zeros(r),
             zf2: DVector::zeros(r),
             qdd: DVector::zeros(n),
+            tau_d: DVector::zeros(n),
+            x1: Vector3::zeros(),
+            xd1: Vector3::zeros(),
             split,
             not_split: vec![0; r],
             diag: Diagnostics::new(n),
@@ -397,7 +403,8 @@ impl Controller {
                 limited |= f < 1.0 || d < 1.0;
             }
             if limited {
-                self.evaluate_with(t, q, qd, st, scales)?;
+                // Only the valves and forces change with the scales: reuse the structure.
+                self.evaluate_law(t, q, qd, st, scales);
             }
         }
         Ok(())
@@ -495,6 +502,14 @@ impl Controller {
     }
 
     fn evaluate_with(&mut self, t: f64, q: &[f64], qd: &[f64], st: &ControllerState, scales: FlowScales) -> Result<(), ControlError> {
+        self.evaluate_structure(q, qd)?;
+        self.evaluate_law(t, q, qd, st, scales);
+        Ok(())
+    }
+
+    /// The part of the law that depends on (q, q̇) only: dynamics, the task decomposition, the
+    /// velocities of both levels and the decoupling torque τ_d.
+    fn evaluate_structure(&mut self, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
         let n = self.model.nq();
         let m = self.gains.m;
         let r = n - m;
@@ -514,14 +529,12 @@ impl Controller {
         self.choose_split(false);
         let g = &self.gains;
         let sp = &self.params.singularity;
-        let tank = &self.params.tank;
         let ws = &mut self.ws;
         let p_tip = ws.data.tip_placement.translation.vector;
         let mut x1 = Vector3::zeros();
         for i in 0..m {
             x1[i] = p_tip[g.sel[i]];
         }
-        let qv = DVectorView::from_slice(q, n);
         let qdv = DVectorView::from_slice(qd, n);
 
         // --- Y = M⁻¹ J₁ᵀ, task inertia Λ_x = (J₁ M⁻¹ J₁ᵀ)⁻¹ (damped near singularities)
@@ -590,11 +603,30 @@ impl Controller {
         ws.mu.gemm(1.0, &lambda_x, &ws.az, 0.0);
         let mut mu_vn = Vector3::zeros();
         mu_vn.gemv(1.0, &ws.mu, &ws.vn, 0.0);
-        let d = &mut ws.diag;
-        d.torque.gemv_tr(1.0, &ws.j1, &mu_vn, 0.0);
+        ws.tau_d.gemv_tr(1.0, &ws.j1, &mu_vn, 0.0);
         ws.tmp_r.gemv_tr(1.0, &ws.mu, &xd1, 0.0);
-        d.torque.gemv_tr(-1.0, &ws.nmat, &ws.tmp_r, 1.0);
-        d.decoupling_power = d.torque.dot(&qdv);
+        ws.tau_d.gemv_tr(-1.0, &ws.nmat, &ws.tmp_r, 1.0);
+        ws.diag.decoupling_power = ws.tau_d.dot(&qdv);
+        ws.x1 = x1;
+        ws.xd1 = xd1;
+        ws.diag.task_conditioning = w_task;
+        ws.diag.split_conditioning = w_split;
+        Ok(())
+    }
+
+    /// The part of the law that depends on the controller state and the flow scales: errors,
+    /// valves, tank flows, forces and torque (on the structure of [`Self::evaluate_structure`]).
+    fn evaluate_law(&mut self, t: f64, q: &[f64], qd: &[f64], st: &ControllerState, scales: FlowScales) {
+        let n = self.model.nq();
+        let g = &self.gains;
+        let m = g.m;
+        let tank = &self.params.tank;
+        let ws = &mut self.ws;
+        let (x1, xd1) = (ws.x1, ws.xd1);
+        let qv = DVectorView::from_slice(q, n);
+        let qdv = DVectorView::from_slice(qd, n);
+        let d = &mut ws.diag;
+        d.torque.copy_from(&ws.tau_d);
 
         // --- errors, stiffness variations and unit powers of the non-passive actions
         let x1err = (x1 - g.x1d).map_with_location(|i, _, e| if i < m { e } else { 0.0 });
@@ -705,8 +737,5 @@ impl Controller {
         d.primary_stiffness_desired = g.k1c[0] + k1d[0];
         d.null_stiffness = g.k2c[0] + gamma * k2 * g.k2w[0];
         d.null_stiffness_desired = g.k2c[0] + k2 * g.k2w[0];
-        d.task_conditioning = w_task;
-        d.split_conditioning = w_split;
-        Ok(())
     }
 }

@@ -1,0 +1,90 @@
+//! One controller step (dynamics included) and one RK4 step of the reference simulator, for the
+//! 4R arm and the Panda, next to the M + C + g + J time of the same robot in the same run.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use passive_impedance::Data;
+use passive_impedance::model::dynamics::*;
+use passive_impedance::scene::Scene;
+use passive_impedance::sim::ReferenceSimulator;
+use std::hint::black_box;
+use std::path::Path;
+
+fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
+    let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
+    // A variant with refill, so that the tank-limited step below can be provoked.
+    let (_, _, params) = loaded.variants.iter().find(|v| v.2.tank.kappa[0] > 0.0).unwrap().clone();
+    let model = loaded.model.clone();
+    let mut g = c.benchmark_group(label);
+    // The state visited by the scene after 0.5 s (a generic, moving state).
+    let controller = passive_impedance::control::Controller::new(model.clone(), params.clone(), &loaded.q0).unwrap();
+    let mut sim = ReferenceSimulator::new(controller, &loaded.q0, &loaded.qd0).unwrap();
+    for _ in 0..500 {
+        sim.step(1e-3).unwrap();
+    }
+    let (q, qd) = (sim.q.as_slice().to_vec(), sim.qd.as_slice().to_vec());
+    let mut data = Data::new(&model);
+    g.bench_function("M + C + g + J (separate calls)", |b| {
+        b.iter(|| {
+            black_box(mass_matrix(&model, &mut data, &q)[(0, 0)]);
+            black_box(coriolis_matrix(&model, &mut data, &q, &qd)[(0, 0)]);
+            black_box(gravity_torque(&model, &mut data, &q)[0]);
+            black_box(jacobian(&model, &mut data, &q)[(0, 0)]);
+        })
+    });
+    g.bench_function("M + C + g + J (compute_all_terms)", |b| {
+        b.iter(|| {
+            compute_all_terms(&model, &mut data, &q, &qd);
+            black_box(data.jacobian[(0, 0)]);
+        })
+    });
+    // The controller step at the scene's state after 0.5 s. The state is restored before each
+    // step: stepping again and again at a frozen (q, q̇) would drain the tank, and every step
+    // would then take the limited path (two evaluations), benchmarked separately below.
+    let mut ctrl = sim.controller.clone();
+    let mut saved = ctrl.state.clone();
+    saved.tank.energy = [0.5 * (params.tank.s_min + params.tank.s_max); 2];
+    let t = sim.t;
+    g.bench_function("controller step", |b| {
+        b.iter(|| {
+            ctrl.state.copy_from(&saved);
+            black_box(ctrl.step(t, &q, &qd, 1e-3).unwrap().torque[0]);
+        })
+    });
+    // Worst case: a nearly full tank with refill, so the step must cap the refill at S_max and
+    // evaluates twice.
+    let mut limited = ctrl.clone();
+    let mut low = saved.clone();
+    low.tank.energy = [params.tank.s_max - 1e-9; 2];
+    g.bench_function("controller step, tank-limited (worst case)", |b| {
+        b.iter(|| {
+            limited.state.copy_from(&low);
+            black_box(limited.step(t, &q, &qd, 1e-3).unwrap().torque[0]);
+        })
+    });
+    limited.state.copy_from(&low);
+    limited.step(t, &q, &qd, 1e-3).unwrap();
+    assert!(limited.state.tank.energy[0] <= params.tank.s_max);
+    ctrl.state.copy_from(&saved);
+    let before = ctrl.state.tank.energy[0];
+    ctrl.step(t, &q, &qd, 1e-3).unwrap();
+    assert!(
+        (ctrl.state.tank.energy[0] - before).abs() < 1.0,
+        "the normal step should not be near a bound"
+    );
+    g.bench_function("RK4 step (4 controller evaluations)", |b| {
+        b.iter(|| black_box(sim.step(1e-3).unwrap().total_energy));
+    });
+    g.finish();
+}
+
+fn controller(c: &mut Criterion) {
+    bench_scene(c, "planar_4r", "paper_experiment_2.ron");
+    bench_scene(c, "panda", "panda_variable_stiffness.ron");
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(4));
+    targets = controller
+}
+criterion_main!(benches);
