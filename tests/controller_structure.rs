@@ -55,6 +55,10 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
     st.null_state.copy_from_slice(xhat);
     let t = 0.37;
     let d = c.evaluate(t, q, qd, &st, FlowScales::ONE).unwrap().clone();
+    // Below the conditioning threshold the singularity damping changes the law on purpose
+    // (tests/singularity.rs covers that region).
+    let w0 = p.singularity.threshold;
+    prop_assume!(d.task_conditioning >= w0 && d.split_conditioning >= w0, "damped region");
     let qdd = c.plant_acceleration(None).clone();
     let dy = c.dynamics();
     let (mm, cc) = (dy.mass_matrix.clone(), dy.coriolis_matrix.clone());
@@ -120,14 +124,10 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
     #[test]
     fn planar_4r_structure(q in prop::collection::vec(-2.5f64..2.5, 4), qd in prop::collection::vec(-1.0f64..1.0, 4), xh in prop::collection::vec(-1.0f64..1.0, 4)) {
-        // Stay away from stretched configurations (|sin q_i| small for all i ≥ 1), where the
-        // damping of the singularity handling legitimately changes the law.
-        prop_assume!(q[1..].iter().any(|x| x.sin().abs() > 0.3));
         check(RobotModel::planar_4r(), 2, &q, &qd, &xh)?;
     }
     #[test]
     fn panda_structure(q in prop::collection::vec(-1.5f64..1.5, 7), qd in prop::collection::vec(-1.0f64..1.0, 7), xh in prop::collection::vec(-1.0f64..1.0, 7)) {
-        prop_assume!(q[3] < -0.3 || q[3] > 0.3);
         check(common::panda(), 3, &q, &qd, &xh)?;
     }
 }
