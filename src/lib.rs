@@ -10,6 +10,7 @@
 pub mod claims;
 pub mod control;
 pub mod model;
+pub mod plant;
 pub mod plot;
 pub mod scene;
 pub mod sim;

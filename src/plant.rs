@@ -1,0 +1,435 @@
+//! The rapier plant: the arm as rapier (f64) multibody joints built from the same
+//! [`RobotModel`] the controller uses, fixed obstacles, joint torques, and the external joint
+//! torque that pushes and contacts exert on the arm.
+//!
+//! Facts this relies on (rapier 0.36): the free axis of a joint is the X axis of its joint
+//! frames, so `local_frame1 = origin · R_a`, `local_frame2 = R_a` (R_a maps X onto the model's
+//! axis) reproduces the model's kinematics; joint coordinates are `coords()[3]` (revolute) or
+//! `coords()[0]` (prismatic); joint torques are applied as `+τ·a` on the child link and `−τ·a`
+//! on the parent (a force pair at the joint origin for prismatic joints); per-joint damping
+//! defaults to 0.1 and is zeroed; user forces persist across steps and are reset every step.
+
+use crate::model::{Data, RobotModel};
+use nalgebra::{Matrix3xX, Vector3};
+use rapier3d_f64::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Converts a nalgebra vector to rapier's (glam) vector.
+#[inline]
+pub fn to_glam(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x, v.y, v.z)
+}
+
+/// Converts rapier's (glam) vector to nalgebra.
+#[inline]
+pub fn to_na(v: Vector) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+
+fn pose_of(iso: &nalgebra::Isometry3<f64>) -> Pose {
+    let q = iso.rotation.coords;
+    let t = iso.translation.vector;
+    Pose::from_parts(Vector::new(t.x, t.y, t.z), Rotation::from_xyzw(q.x, q.y, q.z, q.w))
+}
+
+/// Errors building the plant.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    #[error("rapier refused the multibody joint '{0}'")]
+    Joint(String),
+    #[error("the multibody of the arm was not assembled ({0} degrees of freedom instead of {1})")]
+    Assembly(usize, usize),
+    #[error("{0}")]
+    State(#[from] crate::model::StateError),
+}
+
+/// Options of the rapier arm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmOptions {
+    /// Position of the arm's base in the world [m] (the base is not rotated, so the model's
+    /// gravity is the world's).
+    #[serde(default)]
+    pub base: [f64; 3],
+    /// Radius of the capsules generated along the links [m].
+    #[serde(default = "default_radius")]
+    pub link_radius: f64,
+    /// Armature added to every joint [kg m²] (0: none). Documented remedy for stiff arms.
+    #[serde(default)]
+    pub armature: f64,
+}
+
+fn default_radius() -> f64 {
+    0.03
+}
+
+impl Default for ArmOptions {
+    fn default() -> Self {
+        Self {
+            base: [0.0; 3],
+            link_radius: default_radius(),
+            armature: 0.0,
+        }
+    }
+}
+
+/// A fixed obstacle shape (parry3d), frictionless by default.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ObstacleShape {
+    Cuboid {
+        half_extents: [f64; 3],
+    },
+    Ball {
+        radius: f64,
+    },
+    /// Along local z, between `-half_height` and `+half_height`.
+    Capsule {
+        half_height: f64,
+        radius: f64,
+    },
+    /// The half-space below the plane through `position` with the outward normal `normal`.
+    HalfSpace {
+        normal: [f64; 3],
+    },
+}
+
+/// A fixed obstacle at a pose (position and rotation as roll, pitch, yaw).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Obstacle {
+    pub shape: ObstacleShape,
+    #[serde(default)]
+    pub position: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+    #[serde(default)]
+    pub friction: f64,
+}
+
+impl Obstacle {
+    /// Checks the numbers; returns the field and reason.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let pos = |f: &'static str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err((f, format!("{x} must be a finite number > 0")))
+            }
+        };
+        match &self.shape {
+            ObstacleShape::Cuboid { half_extents } => half_extents.iter().try_for_each(|x| pos("shape.half_extents", *x))?,
+            ObstacleShape::Ball { radius } => pos("shape.radius", *radius)?,
+            ObstacleShape::Capsule { half_height, radius } => {
+                pos("shape.half_height", *half_height)?;
+                pos("shape.radius", *radius)?
+            }
+            ObstacleShape::HalfSpace { normal } => {
+                if !(normal.iter().all(|x| x.is_finite()) && Vector3::from(*normal).norm() > 1e-12) {
+                    return Err(("shape.normal", "must be a finite, non-zero direction".into()));
+                }
+            }
+        }
+        if !self.position.iter().chain(&self.rpy).all(|x| x.is_finite()) {
+            return Err(("position", "not finite".into()));
+        }
+        if !(self.friction.is_finite() && self.friction >= 0.0) {
+            return Err(("friction", format!("{} must be ≥ 0", self.friction)));
+        }
+        Ok(())
+    }
+
+    /// Inserts the obstacle into the world as a collider without a body (fixed).
+    pub fn insert(&self, world: &mut PhysicsWorld) -> ColliderHandle {
+        let shape = match &self.shape {
+            ObstacleShape::Cuboid { half_extents: h } => SharedShape::cuboid(h[0], h[1], h[2]),
+            ObstacleShape::Ball { radius } => SharedShape::ball(*radius),
+            ObstacleShape::Capsule { half_height, radius } => SharedShape::capsule_z(*half_height, *radius),
+            ObstacleShape::HalfSpace { normal } => SharedShape::halfspace(to_glam(&Vector3::from(*normal).normalize())),
+        };
+        let iso = crate::model::pose_from_xyz_rpy(self.position, self.rpy);
+        let c = ColliderBuilder::new(shape)
+            .position(pose_of(&iso))
+            .friction(self.friction)
+            .restitution(0.0)
+            .build();
+        world.insert_collider(c, None)
+    }
+}
+
+/// A new physics world for arms: gravity along `gravity`, a step of `dt`.
+pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> PhysicsWorld {
+    let mut w = PhysicsWorld::new();
+    w.gravity = to_glam(&gravity);
+    w.integration_parameters.dt = dt;
+    w.integration_parameters.num_solver_iterations = solver_iterations.max(1);
+    w
+}
+
+/// The arm in a rapier world: its bodies, joints and colliders, and the model it was built
+/// from.
+#[derive(Clone, Debug)]
+pub struct RapierArm {
+    pub model: Arc<RobotModel>,
+    pub base: Vector3<f64>,
+    pub root: RigidBodyHandle,
+    /// One rigid body per model body.
+    pub links: Vec<RigidBodyHandle>,
+    pub joints: Vec<MultibodyJointHandle>,
+    /// Each link collider and the model body it belongs to.
+    pub colliders: Vec<(ColliderHandle, usize)>,
+    /// Index of the joint coordinate in `coords()` (3 revolute, 0 prismatic).
+    coord: Vec<usize>,
+}
+
+impl RapierArm {
+    /// Builds the multibody: a fixed root at `options.base`, one joint per DOF with the model's
+    /// axes and origins, each link with exactly the model's mass, centre of mass and inertia
+    /// (colliders have density 0), capsules along the links, damping zeroed, sleeping off; then
+    /// sets (q0, q̇0).
+    pub fn spawn(
+        world: &mut PhysicsWorld,
+        model: Arc<RobotModel>,
+        options: &ArmOptions,
+        q0: &[f64],
+        qd0: &[f64],
+    ) -> Result<Self, PlantError> {
+        model.check_vector("q0", q0)?;
+        model.check_vector("qd0", qd0)?;
+        let n = model.nq();
+        let base = Vector3::from(options.base);
+        let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).build());
+        // Link poses at q = 0 (the multibody overrides them, but a sane start helps assembly).
+        let mut data = Data::new(&model);
+        crate::model::dynamics::forward_kinematics(&model, &mut data, &vec![0.0; n], None);
+        let mut links = Vec::with_capacity(n);
+        let mut joints = Vec::with_capacity(n);
+        let mut colliders = Vec::new();
+        let mut coord = Vec::with_capacity(n);
+        let mut parent = root;
+        for (i, (joint, body)) in model.joints().iter().zip(model.bodies()).enumerate() {
+            let inertia = body.inertia;
+            let m3 = rapier3d_f64::math::Matrix::from_cols_array(&[
+                inertia[(0, 0)],
+                inertia[(1, 0)],
+                inertia[(2, 0)],
+                inertia[(0, 1)],
+                inertia[(1, 1)],
+                inertia[(2, 1)],
+                inertia[(0, 2)],
+                inertia[(1, 2)],
+                inertia[(2, 2)],
+            ]);
+            let mp = MassProperties::with_inertia_matrix(to_glam(&body.com), body.mass, m3);
+            let mut pose = pose_of(&data.body_placement(i));
+            pose.translation += to_glam(&base);
+            let rb = RigidBodyBuilder::dynamic()
+                .pose(pose)
+                .additional_mass_properties(mp)
+                .can_sleep(false)
+                .build();
+            let h = world.insert_body(rb);
+            // Joint frames: X of the joint frame along the model's axis.
+            let r_a = Rotation::from_rotation_arc(Vector::X, to_glam(&joint.axis.into_inner()));
+            let f1 = pose_of(&joint.origin) * Pose::from_rotation(r_a);
+            let f2 = Pose::from_rotation(r_a);
+            let locked = if joint.is_rotational() {
+                JointAxesMask::LOCKED_REVOLUTE_AXES
+            } else {
+                JointAxesMask::LOCKED_PRISMATIC_AXES
+            };
+            let gj = GenericJointBuilder::new(locked)
+                .local_frame1(f1)
+                .local_frame2(f2)
+                .contacts_enabled(false)
+                .build();
+            let jh = world
+                .insert_multibody_joint(parent, h, gj)
+                .ok_or_else(|| PlantError::Joint(joint.name.clone()))?;
+            coord.push(if joint.is_rotational() { 3 } else { 0 });
+            // A capsule from this joint to the next one (or to the tip) in the body frame.
+            let end = if i + 1 < n {
+                model.joints()[i + 1].origin.translation.vector
+            } else {
+                model.tip().placement.translation.vector
+            };
+            let shape = if end.norm() > 1e-6 {
+                SharedShape::capsule(Vector::ZERO, to_glam(&end), options.link_radius)
+            } else {
+                SharedShape::ball(options.link_radius)
+            };
+            let c = ColliderBuilder::new(shape).density(0.0).friction(0.0).restitution(0.0).build();
+            colliders.push((world.insert_collider(c, Some(h)), i));
+            links.push(h);
+            joints.push(jh);
+            parent = h;
+        }
+        let mut arm = Self {
+            model,
+            base,
+            root,
+            links,
+            joints,
+            colliders,
+            coord,
+        };
+        // Self-contacts are enabled by default in rapier 0.36: the capsules overlap at the joints.
+        if let Some((mb, _)) = world.multibody_joints.get_mut(arm.joints[0]) {
+            mb.set_self_contacts_enabled(false);
+        }
+        // One step of length 0 assembles the multibody.
+        let dt = world.integration_parameters.dt;
+        world.integration_parameters.dt = 0.0;
+        world.step();
+        world.integration_parameters.dt = dt;
+        {
+            let (mb, _) = world
+                .multibody_joints
+                .get_mut(arm.joints[0])
+                .ok_or_else(|| PlantError::Joint("root".into()))?;
+            if mb.ndofs() != n {
+                return Err(PlantError::Assembly(mb.ndofs(), n));
+            }
+            mb.damping_mut().fill(0.0);
+            mb.armature_mut().fill(options.armature);
+        }
+        arm.set_state(world, q0, qd0)?;
+        Ok(arm)
+    }
+
+    /// Generalized-coordinate index of joint `i` in the multibody.
+    fn dof(&self, world: &PhysicsWorld, i: usize) -> usize {
+        let (mb, link) = world.multibody_joints.get(self.joints[i]).expect("the arm's joints exist");
+        mb.link(link).expect("link").assembly_id()
+    }
+
+    /// Sets the joint positions and velocities (forward kinematics and body poses updated).
+    pub fn set_state(&mut self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), PlantError> {
+        self.model.check_vector("q", q)?;
+        self.model.check_vector("qd", qd)?;
+        let n = self.model.nq();
+        let mut current = vec![0.0; n];
+        let mut dummy = vec![0.0; n];
+        self.read_state(world, &mut current, &mut dummy);
+        let dofs: Vec<usize> = (0..n).map(|i| self.dof(world, i)).collect();
+        let (mb, _) = world.multibody_joints.get_mut(self.joints[0]).expect("joint");
+        let mut disp = vec![0.0; mb.ndofs()];
+        for i in 0..n {
+            disp[dofs[i]] = q[i] - current[i];
+        }
+        mb.apply_displacements(&disp);
+        {
+            let mut v = mb.generalized_velocity_mut();
+            for i in 0..n {
+                v[dofs[i]] = qd[i];
+            }
+        }
+        mb.forward_kinematics(&world.bodies, false);
+        mb.update_rigid_bodies(&mut world.bodies, true);
+        Ok(())
+    }
+
+    /// Reads q and q̇ from the multibody.
+    pub fn read_state(&self, world: &PhysicsWorld, q: &mut [f64], qd: &mut [f64]) {
+        for i in 0..self.joints.len() {
+            let (mb, link_id) = world.multibody_joints.get(self.joints[i]).expect("the arm's joints exist");
+            let link = mb.link(link_id).expect("link");
+            q[i] = link.joint().coords()[self.coord[i]];
+            qd[i] = mb.generalized_velocity()[link.assembly_id()];
+        }
+    }
+
+    /// Resets the user forces on the arm's links (they persist across steps otherwise).
+    pub fn reset_forces(&self, world: &mut PhysicsWorld) {
+        for &h in &self.links {
+            if let Some(rb) = world.bodies.get_mut(h) {
+                rb.reset_forces(false);
+                rb.reset_torques(false);
+            }
+        }
+    }
+
+    /// Adds the joint torques τ as generalized forces: `+τ_i a_i` on link i, `−τ_i a_i` on its
+    /// parent (world axes from the last model kinematics in `data`, which must be at the
+    /// current q).
+    pub fn add_joint_torques(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) {
+        for i in 0..self.links.len() {
+            let s = &data.motion_subspace[i];
+            if self.model.joints()[i].is_rotational() {
+                let t = to_glam(&(s.ang * tau[i]));
+                world.bodies.get_mut(self.links[i]).expect("link").add_torque(t, true);
+                if i > 0 {
+                    world.bodies.get_mut(self.links[i - 1]).expect("link").add_torque(-t, true);
+                }
+            } else {
+                let f = to_glam(&(s.lin * tau[i]));
+                let p = to_glam(&(data.body_position[i] + self.base));
+                world.bodies.get_mut(self.links[i]).expect("link").add_force_at_point(f, p, true);
+                if i > 0 {
+                    world
+                        .bodies
+                        .get_mut(self.links[i - 1])
+                        .expect("link")
+                        .add_force_at_point(-f, p, true);
+                }
+            }
+        }
+    }
+
+    /// Adds a force (world frame, N) at a world point of body `body`.
+    pub fn add_force_at_point(&self, world: &mut PhysicsWorld, body: usize, point: &Vector3<f64>, force: &Vector3<f64>) {
+        world
+            .bodies
+            .get_mut(self.links[body])
+            .expect("link")
+            .add_force_at_point(to_glam(force), to_glam(point), true);
+    }
+
+    /// The generalized force of the contacts of the last step, `Σ J_pᵀ f` over the contact
+    /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
+    /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
+    /// `jp` is a 3 × n scratch matrix.
+    pub fn add_contact_torque(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> Vector3<f64> {
+        let mut total = Vector3::zeros();
+        if dt <= 0.0 {
+            return total;
+        }
+        for &(ch, body) in &self.colliders {
+            for pair in world.narrow_phase.contact_pairs_with(ch) {
+                let arm_is_1 = pair.collider1 == ch;
+                let other = if arm_is_1 { pair.collider2 } else { pair.collider1 };
+                // Contacts between two links of the same multibody are disabled; skip any other
+                // collider of this arm defensively.
+                if self.colliders.iter().any(|(c, _)| *c == other) {
+                    continue;
+                }
+                let (Some(c1), Some(c2)) = (world.colliders.get(pair.collider1), world.colliders.get(pair.collider2)) else {
+                    continue;
+                };
+                for m in pair.solver_manifolds() {
+                    let n = to_na(m.data.normal);
+                    for p in &m.points {
+                        if p.data.impulse == 0.0 {
+                            continue;
+                        }
+                        // The solver pushes collider 1 along −n and collider 2 along +n.
+                        let f = if arm_is_1 {
+                            -n * (p.data.impulse / dt)
+                        } else {
+                            n * (p.data.impulse / dt)
+                        };
+                        let w1 = to_na(c1.position() * p.local_p1);
+                        let w2 = to_na(c2.position() * p.local_p2);
+                        let point = 0.5 * (w1 + w2) - self.base;
+                        data.point_jacobian(body, &point, jp);
+                        for k in 0..tau.len() {
+                            tau[k] += jp.column(k).dot(&f);
+                        }
+                        total += f;
+                    }
+                }
+            }
+        }
+        total
+    }
+}
