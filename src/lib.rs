@@ -9,9 +9,11 @@
 
 pub mod claims;
 pub mod control;
+pub mod ecs;
 pub mod model;
 pub mod plant;
 pub mod plot;
+pub mod push;
 pub mod scene;
 pub mod sim;
 

@@ -17,6 +17,10 @@ fn register_font() {
     });
 }
 
+fn norm3(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -67,6 +71,51 @@ pub fn figure(run: &SceneRun, path: &Path) -> Result<(), String> {
                 title: "valve α",
                 y_label: "",
                 series: vec![("", |r| r.alpha, false)],
+            },
+        ],
+        FigureKind::Interaction => vec![
+            Panel {
+                title: "push force (solid) and contact force (dashed)",
+                y_label: "N",
+                series: vec![
+                    ("push", |r| norm3(&r.push_force), false),
+                    ("contact", |r| norm3(&r.contact_force), true),
+                ],
+            },
+            Panel {
+                title: "port work W_ext: pushes (solid), contacts (dashed)",
+                y_label: "J",
+                series: vec![
+                    ("pushes", |r| r.external_work_push, false),
+                    ("contacts", |r| r.external_work_contact, true),
+                ],
+            },
+            Panel {
+                title: "S_o − S_o(0) (solid) against W_ext (dashed)",
+                y_label: "J",
+                series: vec![
+                    (
+                        "S_o - S_o(0)",
+                        |r| r.energy_residual + r.external_work_push + r.external_work_contact,
+                        false,
+                    ),
+                    ("W_ext", |r| r.external_work_push + r.external_work_contact, true),
+                ],
+            },
+            Panel {
+                title: "residual S_o − S_o(0) − W_ext",
+                y_label: "J",
+                series: vec![("", |r| r.energy_residual, false)],
+            },
+            Panel {
+                title: "tank energy S_t",
+                y_label: "J",
+                series: vec![("", |r| r.tank_energy, false)],
+            },
+            Panel {
+                title: "stiffness: primary (solid), null space (dashed)",
+                y_label: "N/m, N m/rad",
+                series: vec![("primary", |r| r.primary_stiffness, false), ("null", |r| r.null_stiffness, true)],
             },
         ],
         FigureKind::Stiffness => vec![

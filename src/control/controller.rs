@@ -120,6 +120,11 @@ pub struct Diagnostics {
     pub split_conditioning: f64,
     /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction).
     pub decoupling_power: f64,
+    /// Sampled controller only: energy debited from the tank at this sample for what the held
+    /// torque of the last period delivered beyond the controller's storage, and the running
+    /// total the tank could not pay (it stays at S_min) [J].
+    pub sampling_debit: f64,
+    pub unpaid_sampling_energy: f64,
 }
 
 impl Diagnostics {
@@ -154,6 +159,8 @@ impl Diagnostics {
             task_conditioning: 1.0,
             split_conditioning: 1.0,
             decoupling_power: 0.0,
+            sampling_debit: 0.0,
+            unpaid_sampling_energy: 0.0,
         }
     }
 }
@@ -219,6 +226,14 @@ struct Workspace {
     zf2: DVector<f64>,
     qdd: DVector<f64>,
     tau_d: DVector<f64>,
+    prev_q: DVector<f64>,
+    prev_null_state: DVector<f64>,
+    prev_pt: DMatrix<f64>,
+    prev_tau_c: DVector<f64>,
+    prev_alpha: f64,
+    prev_dt: f64,
+    prev_storage: f64,
+    has_prev: bool,
     x1: Vector3<f64>,
     xd1: Vector3<f64>,
     split: [usize; 3],
@@ -315,6 +330,14 @@ impl Controller {
             zf2: DVector::zeros(r),
             qdd: DVector::zeros(n),
             tau_d: DVector::zeros(n),
+            prev_q: DVector::zeros(n),
+            prev_null_state: DVector::zeros(n),
+            prev_pt: DMatrix::zeros(n, n),
+            prev_tau_c: DVector::zeros(n),
+            prev_alpha: 1.0,
+            prev_dt: 0.0,
+            prev_storage: 0.0,
+            has_prev: false,
             x1: Vector3::zeros(),
             xd1: Vector3::zeros(),
             split,
@@ -368,16 +391,21 @@ impl Controller {
         }
         self.model.check_vector("q", q)?;
         self.model.check_vector("qd", qd)?;
+        self.evaluate_structure(q, qd)?;
+        let (debit, unpaid) = self.settle_previous_sample(q);
         // Borrow the state out for the evaluation (a zero-length vector does not allocate).
         let placeholder = ControllerState {
             null_state: DVector::zeros(0),
             tank: self.state.tank.clone(),
         };
         let st = std::mem::replace(&mut self.state, placeholder);
-        let result = self.step_inner(t, q, qd, dt, &st);
+        self.law_with_step_scales(t, q, qd, dt, &st);
         self.state = st;
-        result?;
-        // Advance the state with the flows of this step.
+        self.ws.diag.sampling_debit = debit;
+        self.ws.diag.unpaid_sampling_energy += unpaid;
+        self.remember_sample(q, dt);
+        // Advance the state with the flows of this step (x̂₂ is re-based on the measured
+        // displacement at the next sample).
         let d = &self.ws.diag;
         self.state.null_state.axpy(dt, &d.null_state_rate, 1.0);
         if self.params.tank.enabled {
@@ -391,8 +419,10 @@ impl Controller {
         Ok(&self.ws.diag)
     }
 
-    fn step_inner(&mut self, t: f64, q: &[f64], qd: &[f64], dt: f64, st: &ControllerState) -> Result<(), ControlError> {
-        self.evaluate_with(t, q, qd, st, FlowScales::ONE)?;
+    /// The law at the current structure, with the tank flows scaled so that the tank stays in
+    /// `[S_min, S_max]` over the step.
+    fn law_with_step_scales(&mut self, t: f64, q: &[f64], qd: &[f64], dt: f64, st: &ControllerState) {
+        self.evaluate_law(t, q, qd, st, FlowScales::ONE);
         if self.params.tank.enabled {
             let mut scales = FlowScales::ONE;
             let mut limited = false;
@@ -407,7 +437,81 @@ impl Controller {
                 self.evaluate_law(t, q, qd, st, scales);
             }
         }
-        Ok(())
+    }
+
+    /// Controller storage `S_c = ½x̃₁ᵀK₁c x̃₁ + ½x̃₂ᵀK₂c x̃₂ + S_t` at the current structure and
+    /// state.
+    fn controller_storage(&self) -> f64 {
+        let g = &self.gains;
+        let mut v = 0.0;
+        for i in 0..g.m {
+            v += 0.5 * g.k1c[i] * (self.ws.x1[i] - g.x1d[i]).powi(2);
+        }
+        for i in 0..self.model.nq() {
+            v += 0.5 * g.k2c[i] * (self.state.null_state[i] - g.x2d[i]).powi(2);
+        }
+        v + self.state.tank.energy[..self.params.tank.count()].iter().sum::<f64>()
+    }
+
+    /// Closes the books of the last sampling period with the displacement Δq measured now:
+    /// x̂₂ is advanced by `((1 − α)Pᵀ + α I) Δq + α h ρ (q − x̂₂)` (the passive flow and the
+    /// coupling along the actual motion, instead of the velocity at the period's start), and
+    /// the energy the held torque delivered beyond what the controller's storage gave up,
+    /// `δ = ΔS_c + τ_cᵀ Δq`, is debited from the tank when positive (the zero-order hold and
+    /// the plant's integrator make it; `controller.md`, discrete time). Returns the energy
+    /// debited and what the tank could not pay (it never goes below S_min).
+    fn settle_previous_sample(&mut self, q: &[f64]) -> (f64, f64) {
+        let n = self.model.nq();
+        let tank = &self.params.tank;
+        if !self.ws.has_prev {
+            return (0.0, 0.0);
+        }
+        let ws = &mut self.ws;
+        for i in 0..n {
+            ws.tmp_n[i] = q[i] - ws.prev_q[i];
+        }
+        let a = ws.prev_alpha;
+        // x̂₂ = x̂₂⁻ + ((1 − α) Pᵀ + α I) Δq + α h ρ (q⁻ − x̂₂⁻)
+        self.state.null_state.copy_from(&ws.prev_null_state);
+        self.state.null_state.gemv(1.0 - a, &ws.prev_pt, &ws.tmp_n, 1.0);
+        self.state.null_state.axpy(a, &ws.tmp_n, 1.0);
+        let h_rho = a * ws.prev_dt * self.params.null_space.drift_gain;
+        for i in 0..n {
+            self.state.null_state[i] += h_rho * (ws.prev_q[i] - ws.prev_null_state[i]);
+        }
+        if !tank.enabled || !tank.debit_sampling {
+            return (0.0, 0.0);
+        }
+        let delivered = ws.prev_tau_c.dot(&ws.tmp_n);
+        let delta = self.controller_storage() - self.ws.prev_storage + delivered;
+        if delta <= 0.0 {
+            return (0.0, 0.0);
+        }
+        // Charge the null-space level's tank first (with one tank, the shared one).
+        let mut owed = delta;
+        for level in [1, 0] {
+            let i = tank.tank_of(level);
+            let e = &mut self.state.tank.energy[i];
+            let pay = owed.min((*e - tank.s_min).max(0.0));
+            *e -= pay;
+            owed -= pay;
+        }
+        (delta - owed, owed)
+    }
+
+    /// Remembers what the next sample needs to settle this one.
+    fn remember_sample(&mut self, q: &[f64], dt: f64) {
+        let storage = self.controller_storage();
+        let ws = &mut self.ws;
+        ws.prev_q.copy_from_slice(q);
+        ws.prev_null_state.copy_from(&self.state.null_state);
+        ws.prev_pt.gemm(1.0, &ws.zt, &ws.nmat, 0.0);
+        ws.prev_tau_c.copy_from(&ws.diag.torque);
+        ws.prev_tau_c -= &ws.data.gravity_torque;
+        ws.prev_alpha = ws.diag.alpha;
+        ws.prev_dt = dt;
+        ws.prev_storage = storage;
+        ws.has_prev = true;
     }
 
     /// Evaluates the control law at (t, q, q̇) and the given controller state, without changing

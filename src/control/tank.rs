@@ -40,6 +40,12 @@ pub struct TankParams {
     /// debited): only the projection is paid for (case 2a).
     #[serde(default = "yes")]
     pub route_stiffness: bool,
+    /// Sampled controller (`Controller::step`) only: debit from the tank the energy the held
+    /// torque delivered over the last period beyond what the controller's storage gave up
+    /// (the zero-order hold and the plant's integrator make it), so that the sampled
+    /// controller is passive with respect to the work it actually did.
+    #[serde(default = "yes")]
+    pub debit_sampling: bool,
 }
 
 fn yes() -> bool {
@@ -57,6 +63,7 @@ impl Default for TankParams {
             initial: 20.0,
             kappa: [0.8, 0.8],
             route_stiffness: true,
+            debit_sampling: true,
         }
     }
 }

@@ -51,6 +51,34 @@ pub enum Engine {
     /// RK4 on the model's own dynamics with the controller inside every stage.
     #[default]
     Reference,
+    /// The rapier (f64) multibody, driven through the bevy_ecs systems.
+    Rapier(RapierSettings),
+}
+
+/// The rapier plant of a scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RapierSettings {
+    /// Physics steps per control period (torques held).
+    #[serde(default = "one")]
+    pub substeps: usize,
+    #[serde(default = "four")]
+    pub solver_iterations: usize,
+    #[serde(default)]
+    pub arm: crate::plant::ArmOptions,
+    #[serde(default)]
+    pub obstacles: Vec<crate::plant::Obstacle>,
+    #[serde(default)]
+    pub pushes: Vec<crate::push::Push>,
+    #[serde(default)]
+    pub random_pushes: Option<crate::push::PushTrain>,
+}
+
+fn one() -> usize {
+    1
+}
+fn four() -> usize {
+    4
 }
 
 /// Which figure a scene's variants are overlaid in.
@@ -61,6 +89,8 @@ pub enum FigureKind {
     Tracking,
     /// The paper's Fig. 4: desired and actual stiffness of both levels, tank and total energy.
     Stiffness,
+    /// Interaction: push and contact forces, port work, S_o against S_o(0) + W_ext, residual.
+    Interaction,
 }
 
 /// Changes a variant makes to the scene's tank.
@@ -166,6 +196,8 @@ pub struct LoadedScene {
     pub qd0: Vec<f64>,
     /// One entry per variant: its name, label and full controller parameters (SI units).
     pub variants: Vec<(String, String, ControllerParams)>,
+    /// The pushes of a rapier scene (listed and random), resolved against the model.
+    pub pushes: Vec<crate::push::ResolvedPush>,
 }
 
 /// Finds the line and column of a field path such as `controller.primary.damping` or
@@ -376,6 +408,47 @@ impl Scene {
             })?;
             variants.push((v.name.clone(), if v.label.is_empty() { v.name.clone() } else { v.label.clone() }, p));
         }
+        let mut pushes = Vec::new();
+        if let Engine::Rapier(r) = &self.engine {
+            if !(1..=1000).contains(&r.substeps) {
+                return Err(invalid("engine.substeps", format!("{} is not in 1..=1000", r.substeps)));
+            }
+            if !(1..=100).contains(&r.solver_iterations) {
+                return Err(invalid(
+                    "engine.solver_iterations",
+                    format!("{} is not in 1..=100", r.solver_iterations),
+                ));
+            }
+            if !(r.arm.link_radius.is_finite() && r.arm.link_radius > 0.0) {
+                return Err(invalid("engine.arm.link_radius", format!("{} must be > 0", r.arm.link_radius)));
+            }
+            if !(r.arm.armature.is_finite() && r.arm.armature >= 0.0) {
+                return Err(invalid("engine.arm.armature", format!("{} must be ≥ 0", r.arm.armature)));
+            }
+            if !r.arm.base.iter().all(|x| x.is_finite()) {
+                return Err(invalid("engine.arm.base", "not finite".into()));
+            }
+            for (i, o) in r.obstacles.iter().enumerate() {
+                o.validate()
+                    .map_err(|(f, why)| invalid(&format!("engine.obstacles[{i}].{f}"), why))?;
+            }
+            let mut all = r.pushes.clone();
+            if let Some(train) = &r.random_pushes {
+                all.extend(
+                    train
+                        .pushes()
+                        .map_err(|(f, why)| invalid(&format!("engine.random_pushes.{f}"), why))?,
+                );
+            }
+            for (i, p) in all.iter().enumerate() {
+                let field = if i < r.pushes.len() {
+                    format!("engine.pushes[{i}]")
+                } else {
+                    "engine.random_pushes".to_string()
+                };
+                pushes.push(p.resolve(&model).map_err(|(f, why)| invalid(&format!("{field}.{f}"), why))?);
+            }
+        }
         Ok(LoadedScene {
             path: path.to_path_buf(),
             scene: self,
@@ -383,6 +456,7 @@ impl Scene {
             q0,
             qd0,
             variants,
+            pushes,
         })
     }
 }

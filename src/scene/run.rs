@@ -27,6 +27,13 @@ pub struct Row {
     pub sigma: f64,
     pub gamma: f64,
     pub alpha: f64,
+    /// Port work done on the arm by pushes and by contacts since t = 0 [J].
+    pub external_work_push: f64,
+    pub external_work_contact: f64,
+    /// S_o(t) − S_o(0) − W_ext(t) [J].
+    pub energy_residual: f64,
+    pub push_force: [f64; 3],
+    pub contact_force: [f64; 3],
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
     pub tau: Vec<f64>,
@@ -51,6 +58,11 @@ impl Row {
             sigma: d.sigma,
             gamma: d.gamma,
             alpha: d.alpha,
+            external_work_push: 0.0,
+            external_work_contact: 0.0,
+            energy_residual: 0.0,
+            push_force: [0.0; 3],
+            contact_force: [0.0; 3],
             q: q.to_vec(),
             qd: qd.to_vec(),
             tau: d.torque.as_slice().to_vec(),
@@ -94,8 +106,14 @@ pub struct Summary {
     /// max_t |K(t) − K_des(t)| of each level.
     pub max_primary_stiffness_departure: f64,
     pub max_null_stiffness_departure: f64,
-    /// Steps in which the tank flows were scaled to keep the tank in range.
+    /// Steps in which the tank flows were scaled to keep the tank in range (reference engine).
     pub limited_steps: usize,
+    /// max_t S_o(t) − S_o(0) − W_ext(t) [J].
+    pub max_energy_residual: f64,
+    pub final_external_work_push: f64,
+    pub final_external_work_contact: f64,
+    pub max_push_force: f64,
+    pub max_contact_force: f64,
 }
 
 /// The log of one variant.
@@ -182,6 +200,15 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
                 }
                 rows.push(row);
                 limited = sim.limited_steps;
+                // No external work on the reference plant: the residual is S_o(t) − S_o(0).
+                let s0 = rows[0].total_energy;
+                for r in &mut rows {
+                    r.energy_residual = r.total_energy - s0;
+                }
+            }
+            Engine::Rapier(ref settings) => {
+                rows = run_rapier(scene, settings, controller, steps, name)?;
+                limited = 0;
             }
         }
         let wall = started.elapsed().as_secs_f64();
@@ -199,6 +226,68 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
         joint_names: scene.model.joints().iter().map(|j| j.name.clone()).collect(),
         logs,
     })
+}
+
+/// Runs one variant on the rapier plant through the ECS systems (bare `World` + `Schedule`).
+fn run_rapier(
+    scene: &LoadedScene,
+    settings: &super::RapierSettings,
+    controller: Controller,
+    steps: usize,
+    name: &str,
+) -> Result<Vec<Row>, RunError> {
+    use crate::ecs::*;
+    use bevy_ecs::prelude::{Schedule, World};
+    let mut world = World::new();
+    let timing = ControlTiming {
+        dt: scene.scene.dt,
+        substeps: settings.substeps,
+    };
+    insert_resources(&mut world, scene.model.gravity(), timing, settings.solver_iterations);
+    for o in &settings.obstacles {
+        add_obstacle(&mut world, o);
+    }
+    let spawn = ArmSpawn {
+        model: scene.model.clone(),
+        params: controller.params().clone(),
+        q0: scene.q0.clone(),
+        qd0: scene.qd0.clone(),
+        options: settings.arm.clone(),
+        pushes: scene.pushes.clone(),
+        log: true,
+    };
+    let entity = spawn_arm(&mut world, spawn).map_err(|e| RunError::Output {
+        path: PathBuf::from(name),
+        reason: e.to_string(),
+    })?;
+    let mut schedule = Schedule::default();
+    add_systems(&mut schedule);
+    for _ in 0..steps {
+        schedule.run(&mut world);
+        let log = world.get::<ArmLog>(entity).expect("the arm logs");
+        let (d, l, q, qd) = log.rows.last().expect("one row per period");
+        let finite = d.total_energy.is_finite() && q.iter().chain(qd).all(|x| x.is_finite()) && l.energy_residual.is_finite();
+        if !finite {
+            return Err(RunError::Diverged {
+                variant: name.into(),
+                t: l.t,
+            });
+        }
+    }
+    let log = world.get::<ArmLog>(entity).expect("the arm logs");
+    Ok(log
+        .rows
+        .iter()
+        .map(|(d, l, q, qd)| {
+            let mut r = Row::from(d, q, qd);
+            r.external_work_push = l.external_work_push;
+            r.external_work_contact = l.external_work_contact;
+            r.energy_residual = l.energy_residual;
+            r.push_force = [l.push_force.x, l.push_force.y, l.push_force.z];
+            r.contact_force = [l.contact_force.x, l.contact_force.y, l.contact_force.z];
+            r
+        })
+        .collect())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -222,6 +311,11 @@ fn summarize(name: &str, label: &str, rows: &[Row], enabled: bool, empty_level: 
         max_primary_stiffness_departure: 0.0,
         max_null_stiffness_departure: 0.0,
         limited_steps: limited,
+        max_energy_residual: f64::NEG_INFINITY,
+        final_external_work_push: last.external_work_push,
+        final_external_work_contact: last.external_work_contact,
+        max_push_force: 0.0,
+        max_contact_force: 0.0,
     };
     let mut running_min = f64::INFINITY;
     for (k, r) in rows.iter().enumerate() {
@@ -250,7 +344,8 @@ fn summarize(name: &str, label: &str, rows: &[Row], enabled: bool, empty_level: 
 pub fn csv(log: &VariantLog, joint_names: &[String]) -> String {
     let mut out = String::from(
         "t,primary_error,null_error,deviation,tank_energy,kinetic_energy,primary_spring_energy,null_spring_energy,total_energy,\
-primary_stiffness,primary_stiffness_desired,null_stiffness,null_stiffness_desired,sigma,gamma,alpha",
+primary_stiffness,primary_stiffness_desired,null_stiffness,null_stiffness_desired,sigma,gamma,alpha,\
+external_work_push,external_work_contact,energy_residual,push_force,contact_force,push_fx,push_fy,push_fz,contact_fx,contact_fy,contact_fz",
     );
     for prefix in ["q", "qd", "tau"] {
         for j in joint_names {
@@ -276,6 +371,17 @@ primary_stiffness,primary_stiffness_desired,null_stiffness,null_stiffness_desire
             r.sigma,
             r.gamma,
             r.alpha,
+            r.external_work_push,
+            r.external_work_contact,
+            r.energy_residual,
+            nalgebra::Vector3::from(r.push_force).norm(),
+            nalgebra::Vector3::from(r.contact_force).norm(),
+            r.push_force[0],
+            r.push_force[1],
+            r.push_force[2],
+            r.contact_force[0],
+            r.contact_force[1],
+            r.contact_force[2],
         ];
         let line: Vec<String> = fixed
             .iter()
