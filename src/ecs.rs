@@ -95,6 +95,16 @@ pub struct EnergyLedger {
     pub work_contact: f64,
     /// S_o(t) − S_o(0) − W_ext(t) at the start of the current period.
     pub residual: f64,
+    /// The engine's part of the residual, Σ ΔKE − τ_cᵀΔq − W_ext over the periods so far
+    /// (τ_c = τ − g(q): what the plant's integrator, contact handling and model mismatch made
+    /// or lost); the rest of the residual is the controller's balance ΔS_c + τ_cᵀΔq (≤ 0 while
+    /// the tank can pay, see `TankParams::debit_sampling`).
+    pub engine_residual: f64,
+    /// The last period's kinetic energy, q, τ_c and external work (to close its books).
+    prev_kinetic: f64,
+    prev_q: Vec<f64>,
+    prev_tau_c: Vec<f64>,
+    prev_work: f64,
     /// The last row.
     pub last: Option<LedgerRow>,
 }
@@ -111,6 +121,7 @@ pub struct LedgerRow {
     pub external_work_push: f64,
     pub external_work_contact: f64,
     pub energy_residual: f64,
+    pub engine_residual: f64,
     pub push_force: Vector3<f64>,
     pub contact_force: Vector3<f64>,
 }
@@ -357,6 +368,15 @@ pub fn ledger(
     for (c, s, w, mut l, log) in &mut arms {
         let d = c.0.diagnostics();
         let s0 = *l.initial_total_energy.get_or_insert(d.total_energy);
+        // Close the engine's books of the last period: ΔKE − τ_cᵀΔq − W_ext.
+        let l = &mut *l;
+        if !l.prev_q.is_empty() {
+            let mut work = 0.0;
+            for i in 0..l.prev_q.len() {
+                work += l.prev_tau_c[i] * (s.q[i] - l.prev_q[i]);
+            }
+            l.engine_residual += d.kinetic_energy - l.prev_kinetic - work - l.prev_work;
+        }
         let row = LedgerRow {
             t: clock.t,
             kinetic_energy: d.kinetic_energy,
@@ -367,12 +387,20 @@ pub fn ledger(
             external_work_push: l.work_push,
             external_work_contact: l.work_contact,
             energy_residual: d.total_energy - s0 - l.work_push - l.work_contact,
+            engine_residual: l.engine_residual,
             push_force: w.push_force,
             contact_force: w.contact_force,
         };
         l.residual = row.energy_residual;
         l.work_push += w.work_push;
         l.work_contact += w.work_contact;
+        let g = &c.0.dynamics().gravity_torque;
+        l.prev_q.clear();
+        l.prev_q.extend_from_slice(s.q.as_slice());
+        l.prev_tau_c.clear();
+        l.prev_tau_c.extend(d.torque.iter().zip(g.iter()).map(|(t, g)| t - g));
+        l.prev_kinetic = d.kinetic_energy;
+        l.prev_work = w.work_push + w.work_contact;
         if let Some(mut log) = log {
             log.rows
                 .push((d.clone(), row.clone(), s.q.as_slice().to_vec(), s.qd.as_slice().to_vec()));

@@ -199,9 +199,9 @@ impl RapierArm {
         let n = model.nq();
         let base = Vector3::from(options.base);
         let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).build());
-        // Link poses at q = 0 (the multibody overrides them, but a sane start helps assembly).
+        // Bodies (and so their colliders) start at the poses of q0.
         let mut data = Data::new(&model);
-        crate::model::dynamics::forward_kinematics(&model, &mut data, &vec![0.0; n], None);
+        crate::model::dynamics::forward_kinematics(&model, &mut data, q0, None);
         let mut links = Vec::with_capacity(n);
         let mut joints = Vec::with_capacity(n);
         let mut colliders = Vec::new();
@@ -326,6 +326,14 @@ impl RapierArm {
         }
         mb.forward_kinematics(&world.bodies, false);
         mb.update_rigid_bodies(&mut world.bodies, true);
+        // update_rigid_bodies does not move the colliders: flag the bodies as moved so the next
+        // step places their colliders before collision detection.
+        for &h in &self.links {
+            if let Some(rb) = world.bodies.get_mut(h) {
+                let pose = *rb.position();
+                rb.set_position(pose, false);
+            }
+        }
         Ok(())
     }
 

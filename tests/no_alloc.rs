@@ -147,3 +147,46 @@ fn reference_simulator_step_allocates_nothing() {
         assert!(sim.limited_steps > 0, "{name}: the flow scaling path was not exercised");
     }
 }
+
+/// The ECS systems of a pushed arm (without logging) allocate nothing; rapier's own world step
+/// does, and is counted for the record.
+#[test]
+fn ecs_tick_allocations() {
+    use passive_impedance::ecs::*;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron");
+    let loaded = passive_impedance::scene::Scene::load(&path).unwrap();
+    let mut world = bevy_ecs::world::World::new();
+    insert_resources(&mut world, loaded.model.gravity(), ControlTiming { dt: 1e-3, substeps: 1 }, 4);
+    let spec = ArmSpawn {
+        model: loaded.model.clone(),
+        params: loaded.variants[0].2.clone(),
+        q0: loaded.q0.clone(),
+        qd0: loaded.qd0.clone(),
+        options: Default::default(),
+        pushes: loaded.pushes.clone(),
+        log: false,
+    };
+    spawn_arm(&mut world, spec).unwrap();
+    let mut schedule = bevy_ecs::schedule::Schedule::default();
+    add_systems(&mut schedule);
+    for _ in 0..1100 {
+        schedule.run(&mut world); // warm up, into the first push (t = 1 s)
+    }
+    // The arm's own systems, without the physics step, must not allocate.
+    use bevy_ecs::schedule::IntoScheduleConfigs;
+    let mut ours = bevy_ecs::schedule::Schedule::default();
+    ours.add_systems((push_forces, read_state, control, apply_torques, ledger, advance_clock).chain());
+    ours.run(&mut world);
+    let arm_systems = allocations(|| {
+        for _ in 0..100 {
+            ours.run(&mut world);
+        }
+    });
+    let physics_only = allocations(|| {
+        for _ in 0..100 {
+            world.resource_mut::<RapierWorld>().0.step();
+        }
+    });
+    eprintln!("allocations in 100 ticks: arm systems {arm_systems}; rapier's world step {physics_only}");
+    assert_eq!(arm_systems, 0, "the arm systems allocate");
+}

@@ -32,6 +32,8 @@ pub struct Row {
     pub external_work_contact: f64,
     /// S_o(t) − S_o(0) − W_ext(t) [J].
     pub energy_residual: f64,
+    /// The engine's part of it (rapier only; see `ecs::EnergyLedger::engine_residual`) [J].
+    pub engine_residual: f64,
     pub push_force: [f64; 3],
     pub contact_force: [f64; 3],
     pub q: Vec<f64>,
@@ -61,6 +63,7 @@ impl Row {
             external_work_push: 0.0,
             external_work_contact: 0.0,
             energy_residual: 0.0,
+            engine_residual: 0.0,
             push_force: [0.0; 3],
             contact_force: [0.0; 3],
             q: q.to_vec(),
@@ -114,6 +117,23 @@ pub struct Summary {
     pub final_external_work_contact: f64,
     pub max_push_force: f64,
     pub max_contact_force: f64,
+    /// Largest energy made over any interval: max over s ≤ t of residual(t) − residual(s), of
+    /// the whole residual, of the engine's part and of the controller's part [J]. Passivity
+    /// holds from any start time, so these are the measures to hold against zero.
+    pub max_residual_window: f64,
+    pub max_engine_residual_window: f64,
+    pub max_controller_residual_window: f64,
+}
+
+/// max over s ≤ t of x(t) − x(s).
+pub fn max_rise(xs: impl IntoIterator<Item = f64>) -> f64 {
+    let mut lo = f64::INFINITY;
+    let mut best = 0.0f64;
+    for x in xs {
+        lo = lo.min(x);
+        best = best.max(x - lo);
+    }
+    best
 }
 
 /// The log of one variant.
@@ -283,6 +303,7 @@ fn run_rapier(
             r.external_work_push = l.external_work_push;
             r.external_work_contact = l.external_work_contact;
             r.energy_residual = l.energy_residual;
+            r.engine_residual = l.engine_residual;
             r.push_force = [l.push_force.x, l.push_force.y, l.push_force.z];
             r.contact_force = [l.contact_force.x, l.contact_force.y, l.contact_force.z];
             r
@@ -307,7 +328,7 @@ fn summarize(name: &str, label: &str, rows: &[Row], enabled: bool, empty_level: 
         max_tank_energy: f64::NEG_INFINITY,
         tank_empty_at: None,
         max_total_energy_step_increase: f64::NEG_INFINITY,
-        max_total_energy_rise: 0.0,
+        max_total_energy_rise: max_rise(rows.iter().map(|r| r.total_energy)),
         max_primary_stiffness_departure: 0.0,
         max_null_stiffness_departure: 0.0,
         limited_steps: limited,
@@ -316,8 +337,10 @@ fn summarize(name: &str, label: &str, rows: &[Row], enabled: bool, empty_level: 
         final_external_work_contact: last.external_work_contact,
         max_push_force: 0.0,
         max_contact_force: 0.0,
+        max_residual_window: max_rise(rows.iter().map(|r| r.energy_residual)),
+        max_engine_residual_window: max_rise(rows.iter().map(|r| r.engine_residual)),
+        max_controller_residual_window: max_rise(rows.iter().map(|r| r.energy_residual - r.engine_residual)),
     };
-    let mut running_min = f64::INFINITY;
     for (k, r) in rows.iter().enumerate() {
         s.max_deviation = s.max_deviation.max(r.deviation);
         s.min_tank_energy = s.min_tank_energy.min(r.tank_energy);
@@ -328,14 +351,15 @@ fn summarize(name: &str, label: &str, rows: &[Row], enabled: bool, empty_level: 
         if k > 0 {
             s.max_total_energy_step_increase = s.max_total_energy_step_increase.max(r.total_energy - rows[k - 1].total_energy);
         }
-        running_min = running_min.min(r.total_energy);
-        s.max_total_energy_rise = s.max_total_energy_rise.max(r.total_energy - running_min);
         s.max_primary_stiffness_departure = s
             .max_primary_stiffness_departure
             .max((r.primary_stiffness - r.primary_stiffness_desired).abs());
         s.max_null_stiffness_departure = s
             .max_null_stiffness_departure
             .max((r.null_stiffness - r.null_stiffness_desired).abs());
+        s.max_energy_residual = s.max_energy_residual.max(r.energy_residual);
+        s.max_push_force = s.max_push_force.max(nalgebra::Vector3::from(r.push_force).norm());
+        s.max_contact_force = s.max_contact_force.max(nalgebra::Vector3::from(r.contact_force).norm());
     }
     s
 }
@@ -345,7 +369,7 @@ pub fn csv(log: &VariantLog, joint_names: &[String]) -> String {
     let mut out = String::from(
         "t,primary_error,null_error,deviation,tank_energy,kinetic_energy,primary_spring_energy,null_spring_energy,total_energy,\
 primary_stiffness,primary_stiffness_desired,null_stiffness,null_stiffness_desired,sigma,gamma,alpha,\
-external_work_push,external_work_contact,energy_residual,push_force,contact_force,push_fx,push_fy,push_fz,contact_fx,contact_fy,contact_fz",
+external_work_push,external_work_contact,energy_residual,engine_residual,push_force,contact_force,push_fx,push_fy,push_fz,contact_fx,contact_fy,contact_fz",
     );
     for prefix in ["q", "qd", "tau"] {
         for j in joint_names {
@@ -374,6 +398,7 @@ external_work_push,external_work_contact,energy_residual,push_force,contact_forc
             r.external_work_push,
             r.external_work_contact,
             r.energy_residual,
+            r.engine_residual,
             nalgebra::Vector3::from(r.push_force).norm(),
             nalgebra::Vector3::from(r.contact_force).norm(),
             r.push_force[0],
