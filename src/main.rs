@@ -79,7 +79,8 @@ fn shipped(rel: &str) -> PathBuf {
     }
 }
 
-/// With no arguments: the paper's two experiments into `out/`, and the table of its claims.
+/// With no arguments: the paper's two experiments into `out/` with the table of its claims,
+/// then human-like pushes on the rapier plant (`scenes/push.ron`).
 fn default_job() -> Result<(), String> {
     let out = PathBuf::from("out");
     let exp1 = run_scene(&shipped("scenes/paper_experiment_1.ron"), &out)?;
@@ -98,6 +99,21 @@ fn default_job() -> Result<(), String> {
             c.id,
             c.statement,
             c.measured
+        );
+    }
+    let push = run_scene(&shipped("scenes/push.ron"), &out)?;
+    println!("\nHuman-like pushes on the rapier plant (scenes/push.ron), energy made over any interval:");
+    for l in &push.logs {
+        let s = &l.summary;
+        println!(
+            "  {:<10} {:.2e} J (the engine's part alone {:.2e} J, the controller's {:.2e} J); push work {:.3} J; tank in [{:.3}, {:.3}] J",
+            s.variant,
+            s.max_residual_window,
+            s.max_engine_residual_window,
+            s.max_controller_residual_window,
+            s.final_external_work_push,
+            s.min_tank_energy,
+            s.max_tank_energy
         );
     }
     if claims.iter().all(|c| c.holds) {

@@ -1,0 +1,77 @@
+//! One ECS tick (pushes, read state, control, apply torques, one rapier step, ledger) for the
+//! 4R arm (scenes/push.ron) and the Panda (scenes/panda_push.ron), and the simulated seconds
+//! per wall-clock second of a whole run.
+
+use bevy_ecs::schedule::Schedule;
+use bevy_ecs::world::World;
+use criterion::{Criterion, criterion_group, criterion_main};
+use passive_impedance::ecs::*;
+use passive_impedance::scene::{Engine, Scene};
+use std::path::Path;
+
+fn world_for(scene: &str) -> (World, Schedule, f64) {
+    let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
+    let Engine::Rapier(settings) = &loaded.scene.engine else {
+        panic!("{scene} is not a rapier scene")
+    };
+    let mut world = World::new();
+    insert_resources(
+        &mut world,
+        loaded.model.gravity(),
+        ControlTiming {
+            dt: loaded.scene.dt,
+            substeps: settings.substeps,
+        },
+        settings.solver_iterations,
+    );
+    for o in &settings.obstacles {
+        add_obstacle(&mut world, o);
+    }
+    let spec = ArmSpawn {
+        model: loaded.model.clone(),
+        params: loaded.variants[0].2.clone(),
+        q0: loaded.q0.clone(),
+        qd0: loaded.qd0.clone(),
+        options: settings.arm.clone(),
+        pushes: loaded.pushes.clone(),
+        log: false,
+    };
+    spawn_arm(&mut world, spec).unwrap();
+    let mut schedule = Schedule::default();
+    add_systems(&mut schedule);
+    (world, schedule, loaded.scene.dt)
+}
+
+fn ecs(c: &mut Criterion) {
+    for (label, scene) in [("planar_4r", "push.ron"), ("panda", "panda_push.ron")] {
+        let (mut world, mut schedule, dt) = world_for(scene);
+        for _ in 0..1000 {
+            schedule.run(&mut world); // into the pushes
+        }
+        c.bench_function(&format!("{label}/ECS tick (control + physics)"), |b| {
+            b.iter(|| schedule.run(&mut world))
+        });
+        c.bench_function(&format!("{label}/rapier world step alone"), |b| {
+            b.iter(|| world.resource_mut::<RapierWorld>().0.step())
+        });
+        // A whole run from the start, for simulated seconds per wall second.
+        let (mut world, mut schedule, _) = world_for(scene);
+        let ticks = 4000;
+        let t0 = std::time::Instant::now();
+        for _ in 0..ticks {
+            schedule.run(&mut world);
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        println!(
+            "{label}: {ticks} ticks of {dt} s in {wall:.3} s wall: {:.0} simulated seconds per wall second",
+            ticks as f64 * dt / wall
+        );
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(3));
+    targets = ecs
+}
+criterion_main!(benches);
