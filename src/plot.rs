@@ -30,11 +30,14 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
+/// One series of a panel: a label suffix, the column, dashed or not.
+type Series<'a> = (&'a str, fn(&Row) -> f64, bool);
+
 /// A panel: title, y label, and the series of each variant (one or two per variant).
 struct Panel<'a> {
     title: &'a str,
     y_label: &'a str,
-    series: Vec<(&'a str, fn(&Row) -> f64, bool)>,
+    series: Vec<Series<'a>>,
 }
 
 /// Draws the scene's figure into `path` (PNG).

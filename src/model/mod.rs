@@ -288,6 +288,8 @@ impl RobotModel {
     /// about z, links of 0.5 m, a 0.5 kg point mass at each link's centre, the end effector `ee`
     /// at the end of link 4, gravity −9.81 m/s² along y (the arm moves in the vertical x-y
     /// plane).
+    // The limits are the URDF's ±6.2832 rad, not 2π.
+    #[allow(clippy::approx_constant)]
     pub fn planar_4r() -> Self {
         let link = 0.5;
         let mut joints = Vec::new();

@@ -52,7 +52,7 @@ pub enum Engine {
     #[default]
     Reference,
     /// The rapier (f64) multibody, driven through the bevy_ecs systems.
-    Rapier(RapierSettings),
+    Rapier(Box<RapierSettings>),
 }
 
 /// The rapier plant of a scene.
@@ -172,7 +172,7 @@ pub enum SceneError {
         reason: String,
     },
     #[error("{path}: robot: {source}")]
-    Robot { path: PathBuf, source: ModelError },
+    Robot { path: PathBuf, source: Box<ModelError> },
 }
 
 impl SceneError {
@@ -298,7 +298,7 @@ impl Scene {
                 let file = base.join(urdf);
                 let m = RobotModel::from_urdf_file(&file, tip).map_err(|source| SceneError::Robot {
                     path: path.to_path_buf(),
-                    source,
+                    source: Box::new(source),
                 })?;
                 match gravity {
                     Some(g) if g.iter().all(|x| x.is_finite()) => m.with_gravity((*g).into()),
