@@ -5,40 +5,14 @@
 use bevy_ecs::schedule::Schedule;
 use bevy_ecs::world::World;
 use criterion::{Criterion, criterion_group, criterion_main};
-use passive_impedance::ecs::*;
-use passive_impedance::scene::{Engine, Scene};
+use passive_impedance::ecs::RapierWorld;
+use passive_impedance::scene::Scene;
+use passive_impedance::scene::run::rapier_world;
 use std::path::Path;
 
 fn world_for(scene: &str) -> (World, Schedule, f64) {
     let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
-    let Engine::Rapier(settings) = &loaded.scene.engine else {
-        panic!("{scene} is not a rapier scene")
-    };
-    let mut world = World::new();
-    insert_resources(
-        &mut world,
-        loaded.model.gravity(),
-        ControlTiming {
-            dt: loaded.scene.dt,
-            substeps: settings.substeps,
-        },
-        settings.solver_iterations,
-    );
-    for o in &settings.obstacles {
-        add_obstacle(&mut world, o);
-    }
-    let spec = ArmSpawn {
-        model: loaded.model.clone(),
-        params: loaded.variants[0].2.clone(),
-        q0: loaded.q0.clone(),
-        qd0: loaded.qd0.clone(),
-        options: settings.arm.clone(),
-        pushes: loaded.pushes.clone(),
-        log: false,
-    };
-    spawn_arm(&mut world, spec).unwrap();
-    let mut schedule = Schedule::default();
-    add_systems(&mut schedule);
+    let (world, schedule, _) = rapier_world(&loaded, &loaded.variants[0].2, &[], false).unwrap();
     (world, schedule, loaded.scene.dt)
 }
 

@@ -155,20 +155,7 @@ fn ecs_tick_allocations() {
     use passive_impedance::ecs::*;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron");
     let loaded = passive_impedance::scene::Scene::load(&path).unwrap();
-    let mut world = bevy_ecs::world::World::new();
-    insert_resources(&mut world, loaded.model.gravity(), ControlTiming { dt: 1e-3, substeps: 1 }, 4);
-    let spec = ArmSpawn {
-        model: loaded.model.clone(),
-        params: loaded.variants[0].2.clone(),
-        q0: loaded.q0.clone(),
-        qd0: loaded.qd0.clone(),
-        options: Default::default(),
-        pushes: loaded.pushes.clone(),
-        log: false,
-    };
-    spawn_arm(&mut world, spec).unwrap();
-    let mut schedule = bevy_ecs::schedule::Schedule::default();
-    add_systems(&mut schedule);
+    let (mut world, mut schedule, _) = passive_impedance::scene::run::rapier_world(&loaded, &loaded.variants[0].2, &[], false).unwrap();
     for _ in 0..1100 {
         schedule.run(&mut world); // warm up, into the first push (t = 1 s)
     }

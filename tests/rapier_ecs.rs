@@ -282,38 +282,8 @@ fn running_a_rapier_scene_twice_gives_bit_identical_logs() {
 /// returns each arm's ledger rows.
 fn arms_in_one_world(bases: &[[f64; 3]], steps: usize) -> Vec<Vec<LedgerRow>> {
     let loaded = scene("push.ron");
-    let passive_impedance::scene::Engine::Rapier(settings) = &loaded.scene.engine else {
-        panic!()
-    };
-    let mut world = bevy_ecs::world::World::new();
-    insert_resources(
-        &mut world,
-        loaded.model.gravity(),
-        ControlTiming {
-            dt: loaded.scene.dt,
-            substeps: settings.substeps,
-        },
-        settings.solver_iterations,
-    );
-    let mut entities = Vec::new();
-    for base in bases {
-        let options = ArmOptions {
-            base: *base,
-            ..settings.arm.clone()
-        };
-        let spec = ArmSpawn {
-            model: loaded.model.clone(),
-            params: loaded.variants[0].2.clone(),
-            q0: loaded.q0.clone(),
-            qd0: loaded.qd0.clone(),
-            options,
-            pushes: loaded.pushes.clone(),
-            log: true,
-        };
-        entities.push(spawn_arm(&mut world, spec).unwrap());
-    }
-    let mut schedule = bevy_ecs::schedule::Schedule::default();
-    add_systems(&mut schedule);
+    let (mut world, mut schedule, entities) =
+        passive_impedance::scene::run::rapier_world(&loaded, &loaded.variants[0].2, bases, true).unwrap();
     for _ in 0..steps {
         schedule.run(&mut world);
     }

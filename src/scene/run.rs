@@ -166,6 +166,8 @@ pub enum RunError {
     #[error("variant '{variant}' at t = {t} s: {source}")]
     Control { variant: String, t: f64, source: ControlError },
     #[error("variant '{variant}': {source}")]
+    Spawn { variant: String, source: crate::ecs::SpawnError },
+    #[error("variant '{variant}': {source}")]
     Param {
         variant: String,
         source: crate::control::ParamError,
@@ -189,10 +191,6 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
                 source,
             }
         };
-        let controller = Controller::new(scene.model.clone(), params.clone(), &scene.q0).map_err(|source| RunError::Param {
-            variant: name.clone(),
-            source,
-        })?;
         let steps = (scene.scene.duration / scene.scene.dt).round() as usize;
         let dt = scene.scene.dt;
         let started = std::time::Instant::now();
@@ -200,6 +198,10 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
         let limited;
         match scene.scene.engine {
             Engine::Reference => {
+                let controller = Controller::new(scene.model.clone(), params.clone(), &scene.q0).map_err(|source| RunError::Param {
+                    variant: name.clone(),
+                    source,
+                })?;
                 let mut sim = ReferenceSimulator::new(controller, &scene.q0, &scene.qd0).map_err(err(0.0))?;
                 for _ in 0..steps {
                     let (q, qd) = (sim.q.as_slice().to_vec(), sim.qd.as_slice().to_vec());
@@ -226,8 +228,8 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
                     r.energy_residual = r.total_energy - s0;
                 }
             }
-            Engine::Rapier(ref settings) => {
-                rows = run_rapier(scene, settings, controller, steps, name)?;
+            Engine::Rapier(_) => {
+                rows = run_rapier(scene, params, steps, name)?;
                 limited = 0;
             }
         }
@@ -248,17 +250,20 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
     })
 }
 
-/// Runs one variant on the rapier plant through the ECS systems (bare `World` + `Schedule`).
-fn run_rapier(
+/// A bevy_ecs world for a rapier scene: the resources, the scene's obstacles, and one arm with
+/// `params` and the scene's pushes at each of `bases` (the scene's own base if empty); with a
+/// schedule of the systems and the arm entities. Run the schedule once per control period.
+pub fn rapier_world(
     scene: &LoadedScene,
-    settings: &super::RapierSettings,
-    controller: Controller,
-    steps: usize,
-    name: &str,
-) -> Result<Vec<Row>, RunError> {
+    params: &crate::control::ControllerParams,
+    bases: &[[f64; 3]],
+    log: bool,
+) -> Result<(bevy_ecs::world::World, bevy_ecs::schedule::Schedule, Vec<bevy_ecs::entity::Entity>), crate::ecs::SpawnError> {
     use crate::ecs::*;
-    use bevy_ecs::prelude::{Schedule, World};
-    let mut world = World::new();
+    let Engine::Rapier(settings) = &scene.scene.engine else {
+        return Err(SpawnError::NoWorld);
+    };
+    let mut world = bevy_ecs::world::World::new();
     let timing = ControlTiming {
         dt: scene.scene.dt,
         substeps: settings.substeps,
@@ -267,21 +272,36 @@ fn run_rapier(
     for o in &settings.obstacles {
         add_obstacle(&mut world, o);
     }
-    let spawn = ArmSpawn {
-        model: scene.model.clone(),
-        params: controller.params().clone(),
-        q0: scene.q0.clone(),
-        qd0: scene.qd0.clone(),
-        options: settings.arm.clone(),
-        pushes: scene.pushes.clone(),
-        log: true,
-    };
-    let entity = spawn_arm(&mut world, spawn).map_err(|e| RunError::Output {
-        path: PathBuf::from(name),
-        reason: e.to_string(),
-    })?;
-    let mut schedule = Schedule::default();
+    let own = [settings.arm.base];
+    let mut entities = Vec::new();
+    for base in if bases.is_empty() { &own[..] } else { bases } {
+        let spawn = ArmSpawn {
+            model: scene.model.clone(),
+            params: params.clone(),
+            q0: scene.q0.clone(),
+            qd0: scene.qd0.clone(),
+            options: crate::plant::ArmOptions {
+                base: *base,
+                ..settings.arm.clone()
+            },
+            pushes: scene.pushes.clone(),
+            log,
+        };
+        entities.push(spawn_arm(&mut world, spawn)?);
+    }
+    let mut schedule = bevy_ecs::schedule::Schedule::default();
     add_systems(&mut schedule);
+    Ok((world, schedule, entities))
+}
+
+/// Runs one variant on the rapier plant through the ECS systems (bare `World` + `Schedule`).
+fn run_rapier(scene: &LoadedScene, params: &crate::control::ControllerParams, steps: usize, name: &str) -> Result<Vec<Row>, RunError> {
+    use crate::ecs::ArmLog;
+    let (mut world, mut schedule, entities) = rapier_world(scene, params, &[], true).map_err(|source| RunError::Spawn {
+        variant: name.into(),
+        source,
+    })?;
+    let entity = entities[0];
     for _ in 0..steps {
         schedule.run(&mut world);
         let log = world.get::<ArmLog>(entity).expect("the arm logs");
