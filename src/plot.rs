@@ -40,41 +40,26 @@ struct Panel<'a> {
     series: Vec<Series<'a>>,
 }
 
+/// A panel with one solid series per variant.
+fn single<'a>(title: &'a str, y_label: &'a str, f: fn(&Row) -> f64) -> Panel<'a> {
+    Panel {
+        title,
+        y_label,
+        series: vec![("", f, false)],
+    }
+}
+
 /// Draws the scene's figure into `path` (PNG).
 pub fn figure(run: &SceneRun, path: &Path) -> Result<(), String> {
     register_font();
     let panels: Vec<Panel> = match run.figure {
         FigureKind::Tracking => vec![
-            Panel {
-                title: "primary error ‖x₁ − x₁d‖",
-                y_label: "m",
-                series: vec![("", |r| r.primary_error, false)],
-            },
-            Panel {
-                title: "null-space error ‖x₂ − x₂d‖",
-                y_label: "rad",
-                series: vec![("", |r| r.null_error, false)],
-            },
-            Panel {
-                title: "tank energy S_t",
-                y_label: "J",
-                series: vec![("", |r| r.tank_energy, false)],
-            },
-            Panel {
-                title: "total energy S_o",
-                y_label: "J",
-                series: vec![("", |r| r.total_energy, false)],
-            },
-            Panel {
-                title: "deviation ‖x₂ − x̂₂‖",
-                y_label: "rad",
-                series: vec![("", |r| r.deviation, false)],
-            },
-            Panel {
-                title: "valve α",
-                y_label: "",
-                series: vec![("", |r| r.alpha, false)],
-            },
+            single("primary error ‖x₁ − x₁d‖", "m", |r| r.primary_error),
+            single("null-space error ‖x₂ − x₂d‖", "rad", |r| r.null_error),
+            single("tank energy S_t", "J", |r| r.tank_energy),
+            single("total energy S_o", "J", |r| r.total_energy),
+            single("deviation ‖x₂ − x̂₂‖", "rad", |r| r.deviation),
+            single("valve α", "", |r| r.alpha),
         ],
         FigureKind::Interaction => vec![
             Panel {
@@ -105,16 +90,8 @@ pub fn figure(run: &SceneRun, path: &Path) -> Result<(), String> {
                     ("W_ext", |r| r.external_work_push + r.external_work_contact, true),
                 ],
             },
-            Panel {
-                title: "residual S_o − S_o(0) − W_ext",
-                y_label: "J",
-                series: vec![("", |r| r.energy_residual, false)],
-            },
-            Panel {
-                title: "tank energy S_t",
-                y_label: "J",
-                series: vec![("", |r| r.tank_energy, false)],
-            },
+            single("residual S_o − S_o(0) − W_ext", "J", |r| r.energy_residual),
+            single("tank energy S_t", "J", |r| r.tank_energy),
             Panel {
                 title: "stiffness: primary (solid), null space (dashed)",
                 y_label: "N/m, N m/rad",
@@ -135,26 +112,10 @@ pub fn figure(run: &SceneRun, path: &Path) -> Result<(), String> {
                 y_label: "N m/rad",
                 series: vec![("", |r| r.null_stiffness, false), ("desired", |r| r.null_stiffness_desired, true)],
             },
-            Panel {
-                title: "tank energy S_t",
-                y_label: "J",
-                series: vec![("", |r| r.tank_energy, false)],
-            },
-            Panel {
-                title: "total energy S_o",
-                y_label: "J",
-                series: vec![("", |r| r.total_energy, false)],
-            },
-            Panel {
-                title: "primary error ‖x₁ − x₁d‖",
-                y_label: "m",
-                series: vec![("", |r| r.primary_error, false)],
-            },
-            Panel {
-                title: "null-space error ‖x₂ − x₂d‖",
-                y_label: "rad",
-                series: vec![("", |r| r.null_error, false)],
-            },
+            single("tank energy S_t", "J", |r| r.tank_energy),
+            single("total energy S_o", "J", |r| r.total_energy),
+            single("primary error ‖x₁ − x₁d‖", "m", |r| r.primary_error),
+            single("null-space error ‖x₂ − x₂d‖", "rad", |r| r.null_error),
         ],
     };
     let root = BitMapBackend::new(path, (1500, 1300)).into_drawing_area();
