@@ -196,8 +196,8 @@ fn passivity_under_pushes_and_contacts() {
 }
 
 /// The uncontrolled arm (gravity compensation only) pressed into the same wall by a hand for
-/// the same 6 s: its engine residual is the scale that the controlled run's residual is held
-/// against.
+/// the same 6 s, and under the same push train: its engine residual is the scale that the
+/// controlled runs' residual is held against.
 #[test]
 fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
     let loaded = scene("contact_wall.ron");
@@ -225,6 +225,24 @@ fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
     let controlled = simulate(&loaded).unwrap().variant("tank_on").unwrap().summary.max_residual_window;
     eprintln!("engine residual: uncontrolled arm pressed into the wall {residual:.3e} J, controlled run {controlled:.3e} J");
     assert!(controlled <= residual);
+
+    // The same for push.ron: the uncontrolled arm under the scene's own push train.
+    let loaded = scene("push.ron");
+    let passive_impedance::scene::Engine::Rapier(settings) = &loaded.scene.engine else {
+        panic!("rapier scene")
+    };
+    let mut w = new_world(loaded.model.gravity(), loaded.scene.dt, settings.solver_iterations);
+    let arm = RapierArm::spawn(&mut w, loaded.model.clone(), &settings.arm, &loaded.q0, &loaded.qd0).unwrap();
+    let steps = (loaded.scene.duration / loaded.scene.dt).round() as usize;
+    let residual = uncontrolled_engine_residual(&mut w, &arm, &loaded.pushes, loaded.scene.dt, steps);
+    let run = simulate(&loaded).unwrap();
+    for v in ["refill", "no_refill"] {
+        let controlled = run.variant(v).unwrap().summary.max_residual_window;
+        eprintln!(
+            "engine residual: uncontrolled arm under the pushes of push.ron {residual:.3e} J, controlled run ({v}) {controlled:.3e} J"
+        );
+        assert!(controlled <= residual);
+    }
 }
 
 /// Σ ΔKE − W_push − W_contact of an arm under gravity compensation only, windowed.
