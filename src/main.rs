@@ -56,14 +56,8 @@ fn run_scene(path: &Path, out: &Path) -> Result<run::SceneRun, String> {
     for l in &result.logs {
         let s = &l.summary;
         println!(
-            "  {:<4} final primary error {:.2e} m, null error {:.4}, tank min {:.3} J, S_o max step rise {:+.2e} J, {} steps in {:.3} s",
-            s.variant,
-            s.final_primary_error,
-            s.final_null_error,
-            s.min_tank_energy,
-            s.max_total_energy_step_increase,
-            s.steps,
-            s.wall_seconds
+            "  {:<9} final primary error {:.2e} m, null error {:.4}, tank min {:.3} J, energy made over any interval {:.2e} J, {} steps in {:.3} s",
+            s.variant, s.final_primary_error, s.final_null_error, s.min_tank_energy, s.max_residual_window, s.steps, s.wall_seconds
         );
     }
     Ok(result)
