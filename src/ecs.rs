@@ -330,12 +330,14 @@ pub fn physics_step(mut rw: ResMut<RapierWorld>, timing: Res<ControlTiming>, mut
         w.tau_contact.fill(0.0);
         w.contact_force = Vector3::zeros();
     }
+    // The state at the start of the first substep; each substep's read after its step is the
+    // start of the next one.
+    for (arm, mut w) in &mut arms {
+        let w = &mut *w;
+        arm.0.read_state(&rw.0, &mut w.q, &mut w.qd);
+    }
     for _ in 0..subs {
         rw.0.integration_parameters.dt = h;
-        for (arm, mut w) in &mut arms {
-            let w = &mut *w;
-            arm.0.read_state(&rw.0, &mut w.q, &mut w.qd);
-        }
         rw.0.step();
         for (arm, mut w) in &mut arms {
             let w = &mut *w;

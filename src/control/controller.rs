@@ -128,7 +128,8 @@ pub struct Diagnostics {
 }
 
 impl Diagnostics {
-    fn new(n: usize) -> Self {
+    /// An empty record for a robot with `n` joints.
+    pub fn zeros(n: usize) -> Self {
         Self {
             t: 0.0,
             torque: DVector::zeros(n),
@@ -177,11 +178,6 @@ impl Diagnostics {
             null_state_rate: rate,
             ..*other
         };
-    }
-
-    /// An empty record for a robot with `n` joints.
-    pub fn zeros(n: usize) -> Self {
-        Self::new(n)
     }
 }
 
@@ -342,7 +338,7 @@ impl Controller {
             xd1: Vector3::zeros(),
             split,
             not_split: vec![0; r],
-            diag: Diagnostics::new(n),
+            diag: Diagnostics::zeros(n),
         };
         let state = ControllerState {
             null_state: DVector::from_column_slice(q0),

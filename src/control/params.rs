@@ -179,6 +179,20 @@ pub(crate) fn check_spd(m: &DMatrix<f64>) -> Result<(), String> {
     Ok(())
 }
 
+/// A target of `expected` finite entries; `what` says what the length counts (`{}` = expected).
+fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(), ParamError> {
+    if v.len() != expected {
+        return Err(err(
+            field,
+            format!("has {} entries, {}", v.len(), what.replace("{}", &expected.to_string())),
+        ));
+    }
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(err(field, format!("{x} is not a finite number")));
+    }
+    Ok(())
+}
+
 fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), ParamError> {
     let kc = s.constant.diagonal(dim).map_err(|r| err(format!("{field}.constant"), r))?;
     if let Some(k) = kc.iter().find(|k| **k < 0.0) {
@@ -229,28 +243,12 @@ impl ControllerParams {
                 format!("{m} task coordinates leave no null space on a {n}-joint arm"),
             ));
         }
-        if p.target.len() != m {
-            return Err(err(
-                "primary.target",
-                format!("has {} entries, the task has {m} coordinates", p.target.len()),
-            ));
-        }
-        if let Some(x) = p.target.iter().find(|x| !x.is_finite()) {
-            return Err(err("primary.target", format!("{x} is not a finite number")));
-        }
+        check_target("primary.target", &p.target, m, "the task has {} coordinates")?;
         check_stiffness("primary.stiffness", &p.stiffness, m)?;
         let d1 = p.damping.to_matrix(m).map_err(|r| err("primary.damping", r))?;
         check_spd(&d1).map_err(|r| err("primary.damping", r))?;
         let ns = &self.null_space;
-        if ns.target.len() != n {
-            return Err(err(
-                "null_space.target",
-                format!("has {} entries, the robot has {n} joints", ns.target.len()),
-            ));
-        }
-        if let Some(x) = ns.target.iter().find(|x| !x.is_finite()) {
-            return Err(err("null_space.target", format!("{x} is not a finite number")));
-        }
+        check_target("null_space.target", &ns.target, n, "the robot has {} joints")?;
         check_stiffness("null_space.stiffness", &ns.stiffness, n)?;
         let d2 = ns.damping.to_matrix(n).map_err(|r| err("null_space.damping", r))?;
         check_spd(&d2).map_err(|r| err("null_space.damping", r))?;

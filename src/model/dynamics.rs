@@ -192,12 +192,7 @@ pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Op
             data.twist[i] = v_parent;
         }
     }
-    data.tip_placement = data.frame_placement(model, model_tip_index(model));
-}
-
-fn model_tip_index(model: &RobotModel) -> usize {
-    let tip = model.tip();
-    model.frame_index(&tip.name).unwrap_or(0)
+    data.tip_placement = data.frame_placement(model, model.tip_index());
 }
 
 fn composite_inertias(data: &mut Data) {

@@ -388,6 +388,10 @@ impl RobotModel {
     pub fn tip(&self) -> &Frame {
         &self.frames[self.tip]
     }
+    /// Index of the tip frame in [`RobotModel::frames`].
+    pub fn tip_index(&self) -> usize {
+        self.tip
+    }
     pub fn gravity(&self) -> Vector3<f64> {
         self.gravity
     }
