@@ -3,16 +3,22 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use passive_impedance::Data;
+use passive_impedance::engine::reference::ReferenceSimulator;
 use passive_impedance::model::dynamics::*;
 use passive_impedance::scene::Scene;
-use passive_impedance::sim::ReferenceSimulator;
 use std::hint::black_box;
 use std::path::Path;
 
 fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
     let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
     // A variant with refill, so that the tank-limited step below can be provoked.
-    let (_, _, params) = loaded.variants.iter().find(|v| v.2.tank.kappa[0] > 0.0).unwrap().clone();
+    let params = loaded
+        .variants
+        .iter()
+        .find(|v| v.params.tank.kappa[0] > 0.0)
+        .unwrap()
+        .params
+        .clone();
     let model = loaded.model.clone();
     let mut g = c.benchmark_group(label);
     // The state visited by the scene after 0.5 s (a generic, moving state).
@@ -21,7 +27,7 @@ fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
     for _ in 0..500 {
         sim.step(1e-3).unwrap();
     }
-    let (q, qd) = (sim.q.as_slice().to_vec(), sim.qd.as_slice().to_vec());
+    let (q, qd) = (sim.q().as_slice().to_vec(), sim.qd().as_slice().to_vec());
     let mut data = Data::new(&model);
     g.bench_function("M + C + g + J (separate calls)", |b| {
         b.iter(|| {
@@ -40,13 +46,13 @@ fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
     // The controller step at the scene's state after 0.5 s. The state is restored before each
     // step: stepping again and again at a frozen (q, q̇) would drain the tank, and every step
     // would then take the limited path (two evaluations), benchmarked separately below.
-    let mut ctrl = sim.controller.clone();
-    let mut saved = ctrl.state.clone();
+    let mut ctrl = sim.controller().clone();
+    let mut saved = ctrl.state().clone();
     saved.tank.energy = [0.5 * (params.tank.s_min + params.tank.s_max); 2];
-    let t = sim.t;
+    let t = sim.t();
     g.bench_function("controller step", |b| {
         b.iter(|| {
-            ctrl.state.copy_from(&saved);
+            ctrl.set_state(&saved).unwrap();
             black_box(ctrl.step(t, &q, &qd, 1e-3).unwrap().torque[0]);
         })
     });
@@ -57,22 +63,22 @@ fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
     low.tank.energy = [params.tank.s_max - 1e-9; 2];
     g.bench_function("controller step, tank-limited (worst case)", |b| {
         b.iter(|| {
-            limited.state.copy_from(&low);
+            limited.set_state(&low).unwrap();
             black_box(limited.step(t, &q, &qd, 1e-3).unwrap().torque[0]);
         })
     });
-    limited.state.copy_from(&low);
+    limited.set_state(&low).unwrap();
     limited.step(t, &q, &qd, 1e-3).unwrap();
-    assert!(limited.state.tank.energy[0] <= params.tank.s_max);
-    ctrl.state.copy_from(&saved);
-    let before = ctrl.state.tank.energy[0];
+    assert!(limited.state().tank.energy[0] <= params.tank.s_max);
+    ctrl.set_state(&saved).unwrap();
+    let before = ctrl.state().tank.energy[0];
     ctrl.step(t, &q, &qd, 1e-3).unwrap();
     assert!(
-        (ctrl.state.tank.energy[0] - before).abs() < 1.0,
+        (ctrl.state().tank.energy[0] - before).abs() < 1.0,
         "the normal step should not be near a bound"
     );
     g.bench_function("RK4 step (4 controller evaluations)", |b| {
-        b.iter(|| black_box(sim.step(1e-3).unwrap().total_energy));
+        b.iter(|| black_box(sim.step(1e-3).unwrap().control.total_energy));
     });
     g.finish();
 }

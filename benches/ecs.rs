@@ -5,14 +5,13 @@
 use bevy_ecs::schedule::Schedule;
 use bevy_ecs::world::World;
 use criterion::{Criterion, criterion_group, criterion_main};
-use passive_impedance::ecs::RapierWorld;
+use passive_impedance::bevy::{RapierWorld, scene_world};
 use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::rapier_world;
 use std::path::Path;
 
 fn world_for(scene: &str) -> (World, Schedule, f64) {
     let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
-    let (world, schedule, _) = rapier_world(&loaded, &loaded.variants[0].2, &[], false).unwrap();
+    let (world, schedule, _) = scene_world(&loaded, &loaded.variants[0].params, &[], false).unwrap();
     (world, schedule, loaded.scene.dt)
 }
 

@@ -1,48 +1,42 @@
-//! Embedding the controller in a `bevy_app` App, the way a user's app does: add the plugin,
-//! spawn a Panda from its URDF with a passive impedance controller, put a box in its way, push
-//! it by hand, and read the energy ledger while the app runs.
+//! Embedding the controller in a bevy app, the way a game or a simulator does: the plugin runs
+//! in `FixedUpdate` at the control period, the arm and the obstacles are spawned with
+//! `Commands`, a system of the app moves a kinematic box into the arm's hand, another pushes
+//! the elbow like a mouse drag, and one prints the energy ledger while the app runs.
 //!
 //!     cargo run --release --example embed_in_app
+//!
+//! Without a window the app's clock is stepped by hand (`TimeUpdateStrategy::ManualDuration`,
+//! 60 frames per second); in a windowed app the clock is real time, and each frame runs as many
+//! 1 ms control periods as the frame took.
 
+use bevy_app::{App, FixedUpdate, Startup, Update};
+use bevy_ecs::prelude::*;
+use bevy_time::{TimePlugin, TimeUpdateStrategy};
+use bevy_transform::TransformPlugin;
+use nalgebra::{Isometry3, Vector3};
 use passive_impedance::RobotModel;
+use passive_impedance::bevy::*;
 use passive_impedance::control::*;
-use passive_impedance::ecs::*;
-use passive_impedance::plant::{ArmOptions, Obstacle, ObstacleShape};
-use passive_impedance::push::{Push, PushProfile};
+use passive_impedance::engine::push::HandForce;
+use passive_impedance::engine::scenery::{Obstacle, ObstacleShape};
 use std::sync::Arc;
+use std::time::Duration;
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda_arm.urdf");
-    let model = Arc::new(RobotModel::from_urdf_file(urdf, "panda_hand_tcp")?);
+/// The Panda the app spawns.
+#[derive(Resource)]
+struct PandaModel(Arc<RobotModel>);
+
+/// The kinematic box the app moves.
+#[derive(Component)]
+struct MovingBox;
+
+fn setup(mut commands: Commands, panda: Res<PandaModel>) {
     let deg = std::f64::consts::PI / 180.0;
     let q0: Vec<f64> = [0.0, -30.0, 0.0, -120.0, 0.0, 90.0, 45.0].iter().map(|d| d * deg).collect();
-
-    // One control period (1 ms) per App::update; the physics world has the model's gravity.
-    let mut app = bevy_app::App::new();
-    app.add_plugins(PassiveImpedancePlugin {
-        gravity: model.gravity(),
-        timing: ControlTiming { dt: 1e-3, substeps: 1 },
-        solver_iterations: 4,
-    });
-
-    // A box below the hand, its top at z = 0.42 m: the hold target is 2 cm inside it, so the
-    // hand (a capsule of 3 cm radius) presses on it.
-    add_obstacle(
-        app.world_mut(),
-        &Obstacle {
-            shape: ObstacleShape::Cuboid {
-                half_extents: [0.15, 0.15, 0.1],
-            },
-            position: [0.4, 0.0, 0.32],
-            rpy: [0.0; 3],
-            friction: 0.0,
-        },
-    );
-
     let params = ControllerParams {
         primary: PrimaryTask {
             coordinates: vec![Coordinate::X, Coordinate::Y, Coordinate::Z],
-            target: vec![0.385, 0.0, 0.40],
+            target: vec![0.385, 0.0, 0.52],
             stiffness: Stiffness::varying(
                 400.0,
                 Profile::Sinusoid {
@@ -65,55 +59,94 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
         singularity: Default::default(),
     };
-    // A hand pushes the elbow sideways at t = 1 s: 40 N at the peak, 0.4 s long.
-    let push = Push {
-        link: "panda_link4".into(),
-        point: [0.0; 3],
-        direction: [0.0, 1.0, 0.0],
-        peak: 40.0,
-        onset: 1.0,
-        duration: 0.4,
-        profile: PushProfile::MinimumJerk,
-    };
-    let pushes = vec![push.resolve(&model).map_err(|(field, why)| format!("push.{field}: {why}"))?];
-    let arm = spawn_arm(
-        app.world_mut(),
-        ArmSpawn {
-            model: model.clone(),
-            params,
-            q0: q0.clone(),
-            qd0: vec![0.0; 7],
-            options: ArmOptions::default(),
-            pushes,
-            log: false,
-        },
-    )?;
+    commands.spawn((
+        Arm::new(panda.0.clone()),
+        ArmController(params),
+        InitialJointState::at_rest(q0),
+        HandForces::default(),
+    ));
+    // A box below the hand, moved up into it by `lift_box`.
+    let start = Isometry3::translation(0.385, 0.0, 0.30);
+    commands.spawn((
+        MovingBox,
+        ObstacleCollider(Obstacle::fixed(
+            ObstacleShape::Cuboid {
+                half_extents: [0.1, 0.1, 0.1],
+            },
+            [0.0; 3],
+        )),
+        ObstaclePose(start),
+    ));
+}
 
-    println!(
-        "{:>6} {:>10} {:>10} {:>10} {:>10} {:>11} {:>10} {:>10}",
-        "t [s]", "S_o [J]", "tank [J]", "W_push", "W_contact", "residual", "|F_c| [N]", "e1 [mm]"
-    );
-    for tick in 0..3000 {
-        app.update();
-        if tick % 250 == 249 {
-            let world = app.world();
-            let ledger = world.get::<EnergyLedger>(arm).expect("the arm has a ledger");
-            let row = ledger.last.as_ref().expect("one period ran");
-            let controller = &world.get::<ImpedanceController>(arm).expect("the arm has a controller").0;
-            println!(
-                "{:>6.2} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>11.2e} {:>10.2} {:>10.2}",
-                row.t,
-                row.total_energy,
-                row.tank_energy,
-                row.external_work_push,
-                row.external_work_contact,
-                row.energy_residual,
-                row.contact_force.norm(),
-                1e3 * controller.diagnostics().primary_error
-            );
+/// Raises the box by 5 cm over a second, from t = 1 s: it meets the hand and pushes it up.
+fn lift_box(clock: Res<SimClock>, mut boxes: Query<&mut ObstaclePose, With<MovingBox>>) {
+    let rise = 0.05 * ((clock.t - 1.0).clamp(0.0, 1.0));
+    for mut pose in &mut boxes {
+        pose.0 = Isometry3::translation(0.385, 0.0, 0.30 + rise);
+    }
+}
+
+/// A "mouse drag" on the elbow (panda_link4) between 2 and 2.4 s.
+fn drag_elbow(clock: Res<SimClock>, panda: Res<PandaModel>, mut arms: Query<&mut HandForces>) {
+    let body = panda.0.frames()[panda.0.frame_index("panda_link4").expect("the Panda has link 4")]
+        .body
+        .expect("a moving link");
+    for mut hands in &mut arms {
+        hands.0.clear();
+        if (2.0..2.4).contains(&clock.t) {
+            hands.0.push(HandForce {
+                body,
+                point: Vector3::zeros(),
+                force: Vector3::new(0.0, 25.0, 0.0),
+            });
         }
     }
-    let state = app.world().get::<JointState>(arm).expect("joint state");
-    println!("final q [deg] = {:.2?}", state.q.iter().map(|x| x / deg).collect::<Vec<_>>());
+}
+
+/// Prints the ledger every 0.25 s of simulated time.
+fn print_ledger(clock: Res<SimClock>, arms: Query<(&ArmSample, Option<&ArmFaulted>)>, mut next: Local<f64>) {
+    if clock.t < *next {
+        return;
+    }
+    *next += 0.25;
+    for (sample, fault) in &arms {
+        let (d, l) = (&sample.0.control, &sample.0.ledger);
+        println!(
+            "{:>6.2} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>11.2e} {:>10.2} {:>8.2}{}",
+            d.t,
+            d.total_energy,
+            d.tank_energy,
+            l.external_work_push,
+            l.external_work_contact,
+            l.energy_residual,
+            l.contact_force.norm(),
+            1e3 * d.primary_error,
+            fault.map_or(String::new(), |f| format!("  FAULT: {}", f.0))
+        );
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda_arm.urdf");
+    let panda = Arc::new(RobotModel::from_urdf_file(urdf, "panda_hand_tcp")?);
+    let mut app = App::new();
+    app.add_plugins((TimePlugin, TransformPlugin, PassiveImpedancePlugin::default()))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
+        .insert_resource(PandaModel(panda))
+        .add_systems(Startup, setup)
+        .add_systems(FixedUpdate, (lift_box, drag_elbow).before(PassiveImpedanceSet::SyncBackend))
+        .add_systems(Update, print_ledger);
+    app.finish();
+    app.cleanup();
+    println!(
+        "{:>6} {:>10} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8}",
+        "t [s]", "S_o [J]", "tank [J]", "W_push", "W_contact", "residual", "|F_c| [N]", "e1 [mm]"
+    );
+    for _ in 0..(60 * 3) {
+        app.update();
+    }
+    let clock = *app.world().resource::<SimClock>();
+    println!("{} control periods in 3 s of app time (180 frames)", clock.ticks);
     Ok(())
 }

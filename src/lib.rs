@@ -4,17 +4,44 @@
 //! energy tank (Michel, Ott, Lee: "Passivity-based variable impedance control for redundant
 //! manipulators").
 //!
-//! Layers, with dependencies pointing one way: [`model`] (robot models and rigid-body dynamics,
-//! checked against Pinocchio) ← control ← simulation, scenes and the rapier/ECS plant.
+//! Layers, with dependencies pointing one way (each uses only those to its left):
+//!
+//! ```text
+//! model ← control ← engine::{reference, rapier*} ← report ← scene ← sweep* ← CLI*
+//!                               ↖ bevy* (the plugin, on engine::rapier)
+//! ```
+//!
+//! (* behind the features `rapier`, `bevy`, `sweep`, `cli`; `plot` draws the figures.)
+//! [`model`] and [`control`] know nothing of rapier or bevy. `report` does not depend on
+//! `scene`: the scene runner streams [`engine::Sample`]s into a [`report::RunSink`].
 
-pub mod claims;
 pub mod control;
-pub mod ecs;
+pub mod engine;
+pub mod error;
+pub mod limits;
 pub mod model;
-pub mod plant;
-pub mod plot;
-pub mod push;
+pub mod report;
 pub mod scene;
-pub mod sim;
+pub mod text;
+
+#[cfg(feature = "bevy")]
+pub mod bevy;
 
 pub use model::{Data, RobotModel};
+
+/// The types most programs need.
+pub mod prelude {
+    #[cfg(feature = "bevy")]
+    pub use crate::bevy::{Arm, ArmController, InitialJointState, PassiveImpedanceConfig, PassiveImpedancePlugin, PassiveImpedanceSet};
+    pub use crate::control::{
+        ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, FaultReaction, Gain, NullSpaceTask,
+        PrimaryTask, Profile, Stiffness, TankLayout, TankParams,
+    };
+    pub use crate::engine::Sample;
+    #[cfg(feature = "rapier")]
+    pub use crate::engine::rapier::{ArmOptions, Obstacle, ObstacleShape, Push, PushProfile, RapierSim};
+    pub use crate::engine::reference::ReferenceSimulator;
+    pub use crate::error::FieldError;
+    pub use crate::model::{Data, ModelError, RobotModel};
+    pub use crate::scene::{LoadedScene, Scene, SceneError};
+}

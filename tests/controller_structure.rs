@@ -51,7 +51,7 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
         },
     );
     let mut c = Controller::new(model.clone(), p.clone(), q).unwrap();
-    let mut st = c.state.clone();
+    let mut st = c.state().clone();
     st.null_state.copy_from_slice(xhat);
     let t = 0.37;
     let d = c.evaluate(t, q, qd, &st, FlowScales::ONE).unwrap().clone();
@@ -59,7 +59,8 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
     // (tests/singularity.rs covers that region).
     let w0 = p.singularity.threshold;
     prop_assume!(d.task_conditioning >= w0 && d.split_conditioning >= w0, "damped region");
-    let qdd = c.plant_acceleration(None).clone();
+    let mut qdd = DVector::zeros(n);
+    c.plant_acceleration(None, &mut qdd);
     let dy = c.dynamics();
     let (mm, cc) = (dy.mass_matrix.clone(), dy.coriolis_matrix.clone());
     let j1 = dy.jacobian.rows(0, m).into_owned();
@@ -127,7 +128,10 @@ proptest! {
         check(RobotModel::planar_4r(), 2, &q, &qd, &xh)?;
     }
     #[test]
-    fn panda_structure(q in prop::collection::vec(-1.5f64..1.5, 7), qd in prop::collection::vec(-1.0f64..1.0, 7), xh in prop::collection::vec(-1.0f64..1.0, 7)) {
-        check(common::panda(), 3, &q, &qd, &xh)?;
+    fn panda_structure(u in prop::collection::vec(0.0f64..1.0, 7), qd in prop::collection::vec(-1.0f64..1.0, 7), xh in prop::collection::vec(-1.0f64..1.0, 7)) {
+        // States within the joint limits (the controller refuses measurements far beyond them).
+        let panda = common::panda();
+        let q: Vec<f64> = panda.joints().iter().zip(&u).map(|(j, u)| j.limits.lower + u * (j.limits.upper - j.limits.lower)).collect();
+        check(panda, 3, &q, &qd, &xh)?;
     }
 }

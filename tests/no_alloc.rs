@@ -136,7 +136,7 @@ fn reference_simulator_step_allocates_nothing() {
         // A nearly full tank with refill: the steps must cap the refill at S_max (bisection).
         let (c, q0) = controller_for(model, m, 40.0 - 1e-7, 0.8);
         let qd = vec![0.3; q0.len()];
-        let mut sim = passive_impedance::sim::ReferenceSimulator::new(c, &q0, &qd).unwrap();
+        let mut sim = passive_impedance::engine::reference::ReferenceSimulator::new(c, &q0, &qd).unwrap();
         sim.step(1e-3).unwrap();
         let count = allocations(|| {
             for _ in 0..50 {
@@ -152,17 +152,20 @@ fn reference_simulator_step_allocates_nothing() {
 /// does, and is counted for the record.
 #[test]
 fn ecs_tick_allocations() {
-    use passive_impedance::ecs::*;
+    use passive_impedance::bevy::*;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron");
     let loaded = passive_impedance::scene::Scene::load(&path).unwrap();
-    let (mut world, mut schedule, _) = passive_impedance::scene::run::rapier_world(&loaded, &loaded.variants[0].2, &[], false).unwrap();
+    let (mut world, mut schedule, _) = scene_world(&loaded, &loaded.variants[0].params, &[], false).unwrap();
     for _ in 0..1100 {
         schedule.run(&mut world); // warm up, into the first push (t = 1 s)
     }
     // The arm's own systems, without the physics step, must not allocate.
-    use bevy_ecs::schedule::IntoScheduleConfigs;
     let mut ours = bevy_ecs::schedule::Schedule::default();
-    ours.add_systems((push_forces, read_state, control, apply_torques, ledger, advance_clock).chain());
+    ours.configure_sets(PassiveImpedancePlugin::sets());
+    use PassiveImpedanceSet::*;
+    for set in [SyncBackend, ExternalForces, ReadState, Control, ApplyTorques, Ledger, Writeback] {
+        ours.add_systems(PassiveImpedancePlugin::get_systems(set));
+    }
     ours.run(&mut world);
     let arm_systems = allocations(|| {
         for _ in 0..100 {

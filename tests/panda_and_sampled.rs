@@ -12,30 +12,27 @@ use std::sync::Arc;
 fn panda_primary_error_converges_and_s_o_never_increases() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/panda_variable_stiffness.ron");
     let loaded = Scene::load(&path).unwrap();
-    let tank = loaded.scene.controller.tank.clone();
+    let tank = loaded.variants[0].params.tank.clone();
     let run = simulate(&loaded).unwrap();
     for log in &run.logs {
-        let e0 = log.rows[0].primary_error;
-        let e_end = log.rows.last().unwrap().primary_error;
+        let e0 = log.samples[0].control.primary_error;
+        let e_end = log.samples.last().unwrap().control.primary_error;
         assert!(e0 > 0.05, "the scene should start away from the target ({e0} m)");
         assert!(e_end < 1e-4 * e0, "{}: primary error {e0:.3} → {e_end:.3e} m", log.name);
         // The null-space target conflicts with the primary task: its error cannot vanish.
-        assert!(log.rows.last().unwrap().null_error > 0.1);
+        assert!(log.samples.last().unwrap().control.null_error > 0.1);
         // The stiffness varies on both levels.
         assert!(log.summary.max_primary_stiffness_departure < 1e-9 || log.name == "no_refill");
-        let k2 = log.rows.last().unwrap().null_stiffness_desired;
+        let k2 = log.samples.last().unwrap().control.null_stiffness_desired;
         assert!((k2 - 20.0).abs() < 1e-12, "null stiffness should end at 10 + 10");
-        for w in log.rows.windows(2) {
-            let inc = w[1].total_energy - w[0].total_energy;
-            assert!(inc <= 1e-8, "{}: S_o rose by {inc:.3e} J at t = {}", log.name, w[1].t);
+        for w in log.samples.windows(2) {
+            let inc = w[1].control.total_energy - w[0].control.total_energy;
+            assert!(inc <= 1e-8, "{}: S_o rose by {inc:.3e} J at t = {}", log.name, w[1].t());
         }
-        for r in &log.rows {
-            let per_tank = if log.name == "per_level" {
-                r.tank_energy / 2.0
-            } else {
-                r.tank_energy
-            };
-            assert!(per_tank >= tank.s_min - 1e-12 && r.tank_energy <= 2.0 * tank.s_max);
+        for r in &log.samples {
+            let e = r.control.tank_energy;
+            let per_tank = if log.name == "per_level" { e / 2.0 } else { e };
+            assert!(per_tank >= tank.s_min - 1e-12 && e <= 2.0 * tank.s_max);
         }
         eprintln!(
             "{}: e1 {e0:.3} → {e_end:.2e} m, min tank {:.3} J",
@@ -103,7 +100,7 @@ fn sampled_controller_keeps_the_tank_in_range_exactly() {
                 let t = k as f64 * 1e-3;
                 c.step(t, &q(t), &qd(t), 1e-3).unwrap();
                 for i in 0..tp.count() {
-                    let s = c.state.tank.energy[i];
+                    let s = c.state().tank.energy[i];
                     below += (s < tp.s_min) as usize;
                     above += (s > tp.s_max) as usize;
                     touched |= s < tp.s_min + 1e-3 || s > tp.s_max - 1e-3;
@@ -123,13 +120,16 @@ fn controller_rejects_bad_input_without_panicking() {
     let model = Arc::new(passive_impedance::RobotModel::planar_4r());
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_experiment_1.ron")).unwrap();
     let loaded = Scene::load_str(&text, Path::new("scenes/paper_experiment_1.ron")).unwrap();
-    let params = loaded.variants[1].2.clone();
+    let params = loaded.variants[1].params.clone();
     let mut c = Controller::new(model.clone(), params.clone(), &loaded.q0).unwrap();
-    assert!(matches!(c.step(0.0, &[0.0; 3], &[0.0; 4], 1e-3), Err(ControlError::State(_))));
+    assert!(matches!(c.step(0.0, &[0.0; 3], &[0.0; 4], 1e-3), Err(ControlError::Length { .. })));
     assert!(matches!(
         c.step(0.0, &[0.0, f64::NAN, 0.0, 0.0], &[0.0; 4], 1e-3),
-        Err(ControlError::State(_))
+        Err(ControlError::NotFinite { .. })
     ));
-    assert!(matches!(c.step(0.0, &loaded.q0, &[0.0; 4], 0.0), Err(ControlError::TimeStep(_))));
+    assert!(matches!(
+        c.step(0.0, &loaded.q0, &[0.0; 4], 0.0),
+        Err(ControlError::TimeStep { .. })
+    ));
     assert!(Controller::new(model, params, &[0.0; 2]).is_err());
 }

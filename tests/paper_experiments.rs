@@ -1,15 +1,16 @@
 //! The paper's two experiments (scenes/paper_experiment_*.ron) on the RK4 reference simulator:
 //! passivity to integration precision and every claim of Figs. 3 and 4.
 
-use passive_impedance::claims::{ENERGY_STEP_TOLERANCE, paper_claims};
+use passive_impedance::report::SceneRun;
+use passive_impedance::report::claims::{ENERGY_STEP_TOLERANCE, paper_claims};
 use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::{SceneRun, simulate};
+use passive_impedance::scene::run::simulate;
 use std::path::Path;
 
 fn run(name: &str) -> (SceneRun, passive_impedance::control::TankParams) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name);
     let loaded = Scene::load(&path).unwrap();
-    let tank = loaded.scene.controller.tank.clone();
+    let tank = loaded.variants[0].params.tank.clone();
     (simulate(&loaded).unwrap(), tank)
 }
 
@@ -20,35 +21,30 @@ fn paper_experiments_reproduce_the_claims() {
     // Passivity, straight from the logs: in every tank-on case S_o never increases from one
     // step to the next by more than 1e-8 J, and the tank stays in [S_min, S_max].
     for log in exp1.logs.iter().chain(&exp2.logs) {
-        assert_eq!(log.rows.len(), 3001);
+        assert_eq!(log.samples.len(), 3001);
         if !log.summary.tank_enabled {
             continue;
         }
-        for w in log.rows.windows(2) {
-            let inc = w[1].total_energy - w[0].total_energy;
+        for w in log.samples.windows(2) {
+            let inc = w[1].control.total_energy - w[0].control.total_energy;
             assert!(
                 inc <= ENERGY_STEP_TOLERANCE,
                 "{}: S_o rose by {inc:.3e} J at t = {}",
                 log.name,
-                w[1].t
+                w[1].t()
             );
         }
-        for r in &log.rows {
-            assert!(
-                r.tank_energy >= tank.s_min && r.tank_energy <= tank.s_max,
-                "{}: tank {} at t = {}",
-                log.name,
-                r.tank_energy,
-                r.t
-            );
+        for r in &log.samples {
+            let e = r.control.tank_energy;
+            assert!(e >= tank.s_min && e <= tank.s_max, "{}: tank {e} at t = {}", log.name, r.t());
         }
     }
     // Case 1a is not passive: S_o climbs back up by more than 0.5 J.
     let a = exp1.variant("1a").unwrap();
     let mut lo = f64::INFINITY;
-    let rise = a.rows.iter().map(|r| {
-        lo = lo.min(r.total_energy);
-        r.total_energy - lo
+    let rise = a.samples.iter().map(|r| {
+        lo = lo.min(r.control.total_energy);
+        r.control.total_energy - lo
     });
     assert!(rise.fold(0.0, f64::max) > 0.5);
     let claims = paper_claims(&exp1, &exp2, tank.s_min, tank.s_max).unwrap();
@@ -66,9 +62,6 @@ fn running_twice_gives_bit_identical_logs() {
     let (a, _) = run("paper_experiment_2.ron");
     let (b, _) = run("paper_experiment_2.ron");
     for (x, y) in a.logs.iter().zip(&b.logs) {
-        assert_eq!(
-            passive_impedance::scene::run::csv(x, &a.joint_names),
-            passive_impedance::scene::run::csv(y, &b.joint_names)
-        );
+        assert_eq!(a.csv(x), b.csv(y));
     }
 }

@@ -1,16 +1,19 @@
-//! The rapier plant and the bevy_ecs plugin: model against engine, passivity under pushes and
+//! The rapier plant and the bevy_ecs systems: model against engine, passivity under pushes and
 //! contacts with the energy ledger, what the tank prevents, several arms in one world,
-//! determinism, the paper's experiments against the reference simulator, and the App plugin.
+//! determinism, the ECS systems against the plain driver, and the paper's experiments against
+//! the reference simulator.
 
 mod common;
 use nalgebra::Vector3;
-use passive_impedance::claims::paper_claims;
-use passive_impedance::ecs::*;
+use passive_impedance::bevy::{ArmLog, scene_world};
+use passive_impedance::engine::Sample;
+use passive_impedance::engine::rapier::*;
 use passive_impedance::model::dynamics::*;
-use passive_impedance::plant::*;
-use passive_impedance::push::{Push, PushProfile, ResolvedPush};
+use passive_impedance::report::SceneRun;
+use passive_impedance::report::claims::paper_claims;
+use passive_impedance::report::max_rise;
 use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::{SceneRun, csv, max_rise, simulate};
+use passive_impedance::scene::run::simulate;
 use passive_impedance::{Data, RobotModel};
 use std::path::Path;
 use std::sync::Arc;
@@ -100,13 +103,7 @@ fn contact_torque_balances_gravity_at_rest() {
     let model = Arc::new(RobotModel::planar_4r());
     let mut w = new_world(model.gravity(), 1e-3, 8);
     // Floor just below the stretched arm (capsule radius 0.03).
-    Obstacle {
-        shape: ObstacleShape::HalfSpace { normal: [0.0, 1.0, 0.0] },
-        position: [0.0, -0.031, 0.0],
-        rpy: [0.0; 3],
-        friction: 0.0,
-    }
-    .insert(&mut w);
+    Obstacle::fixed(ObstacleShape::HalfSpace { normal: [0.0, 1.0, 0.0] }, [0.0, -0.031, 0.0]).insert(&mut w);
     let arm = RapierArm::spawn(&mut w, model.clone(), &ArmOptions::default(), &[0.0; 4], &[0.0; 4]).unwrap();
     let (mut q, mut qd) = (vec![0.0; 4], vec![0.0; 4]);
     let mut data = Data::new(&model);
@@ -146,35 +143,27 @@ fn passivity_under_pushes_and_contacts() {
         ("contact_wall.ron", &["tank_on"][..], "tank_off"),
     ] {
         let loaded = scene(name);
-        let tank = loaded.scene.controller.tank.clone();
+        let tank = loaded.variants[0].params.tank.clone();
         let result = simulate(&loaded).unwrap();
         for log in &result.logs {
-            for r in &log.rows {
-                assert!(
-                    r.q.iter().chain(&r.qd).chain(&r.tau).all(|x| x.is_finite())
-                        && r.total_energy.is_finite()
-                        && r.energy_residual.is_finite()
-                );
+            for r in &log.samples {
+                assert!(r.first_non_finite().is_none());
             }
         }
         for v in on {
             let log = result.variant(v).unwrap();
             let s = &log.summary;
-            let ctrl = max_rise(log.rows.iter().map(|r| r.energy_residual - r.engine_residual));
-            let total = max_rise(log.rows.iter().map(|r| r.energy_residual));
+            let ctrl = max_rise(log.samples.iter().map(|r| r.ledger.controller_residual()));
+            let total = max_rise(log.samples.iter().map(|r| r.ledger.energy_residual));
             assert!(ctrl <= 1e-9, "{name}/{v}: the controller made {ctrl:.3e} J");
             assert!(
                 total <= s.max_engine_residual_window + 1e-9,
                 "{name}/{v}: {total:.3e} J made, engine residual {:.3e}",
                 s.max_engine_residual_window
             );
-            for r in &log.rows {
-                assert!(
-                    r.tank_energy >= tank.s_min && r.tank_energy <= tank.s_max,
-                    "{name}/{v}: tank {} at {}",
-                    r.tank_energy,
-                    r.t
-                );
+            for r in &log.samples {
+                let e = r.control.tank_energy;
+                assert!(e >= tank.s_min && e <= tank.s_max, "{name}/{v}: tank {e} at {}", r.t());
             }
             assert!(
                 s.final_external_work_push.abs() + s.final_external_work_contact.abs() > 0.01,
@@ -210,7 +199,7 @@ fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
         o.insert(&mut w);
     }
     let arm = RapierArm::spawn(&mut w, model.clone(), &settings.arm, &loaded.q0, &loaded.qd0).unwrap();
-    let push = Push {
+    let push = passive_impedance::engine::push::Push {
         link: "ee".into(),
         point: [0.0; 3],
         direction: [1.0, 0.2, 0.0],
@@ -292,23 +281,19 @@ fn uncontrolled_engine_residual(
 fn running_a_rapier_scene_twice_gives_bit_identical_logs() {
     let (a, b) = (run("push.ron"), run("push.ron"));
     for (x, y) in a.logs.iter().zip(&b.logs) {
-        assert_eq!(csv(x, &a.joint_names), csv(y, &b.joint_names), "{}", x.name);
+        assert_eq!(a.csv(x), b.csv(y), "{}", x.name);
     }
 }
 
-/// Builds a world with the arms (one per base) of push.ron's "refill" variant, runs it, and
-/// returns each arm's ledger rows.
-fn arms_in_one_world(bases: &[[f64; 3]], steps: usize) -> Vec<Vec<LedgerRow>> {
+/// Builds a bevy world with the arms (one per base) of push.ron's "refill" variant, runs it,
+/// and returns each arm's samples.
+fn arms_in_one_world(bases: &[[f64; 3]], steps: usize) -> Vec<Vec<Sample>> {
     let loaded = scene("push.ron");
-    let (mut world, mut schedule, entities) =
-        passive_impedance::scene::run::rapier_world(&loaded, &loaded.variants[0].2, bases, true).unwrap();
+    let (mut world, mut schedule, entities) = scene_world(&loaded, &loaded.variants[0].params, bases, true).unwrap();
     for _ in 0..steps {
         schedule.run(&mut world);
     }
-    entities
-        .iter()
-        .map(|e| world.get::<ArmLog>(*e).unwrap().rows.iter().map(|r| r.1.clone()).collect())
-        .collect()
+    entities.iter().map(|e| world.get::<ArmLog>(*e).unwrap().0.clone()).collect()
 }
 
 #[test]
@@ -318,13 +303,13 @@ fn two_arms_in_one_world_give_the_same_logs_as_each_alone() {
     let alone_far = arms_in_one_world(&[[0.0, 0.0, 1.0]], steps);
     let together = arms_in_one_world(&[[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], steps);
     assert_eq!(together[0].len(), steps);
-    let same = |a: &[LedgerRow], b: &[LedgerRow]| {
+    let same = |a: &[Sample], b: &[Sample]| {
         a.iter()
             .zip(b)
             .map(|(x, y)| {
-                (x.total_energy - y.total_energy)
+                (x.control.total_energy - y.control.total_energy)
                     .abs()
-                    .max((x.external_work_push - y.external_work_push).abs())
+                    .max((x.ledger.external_work_push - y.ledger.external_work_push).abs())
             })
             .fold(0.0, f64::max)
     };
@@ -333,7 +318,29 @@ fn two_arms_in_one_world_give_the_same_logs_as_each_alone() {
     eprintln!("two arms vs alone: max |ΔS_o|, |ΔW| = {d0:.2e}, {d1:.2e} J");
     assert_eq!(d0, 0.0);
     assert_eq!(d1, 0.0);
-    assert!(together[0].last().unwrap().external_work_push.abs() > 0.1, "the arms were pushed");
+    assert!(
+        together[0].last().unwrap().ledger.external_work_push.abs() > 0.1,
+        "the arms were pushed"
+    );
+}
+
+/// The bevy systems are thin: the ECS world of push.ron gives exactly the samples of the plain
+/// driver that the scene runner uses, every period, every variant.
+#[test]
+fn ecs_systems_equal_the_plain_driver() {
+    let loaded = scene("push.ron");
+    let driver = simulate(&loaded).unwrap();
+    for (v, log) in loaded.variants.iter().zip(&driver.logs) {
+        let (mut world, mut schedule, arms) = scene_world(&loaded, &v.params, &[], true).unwrap();
+        for _ in 0..loaded.steps {
+            schedule.run(&mut world);
+        }
+        let ecs = &world.get::<ArmLog>(arms[0]).unwrap().0;
+        assert_eq!(ecs.len(), log.samples.len());
+        for (k, (a, b)) in ecs.iter().zip(&log.samples).enumerate() {
+            assert_eq!(a, b, "{}: period {k} differs", v.name);
+        }
+    }
 }
 
 /// The paper's experiments on rapier agree with the reference simulator. Tolerance: rapier's
@@ -349,48 +356,20 @@ fn paper_experiments_on_rapier_agree_with_the_reference() {
     ] {
         let (a, b) = (run(reference), run(rapier));
         for (x, y) in a.logs.iter().zip(&b.logs) {
-            let e1 = passive_impedance::claims::max_difference(x, y, |r| r.primary_error);
-            let e2 = passive_impedance::claims::max_difference(x, y, |r| r.null_error);
+            let e1 = passive_impedance::report::claims::max_difference(x, y, |r| r.control.primary_error);
+            let e2 = passive_impedance::report::claims::max_difference(x, y, |r| r.control.null_error);
             eprintln!("{}: rapier − reference: max |Δe1| = {e1:.2e} m, max |Δe2| = {e2:.2e} rad", x.name);
-            assert!(e1 < 0.02 * x.rows[0].primary_error && e2 < 0.05, "{}: {e1} m, {e2} rad", x.name);
+            assert!(
+                e1 < 0.02 * x.samples[0].control.primary_error && e2 < 0.05,
+                "{}: {e1} m, {e2} rad",
+                x.name
+            );
         }
         runs.push(b);
     }
-    let tank = scene("paper_experiment_1_rapier.ron").scene.controller.tank;
+    let tank = scene("paper_experiment_1_rapier.ron").variants[0].params.tank.clone();
     for c in paper_claims(&runs[0], &runs[1], tank.s_min, tank.s_max).unwrap() {
         eprintln!("rapier: [{}] {}: {}", if c.holds { "holds" } else { "FAILS" }, c.id, c.measured);
         assert!(c.holds, "on rapier, claim {} fails: {}", c.id, c.measured);
     }
-}
-
-/// The plugin in a bevy_app App, the way a user's app embeds it.
-#[test]
-fn plugin_runs_inside_a_bevy_app() {
-    let mut app = bevy_app::App::new();
-    app.add_plugins(PassiveImpedancePlugin {
-        gravity: Vector3::new(0.0, -9.81, 0.0),
-        ..Default::default()
-    });
-    let loaded = scene("push.ron");
-    let spec = ArmSpawn {
-        model: loaded.model.clone(),
-        params: loaded.variants[0].2.clone(),
-        q0: loaded.q0.clone(),
-        qd0: loaded.qd0.clone(),
-        options: ArmOptions::default(),
-        pushes: loaded.pushes.clone(),
-        log: false,
-    };
-    let e = spawn_arm(app.world_mut(), spec).unwrap();
-    for _ in 0..1500 {
-        app.update();
-    }
-    let clock = *app.world().resource::<SimClock>();
-    assert_eq!(clock.ticks, 1500);
-    let ledger = app.world().get::<EnergyLedger>(e).unwrap();
-    let row = ledger.last.clone().unwrap();
-    assert!((row.t - 1.499).abs() < 1e-9);
-    assert!(row.external_work_push > 0.0, "the first push (t = 1 s) did work");
-    let c = app.world().get::<ImpedanceController>(e).unwrap();
-    assert!(c.0.diagnostics().primary_error < 0.05);
 }

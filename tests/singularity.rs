@@ -3,7 +3,7 @@
 
 use passive_impedance::RobotModel;
 use passive_impedance::control::*;
-use passive_impedance::sim::ReferenceSimulator;
+use passive_impedance::engine::reference::ReferenceSimulator;
 use std::sync::Arc;
 
 fn params(target: [f64; 2], k1: Profile) -> ControllerParams {
@@ -48,7 +48,7 @@ fn run(q0: [f64; 4], target: [f64; 2]) -> (f64, f64, f64) {
     let (mut max_tau, mut max_inc, mut min_w) = (0.0f64, f64::NEG_INFINITY, 1.0f64);
     let mut prev = None;
     for _ in 0..2000 {
-        let d = sim.step(1e-3).unwrap();
+        let d = sim.step(1e-3).unwrap().control.clone();
         assert!(d.torque.iter().all(|t| t.is_finite()), "torque not finite at t = {}", d.t);
         max_tau = max_tau.max(d.torque.abs().max());
         min_w = min_w.min(d.task_conditioning);
@@ -56,8 +56,8 @@ fn run(q0: [f64; 4], target: [f64; 2]) -> (f64, f64, f64) {
             max_inc = f64::max(max_inc, d.total_energy - p);
         }
         prev = Some(d.total_energy);
-        let tp = sim.controller.tank_params();
-        let s = sim.controller.state.tank.energy[0];
+        let tp = sim.controller().tank_params();
+        let s = sim.controller().state().tank.energy[0];
         assert!(s >= tp.s_min && s <= tp.s_max);
     }
     (max_tau, max_inc, min_w)

@@ -25,8 +25,11 @@ fn missing_file_names_the_path() {
 #[test]
 fn malformed_xml() {
     let e = load("<robot name='r'><link name='a'>", "a").unwrap_err();
-    assert!(matches!(e, ModelError::Urdf { .. }), "{e}");
-    assert!(e.to_string().starts_with("test.urdf: malformed URDF"), "{e}");
+    assert!(matches!(e, ModelError::Xml { .. }), "{e}");
+    assert!(
+        e.to_string().starts_with("test.urdf:1:") && e.to_string().contains("malformed XML"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -49,21 +52,21 @@ fn unsupported_joint_type() {
 #[test]
 fn zero_axis_is_rejected() {
     let e = load(&one("revolute", "0 0 0"), "b").unwrap_err();
-    assert!(e.to_string().contains("joint 'j', field 'axis'"), "{e}");
+    assert!(e.to_string().contains("joint 'j': axis:"), "{e}");
 }
 
 #[test]
 fn negative_mass_is_rejected() {
     let xml = one("revolute", "0 0 1").replace(r#"<mass value="1"/>"#, r#"<mass value="-2"/>"#);
     let e = load(&xml, "b").unwrap_err();
-    assert!(e.to_string().contains("link 'b', field 'mass'"), "{e}");
+    assert!(e.to_string().contains("link 'b': mass:"), "{e}");
 }
 
 #[test]
 fn non_psd_inertia_is_rejected() {
     let xml = one("revolute", "0 0 1").replace(r#"ixx="1""#, r#"ixx="-1""#);
     let e = load(&xml, "b").unwrap_err();
-    assert!(e.to_string().contains("field 'inertia'"), "{e}");
+    assert!(e.to_string().contains("link 'b': inertia:"), "{e}");
 }
 
 #[test]

@@ -15,41 +15,82 @@
 //! is Christoffel-consistent); using it makes `q̇ᵀ τ_d = 0` hold exactly, not only to round-off
 //! of a computed `Ṅ`. With the null-space task on joint positions (`x₂ = q`, `J₂ = I`),
 //! `v₂ = Zᵀ N q̇` and `ξ = q̇ − v₂ = J₁⁺ J₁ q̇`.
+//!
+//! Every call is a transaction: the inputs are checked against the bounds of
+//! [`crate::limits`], everything is computed into scratch, and the controller's state (x̂₂, the
+//! tank, the memory of the previous sample, the null-space split) changes only if every result
+//! is finite. An `Err` leaves the controller bit-identical to before.
 
+use super::diagnostics::Diagnostics;
+use super::law::{LawInput, LawScratch, NullGains, PrimaryGains};
 use super::params::{ControllerParams, ParamError};
+use super::sampling::SampleMemory;
+use super::structure::{Shared, TaskRows};
 use super::tank::{EnergyTank, TankParams};
-use crate::model::dynamics::compute_all_terms;
-use crate::model::linalg::{NotPositiveDefinite, cholesky_in_place, cholesky_solve_matrix};
-use crate::model::{Data, RobotModel, StateError};
-use nalgebra::{DMatrix, DVector, DVectorView, Matrix3, Matrix3xX, MatrixXx3, Vector3};
+use crate::limits::{JOINT_LIMIT_MARGIN, MAX_CONTROL_DT, MAX_CONTROL_TIME, MAX_JOINT_POSITION, MAX_JOINT_SPEED};
+use crate::model::linalg::cholesky_solve_matrix;
+use crate::model::{Data, RobotModel};
+use nalgebra::{DVector, SMatrix, SVector};
 use std::sync::Arc;
 
-/// Failures of a controller evaluation.
+/// Why the controller refused an evaluation. The controller's state is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ControlError {
-    #[error("invalid state: {0}")]
-    State(#[from] StateError),
-    #[error("mass matrix: {0}")]
-    MassMatrix(NotPositiveDefinite),
-    #[error("null-space inertia Z M Zᵀ: {0}")]
-    NullSpaceInertia(NotPositiveDefinite),
-    #[error("time step {0} is not a finite number > 0")]
-    TimeStep(f64),
+    #[error("{what} has {got} entries, the model has {expected} degrees of freedom")]
+    Length { what: &'static str, expected: usize, got: usize },
+    #[error("measured {what}[{index}] is {value}, not a finite number")]
+    NotFinite { what: &'static str, index: usize, value: f64 },
+    #[error("measured {what}[{index}] = {value:e} is outside the accepted range [{lower:e}, {upper:e}]")]
+    OutOfRange {
+        what: &'static str,
+        index: usize,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("time {t} s is not a finite number within ±{MAX_CONTROL_TIME:e} s")]
+    Time { t: f64 },
+    #[error("time step {dt} s is not in (0, {MAX_CONTROL_DT}] s")]
+    TimeStep { dt: f64 },
+    #[error("the mass matrix is not positive definite at this state (pivot {pivot} is {value:.3e})")]
+    MassMatrix { pivot: usize, value: f64 },
+    #[error("the null-space inertia Z M Zᵀ is not positive definite at this state (pivot {pivot} is {value:.3e})")]
+    NullSpaceInertia { pivot: usize, value: f64 },
+    #[error("the {quantity} is not a finite number at this state")]
+    NonFinite { quantity: &'static str },
+    #[error("controller state: {reason}")]
+    State { reason: String },
 }
 
-/// The controller's own state: the null-space task state x̂₂ and the tank energy.
+/// The controller's own state: the null-space task state x̂₂, the tank energies, and the running
+/// total of the energy the tank could not pay.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerState {
     /// x̂₂, initialised to x₂(0) = q(0).
     pub null_state: DVector<f64>,
     pub tank: EnergyTank,
+    /// Σ of the energy owed to the tank that it could not pay [J].
+    pub unpaid_energy: f64,
 }
 
 impl ControllerState {
     /// Copies another state without allocating.
     pub fn copy_from(&mut self, other: &ControllerState) {
         self.null_state.copy_from(&other.null_state);
-        self.tank.energy = other.tank.energy;
+        self.tank = other.tank;
+        self.unpaid_energy = other.unpaid_energy;
+    }
+
+    fn first_non_finite(&self) -> Option<&'static str> {
+        if !self.null_state.iter().all(|x| x.is_finite()) {
+            Some("null-space state x̂₂")
+        } else if !self.tank.energy.iter().all(|x| x.is_finite()) {
+            Some("tank energy")
+        } else if !self.unpaid_energy.is_finite() {
+            Some("unpaid energy")
+        } else {
+            None
+        }
     }
 }
 
@@ -69,201 +110,69 @@ impl FlowScales {
     };
 }
 
-/// Everything one evaluation computed: the torque, the errors, each energy, each power flow,
-/// the valves and the stiffnesses. Preallocated; overwritten by every evaluation.
+/// The primary task's rows and gains, stored with 3 rows (up to three coordinates) or 6.
 #[derive(Clone, Debug)]
-pub struct Diagnostics {
-    pub t: f64,
-    /// Joint torque command τ.
-    pub torque: DVector<f64>,
-    /// dx̂₂/dt = v₂ + ν.
-    pub null_state_rate: DVector<f64>,
-    /// dS_t/dt of each tank.
-    pub tank_rate: [f64; 2],
-    /// Sum of the positive and of the negative flows into each tank at unit scales.
-    pub tank_fill: [f64; 2],
-    pub tank_drain: [f64; 2],
-    /// Task position x₁ (first m entries).
-    pub primary_position: Vector3<f64>,
-    /// ‖x₁ − x₁d‖.
-    pub primary_error: f64,
-    /// ‖x₂ − x₂d‖.
-    pub null_error: f64,
-    /// ‖x₂ − x̂₂‖.
-    pub deviation: f64,
-    pub kinetic_energy: f64,
-    /// ½ x̃₁ᵀ K₁c x̃₁.
-    pub primary_spring_energy: f64,
-    /// ½ x̃₂ᵀ K₂c x̃₂.
-    pub null_spring_energy: f64,
-    /// Σ S_t.
-    pub tank_energy: f64,
-    /// S_o = kinetic + springs + tank.
-    pub total_energy: f64,
-    pub sigma: f64,
-    pub gamma: f64,
-    pub alpha: f64,
-    pub beta: [f64; 2],
-    /// Damper dissipation ẋ₁ᵀD₁ẋ₁ and v₂ᵀD₂v₂ [W].
-    pub dissipation: [f64; 2],
-    /// Power of the stiffness variations into the tank: σ ẋ₁ᵀK₁d x̃₁, γ v₂ᵀK₂d x̃₂ [W].
-    pub stiffness_power: [f64; 2],
-    /// Power of the projection into the tank: −νᵀK₂c x̃₂ [W].
-    pub projection_power: f64,
-    /// Actual and desired stiffness (first diagonal entry) of both levels.
-    pub primary_stiffness: f64,
-    pub primary_stiffness_desired: f64,
-    pub null_stiffness: f64,
-    pub null_stiffness_desired: f64,
-    /// Conditioning w ∈ [0, 1] of the task inertia and of the null-space split (1 is best).
-    pub task_conditioning: f64,
-    pub split_conditioning: f64,
-    /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction).
-    pub decoupling_power: f64,
-    /// Sampled controller only: energy debited from the tank at this sample for what the held
-    /// torque of the last period delivered beyond the controller's storage, and the running
-    /// total the tank could not pay (it stays at S_min) [J].
-    pub sampling_debit: f64,
-    pub unpaid_sampling_energy: f64,
+enum Primary {
+    Three(Box<(TaskRows<3>, PrimaryGains<3>)>),
+    Six(Box<(TaskRows<6>, PrimaryGains<6>)>),
 }
 
-impl Diagnostics {
-    /// An empty record for a robot with `n` joints.
-    pub fn zeros(n: usize) -> Self {
-        Self {
-            t: 0.0,
-            torque: DVector::zeros(n),
-            null_state_rate: DVector::zeros(n),
-            tank_rate: [0.0; 2],
-            tank_fill: [0.0; 2],
-            tank_drain: [0.0; 2],
-            primary_position: Vector3::zeros(),
-            primary_error: 0.0,
-            null_error: 0.0,
-            deviation: 0.0,
-            kinetic_energy: 0.0,
-            primary_spring_energy: 0.0,
-            null_spring_energy: 0.0,
-            tank_energy: 0.0,
-            total_energy: 0.0,
-            sigma: 1.0,
-            gamma: 1.0,
-            alpha: 1.0,
-            beta: [0.0; 2],
-            dissipation: [0.0; 2],
-            stiffness_power: [0.0; 2],
-            projection_power: 0.0,
-            primary_stiffness: 0.0,
-            primary_stiffness_desired: 0.0,
-            null_stiffness: 0.0,
-            null_stiffness_desired: 0.0,
-            task_conditioning: 1.0,
-            split_conditioning: 1.0,
-            decoupling_power: 0.0,
-            sampling_debit: 0.0,
-            unpaid_sampling_energy: 0.0,
+/// Runs `$body` with `$rows` and `$gains` bound to the primary task's rows and gains, whatever
+/// their row count.
+macro_rules! with_primary {
+    ($primary:expr, |$rows:ident, $gains:ident| $body:expr) => {
+        match $primary {
+            Primary::Three(b) => {
+                let (ref mut $rows, ref $gains) = **b;
+                $body
+            }
+            Primary::Six(b) => {
+                let (ref mut $rows, ref $gains) = **b;
+                $body
+            }
         }
-    }
-}
-
-impl Diagnostics {
-    /// Copies another record without allocating.
-    pub fn copy_from(&mut self, other: &Diagnostics) {
-        let mut torque = std::mem::replace(&mut self.torque, DVector::zeros(0));
-        let mut rate = std::mem::replace(&mut self.null_state_rate, DVector::zeros(0));
-        torque.copy_from(&other.torque);
-        rate.copy_from(&other.null_state_rate);
-        *self = Diagnostics {
-            torque,
-            null_state_rate: rate,
-            ..*other
-        };
-    }
-}
-
-/// Gains and targets resolved once from [`ControllerParams`] (m-dimensional quantities padded
-/// to 3 with zeros).
-#[derive(Clone, Debug)]
-struct Gains {
-    m: usize,
-    sel: [usize; 3],
-    x1d: Vector3<f64>,
-    k1c: Vector3<f64>,
-    k1w: Vector3<f64>,
-    d1: Matrix3<f64>,
-    x2d: DVector<f64>,
-    k2c: DVector<f64>,
-    k2w: DVector<f64>,
-    d2: DMatrix<f64>,
-}
-
-/// The preallocated workspace of one controller.
-#[derive(Clone, Debug)]
-struct Workspace {
-    data: Data,
-    chol_m: DMatrix<f64>,
-    j1: Matrix3xX<f64>,
-    j1dot: Matrix3xX<f64>,
-    y: MatrixXx3<f64>,
-    a: Matrix3xX<f64>,
-    zt: DMatrix<f64>,
-    zm: DMatrix<f64>,
-    chol_ln: DMatrix<f64>,
-    nmat: DMatrix<f64>,
-    az: Matrix3xX<f64>,
-    mu: Matrix3xX<f64>,
-    vn: DVector<f64>,
-    v2: DVector<f64>,
-    xi: DVector<f64>,
-    x2err: DVector<f64>,
-    f2: DVector<f64>,
-    tmp_n: DVector<f64>,
-    tmp_r: DVector<f64>,
-    zf2: DVector<f64>,
-    qdd: DVector<f64>,
-    tau_d: DVector<f64>,
-    prev_q: DVector<f64>,
-    prev_null_state: DVector<f64>,
-    prev_pt: DMatrix<f64>,
-    prev_tau_c: DVector<f64>,
-    prev_alpha: f64,
-    prev_dt: f64,
-    prev_storage: f64,
-    has_prev: bool,
-    x1: Vector3<f64>,
-    xd1: Vector3<f64>,
-    split: [usize; 3],
-    not_split: Vec<usize>,
-    diag: Diagnostics,
-}
-
-/// Conditioning measure of the leading `m × m` block of an SPD `g` (padded with identity):
-/// `w = det^{1/m} / (tr/m)` ∈ [0, 1], and the damping to add: `(1 − w/w₀)² · d_max · tr/m`
-/// below the threshold `w₀`, else 0.
-fn conditioning(g: &Matrix3<f64>, m: usize, threshold: f64, max_damping: f64) -> (f64, f64) {
-    let tr: f64 = (0..m).map(|i| g[(i, i)]).sum::<f64>() / m as f64;
-    if tr <= 0.0 || !tr.is_finite() {
-        return (0.0, max_damping.max(1e-12));
-    }
-    let w = (g.determinant().max(0.0)).powf(1.0 / m as f64) / tr;
-    let w = w.clamp(0.0, 1.0);
-    let lam = if w < threshold {
-        (1.0 - w / threshold).powi(2) * max_damping * tr
-    } else {
-        0.0
     };
-    (w, lam)
 }
 
-/// The controller: model, parameters, state and workspace together.
+/// The controller: model, parameters, state, the memory of the last sample and the scratch.
 #[derive(Clone, Debug)]
 pub struct Controller {
     model: Arc<RobotModel>,
     params: ControllerParams,
-    gains: Gains,
-    /// x̂₂ and the tank; advanced by [`Controller::step`].
-    pub state: ControllerState,
-    ws: Workspace,
+    null: NullGains,
+    primary: Primary,
+    state: ControllerState,
+    memory: SampleMemory,
+    /// The record of the last successful evaluation.
+    diag: Diagnostics,
+    scratch: Scratch,
+}
+
+/// Everything a step writes before it commits.
+#[derive(Clone, Debug)]
+struct Scratch {
+    shared: Shared,
+    law: LawScratch,
+    state: ControllerState,
+    memory: SampleMemory,
+    diag: Diagnostics,
+    /// Δq = q − q⁻.
+    dq: DVector<f64>,
+}
+
+fn primary_gains<const R: usize>(params: &ControllerParams) -> PrimaryGains<R> {
+    let p = &params.primary;
+    let m = p.coordinates.len();
+    let pad = |v: &[f64]| SVector::<f64, R>::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0));
+    let d1m = p.damping.to_matrix(m).expect("validated");
+    let mut d1 = SMatrix::<f64, R, R>::zeros();
+    d1.view_mut((0, 0), (m, m)).copy_from(&d1m);
+    PrimaryGains {
+        x1d: pad(&p.target),
+        k1c: pad(&p.stiffness.constant.diagonal(m).expect("validated")),
+        k1w: pad(&p.stiffness.weights.clone().unwrap_or_else(|| vec![1.0; m])),
+        d1,
+    }
 }
 
 impl Controller {
@@ -271,88 +180,48 @@ impl Controller {
     pub fn new(model: Arc<RobotModel>, params: ControllerParams, q0: &[f64]) -> Result<Self, ParamError> {
         let n = model.nq();
         params.validate(n)?;
-        model.check_vector("q0", q0).map_err(|e| ParamError {
+        check_state(&model, q0, &vec![0.0; n]).map_err(|e| ParamError {
             field: "initial.q".into(),
             reason: e.to_string(),
         })?;
         let p = &params.primary;
         let m = p.coordinates.len();
-        let pad3 = |v: &[f64]| Vector3::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0));
-        let mut sel = [0; 3];
-        for (i, c) in p.coordinates.iter().enumerate() {
-            sel[i] = c.index();
-        }
-        let d1m = p.damping.to_matrix(m).expect("validated");
-        let mut d1 = Matrix3::zeros();
-        d1.view_mut((0, 0), (m, m)).copy_from(&d1m);
+        let sel: Vec<usize> = p.coordinates.iter().map(|c| c.index()).collect();
+        let primary = if m <= 3 {
+            Primary::Three(Box::new((TaskRows::new(&sel, n), primary_gains(&params))))
+        } else {
+            Primary::Six(Box::new((TaskRows::new(&sel, n), primary_gains(&params))))
+        };
         let ns = &params.null_space;
-        let gains = Gains {
-            m,
-            sel,
-            x1d: pad3(&p.target),
-            k1c: pad3(&p.stiffness.constant.diagonal(m).expect("validated")),
-            k1w: pad3(&p.stiffness.weights.clone().unwrap_or_else(|| vec![1.0; m])),
-            d1,
+        let null = NullGains {
             x2d: DVector::from_column_slice(&ns.target),
             k2c: DVector::from_vec(ns.stiffness.constant.diagonal(n).expect("validated")),
             k2w: DVector::from_vec(ns.stiffness.weights.clone().unwrap_or_else(|| vec![1.0; n])),
             d2: ns.damping.to_matrix(n).expect("validated"),
         };
-        let r = n - m;
-        let mut split = [0; 3];
-        for (i, s) in split.iter_mut().enumerate().take(m) {
-            *s = i;
-        }
-        let ws = Workspace {
-            data: Data::new(&model),
-            chol_m: DMatrix::zeros(n, n),
-            j1: Matrix3xX::zeros(n),
-            j1dot: Matrix3xX::zeros(n),
-            y: MatrixXx3::zeros(n),
-            a: Matrix3xX::zeros(n),
-            zt: DMatrix::zeros(n, r),
-            zm: DMatrix::zeros(r, n),
-            chol_ln: DMatrix::zeros(r, r),
-            nmat: DMatrix::zeros(r, n),
-            az: Matrix3xX::zeros(r),
-            mu: Matrix3xX::zeros(r),
-            vn: DVector::zeros(r),
-            v2: DVector::zeros(n),
-            xi: DVector::zeros(n),
-            x2err: DVector::zeros(n),
-            f2: DVector::zeros(n),
-            tmp_n: DVector::zeros(n),
-            tmp_r: DVector::zeros(r),
-            zf2: DVector::zeros(r),
-            qdd: DVector::zeros(n),
-            tau_d: DVector::zeros(n),
-            prev_q: DVector::zeros(n),
-            prev_null_state: DVector::zeros(n),
-            prev_pt: DMatrix::zeros(n, n),
-            prev_tau_c: DVector::zeros(n),
-            prev_alpha: 1.0,
-            prev_dt: 0.0,
-            prev_storage: 0.0,
-            has_prev: false,
-            x1: Vector3::zeros(),
-            xd1: Vector3::zeros(),
-            split,
-            not_split: vec![0; r],
-            diag: Diagnostics::zeros(n),
-        };
         let state = ControllerState {
             null_state: DVector::from_column_slice(q0),
-            tank: EnergyTank::new(params.tank.clone()),
+            tank: EnergyTank::new(&params.tank),
+            unpaid_energy: 0.0,
         };
-        let mut c = Self {
-            model,
-            params,
-            gains,
+        let scratch = Scratch {
+            shared: Shared::new(&model, m),
+            law: LawScratch::new(n, n - m),
+            state: state.clone(),
+            memory: SampleMemory::new(n),
+            diag: Diagnostics::zeros(n),
+            dq: DVector::zeros(n),
+        };
+        Ok(Self {
+            null,
+            primary,
+            memory: SampleMemory::new(n),
+            diag: Diagnostics::zeros(n),
             state,
-            ws,
-        };
-        c.choose_split(true);
-        Ok(c)
+            scratch,
+            params,
+            model,
+        })
     }
 
     pub fn model(&self) -> &Arc<RobotModel> {
@@ -364,150 +233,83 @@ impl Controller {
     pub fn tank_params(&self) -> &TankParams {
         &self.params.tank
     }
-    /// The diagnostics of the last evaluation.
+    /// x̂₂, the tank energies and the unpaid energy.
+    pub fn state(&self) -> &ControllerState {
+        &self.state
+    }
+    /// Replaces the controller state (for example to restore a saved one). Refused unless x̂₂
+    /// has the model's length and finite entries, and every tank is in `[S_min, S_max]`.
+    pub fn set_state(&mut self, state: &ControllerState) -> Result<(), ControlError> {
+        check_controller_state(&self.model, &self.params.tank, state, true)?;
+        self.state.copy_from(state);
+        Ok(())
+    }
+    /// The state, for the reference engine, which integrates it with the plant.
+    pub(crate) fn state_mut(&mut self) -> &mut ControllerState {
+        &mut self.state
+    }
+    /// The record of the last successful evaluation.
     pub fn diagnostics(&self) -> &Diagnostics {
-        &self.ws.diag
+        &self.diag
     }
-    /// The torque of the last evaluation.
+    /// The torque of the last successful evaluation.
     pub fn torque(&self) -> &DVector<f64> {
-        &self.ws.diag.torque
+        &self.diag.torque
     }
-    /// The dynamics workspace of the last evaluation (M, C, g, J at the evaluated state).
+    /// The dynamics workspace of the last evaluation (M, C, g, J at the evaluated state; valid
+    /// after a successful one).
     pub fn dynamics(&self) -> &Data {
-        &self.ws.data
+        &self.scratch.shared.data
     }
 
-    /// One control step of a sampled controller: evaluates the law at (t, q, q̇) with the
-    /// current state, scales the tank flows so that the tank stays in `[S_min, S_max]` over the
-    /// step (refills credited first, then the draining flows scaled down together), and
-    /// advances x̂₂ and the tank by `dt` (the torque is held over the step). Allocates nothing.
+    /// One control step of a sampled controller: closes the books of the last period on the
+    /// measured displacement, evaluates the law at (t, q, q̇), scales the tank flows so that the
+    /// tank stays in `[S_min, S_max]` over the step (refills credited first, then the draining
+    /// flows scaled down together), and advances x̂₂ and the tank by `dt` (the torque is held
+    /// over the step). Allocates nothing; on `Err` nothing changes.
     pub fn step(&mut self, t: f64, q: &[f64], qd: &[f64], dt: f64) -> Result<&Diagnostics, ControlError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(ControlError::TimeStep(dt));
+        if !(dt.is_finite() && dt > 0.0 && dt <= MAX_CONTROL_DT) {
+            return Err(ControlError::TimeStep { dt });
         }
-        self.model.check_vector("q", q)?;
-        self.model.check_vector("qd", qd)?;
-        self.evaluate_structure(q, qd)?;
-        let (debit, unpaid) = self.settle_previous_sample(q);
-        // Borrow the state out for the evaluation (a zero-length vector does not allocate).
-        let placeholder = ControllerState {
-            null_state: DVector::zeros(0),
-            tank: self.state.tank.clone(),
-        };
-        let st = std::mem::replace(&mut self.state, placeholder);
-        self.law_with_step_scales(t, q, qd, dt, &st);
-        self.state = st;
-        self.ws.diag.sampling_debit = debit;
-        self.ws.diag.unpaid_sampling_energy += unpaid;
-        self.remember_sample(q, dt);
-        // Advance the state with the flows of this step (x̂₂ is re-based on the measured
-        // displacement at the next sample).
-        let d = &self.ws.diag;
-        self.state.null_state.axpy(dt, &d.null_state_rate, 1.0);
-        if self.params.tank.enabled {
-            let p = &self.params.tank;
-            for i in 0..p.count() {
-                let e = self.state.tank.energy[i] + dt * d.tank_rate[i];
-                // The scales make this exact up to rounding; the clamp only removes rounding.
-                self.state.tank.energy[i] = e.clamp(p.s_min, p.s_max.max(self.state.tank.energy[i]));
+        check_time(t)?;
+        check_state(&self.model, q, qd)?;
+        let s = &mut self.scratch;
+        let (model, params, null) = (&self.model, &self.params, &self.null);
+        let (state, memory) = (&self.state, &self.memory);
+        with_primary!(&mut self.primary, |rows, gains| {
+            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd)?;
+            s.state.copy_from(state);
+            let (debit, unpaid) = settle_previous_sample(s, memory, params, rows, gains, null, q);
+            s.state.unpaid_energy += unpaid;
+            let law = LawInput {
+                rows,
+                primary: gains,
+                null,
+                sh: &s.shared,
+                params,
+            };
+            law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
+            s.diag.sampling_debit = debit;
+            s.diag.unpaid_energy = s.state.unpaid_energy;
+            remember_sample(
+                &mut s.memory,
+                &s.shared,
+                &s.diag,
+                controller_storage(rows, gains, null, &s.state, params),
+                &s.state,
+                q,
+                dt,
+            );
+            advance(&mut s.state, &s.diag, params, dt);
+            if let Some(quantity) = s.diag.first_non_finite().or(s.state.first_non_finite()) {
+                return Err(ControlError::NonFinite { quantity });
             }
-        }
-        Ok(&self.ws.diag)
-    }
-
-    /// The law at the current structure, with the tank flows scaled so that the tank stays in
-    /// `[S_min, S_max]` over the step.
-    fn law_with_step_scales(&mut self, t: f64, q: &[f64], qd: &[f64], dt: f64, st: &ControllerState) {
-        self.evaluate_law(t, q, qd, st, FlowScales::ONE);
-        if self.params.tank.enabled {
-            let mut scales = FlowScales::ONE;
-            let mut limited = false;
-            for i in 0..self.params.tank.count() {
-                let (f, d) = st.tank.step_scales(i, self.ws.diag.tank_fill[i], self.ws.diag.tank_drain[i], dt);
-                scales.fill[i] = f;
-                scales.drain[i] = d;
-                limited |= f < 1.0 || d < 1.0;
-            }
-            if limited {
-                // Only the valves and forces change with the scales: reuse the structure.
-                self.evaluate_law(t, q, qd, st, scales);
-            }
-        }
-    }
-
-    /// Controller storage `S_c = ½x̃₁ᵀK₁c x̃₁ + ½x̃₂ᵀK₂c x̃₂ + S_t` at the current structure and
-    /// state.
-    fn controller_storage(&self) -> f64 {
-        let g = &self.gains;
-        let mut v = 0.0;
-        for i in 0..g.m {
-            v += 0.5 * g.k1c[i] * (self.ws.x1[i] - g.x1d[i]).powi(2);
-        }
-        for i in 0..self.model.nq() {
-            v += 0.5 * g.k2c[i] * (self.state.null_state[i] - g.x2d[i]).powi(2);
-        }
-        v + self.state.tank.energy[..self.params.tank.count()].iter().sum::<f64>()
-    }
-
-    /// Closes the books of the last sampling period with the displacement Δq measured now:
-    /// x̂₂ is advanced by `((1 − α)Pᵀ + α I) Δq + α h ρ (q − x̂₂)` (the passive flow and the
-    /// coupling along the actual motion, instead of the velocity at the period's start), and
-    /// the energy the held torque delivered beyond what the controller's storage gave up,
-    /// `δ = ΔS_c + τ_cᵀ Δq`, is debited from the tank when positive (the zero-order hold and
-    /// the plant's integrator make it; `controller.md`, discrete time). Returns the energy
-    /// debited and what the tank could not pay (it never goes below S_min).
-    fn settle_previous_sample(&mut self, q: &[f64]) -> (f64, f64) {
-        let n = self.model.nq();
-        let tank = &self.params.tank;
-        if !self.ws.has_prev {
-            return (0.0, 0.0);
-        }
-        let ws = &mut self.ws;
-        for i in 0..n {
-            ws.tmp_n[i] = q[i] - ws.prev_q[i];
-        }
-        let a = ws.prev_alpha;
-        // x̂₂ = x̂₂⁻ + ((1 − α) Pᵀ + α I) Δq + α h ρ (q⁻ − x̂₂⁻)
-        self.state.null_state.copy_from(&ws.prev_null_state);
-        self.state.null_state.gemv(1.0 - a, &ws.prev_pt, &ws.tmp_n, 1.0);
-        self.state.null_state.axpy(a, &ws.tmp_n, 1.0);
-        let h_rho = a * ws.prev_dt * self.params.null_space.drift_gain;
-        for i in 0..n {
-            self.state.null_state[i] += h_rho * (ws.prev_q[i] - ws.prev_null_state[i]);
-        }
-        if !tank.enabled || !tank.debit_sampling {
-            return (0.0, 0.0);
-        }
-        let delivered = ws.prev_tau_c.dot(&ws.tmp_n);
-        let delta = self.controller_storage() - self.ws.prev_storage + delivered;
-        if delta <= 0.0 {
-            return (0.0, 0.0);
-        }
-        // Charge the null-space level's tank first (with one tank, the shared one).
-        let mut owed = delta;
-        for level in [1, 0] {
-            let i = tank.tank_of(level);
-            let e = &mut self.state.tank.energy[i];
-            let pay = owed.min((*e - tank.s_min).max(0.0));
-            *e -= pay;
-            owed -= pay;
-        }
-        (delta - owed, owed)
-    }
-
-    /// Remembers what the next sample needs to settle this one.
-    fn remember_sample(&mut self, q: &[f64], dt: f64) {
-        let storage = self.controller_storage();
-        let ws = &mut self.ws;
-        ws.prev_q.copy_from_slice(q);
-        ws.prev_null_state.copy_from(&self.state.null_state);
-        ws.prev_pt.gemm(1.0, &ws.zt, &ws.nmat, 0.0);
-        ws.prev_tau_c.copy_from(&ws.diag.torque);
-        ws.prev_tau_c -= &ws.data.gravity_torque;
-        ws.prev_alpha = ws.diag.alpha;
-        ws.prev_dt = dt;
-        ws.prev_storage = storage;
-        ws.has_prev = true;
+            rows.split = rows.candidate;
+        });
+        std::mem::swap(&mut self.state, &mut self.scratch.state);
+        std::mem::swap(&mut self.memory, &mut self.scratch.memory);
+        std::mem::swap(&mut self.diag, &mut self.scratch.diag);
+        Ok(&self.diag)
     }
 
     /// Evaluates the control law at (t, q, q̇) and the given controller state, without changing
@@ -521,321 +323,250 @@ impl Controller {
         state: &ControllerState,
         scales: FlowScales,
     ) -> Result<&Diagnostics, ControlError> {
-        self.model.check_vector("q", q)?;
-        self.model.check_vector("qd", qd)?;
-        self.evaluate_with(t, q, qd, state, scales)?;
-        Ok(&self.ws.diag)
+        self.evaluate_with(t, q, qd, state, scales, false)
+    }
+
+    /// [`Controller::evaluate`] that also commits the null-space split it chose (the reference
+    /// engine's stages: the split's hysteresis follows the integrated trajectory).
+    pub(crate) fn evaluate_stage(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        state: &ControllerState,
+        scales: FlowScales,
+    ) -> Result<&Diagnostics, ControlError> {
+        self.evaluate_with(t, q, qd, state, scales, true)
+    }
+
+    fn evaluate_with(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        state: &ControllerState,
+        scales: FlowScales,
+        commit_split: bool,
+    ) -> Result<&Diagnostics, ControlError> {
+        check_time(t)?;
+        check_state(&self.model, q, qd)?;
+        check_controller_state(&self.model, &self.params.tank, state, false)?;
+        let s = &mut self.scratch;
+        let (model, params, null) = (&self.model, &self.params, &self.null);
+        with_primary!(&mut self.primary, |rows, gains| {
+            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd)?;
+            let law = LawInput {
+                rows,
+                primary: gains,
+                null,
+                sh: &s.shared,
+                params,
+            };
+            law.evaluate(&mut s.law, t, q, qd, state, scales, &mut s.diag);
+            s.diag.sampling_debit = 0.0;
+            s.diag.unpaid_energy = state.unpaid_energy;
+            if let Some(quantity) = s.diag.first_non_finite() {
+                return Err(ControlError::NonFinite { quantity });
+            }
+            if commit_split {
+                rows.split = rows.candidate;
+            }
+        });
+        std::mem::swap(&mut self.diag, &mut self.scratch.diag);
+        Ok(&self.diag)
     }
 
     /// Plant acceleration at the last evaluated state under the controller's torque plus
     /// `tau_ext`: `q̈ = M⁻¹ (τ + τ_ext − C q̇ − g)` (reuses the factorised M).
-    pub fn plant_acceleration(&mut self, tau_ext: Option<&[f64]>) -> &DVector<f64> {
-        let ws = &mut self.ws;
-        for i in 0..ws.qdd.len() {
-            ws.qdd[i] = ws.diag.torque[i] - ws.data.nonlinear_effects[i] + tau_ext.map_or(0.0, |t| t[i]);
+    pub fn plant_acceleration(&mut self, tau_ext: Option<&[f64]>, qdd: &mut DVector<f64>) {
+        let sh = &self.scratch.shared;
+        for i in 0..qdd.len() {
+            qdd[i] = self.diag.torque[i] - sh.data.nonlinear_effects[i] + tau_ext.map_or(0.0, |t| t[i]);
         }
-        cholesky_solve_matrix(&ws.chol_m, &mut ws.qdd);
-        &ws.qdd
+        cholesky_solve_matrix(&sh.chol_m, qdd);
     }
+}
 
-    /// Picks the m columns `a` of J₁ for the null-space base `Zᵀ = [−J_a⁻¹ J_b ; I]`: the best
-    /// conditioned split, switching only when another one is better by a factor 2 (so the
-    /// base stays smooth within a configuration region).
-    fn choose_split(&mut self, force: bool) {
-        let (m, n) = (self.gains.m, self.model.nq());
-        let ws = &mut self.ws;
-        let det_of = |cols: &[usize; 3], j1: &Matrix3xX<f64>| -> f64 {
-            let mut ja = Matrix3::identity();
-            for (c, &col) in cols.iter().enumerate().take(m) {
-                for r in 0..m {
-                    ja[(r, c)] = j1[(r, col)];
-                }
-            }
-            ja.determinant().abs()
-        };
-        let current = if force { -1.0 } else { det_of(&ws.split, &ws.j1) };
-        let mut best = (current, ws.split);
-        let mut cand = [0usize; 3];
-        let mut visit = |cand: &[usize; 3]| {
-            let d = det_of(cand, &ws.j1);
-            if d > best.0 {
-                best = (d, *cand);
-            }
-        };
-        match m {
-            1 => {
-                for a in 0..n {
-                    cand[0] = a;
-                    visit(&cand);
-                }
-            }
-            2 => {
-                for a in 0..n {
-                    for b in a + 1..n {
-                        cand[0] = a;
-                        cand[1] = b;
-                        visit(&cand);
-                    }
-                }
-            }
-            _ => {
-                for a in 0..n {
-                    for b in a + 1..n {
-                        for c in b + 1..n {
-                            cand = [a, b, c];
-                            visit(&cand);
-                        }
-                    }
-                }
-            }
-        }
-        if force || best.0 > 2.0 * current {
-            ws.split = best.1;
-        }
-        let mut k = 0;
-        for j in 0..n {
-            if !ws.split[..m].contains(&j) {
-                ws.not_split[k] = j;
-                k += 1;
-            }
-        }
-    }
-
-    fn evaluate_with(&mut self, t: f64, q: &[f64], qd: &[f64], st: &ControllerState, scales: FlowScales) -> Result<(), ControlError> {
-        self.evaluate_structure(q, qd)?;
-        self.evaluate_law(t, q, qd, st, scales);
+fn check_time(t: f64) -> Result<(), ControlError> {
+    if t.is_finite() && t.abs() <= MAX_CONTROL_TIME {
         Ok(())
+    } else {
+        Err(ControlError::Time { t })
     }
+}
 
-    /// The part of the law that depends on (q, q̇) only: dynamics, the task decomposition, the
-    /// velocities of both levels and the decoupling torque τ_d.
-    fn evaluate_structure(&mut self, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
-        let n = self.model.nq();
-        let m = self.gains.m;
-        let r = n - m;
-        // --- dynamics and the primary task kinematics
-        compute_all_terms(&self.model, &mut self.ws.data, q, qd);
-        {
-            let ws = &mut self.ws;
-            for (row, &c) in self.gains.sel.iter().enumerate().take(m) {
-                for j in 0..n {
-                    ws.j1[(row, j)] = ws.data.jacobian[(c, j)];
-                    ws.j1dot[(row, j)] = ws.data.jacobian_dot[(c, j)];
-                }
-            }
-            ws.chol_m.copy_from(&ws.data.mass_matrix);
-            cholesky_in_place(&mut ws.chol_m, n).map_err(ControlError::MassMatrix)?;
+/// A measured state the controller accepts: the model's length, finite, each position within
+/// its joint's limits ± [`JOINT_LIMIT_MARGIN`] (and |q| ≤ [`MAX_JOINT_POSITION`]), each speed
+/// within ± [`MAX_JOINT_SPEED`].
+fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
+    let n = model.nq();
+    for (what, v) in [("q", q), ("qd", qd)] {
+        if v.len() != n {
+            return Err(ControlError::Length {
+                what,
+                expected: n,
+                got: v.len(),
+            });
         }
-        self.choose_split(false);
-        let g = &self.gains;
-        let sp = &self.params.singularity;
-        let ws = &mut self.ws;
-        let p_tip = ws.data.tip_placement.translation.vector;
-        let mut x1 = Vector3::zeros();
-        for i in 0..m {
-            x1[i] = p_tip[g.sel[i]];
+        if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+            return Err(ControlError::NotFinite {
+                what,
+                index,
+                value: v[index],
+            });
         }
-        let qdv = DVectorView::from_slice(qd, n);
-
-        // --- Y = M⁻¹ J₁ᵀ, task inertia Λ_x = (J₁ M⁻¹ J₁ᵀ)⁻¹ (damped near singularities)
-        for i in 0..3 {
-            for j in 0..n {
-                ws.y[(j, i)] = ws.j1[(i, j)];
-            }
-        }
-        cholesky_solve_matrix(&ws.chol_m, &mut ws.y);
-        let mut gx = Matrix3::zeros();
-        gx.gemm(1.0, &ws.j1, &ws.y, 0.0);
-        for i in m..3 {
-            gx[(i, i)] = 1.0;
-        }
-        let (w_task, lam_task) = conditioning(&gx, m, sp.threshold, sp.max_damping);
-        for i in 0..m {
-            gx[(i, i)] += lam_task;
-        }
-        let lambda_x = gx.try_inverse().unwrap_or_else(Matrix3::zeros);
-
-        // --- null-space base Zᵀ = [−J_a^# J_b ; I] (damped J_a^# near singularities)
-        let mut ja = Matrix3::identity();
-        for (c, &col) in ws.split.iter().enumerate().take(m) {
-            for rr in 0..m {
-                ja[(rr, c)] = ws.j1[(rr, col)];
-            }
-        }
-        let mut gram = ja.transpose() * ja;
-        for i in m..3 {
-            gram[(i, i)] = 1.0;
-        }
-        let (w_split, lam_split) = conditioning(&gram, m, sp.threshold, sp.max_damping);
-        for i in 0..m {
-            gram[(i, i)] += lam_split;
-        }
-        let ja_pinv = gram.try_inverse().unwrap_or_else(Matrix3::zeros) * ja.transpose();
-        ws.zt.fill(0.0);
-        for k in 0..r {
-            let col = ws.not_split[k];
-            ws.zt[(col, k)] = 1.0;
-            let jb = Vector3::from_fn(|i, _| if i < m { ws.j1[(i, col)] } else { 0.0 });
-            let x = ja_pinv * jb;
-            for i in 0..m {
-                ws.zt[(ws.split[i], k)] = -x[i];
-            }
-        }
-        // --- Λ_n = Z M Zᵀ, N = Λ_n⁻¹ Z M
-        ws.zm.gemm_tr(1.0, &ws.zt, &ws.data.mass_matrix, 0.0);
-        ws.chol_ln.gemm(1.0, &ws.zm, &ws.zt, 0.0);
-        cholesky_in_place(&mut ws.chol_ln, r).map_err(ControlError::NullSpaceInertia)?;
-        ws.nmat.copy_from(&ws.zm);
-        cholesky_solve_matrix(&ws.chol_ln, &mut ws.nmat);
-
-        // --- velocities: ẋ₁ = J₁ q̇, v_n = N q̇, v₂ = Zᵀ v_n, ξ = q̇ − v₂
-        let mut xd1 = Vector3::zeros();
-        xd1.gemv(1.0, &ws.j1, &qdv, 0.0);
-        ws.vn.gemv(1.0, &ws.nmat, &qdv, 0.0);
-        ws.v2.gemv(1.0, &ws.zt, &ws.vn, 0.0);
-        ws.xi.copy_from(&qdv);
-        ws.xi -= &ws.v2;
-
-        // --- decoupling τ_d = J₁ᵀ μ_xn v_n − Nᵀ μ_xnᵀ ẋ₁,  μ_xn = Λ_x (J₁ M⁻¹ C − J̇₁) Zᵀ
-        ws.a.gemm_tr(1.0, &ws.y, &ws.data.coriolis_matrix, 0.0);
-        ws.a -= &ws.j1dot;
-        ws.az.gemm(1.0, &ws.a, &ws.zt, 0.0);
-        ws.mu.gemm(1.0, &lambda_x, &ws.az, 0.0);
-        let mut mu_vn = Vector3::zeros();
-        mu_vn.gemv(1.0, &ws.mu, &ws.vn, 0.0);
-        ws.tau_d.gemv_tr(1.0, &ws.j1, &mu_vn, 0.0);
-        ws.tmp_r.gemv_tr(1.0, &ws.mu, &xd1, 0.0);
-        ws.tau_d.gemv_tr(-1.0, &ws.nmat, &ws.tmp_r, 1.0);
-        ws.diag.decoupling_power = ws.tau_d.dot(&qdv);
-        ws.x1 = x1;
-        ws.xd1 = xd1;
-        ws.diag.task_conditioning = w_task;
-        ws.diag.split_conditioning = w_split;
-        Ok(())
     }
-
-    /// The part of the law that depends on the controller state and the flow scales: errors,
-    /// valves, tank flows, forces and torque (on the structure of [`Self::evaluate_structure`]).
-    fn evaluate_law(&mut self, t: f64, q: &[f64], qd: &[f64], st: &ControllerState, scales: FlowScales) {
-        let n = self.model.nq();
-        let g = &self.gains;
-        let m = g.m;
-        let tank = &self.params.tank;
-        let ws = &mut self.ws;
-        let (x1, xd1) = (ws.x1, ws.xd1);
-        let qv = DVectorView::from_slice(q, n);
-        let qdv = DVectorView::from_slice(qd, n);
-        let d = &mut ws.diag;
-        d.torque.copy_from(&ws.tau_d);
-
-        // --- errors, stiffness variations and unit powers of the non-passive actions
-        let x1err = (x1 - g.x1d).map_with_location(|i, _, e| if i < m { e } else { 0.0 });
-        let k1 = self.params.primary.stiffness.variable.value(t);
-        let k2 = self.params.null_space.stiffness.variable.value(t);
-        let k1d = g.k1w * k1;
-        ws.x2err.copy_from(&st.null_state);
-        ws.x2err -= &g.x2d;
-        let rho = self.params.null_space.drift_gain;
-        // w₃ = ξ + ρ (x₂ − x̂₂), so that ν = α w₃
-        ws.tmp_n.copy_from(&qv);
-        ws.tmp_n -= &st.null_state;
-        ws.tmp_n *= rho;
-        ws.tmp_n += &ws.xi;
-        let u1 = xd1.dot(&k1d.component_mul(&x1err));
-        let mut u2 = 0.0;
-        let mut u3 = 0.0;
-        for i in 0..n {
-            u2 += ws.v2[i] * g.k2w[i] * k2 * ws.x2err[i];
-            u3 -= ws.tmp_n[i] * g.k2c[i] * ws.x2err[i];
+    for (index, (j, &x)) in model.joints().iter().zip(q).enumerate() {
+        let lower = (j.limits.lower - JOINT_LIMIT_MARGIN).max(-MAX_JOINT_POSITION);
+        let upper = (j.limits.upper + JOINT_LIMIT_MARGIN).min(MAX_JOINT_POSITION);
+        if !(lower..=upper).contains(&x) {
+            return Err(ControlError::OutOfRange {
+                what: "q",
+                index,
+                value: x,
+                lower,
+                upper,
+            });
         }
-        let diss1 = xd1.dot(&(g.d1 * xd1));
-        ws.f2.gemv(1.0, &g.d2, &ws.v2, 0.0); // D₂ v₂
-        let diss2 = ws.v2.dot(&ws.f2);
+    }
+    if let Some(index) = qd.iter().position(|x| x.abs() > MAX_JOINT_SPEED) {
+        return Err(ControlError::OutOfRange {
+            what: "qd",
+            index,
+            value: qd[index],
+            lower: -MAX_JOINT_SPEED,
+            upper: MAX_JOINT_SPEED,
+        });
+    }
+    Ok(())
+}
 
-        // --- valves and tank flows
-        let (t1, t2) = (tank.tank_of(0), tank.tank_of(1));
-        let energy = st.tank.energy;
-        let (sigma, gamma, alpha, beta);
-        d.tank_rate = [0.0; 2];
-        d.tank_fill = [0.0; 2];
-        d.tank_drain = [0.0; 2];
-        if tank.enabled {
-            // Outflows the tank cannot pay are refused by closing the valve further (this
-            // changes the torque); inflows a full tank cannot store are discarded (dissipated),
-            // which leaves the torque unchanged and is always passive.
-            let drain = |u: f64, i: usize| if u < 0.0 { scales.drain[i] } else { 1.0 };
-            let route = tank.route_stiffness;
-            sigma = if route { tank.valve(energy[t1]) * drain(u1, t1) } else { 1.0 };
-            gamma = if route { tank.valve(energy[t2]) * drain(u2, t2) } else { 1.0 };
-            alpha = tank.valve(energy[t2]) * drain(u3, t2);
-            beta = [tank.beta(0, energy[t1]), tank.beta(1, energy[t2])];
-            let mut add = |i: usize, unit: f64, actual: f64| {
-                d.tank_rate[i] += if actual > 0.0 { actual * scales.fill[i] } else { actual };
-                if unit >= 0.0 {
-                    d.tank_fill[i] += unit
-                } else {
-                    d.tank_drain[i] += unit
-                }
-            };
-            // Unit-scale flows (for the step scaling) and the actual ones.
-            add(t1, beta[0] * diss1, beta[0] * diss1);
-            add(t2, beta[1] * diss2, beta[1] * diss2);
-            if route {
-                add(t1, tank.valve(energy[t1]) * u1, sigma * u1);
-                add(t2, tank.valve(energy[t2]) * u2, gamma * u2);
+/// A controller state given by a caller: x̂₂ of the model's length, everything finite, and with
+/// `in_range` every tank in `[S_min, S_max]`.
+fn check_controller_state(model: &RobotModel, tank: &TankParams, st: &ControllerState, in_range: bool) -> Result<(), ControlError> {
+    if st.null_state.len() != model.nq() {
+        return Err(ControlError::State {
+            reason: format!("x̂₂ has {} entries, the model has {}", st.null_state.len(), model.nq()),
+        });
+    }
+    if let Some(what) = st.first_non_finite() {
+        return Err(ControlError::State {
+            reason: format!("the {what} is not finite"),
+        });
+    }
+    if in_range && tank.enabled {
+        for &e in &st.tank.energy[..tank.count()] {
+            if !(tank.s_min..=tank.s_max).contains(&e) {
+                return Err(ControlError::State {
+                    reason: format!("tank energy {e} J is outside [{}, {}] J", tank.s_min, tank.s_max),
+                });
             }
-            add(t2, tank.valve(energy[t2]) * u3, alpha * u3);
-        } else {
-            sigma = 1.0;
-            gamma = 1.0;
-            alpha = 1.0;
-            beta = [0.0; 2];
         }
+    }
+    Ok(())
+}
 
-        // --- primary force F₁ = −K₁c x̃₁ − D₁ ẋ₁ − σ K₁d x̃₁, torque J₁ᵀ F₁
-        let f1 = -(g.k1c + k1d * sigma).component_mul(&x1err) - g.d1 * xd1;
-        d.torque.gemv_tr(1.0, &ws.j1, &f1, 1.0);
-        // --- null-space force F₂ = −K₂c x̃₂ − D₂ v₂ − γ K₂d x̃₂, torque P F₂ = Nᵀ (Z F₂)
-        for i in 0..n {
-            ws.f2[i] = -(g.k2c[i] + gamma * k2 * g.k2w[i]) * ws.x2err[i] - ws.f2[i];
-        }
-        ws.zf2.gemv_tr(1.0, &ws.zt, &ws.f2, 0.0);
-        d.torque.gemv_tr(1.0, &ws.nmat, &ws.zf2, 1.0);
-        d.torque += &ws.data.gravity_torque;
-        // --- dx̂₂/dt = v₂ + α w₃
-        d.null_state_rate.copy_from(&ws.v2);
-        d.null_state_rate.axpy(alpha, &ws.tmp_n, 1.0);
+/// The law at the current structure, with the tank flows scaled so that the tank stays in
+/// `[S_min, S_max]` over the step: evaluated at unit scales, and again with the scales if a
+/// bound would be crossed.
+#[allow(clippy::too_many_arguments)]
+fn law_with_step_scales<const R: usize>(
+    law: &LawInput<R>,
+    ls: &mut LawScratch,
+    d: &mut Diagnostics,
+    st: &ControllerState,
+    t: f64,
+    q: &[f64],
+    qd: &[f64],
+    dt: f64,
+) {
+    law.evaluate(ls, t, q, qd, st, FlowScales::ONE, d);
+    let tank = &law.params.tank;
+    if !tank.enabled {
+        return;
+    }
+    let mut scales = FlowScales::ONE;
+    let mut limited = false;
+    for i in 0..tank.count() {
+        let (f, dr) = tank.step_scales(st.tank.energy[i], d.tank_fill[i], d.tank_drain[i], dt);
+        scales.fill[i] = f;
+        scales.drain[i] = dr;
+        limited |= f < 1.0 || dr < 1.0;
+    }
+    if limited {
+        // Only the valves and forces change with the scales: the structure is reused.
+        law.evaluate(ls, t, q, qd, st, scales, d);
+    }
+}
 
-        // --- diagnostics
-        d.t = t;
-        d.primary_position = x1;
-        d.primary_error = x1err.norm();
-        let mut null_err2 = 0.0;
-        let mut dev2 = 0.0;
-        let mut null_spring = 0.0;
-        for i in 0..n {
-            null_err2 += (q[i] - g.x2d[i]).powi(2);
-            dev2 += (q[i] - st.null_state[i]).powi(2);
-            null_spring += 0.5 * g.k2c[i] * ws.x2err[i].powi(2);
+/// Controller storage `S_c = ½x̃₁ᵀK₁c x̃₁ + ½x̃₂ᵀK₂c x̃₂ + S_t` at the evaluated structure and
+/// the state `st`.
+fn controller_storage<const R: usize>(
+    rows: &TaskRows<R>,
+    g: &PrimaryGains<R>,
+    null: &NullGains,
+    st: &ControllerState,
+    params: &ControllerParams,
+) -> f64 {
+    let mut v = 0.0;
+    for i in 0..rows.m {
+        v += 0.5 * g.k1c[i] * (rows.x1[i] - g.x1d[i]).powi(2);
+    }
+    for i in 0..st.null_state.len() {
+        v += 0.5 * null.k2c[i] * (st.null_state[i] - null.x2d[i]).powi(2);
+    }
+    v + st.tank.total(&params.tank)
+}
+
+/// Closes the books of the last sampling period on the displacement measured now (see
+/// [`SampleMemory`]); returns the energy debited and what the tank could not pay.
+fn settle_previous_sample<const R: usize>(
+    s: &mut Scratch,
+    memory: &SampleMemory,
+    params: &ControllerParams,
+    rows: &TaskRows<R>,
+    gains: &PrimaryGains<R>,
+    null: &NullGains,
+    q: &[f64],
+) -> (f64, f64) {
+    if !memory.valid {
+        return (0.0, 0.0);
+    }
+    for i in 0..q.len() {
+        s.dq[i] = q[i] - memory.q[i];
+    }
+    memory.rebase_null_state(&mut s.state, &s.dq, params.null_space.drift_gain);
+    let tank = &params.tank;
+    if !tank.enabled || !tank.debit_sampling {
+        return (0.0, 0.0);
+    }
+    let storage = controller_storage(rows, gains, null, &s.state, params);
+    memory.debit_delivered_energy(&mut s.state, params, storage, &s.dq)
+}
+
+/// Remembers what the next sample needs to settle this one.
+fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage: f64, st: &ControllerState, q: &[f64], dt: f64) {
+    mem.q.copy_from_slice(q);
+    mem.null_state.copy_from(&st.null_state);
+    mem.pt.gemm(1.0, &sh.zt, &sh.nmat, 0.0);
+    mem.tau_c.copy_from(&d.torque);
+    mem.tau_c -= &sh.data.gravity_torque;
+    mem.alpha = d.alpha;
+    mem.dt = dt;
+    mem.storage = storage;
+    mem.valid = true;
+}
+
+/// Advances x̂₂ and the tanks with the flows of this step (x̂₂ is re-based on the measured
+/// displacement at the next sample). The step scales make the tank land in `[S_min, S_max]` up
+/// to rounding; the clamp only removes the rounding.
+fn advance(st: &mut ControllerState, d: &Diagnostics, params: &ControllerParams, dt: f64) {
+    st.null_state.axpy(dt, &d.null_state_rate, 1.0);
+    let p = &params.tank;
+    if p.enabled {
+        for i in 0..p.count() {
+            let e = st.tank.energy[i] + dt * d.tank_rate[i];
+            st.tank.energy[i] = e.clamp(p.s_min, p.s_max.max(st.tank.energy[i]));
         }
-        d.null_error = null_err2.sqrt();
-        d.deviation = dev2.sqrt();
-        ws.tmp_n.gemv(1.0, &ws.data.mass_matrix, &qdv, 0.0);
-        d.kinetic_energy = 0.5 * qdv.dot(&ws.tmp_n);
-        d.primary_spring_energy = 0.5 * x1err.dot(&g.k1c.component_mul(&x1err));
-        d.null_spring_energy = null_spring;
-        d.tank_energy = energy[..tank.count()].iter().sum();
-        d.total_energy = d.kinetic_energy + d.primary_spring_energy + d.null_spring_energy + d.tank_energy;
-        d.sigma = sigma;
-        d.gamma = gamma;
-        d.alpha = alpha;
-        d.beta = beta;
-        d.dissipation = [diss1, diss2];
-        d.stiffness_power = [sigma * u1, gamma * u2];
-        d.projection_power = alpha * u3;
-        d.primary_stiffness = g.k1c[0] + sigma * k1d[0];
-        d.primary_stiffness_desired = g.k1c[0] + k1d[0];
-        d.null_stiffness = g.k2c[0] + gamma * k2 * g.k2w[0];
-        d.null_stiffness_desired = g.k2c[0] + k2 * g.k2w[0];
     }
 }

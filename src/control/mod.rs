@@ -1,12 +1,26 @@
 //! The controller layer: the paper's hierarchical variable-impedance law, the energy tank and
 //! the stiffness profiles. It depends on [`crate::model`] only.
+//!
+//! - [`params`]: what a user sets ([`ControllerParams`]), validated.
+//! - [`structure`](self) (private): the `(q, q̇)` part — J₁, Λ_x, Z, N, the velocities, τ_d.
+//! - [`law`](self) (private): the state part — errors, valves, tank flows, forces, torque.
+//! - [`sampling`](self) (private): the sampled controller's books of the previous period.
+//! - [`Diagnostics`]: the record of an evaluation.
 
-pub mod controller;
+mod controller;
+pub mod diagnostics;
+mod law;
 pub mod params;
 pub mod profile;
+pub mod reaction;
+mod sampling;
+mod small;
+mod structure;
 pub mod tank;
 
-pub use controller::{ControlError, Controller, ControllerState, Diagnostics, FlowScales};
+pub use controller::{ControlError, Controller, ControllerState, FlowScales};
+pub use diagnostics::Diagnostics;
 pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, PrimaryTask, SingularityParams, Stiffness};
 pub use profile::Profile;
-pub use tank::{EnergyTank, TankLayout, TankParams};
+pub use reaction::FaultReaction;
+pub use tank::{EnergyTank, TankError, TankLayout, TankParams};

@@ -18,6 +18,8 @@ impl Gain {
     /// The `dim × dim` matrix, or the reason it cannot be one.
     pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, String> {
         let m = match self {
+            Gain::Diagonal(d) if d.len() > crate::limits::MAX_SAMPLES => return Err(format!("has {} entries, expected {dim}", d.len())),
+            Gain::Matrix(rows) if rows.len() > crate::limits::MAX_SAMPLES => return Err(format!("must be {dim} × {dim}")),
             Gain::Isotropic(k) => DMatrix::from_diagonal_element(dim, dim, *k),
             Gain::Diagonal(d) => {
                 if d.len() != dim {
@@ -34,6 +36,9 @@ impl Gain {
         };
         if let Some(x) = m.iter().find(|x| !x.is_finite()) {
             return Err(format!("entry {x} is not a finite number"));
+        }
+        if let Some(x) = m.iter().find(|x| x.abs() > crate::limits::MAX_GAIN) {
+            return Err(format!("entry {x:e} is beyond the limit of {:e}", crate::limits::MAX_GAIN));
         }
         Ok(m)
     }
@@ -153,18 +158,10 @@ pub struct ControllerParams {
 }
 
 /// A parameter that does not fit: the field (a path such as `primary.damping`) and the reason.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct ParamError {
-    pub field: String,
-    pub reason: String,
-}
+pub type ParamError = crate::error::FieldError;
 
 fn err(field: impl Into<String>, reason: impl Into<String>) -> ParamError {
-    ParamError {
-        field: field.into(),
-        reason: reason.into(),
-    }
+    ParamError::new(field, reason)
 }
 
 /// Checks that a symmetric matrix is positive definite (the reason names the eigenvalue).
@@ -187,8 +184,11 @@ fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(
             format!("has {} entries, {}", v.len(), what.replace("{}", &expected.to_string())),
         ));
     }
-    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(err(field, format!("{x} is not a finite number")));
+    if let Some(x) = v.iter().find(|x| !x.is_finite() || x.abs() > crate::limits::MAX_POSITION) {
+        return Err(err(
+            field,
+            format!("{x} is not a finite number within ±{}", crate::limits::MAX_POSITION),
+        ));
     }
     Ok(())
 }
@@ -203,12 +203,17 @@ fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), ParamEr
     }
     s.variable.validate().map_err(|r| err(format!("{field}.variable"), r))?;
     let w = match &s.weights {
-        Some(w) if w.len() != dim => return Err(err(format!("{field}.weights"), format!("has {} entries, expected {dim}", w.len()))),
+        Some(w) if w.len() != dim || w.len() > crate::limits::MAX_SAMPLES => {
+            return Err(err(format!("{field}.weights"), format!("has {} entries, expected {dim}", w.len())));
+        }
         Some(w) => w.clone(),
         None => vec![1.0; dim],
     };
-    if let Some(x) = w.iter().find(|x| !x.is_finite()) {
-        return Err(err(format!("{field}.weights"), format!("{x} is not a finite number")));
+    if let Some(x) = w.iter().find(|x| !x.is_finite() || x.abs() > crate::limits::MAX_GAIN) {
+        return Err(err(
+            format!("{field}.weights"),
+            format!("{x} is not a finite number within ±{:e}", crate::limits::MAX_GAIN),
+        ));
     }
     // K_c + k(t) w ≥ 0 for every t: the lowest value of k times each weight.
     let (kmin, kmax) = (s.variable.min_value(), s.variable.max_value());
@@ -252,13 +257,17 @@ impl ControllerParams {
         check_stiffness("null_space.stiffness", &ns.stiffness, n)?;
         let d2 = ns.damping.to_matrix(n).map_err(|r| err("null_space.damping", r))?;
         check_spd(&d2).map_err(|r| err("null_space.damping", r))?;
-        if !(ns.drift_gain.is_finite() && ns.drift_gain >= 0.0) {
+        if !(ns.drift_gain.is_finite() && (0.0..=crate::limits::MAX_RATE).contains(&ns.drift_gain)) {
             return Err(err(
                 "null_space.drift_gain",
-                format!("{} must be a finite number ≥ 0", ns.drift_gain),
+                format!(
+                    "{} must be a finite number in [0, {:e}] 1/s",
+                    ns.drift_gain,
+                    crate::limits::MAX_RATE
+                ),
             ));
         }
-        self.tank.validate().map_err(|(f, r)| err(format!("tank.{f}"), r))?;
+        self.tank.validate().map_err(|e| err(format!("tank.{}", e.field), e.reason))?;
         let s = &self.singularity;
         if !(s.threshold > 0.0 && s.threshold <= 1.0) {
             return Err(err("singularity.threshold", format!("{} is not in (0, 1]", s.threshold)));

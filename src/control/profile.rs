@@ -79,26 +79,28 @@ impl Profile {
         }
     }
 
-    /// Checks the numbers; the error says which field is wrong.
+    /// Checks the numbers against the limits of [`crate::limits`]; the error says which field
+    /// is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let finite = |name: &str, x: f64| {
-            if x.is_finite() {
+        use crate::limits::{MAX_GAIN, MAX_RATE, MAX_SAMPLES, MAX_TIME};
+        let within = |name: &str, x: f64, bound: f64| {
+            if x.is_finite() && x.abs() <= bound {
                 Ok(())
             } else {
-                Err(format!("{name} is {x}, not a finite number"))
+                Err(format!("{name} is {x}, not a finite number within ±{bound:e}"))
             }
         };
         match self {
             Profile::Zero => Ok(()),
             Profile::Sinusoid { amplitude, omega, phase } => {
-                finite("amplitude", *amplitude)?;
-                finite("omega", *omega)?;
-                finite("phase", *phase)
+                within("amplitude", *amplitude, MAX_GAIN)?;
+                within("omega", *omega, MAX_RATE)?;
+                within("phase", *phase, MAX_TIME)
             }
             Profile::RaisedCosineRamp { final_value, t_min, t_max } => {
-                finite("final_value", *final_value)?;
-                finite("t_min", *t_min)?;
-                finite("t_max", *t_max)?;
+                within("final_value", *final_value, MAX_GAIN)?;
+                within("t_min", *t_min, MAX_TIME)?;
+                within("t_max", *t_max, MAX_TIME)?;
                 if t_max <= t_min {
                     Err(format!("t_max ({t_max}) must be after t_min ({t_min})"))
                 } else {
@@ -106,9 +108,12 @@ impl Profile {
                 }
             }
             Profile::PiecewiseLinear { samples } => {
+                if samples.len() > MAX_SAMPLES {
+                    return Err(format!("{} samples; at most {MAX_SAMPLES}", samples.len()));
+                }
                 for (i, (t, k)) in samples.iter().enumerate() {
-                    finite(&format!("samples[{i}].t"), *t)?;
-                    finite(&format!("samples[{i}].k"), *k)?;
+                    within(&format!("samples[{i}].t"), *t, MAX_TIME)?;
+                    within(&format!("samples[{i}].k"), *k, MAX_GAIN)?;
                     if i > 0 && *t < samples[i - 1].0 {
                         return Err(format!("samples[{i}]: times must not decrease"));
                     }

@@ -103,87 +103,98 @@ impl TankParams {
     }
 
     /// Checks the numbers: `s_min > 0`, `band > 0`, `s_max > s_min + band`,
-    /// `s_min ≤ initial ≤ s_max`, κ ∈ [0, 1]. Returns the offending field and reason.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    /// `s_min ≤ initial ≤ s_max`, κ ∈ [0, 1], energies within [`crate::limits::MAX_ENERGY`].
+    pub fn validate(&self) -> Result<(), TankError> {
+        let bad = |field: &'static str, reason: String| TankError { field, reason };
         for (f, x) in [
             ("s_min", self.s_min),
             ("band", self.band),
             ("s_max", self.s_max),
             ("initial", self.initial),
         ] {
-            if !x.is_finite() {
-                return Err((f, format!("{x} is not a finite number")));
+            if !(x.is_finite() && x.abs() <= crate::limits::MAX_ENERGY) {
+                return Err(bad(
+                    f,
+                    format!("{x} is not a finite energy within ±{:e} J", crate::limits::MAX_ENERGY),
+                ));
             }
         }
         if self.s_min <= 0.0 {
-            return Err(("s_min", format!("{} must be > 0 (the tank state would be singular)", self.s_min)));
+            return Err(bad(
+                "s_min",
+                format!("{} must be > 0 (the tank state would be singular)", self.s_min),
+            ));
         }
         if self.band <= 0.0 {
-            return Err(("band", format!("{} must be > 0", self.band)));
+            return Err(bad("band", format!("{} must be > 0", self.band)));
         }
         if self.s_max <= self.s_min + self.band {
-            return Err((
+            return Err(bad(
                 "s_max",
                 format!("{} must be above s_min + band = {}", self.s_max, self.s_min + self.band),
             ));
         }
         if self.initial < self.s_min {
-            return Err(("initial", format!("{} J is below s_min = {} J", self.initial, self.s_min)));
+            return Err(bad("initial", format!("{} J is below s_min = {} J", self.initial, self.s_min)));
         }
         if self.initial > self.s_max {
-            return Err(("initial", format!("{} J is above s_max = {} J", self.initial, self.s_max)));
+            return Err(bad("initial", format!("{} J is above s_max = {} J", self.initial, self.s_max)));
         }
         for k in self.kappa {
             if !(0.0..=1.0).contains(&k) {
-                return Err(("kappa", format!("{k} is not in [0, 1]")));
+                return Err(bad("kappa", format!("{k} is not in [0, 1]")));
             }
         }
         Ok(())
     }
-}
-
-/// The tank energies and the discrete-time bookkeeping that keeps them in `[S_min, S_max]`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EnergyTank {
-    pub params: TankParams,
-    /// `S_t` of each tank (one entry used with the shared layout).
-    pub energy: [f64; 2],
-}
-
-impl EnergyTank {
-    pub fn new(params: TankParams) -> Self {
-        let e = params.initial;
-        let second = if params.layout == TankLayout::PerLevel { e } else { 0.0 };
-        Self {
-            params,
-            energy: [e, second],
-        }
-    }
-
-    /// Total stored energy.
-    pub fn total(&self) -> f64 {
-        self.energy[..self.params.count()].iter().sum()
-    }
 
     /// Scales for one step of length `dt` with inflow power `fill` (≥ 0) and outflow power
-    /// `drain` (≤ 0) into tank `i`: inflows are credited first, the part that would fill the
-    /// tank above `S_max` discarded (dissipated), then the outflow is scaled down so that the
-    /// tank ends at or above `S_min`. Returns `(fill_scale, drain_scale)`, each in [0, 1].
-    pub fn step_scales(&self, i: usize, fill: f64, drain: f64, dt: f64) -> (f64, f64) {
-        let p = &self.params;
-        let s = self.energy[i];
-        let fill_scale = if fill > 0.0 && s + dt * fill > p.s_max {
-            ((p.s_max - s) / (dt * fill)).clamp(0.0, 1.0)
+    /// `drain` (≤ 0) into a tank holding `s`: inflows are credited first, the part that would
+    /// fill the tank above `S_max` discarded (dissipated), then the outflow is scaled down so
+    /// that the tank ends at or above `S_min`. Returns `(fill_scale, drain_scale)` in [0, 1].
+    pub fn step_scales(&self, s: f64, fill: f64, drain: f64, dt: f64) -> (f64, f64) {
+        let fill_scale = if fill > 0.0 && s + dt * fill > self.s_max {
+            ((self.s_max - s) / (dt * fill)).clamp(0.0, 1.0)
         } else {
             1.0
         };
         let after_fill = s + dt * fill * fill_scale;
-        let drain_scale = if drain < 0.0 && after_fill + dt * drain < p.s_min {
-            ((after_fill - p.s_min) / (-dt * drain)).clamp(0.0, 1.0)
+        let drain_scale = if drain < 0.0 && after_fill + dt * drain < self.s_min {
+            ((after_fill - self.s_min) / (-dt * drain)).clamp(0.0, 1.0)
         } else {
             1.0
         };
         (fill_scale, drain_scale)
+    }
+}
+
+/// A tank parameter that does not fit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct TankError {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+/// The energy `S_t` of each tank (one entry used with the shared layout). Its parameters are the
+/// controller's [`TankParams`]; the controller keeps every entry finite and in
+/// `[S_min, S_max]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnergyTank {
+    pub energy: [f64; 2],
+}
+
+impl EnergyTank {
+    /// The tanks of `params` at their initial energy.
+    pub fn new(params: &TankParams) -> Self {
+        let e = params.initial;
+        let second = if params.layout == TankLayout::PerLevel { e } else { 0.0 };
+        Self { energy: [e, second] }
+    }
+
+    /// Total stored energy of the `params.count()` tanks.
+    pub fn total(&self, params: &TankParams) -> f64 {
+        self.energy[..params.count()].iter().sum()
     }
 }
 
@@ -202,14 +213,12 @@ mod tests {
     }
     #[test]
     fn step_scales_keep_the_tank_in_range() {
-        let mut t = EnergyTank::new(TankParams::default());
-        t.energy[0] = 0.2;
-        let (f, d) = t.step_scales(0, 1.0, -200.0, 1e-3);
+        let p = TankParams::default();
+        let (f, d) = p.step_scales(0.2, 1.0, -200.0, 1e-3);
         assert_eq!(f, 1.0);
         let end = 0.2 + 1e-3 * (1.0 * f - 200.0 * d);
         assert!((end - 0.1).abs() < 1e-15 && d < 1.0);
-        t.energy[0] = 39.9999;
-        let (f, d) = t.step_scales(0, 1.0, 0.0, 1e-3);
+        let (f, d) = p.step_scales(39.9999, 1.0, 0.0, 1e-3);
         assert!((39.9999 + 1e-3 * f - 40.0).abs() < 1e-12 && d == 1.0);
     }
 }

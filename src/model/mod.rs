@@ -13,37 +13,85 @@ mod urdf;
 
 pub use dynamics::Data;
 
+use crate::text::{Escaped, Position};
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
-use std::path::PathBuf;
 
-/// Errors raised while building a [`RobotModel`]. Each names the source (file or `<code>`),
-/// the element and the reason.
-#[derive(Debug, thiserror::Error)]
+/// Errors raised while building a [`RobotModel`]. Each names the source (file or `<code>`) with
+/// the line and column of the element, the element, and the reason; every message is one line
+/// (names from the file are escaped).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ModelError {
-    #[error("{path}: cannot read the file: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{source_name}: malformed URDF: {reason}")]
-    Urdf { source_name: String, reason: String },
-    #[error("{source_name}: unknown frame '{frame}' (links in the file: {available})")]
+    #[error("{}: cannot read the file: {reason}", Escaped(file))]
+    Io { file: String, reason: String },
+    #[error("{}: the file has {bytes} bytes, more than the {limit} a URDF may have", Escaped(file))]
+    TooLarge { file: String, bytes: u64, limit: usize },
+    #[error("{}:{at}: {}", Escaped(file), Escaped(reason))]
+    Xml { file: String, at: Position, reason: String },
+    #[error("{}:{at}: robot: not a valid URDF: {}", Escaped(file), Escaped(reason))]
+    NotUrdf { file: String, at: Position, reason: String },
+    #[error(
+        "{}:{at}: robot: unknown tip frame '{}' (links in the file: {})",
+        Escaped(file),
+        Escaped(frame),
+        Escaped(available)
+    )]
     UnknownFrame {
-        source_name: String,
+        file: String,
+        at: Position,
         frame: String,
         available: String,
     },
-    #[error("{source_name}: joint '{joint}' has type '{kind}', which is not supported (revolute, continuous, prismatic and fixed are)")]
-    UnsupportedJoint { source_name: String, joint: String, kind: String },
-    #[error("{source_name}: there is no moving joint between the root link '{root}' and the tip frame '{tip}'")]
-    NoMovingJoint { source_name: String, root: String, tip: String },
-    #[error("{source_name}: {element} '{name}', field '{field}': {reason}")]
+    #[error(
+        "{}:{at}: joint '{}': type '{kind}' is not supported on the chain (revolute, continuous, prismatic and fixed are)",
+        Escaped(file),
+        Escaped(joint)
+    )]
+    UnsupportedJoint {
+        file: String,
+        at: Position,
+        joint: String,
+        kind: String,
+    },
+    #[error(
+        "{}:{at}: robot: there is no moving joint between the root link '{}' and the tip frame '{}'",
+        Escaped(file),
+        Escaped(root),
+        Escaped(tip)
+    )]
+    NoMovingJoint {
+        file: String,
+        at: Position,
+        root: String,
+        tip: String,
+    },
+    #[error("{}:{at}: {element} '{}': {field}: {}", Escaped(file), Escaped(name), Escaped(reason))]
     Invalid {
-        source_name: String,
+        file: String,
+        at: Position,
         element: &'static str,
         name: String,
         field: &'static str,
         reason: String,
     },
-    #[error("{source_name}: the URDF is not a tree: {reason}")]
-    NotATree { source_name: String, reason: String },
+    #[error("{}:{at}: robot: the URDF is not a tree: {}", Escaped(file), Escaped(reason))]
+    NotATree { file: String, at: Position, reason: String },
+}
+
+impl ModelError {
+    /// The file (or `<code>`) the error is about.
+    pub fn file(&self) -> &str {
+        match self {
+            ModelError::Io { file, .. }
+            | ModelError::TooLarge { file, .. }
+            | ModelError::Xml { file, .. }
+            | ModelError::NotUrdf { file, .. }
+            | ModelError::UnknownFrame { file, .. }
+            | ModelError::UnsupportedJoint { file, .. }
+            | ModelError::NoMovingJoint { file, .. }
+            | ModelError::Invalid { file, .. }
+            | ModelError::NotATree { file, .. } => file,
+        }
+    }
 }
 
 /// The kind of a moving joint.
@@ -213,12 +261,23 @@ impl RobotModel {
         tip: &str,
         gravity: Vector3<f64>,
     ) -> Result<Self, ModelError> {
-        Self::assemble("<code>", name.into(), joints, bodies, frames, tip, gravity, Vec::new())
+        Self::assemble(
+            "<code>",
+            Position::START,
+            name.into(),
+            joints,
+            bodies,
+            frames,
+            tip,
+            gravity,
+            Vec::new(),
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn assemble(
-        source_name: &str,
+        file: &str,
+        at: Position,
         name: String,
         joints: Vec<Joint>,
         bodies: Vec<Inertia>,
@@ -227,51 +286,55 @@ impl RobotModel {
         gravity: Vector3<f64>,
         excluded_joints: Vec<String>,
     ) -> Result<Self, ModelError> {
-        let src = || source_name.to_string();
+        let bad = |element, name: &str, field, reason: String| ModelError::Invalid {
+            file: file.to_string(),
+            at,
+            element,
+            name: name.to_string(),
+            field,
+            reason,
+        };
         if joints.is_empty() {
             return Err(ModelError::NoMovingJoint {
-                source_name: src(),
+                file: file.into(),
+                at,
                 root: "base".into(),
                 tip: tip.into(),
             });
         }
+        if joints.len() > crate::limits::MAX_DOF {
+            return Err(bad(
+                "robot",
+                &name,
+                "joints",
+                format!("{} joints; at most {} are supported", joints.len(), crate::limits::MAX_DOF),
+            ));
+        }
         if joints.len() != bodies.len() {
-            return Err(ModelError::Invalid {
-                source_name: src(),
-                element: "robot",
-                name: name.clone(),
-                field: "bodies",
-                reason: format!("{} bodies for {} joints", bodies.len(), joints.len()),
-            });
+            return Err(bad(
+                "robot",
+                &name,
+                "bodies",
+                format!("{} bodies for {} joints", bodies.len(), joints.len()),
+            ));
         }
         for j in &joints {
-            check_joint(&src(), j)?;
+            check_joint(j).map_err(|(field, reason)| bad("joint", &j.name, field, reason))?;
         }
         for (j, b) in joints.iter().zip(&bodies) {
-            check_inertia(&src(), &j.name, b)?;
+            check_inertia(b).map_err(|(field, reason)| bad("link", &j.name, field, reason))?;
         }
         if !gravity.iter().all(|g| g.is_finite()) {
-            return Err(ModelError::Invalid {
-                source_name: src(),
-                element: "robot",
-                name: name.clone(),
-                field: "gravity",
-                reason: "not finite".into(),
-            });
+            return Err(bad("robot", &name, "gravity", "not finite".into()));
         }
         let tip_idx = frames.iter().position(|f| f.name == tip).ok_or_else(|| ModelError::UnknownFrame {
-            source_name: src(),
+            file: file.into(),
+            at,
             frame: tip.into(),
-            available: frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+            available: frames.iter().take(20).map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
         })?;
         if frames.iter().any(|f| f.body.is_some_and(|b| b >= joints.len())) {
-            return Err(ModelError::Invalid {
-                source_name: src(),
-                element: "robot",
-                name: name.clone(),
-                field: "frames",
-                reason: "a frame refers to a body that does not exist".into(),
-            });
+            return Err(bad("robot", &name, "frames", "a frame refers to a body that does not exist".into()));
         }
         Ok(Self {
             name,
@@ -336,11 +399,19 @@ impl RobotModel {
     /// [`STANDARD_GRAVITY`]; change it with [`RobotModel::with_gravity`].
     pub fn from_urdf_file(path: impl AsRef<std::path::Path>, tip: &str) -> Result<Self, ModelError> {
         let path = path.as_ref();
-        let xml = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            path: path.to_path_buf(),
-            source,
+        let file = path.display().to_string();
+        let xml = read_bounded(path, crate::limits::MAX_URDF_BYTES).map_err(|e| match e {
+            ReadError::Io(reason) => ModelError::Io {
+                file: file.clone(),
+                reason,
+            },
+            ReadError::TooLarge(bytes) => ModelError::TooLarge {
+                file: file.clone(),
+                bytes,
+                limit: crate::limits::MAX_URDF_BYTES,
+            },
         })?;
-        urdf::from_urdf_str(&xml, tip, &path.display().to_string())
+        urdf::from_urdf_str(&xml, tip, &file)
     }
 
     /// Like [`RobotModel::from_urdf_file`], from URDF text; `source_name` labels errors.
@@ -357,9 +428,10 @@ impl RobotModel {
     /// The same model with another tip frame.
     pub fn with_tip(mut self, tip: &str) -> Result<Self, ModelError> {
         self.tip = self.frame_index(tip).ok_or_else(|| ModelError::UnknownFrame {
-            source_name: self.name.clone(),
+            file: self.name.clone(),
+            at: Position::START,
             frame: tip.into(),
-            available: self.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+            available: self.frames.iter().take(20).map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
         })?;
         Ok(self)
     }
@@ -433,55 +505,42 @@ pub enum StateError {
     NotFinite { what: &'static str, index: usize, value: f64 },
 }
 
-fn check_joint(src: &str, j: &Joint) -> Result<(), ModelError> {
-    let bad = |field, reason: String| ModelError::Invalid {
-        source_name: src.into(),
-        element: "joint",
-        name: j.name.clone(),
-        field,
-        reason,
-    };
+/// Checks a joint's numbers; returns the field and the reason.
+fn check_joint(j: &Joint) -> Result<(), (&'static str, String)> {
     if !j.axis.iter().all(|a| a.is_finite()) {
-        return Err(bad("axis", "the axis is zero or not finite".into()));
+        return Err(("axis", "the axis is zero or not finite".into()));
     }
     if !j.origin.translation.vector.iter().all(|a| a.is_finite()) || !j.origin.rotation.coords.iter().all(|a| a.is_finite()) {
-        return Err(bad("origin", "not finite".into()));
+        return Err(("origin", "not finite".into()));
     }
     let l = &j.limits;
     if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper {
-        return Err(bad("limit", format!("lower {} is above upper {}", l.lower, l.upper)));
+        return Err(("limit", format!("lower {} is above upper {}", l.lower, l.upper)));
     }
     if l.velocity.is_nan() || l.velocity < 0.0 || l.effort.is_nan() || l.effort < 0.0 {
-        return Err(bad("limit", "velocity and effort limits must be ≥ 0".into()));
+        return Err(("limit", "velocity and effort limits must be ≥ 0".into()));
     }
     Ok(())
 }
 
-fn check_inertia(src: &str, link: &str, b: &Inertia) -> Result<(), ModelError> {
-    let bad = |field, reason: String| ModelError::Invalid {
-        source_name: src.into(),
-        element: "link",
-        name: link.into(),
-        field,
-        reason,
-    };
+/// Checks a body's inertia: finite mass ≥ 0, finite, symmetric, positive semi-definite.
+fn check_inertia(b: &Inertia) -> Result<(), (&'static str, String)> {
     if !b.mass.is_finite() || b.mass < 0.0 {
-        return Err(bad("mass", format!("{} is not a finite mass ≥ 0", b.mass)));
+        return Err(("mass", format!("{} is not a finite mass ≥ 0", b.mass)));
     }
     if !b.com.iter().all(|c| c.is_finite()) {
-        return Err(bad("origin", "centre of mass not finite".into()));
+        return Err(("origin", "centre of mass not finite".into()));
     }
     if !b.inertia.iter().all(|c| c.is_finite()) {
-        return Err(bad("inertia", "not finite".into()));
+        return Err(("inertia", "not finite".into()));
     }
-    let sym = (b.inertia - b.inertia.transpose()).abs().max();
-    if sym > 1e-12 * (1.0 + b.inertia.abs().max()) {
-        return Err(bad("inertia", "not symmetric".into()));
+    let scale = 1e-12 * (1.0 + b.inertia.abs().max());
+    if (b.inertia - b.inertia.transpose()).abs().max() > scale {
+        return Err(("inertia", "not symmetric".into()));
     }
     let eig = b.inertia.symmetric_eigenvalues();
-    let scale = 1e-12 * (1.0 + b.inertia.abs().max());
     if eig.iter().any(|&e| e < -scale) {
-        return Err(bad(
+        return Err((
             "inertia",
             format!(
                 "not positive semi-definite (eigenvalues {:.3e}, {:.3e}, {:.3e})",
@@ -490,6 +549,33 @@ fn check_inertia(src: &str, link: &str, b: &Inertia) -> Result<(), ModelError> {
         ));
     }
     Ok(())
+}
+
+/// Why a bounded read failed.
+pub(crate) enum ReadError {
+    Io(String),
+    TooLarge(u64),
+}
+
+/// Reads a UTF-8 text file of at most `limit` bytes, without reading more than that.
+pub(crate) fn read_bounded(path: &std::path::Path, limit: usize) -> Result<String, ReadError> {
+    use std::io::Read;
+    let f = std::fs::File::open(path).map_err(|e| ReadError::Io(e.to_string()))?;
+    let meta = f.metadata().map_err(|e| ReadError::Io(e.to_string()))?;
+    if meta.is_dir() {
+        return Err(ReadError::Io("it is a folder".into()));
+    }
+    if meta.len() > limit as u64 {
+        return Err(ReadError::TooLarge(meta.len()));
+    }
+    let mut bytes = Vec::new();
+    f.take(limit as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| ReadError::Io(e.to_string()))?;
+    if bytes.len() > limit {
+        return Err(ReadError::TooLarge(bytes.len() as u64));
+    }
+    String::from_utf8(bytes).map_err(|e| ReadError::Io(format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
 }
 
 /// `origin xyz rpy` of URDF as an isometry (roll about x, then pitch about y, then yaw about z,

@@ -1,19 +1,28 @@
 //! Scenes: a robot, its initial state, the controller, the engine, and the variants to run and
 //! overlay, read from RON files (`scenes/*.ron`).
 //!
-//! Unknown fields are rejected; every error names the file, the line and column, and the field.
-//! Relative URDF paths are resolved against the scene file's folder.
+//! Unknown fields are rejected in every type a scene can contain. Every error is one line,
+//! `FILE:LINE:COLUMN: FIELD.PATH: reason`, with the location of the field from the parser
+//! ([`spans`]) and the column counted in characters; echoed strings are escaped. Relative URDF
+//! paths are resolved against the scene file's folder.
 
 pub mod run;
+pub mod spans;
+mod validate;
 
-use crate::control::{ControllerParams, Profile, TankLayout};
-use crate::model::{ModelError, RobotModel};
+use crate::control::{ControllerParams, FaultReaction, Profile, TankLayout};
+use crate::engine::push::{Push, PushTrain, ResolvedPush};
+use crate::engine::scenery::{ArmOptions, Obstacle};
+use crate::model::RobotModel;
+use crate::report::FigureKind;
+use crate::text::{Escaped, Position};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The robot of a scene.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum RobotSpec {
     /// A built-in model: `Builtin("planar_4r")`.
     Builtin(String),
@@ -51,7 +60,7 @@ pub enum Engine {
     /// RK4 on the model's own dynamics with the controller inside every stage.
     #[default]
     Reference,
-    /// The rapier (f64) multibody, driven through the bevy_ecs systems.
+    /// The rapier (f64) multibody (feature `rapier`).
     Rapier(Box<RapierSettings>),
 }
 
@@ -65,13 +74,16 @@ pub struct RapierSettings {
     #[serde(default = "four")]
     pub solver_iterations: usize,
     #[serde(default)]
-    pub arm: crate::plant::ArmOptions,
+    pub arm: ArmOptions,
     #[serde(default)]
-    pub obstacles: Vec<crate::plant::Obstacle>,
+    pub obstacles: Vec<Obstacle>,
     #[serde(default)]
-    pub pushes: Vec<crate::push::Push>,
+    pub pushes: Vec<Push>,
     #[serde(default)]
-    pub random_pushes: Option<crate::push::PushTrain>,
+    pub random_pushes: Option<PushTrain>,
+    /// What the arm does if its controller fails (the run then ends with the fault).
+    #[serde(default)]
+    pub fault_reaction: FaultReaction,
 }
 
 fn one() -> usize {
@@ -79,18 +91,6 @@ fn one() -> usize {
 }
 fn four() -> usize {
     4
-}
-
-/// Which figure a scene's variants are overlaid in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub enum FigureKind {
-    /// The paper's Fig. 3: primary error, null-space error, tank energy, total energy, deviation.
-    #[default]
-    Tracking,
-    /// The paper's Fig. 4: desired and actual stiffness of both levels, tank and total energy.
-    Stiffness,
-    /// Interaction: push and contact forces, port work, S_o against S_o(0) + W_ext, residual.
-    Interaction,
 }
 
 /// Changes a variant makes to the scene's tank.
@@ -151,38 +151,49 @@ pub struct Scene {
     pub figure: FigureKind,
 }
 
-/// Why a scene could not be loaded. Displays as `file:line:column: field: reason`.
-#[derive(Debug, thiserror::Error)]
-pub enum SceneError {
-    #[error("{path}: cannot read the file: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}:{line}:{column}: {message}")]
-    Syntax {
-        path: PathBuf,
-        line: usize,
-        column: usize,
-        message: String,
-    },
-    #[error("{path}:{line}:{column}: {field}: {reason}")]
-    Invalid {
-        path: PathBuf,
-        line: usize,
-        column: usize,
-        field: String,
-        reason: String,
-    },
-    #[error("{path}: robot: {source}")]
-    Robot { path: PathBuf, source: Box<ModelError> },
+/// What kind of problem a [`SceneError`] is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SceneErrorKind {
+    /// The file cannot be read (missing, too large, not UTF-8).
+    Read,
+    /// Not valid RON, a wrong type, an unknown field or variant, a missing field.
+    Syntax,
+    /// A value out of its range or inconsistent with the robot.
+    Invalid,
+    /// The robot's URDF cannot be used.
+    Robot,
+}
+
+/// Why a scene could not be loaded: `FILE:LINE:COLUMN: FIELD.PATH: reason`, one line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}:{at}: {}: {}", crate::text::path(file), Escaped(field_or_scene(field)), Escaped(reason))]
+pub struct SceneError {
+    pub file: PathBuf,
+    pub at: Position,
+    /// The field path (`controller.primary.damping`, `variants[1].tank.kappa`); empty for the
+    /// scene as a whole.
+    pub field: String,
+    pub reason: String,
+    pub kind: SceneErrorKind,
+}
+
+fn field_or_scene(f: &str) -> &str {
+    if f.is_empty() { "scene" } else { f }
 }
 
 impl SceneError {
-    /// The field the error is about, if it is a validation error.
-    pub fn field(&self) -> Option<&str> {
-        match self {
-            SceneError::Invalid { field, .. } => Some(field),
-            _ => None,
-        }
+    /// The field the error is about (empty for the whole scene).
+    pub fn field(&self) -> &str {
+        &self.field
     }
+}
+
+/// One variant, resolved: its name, label and full controller parameters (SI units).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VariantSpec {
+    pub name: String,
+    pub label: String,
+    pub params: ControllerParams,
 }
 
 /// A scene checked against its robot, ready to run.
@@ -194,269 +205,88 @@ pub struct LoadedScene {
     /// Initial state in SI units (radians).
     pub q0: Vec<f64>,
     pub qd0: Vec<f64>,
-    /// One entry per variant: its name, label and full controller parameters (SI units).
-    pub variants: Vec<(String, String, ControllerParams)>,
+    pub variants: Vec<VariantSpec>,
     /// The pushes of a rapier scene (listed and random), resolved against the model.
-    pub pushes: Vec<crate::push::ResolvedPush>,
+    pub pushes: Vec<ResolvedPush>,
+    /// Control periods of a run (duration / dt, at least 1).
+    pub steps: usize,
 }
 
-/// Finds the line and column of a field path such as `controller.primary.damping` or
-/// `variants[2].tank.initial` in RON text: each component is searched as `name:` after the
-/// previous one, `[i]` steps into the i-th element of a list; (1, 1) if not found.
-fn locate(src: &str, field: &str) -> (usize, usize) {
-    let bytes = src.as_bytes();
-    let mut pos = 0;
-    for part in field.split('.') {
-        let (name, index) = match part.split_once('[') {
-            Some((n, rest)) => (n, rest.trim_end_matches(']').parse::<usize>().ok()),
-            None => (part, None),
-        };
-        let mut found = None;
-        let mut from = pos;
-        while let Some(i) = src[from..].find(name) {
-            let at = from + i;
-            let before_ok = at == 0 || !(bytes[at - 1].is_ascii_alphanumeric() || bytes[at - 1] == b'_');
-            if before_ok && src[at + name.len()..].trim_start().starts_with(':') {
-                found = Some(at);
-                break;
-            }
-            from = at + name.len();
-        }
-        let Some(at) = found else { break };
-        pos = at;
-        if let Some(k) = index {
-            // Walk into the list: the k-th element opens at depth 1 inside its brackets.
-            let mut depth = 0i32;
-            let mut count = 0usize;
-            for (off, c) in src[at..].char_indices() {
-                match c {
-                    '[' | '(' | '{' => {
-                        depth += 1;
-                        if depth == 2 {
-                            if count == k {
-                                pos = at + off;
-                                break;
-                            }
-                            count += 1;
-                        }
-                    }
-                    ']' | ')' | '}' => {
-                        depth -= 1;
-                        if depth <= 0 {
-                            break;
-                        }
-                    }
-                    _ => {}
-                }
-            }
-        }
+impl LoadedScene {
+    /// The variant called `name`.
+    pub fn variant(&self, name: &str) -> Option<&VariantSpec> {
+        self.variants.iter().find(|v| v.name == name)
     }
-    let line = src[..pos].matches('\n').count() + 1;
-    let column = pos - src[..pos].rfind('\n').map_or(0, |i| i + 1) + 1;
-    (line, column)
 }
 
 impl Scene {
-    /// Reads and checks a scene file.
+    /// Reads and checks a scene file (at most [`crate::limits::MAX_SCENE_BYTES`]).
     pub fn load(path: impl AsRef<Path>) -> Result<LoadedScene, SceneError> {
         let path = path.as_ref();
-        let src = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
-            path: path.to_path_buf(),
-            source,
+        let src = crate::model::read_bounded(path, crate::limits::MAX_SCENE_BYTES).map_err(|e| SceneError {
+            file: path.to_path_buf(),
+            at: Position::START,
+            field: String::new(),
+            reason: match e {
+                crate::model::ReadError::Io(r) => format!("cannot read the scene file: {r}"),
+                crate::model::ReadError::TooLarge(b) => {
+                    format!(
+                        "the file has {b} bytes, more than the {} a scene may have",
+                        crate::limits::MAX_SCENE_BYTES
+                    )
+                }
+            },
+            kind: SceneErrorKind::Read,
         })?;
         Self::load_str(&src, path)
     }
 
     /// Parses and checks scene text; `path` labels errors and anchors relative URDF paths.
     pub fn load_str(src: &str, path: &Path) -> Result<LoadedScene, SceneError> {
-        let opts = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-        let scene: Scene = opts.from_str(src).map_err(|e| SceneError::Syntax {
-            path: path.to_path_buf(),
-            line: e.span.start.line,
-            column: e.span.start.col,
-            message: e.code.to_string(),
-        })?;
-        scene.check(src, path)
+        let (scene, spans) = parse::<Scene>(src, path)?;
+        validate::check(scene, src, &spans, path)
     }
+}
 
-    fn check(self, src: &str, path: &Path) -> Result<LoadedScene, SceneError> {
-        let invalid = |field: &str, reason: String| {
-            let (line, column) = locate(src, field);
-            SceneError::Invalid {
-                path: path.to_path_buf(),
-                line,
-                column,
-                field: field.to_string(),
-                reason,
-            }
-        };
-        let model = match &self.robot {
-            RobotSpec::Builtin(name) if name == "planar_4r" => RobotModel::planar_4r(),
-            RobotSpec::Builtin(name) => return Err(invalid("robot", format!("unknown built-in robot '{name}' (built-in: planar_4r)"))),
-            RobotSpec::Urdf { path: urdf, tip, gravity } => {
-                let base = path.parent().unwrap_or(Path::new("."));
-                let file = base.join(urdf);
-                let m = RobotModel::from_urdf_file(&file, tip).map_err(|source| SceneError::Robot {
-                    path: path.to_path_buf(),
-                    source: Box::new(source),
-                })?;
-                match gravity {
-                    Some(g) if g.iter().all(|x| x.is_finite()) => m.with_gravity((*g).into()),
-                    Some(_) => return Err(invalid("robot.gravity", "not finite".into())),
-                    None => m,
-                }
-            }
-        };
-        let n = model.nq();
-        for (f, x) in [("dt", self.dt), ("duration", self.duration)] {
-            if !(x.is_finite() && x > 0.0) {
-                return Err(invalid(f, format!("{x} must be a finite number > 0")));
-            }
-        }
-        if self.duration / self.dt > 1e7 {
-            return Err(invalid(
-                "duration",
-                format!("{} steps of {} s is more than 10⁷", (self.duration / self.dt).round(), self.dt),
-            ));
-        }
-        let scale = match self.angle_unit {
-            AngleUnit::Radians => 1.0,
-            AngleUnit::Degrees => std::f64::consts::PI / 180.0,
-        };
-        let to_si = |v: &[f64]| -> Vec<f64> {
-            v.iter()
-                .zip(model.joints())
-                .map(|(x, j)| if j.is_rotational() { x * scale } else { *x })
-                .collect()
-        };
-        let joint_vec = |field: &str, v: &[f64]| -> Result<Vec<f64>, SceneError> {
-            if v.len() != n {
-                return Err(invalid(
-                    field,
-                    format!("has {} entries, the robot '{}' has {n} joints", v.len(), model.name()),
-                ));
-            }
-            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                return Err(invalid(field, format!("{x} is not a finite number")));
-            }
-            Ok(to_si(v))
-        };
-        let q0 = joint_vec("initial.q", &self.initial.q)?;
-        let qd0 = match &self.initial.qd {
-            Some(v) => joint_vec("initial.qd", v)?,
-            None => vec![0.0; n],
-        };
-        let mut base = self.controller.clone();
-        if base.null_space.target.len() == n {
-            base.null_space.target = to_si(&base.null_space.target);
-        }
-        base.validate(n)
-            .map_err(|e| invalid(&format!("controller.{}", e.field), e.reason))?;
-        let mut variants = Vec::new();
-        let list = if self.variants.is_empty() {
-            vec![Variant {
-                name: self.name.clone(),
-                label: String::new(),
-                tank: TankOverride::default(),
-                primary_variable: None,
-                null_variable: None,
-            }]
-        } else {
-            self.variants.clone()
-        };
-        for (i, v) in list.iter().enumerate() {
-            let field = |f: &str| format!("variants[{i}].{f}");
-            if v.name.is_empty() || !v.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-                return Err(invalid(
-                    &field("name"),
-                    format!("'{}' must be a non-empty file name of letters, digits, '_' or '-'", v.name),
-                ));
-            }
-            if list[..i].iter().any(|o| o.name == v.name) {
-                return Err(invalid(&field("name"), format!("'{}' is used twice", v.name)));
-            }
-            let mut p = base.clone();
-            let t = &v.tank;
-            if let Some(x) = t.enabled {
-                p.tank.enabled = x;
-            }
-            if let Some(x) = t.kappa {
-                p.tank.kappa = x;
-            }
-            if let Some(x) = t.initial {
-                p.tank.initial = x;
-            }
-            if let Some(x) = t.route_stiffness {
-                p.tank.route_stiffness = x;
-            }
-            if let Some(x) = t.layout {
-                p.tank.layout = x;
-            }
-            if let Some(prof) = &v.primary_variable {
-                p.primary.stiffness.variable = prof.clone();
-            }
-            if let Some(prof) = &v.null_variable {
-                p.null_space.stiffness.variable = prof.clone();
-            }
-            p.validate(n).map_err(|e| {
-                let f = e
-                    .field
-                    .strip_prefix("tank.")
-                    .map(|rest| field(&format!("tank.{rest}")))
-                    .unwrap_or_else(|| field(&e.field));
-                invalid(&f, e.reason)
-            })?;
-            variants.push((v.name.clone(), if v.label.is_empty() { v.name.clone() } else { v.label.clone() }, p));
-        }
-        let mut pushes = Vec::new();
-        if let Engine::Rapier(r) = &self.engine {
-            if !(1..=1000).contains(&r.substeps) {
-                return Err(invalid("engine.substeps", format!("{} is not in 1..=1000", r.substeps)));
-            }
-            if !(1..=100).contains(&r.solver_iterations) {
-                return Err(invalid(
-                    "engine.solver_iterations",
-                    format!("{} is not in 1..=100", r.solver_iterations),
-                ));
-            }
-            if !(r.arm.link_radius.is_finite() && r.arm.link_radius > 0.0) {
-                return Err(invalid("engine.arm.link_radius", format!("{} must be > 0", r.arm.link_radius)));
-            }
-            if !(r.arm.armature.is_finite() && r.arm.armature >= 0.0) {
-                return Err(invalid("engine.arm.armature", format!("{} must be ≥ 0", r.arm.armature)));
-            }
-            if !r.arm.base.iter().all(|x| x.is_finite()) {
-                return Err(invalid("engine.arm.base", "not finite".into()));
-            }
-            for (i, o) in r.obstacles.iter().enumerate() {
-                o.validate()
-                    .map_err(|(f, why)| invalid(&format!("engine.obstacles[{i}].{f}"), why))?;
-            }
-            let mut all = r.pushes.clone();
-            if let Some(train) = &r.random_pushes {
-                all.extend(
-                    train
-                        .pushes()
-                        .map_err(|(f, why)| invalid(&format!("engine.random_pushes.{f}"), why))?,
-                );
-            }
-            for (i, p) in all.iter().enumerate() {
-                let field = if i < r.pushes.len() {
-                    format!("engine.pushes[{i}]")
-                } else {
-                    "engine.random_pushes".to_string()
-                };
-                pushes.push(p.resolve(&model).map_err(|(f, why)| invalid(&format!("{field}.{f}"), why))?);
-            }
-        }
-        Ok(LoadedScene {
-            path: path.to_path_buf(),
-            scene: self,
-            model: Arc::new(model),
-            q0,
-            qd0,
-            variants,
-            pushes,
-        })
-    }
+/// Parses RON text into `T` with the locations of its fields; a syntax, type or unknown-field
+/// error is located by ron's span and named by the path the parser was at.
+pub fn parse<T: serde::de::DeserializeOwned>(src: &str, path: &Path) -> Result<(T, spans::Spans), SceneError> {
+    let opts = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+    let syntax = |at: Position, field: String, reason: String| SceneError {
+        file: path.to_path_buf(),
+        at,
+        field,
+        reason,
+        kind: SceneErrorKind::Syntax,
+    };
+    let mut de = ron::de::Deserializer::from_str_with_options(src, &opts).map_err(|e| {
+        syntax(
+            Position {
+                line: e.span.start.line,
+                column: e.span.start.col,
+            },
+            String::new(),
+            one_line(&e.code.to_string()),
+        )
+    })?;
+    let (result, spans) = spans::deserialize::<T>(src, &mut de);
+    let located = |e: ron::Error, spans: &spans::Spans, de: &ron::de::Deserializer| {
+        let span = de.span_error(e.clone()).span;
+        let field = spans.error_path().unwrap_or("").to_string();
+        syntax(
+            Position {
+                line: span.start.line,
+                column: span.start.col,
+            },
+            field,
+            one_line(&e.to_string()),
+        )
+    };
+    let value = result.map_err(|e| located(e, &spans, &de))?;
+    de.end().map_err(|e| located(e, &spans, &de))?;
+    Ok((value, spans))
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
 }

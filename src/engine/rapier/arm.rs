@@ -1,6 +1,6 @@
-//! The rapier plant: the arm as rapier (f64) multibody joints built from the same
-//! [`RobotModel`] the controller uses, fixed obstacles, joint torques, and the external joint
-//! torque that pushes and contacts exert on the arm.
+//! The arm as rapier (f64) multibody joints built from the same [`RobotModel`] the controller
+//! uses: joint torques in, joint state out, and the external joint torque that contacts exert
+//! on its links.
 //!
 //! Facts this relies on (rapier 0.36): the free axis of a joint is the X axis of its joint
 //! frames, so `local_frame1 = origin · R_a`, `local_frame2 = R_a` (R_a maps X onto the model's
@@ -9,161 +9,23 @@
 //! on the parent (a force pair at the joint origin for prismatic joints); per-joint damping
 //! defaults to 0.1 and is zeroed; user forces persist across steps and are reset every step.
 
+use super::{pose_of, to_glam, to_na};
+use crate::engine::scenery::ArmOptions;
+use crate::error::FieldError;
 use crate::model::{Data, RobotModel};
 use nalgebra::{Matrix3xX, Vector3};
 use rapier3d_f64::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Converts a nalgebra vector to rapier's (glam) vector.
-#[inline]
-pub fn to_glam(v: &Vector3<f64>) -> Vector {
-    Vector::new(v.x, v.y, v.z)
-}
-
-/// Converts rapier's (glam) vector to nalgebra.
-#[inline]
-pub fn to_na(v: Vector) -> Vector3<f64> {
-    Vector3::new(v.x, v.y, v.z)
-}
-
-fn pose_of(iso: &nalgebra::Isometry3<f64>) -> Pose {
-    let q = iso.rotation.coords;
-    let t = iso.translation.vector;
-    Pose::from_parts(Vector::new(t.x, t.y, t.z), Rotation::from_xyzw(q.x, q.y, q.z, q.w))
-}
-
-/// Errors building the plant.
-#[derive(Debug, thiserror::Error)]
-pub enum PlantError {
-    #[error("rapier refused the multibody joint '{0}'")]
-    Joint(String),
-    #[error("the multibody of the arm was not assembled ({0} degrees of freedom instead of {1})")]
-    Assembly(usize, usize),
+/// Errors building an arm in the rapier world.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ArmError {
+    #[error("rapier refused the multibody joint '{joint}'")]
+    Joint { joint: String },
+    #[error("the multibody of the arm was not assembled ({got} degrees of freedom instead of {expected})")]
+    Assembly { got: usize, expected: usize },
     #[error("{0}")]
-    State(#[from] crate::model::StateError),
-}
-
-/// Options of the rapier arm.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArmOptions {
-    /// Position of the arm's base in the world [m] (the base is not rotated, so the model's
-    /// gravity is the world's).
-    #[serde(default)]
-    pub base: [f64; 3],
-    /// Radius of the capsules generated along the links [m].
-    #[serde(default = "default_radius")]
-    pub link_radius: f64,
-    /// Armature added to every joint [kg m²] (0: none). Documented remedy for stiff arms.
-    #[serde(default)]
-    pub armature: f64,
-}
-
-fn default_radius() -> f64 {
-    0.03
-}
-
-impl Default for ArmOptions {
-    fn default() -> Self {
-        Self {
-            base: [0.0; 3],
-            link_radius: default_radius(),
-            armature: 0.0,
-        }
-    }
-}
-
-/// A fixed obstacle shape (parry3d), frictionless by default.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum ObstacleShape {
-    Cuboid {
-        half_extents: [f64; 3],
-    },
-    Ball {
-        radius: f64,
-    },
-    /// Along local z, between `-half_height` and `+half_height`.
-    Capsule {
-        half_height: f64,
-        radius: f64,
-    },
-    /// The half-space below the plane through `position` with the outward normal `normal`.
-    HalfSpace {
-        normal: [f64; 3],
-    },
-}
-
-/// A fixed obstacle at a pose (position and rotation as roll, pitch, yaw).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Obstacle {
-    pub shape: ObstacleShape,
-    #[serde(default)]
-    pub position: [f64; 3],
-    #[serde(default)]
-    pub rpy: [f64; 3],
-    #[serde(default)]
-    pub friction: f64,
-}
-
-impl Obstacle {
-    /// Checks the numbers; returns the field and reason.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let pos = |f: &'static str, x: f64| {
-            if x.is_finite() && x > 0.0 {
-                Ok(())
-            } else {
-                Err((f, format!("{x} must be a finite number > 0")))
-            }
-        };
-        match &self.shape {
-            ObstacleShape::Cuboid { half_extents } => half_extents.iter().try_for_each(|x| pos("shape.half_extents", *x))?,
-            ObstacleShape::Ball { radius } => pos("shape.radius", *radius)?,
-            ObstacleShape::Capsule { half_height, radius } => {
-                pos("shape.half_height", *half_height)?;
-                pos("shape.radius", *radius)?
-            }
-            ObstacleShape::HalfSpace { normal } => {
-                if !(normal.iter().all(|x| x.is_finite()) && Vector3::from(*normal).norm() > 1e-12) {
-                    return Err(("shape.normal", "must be a finite, non-zero direction".into()));
-                }
-            }
-        }
-        if !self.position.iter().chain(&self.rpy).all(|x| x.is_finite()) {
-            return Err(("position", "not finite".into()));
-        }
-        if !(self.friction.is_finite() && self.friction >= 0.0) {
-            return Err(("friction", format!("{} must be ≥ 0", self.friction)));
-        }
-        Ok(())
-    }
-
-    /// Inserts the obstacle into the world as a collider without a body (fixed).
-    pub fn insert(&self, world: &mut PhysicsWorld) -> ColliderHandle {
-        let shape = match &self.shape {
-            ObstacleShape::Cuboid { half_extents: h } => SharedShape::cuboid(h[0], h[1], h[2]),
-            ObstacleShape::Ball { radius } => SharedShape::ball(*radius),
-            ObstacleShape::Capsule { half_height, radius } => SharedShape::capsule_z(*half_height, *radius),
-            ObstacleShape::HalfSpace { normal } => SharedShape::halfspace(to_glam(&Vector3::from(*normal).normalize())),
-        };
-        let iso = crate::model::pose_from_xyz_rpy(self.position, self.rpy);
-        let c = ColliderBuilder::new(shape)
-            .position(pose_of(&iso))
-            .friction(self.friction)
-            .restitution(0.0)
-            .build();
-        world.insert_collider(c, None)
-    }
-}
-
-/// A new physics world for arms: gravity along `gravity`, a step of `dt`.
-pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> PhysicsWorld {
-    let mut w = PhysicsWorld::new();
-    w.gravity = to_glam(&gravity);
-    w.integration_parameters.dt = dt;
-    w.integration_parameters.num_solver_iterations = solver_iterations.max(1);
-    w
+    Field(#[from] crate::error::FieldError),
 }
 
 /// The arm in a rapier world: its bodies, joints and colliders, and the model it was built
@@ -193,9 +55,10 @@ impl RapierArm {
         options: &ArmOptions,
         q0: &[f64],
         qd0: &[f64],
-    ) -> Result<Self, PlantError> {
-        model.check_vector("q0", q0)?;
-        model.check_vector("qd0", qd0)?;
+    ) -> Result<Self, ArmError> {
+        options.validate()?;
+        model.check_vector("q0", q0).map_err(|e| FieldError::new("q0", e.to_string()))?;
+        model.check_vector("qd0", qd0).map_err(|e| FieldError::new("qd0", e.to_string()))?;
         let n = model.nq();
         let base = Vector3::from(options.base);
         let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).build());
@@ -245,7 +108,7 @@ impl RapierArm {
                 .build();
             let jh = world
                 .insert_multibody_joint(parent, h, gj)
-                .ok_or_else(|| PlantError::Joint(joint.name.clone()))?;
+                .ok_or_else(|| ArmError::Joint { joint: joint.name.clone() })?;
             coord.push(if joint.is_rotational() { 3 } else { 0 });
             // A capsule from this joint to the next one (or to the tip) in the body frame.
             let end = if i + 1 < n {
@@ -258,7 +121,13 @@ impl RapierArm {
             } else {
                 SharedShape::ball(options.link_radius)
             };
-            let c = ColliderBuilder::new(shape).density(0.0).friction(0.0).restitution(0.0).build();
+            // Arms collide with obstacles, not with each other.
+            let c = ColliderBuilder::new(shape)
+                .density(0.0)
+                .friction(0.0)
+                .restitution(0.0)
+                .collision_groups(InteractionGroups::new(Group::GROUP_32, !Group::GROUP_32, InteractionTestMode::And))
+                .build();
             colliders.push((world.insert_collider(c, Some(h)), i));
             links.push(h);
             joints.push(jh);
@@ -286,9 +155,12 @@ impl RapierArm {
             let (mb, _) = world
                 .multibody_joints
                 .get_mut(arm.joints[0])
-                .ok_or_else(|| PlantError::Joint("root".into()))?;
+                .ok_or_else(|| ArmError::Joint { joint: "root".into() })?;
             if mb.ndofs() != n {
-                return Err(PlantError::Assembly(mb.ndofs(), n));
+                return Err(ArmError::Assembly {
+                    got: mb.ndofs(),
+                    expected: n,
+                });
             }
             mb.damping_mut().fill(0.0);
             mb.armature_mut().fill(options.armature);
@@ -304,9 +176,11 @@ impl RapierArm {
     }
 
     /// Sets the joint positions and velocities (forward kinematics and body poses updated).
-    pub fn set_state(&mut self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), PlantError> {
-        self.model.check_vector("q", q)?;
-        self.model.check_vector("qd", qd)?;
+    pub fn set_state(&mut self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), ArmError> {
+        self.model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
+        self.model
+            .check_vector("qd", qd)
+            .map_err(|e| FieldError::new("qd", e.to_string()))?;
         let n = self.model.nq();
         let mut current = vec![0.0; n];
         let mut dummy = vec![0.0; n];
@@ -335,6 +209,22 @@ impl RapierArm {
             }
         }
         Ok(())
+    }
+
+    /// Removes the arm's bodies, joints and colliders from the world.
+    pub fn remove(&self, world: &mut PhysicsWorld) {
+        for &h in self.links.iter().rev() {
+            world.remove_body(h);
+        }
+        world.remove_body(self.root);
+    }
+
+    /// The world pose of body `body`, from the model's forward kinematics in `data` (which must
+    /// be at the current q), with the base offset.
+    pub fn link_pose(&self, data: &Data, body: usize) -> nalgebra::Isometry3<f64> {
+        let mut iso = data.body_placement(body);
+        iso.translation.vector += self.base;
+        iso
     }
 
     /// Reads q and q̇ from the multibody.

@@ -1,6 +1,7 @@
 //! The paper's claims about its two experiments, each measured on the logs of a run.
 
-use crate::scene::run::{SceneRun, VariantLog};
+use super::{SceneRun, VariantLog};
+use crate::engine::Sample;
 
 /// One claim, what was measured, and whether it holds.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -12,8 +13,20 @@ pub struct Claim {
 }
 
 /// max_t |a(t) − b(t)| of a column of two logs on the same time grid.
-pub fn max_difference(a: &VariantLog, b: &VariantLog, f: impl Fn(&crate::scene::run::Row) -> f64) -> f64 {
-    a.rows.iter().zip(&b.rows).map(|(x, y)| (f(x) - f(y)).abs()).fold(0.0, f64::max)
+pub fn max_difference(a: &VariantLog, b: &VariantLog, f: impl Fn(&Sample) -> f64) -> f64 {
+    a.samples
+        .iter()
+        .zip(&b.samples)
+        .map(|(x, y)| (f(x) - f(y)).abs())
+        .fold(0.0, f64::max)
+}
+
+fn primary_error(s: &Sample) -> f64 {
+    s.control.primary_error
+}
+
+fn null_error(s: &Sample) -> f64 {
+    s.control.null_error
 }
 
 /// Largest step-to-step increase of S_o allowed in a tank-on case [J].
@@ -25,7 +38,7 @@ pub const PRIMARY_SAME_FRACTION: f64 = 0.05;
 
 fn find<'a>(run: &'a SceneRun, name: &str) -> Result<&'a VariantLog, String> {
     run.variant(name)
-        .ok_or_else(|| format!("scene '{}' has no variant '{name}'", run.scene))
+        .ok_or_else(|| format!("scene '{}' has no variant '{name}'", run.info.scene))
 }
 
 /// The claims of the paper's Figs. 3 and 4 on runs of `paper_experiment_1` (variants 1a, 1b,
@@ -38,9 +51,9 @@ pub fn paper_claims(exp1: &SceneRun, exp2: &SceneRun, s_min: f64, s_max: f64) ->
     // The null-space torque does not disturb the primary task, but the primary closed loop
     // Λ_x(q) ẍ₁ + μ_x ẋ₁ = F₁ still depends on the null-space posture through Λ_x(q): the
     // curves agree to a few percent of the initial error, not to round-off.
-    let e0 = a1.rows[0].primary_error.max(1e-12);
-    let d1 = max_difference(b1, a1, |r| r.primary_error).max(max_difference(c1, a1, |r| r.primary_error));
-    let d2 = max_difference(a2, c2, |r| r.primary_error).max(max_difference(b2, c2, |r| r.primary_error));
+    let e0 = a1.samples[0].control.primary_error.max(1e-12);
+    let d1 = max_difference(b1, a1, primary_error).max(max_difference(c1, a1, primary_error));
+    let d2 = max_difference(a2, c2, primary_error).max(max_difference(b2, c2, primary_error));
     let finals = [a1, b1, c1, a2, b2, c2]
         .iter()
         .map(|l| l.summary.final_primary_error)
@@ -65,7 +78,13 @@ pub fn paper_claims(exp1: &SceneRun, exp2: &SceneRun, s_min: f64, s_max: f64) ->
 
     let t_empty = b1.summary.tank_empty_at;
     let after = t_empty
-        .map(|t| b1.rows.iter().filter(|r| r.t > t).map(|r| r.deviation).fold(0.0, f64::max))
+        .map(|t| {
+            b1.samples
+                .iter()
+                .filter(|r| r.control.t > t)
+                .map(|r| r.control.deviation)
+                .fold(0.0, f64::max)
+        })
         .unwrap_or(0.0);
     let (fb, fa) = (b1.summary.final_null_error, a1.summary.final_null_error);
     claims.push(Claim {
@@ -78,7 +97,7 @@ pub fn paper_claims(exp1: &SceneRun, exp2: &SceneRun, s_min: f64, s_max: f64) ->
         holds: t_empty.is_some_and(|t| (0.1..=0.3).contains(&t)) && after > 1e-3 && fb > fa,
     });
 
-    let de = max_difference(c1, a1, |r| r.primary_error).max(max_difference(c1, a1, |r| r.null_error));
+    let de = max_difference(c1, a1, primary_error).max(max_difference(c1, a1, null_error));
     claims.push(Claim {
         id: "1c",
         statement: "1c: the refilled tank never empties and the errors equal 1a's",
@@ -119,12 +138,13 @@ pub fn paper_claims(exp1: &SceneRun, exp2: &SceneRun, s_min: f64, s_max: f64) ->
         .map(|l| l.summary.max_total_energy_step_increase)
         .fold(f64::NEG_INFINITY, f64::max);
     let tmin = tank_on.iter().map(|l| l.summary.min_tank_energy).fold(f64::INFINITY, f64::min);
+    let unpaid = tank_on.iter().map(|l| l.summary.unpaid_energy).fold(0.0, f64::max);
     let tmax = tank_on.iter().map(|l| l.summary.max_tank_energy).fold(f64::NEG_INFINITY, f64::max);
     claims.push(Claim {
         id: "passive",
-        statement: "every tank-on case: S_o never increases from one step to the next (by more than 1e-8 J) and the tank stays in [S_min, S_max]",
-        measured: format!("largest step increase of S_o {worst:.2e} J; tank in [{tmin:.4}, {tmax:.4}] J"),
-        holds: worst <= ENERGY_STEP_TOLERANCE && tmin >= s_min && tmax <= s_max,
+        statement: "every tank-on case: S_o never increases from one step to the next (by more than 1e-8 J), the tank stays in [S_min, S_max] and owes nothing it could not pay",
+        measured: format!("largest step increase of S_o {worst:.2e} J; tank in [{tmin:.4}, {tmax:.4}] J; unpaid energy {unpaid:.1e} J"),
+        holds: worst <= ENERGY_STEP_TOLERANCE && tmin >= s_min && tmax <= s_max && unpaid <= ENERGY_STEP_TOLERANCE,
     });
     Ok(claims)
 }

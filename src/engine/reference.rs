@@ -1,21 +1,24 @@
-//! The reference simulator: classical RK4 on the model's own dynamics with the controller
-//! inside every stage. The ODE state is (q, q̇, x̂₂, S_t), so the only error is integration
-//! error; passivity is checked against it to integration precision.
+//! The reference engine: classical RK4 on the model's own dynamics with the controller inside
+//! every stage. The ODE state is (q, q̇, x̂₂, S_t), so the only error is integration error;
+//! passivity is checked against it to integration precision. There is no external work
+//! (`W_ext = 0`): the ledger's residual is `S_o(t) − S_o(0)` and the engine's part is zero.
 
-use crate::control::{ControlError, Controller, ControllerState, Diagnostics, FlowScales};
+use super::Sample;
+use crate::control::{ControlError, Controller, ControllerState, FlowScales};
 use nalgebra::DVector;
 
 /// RK4 integration of plant and controller together.
 #[derive(Clone, Debug)]
 pub struct ReferenceSimulator {
-    pub controller: Controller,
-    pub t: f64,
-    pub q: DVector<f64>,
-    pub qd: DVector<f64>,
+    controller: Controller,
+    t: f64,
+    q: DVector<f64>,
+    qd: DVector<f64>,
     /// Constant external joint torque τ_ext (zero by default).
     pub tau_ext: DVector<f64>,
-    /// The record of the state at the start of the last step (time `t − dt`).
-    record: Diagnostics,
+    /// The record of the state at the start of the last step (or of [`Self::observe`]).
+    sample: Sample,
+    initial_total_energy: Option<f64>,
     stage_q: DVector<f64>,
     stage_qd: DVector<f64>,
     stage_state: ControllerState,
@@ -31,19 +34,26 @@ pub struct ReferenceSimulator {
 impl ReferenceSimulator {
     /// Starts at (q0, q̇0) with the controller's current state.
     pub fn new(controller: Controller, q0: &[f64], qd0: &[f64]) -> Result<Self, ControlError> {
-        let model = controller.model().clone();
-        model.check_vector("q0", q0)?;
-        model.check_vector("qd0", qd0)?;
-        let n = model.nq();
+        let n = controller.model().nq();
+        for (what, v) in [("q0", q0), ("qd0", qd0)] {
+            if v.len() != n {
+                return Err(ControlError::Length {
+                    what,
+                    expected: n,
+                    got: v.len(),
+                });
+            }
+        }
         let z = || DVector::zeros(n);
-        let stage_state = controller.state.clone();
-        let start_state = controller.state.clone();
+        let stage_state = controller.state().clone();
+        let start_state = controller.state().clone();
         Ok(Self {
             t: 0.0,
             q: DVector::from_column_slice(q0),
             qd: DVector::from_column_slice(qd0),
             tau_ext: z(),
-            record: Diagnostics::zeros(n),
+            sample: Sample::zeros(n),
+            initial_total_energy: None,
             stage_q: z(),
             stage_qd: z(),
             stage_state,
@@ -57,24 +67,48 @@ impl ReferenceSimulator {
         })
     }
 
-    /// Evaluates controller and plant at the current state without stepping (for the first
-    /// log row, or the last).
-    pub fn observe(&mut self) -> Result<&Diagnostics, ControlError> {
-        self.start_state.copy_from(&self.controller.state);
-        self.controller
-            .evaluate(self.t, self.q.as_slice(), self.qd.as_slice(), &self.start_state, FlowScales::ONE)?;
-        self.record.copy_from(self.controller.diagnostics());
-        Ok(&self.record)
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+    /// Simulated time [s].
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+    pub fn q(&self) -> &DVector<f64> {
+        &self.q
+    }
+    pub fn qd(&self) -> &DVector<f64> {
+        &self.qd
+    }
+
+    /// Evaluates controller and plant at the current state without stepping (for the last
+    /// sample of a run).
+    pub fn observe(&mut self) -> Result<&Sample, ControlError> {
+        self.start_state.copy_from(self.controller.state());
+        let d = self
+            .controller
+            .evaluate_stage(self.t, self.q.as_slice(), self.qd.as_slice(), &self.start_state, FlowScales::ONE)?;
+        self.sample.control.copy_from(d);
+        self.book_sample();
+        Ok(&self.sample)
     }
 
     /// The record of the state at the start of the last step.
-    pub fn record(&self) -> &Diagnostics {
-        &self.record
+    pub fn sample(&self) -> &Sample {
+        &self.sample
+    }
+
+    /// q, q̇ of the record and its ledger: `S_o − S_o(0)`, no external work.
+    fn book_sample(&mut self) {
+        self.sample.q.copy_from(&self.q);
+        self.sample.qd.copy_from(&self.qd);
+        let s0 = *self.initial_total_energy.get_or_insert(self.sample.control.total_energy);
+        self.sample.ledger.energy_residual = self.sample.control.total_energy - s0;
     }
 
     fn rk4(&mut self, dt: f64, scales: FlowScales) -> Result<(), ControlError> {
         const C: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
-        self.start_state.copy_from(&self.controller.state);
+        self.start_state.copy_from(self.controller.state());
         for s in 0..4 {
             // Stage state y + c_s dt k_{s−1}.
             self.stage_q.copy_from(&self.q);
@@ -92,30 +126,30 @@ impl ReferenceSimulator {
             let t = self.t + C[s] * dt;
             let d = self
                 .controller
-                .evaluate(t, self.stage_q.as_slice(), self.stage_qd.as_slice(), &self.stage_state, scales)?;
+                .evaluate_stage(t, self.stage_q.as_slice(), self.stage_qd.as_slice(), &self.stage_state, scales)?;
             self.kx[s].copy_from(&d.null_state_rate);
             self.ks[s] = d.tank_rate;
             if s == 0 {
-                self.record.copy_from(d);
+                self.sample.control.copy_from(d);
             }
             self.kq[s].copy_from(&self.stage_qd);
-            let qdd = self.controller.plant_acceleration(Some(self.tau_ext.as_slice()));
-            self.kqd[s].copy_from(qdd);
+            self.controller.plant_acceleration(Some(self.tau_ext.as_slice()), &mut self.kqd[s]);
         }
         Ok(())
     }
 
     fn tank_after(&self, dt: f64, i: usize) -> f64 {
         let k = &self.ks;
-        self.controller.state.tank.energy[i] + dt / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i])
+        self.controller.state().tank.energy[i] + dt / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i])
     }
 
-    /// One RK4 step of length `dt`. If the step would take a tank out of `[S_min, S_max]`, the
-    /// offending flows are scaled down for this step (bisection; scale 0 always succeeds,
-    /// because with no outflow — or no inflow — the tank cannot cross the bound).
-    pub fn step(&mut self, dt: f64) -> Result<&Diagnostics, ControlError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(ControlError::TimeStep(dt));
+    /// One RK4 step of length `dt`; returns the record of the state at the step's start. If the
+    /// step would take a tank out of `[S_min, S_max]`, the offending flows are scaled down for
+    /// this step (bisection; scale 0 always succeeds, because with no outflow — or no inflow —
+    /// the tank cannot cross the bound). On `Err` nothing changes.
+    pub fn step(&mut self, dt: f64) -> Result<&Sample, ControlError> {
+        if !(dt.is_finite() && dt > 0.0 && dt <= crate::limits::MAX_CONTROL_DT) {
+            return Err(ControlError::TimeStep { dt });
         }
         let tp = self.controller.tank_params().clone();
         let count = if tp.enabled { tp.count() } else { 0 };
@@ -155,19 +189,26 @@ impl ReferenceSimulator {
             }
             self.rk4(dt, scales_for(lo))?;
         }
-        // Commit y + dt/6 (k1 + 2k2 + 2k3 + k4).
+        // The record is the state at the step's start (stage 0 of the last pass).
+        self.book_sample();
+        self.commit(dt, count, &tp);
+        Ok(&self.sample)
+    }
+
+    /// y ← y + dt/6 (k1 + 2k2 + 2k3 + k4); the tanks land in range up to rounding, which the
+    /// clamp removes.
+    fn commit(&mut self, dt: f64, count: usize, tp: &crate::control::TankParams) {
         let w = [1.0, 2.0, 2.0, 1.0];
         for s in 0..4 {
             let h = dt / 6.0 * w[s];
             self.q.axpy(h, &self.kq[s], 1.0);
             self.qd.axpy(h, &self.kqd[s], 1.0);
-            self.controller.state.null_state.axpy(h, &self.kx[s], 1.0);
+            self.controller.state_mut().null_state.axpy(h, &self.kx[s], 1.0);
         }
         for i in 0..count {
             let e = self.tank_after(dt, i);
-            self.controller.state.tank.energy[i] = e.clamp(tp.s_min, tp.s_max);
+            self.controller.state_mut().tank.energy[i] = e.clamp(tp.s_min, tp.s_max);
         }
         self.t += dt;
-        Ok(&self.record)
     }
 }

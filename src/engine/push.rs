@@ -1,6 +1,8 @@
 //! Human-like pushes: a force at a point of a link, along a direction, rising and falling
 //! smoothly the way a hand push does, and seeded random trains of them for stress runs.
 
+use crate::error::{FieldError, check_range};
+use crate::limits::{MAX_FORCE, MAX_POSITION, MAX_PUSHES, MAX_TIME};
 use crate::model::RobotModel;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -81,32 +83,33 @@ impl ResolvedPush {
     }
 }
 
+fn check_direction(field: &str, d: &[f64; 3]) -> Result<Vector3<f64>, FieldError> {
+    let v = Vector3::from(*d);
+    if v.iter().all(|x| x.is_finite() && x.abs() <= 1e6) && v.norm() > 1e-9 {
+        Ok(v)
+    } else {
+        Err(FieldError::new(field, "must be a finite, non-zero direction"))
+    }
+}
+
 impl Push {
-    /// Checks the numbers and finds the link; the error names the field.
-    pub fn resolve(&self, model: &RobotModel) -> Result<ResolvedPush, (&'static str, String)> {
+    /// Checks the numbers against [`crate::limits`] and finds the link; the error names the
+    /// field.
+    pub fn resolve(&self, model: &RobotModel) -> Result<ResolvedPush, FieldError> {
         let f = model
             .frame_index(&self.link)
-            .ok_or_else(|| ("link", format!("'{}' is not a link of the robot", self.link)))?;
+            .ok_or_else(|| FieldError::new("link", format!("'{}' is not a link of the robot", self.link)))?;
         let frame = &model.frames()[f];
         let body = frame
             .body
-            .ok_or_else(|| ("link", format!("'{}' is fixed to the base and cannot be pushed", self.link)))?;
-        if !self.point.iter().all(|x| x.is_finite()) {
-            return Err(("point", "not finite".into()));
+            .ok_or_else(|| FieldError::new("link", format!("'{}' is fixed to the base and cannot be pushed", self.link)))?;
+        for &x in &self.point {
+            check_range("point", x, -MAX_POSITION, MAX_POSITION, " m")?;
         }
-        let d = Vector3::from(self.direction);
-        if !(d.iter().all(|x| x.is_finite()) && d.norm() > 1e-12) {
-            return Err(("direction", "must be a finite, non-zero direction".into()));
-        }
-        if !(self.peak.is_finite() && self.peak >= 0.0) {
-            return Err(("peak", format!("{} must be a finite force ≥ 0", self.peak)));
-        }
-        if !(self.onset.is_finite() && self.onset >= 0.0) {
-            return Err(("onset", format!("{} must be ≥ 0", self.onset)));
-        }
-        if !(self.duration.is_finite() && self.duration > 0.0) {
-            return Err(("duration", format!("{} must be > 0", self.duration)));
-        }
+        let d = check_direction("direction", &self.direction)?;
+        check_range("peak", self.peak, 0.0, MAX_FORCE, " N")?;
+        check_range("onset", self.onset, 0.0, MAX_TIME, " s")?;
+        check_range("duration", self.duration, 1e-6, MAX_TIME, " s")?;
         let point = (frame.placement * nalgebra::Point3::from(Vector3::from(self.point))).coords;
         Ok(ResolvedPush {
             body,
@@ -136,24 +139,44 @@ impl SplitMix {
 }
 
 impl PushTrain {
-    /// The pushes of the train (deterministic for a seed).
-    pub fn pushes(&self) -> Result<Vec<Push>, (&'static str, String)> {
-        if self.links.is_empty() {
-            return Err(("links", "no link to push".into()));
+    /// Checks the train's numbers (the count against [`crate::limits::MAX_PUSHES`], before
+    /// anything is generated).
+    pub fn validate(&self) -> Result<(), FieldError> {
+        if self.count > MAX_PUSHES {
+            return Err(FieldError::new("count", format!("{} pushes; at most {MAX_PUSHES}", self.count)));
         }
-        for (f, (a, b)) in [("gap", self.gap), ("peak", self.peak), ("duration", self.duration)] {
-            if !(a.is_finite() && b.is_finite() && a >= 0.0 && a <= b) {
-                return Err((f, format!("({a}, {b}) must be finite with 0 ≤ min ≤ max")));
+        if self.links.is_empty() {
+            return Err(FieldError::new("links", "no link to push"));
+        }
+        if self.links.len() > 1000 {
+            return Err(FieldError::new("links", "more than 1000 links"));
+        }
+        check_range("reach", self.reach, 0.0, MAX_POSITION, " m")?;
+        check_range("start", self.start, 0.0, MAX_TIME, " s")?;
+        for (f, (a, b), hi) in [
+            ("gap", self.gap, MAX_TIME),
+            ("peak", self.peak, MAX_FORCE),
+            ("duration", self.duration, MAX_TIME),
+        ] {
+            if !(a.is_finite() && b.is_finite() && a >= 0.0 && a <= b && b <= hi) {
+                return Err(FieldError::new(f, format!("({a}, {b}) must be finite with 0 ≤ min ≤ max ≤ {hi:e}")));
             }
         }
         if self.duration.0 <= 0.0 {
-            return Err(("duration", "must be > 0".into()));
+            return Err(FieldError::new("duration", "must be > 0"));
         }
-        let (u, v) = (Vector3::from(self.plane[0]), Vector3::from(self.plane[1]));
-        if u.cross(&v).norm() < 1e-9 {
-            return Err(("plane", "the two directions must not be parallel".into()));
+        let u = check_direction("plane", &self.plane[0])?;
+        let v = check_direction("plane", &self.plane[1])?;
+        if u.normalize().cross(&v.normalize()).norm() < 1e-9 {
+            return Err(FieldError::new("plane", "the two directions must not be parallel"));
         }
-        let (u, v) = (u.normalize(), v.normalize());
+        Ok(())
+    }
+
+    /// The pushes of the train (deterministic for a seed).
+    pub fn pushes(&self) -> Result<Vec<Push>, FieldError> {
+        self.validate()?;
+        let (u, v) = (Vector3::from(self.plane[0]).normalize(), Vector3::from(self.plane[1]).normalize());
         let mut rng = SplitMix(self.seed);
         let mut t = self.start;
         let mut out = Vec::with_capacity(self.count);
@@ -175,6 +198,16 @@ impl PushTrain {
         }
         Ok(out)
     }
+}
+
+/// A force held on a point of a link while it is set, such as a mouse drag in a game.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandForce {
+    pub body: usize,
+    /// The point in the body frame.
+    pub point: Vector3<f64>,
+    /// The force (world frame) [N].
+    pub force: Vector3<f64>,
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! `passive-impedance model`: the chain of a robot and its dynamics at a state.
 
+use super::println;
 use nalgebra::DMatrix;
 use passive_impedance::model::dynamics::compute_all_terms;
 use passive_impedance::{Data, RobotModel};
@@ -60,6 +61,21 @@ pub fn run(args: &ModelArgs) -> Result<(), String> {
     let mut data = Data::new(&model);
     compute_all_terms(&model, &mut data, &q, &qd);
     if args.json {
+        let numbers = data
+            .mass_matrix
+            .iter()
+            .chain(data.coriolis_matrix.iter())
+            .chain(data.gravity_torque.iter())
+            .chain(data.nonlinear_effects.iter())
+            .chain(data.jacobian.iter())
+            .chain(data.jacobian_dot_qd.iter())
+            .chain(data.tip_placement.translation.vector.iter());
+        if let Some(x) = numbers.into_iter().find(|x| !x.is_finite()) {
+            return Err(format!(
+                "{}: the dynamics at this state are not finite numbers ({x}); JSON cannot hold them",
+                passive_impedance::text::escape(&args.robot)
+            ));
+        }
         let j = DMatrix::from_iterator(6, model.nq(), data.jacobian.iter().copied());
         let rot = data.tip_placement.rotation.to_rotation_matrix();
         let rot = DMatrix::from_iterator(3, 3, rot.matrix().iter().copied());
@@ -76,11 +92,11 @@ pub fn run(args: &ModelArgs) -> Result<(), String> {
             "J": rows(&j),
             "Jdot_qd": data.jacobian_dot_qd.as_slice(),
         });
-        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
+        println(&serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
         return Ok(());
     }
     let g = model.gravity();
-    println!(
+    println(&format!(
         "robot '{}': {} DOF, tip frame '{}', total moving mass {:.4} kg, gravity [{}, {}, {}] m/s²",
         model.name(),
         model.nq(),
@@ -89,14 +105,14 @@ pub fn run(args: &ModelArgs) -> Result<(), String> {
         g.x,
         g.y,
         g.z
-    );
-    println!(
+    ));
+    println(&format!(
         "{:<16} {:<11} {:>22} {:>22} {:>10} {:>9} {:>9}",
         "joint", "type", "axis", "range [rad|m]", "vel max", "effort", "mass [kg]"
-    );
+    ));
     for (j, b) in model.joints().iter().zip(model.bodies()) {
         let a = j.axis;
-        println!(
+        println(&format!(
             "{:<16} {:<11} {:>22} {:>22} {:>10} {:>9} {:>9.4}",
             j.name,
             format!("{:?}", j.kind).to_lowercase(),
@@ -105,16 +121,19 @@ pub fn run(args: &ModelArgs) -> Result<(), String> {
             format!("{}", j.limits.velocity),
             format!("{}", j.limits.effort),
             b.mass
-        );
+        ));
     }
     if !model.excluded_joints().is_empty() {
-        println!("left out (not on the chain to the tip): {}", model.excluded_joints().join(", "));
+        println(&format!(
+            "left out (not on the chain to the tip): {}",
+            model.excluded_joints().join(", ")
+        ));
     }
     let p = data.tip_placement.translation.vector;
-    println!("at q = {q:?}, qd = {qd:?}:");
-    println!("  tip position [{:.6}, {:.6}, {:.6}] m", p.x, p.y, p.z);
-    println!("  g(q)      = {:.6?}", data.gravity_torque.as_slice());
-    println!("  C qd + g  = {:.6?}", data.nonlinear_effects.as_slice());
-    println!("  M(q) ={:.6}", data.mass_matrix);
+    println(&format!("at q = {q:?}, qd = {qd:?}:"));
+    println(&format!("  tip position [{:.6}, {:.6}, {:.6}] m", p.x, p.y, p.z));
+    println(&format!("  g(q)      = {:.6?}", data.gravity_torque.as_slice()));
+    println(&format!("  C qd + g  = {:.6?}", data.nonlinear_effects.as_slice()));
+    println(&format!("  M(q) ={:.6}", data.mass_matrix));
     Ok(())
 }

@@ -1,0 +1,199 @@
+//! The components and resources of the plugin, in the style of bevy_rapier: a user spawns an
+//! arm or an obstacle with a few description components, an init system builds it in the rapier
+//! world and adds the runtime components, and despawning the entity removes it again.
+//!
+//! Spawn an arm with [`Arm`], [`ArmController`] and, optionally, [`InitialJointState`],
+//! [`ArmOptionsComponent`], [`ArmFaultReaction`], [`Pushes`], [`HandForces`]:
+//!
+//! ```ignore
+//! commands.spawn((Arm::new(model), ArmController(params), InitialJointState::at_rest(q0)));
+//! ```
+//!
+//! The init system adds [`ImpedanceController`], [`JointState`], [`JointTorques`],
+//! [`RapierMultibody`], [`ArmWrench`], [`ArmLedger`], [`ArmSample`], a `Transform` at the base,
+//! and one child entity per link with [`ArmLink`], [`LinkPose`] and a `Transform` written back
+//! every period. A controller error adds [`ArmFaulted`]; removing it resumes control.
+
+use crate::control::{Controller, ControllerParams, FaultReaction};
+use crate::engine::Sample;
+use crate::engine::ledger::EnergyLedger;
+use crate::engine::rapier::{
+    ArmFault, ArmOptions, ExternalWrench, HandForce, Obstacle, ObstacleHandle, RapierArm, ResolvedPush, SpawnError,
+};
+use crate::model::{Data, RobotModel};
+use bevy_ecs::prelude::*;
+use nalgebra::{DVector, Isometry3, Vector3};
+use rapier3d_f64::prelude::PhysicsWorld;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// The plugin's configuration. Installed with `init_resource`: one the user inserted first wins.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub struct PassiveImpedanceConfig {
+    /// World gravity [m/s²]; every arm's model must have the same.
+    pub gravity: Vector3<f64>,
+    /// Control period [s] (in the fixed schedule, also `Time<Fixed>`'s timestep).
+    pub control_period: f64,
+    /// Physics steps per control period (torques held).
+    pub substeps: usize,
+    pub solver_iterations: usize,
+    /// The reaction of an arm whose controller fails, unless the arm has its own
+    /// [`ArmFaultReaction`].
+    pub fault_reaction: FaultReaction,
+}
+
+impl Default for PassiveImpedanceConfig {
+    fn default() -> Self {
+        Self {
+            gravity: crate::model::STANDARD_GRAVITY,
+            control_period: 1e-3,
+            substeps: 1,
+            solver_iterations: 4,
+            fault_reaction: FaultReaction::default(),
+        }
+    }
+}
+
+/// The f64 rapier world shared by every arm and obstacle (created from the configuration when
+/// the first system runs, unless the user inserted one).
+#[derive(Resource)]
+pub struct RapierWorld(pub PhysicsWorld);
+
+/// Simulated time at the start of the next control period, and periods done.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct SimClock {
+    pub t: f64,
+    pub ticks: u64,
+}
+
+/// What the init systems built, by entity, so that a despawned entity's bodies, joints and
+/// colliders can be removed.
+#[derive(Resource, Default)]
+pub struct BackendRegistry {
+    pub arms: HashMap<Entity, RapierArm>,
+    pub obstacles: HashMap<Entity, ObstacleHandle>,
+}
+
+/// Spawns an arm: its robot model.
+#[derive(Component, Clone)]
+pub struct Arm {
+    pub model: Arc<RobotModel>,
+}
+
+impl Arm {
+    pub fn new(model: Arc<RobotModel>) -> Self {
+        Self { model }
+    }
+}
+
+/// The arm's controller parameters.
+#[derive(Component, Clone, Debug)]
+pub struct ArmController(pub ControllerParams);
+
+/// The arm's joint state at spawn (default: the zero configuration at rest).
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct InitialJointState {
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+}
+
+impl InitialJointState {
+    /// At `q`, at rest.
+    pub fn at_rest(q: Vec<f64>) -> Self {
+        let qd = vec![0.0; q.len()];
+        Self { q, qd }
+    }
+}
+
+/// The arm's rapier options (base position, capsule radius, armature).
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct ArmOptionsComponent(pub ArmOptions);
+
+/// The arm's reaction to a controller failure (default: the configuration's).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct ArmFaultReaction(pub FaultReaction);
+
+/// Pushes on the arm; more may be added at run time.
+#[derive(Component, Clone, Debug, Default)]
+pub struct Pushes(pub Vec<ResolvedPush>);
+
+/// Forces held on points of the arm's links while present (a mouse drag is one), set by the app
+/// every frame.
+#[derive(Component, Clone, Debug, Default)]
+pub struct HandForces(pub Vec<HandForce>);
+
+/// The arm could not be built; the entity is left as it is.
+#[derive(Component, Clone, Debug)]
+pub struct ArmSpawnFailed(pub SpawnError);
+
+/// The arm's controller, with its tank and x̂₂.
+#[derive(Component, Clone)]
+pub struct ImpedanceController(pub Controller);
+
+/// Joint positions and velocities read from the engine at the start of the period.
+#[derive(Component, Clone, Debug)]
+pub struct JointState {
+    pub q: DVector<f64>,
+    pub qd: DVector<f64>,
+}
+
+/// The joint torque applied over the current period (the controller's, or the fault reaction's).
+#[derive(Component, Clone, Debug)]
+pub struct JointTorques(pub DVector<f64>);
+
+/// The arm's multibody in the rapier world: bodies, joints, colliders and the model.
+#[derive(Component, Clone)]
+pub struct RapierMultibody(pub RapierArm);
+
+/// The forces on the arm over the current period and the port work they did.
+#[derive(Component, Clone)]
+pub struct ArmWrench(pub ExternalWrench);
+
+/// The arm's energy ledger.
+#[derive(Component, Clone)]
+pub struct ArmLedger(pub EnergyLedger);
+
+/// The record of the arm's last period: state, the controller's record, the ledger's books.
+#[derive(Component, Clone)]
+pub struct ArmSample(pub Sample);
+
+/// Every period's record, when present (for tests and headless runs; grows with the run).
+#[derive(Component, Clone, Default)]
+pub struct ArmLog(pub Vec<Sample>);
+
+/// A dynamics workspace for the arm's fault reaction and its link poses.
+#[derive(Component, Clone)]
+pub struct ArmScratch(pub Data);
+
+/// The controller failed: when, and why. The arm is under its fault reaction until this is
+/// removed.
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct ArmFaulted(pub ArmFault);
+
+/// A link of an arm (a child entity of the arm): the model body it is.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ArmLink {
+    pub body: usize,
+}
+
+/// The link's world pose in f64, from the model's forward kinematics at the period's joint state
+/// (its `Transform`, relative to the arm at its base, is the same in f32).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct LinkPose(pub Isometry3<f64>);
+
+/// Spawns an obstacle: shape, friction, and its pose at spawn (a script makes it kinematic).
+#[derive(Component, Clone, Debug)]
+pub struct ObstacleCollider(pub Obstacle);
+
+/// A kinematic obstacle's pose set by the app: the obstacle moves there over the next period
+/// (pushing what it meets). Without it, a scripted obstacle follows its script.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct ObstaclePose(pub Isometry3<f64>);
+
+/// The obstacle in the rapier world.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct ObstacleBody {
+    pub handle: ObstacleHandle,
+    /// Its pose at the end of the last period.
+    pub pose: Isometry3<f64>,
+}

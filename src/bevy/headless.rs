@@ -1,0 +1,64 @@
+//! A bare bevy `World` and `Schedule` running a rapier scene, without an `App` (tests,
+//! benchmarks, batch runs): one run of the schedule is one control period. The scene's
+//! obstacles and arms are spawned as entities, exactly as an app would spawn them; the first run
+//! builds them in the rapier world and runs the first period.
+
+use super::components::*;
+use super::plugin::PassiveImpedancePlugin;
+use crate::control::ControllerParams;
+use crate::engine::rapier::{ArmOptions, SpawnError};
+use crate::error::FieldError;
+use crate::scene::{Engine, LoadedScene};
+use bevy_ecs::prelude::*;
+
+/// The world of a rapier scene with one arm of `params` at each of `bases` (the scene's own base
+/// if empty), the schedule of every system, and the arm entities. With `log`, every arm keeps
+/// every period's [`crate::engine::Sample`] in an [`ArmLog`].
+pub fn scene_world(
+    scene: &LoadedScene,
+    params: &ControllerParams,
+    bases: &[[f64; 3]],
+    log: bool,
+) -> Result<(World, Schedule, Vec<Entity>), SpawnError> {
+    let Engine::Rapier(settings) = &scene.scene.engine else {
+        return Err(SpawnError::Params(FieldError::new("engine", "not a rapier scene")));
+    };
+    let mut world = World::new();
+    PassiveImpedancePlugin::init_world(
+        &mut world,
+        PassiveImpedanceConfig {
+            gravity: scene.model.gravity(),
+            control_period: scene.scene.dt,
+            substeps: settings.substeps,
+            solver_iterations: settings.solver_iterations,
+            fault_reaction: settings.fault_reaction,
+        },
+    );
+    for o in &settings.obstacles {
+        world.spawn(ObstacleCollider(o.clone()));
+    }
+    let own = [settings.arm.base];
+    let mut arms = Vec::new();
+    for base in if bases.is_empty() { &own[..] } else { bases } {
+        let mut e = world.spawn((
+            Arm::new(scene.model.clone()),
+            ArmController(params.clone()),
+            InitialJointState {
+                q: scene.q0.clone(),
+                qd: scene.qd0.clone(),
+            },
+            ArmOptionsComponent(ArmOptions {
+                base: *base,
+                ..settings.arm.clone()
+            }),
+            Pushes(scene.pushes.clone()),
+        ));
+        if log {
+            e.insert(ArmLog::default());
+        }
+        arms.push(e.id());
+    }
+    let mut schedule = Schedule::default();
+    PassiveImpedancePlugin::add_to_schedule(&mut schedule);
+    Ok((world, schedule, arms))
+}

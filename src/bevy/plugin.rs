@@ -1,0 +1,151 @@
+//! [`PassiveImpedancePlugin`]: installs the configuration, the rapier world and the systems, the
+//! way bevy_rapier's `RapierPhysicsPlugin` does.
+//!
+//! By default the systems run in `FixedUpdate`, and `Time<Fixed>`'s timestep is set to the
+//! control period, so that simulated time follows the app's clock: a frame of 1/60 s runs about
+//! 17 control periods of 1 ms. `in_schedule(label)` runs one control period per run of another
+//! schedule; `with_default_system_setup(false)` adds no systems, and
+//! [`PassiveImpedancePlugin::get_systems`] gives the systems of each set to place by hand.
+
+use super::components::*;
+use super::systems::*;
+use bevy_app::{App, FixedUpdate, Plugin};
+use bevy_ecs::intern::Interned;
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{ScheduleConfigs, ScheduleLabel};
+use bevy_ecs::system::ScheduleSystem;
+
+/// The plugin. `PassiveImpedancePlugin::default()` runs in `FixedUpdate` at the control period.
+pub struct PassiveImpedancePlugin {
+    schedule: Interned<dyn ScheduleLabel>,
+    fixed: bool,
+    default_system_setup: bool,
+}
+
+impl Default for PassiveImpedancePlugin {
+    fn default() -> Self {
+        Self {
+            schedule: FixedUpdate.intern(),
+            fixed: true,
+            default_system_setup: true,
+        }
+    }
+}
+
+impl PassiveImpedancePlugin {
+    /// Runs in `FixedUpdate`, with `Time<Fixed>` at the control period (the default).
+    pub fn in_fixed_schedule(mut self) -> Self {
+        self.schedule = FixedUpdate.intern();
+        self.fixed = true;
+        self
+    }
+
+    /// Runs one control period per run of `schedule`.
+    pub fn in_schedule(mut self, schedule: impl ScheduleLabel) -> Self {
+        self.schedule = schedule.intern();
+        self.fixed = false;
+        self
+    }
+
+    /// With `false`, adds no systems (the sets are still configured): place the systems of
+    /// [`Self::get_systems`] yourself.
+    pub fn with_default_system_setup(mut self, enabled: bool) -> Self {
+        self.default_system_setup = enabled;
+        self
+    }
+
+    /// The systems of one set, in their order.
+    pub fn get_systems(set: PassiveImpedanceSet) -> ScheduleConfigs<ScheduleSystem> {
+        use PassiveImpedanceSet::*;
+        match set {
+            SyncBackend => (init_world, spawn_obstacles, spawn_arms, remove_despawned)
+                .chain()
+                .in_set(SyncBackend),
+            ExternalForces => push_forces.in_set(ExternalForces),
+            ReadState => read_state.in_set(ReadState),
+            Control => control.in_set(Control),
+            ApplyTorques => apply_torques.in_set(ApplyTorques),
+            StepSimulation => physics_step.in_set(StepSimulation),
+            Ledger => ledger.in_set(Ledger),
+            Writeback => (write_link_poses, advance_clock).chain().in_set(Writeback),
+        }
+    }
+
+    /// The sets of one period, chained in order.
+    pub fn sets() -> ScheduleConfigs<bevy_ecs::schedule::InternedSystemSet> {
+        use PassiveImpedanceSet::*;
+        (
+            SyncBackend,
+            ExternalForces,
+            ReadState,
+            Control,
+            ApplyTorques,
+            StepSimulation,
+            Ledger,
+            Writeback,
+        )
+            .chain()
+    }
+
+    /// Adds every system in its set to a bare `Schedule` (headless use without an `App`).
+    pub fn add_to_schedule(schedule: &mut Schedule) {
+        schedule.configure_sets(Self::sets());
+        for set in ALL_SETS {
+            schedule.add_systems(Self::get_systems(set));
+        }
+    }
+
+    /// Inserts the resources a bare `World` needs (the configuration, if absent, with
+    /// `config`).
+    pub fn init_world(world: &mut World, config: PassiveImpedanceConfig) {
+        if !world.contains_resource::<PassiveImpedanceConfig>() {
+            world.insert_resource(config);
+        }
+        world.init_resource::<SimClock>();
+        world.init_resource::<BackendRegistry>();
+    }
+}
+
+const ALL_SETS: [PassiveImpedanceSet; 8] = {
+    use PassiveImpedanceSet::*;
+    [
+        SyncBackend,
+        ExternalForces,
+        ReadState,
+        Control,
+        ApplyTorques,
+        StepSimulation,
+        Ledger,
+        Writeback,
+    ]
+};
+
+impl Plugin for PassiveImpedancePlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<PassiveImpedanceConfig>();
+        app.init_resource::<SimClock>();
+        app.init_resource::<BackendRegistry>();
+        if self.fixed {
+            set_fixed_timestep(app);
+        }
+        app.configure_sets(self.schedule, Self::sets());
+        if self.default_system_setup {
+            for set in ALL_SETS {
+                app.add_systems(self.schedule, Self::get_systems(set));
+            }
+        }
+    }
+
+    fn finish(&self, app: &mut App) {
+        // Again, for a configuration inserted after the plugin was added.
+        if self.fixed {
+            set_fixed_timestep(app);
+        }
+    }
+}
+
+/// `Time<Fixed>`'s timestep = the configured control period.
+fn set_fixed_timestep(app: &mut App) {
+    let dt = app.world().resource::<PassiveImpedanceConfig>().control_period;
+    app.insert_resource(bevy_time::Time::<bevy_time::Fixed>::from_seconds(dt));
+}

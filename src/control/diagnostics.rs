@@ -1,0 +1,145 @@
+//! What one evaluation of the controller computed: the torque, the errors, every energy and power
+//! flow, the valves and the stiffnesses. Preallocated; overwritten by every evaluation.
+
+use nalgebra::{DVector, Vector3};
+
+/// The controller's record of one evaluation (see `controller.md` for every symbol).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Diagnostics {
+    pub t: f64,
+    /// Joint torque command τ = g + τ_d + J₁ᵀF₁ + P F₂.
+    pub torque: DVector<f64>,
+    /// dx̂₂/dt = v₂ + ν.
+    pub null_state_rate: DVector<f64>,
+    /// dS_t/dt of each tank.
+    pub tank_rate: [f64; 2],
+    /// Sum of the positive and of the negative flows into each tank at unit scales.
+    pub tank_fill: [f64; 2],
+    pub tank_drain: [f64; 2],
+    /// Task position x₁ (first m entries).
+    pub primary_position: Vector3<f64>,
+    /// ‖x₁ − x₁d‖.
+    pub primary_error: f64,
+    /// ‖x₂ − x₂d‖.
+    pub null_error: f64,
+    /// ‖x₂ − x̂₂‖.
+    pub deviation: f64,
+    /// ½ q̇ᵀ M q̇.
+    pub kinetic_energy: f64,
+    /// ½ x̃₁ᵀ K₁c x̃₁.
+    pub primary_spring_energy: f64,
+    /// ½ x̃₂ᵀ K₂c x̃₂.
+    pub null_spring_energy: f64,
+    /// Σ S_t.
+    pub tank_energy: f64,
+    /// S_o = kinetic + springs + tank.
+    pub total_energy: f64,
+    /// Valves: σ (primary stiffness variation), γ (null-space stiffness variation), α (projection).
+    pub sigma: f64,
+    pub gamma: f64,
+    pub alpha: f64,
+    /// Refill factors β₁, β₂.
+    pub beta: [f64; 2],
+    /// Damper dissipation ẋ₁ᵀD₁ẋ₁ and v₂ᵀD₂v₂ [W].
+    pub dissipation: [f64; 2],
+    /// Power of the stiffness variations into the tank: σ ẋ₁ᵀK₁d x̃₁, γ v₂ᵀK₂d x̃₂ [W].
+    pub stiffness_power: [f64; 2],
+    /// Power of the projection into the tank: −νᵀK₂c x̃₂ [W].
+    pub projection_power: f64,
+    /// Actual and desired stiffness (first diagonal entry) of both levels.
+    pub primary_stiffness: f64,
+    pub primary_stiffness_desired: f64,
+    pub null_stiffness: f64,
+    pub null_stiffness_desired: f64,
+    /// Conditioning w ∈ [0, 1] of the task inertia and of the null-space split (1 is best).
+    pub task_conditioning: f64,
+    pub split_conditioning: f64,
+    /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction).
+    pub decoupling_power: f64,
+    /// Sampled controller only: energy debited from the tank at this sample for what the held
+    /// torque of the last period delivered beyond the controller's storage [J].
+    pub sampling_debit: f64,
+    /// Running total of the energy the tank owed but could not pay, because paying it would have
+    /// taken the tank below S_min [J]. The controller's own part of the energy made over any
+    /// interval is at most this.
+    pub unpaid_energy: f64,
+}
+
+impl Diagnostics {
+    /// An empty record for a robot with `n` joints.
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            t: 0.0,
+            torque: DVector::zeros(n),
+            null_state_rate: DVector::zeros(n),
+            tank_rate: [0.0; 2],
+            tank_fill: [0.0; 2],
+            tank_drain: [0.0; 2],
+            primary_position: Vector3::zeros(),
+            primary_error: 0.0,
+            null_error: 0.0,
+            deviation: 0.0,
+            kinetic_energy: 0.0,
+            primary_spring_energy: 0.0,
+            null_spring_energy: 0.0,
+            tank_energy: 0.0,
+            total_energy: 0.0,
+            sigma: 1.0,
+            gamma: 1.0,
+            alpha: 1.0,
+            beta: [0.0; 2],
+            dissipation: [0.0; 2],
+            stiffness_power: [0.0; 2],
+            projection_power: 0.0,
+            primary_stiffness: 0.0,
+            primary_stiffness_desired: 0.0,
+            null_stiffness: 0.0,
+            null_stiffness_desired: 0.0,
+            task_conditioning: 1.0,
+            split_conditioning: 1.0,
+            decoupling_power: 0.0,
+            sampling_debit: 0.0,
+            unpaid_energy: 0.0,
+        }
+    }
+
+    /// Copies another record without allocating.
+    pub fn copy_from(&mut self, other: &Diagnostics) {
+        let mut torque = std::mem::replace(&mut self.torque, DVector::zeros(0));
+        let mut rate = std::mem::replace(&mut self.null_state_rate, DVector::zeros(0));
+        torque.copy_from(&other.torque);
+        rate.copy_from(&other.null_state_rate);
+        *self = Diagnostics {
+            torque,
+            null_state_rate: rate,
+            ..*other
+        };
+    }
+
+    /// The first quantity of the record that is not a finite number, if any.
+    pub fn first_non_finite(&self) -> Option<&'static str> {
+        let scalars = [
+            ("torque", self.torque.iter().all(|x| x.is_finite())),
+            ("dx̂₂/dt", self.null_state_rate.iter().all(|x| x.is_finite())),
+            (
+                "tank rate",
+                self.tank_rate
+                    .iter()
+                    .chain(&self.tank_fill)
+                    .chain(&self.tank_drain)
+                    .all(|x| x.is_finite()),
+            ),
+            ("kinetic energy", self.kinetic_energy.is_finite()),
+            ("spring energy", (self.primary_spring_energy + self.null_spring_energy).is_finite()),
+            ("total energy", self.total_energy.is_finite()),
+            ("primary error", (self.primary_error + self.null_error + self.deviation).is_finite()),
+            (
+                "tank flows",
+                (self.dissipation[0] + self.dissipation[1] + self.projection_power).is_finite(),
+            ),
+            ("stiffness power", (self.stiffness_power[0] + self.stiffness_power[1]).is_finite()),
+            ("valves", (self.sigma + self.gamma + self.alpha).is_finite()),
+        ];
+        scalars.iter().find(|(_, ok)| !ok).map(|(what, _)| *what)
+    }
+}

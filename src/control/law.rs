@@ -1,0 +1,262 @@
+//! The part of the law that depends on the controller state and the flow scales
+//! (`controller.md`, "Control law" and "The energy tank"), on the structure of
+//! [`super::structure`]:
+//!
+//! ```text
+//! F₁ = −K₁c x̃₁ − D₁ ẋ₁ − σ K₁d(t) x̃₁                 x̃₁ = x₁ − x₁d
+//! F₂ = −K₂c x̃₂ − D₂ v₂ − γ K₂d(t) x̃₂                 x̃₂ = x̂₂ − x₂d
+//! τ  = g + τ_d + J₁ᵀ F₁ + Nᵀ(Z F₂)                    (P F₂ = NᵀZ F₂)
+//! dx̂₂/dt = v₂ + ν,   ν = α (ξ + ρ (x₂ − x̂₂))
+//! dS_t/dt = β₁ ẋ₁ᵀD₁ẋ₁ + β₂ v₂ᵀD₂v₂ + σ ẋ₁ᵀK₁d x̃₁ + γ v₂ᵀK₂d x̃₂ − νᵀK₂c x̃₂
+//! ```
+
+use super::controller::{ControllerState, FlowScales};
+use super::diagnostics::Diagnostics;
+use super::params::ControllerParams;
+use super::structure::{Shared, TaskRows};
+use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector};
+
+/// The primary task's gains in task-row space (rows past m zero).
+#[derive(Clone, Debug)]
+pub(crate) struct PrimaryGains<const R: usize> {
+    pub x1d: SVector<f64, R>,
+    pub k1c: SVector<f64, R>,
+    /// Weights of the variable stiffness: K₁d(t) = k₁(t) · diag(k1w).
+    pub k1w: SVector<f64, R>,
+    pub d1: SMatrix<f64, R, R>,
+}
+
+/// The null-space task's gains.
+#[derive(Clone, Debug)]
+pub(crate) struct NullGains {
+    pub x2d: DVector<f64>,
+    pub k2c: DVector<f64>,
+    pub k2w: DVector<f64>,
+    pub d2: DMatrix<f64>,
+}
+
+/// The law's n-sized scratch; every field holds one quantity.
+#[derive(Clone, Debug)]
+pub(crate) struct LawScratch {
+    /// x̃₂ = x̂₂ − x₂d.
+    pub x2err: DVector<f64>,
+    /// w₃ = ξ + ρ (x₂ − x̂₂), so that ν = α w₃.
+    pub coupling: DVector<f64>,
+    /// D₂ v₂.
+    pub damper2: DVector<f64>,
+    /// F₂.
+    pub force2: DVector<f64>,
+    /// Z F₂ (r).
+    pub zf2: DVector<f64>,
+    /// M q̇.
+    pub momentum: DVector<f64>,
+}
+
+impl LawScratch {
+    pub fn new(n: usize, r: usize) -> Self {
+        Self {
+            x2err: DVector::zeros(n),
+            coupling: DVector::zeros(n),
+            damper2: DVector::zeros(n),
+            force2: DVector::zeros(n),
+            zf2: DVector::zeros(r),
+            momentum: DVector::zeros(n),
+        }
+    }
+}
+
+/// The errors of both levels and the powers of the non-passive actions at unit valves.
+struct UnitPowers<const R: usize> {
+    x1err: SVector<f64, R>,
+    /// k₂(t) and K₁d(t) = k₁(t) · diag(k1w).
+    k2: f64,
+    k1d: SVector<f64, R>,
+    /// ẋ₁ᵀK₁d x̃₁, v₂ᵀK₂d x̃₂, −w₃ᵀK₂c x̃₂: the tank flows of the stiffness variations and of the
+    /// projection at unit valves.
+    u1: f64,
+    u2: f64,
+    u3: f64,
+    /// Damper dissipation ẋ₁ᵀD₁ẋ₁, v₂ᵀD₂v₂.
+    diss1: f64,
+    diss2: f64,
+}
+
+/// The valves and refill factors chosen for one evaluation.
+struct Valves {
+    sigma: f64,
+    gamma: f64,
+    alpha: f64,
+    beta: [f64; 2],
+}
+
+/// Everything the law reads: the structure, the gains, the parameters.
+pub(crate) struct LawInput<'a, const R: usize> {
+    pub rows: &'a TaskRows<R>,
+    pub primary: &'a PrimaryGains<R>,
+    pub null: &'a NullGains,
+    pub sh: &'a Shared,
+    pub params: &'a ControllerParams,
+}
+
+impl<const R: usize> LawInput<'_, R> {
+    /// The law at (t, q, q̇) and the controller state `st`, with the tank flows scaled by
+    /// `scales`; writes the torque, the state rates and the whole record into `d`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn evaluate(
+        &self,
+        ls: &mut LawScratch,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        st: &ControllerState,
+        scales: FlowScales,
+        d: &mut Diagnostics,
+    ) {
+        d.torque.copy_from(&self.sh.tau_d);
+        let p = self.unit_powers(ls, t, q, st);
+        let v = self.valves_and_flows(&p, st, scales, d);
+        self.torque(ls, &p, &v, d);
+        self.record(ls, &p, &v, t, q, qd, st, d);
+    }
+
+    fn unit_powers(&self, ls: &mut LawScratch, t: f64, q: &[f64], st: &ControllerState) -> UnitPowers<R> {
+        let (rows, g, ng, sh) = (self.rows, self.primary, self.null, self.sh);
+        let (m, n) = (rows.m, q.len());
+        let qv = DVectorView::from_slice(q, n);
+        let x1err = (rows.x1 - g.x1d).map_with_location(|i, _, e| if i < m { e } else { 0.0 });
+        let k1 = self.params.primary.stiffness.variable.value(t);
+        let k2 = self.params.null_space.stiffness.variable.value(t);
+        let k1d = g.k1w * k1;
+        ls.x2err.copy_from(&st.null_state);
+        ls.x2err -= &ng.x2d;
+        ls.coupling.copy_from(&qv);
+        ls.coupling -= &st.null_state;
+        ls.coupling *= self.params.null_space.drift_gain;
+        ls.coupling += &sh.xi;
+        let u1 = rows.xd1.dot(&k1d.component_mul(&x1err));
+        let (mut u2, mut u3) = (0.0, 0.0);
+        for i in 0..n {
+            u2 += sh.v2[i] * ng.k2w[i] * k2 * ls.x2err[i];
+            u3 -= ls.coupling[i] * ng.k2c[i] * ls.x2err[i];
+        }
+        let diss1 = rows.xd1.dot(&(g.d1 * rows.xd1));
+        ls.damper2.gemv(1.0, &ng.d2, &sh.v2, 0.0);
+        let diss2 = sh.v2.dot(&ls.damper2);
+        UnitPowers {
+            x1err,
+            k2,
+            k1d,
+            u1,
+            u2,
+            u3,
+            diss1,
+            diss2,
+        }
+    }
+
+    /// Valves from the tank energies, and the tank rates. Outflows the tank cannot pay are
+    /// refused by closing the valve further (this changes the torque); inflows a full tank
+    /// cannot store are discarded (dissipated), which leaves the torque unchanged and is always
+    /// passive.
+    fn valves_and_flows(&self, p: &UnitPowers<R>, st: &ControllerState, scales: FlowScales, d: &mut Diagnostics) -> Valves {
+        let tank = &self.params.tank;
+        d.tank_rate = [0.0; 2];
+        d.tank_fill = [0.0; 2];
+        d.tank_drain = [0.0; 2];
+        if !tank.enabled {
+            return Valves {
+                sigma: 1.0,
+                gamma: 1.0,
+                alpha: 1.0,
+                beta: [0.0; 2],
+            };
+        }
+        let (t1, t2) = (tank.tank_of(0), tank.tank_of(1));
+        let energy = st.tank.energy;
+        let drain = |u: f64, i: usize| if u < 0.0 { scales.drain[i] } else { 1.0 };
+        let route = tank.route_stiffness;
+        let sigma = if route { tank.valve(energy[t1]) * drain(p.u1, t1) } else { 1.0 };
+        let gamma = if route { tank.valve(energy[t2]) * drain(p.u2, t2) } else { 1.0 };
+        let alpha = tank.valve(energy[t2]) * drain(p.u3, t2);
+        let beta = [tank.beta(0, energy[t1]), tank.beta(1, energy[t2])];
+        let mut add = |i: usize, unit: f64, actual: f64| {
+            d.tank_rate[i] += if actual > 0.0 { actual * scales.fill[i] } else { actual };
+            if unit >= 0.0 {
+                d.tank_fill[i] += unit
+            } else {
+                d.tank_drain[i] += unit
+            }
+        };
+        // Unit-scale flows (for the step scaling) and the actual ones.
+        add(t1, beta[0] * p.diss1, beta[0] * p.diss1);
+        add(t2, beta[1] * p.diss2, beta[1] * p.diss2);
+        if route {
+            add(t1, tank.valve(energy[t1]) * p.u1, sigma * p.u1);
+            add(t2, tank.valve(energy[t2]) * p.u2, gamma * p.u2);
+        }
+        add(t2, tank.valve(energy[t2]) * p.u3, alpha * p.u3);
+        Valves { sigma, gamma, alpha, beta }
+    }
+
+    /// τ = g + τ_d + J₁ᵀF₁ + Nᵀ(Z F₂) and dx̂₂/dt = v₂ + α w₃.
+    fn torque(&self, ls: &mut LawScratch, p: &UnitPowers<R>, v: &Valves, d: &mut Diagnostics) {
+        let (rows, g, ng, sh) = (self.rows, self.primary, self.null, self.sh);
+        let f1 = -(g.k1c + p.k1d * v.sigma).component_mul(&p.x1err) - g.d1 * rows.xd1;
+        d.torque.gemv_tr(1.0, &rows.j1, &f1, 1.0);
+        for i in 0..ls.force2.len() {
+            ls.force2[i] = -(ng.k2c[i] + v.gamma * p.k2 * ng.k2w[i]) * ls.x2err[i] - ls.damper2[i];
+        }
+        ls.zf2.gemv_tr(1.0, &sh.zt, &ls.force2, 0.0);
+        d.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 1.0);
+        d.torque += &sh.data.gravity_torque;
+        d.null_state_rate.copy_from(&sh.v2);
+        d.null_state_rate.axpy(v.alpha, &ls.coupling, 1.0);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &self,
+        ls: &mut LawScratch,
+        p: &UnitPowers<R>,
+        v: &Valves,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        st: &ControllerState,
+        d: &mut Diagnostics,
+    ) {
+        let (rows, g, ng, sh) = (self.rows, self.primary, self.null, self.sh);
+        let qdv = DVectorView::from_slice(qd, qd.len());
+        d.t = t;
+        d.primary_position = nalgebra::Vector3::from_fn(|i, _| if i < R { rows.x1[i] } else { 0.0 });
+        d.primary_error = p.x1err.norm();
+        let (mut null_err2, mut dev2, mut null_spring) = (0.0, 0.0, 0.0);
+        for i in 0..q.len() {
+            null_err2 += (q[i] - ng.x2d[i]).powi(2);
+            dev2 += (q[i] - st.null_state[i]).powi(2);
+            null_spring += 0.5 * ng.k2c[i] * ls.x2err[i].powi(2);
+        }
+        d.null_error = null_err2.sqrt();
+        d.deviation = dev2.sqrt();
+        ls.momentum.gemv(1.0, &sh.data.mass_matrix, &qdv, 0.0);
+        d.kinetic_energy = 0.5 * qdv.dot(&ls.momentum);
+        d.primary_spring_energy = 0.5 * p.x1err.dot(&g.k1c.component_mul(&p.x1err));
+        d.null_spring_energy = null_spring;
+        d.tank_energy = st.tank.total(&self.params.tank);
+        d.total_energy = d.kinetic_energy + d.primary_spring_energy + d.null_spring_energy + d.tank_energy;
+        d.sigma = v.sigma;
+        d.gamma = v.gamma;
+        d.alpha = v.alpha;
+        d.beta = v.beta;
+        d.dissipation = [p.diss1, p.diss2];
+        d.stiffness_power = [v.sigma * p.u1, v.gamma * p.u2];
+        d.projection_power = v.alpha * p.u3;
+        d.primary_stiffness = g.k1c[0] + v.sigma * p.k1d[0];
+        d.primary_stiffness_desired = g.k1c[0] + p.k1d[0];
+        d.null_stiffness = ng.k2c[0] + v.gamma * p.k2 * ng.k2w[0];
+        d.null_stiffness_desired = ng.k2c[0] + p.k2 * ng.k2w[0];
+        d.task_conditioning = sh.task_conditioning;
+        d.split_conditioning = sh.split_conditioning;
+        d.decoupling_power = sh.tau_d.dot(&qdv);
+    }
+}

@@ -1,0 +1,372 @@
+//! The part of the law that depends on `(q, q̇)` only (`controller.md`, "Two priority levels"):
+//! the dynamics, the primary task Jacobian J₁, the task inertia Λ_x = (J₁M⁻¹J₁ᵀ)⁻¹, the
+//! null-space base Zᵀ = [−J_a⁻¹J_b; I], the projection N = Λ_n⁻¹ZM with Λ_n = ZMZᵀ, the
+//! velocities ẋ₁ = J₁q̇, v_n = Nq̇, v₂ = Zᵀv_n, ξ = q̇ − v₂, and the decoupling torque
+//! τ_d = J₁ᵀμ_xn v_n − Nᵀμ_xnᵀẋ₁ with μ_xn = Λ_x(J₁M⁻¹C − J̇₁)Zᵀ.
+//!
+//! Task-row quantities live in [`TaskRows<R>`], stored with `R` rows (3 for tasks of up to three
+//! coordinates, 6 for full pose); the rows past the task's `m` are zero (matrices padded with
+//! the identity), which leaves every result unchanged.
+
+use super::ControlError;
+use super::params::SingularityParams;
+use super::small::{conditioning, inverse};
+use crate::model::dynamics::compute_all_terms;
+use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix};
+use crate::model::{Data, RobotModel};
+use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector};
+
+/// Scratch of one evaluation that does not depend on the task dimension (n and r = n − m
+/// sized). Every field holds one quantity and is overwritten by every evaluation.
+#[derive(Clone, Debug)]
+pub(crate) struct Shared {
+    /// M, C, g, the tip Jacobian and J̇ at (q, q̇).
+    pub data: Data,
+    /// Cholesky factor of M.
+    pub chol_m: DMatrix<f64>,
+    /// Zᵀ (n × r).
+    pub zt: DMatrix<f64>,
+    /// Z M (r × n).
+    pub zm: DMatrix<f64>,
+    /// Cholesky factor of Λ_n = Z M Zᵀ.
+    pub chol_ln: DMatrix<f64>,
+    /// N = Λ_n⁻¹ Z M (r × n).
+    pub nmat: DMatrix<f64>,
+    /// v_n = N q̇.
+    pub vn: DVector<f64>,
+    /// v₂ = Zᵀ v_n, the passive flow of the null-space task.
+    pub v2: DVector<f64>,
+    /// ξ = q̇ − v₂ = J₁⁺J₁q̇, the coupling from the primary task.
+    pub xi: DVector<f64>,
+    /// μ_xnᵀ ẋ₁ (r).
+    pub mu_t_xd1: DVector<f64>,
+    /// τ_d.
+    pub tau_d: DVector<f64>,
+    /// Columns of J₁ outside the split (the identity block of Zᵀ).
+    pub not_split: Vec<usize>,
+    pub task_conditioning: f64,
+    pub split_conditioning: f64,
+}
+
+impl Shared {
+    pub fn new(model: &RobotModel, m: usize) -> Self {
+        let n = model.nq();
+        let r = n - m;
+        Self {
+            data: Data::new(model),
+            chol_m: DMatrix::zeros(n, n),
+            zt: DMatrix::zeros(n, r),
+            zm: DMatrix::zeros(r, n),
+            chol_ln: DMatrix::zeros(r, r),
+            nmat: DMatrix::zeros(r, n),
+            vn: DVector::zeros(r),
+            v2: DVector::zeros(n),
+            xi: DVector::zeros(n),
+            mu_t_xd1: DVector::zeros(r),
+            tau_d: DVector::zeros(n),
+            not_split: vec![0; r],
+            task_conditioning: 1.0,
+            split_conditioning: 1.0,
+        }
+    }
+}
+
+/// The primary task's rows: which tip coordinates they are, and the scratch of the task-space
+/// quantities of one evaluation.
+#[derive(Clone, Debug)]
+pub(crate) struct TaskRows<const R: usize> {
+    /// Number of task coordinates m ≤ R.
+    pub m: usize,
+    /// Row of the 6-D tip Jacobian (vx vy vz wx wy wz) that each task row is.
+    pub sel: [usize; R],
+    /// J₁ and J̇₁ (R × n, rows past m zero).
+    pub j1: OMatrix<f64, Const<R>, Dyn>,
+    pub j1dot: OMatrix<f64, Const<R>, Dyn>,
+    /// Y = M⁻¹ J₁ᵀ (n × R).
+    pub y: OMatrix<f64, Dyn, Const<R>>,
+    /// J₁ M⁻¹ C − J̇₁ (R × n).
+    pub a: OMatrix<f64, Const<R>, Dyn>,
+    /// (J₁ M⁻¹ C − J̇₁) Zᵀ and μ_xn = Λ_x (J₁ M⁻¹ C − J̇₁) Zᵀ (R × r).
+    pub az: OMatrix<f64, Const<R>, Dyn>,
+    pub mu: OMatrix<f64, Const<R>, Dyn>,
+    /// Task position x₁ and velocity ẋ₁ = J₁ q̇.
+    pub x1: SVector<f64, R>,
+    pub xd1: SVector<f64, R>,
+    /// The columns a of J₁ that span the task (J_a invertible): the committed choice, and the
+    /// one this evaluation made (committed with its result).
+    pub split: [usize; R],
+    pub candidate: [usize; R],
+}
+
+impl<const R: usize> TaskRows<R> {
+    /// Rows for the tip coordinates `sel[..m]` of a robot with `n` joints.
+    pub fn new(sel: &[usize], n: usize) -> Self {
+        let mut rows = [0; R];
+        rows[..sel.len()].copy_from_slice(sel);
+        let mut split = [0; R];
+        for (i, s) in split.iter_mut().enumerate().take(sel.len()) {
+            *s = i;
+        }
+        let r = n - sel.len();
+        Self {
+            m: sel.len(),
+            sel: rows,
+            j1: OMatrix::zeros_generic(Const::<R>, Dyn(n)),
+            j1dot: OMatrix::zeros_generic(Const::<R>, Dyn(n)),
+            y: OMatrix::zeros_generic(Dyn(n), Const::<R>),
+            a: OMatrix::zeros_generic(Const::<R>, Dyn(n)),
+            az: OMatrix::zeros_generic(Const::<R>, Dyn(r)),
+            mu: OMatrix::zeros_generic(Const::<R>, Dyn(r)),
+            x1: SVector::zeros(),
+            xd1: SVector::zeros(),
+            split,
+            candidate: split,
+        }
+    }
+
+    /// The whole structure at (q, q̇).
+    pub fn evaluate(
+        &mut self,
+        sh: &mut Shared,
+        model: &RobotModel,
+        sp: &SingularityParams,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<(), ControlError> {
+        compute_all_terms(model, &mut sh.data, q, qd);
+        self.select_rows(&sh.data);
+        sh.chol_m.copy_from(&sh.data.mass_matrix);
+        cholesky_in_place(&mut sh.chol_m, model.nq()).map_err(|e| ControlError::MassMatrix {
+            pivot: e.pivot,
+            value: e.value,
+        })?;
+        self.choose_split(model.nq());
+        self.task_position(&sh.data);
+        let lambda_x = self.task_inertia(sh, sp);
+        self.null_space_base(sh, sp);
+        null_space_projection(sh)?;
+        self.velocities(sh, qd);
+        self.decoupling(sh, &lambda_x);
+        Ok(())
+    }
+
+    /// J₁ and J̇₁: the task rows of the tip Jacobian and of its derivative.
+    fn select_rows(&mut self, data: &Data) {
+        let n = data.nq();
+        for (row, &c) in self.sel.iter().enumerate().take(self.m) {
+            for j in 0..n {
+                self.j1[(row, j)] = data.jacobian[(c, j)];
+                self.j1dot[(row, j)] = data.jacobian_dot[(c, j)];
+            }
+        }
+    }
+
+    /// The task coordinates of the tip.
+    fn task_position(&mut self, data: &Data) {
+        let p_tip = data.tip_placement.translation.vector;
+        self.x1 = SVector::zeros();
+        for i in 0..self.m {
+            self.x1[i] = p_tip[self.sel[i]];
+        }
+    }
+
+    /// `|det J_a|` of the split `cols`.
+    fn split_determinant(&self, cols: &[usize; R]) -> f64 {
+        let mut ja = SMatrix::<f64, R, R>::identity();
+        for (c, &col) in cols.iter().enumerate().take(self.m) {
+            for r in 0..self.m {
+                ja[(r, c)] = self.j1[(r, col)];
+            }
+        }
+        super::small::determinant(&ja).abs()
+    }
+
+    /// Picks the m columns `a` of J₁ for the null-space base `Zᵀ = [−J_a⁻¹ J_b ; I]`: the best
+    /// conditioned split, switching from the committed one only when another is better by a
+    /// factor 2 (so the base stays smooth within a configuration region).
+    fn choose_split(&mut self, n: usize) {
+        let current = self.split_determinant(&self.split);
+        let mut best = (current, self.split);
+        let mut cand = [0usize; R];
+        let mut k = combinations(self.m, n);
+        while k.next(&mut cand) {
+            let d = self.split_determinant(&cand);
+            if d > best.0 {
+                best = (d, cand);
+            }
+        }
+        self.candidate = if best.0 > 2.0 * current { best.1 } else { self.split };
+    }
+
+    /// Y = M⁻¹J₁ᵀ and Λ_x = (J₁M⁻¹J₁ᵀ + λI)⁻¹, λ > 0 only near singularities.
+    fn task_inertia(&mut self, sh: &mut Shared, sp: &SingularityParams) -> SMatrix<f64, R, R> {
+        let n = sh.data.nq();
+        for i in 0..R {
+            for j in 0..n {
+                self.y[(j, i)] = self.j1[(i, j)];
+            }
+        }
+        cholesky_solve_matrix(&sh.chol_m, &mut self.y);
+        let mut gx = SMatrix::<f64, R, R>::zeros();
+        gx.gemm(1.0, &self.j1, &self.y, 0.0);
+        for i in self.m..R {
+            gx[(i, i)] = 1.0;
+        }
+        let (w, lam) = conditioning(&gx, self.m, sp.threshold, sp.max_damping);
+        for i in 0..self.m {
+            gx[(i, i)] += lam;
+        }
+        sh.task_conditioning = w;
+        inverse(&gx).unwrap_or_else(SMatrix::zeros)
+    }
+
+    /// Zᵀ = [−J_a^# J_b ; I] with J_a^# = (J_aᵀJ_a + λI)⁻¹J_aᵀ (λ > 0 only near singularities).
+    fn null_space_base(&mut self, sh: &mut Shared, sp: &SingularityParams) {
+        let (m, n) = (self.m, sh.data.nq());
+        let split = self.candidate;
+        let mut k = 0;
+        for j in 0..n {
+            if !split[..m].contains(&j) {
+                sh.not_split[k] = j;
+                k += 1;
+            }
+        }
+        let mut ja = SMatrix::<f64, R, R>::identity();
+        for (c, &col) in split.iter().enumerate().take(m) {
+            for rr in 0..m {
+                ja[(rr, c)] = self.j1[(rr, col)];
+            }
+        }
+        let mut gram = ja.transpose() * ja;
+        for i in m..R {
+            gram[(i, i)] = 1.0;
+        }
+        let (w, lam) = conditioning(&gram, m, sp.threshold, sp.max_damping);
+        for i in 0..m {
+            gram[(i, i)] += lam;
+        }
+        sh.split_conditioning = w;
+        let ja_pinv = inverse(&gram).unwrap_or_else(SMatrix::zeros) * ja.transpose();
+        sh.zt.fill(0.0);
+        for kk in 0..n - m {
+            let col = sh.not_split[kk];
+            sh.zt[(col, kk)] = 1.0;
+            let jb = SVector::<f64, R>::from_fn(|i, _| if i < m { self.j1[(i, col)] } else { 0.0 });
+            let x = ja_pinv * jb;
+            for i in 0..m {
+                sh.zt[(split[i], kk)] = -x[i];
+            }
+        }
+    }
+
+    /// ẋ₁ = J₁ q̇, v_n = N q̇, v₂ = Zᵀ v_n, ξ = q̇ − v₂.
+    fn velocities(&mut self, sh: &mut Shared, qd: &[f64]) {
+        let qdv = DVectorView::from_slice(qd, qd.len());
+        self.xd1 = SVector::zeros();
+        self.xd1.gemv(1.0, &self.j1, &qdv, 0.0);
+        sh.vn.gemv(1.0, &sh.nmat, &qdv, 0.0);
+        sh.v2.gemv(1.0, &sh.zt, &sh.vn, 0.0);
+        sh.xi.copy_from(&qdv);
+        sh.xi -= &sh.v2;
+    }
+
+    /// τ_d = J₁ᵀ μ_xn v_n − Nᵀ μ_xnᵀ ẋ₁ with μ_xn = Λ_x (J₁ M⁻¹ C − J̇₁) Zᵀ: the skew form of
+    /// the coupling blocks of μ_e (μ_nx = −μ_xnᵀ), which does no work for any μ_xn.
+    fn decoupling(&mut self, sh: &mut Shared, lambda_x: &SMatrix<f64, R, R>) {
+        self.a.gemm_tr(1.0, &self.y, &sh.data.coriolis_matrix, 0.0);
+        self.a -= &self.j1dot;
+        self.az.gemm(1.0, &self.a, &sh.zt, 0.0);
+        self.mu.gemm(1.0, lambda_x, &self.az, 0.0);
+        let mut mu_vn = SVector::<f64, R>::zeros();
+        mu_vn.gemv(1.0, &self.mu, &sh.vn, 0.0);
+        sh.tau_d.gemv_tr(1.0, &self.j1, &mu_vn, 0.0);
+        sh.mu_t_xd1.gemv_tr(1.0, &self.mu, &self.xd1, 0.0);
+        sh.tau_d.gemv_tr(-1.0, &sh.nmat, &sh.mu_t_xd1, 1.0);
+    }
+}
+
+/// Λ_n = Z M Zᵀ (factorised) and N = Λ_n⁻¹ Z M.
+fn null_space_projection(sh: &mut Shared) -> Result<(), ControlError> {
+    let r = sh.zt.ncols();
+    sh.zm.gemm_tr(1.0, &sh.zt, &sh.data.mass_matrix, 0.0);
+    sh.chol_ln.gemm(1.0, &sh.zm, &sh.zt, 0.0);
+    cholesky_in_place(&mut sh.chol_ln, r).map_err(|e| ControlError::NullSpaceInertia {
+        pivot: e.pivot,
+        value: e.value,
+    })?;
+    sh.nmat.copy_from(&sh.zm);
+    cholesky_solve_matrix(&sh.chol_ln, &mut sh.nmat);
+    Ok(())
+}
+
+/// The m-element subsets of 0..n in lexicographic order, without allocating.
+pub(crate) struct Combinations {
+    m: usize,
+    n: usize,
+    idx: [usize; 6],
+    started: bool,
+}
+
+fn combinations(m: usize, n: usize) -> Combinations {
+    Combinations {
+        m,
+        n,
+        idx: [0; 6],
+        started: false,
+    }
+}
+
+impl Combinations {
+    /// Writes the next subset into `out[..m]`; false when there is none left.
+    fn next<const R: usize>(&mut self, out: &mut [usize; R]) -> bool {
+        let m = self.m;
+        if !self.started {
+            self.started = true;
+            if m > self.n {
+                return false;
+            }
+            for i in 0..m {
+                self.idx[i] = i;
+            }
+        } else {
+            // Rightmost index that can still move right.
+            let mut i = m;
+            loop {
+                if i == 0 {
+                    return false;
+                }
+                i -= 1;
+                if self.idx[i] < self.n - m + i {
+                    break;
+                }
+            }
+            self.idx[i] += 1;
+            for k in i + 1..m {
+                self.idx[k] = self.idx[k - 1] + 1;
+            }
+        }
+        out[..m].copy_from_slice(&self.idx[..m]);
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn combinations_in_lexicographic_order() {
+        let mut c = combinations(2, 4);
+        let mut out = [0usize; 3];
+        let mut all = Vec::new();
+        while c.next(&mut out) {
+            all.push([out[0], out[1]]);
+        }
+        assert_eq!(all, vec![[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]);
+        let mut c = combinations(1, 3);
+        let mut n = 0;
+        while c.next(&mut out) {
+            n += 1;
+        }
+        assert_eq!(n, 3);
+    }
+}

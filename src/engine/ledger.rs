@@ -1,0 +1,90 @@
+//! The energy ledger of an arm on a sampled plant: storage, port work, and what is left over.
+//!
+//! Every period k it books, at the period's start, `S_o(t_k) − S_o(0) − W_ext(t_k)` (the
+//! residual; passivity holds from any start time, so its largest rise over any interval is the
+//! energy made), and closes the previous period's engine books,
+//! `ΔKE − τ_cᵀΔq − W_ext` with τ_c = τ − g(q) the held torque less gravity: what the plant's
+//! integrator, contact handling and model mismatch made or lost. The rest of the residual is the
+//! controller's own balance `ΔS_c + τ_cᵀΔq`. Allocation-free after [`EnergyLedger::new`].
+
+use super::LedgerEntry;
+use crate::control::Diagnostics;
+use nalgebra::{DVector, Vector3};
+
+/// What one period did to the arm from outside: port work and forces.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PeriodWork {
+    /// Port work of the pushes and of the contacts over the period [J].
+    pub push: f64,
+    pub contact: f64,
+    /// Total push and contact force on the arm [N].
+    pub push_force: Vector3<f64>,
+    pub contact_force: Vector3<f64>,
+}
+
+/// The running books of one arm.
+#[derive(Clone, Debug)]
+pub struct EnergyLedger {
+    initial_total_energy: Option<f64>,
+    work_push: f64,
+    work_contact: f64,
+    engine_residual: f64,
+    /// The last period's start: kinetic energy, q, τ_c and the work done during it.
+    prev_kinetic: f64,
+    prev_q: DVector<f64>,
+    prev_tau_c: DVector<f64>,
+    prev_work: f64,
+    has_prev: bool,
+}
+
+impl EnergyLedger {
+    pub fn new(n: usize) -> Self {
+        Self {
+            initial_total_energy: None,
+            work_push: 0.0,
+            work_contact: 0.0,
+            engine_residual: 0.0,
+            prev_kinetic: 0.0,
+            prev_q: DVector::zeros(n),
+            prev_tau_c: DVector::zeros(n),
+            prev_work: 0.0,
+            has_prev: false,
+        }
+    }
+
+    /// Books the start of period k: the controller's record `d` at `q`, the torque `held` over
+    /// the period and the gravity torque `gravity` at `q`, and what the period did from outside.
+    pub fn book(&mut self, d: &Diagnostics, q: &[f64], held: &DVector<f64>, gravity: &DVector<f64>, period: &PeriodWork) -> LedgerEntry {
+        let s0 = *self.initial_total_energy.get_or_insert(d.total_energy);
+        if self.has_prev {
+            let mut work = 0.0;
+            for i in 0..q.len() {
+                work += self.prev_tau_c[i] * (q[i] - self.prev_q[i]);
+            }
+            self.engine_residual += d.kinetic_energy - self.prev_kinetic - work - self.prev_work;
+        }
+        let entry = LedgerEntry {
+            external_work_push: self.work_push,
+            external_work_contact: self.work_contact,
+            energy_residual: d.total_energy - s0 - self.work_push - self.work_contact,
+            engine_residual: self.engine_residual,
+            push_force: period.push_force,
+            contact_force: period.contact_force,
+        };
+        self.work_push += period.push;
+        self.work_contact += period.contact;
+        self.prev_q.copy_from_slice(q);
+        for i in 0..q.len() {
+            self.prev_tau_c[i] = held[i] - gravity[i];
+        }
+        self.prev_kinetic = d.kinetic_energy;
+        self.prev_work = period.push + period.contact;
+        self.has_prev = true;
+        entry
+    }
+
+    /// W_ext of the pushes and of the contacts booked so far [J].
+    pub fn external_work(&self) -> (f64, f64) {
+        (self.work_push, self.work_contact)
+    }
+}

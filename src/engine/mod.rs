@@ -1,0 +1,105 @@
+//! The plants the controller drives, each producing the same record, [`Sample`], once per control
+//! period:
+//!
+//! - [`reference`]: RK4 on the model's own dynamics with the controller inside every stage
+//!   (no external work: `W_ext = 0`);
+//! - `rapier` (feature `rapier`): the rapier (f64) multibody with obstacles, pushes and contacts,
+//!   and the energy ledger of [`ledger`]; what it is made of ([`scenery`], [`push`]) is plain
+//!   data that every build can read and check.
+
+pub mod ledger;
+pub mod push;
+#[cfg(feature = "rapier")]
+pub mod rapier;
+pub mod reference;
+pub mod scenery;
+
+use crate::control::Diagnostics;
+use nalgebra::{DVector, Vector3};
+
+/// The energy books of one period, as the engine keeps them (see [`ledger::EnergyLedger`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LedgerEntry {
+    /// Port work `W_ext = Σ q̇ᵀτ_ext dt` done on the arm by pushes and by contacts since t = 0 [J].
+    pub external_work_push: f64,
+    pub external_work_contact: f64,
+    /// `S_o(t) − S_o(0) − W_ext(t)` [J]: what was made (positive) or dissipated (negative).
+    pub energy_residual: f64,
+    /// The engine's part of it, `Σ ΔKE − τ_cᵀΔq − W_ext` (τ_c = τ − g(q)): what the plant's
+    /// integrator, its contact handling and the model mismatch made or lost [J]. The rest is
+    /// the controller's balance `ΔS_c + τ_cᵀΔq`.
+    pub engine_residual: f64,
+    /// Total push and contact force on the arm over the period [N].
+    pub push_force: Vector3<f64>,
+    pub contact_force: Vector3<f64>,
+}
+
+impl LedgerEntry {
+    pub const ZERO: LedgerEntry = LedgerEntry {
+        external_work_push: 0.0,
+        external_work_contact: 0.0,
+        energy_residual: 0.0,
+        engine_residual: 0.0,
+        push_force: Vector3::new(0.0, 0.0, 0.0),
+        contact_force: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    /// The controller's part of the residual, `ΔS_c + τ_cᵀΔq` summed [J].
+    pub fn controller_residual(&self) -> f64 {
+        self.energy_residual - self.engine_residual
+    }
+}
+
+/// One sample of a run: the state at the start of a control period, the controller's record of
+/// it, and the engine's energy books. Every engine fills one preallocated `Sample` per period;
+/// the report's column table reads every output column from it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    pub q: DVector<f64>,
+    pub qd: DVector<f64>,
+    pub control: Diagnostics,
+    pub ledger: LedgerEntry,
+    /// The controller had failed and the arm was under its safe reaction.
+    pub fault: bool,
+}
+
+impl Sample {
+    /// An empty sample for a robot with `n` joints.
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            q: DVector::zeros(n),
+            qd: DVector::zeros(n),
+            control: Diagnostics::zeros(n),
+            ledger: LedgerEntry::ZERO,
+            fault: false,
+        }
+    }
+
+    /// Simulated time [s].
+    pub fn t(&self) -> f64 {
+        self.control.t
+    }
+
+    /// The first quantity of the sample that is not finite, naming what diverged.
+    pub fn first_non_finite(&self) -> Option<String> {
+        for (what, v) in [("q", &self.q), ("qd", &self.qd)] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Some(format!("the engine's {what}[{i}] became {}", v[i]));
+            }
+        }
+        if let Some(what) = self.control.first_non_finite() {
+            return Some(format!("the controller's {what} became non-finite"));
+        }
+        let l = &self.ledger;
+        let sums = [l.external_work_push, l.external_work_contact, l.energy_residual, l.engine_residual];
+        if !sums
+            .iter()
+            .chain(l.push_force.iter())
+            .chain(l.contact_force.iter())
+            .all(|x| x.is_finite())
+        {
+            return Some("the energy ledger became non-finite (contact forces diverged)".into());
+        }
+        None
+    }
+}

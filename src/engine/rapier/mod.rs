@@ -1,0 +1,338 @@
+//! The rapier (f64) plant: the arm as multibody joints ([`arm`]), obstacles ([`obstacle`]),
+//! human-like pushes (`crate::engine::push`), the external wrench of a period ([`wrench`]), and one control
+//! period of an arm as a sequence of phases that the plain driver [`RapierSim`] and the bevy
+//! systems both call:
+//!
+//! `forces → read state → control (or the fault reaction) → apply → physics substeps → ledger`
+//!
+//! Facts this relies on (rapier 0.36): the free axis of a joint is the X axis of its joint
+//! frames; joint coordinates are `coords()[3]` (revolute) or `coords()[0]` (prismatic); joint
+//! torques are applied as `+τ·a` on the child link and `−τ·a` on the parent; per-joint damping
+//! defaults to 0.1 and is zeroed; user forces persist across steps and are reset every period;
+//! multibody self-contacts are on by default and are switched off.
+
+pub mod arm;
+pub mod obstacle;
+pub mod wrench;
+
+pub use super::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
+pub use super::scenery::{ArmOptions, Obstacle, ObstacleShape, PoseWaypoint};
+pub use arm::{ArmError, RapierArm};
+pub use obstacle::ObstacleHandle;
+pub use wrench::ExternalWrench;
+
+use super::Sample;
+use super::ledger::EnergyLedger;
+use crate::control::{ControlError, Controller, ControllerParams, FaultReaction};
+use crate::error::FieldError;
+use crate::model::dynamics::kinetic_energy;
+use crate::model::{Data, RobotModel};
+use nalgebra::{DVector, Vector3};
+use rapier3d_f64::prelude::*;
+use std::sync::Arc;
+
+/// Converts a nalgebra vector to rapier's (glam) vector.
+#[inline]
+pub fn to_glam(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x, v.y, v.z)
+}
+
+/// Converts rapier's (glam) vector to nalgebra.
+#[inline]
+pub fn to_na(v: Vector) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+
+/// Converts a nalgebra isometry to rapier's pose.
+pub fn pose_of(iso: &nalgebra::Isometry3<f64>) -> Pose {
+    let q = iso.rotation.coords;
+    let t = iso.translation.vector;
+    Pose::from_parts(Vector::new(t.x, t.y, t.z), Rotation::from_xyzw(q.x, q.y, q.z, q.w))
+}
+
+/// A new physics world for arms: gravity along `gravity`, steps of `dt`.
+pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> PhysicsWorld {
+    let mut w = PhysicsWorld::new();
+    w.gravity = to_glam(&gravity);
+    w.integration_parameters.dt = dt;
+    w.integration_parameters.num_solver_iterations = solver_iterations.max(1);
+    w
+}
+
+/// Why an arm could not be spawned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SpawnError {
+    #[error("controller: {0}")]
+    Params(#[from] FieldError),
+    #[error("{0}")]
+    Arm(#[from] ArmError),
+    #[error("the world's gravity {world:?} m/s² is not the model's {model:?} m/s² (the controller would compensate the wrong gravity)")]
+    Gravity { world: [f64; 3], model: [f64; 3] },
+}
+
+/// Checks that the world's gravity is the model's (to 1e-9 m/s²).
+pub fn check_gravity(world: &PhysicsWorld, model: &RobotModel) -> Result<(), SpawnError> {
+    let w = to_na(world.gravity);
+    let m = model.gravity();
+    if (w - m).abs().max() > 1e-9 {
+        return Err(SpawnError::Gravity {
+            world: [w.x, w.y, w.z],
+            model: [m.x, m.y, m.z],
+        });
+    }
+    Ok(())
+}
+
+/// The controller's error that stopped an arm, and when.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("at t = {t} s: {error}")]
+pub struct ArmFault {
+    pub t: f64,
+    pub error: ControlError,
+}
+
+/// The control phase of one arm: the controller's step, or — once it has failed — the safe
+/// reaction, which holds until the fault is cleared. Writes the torque to apply and returns
+/// whether the arm is faulted.
+pub struct ControlPhase<'a> {
+    pub controller: &'a mut Controller,
+    pub fault: &'a mut Option<ArmFault>,
+    pub reaction: FaultReaction,
+    /// Scratch for the reaction (its own, since the controller's is not valid after an error).
+    pub reaction_data: &'a mut Data,
+}
+
+impl ControlPhase<'_> {
+    pub fn run(&mut self, t: f64, q: &[f64], qd: &[f64], dt: f64, torque: &mut DVector<f64>) -> bool {
+        if self.fault.is_none() {
+            match self.controller.step(t, q, qd, dt) {
+                Ok(d) => {
+                    torque.copy_from(&d.torque);
+                    return false;
+                }
+                Err(error) => *self.fault = Some(ArmFault { t, error }),
+            }
+        }
+        let model = self.controller.model().clone();
+        self.reaction.torque(&model, self.reaction_data, q, qd, torque);
+        true
+    }
+
+    /// The kinematics the apply phase needs at this period's q.
+    pub fn kinematics(&self, faulted: bool) -> &Data {
+        if faulted { self.reaction_data } else { self.controller.dynamics() }
+    }
+}
+
+/// The ledger phase: books the period into `sample`. A faulted arm's storage is its kinetic
+/// energy plus the controller storage frozen at the fault (the reaction is passive on the
+/// kinetic energy alone).
+#[allow(clippy::too_many_arguments)]
+pub fn book_period(
+    ledger: &mut EnergyLedger,
+    controller: &Controller,
+    faulted: bool,
+    data: &mut Data,
+    torque: &DVector<f64>,
+    wrench: &ExternalWrench,
+    t: f64,
+    sample: &mut Sample,
+) {
+    sample.control.copy_from(controller.diagnostics());
+    if faulted {
+        let model = controller.model();
+        let (q, qd) = (sample.q.as_slice(), sample.qd.as_slice());
+        let d = &mut sample.control;
+        let ke = kinetic_energy(model, data, q, qd);
+        crate::model::dynamics::gravity_torque(model, data, q);
+        d.t = t;
+        d.total_energy += ke - d.kinetic_energy;
+        d.kinetic_energy = ke;
+        d.torque.copy_from(torque);
+    }
+    let gravity = if faulted {
+        &data.gravity_torque
+    } else {
+        &controller.dynamics().gravity_torque
+    };
+    sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, &wrench.period_work());
+    sample.fault = faulted;
+}
+
+/// What [`RapierSim::add_arm`] needs.
+#[derive(Clone, Debug)]
+pub struct ArmSpec {
+    pub model: Arc<RobotModel>,
+    pub params: ControllerParams,
+    pub q0: Vec<f64>,
+    pub qd0: Vec<f64>,
+    pub options: ArmOptions,
+    pub pushes: Vec<ResolvedPush>,
+    pub reaction: FaultReaction,
+}
+
+/// One arm in a [`RapierSim`]: its plant, controller, external wrench, ledger and the sample of
+/// its last period.
+#[derive(Clone, Debug)]
+pub struct ArmRig {
+    pub plant: RapierArm,
+    pub controller: Controller,
+    pub pushes: Vec<ResolvedPush>,
+    pub hands: Vec<HandForce>,
+    pub wrench: ExternalWrench,
+    pub ledger: EnergyLedger,
+    /// The state at the start of the last period, the controller's record and the ledger.
+    pub sample: Sample,
+    /// The torque applied over the last period.
+    pub torque: DVector<f64>,
+    pub fault: Option<ArmFault>,
+    pub reaction: FaultReaction,
+    reaction_data: Data,
+}
+
+/// Timing of a sampled plant: the control period and the physics substeps in it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Timing {
+    pub dt: f64,
+    pub substeps: usize,
+}
+
+/// A rapier world with arms and obstacles, stepped one control period at a time by plain
+/// function calls (the bevy plugin runs the same phases as systems).
+pub struct RapierSim {
+    pub world: PhysicsWorld,
+    pub timing: Timing,
+    /// Simulated time at the start of the next period, and periods done.
+    pub t: f64,
+    pub ticks: u64,
+    pub arms: Vec<ArmRig>,
+    pub obstacles: Vec<(Obstacle, ObstacleHandle)>,
+}
+
+impl RapierSim {
+    /// An empty world with `gravity`.
+    pub fn new(gravity: Vector3<f64>, timing: Timing, solver_iterations: usize) -> Self {
+        let h = timing.dt / timing.substeps.max(1) as f64;
+        Self {
+            world: new_world(gravity, h, solver_iterations),
+            timing,
+            t: 0.0,
+            ticks: 0,
+            arms: Vec::new(),
+            obstacles: Vec::new(),
+        }
+    }
+
+    /// Adds an obstacle (validated); returns its index.
+    pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
+        obstacle.validate()?;
+        let handle = obstacle.insert(&mut self.world);
+        self.obstacles.push((obstacle, handle));
+        Ok(self.obstacles.len() - 1)
+    }
+
+    /// Builds an arm in the world with its controller; returns its index.
+    pub fn add_arm(&mut self, spec: ArmSpec) -> Result<usize, SpawnError> {
+        check_gravity(&self.world, &spec.model)?;
+        spec.reaction.validate().map_err(|e| e.within("reaction"))?;
+        let controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
+        let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
+        let n = spec.model.nq();
+        self.arms.push(ArmRig {
+            wrench: ExternalWrench::new(&spec.model, spec.pushes.len()),
+            ledger: EnergyLedger::new(n),
+            sample: Sample::zeros(n),
+            torque: DVector::zeros(n),
+            fault: None,
+            reaction: spec.reaction,
+            reaction_data: Data::new(&spec.model),
+            pushes: spec.pushes,
+            hands: Vec::new(),
+            plant,
+            controller,
+        });
+        Ok(self.arms.len() - 1)
+    }
+
+    /// One control period: forces, state, control, apply, physics substeps, ledger.
+    pub fn step(&mut self) {
+        let (dt, subs) = (self.timing.dt, self.timing.substeps.max(1));
+        let t = self.t;
+        for a in &mut self.arms {
+            a.wrench.collect_forces(t, &a.pushes, &a.hands);
+            a.plant
+                .read_state(&self.world, a.sample.q.as_mut_slice(), a.sample.qd.as_mut_slice());
+            let mut phase = ControlPhase {
+                controller: &mut a.controller,
+                fault: &mut a.fault,
+                reaction: a.reaction,
+                reaction_data: &mut a.reaction_data,
+            };
+            let faulted = phase.run(t, a.sample.q.as_slice(), a.sample.qd.as_slice(), dt, &mut a.torque);
+            a.sample.fault = faulted;
+            a.wrench
+                .apply(&mut self.world, &a.plant, phase.kinematics(faulted), a.torque.as_slice());
+        }
+        self.physics(t, dt, subs);
+        for a in &mut self.arms {
+            let faulted = a.sample.fault;
+            book_period(
+                &mut a.ledger,
+                &a.controller,
+                faulted,
+                &mut a.reaction_data,
+                &a.torque,
+                &a.wrench,
+                t,
+                &mut a.sample,
+            );
+        }
+        self.ticks += 1;
+        self.t = self.ticks as f64 * dt;
+    }
+
+    /// The physics substeps of one period, with the kinematic obstacles moved along their
+    /// scripts and each arm's contact torque and port work accumulated.
+    fn physics(&mut self, t: f64, dt: f64, subs: usize) {
+        let h = dt / subs as f64;
+        for a in &mut self.arms {
+            a.wrench.begin_substeps(&self.world, &a.plant);
+        }
+        for k in 0..subs {
+            for (o, handle) in &self.obstacles {
+                if handle.body.is_some() {
+                    handle.set_next_pose(&mut self.world, &o.pose_at(t + (k + 1) as f64 * h));
+                }
+            }
+            self.world.integration_parameters.dt = h;
+            self.world.step();
+            for a in &mut self.arms {
+                a.wrench.after_substep(&self.world, &a.plant, h, subs);
+            }
+        }
+    }
+}
+
+/// The first obstacle that intersects a link of an arm of `model` at `q0`, and the link: a
+/// contact at t = 0 starts with an arbitrary penetration that the solver resolves with an
+/// arbitrary impulse.
+pub fn initial_contact(
+    model: &Arc<RobotModel>,
+    options: &ArmOptions,
+    q0: &[f64],
+    obstacles: &[Obstacle],
+) -> Result<Option<(usize, String)>, SpawnError> {
+    let mut world = new_world(model.gravity(), 1e-3, 1);
+    let arm = RapierArm::spawn(&mut world, model.clone(), options, q0, &vec![0.0; model.nq()])?;
+    for (i, o) in obstacles.iter().enumerate() {
+        if let Some(body) = o.intersecting_link(&world, &arm) {
+            let link = model
+                .frames()
+                .iter()
+                .find(|f| f.body == Some(body))
+                .map_or_else(|| format!("body {body}"), |f| f.name.clone());
+            return Ok(Some((i, link)));
+        }
+    }
+    Ok(None)
+}

@@ -1,0 +1,120 @@
+//! What acts on an arm from outside over one control period, and the port work it does: the
+//! push and hand forces (applied at points of the links, `τ = Σ J_pᵀ f`), the contact impulses
+//! of every physics substep (`τ = Σ J_pᵀ f` over the contact points), and
+//! `W_ext = Σ h τ_extᵀ q̇⁺` (rapier's integrator moves the joints by `h q̇⁺`).
+//! Allocation-free after [`ExternalWrench::new`] (a push added at run time may grow one list).
+
+use super::arm::RapierArm;
+use crate::engine::ledger::PeriodWork;
+use crate::engine::push::{HandForce, ResolvedPush};
+use crate::model::dynamics::forward_kinematics;
+use crate::model::{Data, RobotModel};
+use nalgebra::{DVector, Matrix3xX, Vector3};
+use rapier3d_f64::prelude::PhysicsWorld;
+
+/// External joint torques and forces on an arm over the current period, and the scratch to
+/// compute them.
+#[derive(Clone, Debug)]
+pub struct ExternalWrench {
+    /// `Σ J_pᵀ f` of the pushes and hand forces.
+    pub tau_push: DVector<f64>,
+    /// `Σ J_pᵀ f` of the contacts (average over the substeps).
+    pub tau_contact: DVector<f64>,
+    /// Total push and contact force on the arm [N].
+    pub push_force: Vector3<f64>,
+    pub contact_force: Vector3<f64>,
+    /// Port work of this period [J].
+    pub work_push: f64,
+    pub work_contact: f64,
+    /// The point forces of this period: body, point in the body frame, force (world).
+    forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
+    substep_tau: DVector<f64>,
+    data: Data,
+    jp: Matrix3xX<f64>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+}
+
+impl ExternalWrench {
+    pub fn new(model: &RobotModel, pushes: usize) -> Self {
+        let n = model.nq();
+        Self {
+            tau_push: DVector::zeros(n),
+            tau_contact: DVector::zeros(n),
+            push_force: Vector3::zeros(),
+            contact_force: Vector3::zeros(),
+            work_push: 0.0,
+            work_contact: 0.0,
+            forces: Vec::with_capacity(pushes + 4),
+            substep_tau: DVector::zeros(n),
+            data: Data::new(model),
+            jp: Matrix3xX::zeros(n),
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+        }
+    }
+
+    /// The forces of every push and hand force at time `t`.
+    pub fn collect_forces(&mut self, t: f64, pushes: &[ResolvedPush], hands: &[HandForce]) {
+        self.forces.clear();
+        self.push_force = Vector3::zeros();
+        for p in pushes {
+            let f = p.force(t);
+            if f != Vector3::zeros() {
+                self.forces.push((p.body, p.point, f));
+                self.push_force += f;
+            }
+        }
+        for h in hands {
+            self.forces.push((h.body, h.point, h.force));
+            self.push_force += h.force;
+        }
+    }
+
+    /// Resets the user forces on the arm, applies the joint torques `tau` and the point forces;
+    /// `data` holds the model's kinematics at the period's q.
+    pub fn apply(&mut self, world: &mut PhysicsWorld, arm: &RapierArm, data: &Data, tau: &[f64]) {
+        arm.reset_forces(world);
+        arm.add_joint_torques(world, data, tau);
+        self.tau_push.fill(0.0);
+        for (body, point, f) in &self.forces {
+            let p_model = data.body_position[*body] + data.body_rotation[*body] * point;
+            arm.add_force_at_point(world, *body, &(p_model + arm.base), f);
+            data.point_jacobian(*body, &p_model, &mut self.jp);
+            self.tau_push.gemv_tr(1.0, &self.jp, f, 1.0);
+        }
+    }
+
+    /// Before the first substep: zeroes the period's sums and reads the state at its start.
+    pub fn begin_substeps(&mut self, world: &PhysicsWorld, arm: &RapierArm) {
+        self.work_push = 0.0;
+        self.work_contact = 0.0;
+        self.tau_contact.fill(0.0);
+        self.contact_force = Vector3::zeros();
+        arm.read_state(world, &mut self.q, &mut self.qd);
+    }
+
+    /// After each of the `substeps` physics steps of length `h`: the contact torque of the
+    /// substep (Jacobian at its start) and the port work `h τᵀ q̇⁺` of pushes and contacts.
+    pub fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
+        forward_kinematics(&arm.model, &mut self.data, &self.q, None);
+        self.substep_tau.fill(0.0);
+        let f = arm.add_contact_torque(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp);
+        arm.read_state(world, &mut self.q, &mut self.qd);
+        let qd = nalgebra::DVectorView::from_slice(&self.qd, self.qd.len());
+        self.work_push += h * self.tau_push.dot(&qd);
+        self.work_contact += h * self.substep_tau.dot(&qd);
+        self.tau_contact.axpy(1.0 / substeps as f64, &self.substep_tau, 1.0);
+        self.contact_force += f / substeps as f64;
+    }
+
+    /// The period's work and forces, for the ledger.
+    pub fn period_work(&self) -> PeriodWork {
+        PeriodWork {
+            push: self.work_push,
+            contact: self.work_contact,
+            push_force: self.push_force,
+            contact_force: self.contact_force,
+        }
+    }
+}

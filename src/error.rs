@@ -1,0 +1,41 @@
+//! The error for a value that does not fit: which field (a path such as `primary.damping` or
+//! `shape.half_extents`) and why. Validation of nested input returns it; the scene loader adds
+//! the location of the field in the file.
+
+/// A field of the input and the reason it was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {}", crate::text::Escaped(reason))]
+pub struct FieldError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl FieldError {
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The same error one level down: `prefix.field`.
+    pub fn within(self, prefix: &str) -> Self {
+        Self {
+            field: if self.field.is_empty() {
+                prefix.to_string()
+            } else {
+                format!("{prefix}.{}", self.field)
+            },
+            reason: self.reason,
+        }
+    }
+}
+
+/// `Ok` if `x` is finite and within `[lo, hi]`, else the reason.
+pub(crate) fn check_range(field: &str, x: f64, lo: f64, hi: f64, unit: &str) -> Result<(), FieldError> {
+    if x.is_finite() && (lo..=hi).contains(&x) {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("{x} is not a finite number in [{lo}, {hi}]{unit}")))
+    }
+}

@@ -1,0 +1,131 @@
+//! Every bound the crate puts on its input, in one table.
+//!
+//! Counts and sizes that drive memory or time are checked against these before anything is
+//! allocated; numbers that would let a solver or a collision routine overflow are checked
+//! against their ranges. The README's "Limits and errors" section lists this table (a test
+//! checks that it lists exactly these entries).
+
+/// Largest scene file [bytes].
+pub const MAX_SCENE_BYTES: usize = 4 << 20;
+/// Largest sweep file [bytes].
+pub const MAX_SWEEP_BYTES: usize = 1 << 20;
+/// Largest URDF file [bytes].
+pub const MAX_URDF_BYTES: usize = 16 << 20;
+/// Deepest nesting of XML elements in a URDF (a URDF needs 5).
+pub const MAX_XML_DEPTH: usize = 32;
+/// Most XML elements in a URDF.
+pub const MAX_XML_ELEMENTS: usize = 200_000;
+/// Most degrees of freedom of a robot model.
+pub const MAX_DOF: usize = 32;
+/// Longest scene, variant, link or joint name [characters].
+pub const MAX_NAME_CHARS: usize = 64;
+/// Longest free text (description, label) [characters].
+pub const MAX_TEXT_CHARS: usize = 4096;
+/// Control period range [s].
+pub const DT_RANGE: (f64, f64) = (1e-6, 1.0);
+/// Most control periods of one run (duration / dt).
+pub const MAX_STEPS: u64 = 10_000_000;
+/// Most physics substeps per control period.
+pub const MAX_SUBSTEPS: usize = 100;
+/// Most physics steps of one run (control periods × substeps).
+pub const MAX_PHYSICS_STEPS: u64 = 100_000_000;
+/// Solver iterations per physics step.
+pub const SOLVER_ITERATIONS_RANGE: (usize, usize) = (1, 100);
+/// Most variants of a scene.
+pub const MAX_VARIANTS: usize = 16;
+/// Most pushes of a scene (listed plus random).
+pub const MAX_PUSHES: usize = 10_000;
+/// Most obstacles of a scene.
+pub const MAX_OBSTACLES: usize = 256;
+/// Most samples of a piecewise-linear profile, waypoints of a trajectory, or entries of a
+/// gain vector.
+pub const MAX_SAMPLES: usize = 10_000;
+/// Obstacle dimensions (half extents, radii, half heights) [m].
+pub const OBSTACLE_SIZE_RANGE: (f64, f64) = (1e-4, 100.0);
+/// Largest coordinate of a position (obstacles, arm base, push points, targets) [m].
+pub const MAX_POSITION: f64 = 1e3;
+/// Radius of the capsules generated along the links [m].
+pub const LINK_RADIUS_RANGE: (f64, f64) = (1e-4, 1.0);
+/// Largest stiffness or damping entry, and largest stiffness-profile value [SI].
+pub const MAX_GAIN: f64 = 1e9;
+/// Largest push force [N].
+pub const MAX_FORCE: f64 = 1e5;
+/// Largest tank energy (S_min, S_max, initial) [J].
+pub const MAX_ENERGY: f64 = 1e9;
+/// Largest time in a scene (onsets, durations, profile times) [s].
+pub const MAX_TIME: f64 = 1e7;
+/// Largest frequency or rate (profile ω, drift and target gains, observer gain) [1/s].
+pub const MAX_RATE: f64 = 1e6;
+/// Largest joint velocity the controller accepts as a measurement [rad/s or m/s].
+pub const MAX_JOINT_SPEED: f64 = 1e3;
+/// How far beyond its position limits the controller accepts a joint measurement [rad or m].
+pub const JOINT_LIMIT_MARGIN: f64 = 1.0;
+/// Largest joint position the controller accepts (also for joints without limits) [rad or m].
+pub const MAX_JOINT_POSITION: f64 = 1e6;
+/// Largest absolute time the controller accepts [s].
+pub const MAX_CONTROL_TIME: f64 = 1e9;
+/// Longest control step the controller accepts [s].
+pub const MAX_CONTROL_DT: f64 = 1.0;
+/// Most cases of a sweep.
+pub const MAX_SWEEP_CASES: usize = 1_000_000;
+
+/// One documented bound: what it bounds and its value as text.
+pub struct Bound {
+    pub what: &'static str,
+    pub value: String,
+}
+
+fn range<T: std::fmt::Display>(r: (T, T), unit: &str) -> String {
+    format!("{} to {} {unit}", r.0, r.1)
+}
+
+/// The table of every bound, in the order the README lists them.
+pub fn table() -> Vec<Bound> {
+    let b = |what, value: String| Bound { what, value };
+    vec![
+        b("scene file size", format!("{} MiB", MAX_SCENE_BYTES >> 20)),
+        b("sweep file size", format!("{} MiB", MAX_SWEEP_BYTES >> 20)),
+        b("URDF file size", format!("{} MiB", MAX_URDF_BYTES >> 20)),
+        b("URDF element nesting depth", MAX_XML_DEPTH.to_string()),
+        b("URDF elements", MAX_XML_ELEMENTS.to_string()),
+        b("degrees of freedom of a robot", MAX_DOF.to_string()),
+        b("scene, variant, link and joint names", format!("1 to {MAX_NAME_CHARS} characters")),
+        b("description and label", format!("{MAX_TEXT_CHARS} characters")),
+        b("control period dt", range(DT_RANGE, "s")),
+        b("control periods of a run (duration / dt)", format!("1 to {MAX_STEPS}")),
+        b("physics substeps per period", format!("1 to {MAX_SUBSTEPS}")),
+        b("physics steps of a run (periods × substeps)", MAX_PHYSICS_STEPS.to_string()),
+        b("solver iterations", range(SOLVER_ITERATIONS_RANGE, "")),
+        b("variants of a scene", format!("1 to {MAX_VARIANTS}")),
+        b("pushes of a scene (listed plus random)", MAX_PUSHES.to_string()),
+        b("obstacles of a scene", MAX_OBSTACLES.to_string()),
+        b("profile samples, waypoints, gain entries", MAX_SAMPLES.to_string()),
+        b("obstacle half extents, radii, half heights", range(OBSTACLE_SIZE_RANGE, "m")),
+        b(
+            "coordinates of positions (obstacles, base, push points, targets)",
+            format!("|x| ≤ {MAX_POSITION} m"),
+        ),
+        b("link capsule radius", range(LINK_RADIUS_RANGE, "m")),
+        b("stiffness and damping entries, profile values", format!("|x| ≤ {MAX_GAIN:e}")),
+        b("push force", format!("0 to {MAX_FORCE:e} N")),
+        b("tank energies (S_min, band, S_max, initial)", format!("0 to {MAX_ENERGY:e} J")),
+        b("times (onsets, durations, profile times)", format!("|t| ≤ {MAX_TIME:e} s")),
+        b(
+            "rates (ω, drift and target gains, observer gain)",
+            format!("|x| ≤ {MAX_RATE:e} 1/s"),
+        ),
+        b(
+            "measured joint speed accepted by the controller",
+            format!("|q̇ᵢ| ≤ {MAX_JOINT_SPEED} rad/s (m/s)"),
+        ),
+        b(
+            "measured joint position accepted by the controller",
+            format!("within the joint's limits ± {JOINT_LIMIT_MARGIN} rad (m), |qᵢ| ≤ {MAX_JOINT_POSITION:e}"),
+        ),
+        b(
+            "controller time and step",
+            format!("|t| ≤ {MAX_CONTROL_TIME:e} s, 0 < dt ≤ {MAX_CONTROL_DT} s"),
+        ),
+        b("cases of a sweep", MAX_SWEEP_CASES.to_string()),
+    ]
+}

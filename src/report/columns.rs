@@ -1,0 +1,162 @@
+//! The one table of output columns: name, unit, meaning and accessor into the [`Sample`]
+//! record. It drives the CSV header and values, the figures' series and the README's column
+//! list (a test checks that the README lists exactly these columns).
+
+use crate::engine::Sample;
+
+/// How a column reads its values from a sample.
+#[derive(Clone, Copy)]
+pub enum Values {
+    /// One value per sample.
+    Scalar(fn(&Sample) -> f64),
+    /// One value per joint; the CSV column is `<name>_<joint>`.
+    PerJoint(fn(&Sample, usize) -> f64),
+}
+
+/// Which runs a column appears in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum When {
+    Always,
+}
+
+/// One output column.
+#[derive(Clone, Copy)]
+pub struct Column {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub meaning: &'static str,
+    pub values: Values,
+    pub when: When,
+}
+
+/// What a run has, to decide which columns it writes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunFeatures {}
+
+impl When {
+    pub fn applies(&self, _f: &RunFeatures) -> bool {
+        match self {
+            When::Always => true,
+        }
+    }
+}
+
+const fn scalar(name: &'static str, unit: &'static str, meaning: &'static str, f: fn(&Sample) -> f64) -> Column {
+    Column {
+        name,
+        unit,
+        meaning,
+        values: Values::Scalar(f),
+        when: When::Always,
+    }
+}
+
+const fn per_joint(name: &'static str, unit: &'static str, meaning: &'static str, f: fn(&Sample, usize) -> f64) -> Column {
+    Column {
+        name,
+        unit,
+        meaning,
+        values: Values::PerJoint(f),
+        when: When::Always,
+    }
+}
+
+/// Every column, in CSV order.
+pub static COLUMNS: &[Column] = &[
+    scalar("t", "s", "simulated time at the start of the period", |s| s.control.t),
+    scalar(
+        "primary_error",
+        "m",
+        "‖x₁ − x₁d‖, the primary task's position error",
+        |s| s.control.primary_error,
+    ),
+    scalar("null_error", "rad", "‖x₂ − x₂d‖, the null-space task's error", |s| {
+        s.control.null_error
+    }),
+    scalar(
+        "deviation",
+        "rad",
+        "‖x₂ − x̂₂‖, how far the null-space state has departed",
+        |s| s.control.deviation,
+    ),
+    scalar("tank_energy", "J", "S_t, the energy in the tank(s)", |s| s.control.tank_energy),
+    scalar("kinetic_energy", "J", "½ q̇ᵀMq̇", |s| s.control.kinetic_energy),
+    scalar("primary_spring_energy", "J", "½ x̃₁ᵀK₁c x̃₁", |s| {
+        s.control.primary_spring_energy
+    }),
+    scalar("null_spring_energy", "J", "½ x̃₂ᵀK₂c x̃₂", |s| {
+        s.control.null_spring_energy
+    }),
+    scalar("total_energy", "J", "S_o = kinetic + springs + tank", |s| s.control.total_energy),
+    scalar("primary_stiffness", "N/m", "K₁ actually applied (first axis)", |s| {
+        s.control.primary_stiffness
+    }),
+    scalar("primary_stiffness_desired", "N/m", "K₁c + K₁d(t) (first axis)", |s| {
+        s.control.primary_stiffness_desired
+    }),
+    scalar("null_stiffness", "N m/rad", "K₂ actually applied (first joint)", |s| {
+        s.control.null_stiffness
+    }),
+    scalar("null_stiffness_desired", "N m/rad", "K₂c + K₂d(t) (first joint)", |s| {
+        s.control.null_stiffness_desired
+    }),
+    scalar("sigma", "", "valve σ of the primary stiffness variation", |s| s.control.sigma),
+    scalar("gamma", "", "valve γ of the null-space stiffness variation", |s| s.control.gamma),
+    scalar("alpha", "", "valve α of the null-space projection", |s| s.control.alpha),
+    scalar("external_work_push", "J", "port work of the pushes since t = 0", |s| {
+        s.ledger.external_work_push
+    }),
+    scalar("external_work_contact", "J", "port work of the contacts since t = 0", |s| {
+        s.ledger.external_work_contact
+    }),
+    scalar("energy_residual", "J", "S_o(t) − S_o(0) − W_ext(t)", |s| {
+        s.ledger.energy_residual
+    }),
+    scalar(
+        "engine_residual",
+        "J",
+        "the engine's part of the residual, Σ ΔKE − τ_cᵀΔq − W_ext",
+        |s| s.ledger.engine_residual,
+    ),
+    scalar("push_force", "N", "total push force on the arm over the period", |s| {
+        s.ledger.push_force.norm()
+    }),
+    scalar("contact_force", "N", "total contact force on the arm over the period", |s| {
+        s.ledger.contact_force.norm()
+    }),
+    scalar("push_fx", "N", "push force, x", |s| s.ledger.push_force.x),
+    scalar("push_fy", "N", "push force, y", |s| s.ledger.push_force.y),
+    scalar("push_fz", "N", "push force, z", |s| s.ledger.push_force.z),
+    scalar("contact_fx", "N", "contact force, x", |s| s.ledger.contact_force.x),
+    scalar("contact_fy", "N", "contact force, y", |s| s.ledger.contact_force.y),
+    scalar("contact_fz", "N", "contact force, z", |s| s.ledger.contact_force.z),
+    scalar(
+        "unpaid_energy",
+        "J",
+        "energy owed to the tank that it could not pay, since t = 0",
+        |s| s.control.unpaid_energy,
+    ),
+    scalar("external_work", "J", "W_ext = pushes + contacts", |s| {
+        s.ledger.external_work_push + s.ledger.external_work_contact
+    }),
+    scalar("storage_change", "J", "S_o(t) − S_o(0)", |s| {
+        s.ledger.energy_residual + s.ledger.external_work_push + s.ledger.external_work_contact
+    }),
+    per_joint("q", "rad", "joint position", |s, i| s.q[i]),
+    per_joint("qd", "rad/s", "joint velocity", |s, i| s.qd[i]),
+    per_joint("tau", "N m", "joint torque commanded", |s, i| s.control.torque[i]),
+];
+
+/// The column called `name`.
+pub fn column(name: &str) -> Option<&'static Column> {
+    COLUMNS.iter().find(|c| c.name == name)
+}
+
+/// The scalar accessor of the column called `name` (for figures); panics on a name that is not
+/// a scalar column (a programming error, caught by the figures' tests).
+pub fn scalar_values(name: &str) -> fn(&Sample) -> f64 {
+    match column(name).map(|c| c.values) {
+        Some(Values::Scalar(f)) => f,
+        _ => panic!("no scalar column '{name}'"),
+    }
+}

@@ -1,0 +1,207 @@
+//! Reports of runs: the column table ([`columns`]), streaming CSV ([`csv`]), online summaries
+//! ([`summary`]), figures from bounded envelopes ([`figure`], feature `plot`), the paper's claims
+//! ([`claims`]), and outputs written through a staging folder ([`output`]).
+//!
+//! A runner feeds a [`RunSink`] one [`Sample`] at a time; [`Recorder`] keeps every sample in
+//! memory (tests, the claims), [`OutputWriter`] streams them to `OUT/<scene>/` and keeps only
+//! bounded copies for the figure, so that a run's memory does not depend on its duration.
+
+pub mod claims;
+pub mod columns;
+pub mod csv;
+#[cfg(feature = "plot")]
+pub mod figure;
+pub mod output;
+pub mod summary;
+
+pub use columns::{COLUMNS, Column, RunFeatures};
+pub use output::{OutputError, Staging};
+pub use summary::{Summary, SummaryBuilder, max_rise};
+
+use crate::engine::Sample;
+use serde::{Deserialize, Serialize};
+use std::io::{self, BufWriter};
+use std::path::{Path, PathBuf};
+
+/// Which figure a scene's variants are overlaid in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum FigureKind {
+    /// The paper's Fig. 3: primary error, null-space error, tank energy, total energy, deviation.
+    #[default]
+    Tracking,
+    /// The paper's Fig. 4: desired and actual stiffness of both levels, tank and total energy.
+    Stiffness,
+    /// Interaction: push and contact forces, port work, S_o against S_o(0) + W_ext, residual.
+    Interaction,
+}
+
+/// What every variant of a run shares.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunInfo {
+    pub scene: String,
+    pub figure: FigureKind,
+    pub joint_names: Vec<String>,
+    pub features: RunFeatures,
+    /// Samples each variant produces (periods + 1).
+    pub samples: usize,
+}
+
+/// One variant of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VariantInfo {
+    pub name: String,
+    pub label: String,
+}
+
+/// Receives a run's samples as they are produced.
+pub trait RunSink {
+    fn begin_variant(&mut self, variant: &VariantInfo) -> io::Result<()>;
+    fn sample(&mut self, s: &Sample) -> io::Result<()>;
+    fn end_variant(&mut self, summary: &Summary) -> io::Result<()>;
+}
+
+/// The samples and summary of one variant, in memory.
+#[derive(Clone, Debug)]
+pub struct VariantLog {
+    pub name: String,
+    pub label: String,
+    pub samples: Vec<Sample>,
+    pub summary: Summary,
+}
+
+/// Every variant of a run, in memory.
+#[derive(Clone, Debug)]
+pub struct SceneRun {
+    pub info: RunInfo,
+    pub logs: Vec<VariantLog>,
+}
+
+impl SceneRun {
+    pub fn variant(&self, name: &str) -> Option<&VariantLog> {
+        self.logs.iter().find(|l| l.name == name)
+    }
+
+    /// The CSV text of a variant, exactly as the run writes it.
+    pub fn csv(&self, log: &VariantLog) -> String {
+        let mut w = csv::CsvWriter::new(Vec::new(), &self.info.features, &self.info.joint_names).expect("in memory");
+        for s in &log.samples {
+            w.write(s).expect("in memory");
+        }
+        String::from_utf8(w.finish().expect("in memory")).expect("CSV is UTF-8")
+    }
+}
+
+/// Keeps every sample (memory grows with the run: for tests and short runs).
+pub struct Recorder {
+    pub run: SceneRun,
+}
+
+impl Recorder {
+    pub fn new(info: RunInfo) -> Self {
+        Self {
+            run: SceneRun { info, logs: Vec::new() },
+        }
+    }
+}
+
+impl RunSink for Recorder {
+    fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
+        self.run.logs.push(VariantLog {
+            name: v.name.clone(),
+            label: v.label.clone(),
+            samples: Vec::with_capacity(self.run.info.samples),
+            summary: SummaryBuilder::new("", "", false, 0.0).finish(0, 0.0, 0),
+        });
+        Ok(())
+    }
+    fn sample(&mut self, s: &Sample) -> io::Result<()> {
+        self.run.logs.last_mut().expect("begun").samples.push(s.clone());
+        Ok(())
+    }
+    fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
+        self.run.logs.last_mut().expect("begun").summary = summary.clone();
+        Ok(())
+    }
+}
+
+/// Streams a run to `OUT/<scene>/` through a staging folder: one CSV per variant (rows written
+/// as they come), then `summary.json` and the figure, then the move into place.
+pub struct OutputWriter {
+    info: RunInfo,
+    staging: Staging,
+    csv: Option<csv::CsvWriter<BufWriter<std::fs::File>>>,
+    summaries: Vec<Summary>,
+    #[cfg(feature = "plot")]
+    figure: figure::FigureData,
+}
+
+impl OutputWriter {
+    /// Prepares `out/<scene>/` (checked before the run starts).
+    pub fn new(info: RunInfo, out: &Path) -> Result<Self, OutputError> {
+        let staging = Staging::new(out, &info.scene)?;
+        Ok(Self {
+            #[cfg(feature = "plot")]
+            figure: figure::FigureData::new(&info),
+            staging,
+            csv: None,
+            summaries: Vec::new(),
+            info,
+        })
+    }
+
+    fn io_error(&self, e: io::Error) -> OutputError {
+        OutputError {
+            path: self.staging.path().to_path_buf(),
+            reason: e.to_string(),
+        }
+    }
+
+    /// Writes `summary.json` (with `fault` when the run ended at one, and then a `PARTIAL`
+    /// file) and the figure, and moves the folder into place.
+    pub fn finish(mut self, fault: Option<&str>) -> Result<PathBuf, OutputError> {
+        if let Some(w) = self.csv.take() {
+            w.finish().map_err(|e| self.io_error(e))?;
+        }
+        let json = serde_json::json!({ "scene": self.info.scene, "fault": fault, "variants": self.summaries });
+        let text = serde_json::to_string_pretty(&json).map_err(|e| self.io_error(io::Error::other(e)))?;
+        std::fs::write(self.staging.path().join("summary.json"), text).map_err(|e| self.io_error(e))?;
+        if let Some(f) = fault {
+            std::fs::write(self.staging.path().join("PARTIAL"), format!("{}\n", crate::text::escape(f))).map_err(|e| self.io_error(e))?;
+        }
+        #[cfg(feature = "plot")]
+        {
+            let path = self.staging.path().join(format!("{}.png", self.info.scene));
+            self.figure.draw(&self.info, &path).map_err(|reason| OutputError { path, reason })?;
+        }
+        self.staging.commit()
+    }
+}
+
+impl RunSink for OutputWriter {
+    fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
+        if let Some(w) = self.csv.take() {
+            w.finish()?;
+        }
+        let f = std::fs::File::create(self.staging.path().join(format!("{}.csv", v.name)))?;
+        self.csv = Some(csv::CsvWriter::new(
+            BufWriter::with_capacity(1 << 16, f),
+            &self.info.features,
+            &self.info.joint_names,
+        )?);
+        #[cfg(feature = "plot")]
+        self.figure.begin_variant(v);
+        Ok(())
+    }
+    fn sample(&mut self, s: &Sample) -> io::Result<()> {
+        #[cfg(feature = "plot")]
+        self.figure.sample(s);
+        self.csv.as_mut().expect("begun").write(s)
+    }
+    fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
+        self.summaries.push(summary.clone());
+        match self.csv.take() {
+            Some(w) => w.finish().map(|_| ()),
+            None => Ok(()),
+        }
+    }
+}

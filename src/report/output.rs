@@ -1,0 +1,136 @@
+//! Outputs that cannot destroy anything: a run writes into a staging folder inside `--out` and
+//! renames it to `OUT/<name>/` at the end; an existing `OUT/<name>/` is replaced only if it
+//! carries the marker file a previous run wrote (and is a real folder, not a link). Nothing
+//! outside `--out` is written, a failed run leaves nothing behind, and `--out` itself is removed
+//! again if the run created it and failed.
+
+use crate::text::path as shown;
+use std::path::{Path, PathBuf};
+
+/// The file every output folder of this crate carries.
+pub const MARKER: &str = ".passive-impedance-output";
+
+/// Why outputs could not be written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}: {reason}", shown(path))]
+pub struct OutputError {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+fn err(path: &Path, reason: impl Into<String>) -> OutputError {
+    OutputError {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
+}
+
+/// A name that is safe as one folder or file name: 1 to 64 ASCII letters, digits, `_` or `-`.
+pub fn is_identifier(name: &str) -> bool {
+    (1..=crate::limits::MAX_NAME_CHARS).contains(&name.len()) && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
+/// Checks that `OUT/<name>` may be (re)written: absent, or a folder with the marker.
+pub fn check_destination(dest: &Path) -> Result<(), OutputError> {
+    match std::fs::symlink_metadata(dest) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(err(dest, e.to_string())),
+        Ok(m) if m.file_type().is_symlink() => Err(err(dest, "exists and is a link; this run will not replace it")),
+        Ok(m) if !m.is_dir() => Err(err(dest, "exists and is not a folder; this run will not replace it")),
+        Ok(_) if !dest.join(MARKER).is_file() => Err(err(
+            dest,
+            format!("exists but was not written by passive-impedance (no {MARKER} in it); remove it or choose another --out"),
+        )),
+        Ok(_) => Ok(()),
+    }
+}
+
+/// A staging folder for `OUT/<name>/`.
+pub struct Staging {
+    dir: Option<tempfile::TempDir>,
+    dest: PathBuf,
+    /// The folders this run created for `--out`, deepest first (removed again on failure).
+    created: Vec<PathBuf>,
+}
+
+impl Staging {
+    /// Prepares `OUT/<name>/`: checks the name and the destination first (so that a long run
+    /// does not fail at its end), creates `--out` if needed, and a staging folder inside it.
+    pub fn new(out: &Path, name: &str) -> Result<Self, OutputError> {
+        if !is_identifier(name) {
+            return Err(err(out, format!("'{}' is not a safe output name", crate::text::escape(name))));
+        }
+        let dest = out.join(name);
+        check_destination(&dest)?;
+        let created = match std::fs::symlink_metadata(out) {
+            Ok(m) if m.is_dir() || (m.file_type().is_symlink() && out.is_dir()) => Vec::new(),
+            Ok(_) => return Err(err(out, "is not a folder")),
+            Err(_) => {
+                let missing: Vec<PathBuf> = out
+                    .ancestors()
+                    .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+                    .map(Path::to_path_buf)
+                    .collect();
+                std::fs::create_dir_all(out).map_err(|e| err(out, format!("cannot create the folder: {e}")))?;
+                missing
+            }
+        };
+        let dir = tempfile::Builder::new()
+            .prefix(".staging-")
+            .tempdir_in(out)
+            .map_err(|e| err(out, format!("cannot create a staging folder: {e}")))?;
+        Ok(Self {
+            dir: Some(dir),
+            dest,
+            created,
+        })
+    }
+
+    /// The staging folder to write into.
+    pub fn path(&self) -> &Path {
+        self.dir.as_ref().expect("not committed").path()
+    }
+
+    /// Writes the marker and moves the staging folder to `OUT/<name>/`, replacing an earlier
+    /// output of this crate there.
+    pub fn commit(mut self) -> Result<PathBuf, OutputError> {
+        let dir = self.dir.take().expect("committed once");
+        std::fs::write(
+            dir.path().join(MARKER),
+            "written by passive-impedance; this folder is replaced by the next run\n",
+        )
+        .map_err(|e| err(dir.path(), e.to_string()))?;
+        check_destination(&self.dest)?;
+        let out = self.dest.parent().expect("OUT/<name> has a parent");
+        let old = if self.dest.exists() {
+            let old = tempfile::Builder::new()
+                .prefix(".replaced-")
+                .tempdir_in(out)
+                .map_err(|e| err(out, e.to_string()))?
+                .keep();
+            let old_dest = old.join("previous");
+            std::fs::rename(&self.dest, &old_dest).map_err(|e| err(&self.dest, e.to_string()))?;
+            Some(old)
+        } else {
+            None
+        };
+        let staged = dir.keep();
+        std::fs::rename(&staged, &self.dest).map_err(|e| err(&self.dest, e.to_string()))?;
+        if let Some(old) = old {
+            let _ = std::fs::remove_dir_all(old);
+        }
+        self.created.clear();
+        Ok(self.dest.clone())
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        // Not committed: the staging folder goes with its TempDir, and the folders made for
+        // `--out` (only if still empty).
+        drop(self.dir.take());
+        for d in &self.created {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+}

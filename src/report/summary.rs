@@ -1,0 +1,182 @@
+//! The figures of one variant's run, computed online from the samples as they come (so a run's
+//! memory does not depend on its duration).
+
+use crate::engine::Sample;
+use serde::Serialize;
+
+/// max over s ≤ t of x(t) − x(s), computed online: how far a series climbs back above its
+/// running minimum. Passivity holds from any start time, so for the residual
+/// `S_o − S_o(0) − W_ext` this is the energy made over any interval.
+#[derive(Clone, Copy, Debug)]
+pub struct MaxRise {
+    lo: f64,
+    best: f64,
+}
+
+impl Default for MaxRise {
+    fn default() -> Self {
+        Self {
+            lo: f64::INFINITY,
+            best: 0.0,
+        }
+    }
+}
+
+impl MaxRise {
+    pub fn push(&mut self, x: f64) {
+        self.lo = self.lo.min(x);
+        self.best = self.best.max(x - self.lo);
+    }
+    pub fn value(&self) -> f64 {
+        self.best
+    }
+}
+
+/// max over s ≤ t of x(t) − x(s) of a whole series.
+pub fn max_rise(xs: impl IntoIterator<Item = f64>) -> f64 {
+    let mut r = MaxRise::default();
+    xs.into_iter().for_each(|x| r.push(x));
+    r.value()
+}
+
+/// Figures of one variant's run (written into `summary.json`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Summary {
+    pub variant: String,
+    pub label: String,
+    pub steps: usize,
+    pub wall_seconds: f64,
+    pub final_primary_error: f64,
+    pub final_null_error: f64,
+    pub final_deviation: f64,
+    pub max_deviation: f64,
+    pub tank_enabled: bool,
+    pub min_tank_energy: f64,
+    pub max_tank_energy: f64,
+    /// First time the tank is below S_min + band (where the valves close), if ever.
+    pub tank_empty_at: Option<f64>,
+    /// max_k S_o(t_{k+1}) − S_o(t_k).
+    pub max_total_energy_step_increase: f64,
+    /// max_t S_o(t) − min_{s ≤ t} S_o(s): how far S_o climbs back up.
+    pub max_total_energy_rise: f64,
+    /// max_t |K(t) − K_des(t)| of each level.
+    pub max_primary_stiffness_departure: f64,
+    pub max_null_stiffness_departure: f64,
+    /// Steps in which the tank flows were scaled to keep the tank in range (reference engine).
+    pub limited_steps: usize,
+    /// max_t S_o(t) − S_o(0) − W_ext(t) [J].
+    pub max_energy_residual: f64,
+    pub final_external_work_push: f64,
+    pub final_external_work_contact: f64,
+    pub max_push_force: f64,
+    pub max_contact_force: f64,
+    /// Largest energy made over any interval: max over s ≤ t of residual(t) − residual(s), of
+    /// the whole residual, of the engine's part and of the controller's part [J].
+    pub max_residual_window: f64,
+    pub max_engine_residual_window: f64,
+    pub max_controller_residual_window: f64,
+    /// Energy the tank owed but could not pay, over the run [J]; the controller's part of the
+    /// energy made over any interval is at most this.
+    pub unpaid_energy: f64,
+}
+
+/// Builds a [`Summary`] from samples as they come.
+#[derive(Clone, Debug)]
+pub struct SummaryBuilder {
+    s: Summary,
+    empty_level: f64,
+    prev_total: Option<f64>,
+    total_rise: MaxRise,
+    residual: MaxRise,
+    engine: MaxRise,
+    controller: MaxRise,
+}
+
+impl SummaryBuilder {
+    /// For a variant whose tank (if `tank_enabled`) is "empty" below `empty_level` = S_min + band.
+    pub fn new(variant: &str, label: &str, tank_enabled: bool, empty_level: f64) -> Self {
+        Self {
+            s: Summary {
+                variant: variant.into(),
+                label: label.into(),
+                steps: 0,
+                wall_seconds: 0.0,
+                final_primary_error: 0.0,
+                final_null_error: 0.0,
+                final_deviation: 0.0,
+                max_deviation: 0.0,
+                tank_enabled,
+                min_tank_energy: f64::INFINITY,
+                max_tank_energy: f64::NEG_INFINITY,
+                tank_empty_at: None,
+                max_total_energy_step_increase: f64::NEG_INFINITY,
+                max_total_energy_rise: 0.0,
+                max_primary_stiffness_departure: 0.0,
+                max_null_stiffness_departure: 0.0,
+                limited_steps: 0,
+                max_energy_residual: f64::NEG_INFINITY,
+                final_external_work_push: 0.0,
+                final_external_work_contact: 0.0,
+                max_push_force: 0.0,
+                max_contact_force: 0.0,
+                max_residual_window: 0.0,
+                max_engine_residual_window: 0.0,
+                max_controller_residual_window: 0.0,
+                unpaid_energy: 0.0,
+            },
+            empty_level,
+            prev_total: None,
+            total_rise: MaxRise::default(),
+            residual: MaxRise::default(),
+            engine: MaxRise::default(),
+            controller: MaxRise::default(),
+        }
+    }
+
+    /// Takes one sample into account.
+    pub fn push(&mut self, x: &Sample) {
+        let (d, l, s) = (&x.control, &x.ledger, &mut self.s);
+        s.final_primary_error = d.primary_error;
+        s.final_null_error = d.null_error;
+        s.final_deviation = d.deviation;
+        s.max_deviation = s.max_deviation.max(d.deviation);
+        s.min_tank_energy = s.min_tank_energy.min(d.tank_energy);
+        s.max_tank_energy = s.max_tank_energy.max(d.tank_energy);
+        if s.tank_enabled && s.tank_empty_at.is_none() && d.tank_energy < self.empty_level {
+            s.tank_empty_at = Some(d.t);
+        }
+        if let Some(prev) = self.prev_total {
+            s.max_total_energy_step_increase = s.max_total_energy_step_increase.max(d.total_energy - prev);
+        }
+        self.prev_total = Some(d.total_energy);
+        self.total_rise.push(d.total_energy);
+        s.max_primary_stiffness_departure = s
+            .max_primary_stiffness_departure
+            .max((d.primary_stiffness - d.primary_stiffness_desired).abs());
+        s.max_null_stiffness_departure = s
+            .max_null_stiffness_departure
+            .max((d.null_stiffness - d.null_stiffness_desired).abs());
+        s.max_energy_residual = s.max_energy_residual.max(l.energy_residual);
+        s.final_external_work_push = l.external_work_push;
+        s.final_external_work_contact = l.external_work_contact;
+        s.max_push_force = s.max_push_force.max(l.push_force.norm());
+        s.max_contact_force = s.max_contact_force.max(l.contact_force.norm());
+        self.residual.push(l.energy_residual);
+        self.engine.push(l.engine_residual);
+        self.controller.push(l.energy_residual - l.engine_residual);
+        s.unpaid_energy = d.unpaid_energy;
+    }
+
+    /// The summary of a run of `steps` periods in `wall_seconds`.
+    pub fn finish(mut self, steps: usize, wall_seconds: f64, limited_steps: usize) -> Summary {
+        let s = &mut self.s;
+        s.steps = steps;
+        s.wall_seconds = wall_seconds;
+        s.limited_steps = limited_steps;
+        s.max_total_energy_rise = self.total_rise.value();
+        s.max_residual_window = self.residual.value();
+        s.max_engine_residual_window = self.engine.value();
+        s.max_controller_residual_window = self.controller.value();
+        self.s
+    }
+}

@@ -1,0 +1,388 @@
+//! Checks a parsed scene against its robot and the bounds of [`crate::limits`], before anything
+//! is allocated for the run; every error is located at the span of its field.
+
+use super::spans::Spans;
+use super::{AngleUnit, Engine, LoadedScene, RobotSpec, Scene, SceneError, SceneErrorKind, Variant, VariantSpec};
+use crate::control::{Controller, ControllerParams, FlowScales};
+use crate::error::FieldError;
+use crate::limits::*;
+use crate::model::RobotModel;
+use crate::report::output::is_identifier;
+use crate::text::Position;
+use std::path::Path;
+use std::sync::Arc;
+
+/// Makes located errors for one scene.
+struct Locator<'a> {
+    src: &'a str,
+    spans: &'a Spans,
+    path: &'a Path,
+}
+
+impl Locator<'_> {
+    fn error(&self, field: &str, reason: impl Into<String>, kind: SceneErrorKind) -> SceneError {
+        let at = self
+            .spans
+            .offset_of(field)
+            .map_or(Position::START, |o| Position::of_offset(self.src, o));
+        SceneError {
+            file: self.path.to_path_buf(),
+            at,
+            field: field.to_string(),
+            reason: reason.into(),
+            kind,
+        }
+    }
+    fn invalid(&self, field: &str, reason: impl Into<String>) -> SceneError {
+        self.error(field, reason, SceneErrorKind::Invalid)
+    }
+    /// A [`FieldError`] of a nested value under `prefix`.
+    fn nested(&self, prefix: &str, e: FieldError) -> SceneError {
+        let e = e.within(prefix);
+        self.invalid(&e.field, e.reason)
+    }
+}
+
+pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Result<LoadedScene, SceneError> {
+    let loc = Locator { src, spans, path };
+    check_texts(&loc, &scene)?;
+    let model = load_robot(&loc, &scene.robot, path)?;
+    let steps = check_timing(&loc, &scene)?;
+    let n = model.nq();
+    let (q0, qd0) = initial_state(&loc, &scene, &model)?;
+    let mut base = scene.controller.clone();
+    if base.null_space.target.len() == n {
+        base.null_space.target = to_si(&scene, &model, &base.null_space.target);
+    }
+    base.validate(n).map_err(|e| loc.nested("controller", e))?;
+    let variants = resolve_variants(&loc, &scene, &base, n)?;
+    check_controller_at_start(&loc, &model, &variants, &q0, &qd0)?;
+    let pushes = match &scene.engine {
+        Engine::Reference => Vec::new(),
+        Engine::Rapier(r) => check_rapier(&loc, r, &model, steps, &q0)?,
+    };
+    Ok(LoadedScene {
+        path: path.to_path_buf(),
+        scene,
+        model: Arc::new(model),
+        q0,
+        qd0,
+        variants,
+        pushes,
+        steps,
+    })
+}
+
+fn check_texts(loc: &Locator, scene: &Scene) -> Result<(), SceneError> {
+    if !is_identifier(&scene.name) {
+        return Err(loc.invalid(
+            "name",
+            format!(
+                "'{}' must be 1 to {MAX_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names the output folder)",
+                scene.name
+            ),
+        ));
+    }
+    if scene.description.chars().count() > MAX_TEXT_CHARS {
+        return Err(loc.invalid("description", format!("longer than {MAX_TEXT_CHARS} characters")));
+    }
+    Ok(())
+}
+
+fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotModel, SceneError> {
+    match robot {
+        RobotSpec::Builtin(name) if name == "planar_4r" => Ok(RobotModel::planar_4r()),
+        RobotSpec::Builtin(name) => Err(loc.invalid("robot", format!("unknown built-in robot '{name}' (built-in: planar_4r)"))),
+        RobotSpec::Urdf { path: urdf, tip, gravity } => {
+            let base = path.parent().unwrap_or(Path::new("."));
+            let file = base.join(urdf);
+            let m = RobotModel::from_urdf_file(&file, tip).map_err(|e| loc.error("robot", e.to_string(), SceneErrorKind::Robot))?;
+            match gravity {
+                Some(g) if g.iter().all(|x| x.is_finite() && x.abs() <= 1e3) => Ok(m.with_gravity((*g).into())),
+                Some(_) => Err(loc.invalid("robot.gravity", "must be finite, each component within ±1000 m/s²")),
+                None => Ok(m),
+            }
+        }
+    }
+}
+
+/// dt in range and 1 ≤ duration/dt ≤ MAX_STEPS; returns the number of control periods.
+fn check_timing(loc: &Locator, scene: &Scene) -> Result<usize, SceneError> {
+    if !(scene.dt.is_finite() && (DT_RANGE.0..=DT_RANGE.1).contains(&scene.dt)) {
+        return Err(loc.invalid("dt", format!("{} s is not in [{}, {}] s", scene.dt, DT_RANGE.0, DT_RANGE.1)));
+    }
+    if !(scene.duration.is_finite() && scene.duration > 0.0) {
+        return Err(loc.invalid("duration", format!("{} must be a finite number of seconds > 0", scene.duration)));
+    }
+    let steps = (scene.duration / scene.dt).round();
+    if steps < 1.0 {
+        return Err(loc.invalid(
+            "duration",
+            format!(
+                "{} s is less than half a control period of {} s: the run would have no step",
+                scene.duration, scene.dt
+            ),
+        ));
+    }
+    if steps > MAX_STEPS as f64 {
+        return Err(loc.invalid("duration", format!("{steps} steps of {} s is more than {MAX_STEPS}", scene.dt)));
+    }
+    Ok(steps as usize)
+}
+
+fn to_si(scene: &Scene, model: &RobotModel, v: &[f64]) -> Vec<f64> {
+    let scale = match scene.angle_unit {
+        AngleUnit::Radians => 1.0,
+        AngleUnit::Degrees => std::f64::consts::PI / 180.0,
+    };
+    v.iter()
+        .zip(model.joints())
+        .map(|(x, j)| if j.is_rotational() { x * scale } else { *x })
+        .collect()
+}
+
+/// The initial state in SI units: the robot's length, finite, within the bounds the controller
+/// accepts (see [`crate::limits::JOINT_LIMIT_MARGIN`], [`crate::limits::MAX_JOINT_SPEED`]).
+fn initial_state(loc: &Locator, scene: &Scene, model: &RobotModel) -> Result<(Vec<f64>, Vec<f64>), SceneError> {
+    let n = model.nq();
+    let joint_vec = |field: &str, v: &[f64]| -> Result<Vec<f64>, SceneError> {
+        if v.len() != n {
+            return Err(loc.invalid(
+                field,
+                format!("has {} entries, the robot '{}' has {n} joints", v.len(), model.name()),
+            ));
+        }
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(loc.invalid(field, format!("{x} is not a finite number")));
+        }
+        Ok(to_si(scene, model, v))
+    };
+    let q0 = joint_vec("initial.q", &scene.initial.q)?;
+    for (i, (j, &x)) in model.joints().iter().zip(&q0).enumerate() {
+        let (lo, hi) = (j.limits.lower - JOINT_LIMIT_MARGIN, j.limits.upper + JOINT_LIMIT_MARGIN);
+        if !(lo..=hi).contains(&x) || x.abs() > MAX_JOINT_POSITION {
+            return Err(loc.invalid(
+                "initial.q",
+                format!(
+                    "joint {i} ('{}') at {x} is beyond its limits [{}, {}] by more than {JOINT_LIMIT_MARGIN}",
+                    j.name, j.limits.lower, j.limits.upper
+                ),
+            ));
+        }
+    }
+    let qd0 = match &scene.initial.qd {
+        Some(v) => joint_vec("initial.qd", v)?,
+        None => vec![0.0; n],
+    };
+    if let Some(x) = qd0.iter().find(|x| x.abs() > MAX_JOINT_SPEED) {
+        return Err(loc.invalid("initial.qd", format!("{x} is beyond ±{MAX_JOINT_SPEED}")));
+    }
+    Ok((q0, qd0))
+}
+
+fn apply_override(p: &mut ControllerParams, v: &Variant) {
+    let t = &v.tank;
+    if let Some(x) = t.enabled {
+        p.tank.enabled = x;
+    }
+    if let Some(x) = t.kappa {
+        p.tank.kappa = x;
+    }
+    if let Some(x) = t.initial {
+        p.tank.initial = x;
+    }
+    if let Some(x) = t.route_stiffness {
+        p.tank.route_stiffness = x;
+    }
+    if let Some(x) = t.layout {
+        p.tank.layout = x;
+    }
+    if let Some(prof) = &v.primary_variable {
+        p.primary.stiffness.variable = prof.clone();
+    }
+    if let Some(prof) = &v.null_variable {
+        p.null_space.stiffness.variable = prof.clone();
+    }
+}
+
+/// Where a variant's parameter error is: in the variant if it overrides the field, else in
+/// the scene's controller.
+fn variant_field(i: usize, e: &FieldError) -> String {
+    let f = &e.field;
+    if let Some(rest) = f.strip_prefix("primary.stiffness.variable") {
+        format!("variants[{i}].primary_variable{rest}")
+    } else if let Some(rest) = f.strip_prefix("null_space.stiffness.variable") {
+        format!("variants[{i}].null_variable{rest}")
+    } else {
+        format!("variants[{i}].{f}")
+    }
+}
+
+fn resolve_variants(loc: &Locator, scene: &Scene, base: &ControllerParams, n: usize) -> Result<Vec<VariantSpec>, SceneError> {
+    if scene.variants.len() > MAX_VARIANTS {
+        return Err(loc.invalid("variants", format!("{} variants; at most {MAX_VARIANTS}", scene.variants.len())));
+    }
+    let list = if scene.variants.is_empty() {
+        vec![Variant {
+            name: scene.name.clone(),
+            label: String::new(),
+            tank: Default::default(),
+            primary_variable: None,
+            null_variable: None,
+        }]
+    } else {
+        scene.variants.clone()
+    };
+    let mut out = Vec::with_capacity(list.len());
+    for (i, v) in list.iter().enumerate() {
+        let field = |f: &str| format!("variants[{i}].{f}");
+        if !is_identifier(&v.name) {
+            return Err(loc.invalid(
+                &field("name"),
+                format!(
+                    "'{}' must be 1 to {MAX_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names a CSV file)",
+                    v.name
+                ),
+            ));
+        }
+        if list[..i].iter().any(|o| o.name == v.name) {
+            return Err(loc.invalid(&field("name"), format!("'{}' is used twice", v.name)));
+        }
+        if v.label.chars().count() > MAX_TEXT_CHARS {
+            return Err(loc.invalid(&field("label"), format!("longer than {MAX_TEXT_CHARS} characters")));
+        }
+        let mut p = base.clone();
+        apply_override(&mut p, v);
+        p.validate(n).map_err(|e| {
+            let f = if scene.variants.is_empty() {
+                format!("controller.{}", e.field)
+            } else {
+                variant_field(i, &e)
+            };
+            loc.invalid(&f, e.reason)
+        })?;
+        let label = if v.label.is_empty() { v.name.clone() } else { v.label.clone() };
+        out.push(VariantSpec {
+            name: v.name.clone(),
+            label,
+            params: p,
+        });
+    }
+    Ok(out)
+}
+
+/// The controller must evaluate at the initial state on every engine (a URDF without masses
+/// gives a mass matrix that is not positive definite there): what the reference engine would
+/// reject at t = 0, every engine rejects at load.
+fn check_controller_at_start(
+    loc: &Locator,
+    model: &RobotModel,
+    variants: &[VariantSpec],
+    q0: &[f64],
+    qd0: &[f64],
+) -> Result<(), SceneError> {
+    let model = Arc::new(model.clone());
+    for v in variants {
+        let mut c = Controller::new(model.clone(), v.params.clone(), q0).map_err(|e| loc.nested("controller", e))?;
+        let state = c.state().clone();
+        if let Err(e) = c.evaluate(0.0, q0, qd0, &state, FlowScales::ONE) {
+            return Err(loc.error(
+                "robot",
+                format!("the controller cannot run at the initial state: {e}"),
+                SceneErrorKind::Robot,
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_rapier(
+    loc: &Locator,
+    r: &super::RapierSettings,
+    model: &RobotModel,
+    steps: usize,
+    q0: &[f64],
+) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
+    if !(1..=MAX_SUBSTEPS).contains(&r.substeps) {
+        return Err(loc.invalid("engine.substeps", format!("{} is not in 1..={MAX_SUBSTEPS}", r.substeps)));
+    }
+    if steps as u64 * r.substeps as u64 > MAX_PHYSICS_STEPS {
+        return Err(loc.invalid(
+            "engine.substeps",
+            format!(
+                "{steps} periods × {} substeps is more than {MAX_PHYSICS_STEPS} physics steps",
+                r.substeps
+            ),
+        ));
+    }
+    let (lo, hi) = SOLVER_ITERATIONS_RANGE;
+    if !(lo..=hi).contains(&r.solver_iterations) {
+        return Err(loc.invalid("engine.solver_iterations", format!("{} is not in {lo}..={hi}", r.solver_iterations)));
+    }
+    r.arm.validate().map_err(|e| loc.nested("engine.arm", e))?;
+    r.fault_reaction.validate().map_err(|e| loc.nested("engine.fault_reaction", e))?;
+    if r.obstacles.len() > MAX_OBSTACLES {
+        return Err(loc.invalid(
+            "engine.obstacles",
+            format!("{} obstacles; at most {MAX_OBSTACLES}", r.obstacles.len()),
+        ));
+    }
+    for (i, o) in r.obstacles.iter().enumerate() {
+        o.validate().map_err(|e| loc.nested(&format!("engine.obstacles[{i}]"), e))?;
+    }
+    let pushes = resolve_pushes(loc, r, model)?;
+    check_initial_contact(loc, r, model, q0)?;
+    Ok(pushes)
+}
+
+fn resolve_pushes(
+    loc: &Locator,
+    r: &super::RapierSettings,
+    model: &RobotModel,
+) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
+    let random = match &r.random_pushes {
+        Some(train) => {
+            train.validate().map_err(|e| loc.nested("engine.random_pushes", e))?;
+            train.count
+        }
+        None => 0,
+    };
+    if r.pushes.len() + random > MAX_PUSHES {
+        return Err(loc.invalid(
+            "engine.pushes",
+            format!("{} pushes in all; at most {MAX_PUSHES}", r.pushes.len() + random),
+        ));
+    }
+    let mut out = Vec::with_capacity(r.pushes.len() + random);
+    for (i, p) in r.pushes.iter().enumerate() {
+        out.push(p.resolve(model).map_err(|e| loc.nested(&format!("engine.pushes[{i}]"), e))?);
+    }
+    if let Some(train) = &r.random_pushes {
+        let list = train.pushes().map_err(|e| loc.nested("engine.random_pushes", e))?;
+        for p in list {
+            out.push(p.resolve(model).map_err(|e| loc.nested("engine.random_pushes", e))?);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(feature = "rapier")]
+fn check_initial_contact(loc: &Locator, r: &super::RapierSettings, model: &RobotModel, q0: &[f64]) -> Result<(), SceneError> {
+    let model = Arc::new(model.clone());
+    match crate::engine::rapier::initial_contact(&model, &r.arm, q0, &r.obstacles) {
+        Ok(None) => Ok(()),
+        Ok(Some((i, link))) => Err(loc.invalid(
+            &format!("engine.obstacles[{i}]"),
+            format!("intersects the link '{link}' at the initial state (move it, or start the arm elsewhere)"),
+        )),
+        Err(e) => Err(loc.invalid("engine.arm", e.to_string())),
+    }
+}
+
+#[cfg(not(feature = "rapier"))]
+fn check_initial_contact(loc: &Locator, _r: &super::RapierSettings, _model: &RobotModel, _q0: &[f64]) -> Result<(), SceneError> {
+    Err(loc.invalid(
+        "engine",
+        "this build has no rapier engine (it was built without the `rapier` feature)",
+    ))
+}
