@@ -36,6 +36,10 @@ pub(crate) fn check_range(field: &str, x: f64, lo: f64, hi: f64, unit: &str) -> 
     if x.is_finite() && (lo..=hi).contains(&x) {
         Ok(())
     } else {
-        Err(FieldError::new(field, format!("{x} is not a finite number in [{lo}, {hi}]{unit}")))
+        use crate::text::num;
+        Err(FieldError::new(
+            field,
+            format!("{} is not a finite number in [{}, {}]{unit}", num(x), num(lo), num(hi)),
+        ))
     }
 }

@@ -68,9 +68,57 @@ impl Position {
     }
 }
 
+/// Positions of increasing byte offsets in one text, in linear total time.
+pub struct PositionCursor<'a> {
+    src: &'a str,
+    offset: usize,
+    pos: Position,
+}
+
+impl<'a> PositionCursor<'a> {
+    pub fn new(src: &'a str) -> Self {
+        Self {
+            src,
+            offset: 0,
+            pos: Position::START,
+        }
+    }
+
+    /// The position of `offset` (from the last one when it is not before it).
+    pub fn at(&mut self, offset: usize) -> Position {
+        let mut offset = offset.min(self.src.len());
+        while !self.src.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        if offset < self.offset {
+            return Position::of_offset(self.src, offset);
+        }
+        for c in self.src[self.offset..offset].chars() {
+            if c == '\n' {
+                self.pos.line += 1;
+                self.pos.column = 1;
+            } else {
+                self.pos.column += 1;
+            }
+        }
+        self.offset = offset;
+        self.pos
+    }
+}
+
 impl fmt::Display for Position {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}:{}", self.line, self.column)
+    }
+}
+
+/// A number as a user wrote it, compactly: plain for ordinary magnitudes, in scientific
+/// notation for huge or tiny ones (so that 1e300 is not echoed as 301 digits).
+pub fn num(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-4..1e7).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
     }
 }
 
@@ -90,5 +138,9 @@ mod tests {
         let x = s.find('x').unwrap();
         assert_eq!(Position::of_offset(s, x), Position { line: 2, column: 4 });
         assert_eq!(Position::of_offset(s, 4), Position { line: 2, column: 1 }); // inside 'ü'
+        let mut c = PositionCursor::new(s);
+        assert_eq!(c.at(0), Position::START);
+        assert_eq!(c.at(x), Position::of_offset(s, x));
+        assert_eq!(c.at(s.len()), Position::of_offset(s, s.len()));
     }
 }

@@ -163,3 +163,71 @@ fn model_subcommand_json_matches_the_library() {
     assert_eq!(v["M"][2][5].as_f64().unwrap(), m[(2, 5)]);
     assert_eq!(v["J"].as_array().unwrap().len(), 6);
 }
+
+/// Runs the CLI on scene text; returns the one error line (asserting exit 1 and one line).
+fn one_line_error(scene: &str) -> String {
+    let (err, ok, written, dir) = run_cli(scene);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!ok && !written, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err:?}");
+    err.trim_end().to_string()
+}
+
+/// The location comes from the parser: `dt:` in a comment and in a description before the
+/// real field do not move it.
+#[test]
+fn text_that_looks_like_a_field_does_not_move_the_location() {
+    let s = good()
+        .replace("Scene(", "// dt: this comment mentions dt: twice\nScene(")
+        .replace(r#"description: ""#, r#"description: "dt: not the field, "#)
+        .replace("dt: 0.001,", "dt: -1.0,");
+    let line = line_of(&s, "dt: -1.0");
+    let err = one_line_error(&s);
+    assert!(err.contains(&format!("bad.ron:{line}:5: dt: ")), "{err}");
+}
+
+/// Columns count characters, not bytes: a line with multi-byte characters before the field.
+#[test]
+fn columns_count_characters() {
+    let s = good().replace("    dt: 0.001,", "    /* ü ü ü */ dt: 0.0,");
+    let line = line_of(&s, "dt: 0.0,");
+    let text = s.lines().nth(line - 1).unwrap();
+    let col = text[..text.find("dt:").unwrap()].chars().count() + 1;
+    let err = one_line_error(&s);
+    assert!(err.contains(&format!("bad.ron:{line}:{col}: dt: ")), "{err}");
+}
+
+/// Strings echoed in errors are escaped: a newline or an escape sequence in a name stays one
+/// line of visible text.
+#[test]
+fn echoed_strings_are_escaped() {
+    let s = good().replace(r#"(name: "1a""#, r#"(name: "a\nb\u{1b}[31m""#);
+    let err = one_line_error(&s);
+    assert!(err.contains(r"'a\nb\u{1b}[31m'"), "{err}");
+    assert!(!err.chars().any(|c| c.is_control()), "{err:?}");
+}
+
+/// A URDF problem in a scene names the scene's robot field and the URDF with its element.
+#[test]
+fn urdf_problems_name_the_scene_field_and_the_urdf_element() {
+    let dir = tempfile::tempdir().unwrap();
+    let urdf = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/planar_4r.urdf"))
+        .unwrap()
+        .replacen(r#"velocity="20""#, r#"velocity="-1""#, 1);
+    std::fs::write(dir.path().join("arm.urdf"), &urdf).unwrap();
+    let scene = good().replace(r#"robot: Builtin("planar_4r"),"#, r#"robot: Urdf(path: "arm.urdf", tip: "ee"),"#);
+    let path = dir.path().join("bad.ron");
+    std::fs::write(&path, &scene).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_passive-impedance"))
+        .arg("run")
+        .arg(&path)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let scene_line = line_of(&scene, "robot: Urdf");
+    let urdf_line = line_of(&urdf, r#"<joint name="joint1""#);
+    assert!(err.contains(&format!("bad.ron:{scene_line}:5: robot: ")), "{err}");
+    assert!(err.contains(&format!("arm.urdf:{urdf_line}:3: joint 'joint1': limit: ")), "{err}");
+}

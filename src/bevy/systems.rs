@@ -186,20 +186,7 @@ type ApplyQuery<'a> = (
 
 /// Runs every arm's controller for one period; a controller error records an [`ArmFaulted`]
 /// and switches the arm to its fault reaction (never silently to zero torque).
-pub fn control(
-    mut commands: Commands,
-    clock: Res<SimClock>,
-    config: Res<PassiveImpedanceConfig>,
-    mut arms: Query<(
-        Entity,
-        &mut ImpedanceController,
-        &JointState,
-        &mut JointTorques,
-        &ArmFaultReaction,
-        &mut ArmScratch,
-        Option<&ArmFaulted>,
-    )>,
-) {
+pub fn control(mut commands: Commands, clock: Res<SimClock>, config: Res<PassiveImpedanceConfig>, mut arms: Query<ControlQuery>) {
     for (entity, mut c, s, mut tau, reaction, mut scratch, faulted) in &mut arms {
         let mut fault = faulted.map(|f| f.0.clone());
         let was_faulted = fault.is_some();
@@ -218,17 +205,7 @@ pub fn control(
 
 /// Resets the user forces, applies the joint torques and the point forces (with the
 /// kinematics of this period's q: the controller's, or the fault reaction's).
-pub fn apply_torques(
-    mut rw: ResMut<RapierWorld>,
-    mut arms: Query<(
-        &RapierMultibody,
-        &ImpedanceController,
-        &JointTorques,
-        &mut ArmWrench,
-        &ArmScratch,
-        Option<&ArmFaulted>,
-    )>,
-) {
+pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut arms: Query<ApplyQuery>) {
     for (arm, c, tau, mut w, scratch, faulted) in &mut arms {
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         w.0.apply(&mut rw.0, &arm.0, data, tau.0.as_slice());

@@ -35,7 +35,7 @@ impl Gain {
             }
         };
         if let Some(x) = m.iter().find(|x| !x.is_finite()) {
-            return Err(format!("entry {x} is not a finite number"));
+            return Err(format!("entry {} is not a finite number", crate::text::num(*x)));
         }
         if let Some(x) = m.iter().find(|x| x.abs() > crate::limits::MAX_GAIN) {
             return Err(format!("entry {x:e} is beyond the limit of {:e}", crate::limits::MAX_GAIN));

@@ -87,7 +87,7 @@ impl Profile {
             if x.is_finite() && x.abs() <= bound {
                 Ok(())
             } else {
-                Err(format!("{name} is {x}, not a finite number within ±{bound:e}"))
+                Err(format!("{name} is {}, not a finite number within ±{bound:e}", crate::text::num(x)))
             }
         };
         match self {

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// What an arm does when its controller cannot run.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum FaultReaction {
     /// Gravity compensation only: the arm floats.
     Float,

@@ -118,6 +118,7 @@ fn attribute<'a>(attrs: &'a [(String, String)], key: &str) -> Option<&'a str> {
 fn pre_pass(xml: &str, file: &str) -> Result<XmlIndex, ModelError> {
     let mut reader = quick_xml::Reader::from_str(xml);
     reader.config_mut().check_end_names = true;
+    let mut cursor = crate::text::PositionCursor::new(xml);
     let mut stack: Vec<String> = Vec::new();
     let mut index = XmlIndex {
         robot_at: Position::START,
@@ -128,8 +129,7 @@ fn pre_pass(xml: &str, file: &str) -> Result<XmlIndex, ModelError> {
     let mut elements = 0usize;
     let mut seen_root = false;
     loop {
-        let offset = reader.buffer_position() as usize;
-        let at = Position::of_offset(xml, offset);
+        let at = cursor.at(reader.buffer_position() as usize);
         let event = reader.read_event().map_err(|e| {
             let at = Position::of_offset(xml, reader.error_position() as usize);
             xml_error(file, at, format!("malformed XML: {e}"))

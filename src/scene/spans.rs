@@ -318,6 +318,8 @@ impl<'de, V: Visitor<'de>> Visitor<'de> for KeyVisitor<'_, V> {
     }
     fn visit_borrowed_str<E: de::Error>(self, v: &'de str) -> Result<Self::Value, E> {
         self.remember(v);
+        // A struct is located at its first field, and each field at its name.
+        self.t.note(&self.parent, v);
         self.t.note(&child(&self.parent, v), v);
         self.inner.visit_borrowed_str(v)
     }

@@ -8,7 +8,7 @@ use crate::error::FieldError;
 use crate::limits::*;
 use crate::model::RobotModel;
 use crate::report::output::is_identifier;
-use crate::text::Position;
+use crate::text::{Position, num};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -56,7 +56,7 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
     }
     base.validate(n).map_err(|e| loc.nested("controller", e))?;
     let variants = resolve_variants(&loc, &scene, &base, n)?;
-    check_controller_at_start(&loc, &model, &variants, &q0, &qd0)?;
+    check_controller_at_start(&loc, &scene.robot, path, &model, &variants, &q0, &qd0)?;
     let pushes = match &scene.engine {
         Engine::Reference => Vec::new(),
         Engine::Rapier(r) => check_rapier(&loc, r, &model, steps, &q0)?,
@@ -109,10 +109,16 @@ fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotMode
 /// dt in range and 1 ≤ duration/dt ≤ MAX_STEPS; returns the number of control periods.
 fn check_timing(loc: &Locator, scene: &Scene) -> Result<usize, SceneError> {
     if !(scene.dt.is_finite() && (DT_RANGE.0..=DT_RANGE.1).contains(&scene.dt)) {
-        return Err(loc.invalid("dt", format!("{} s is not in [{}, {}] s", scene.dt, DT_RANGE.0, DT_RANGE.1)));
+        return Err(loc.invalid(
+            "dt",
+            format!("{} s is not in [{}, {}] s", num(scene.dt), num(DT_RANGE.0), num(DT_RANGE.1)),
+        ));
     }
     if !(scene.duration.is_finite() && scene.duration > 0.0) {
-        return Err(loc.invalid("duration", format!("{} must be a finite number of seconds > 0", scene.duration)));
+        return Err(loc.invalid(
+            "duration",
+            format!("{} must be a finite number of seconds > 0", num(scene.duration)),
+        ));
     }
     let steps = (scene.duration / scene.dt).round();
     if steps < 1.0 {
@@ -153,7 +159,7 @@ fn initial_state(loc: &Locator, scene: &Scene, model: &RobotModel) -> Result<(Ve
             ));
         }
         if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-            return Err(loc.invalid(field, format!("{x} is not a finite number")));
+            return Err(loc.invalid(field, format!("{} is not a finite number", num(*x))));
         }
         Ok(to_si(scene, model, v))
     };
@@ -175,7 +181,7 @@ fn initial_state(loc: &Locator, scene: &Scene, model: &RobotModel) -> Result<(Ve
         None => vec![0.0; n],
     };
     if let Some(x) = qd0.iter().find(|x| x.abs() > MAX_JOINT_SPEED) {
-        return Err(loc.invalid("initial.qd", format!("{x} is beyond ±{MAX_JOINT_SPEED}")));
+        return Err(loc.invalid("initial.qd", format!("{} is beyond ±{MAX_JOINT_SPEED}", num(*x))));
     }
     Ok((q0, qd0))
 }
@@ -274,13 +280,20 @@ fn resolve_variants(loc: &Locator, scene: &Scene, base: &ControllerParams, n: us
 /// The controller must evaluate at the initial state on every engine (a URDF without masses
 /// gives a mass matrix that is not positive definite there): what the reference engine would
 /// reject at t = 0, every engine rejects at load.
+#[allow(clippy::too_many_arguments)]
 fn check_controller_at_start(
     loc: &Locator,
+    robot: &RobotSpec,
+    path: &Path,
     model: &RobotModel,
     variants: &[VariantSpec],
     q0: &[f64],
     qd0: &[f64],
 ) -> Result<(), SceneError> {
+    let source = match robot {
+        RobotSpec::Urdf { path: urdf, .. } => format!("the robot of {}: ", path.parent().unwrap_or(Path::new(".")).join(urdf).display()),
+        RobotSpec::Builtin(_) => String::new(),
+    };
     let model = Arc::new(model.clone());
     for v in variants {
         let mut c = Controller::new(model.clone(), v.params.clone(), q0).map_err(|e| loc.nested("controller", e))?;
@@ -288,7 +301,7 @@ fn check_controller_at_start(
         if let Err(e) = c.evaluate(0.0, q0, qd0, &state, FlowScales::ONE) {
             return Err(loc.error(
                 "robot",
-                format!("the controller cannot run at the initial state: {e}"),
+                format!("{source}the controller cannot run at the initial state: {e}"),
                 SceneErrorKind::Robot,
             ));
         }

@@ -6,6 +6,8 @@ use passive_impedance::RobotModel;
 use serde::Deserialize;
 use std::path::PathBuf;
 
+pub mod hostile;
+
 #[derive(Deserialize)]
 pub struct Fixture {
     pub urdf: String,
