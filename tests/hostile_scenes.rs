@@ -1014,3 +1014,23 @@ fn every_malformed_scene_is_refused_with_one_located_line_and_nothing_written() 
         failures.join("\n")
     );
 }
+
+/// Files that are not text, empty, or too large are refused at 1:1 with the whole scene named.
+#[test]
+fn unreadable_scene_files_are_refused_with_one_line() {
+    let tree = Tree::new();
+    let mut invalid = shipped(P1).into_bytes();
+    invalid.splice(100..100, [0xff, 0xfe, 0x00]);
+    let huge = format!("{}// {}\n", shipped(P1), "x".repeat(5 << 20));
+    for (id, bytes, says) in [
+        ("invalid-utf8", invalid, "not UTF-8"),
+        ("empty", Vec::new(), ""),
+        ("too-large", huge.into_bytes(), "more than the"),
+    ] {
+        let o = tree.run(&bytes, &[]);
+        let loc = refused(id, &o, &tree.scene());
+        assert!(loc.reason.contains(says), "{id}: {}", loc.reason);
+        assert_eq!((loc.line, loc.column), (1, 1), "{id}");
+        tree.assert_untouched(id);
+    }
+}

@@ -156,6 +156,14 @@ fn passivity_under_pushes_and_contacts() {
             let ctrl = max_rise(log.samples.iter().map(|r| r.ledger.controller_residual()));
             let total = max_rise(log.samples.iter().map(|r| r.ledger.energy_residual));
             assert!(ctrl <= 1e-9, "{name}/{v}: the controller made {ctrl:.3e} J");
+            // The books balance: what the controller made is at most what the tank could not pay.
+            assert!(
+                ctrl <= s.unpaid_energy + 1e-9,
+                "{name}/{v}: {ctrl:.3e} J made, {:.3e} J unpaid",
+                s.unpaid_energy
+            );
+            let csv_unpaid = log.samples.last().unwrap().control.unpaid_energy;
+            assert_eq!(csv_unpaid, s.unpaid_energy, "the summary's unpaid energy is the log's");
             assert!(
                 total <= s.max_engine_residual_window + 1e-9,
                 "{name}/{v}: {total:.3e} J made, engine residual {:.3e}",

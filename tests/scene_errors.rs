@@ -231,3 +231,16 @@ fn urdf_problems_name_the_scene_field_and_the_urdf_element() {
     assert!(err.contains(&format!("bad.ron:{scene_line}:5: robot: ")), "{err}");
     assert!(err.contains(&format!("arm.urdf:{urdf_line}:3: joint 'joint1': limit: ")), "{err}");
 }
+
+/// `model --json` refuses a state whose dynamics overflow rather than print `null`.
+#[test]
+fn model_json_refuses_overflowing_numbers() {
+    let o = Command::new(env!("CARGO_BIN_EXE_passive-impedance"))
+        .args(["model", "planar_4r", "--qd", "1e200,1e200,0,0", "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("not finite") && o.stdout.is_empty(), "{err}");
+}

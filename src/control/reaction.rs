@@ -18,8 +18,10 @@ pub enum FaultReaction {
 }
 
 impl Default for FaultReaction {
+    /// Braking with 0.5 N m s/rad: a damper held over a sampling period h is stable only for
+    /// h·D·λ_max(M⁻¹) < 2, and the point-mass 4R arm has λ_max ≈ 1.8e3 at 1 ms.
     fn default() -> Self {
-        FaultReaction::Brake { damping: 2.0 }
+        FaultReaction::Brake { damping: 0.5 }
     }
 }
 

@@ -176,7 +176,7 @@ impl RapierArm {
     }
 
     /// Sets the joint positions and velocities (forward kinematics and body poses updated).
-    pub fn set_state(&mut self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), ArmError> {
+    pub fn set_state(&self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), ArmError> {
         self.model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
         self.model
             .check_vector("qd", qd)
