@@ -102,7 +102,7 @@ pub fn default_job() -> Result<(), String> {
     let (loaded, exp1) = run_recorded("scenes/paper_experiment_1.ron", &out)?;
     let (_, exp2) = run_recorded("scenes/paper_experiment_2.ron", &out)?;
     let tank = &loaded.variants[0].params.tank;
-    let claims = paper_claims(&exp1, &exp2, tank.s_min, tank.s_max)?;
+    let claims = paper_claims(&exp1, &exp2, tank.s_min, tank.s_max).map_err(|e| e.to_string())?;
     println("\nThe paper's claims, measured (RK4 reference, dt = 1 ms):");
     for c in &claims {
         println(&format!(

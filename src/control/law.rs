@@ -10,9 +10,9 @@
 //! dS_t/dt = β₁ ẋ₁ᵀD₁ẋ₁ + β₂ v₂ᵀD₂v₂ + σ ẋ₁ᵀK₁d x̃₁ + γ v₂ᵀK₂d x̃₂ − νᵀK₂c x̃₂
 //! ```
 
-use super::controller::{ControllerState, FlowScales};
 use super::diagnostics::Diagnostics;
 use super::params::ControllerParams;
+use super::state::{ControllerState, FlowScales};
 use super::structure::{Shared, TaskRows};
 use nalgebra::{DMatrix, DVector, DVectorView, SMatrix, SVector};
 

@@ -15,12 +15,14 @@ pub mod profile;
 pub mod reaction;
 mod sampling;
 mod small;
+mod state;
 mod structure;
 pub mod tank;
 
-pub use controller::{ControlError, Controller, ControllerState, FlowScales};
+pub use controller::{ControlError, Controller};
 pub use diagnostics::Diagnostics;
 pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, PrimaryTask, SingularityParams, Stiffness};
 pub use profile::Profile;
 pub use reaction::FaultReaction;
+pub use state::{ControllerState, FlowScales};
 pub use tank::{EnergyTank, TankError, TankLayout, TankParams};

@@ -15,8 +15,13 @@ pub enum Gain {
 }
 
 impl Gain {
-    /// The `dim × dim` matrix, or the reason it cannot be one.
-    pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, String> {
+    /// The `dim × dim` matrix, or why it cannot be one (the error's field is the gain itself:
+    /// put it in place with [`ParamError::within`]).
+    pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, ParamError> {
+        self.matrix(dim).map_err(|reason| ParamError::new("", reason))
+    }
+
+    fn matrix(&self, dim: usize) -> Result<DMatrix<f64>, String> {
         let m = match self {
             Gain::Diagonal(d) if d.len() > crate::limits::MAX_SAMPLES => return Err(format!("has {} entries, expected {dim}", d.len())),
             Gain::Matrix(rows) if rows.len() > crate::limits::MAX_SAMPLES => return Err(format!("must be {dim} × {dim}")),
@@ -44,9 +49,9 @@ impl Gain {
     }
 
     /// The diagonal (for stiffness, which must be diagonal).
-    pub fn diagonal(&self, dim: usize) -> Result<Vec<f64>, String> {
+    pub fn diagonal(&self, dim: usize) -> Result<Vec<f64>, ParamError> {
         if matches!(self, Gain::Matrix(_)) {
-            return Err("a stiffness must be Isotropic(k) or Diagonal([..])".into());
+            return Err(ParamError::new("", "a stiffness must be Isotropic(k) or Diagonal([..])"));
         }
         let m = self.to_matrix(dim)?;
         Ok((0..dim).map(|i| m[(i, i)]).collect())
@@ -194,14 +199,14 @@ fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(
 }
 
 fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), ParamError> {
-    let kc = s.constant.diagonal(dim).map_err(|r| err(format!("{field}.constant"), r))?;
+    let kc = s.constant.diagonal(dim).map_err(|e| e.within(&format!("{field}.constant")))?;
     if let Some(k) = kc.iter().find(|k| **k < 0.0) {
         return Err(err(
             format!("{field}.constant"),
             format!("{k} is negative: a stiffness must be ≥ 0"),
         ));
     }
-    s.variable.validate().map_err(|r| err(format!("{field}.variable"), r))?;
+    s.variable.validate().map_err(|e| e.within(&format!("{field}.variable")))?;
     let w = match &s.weights {
         Some(w) if w.len() != dim || w.len() > crate::limits::MAX_SAMPLES => {
             return Err(err(format!("{field}.weights"), format!("has {} entries, expected {dim}", w.len())));
@@ -250,12 +255,12 @@ impl ControllerParams {
         }
         check_target("primary.target", &p.target, m, "the task has {} coordinates")?;
         check_stiffness("primary.stiffness", &p.stiffness, m)?;
-        let d1 = p.damping.to_matrix(m).map_err(|r| err("primary.damping", r))?;
+        let d1 = p.damping.to_matrix(m).map_err(|e| e.within("primary.damping"))?;
         check_spd(&d1).map_err(|r| err("primary.damping", r))?;
         let ns = &self.null_space;
         check_target("null_space.target", &ns.target, n, "the robot has {} joints")?;
         check_stiffness("null_space.stiffness", &ns.stiffness, n)?;
-        let d2 = ns.damping.to_matrix(n).map_err(|r| err("null_space.damping", r))?;
+        let d2 = ns.damping.to_matrix(n).map_err(|e| e.within("null_space.damping"))?;
         check_spd(&d2).map_err(|r| err("null_space.damping", r))?;
         if !(ns.drift_gain.is_finite() && (0.0..=crate::limits::MAX_RATE).contains(&ns.drift_gain)) {
             return Err(err(

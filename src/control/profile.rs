@@ -81,13 +81,17 @@ impl Profile {
 
     /// Checks the numbers against the limits of [`crate::limits`]; the error says which field
     /// is wrong.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::error::FieldError> {
+        use crate::error::FieldError;
         use crate::limits::{MAX_GAIN, MAX_RATE, MAX_SAMPLES, MAX_TIME};
         let within = |name: &str, x: f64, bound: f64| {
             if x.is_finite() && x.abs() <= bound {
                 Ok(())
             } else {
-                Err(format!("{name} is {}, not a finite number within ±{bound:e}", crate::text::num(x)))
+                Err(FieldError::new(
+                    name,
+                    format!("{} is not a finite number within ±{bound:e}", crate::text::num(x)),
+                ))
             }
         };
         match self {
@@ -102,20 +106,23 @@ impl Profile {
                 within("t_min", *t_min, MAX_TIME)?;
                 within("t_max", *t_max, MAX_TIME)?;
                 if t_max <= t_min {
-                    Err(format!("t_max ({t_max}) must be after t_min ({t_min})"))
+                    Err(FieldError::new("t_max", format!("{t_max} must be after t_min = {t_min}")))
                 } else {
                     Ok(())
                 }
             }
             Profile::PiecewiseLinear { samples } => {
                 if samples.len() > MAX_SAMPLES {
-                    return Err(format!("{} samples; at most {MAX_SAMPLES}", samples.len()));
+                    return Err(FieldError::new(
+                        "samples",
+                        format!("{} samples; at most {MAX_SAMPLES}", samples.len()),
+                    ));
                 }
                 for (i, (t, k)) in samples.iter().enumerate() {
                     within(&format!("samples[{i}].t"), *t, MAX_TIME)?;
                     within(&format!("samples[{i}].k"), *k, MAX_GAIN)?;
                     if i > 0 && *t < samples[i - 1].0 {
-                        return Err(format!("samples[{i}]: times must not decrease"));
+                        return Err(FieldError::new(format!("samples[{i}].t"), "times must not decrease"));
                     }
                 }
                 Ok(())

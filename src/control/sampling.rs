@@ -3,8 +3,8 @@
 //! displacement Δq, and the energy the held torque delivered beyond what the controller's
 //! storage gave up, `δ = ΔS_c + τ_cᵀΔq`, is debited from the tank when positive.
 
-use super::controller::ControllerState;
 use super::params::ControllerParams;
+use super::state::ControllerState;
 use nalgebra::{DMatrix, DVector};
 
 /// What the next sample needs of the previous one. Written only when a step succeeds.

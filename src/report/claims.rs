@@ -36,14 +36,24 @@ pub const SAME_ERROR: f64 = 1e-3;
 /// The primary error curves of all cases agree within this fraction of the initial error.
 pub const PRIMARY_SAME_FRACTION: f64 = 0.05;
 
-fn find<'a>(run: &'a SceneRun, name: &str) -> Result<&'a VariantLog, String> {
-    run.variant(name)
-        .ok_or_else(|| format!("scene '{}' has no variant '{name}'", run.info.scene))
+/// The claims need a variant the run does not have.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("scene '{scene}' has no variant '{variant}' (the paper's claims need it)")]
+pub struct MissingVariant {
+    pub scene: String,
+    pub variant: String,
+}
+
+fn find<'a>(run: &'a SceneRun, name: &str) -> Result<&'a VariantLog, MissingVariant> {
+    run.variant(name).ok_or_else(|| MissingVariant {
+        scene: run.info.scene.clone(),
+        variant: name.to_string(),
+    })
 }
 
 /// The claims of the paper's Figs. 3 and 4 on runs of `paper_experiment_1` (variants 1a, 1b,
 /// 1c) and `paper_experiment_2` (2a, 2b, 2c).
-pub fn paper_claims(exp1: &SceneRun, exp2: &SceneRun, s_min: f64, s_max: f64) -> Result<Vec<Claim>, String> {
+pub fn paper_claims(exp1: &SceneRun, exp2: &SceneRun, s_min: f64, s_max: f64) -> Result<Vec<Claim>, MissingVariant> {
     let (a1, b1, c1) = (find(exp1, "1a")?, find(exp1, "1b")?, find(exp1, "1c")?);
     let (a2, b2, c2) = (find(exp2, "2a")?, find(exp2, "2b")?, find(exp2, "2c")?);
     let mut claims = Vec::new();

@@ -211,8 +211,12 @@ impl FigureData {
         }
     }
 
-    /// Draws the figure into `path` (PNG).
-    pub fn draw(&self, info: &RunInfo, path: &Path) -> Result<(), String> {
+    /// Draws the figure into `path` (PNG); the error is plotters' reason.
+    pub fn draw(&self, info: &RunInfo, path: &Path) -> Result<(), FigureError> {
+        self.draw_inner(info, path).map_err(|reason| FigureError { reason })
+    }
+
+    fn draw_inner(&self, info: &RunInfo, path: &Path) -> Result<(), String> {
         register_font();
         let root = BitMapBackend::new(path, (1500, 1300)).into_drawing_area();
         let e = |e: &dyn std::fmt::Display| e.to_string();
@@ -292,6 +296,13 @@ impl FigureData {
             .label_font(("sans-serif", 13))
             .draw()
     }
+}
+
+/// The figure could not be drawn.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("cannot draw the figure: {reason}")]
+pub struct FigureError {
+    pub reason: String,
 }
 
 /// The points of an envelope in time order: each bucket's extremes, earlier first.

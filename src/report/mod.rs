@@ -171,7 +171,10 @@ impl OutputWriter {
         #[cfg(feature = "plot")]
         {
             let path = self.staging.path().join(format!("{}.png", self.info.scene));
-            self.figure.draw(&self.info, &path).map_err(|reason| OutputError { path, reason })?;
+            self.figure.draw(&self.info, &path).map_err(|e| OutputError {
+                path,
+                reason: e.to_string(),
+            })?;
         }
         self.staging.commit()
     }

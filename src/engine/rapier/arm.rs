@@ -133,7 +133,7 @@ impl RapierArm {
             joints.push(jh);
             parent = h;
         }
-        let mut arm = Self {
+        let arm = Self {
             model,
             base,
             root,
