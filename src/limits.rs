@@ -17,8 +17,10 @@ pub const MAX_XML_DEPTH: usize = 32;
 pub const MAX_XML_ELEMENTS: usize = 200_000;
 /// Most degrees of freedom of a robot model.
 pub const MAX_DOF: usize = 32;
-/// Longest scene, variant, link or joint name [characters].
+/// Longest scene or variant name [characters] (they name files).
 pub const MAX_NAME_CHARS: usize = 64;
+/// Longest name of a moving joint of a URDF [characters] (it names CSV columns).
+pub const MAX_JOINT_NAME_CHARS: usize = 128;
 /// Longest free text (description, label) [characters].
 pub const MAX_TEXT_CHARS: usize = 4096;
 /// Control period range [s].
@@ -89,7 +91,14 @@ pub fn table() -> Vec<Bound> {
         b("URDF element nesting depth", MAX_XML_DEPTH.to_string()),
         b("URDF elements", MAX_XML_ELEMENTS.to_string()),
         b("degrees of freedom of a robot", MAX_DOF.to_string()),
-        b("scene, variant, link and joint names", format!("1 to {MAX_NAME_CHARS} characters")),
+        b(
+            "scene and variant names",
+            format!("1 to {MAX_NAME_CHARS} ASCII letters, digits, `_` or `-`"),
+        ),
+        b(
+            "names of a URDF's moving joints",
+            format!("1 to {MAX_JOINT_NAME_CHARS} characters, no space, comma, quote or control character"),
+        ),
         b("description and label", format!("{MAX_TEXT_CHARS} characters")),
         b("control period dt", range(DT_RANGE, "s")),
         b("control periods of a run (duration / dt)", format!("1 to {MAX_STEPS}")),
@@ -128,4 +137,13 @@ pub fn table() -> Vec<Bound> {
         ),
         b("cases of a sweep", MAX_SWEEP_CASES.to_string()),
     ]
+}
+
+/// The bounds as the README lists them (markdown).
+pub fn markdown_table() -> String {
+    let mut out = String::from("| what | bound |\n|---|---|\n");
+    for b in table() {
+        out.push_str(&format!("| {} | {} |\n", b.what, b.value));
+    }
+    out
 }

@@ -58,7 +58,10 @@ pub fn scene_world(
         }
         arms.push(e.id());
     }
+    // The systems of a period run one after another anyway; without an app, a single-threaded
+    // executor spares the thread pool's hand-offs.
     let mut schedule = Schedule::default();
+    schedule.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
     PassiveImpedancePlugin::add_to_schedule(&mut schedule);
     Ok((world, schedule, arms))
 }

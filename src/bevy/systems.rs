@@ -7,7 +7,6 @@ use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
 use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, book_period, check_gravity, new_world};
 use crate::model::Data;
-use crate::model::dynamics::forward_kinematics;
 use bevy_ecs::prelude::*;
 use bevy_transform::components::Transform;
 use nalgebra::{DVector, Isometry3, UnitQuaternion};
@@ -282,15 +281,15 @@ pub fn ledger(
     }
 }
 
-/// Writes every link's pose (the model's forward kinematics at the period's joint state) into
-/// its [`LinkPose`] and, relative to the arm at its base, its `Transform`.
+/// Writes every link's pose (the model's forward kinematics at the period's joint state, as the
+/// controller — or the fault reaction — computed it) into its [`LinkPose`] and, relative to the
+/// arm at its base, its `Transform`.
 pub fn write_link_poses(
-    mut arms: Query<(&RapierMultibody, &JointState, &Children, &mut ArmScratch)>,
+    arms: Query<(&RapierMultibody, &ImpedanceController, &ArmScratch, &Children, Option<&ArmFaulted>)>,
     mut links: Query<(&ArmLink, &mut LinkPose, &mut Transform)>,
 ) {
-    for (arm, s, children, mut scratch) in &mut arms {
-        let data = &mut scratch.0;
-        forward_kinematics(&arm.0.model, data, s.q.as_slice(), None);
+    for (arm, c, scratch, children, faulted) in &arms {
+        let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         for child in children.iter() {
             if let Ok((link, mut pose, mut transform)) = links.get_mut(child) {
                 pose.0 = arm.0.link_pose(data, link.body);

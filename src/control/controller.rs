@@ -95,9 +95,10 @@ pub struct Controller {
     null: NullGains,
     primary: Primary,
     state: ControllerState,
-    memory: SampleMemory,
-    /// The record of the last successful evaluation.
-    diag: Diagnostics,
+    memory: Box<SampleMemory>,
+    /// The record of the last successful evaluation (boxed, so that committing a new one swaps
+    /// two pointers rather than two records).
+    diag: Box<Diagnostics>,
     scratch: Scratch,
 }
 
@@ -107,8 +108,8 @@ struct Scratch {
     shared: Shared,
     law: LawScratch,
     state: ControllerState,
-    memory: SampleMemory,
-    diag: Diagnostics,
+    memory: Box<SampleMemory>,
+    diag: Box<Diagnostics>,
     /// Δq = q − q⁻.
     dq: DVector<f64>,
 }
@@ -161,15 +162,15 @@ impl Controller {
             shared: Shared::new(&model, m),
             law: LawScratch::new(n, n - m),
             state: state.clone(),
-            memory: SampleMemory::new(n),
-            diag: Diagnostics::zeros(n),
+            memory: Box::new(SampleMemory::new(n)),
+            diag: Box::new(Diagnostics::zeros(n)),
             dq: DVector::zeros(n),
         };
         Ok(Self {
             null,
             primary,
-            memory: SampleMemory::new(n),
-            diag: Diagnostics::zeros(n),
+            memory: Box::new(SampleMemory::new(n)),
+            diag: Box::new(Diagnostics::zeros(n)),
             state,
             scratch,
             params,

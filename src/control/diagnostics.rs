@@ -116,8 +116,47 @@ impl Diagnostics {
         };
     }
 
+    /// True if every number of the record is finite (one branch-free pass: a sum of x·0 is NaN
+    /// exactly when some x is not finite).
+    pub fn all_finite(&self) -> bool {
+        let mut z = 0.0;
+        for x in self.torque.iter().chain(self.null_state_rate.iter()) {
+            z += x * 0.0;
+        }
+        let scalars = [
+            self.tank_rate[0],
+            self.tank_rate[1],
+            self.tank_fill[0],
+            self.tank_fill[1],
+            self.tank_drain[0],
+            self.tank_drain[1],
+            self.primary_error,
+            self.null_error,
+            self.deviation,
+            self.kinetic_energy,
+            self.primary_spring_energy,
+            self.null_spring_energy,
+            self.total_energy,
+            self.sigma,
+            self.gamma,
+            self.alpha,
+            self.dissipation[0],
+            self.dissipation[1],
+            self.stiffness_power[0],
+            self.stiffness_power[1],
+            self.projection_power,
+        ];
+        for x in scalars {
+            z += x * 0.0;
+        }
+        z == 0.0
+    }
+
     /// The first quantity of the record that is not a finite number, if any.
     pub fn first_non_finite(&self) -> Option<&'static str> {
+        if self.all_finite() {
+            return None;
+        }
         let scalars = [
             ("torque", self.torque.iter().all(|x| x.is_finite())),
             ("dx̂₂/dt", self.null_state_rate.iter().all(|x| x.is_finite())),
@@ -140,6 +179,6 @@ impl Diagnostics {
             ("stiffness power", (self.stiffness_power[0] + self.stiffness_power[1]).is_finite()),
             ("valves", (self.sigma + self.gamma + self.alpha).is_finite()),
         ];
-        scalars.iter().find(|(_, ok)| !ok).map(|(what, _)| *what)
+        scalars.iter().find(|(_, ok)| !ok).map(|(what, _)| *what).or(Some("record"))
     }
 }

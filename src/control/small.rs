@@ -26,6 +26,19 @@ pub(crate) fn determinant<const R: usize>(g: &SMatrix<f64, R, R>) -> f64 {
     }
 }
 
+/// The determinant of a 3 × 3 matrix by nalgebra's closed form, operation for operation (so
+/// that it equals `Matrix3::determinant` to the last bit).
+#[inline]
+pub(crate) fn det3(a: &[[f64; 3]; 3]) -> f64 {
+    let (m11, m12, m13) = (a[0][0], a[0][1], a[0][2]);
+    let (m21, m22, m23) = (a[1][0], a[1][1], a[1][2]);
+    let (m31, m32, m33) = (a[2][0], a[2][1], a[2][2]);
+    let minor_m12_m23 = m22 * m33 - m32 * m23;
+    let minor_m11_m23 = m21 * m33 - m31 * m23;
+    let minor_m11_m22 = m21 * m32 - m31 * m22;
+    m11 * minor_m12_m23 - m12 * minor_m11_m23 + m13 * minor_m11_m22
+}
+
 /// Conditioning measure of the leading `m × m` block of an SPD `g` (padded with identity):
 /// `w = det^{1/m} / (tr/m)` ∈ [0, 1], and the damping to add: `(1 − w/w₀)² · d_max · tr/m`
 /// below the threshold `w₀`, else 0.
@@ -52,6 +65,8 @@ mod tests {
         let g = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
         assert_eq!(inverse::<3>(&g).unwrap(), g.try_inverse().unwrap());
         assert_eq!(determinant::<3>(&g), g.determinant());
+        let a = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
+        assert_eq!(det3(&a), g.determinant());
         let g6 = Matrix6::from_fn(|i, j| if i == j { 2.0 + i as f64 } else { 0.1 });
         let inv = inverse::<6>(&g6).unwrap();
         assert!((g6 * inv - Matrix6::identity()).abs().max() < 1e-14);

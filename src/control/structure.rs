@@ -171,7 +171,20 @@ impl<const R: usize> TaskRows<R> {
     }
 
     /// `|det J_a|` of the split `cols`.
+    #[inline]
     fn split_determinant(&self, cols: &[usize; R]) -> f64 {
+        if self.m <= 3 {
+            let mut a = [[0.0; 3]; 3];
+            for (i, row) in a.iter_mut().enumerate() {
+                row[i] = 1.0;
+            }
+            for (c, &col) in cols.iter().enumerate().take(self.m) {
+                for (r, row) in a.iter_mut().enumerate().take(self.m) {
+                    row[c] = self.j1[(r, col)];
+                }
+            }
+            return super::small::det3(&a).abs();
+        }
         let mut ja = SMatrix::<f64, R, R>::identity();
         for (c, &col) in cols.iter().enumerate().take(self.m) {
             for r in 0..self.m {
@@ -345,7 +358,9 @@ impl Combinations {
                 self.idx[k] = self.idx[k - 1] + 1;
             }
         }
-        out[..m].copy_from_slice(&self.idx[..m]);
+        // A fixed-length copy (entries past m are unused): a variable-length one is a memcpy call.
+        let k = const { if R < 6 { R } else { 6 } };
+        out[..k].copy_from_slice(&self.idx[..k]);
         true
     }
 }

@@ -281,7 +281,8 @@ fn check_joints(robot: &urdf_rs::Robot, index: &XmlIndex, file: &str) -> Result<
 
 fn joint_name_is_plain(name: &str) -> bool {
     let n = name.chars().count();
-    (1..=128).contains(&n) && !name.chars().any(|c| c.is_control() || c.is_whitespace() || c == ',' || c == '"')
+    (1..=crate::limits::MAX_JOINT_NAME_CHARS).contains(&n)
+        && !name.chars().any(|c| c.is_control() || c.is_whitespace() || c == ',' || c == '"')
 }
 
 fn type_name(t: &urdf_rs::JointType) -> String {

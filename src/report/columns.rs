@@ -160,3 +160,24 @@ pub fn scalar_values(name: &str) -> fn(&Sample) -> f64 {
         _ => panic!("no scalar column '{name}'"),
     }
 }
+
+/// The column table as the README lists it (markdown): name, unit, meaning; per-joint columns
+/// as `name_<joint>`.
+pub fn markdown_table() -> String {
+    let mut out = String::from("| column | unit | meaning |\n|---|---|---|\n");
+    for c in COLUMNS {
+        let name = match c.values {
+            Values::Scalar(_) => c.name.to_string(),
+            Values::PerJoint(_) => format!("{}_<joint>", c.name),
+        };
+        let when = match c.when {
+            When::Always => "",
+        };
+        out.push_str(&format!(
+            "| `{name}` | {} | {}{when} |\n",
+            if c.unit.is_empty() { "–" } else { c.unit },
+            c.meaning
+        ));
+    }
+    out
+}
