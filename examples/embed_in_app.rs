@@ -79,9 +79,10 @@ fn setup(mut commands: Commands, panda: Res<PandaModel>) {
     ));
 }
 
-/// Raises the box by 5 cm over a second, from t = 1 s: it meets the hand and pushes it up.
+/// Raises the box by 12 cm over a second, from t = 1 s: its top (at 0.40 m) meets the hand
+/// (at 0.52 m, a capsule of 3 cm radius) and pushes it up by 3 cm.
 fn lift_box(clock: Res<SimClock>, mut boxes: Query<&mut ObstaclePose, With<MovingBox>>) {
-    let rise = 0.05 * ((clock.t - 1.0).clamp(0.0, 1.0));
+    let rise = 0.12 * ((clock.t - 1.0).clamp(0.0, 1.0));
     for mut pose in &mut boxes {
         pose.0 = Isometry3::translation(0.385, 0.0, 0.30 + rise);
     }
@@ -147,6 +148,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         app.update();
     }
     let clock = *app.world().resource::<SimClock>();
-    println!("{} control periods in 3 s of app time (180 frames)", clock.ticks);
+    println!("{} control periods of 1 ms in 180 frames of 1/60 s (the first frame only starts the clock)", clock.ticks);
     Ok(())
 }
