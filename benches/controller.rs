@@ -1,5 +1,5 @@
 //! One controller step (dynamics included) and one RK4 step of the reference simulator, for the
-//! 4R arm and the Panda, next to the M + C + g + J time of the same robot in the same run.
+//! 4R arm and the Panda (position-only, full-pose, moving targets), next to the M + C + g + J time of the same robot in the same run.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use passive_impedance::Data;
@@ -86,6 +86,10 @@ fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
 fn controller(c: &mut Criterion) {
     bench_scene(c, "planar_4r", "paper_experiment_2.ron");
     bench_scene(c, "panda", "panda_variable_stiffness.ron");
+    // Full pose (six rows, a varying rotational stiffness) against the position-only Panda above
+    // (issue 9: within 1.5x), and the 4R arm tracking a circle with a moving posture.
+    bench_scene(c, "panda_full_pose", "panda_pose_push.ron");
+    bench_scene(c, "planar_4r_moving_targets", "tracking_circle.ron");
 }
 
 criterion_group! {

@@ -46,12 +46,14 @@ fn setup(mut commands: Commands, panda: Res<PandaModel>) {
                 },
             ),
             damping: Gain::Isotropic(40.0),
+            ..Default::default()
         },
         null_space: NullSpaceTask {
             target: q0.clone(),
             stiffness: Stiffness::constant(10.0),
             damping: Gain::Isotropic(1.0),
             drift_gain: 5.0,
+            ..Default::default()
         },
         tank: TankParams {
             initial: 5.0,
@@ -148,6 +150,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         app.update();
     }
     let clock = *app.world().resource::<SimClock>();
-    println!("{} control periods of 1 ms in 180 frames of 1/60 s (the first frame only starts the clock)", clock.ticks);
+    println!(
+        "{} control periods of 1 ms in 180 frames of 1/60 s (the first frame only starts the clock)",
+        clock.ticks
+    );
     Ok(())
 }

@@ -15,6 +15,9 @@
 //! [`model`] and [`control`] know nothing of rapier or bevy. `report` does not depend on
 //! `scene`: the scene runner streams [`engine::Sample`]s into a [`report::RunSink`].
 
+// The numeric kernels index several arrays with one loop variable, as the equations do.
+#![allow(clippy::needless_range_loop)]
+
 pub mod control;
 pub mod engine;
 pub mod error;

@@ -16,12 +16,14 @@ fn params(n: usize, m: usize, k1d: Profile, k2d: Profile) -> ControllerParams {
             target: vec![0.3; m],
             stiffness: Stiffness::varying(100.0, k1d),
             damping: Gain::Matrix((0..m).map(|i| (0..m).map(|j| if i == j { 5.0 } else { 0.5 }).collect()).collect()),
+            ..Default::default()
         },
         null_space: NullSpaceTask {
             target: vec![0.2; n],
             stiffness: Stiffness::varying(20.0, k2d),
             damping: Gain::Isotropic(1.0),
             drift_gain: 5.0,
+            ..Default::default()
         },
         tank: TankParams {
             initial: 0.3,

@@ -24,6 +24,7 @@ fn params(n: usize, m: usize) -> ControllerParams {
                 },
             ),
             damping: Gain::Isotropic(5.0),
+            ..Default::default()
         },
         null_space: NullSpaceTask {
             target: vec![0.1; n],
@@ -37,6 +38,7 @@ fn params(n: usize, m: usize) -> ControllerParams {
             ),
             damping: Gain::Isotropic(1.0),
             drift_gain: 5.0,
+            ..Default::default()
         },
         tank: TankParams {
             initial: 0.6,

@@ -48,7 +48,7 @@ fn counter_sees_allocations() {
 
 #[test]
 fn dynamics_allocate_nothing_after_setup() {
-    for model in [RobotModel::planar_4r(), common::panda()] {
+    for model in [RobotModel::planar_4r(), common::panda(), common::chain(12)] {
         let mut data = Data::new(&model);
         let n = model.nq();
         let q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64 - 0.5).collect();
@@ -90,6 +90,7 @@ fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (pas
                 },
             ),
             damping: Gain::Isotropic(5.0),
+            ..Default::default()
         },
         null_space: NullSpaceTask {
             target: vec![0.0; n],
@@ -101,6 +102,7 @@ fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (pas
             ),
             damping: Gain::Isotropic(1.0),
             drift_gain: 5.0,
+            ..Default::default()
         },
         tank: TankParams {
             initial,
@@ -114,7 +116,8 @@ fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (pas
 
 #[test]
 fn controller_step_allocates_nothing() {
-    for (model, m) in [(RobotModel::planar_4r(), 2), (common::panda(), 3)] {
+    // The 12-joint chain: every matrix product then exceeds nalgebra's small-size path.
+    for (model, m) in [(RobotModel::planar_4r(), 2), (common::panda(), 3), (common::chain(12), 3)] {
         let name = model.name().to_string();
         // A nearly empty tank, so that the steps go through the flow scaling.
         let (mut c, q0) = controller_for(model, m, 0.12, 0.0);
@@ -179,4 +182,48 @@ fn ecs_tick_allocations() {
     });
     eprintln!("allocations in 100 ticks: arm systems {arm_systems}; rapier's world step {physics_only}");
     assert_eq!(arm_systems, 0, "the arm systems allocate");
+}
+
+/// Full-pose tasks and moving targets allocate nothing either: the Panda holding a pose with a
+/// varying rotational stiffness while an application streams a moving pose command, and the 4R
+/// arm tracking its circle with a moving posture (trajectories evaluated inside the step), both
+/// through the controller step and the RK4 step.
+#[test]
+fn full_pose_and_moving_targets_allocate_nothing() {
+    use passive_impedance::control::{Controller, PoseCommand};
+    use passive_impedance::engine::reference::ReferenceSimulator;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    for (scene, stream) in [("panda_pose_push.ron", true), ("tracking_circle.ron", false)] {
+        let loaded = passive_impedance::scene::Scene::load(dir.join(scene)).unwrap();
+        let params = loaded.variants[0].params.clone();
+        let mut c = Controller::new(loaded.model.clone(), params, &loaded.q0).unwrap();
+        let qd = vec![0.2; loaded.q0.len()];
+        let base = c.primary_command(0.0);
+        let command = |k: usize| PoseCommand {
+            position: base.position + nalgebra::Vector3::new(1e-4 * k as f64, 0.0, 0.0),
+            velocity: nalgebra::Vector3::new(0.1, 0.0, 0.0),
+            orientation: nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 1e-3 * k as f64) * base.orientation,
+            angular_velocity: nalgebra::Vector3::new(0.0, 0.0, 1.0),
+        };
+        c.step(0.0, &loaded.q0, &qd, 1e-3).unwrap();
+        let mut steps = 0;
+        for k in 1..200 {
+            if stream {
+                let streamed = allocations(|| c.set_primary_target(command(k)).unwrap());
+                assert_eq!(streamed, 0, "{scene}: streaming a pose command allocates");
+            }
+            steps += allocations(|| {
+                std::hint::black_box(c.step(1.0 + k as f64 * 1e-3, &loaded.q0, &qd, 1e-3).unwrap());
+            });
+        }
+        assert_eq!(steps, 0, "{scene}: {steps} allocations in 199 controller steps");
+        let mut sim = ReferenceSimulator::new(c, &loaded.q0, &qd).unwrap();
+        sim.step(1e-3).unwrap();
+        let rk4 = allocations(|| {
+            for _ in 0..200 {
+                std::hint::black_box(sim.step(1e-3).unwrap());
+            }
+        });
+        assert_eq!(rk4, 0, "{scene}: {rk4} allocations in 200 RK4 steps");
+    }
 }

@@ -61,6 +61,7 @@ fn sampled_controller_keeps_the_tank_in_range_exactly() {
                         },
                     ),
                     damping: Gain::Isotropic(5.0),
+                    ..Default::default()
                 },
                 null_space: NullSpaceTask {
                     target: vec![1.5, 0.0, 0.0, 0.0],
@@ -74,6 +75,7 @@ fn sampled_controller_keeps_the_tank_in_range_exactly() {
                     ),
                     damping: Gain::Isotropic(1.0),
                     drift_gain: 5.0,
+                    ..Default::default()
                 },
                 tank: TankParams {
                     initial,

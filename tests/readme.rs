@@ -13,24 +13,37 @@ fn section(text: &str, name: &str) -> String {
     text[a..b].to_string()
 }
 
-#[test]
-fn readme_lists_exactly_the_columns_of_the_table() {
-    let want = passive_impedance::report::columns::markdown_table();
+/// Checks a section against the code's table; with `UPDATE_README=1` it rewrites the section
+/// instead (`UPDATE_README=1 cargo test --test readme`).
+fn check_section(name: &str, want: String) {
+    let text = readme();
+    let have = section(&text, name);
+    if have == want {
+        return;
+    }
+    if std::env::var_os("UPDATE_README").is_some() {
+        let updated = text.replacen(
+            &format!("<!-- begin {name} -->\n{have}"),
+            &format!("<!-- begin {name} -->\n{want}"),
+            1,
+        );
+        std::fs::write(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md"), updated).unwrap();
+        return;
+    }
     assert_eq!(
-        section(&readme(), "columns"),
-        want,
-        "regenerate the README's column list from report::columns::markdown_table()"
+        have, want,
+        "the README's {name} section differs from the code's table: run UPDATE_README=1 cargo test --test readme"
     );
 }
 
 #[test]
+fn readme_lists_exactly_the_columns_of_the_table() {
+    check_section("columns", passive_impedance::report::columns::markdown_table());
+}
+
+#[test]
 fn readme_lists_exactly_the_limits() {
-    let want = passive_impedance::limits::markdown_table();
-    assert_eq!(
-        section(&readme(), "limits"),
-        want,
-        "regenerate the README's limits from limits::markdown_table()"
-    );
+    check_section("limits", passive_impedance::limits::markdown_table());
 }
 
 #[test]

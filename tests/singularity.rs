@@ -13,12 +13,14 @@ fn params(target: [f64; 2], k1: Profile) -> ControllerParams {
             target: target.to_vec(),
             stiffness: Stiffness::varying(100.0, k1),
             damping: Gain::Isotropic(5.0),
+            ..Default::default()
         },
         null_space: NullSpaceTask {
             target: vec![0.3, -0.2, 0.1, 0.0],
             stiffness: Stiffness::constant(20.0),
             damping: Gain::Isotropic(1.0),
             drift_gain: 5.0,
+            ..Default::default()
         },
         tank: TankParams {
             initial: 5.0,

@@ -122,6 +122,17 @@ pub struct Pushes(pub Vec<ResolvedPush>);
 #[derive(Component, Clone, Debug, Default)]
 pub struct HandForces(pub Vec<HandForce>);
 
+/// Targets an app streams to an arm (a game updates it every frame): the control system hands a
+/// changed command to the controller before the next period. The controller's internal targets
+/// follow it as far as the tank can pay; `ArmSample` reports the lag.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct TargetCommand {
+    /// The primary target: pose and velocity (world frame).
+    pub primary: Option<crate::control::PoseCommand>,
+    /// The null-space target: joint positions and velocities.
+    pub null: Option<(Vec<f64>, Vec<f64>)>,
+}
+
 /// The arm could not be built; the entity is left as it is.
 #[derive(Component, Clone, Debug)]
 pub struct ArmSpawnFailed(pub SpawnError);

@@ -63,7 +63,7 @@ impl PassiveImpedancePlugin {
                 .in_set(SyncBackend),
             ExternalForces => push_forces.in_set(ExternalForces),
             ReadState => read_state.in_set(ReadState),
-            Control => control.in_set(Control),
+            Control => (stream_targets, control).chain().in_set(Control),
             ApplyTorques => apply_torques.in_set(ApplyTorques),
             StepSimulation => physics_step.in_set(StepSimulation),
             Ledger => ledger.in_set(Ledger),

@@ -183,6 +183,32 @@ type ApplyQuery<'a> = (
     Option<&'a ArmFaulted>,
 );
 
+/// Hands changed target commands to the controllers; a command a controller refuses (not finite,
+/// wrong length) records an [`ArmFaulted`].
+pub fn stream_targets(
+    mut commands: Commands,
+    clock: Res<SimClock>,
+    mut arms: Query<(Entity, &mut ImpedanceController, Ref<TargetCommand>)>,
+) {
+    for (entity, mut c, cmd) in &mut arms {
+        if !cmd.is_changed() {
+            continue;
+        }
+        let mut result = Ok(());
+        if let Some(p) = cmd.primary {
+            result = c.0.set_primary_target(p);
+        }
+        if let (Ok(()), Some((q, qd))) = (&result, &cmd.null) {
+            result = c.0.set_null_target(q, qd);
+        }
+        if let Err(error) = result {
+            commands
+                .entity(entity)
+                .insert(ArmFaulted(crate::engine::rapier::ArmFault { t: clock.t, error }));
+        }
+    }
+}
+
 /// Runs every arm's controller for one period; a controller error records an [`ArmFaulted`]
 /// and switches the arm to its fault reaction (never silently to zero torque).
 pub fn control(mut commands: Commands, clock: Res<SimClock>, config: Res<PassiveImpedanceConfig>, mut arms: Query<ControlQuery>) {

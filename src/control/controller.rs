@@ -22,16 +22,19 @@
 //! is finite. An `Err` leaves the controller bit-identical to before.
 
 use super::diagnostics::Diagnostics;
-use super::law::{LawInput, LawScratch, NullGains, PrimaryGains};
-use super::params::{ControllerParams, ParamError};
+use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains};
+use super::params::{ControllerParams, ParamError, TaskFrame};
 use super::sampling::SampleMemory;
+use super::small::gemm_by_columns;
 use super::state::{ControllerState, FlowScales};
 use super::structure::{Shared, TaskRows};
 use super::tank::{EnergyTank, TankParams};
+use super::targets::{TargetMotion, Targets};
+use super::trajectory::PoseCommand;
 use crate::limits::{JOINT_LIMIT_MARGIN, MAX_CONTROL_DT, MAX_CONTROL_TIME, MAX_JOINT_POSITION, MAX_JOINT_SPEED};
 use crate::model::linalg::cholesky_solve_matrix;
 use crate::model::{Data, RobotModel};
-use nalgebra::{DVector, SMatrix, SVector};
+use nalgebra::{DVector, Matrix3, SMatrix, SVector, UnitQuaternion};
 use std::sync::Arc;
 
 /// Why the controller refused an evaluation. The controller's state is unchanged.
@@ -94,6 +97,11 @@ pub struct Controller {
     params: ControllerParams,
     null: NullGains,
     primary: Primary,
+    /// The rotational spring (full-pose tasks), the targets, and whether the general law runs
+    /// (rotations, the target frame, or moving targets; else the paper's law, unchanged).
+    rotation: Option<RotationalGains>,
+    targets: Targets,
+    general: bool,
     state: ControllerState,
     memory: Box<SampleMemory>,
     /// The record of the last successful evaluation (boxed, so that committing a new one swaps
@@ -112,32 +120,119 @@ struct Scratch {
     diag: Box<Diagnostics>,
     /// Δq = q − q⁻.
     dq: DVector<f64>,
+    /// The targets of this evaluation.
+    motion: TargetMotion,
 }
 
+/// The primary gains in task rows: the translational stiffness, weights, target and damping on
+/// the translation rows (in order), the rotational damping's block on the rotation rows.
 fn primary_gains<const R: usize>(params: &ControllerParams) -> PrimaryGains<R> {
     let p = &params.primary;
-    let m = p.coordinates.len();
-    let pad = |v: &[f64]| SVector::<f64, R>::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0));
-    let d1m = p.damping.to_matrix(m).expect("validated");
-    let mut d1 = SMatrix::<f64, R, R>::zeros();
-    d1.view_mut((0, 0), (m, m)).copy_from(&d1m);
-    PrimaryGains {
-        x1d: pad(&p.target),
-        k1c: pad(&p.stiffness.constant.diagonal(m).expect("validated")),
-        k1w: pad(&p.stiffness.weights.clone().unwrap_or_else(|| vec![1.0; m])),
-        d1,
+    let mt = p.translations().count();
+    let trans: Vec<usize> = (0..p.coordinates.len()).filter(|&i| !p.coordinates[i].is_rotation()).collect();
+    let rot: Vec<(usize, usize)> = (0..p.coordinates.len())
+        .filter(|&i| p.coordinates[i].is_rotation())
+        .map(|i| (i, p.coordinates[i].index() - 3))
+        .collect();
+    let k1c = p.stiffness.constant.diagonal(mt).expect("validated");
+    let k1w = p.stiffness.weights.clone().unwrap_or_else(|| vec![1.0; mt]);
+    let dt = p.damping.to_matrix(mt).expect("validated");
+    let mut g = PrimaryGains {
+        x1d: SVector::zeros(),
+        k1c: SVector::zeros(),
+        k1w: SVector::zeros(),
+        d1: SMatrix::zeros(),
+    };
+    for (k, &row) in trans.iter().enumerate() {
+        g.x1d[row] = if p.frame == TaskFrame::World { p.target[k] } else { 0.0 };
+        g.k1c[row] = k1c[k];
+        g.k1w[row] = k1w[k];
+        for (l, &col) in trans.iter().enumerate() {
+            g.d1[(row, col)] = dt[(k, l)];
+        }
     }
+    if let Some(dr) = &p.rotational_damping {
+        let d = dr.to_matrix(3).expect("validated");
+        for &(row, a) in &rot {
+            for &(col, b) in &rot {
+                g.d1[(row, col)] = d[(a, b)];
+            }
+        }
+    }
+    g
+}
+
+/// The rotational spring's gains, for a task with rotations.
+fn rotational_gains(params: &ControllerParams) -> Option<RotationalGains> {
+    let s = params
+        .primary
+        .rotational_stiffness
+        .as_ref()
+        .filter(|_| params.primary.has_rotation())?;
+    let k = s.constant.to_matrix(3).expect("validated");
+    let w = s.weights.clone().unwrap_or_else(|| vec![1.0; 3]);
+    Some(RotationalGains {
+        k_c: Matrix3::from_fn(|i, j| k[(i, j)]),
+        k_w: Matrix3::from_diagonal(&nalgebra::Vector3::new(w[0], w[1], w[2])),
+    })
+}
+
+/// Refuses task coordinates along which the tip cannot move at all (the planar arm's Z, RX, RY)
+/// and, for rotations, a strict subset of RX, RY, RZ unless the arm cannot rotate about the
+/// others: the rotational spring is a potential only when every rotation it resists is a task
+/// row (checked on configurations spread over the joint ranges).
+fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0: &[f64]) -> Result<(), ParamError> {
+    let p = &params.primary;
+    let n = model.nq();
+    let mut data = Data::new(model);
+    let mut moves = [false; 6];
+    for k in 0..8 {
+        let q: Vec<f64> = (0..n)
+            .map(|i| {
+                let l = &model.joints()[i].limits;
+                let (lo, hi) = if l.lower.is_finite() { (l.lower, l.upper) } else { (-3.0, 3.0) };
+                if k == 0 {
+                    q0[i]
+                } else {
+                    lo + (hi - lo) * ((0.37 * (k * (i + 1)) as f64 + 0.11).fract())
+                }
+            })
+            .collect();
+        let j = crate::model::dynamics::jacobian(model, &mut data, &q);
+        for (row, m) in moves.iter_mut().enumerate() {
+            *m |= j.row(row).iter().any(|x| x.abs() > 1e-9);
+        }
+    }
+    let field = "primary.coordinates";
+    if p.frame == TaskFrame::World
+        && let Some(c) = p.coordinates.iter().find(|c| !moves[c.index()])
+    {
+        return Err(ParamError::new(
+            field,
+            format!("the tip cannot move along {c:?} (that row of its Jacobian is zero)"),
+        ));
+    }
+    let rotations: Vec<usize> = p.coordinates.iter().filter(|c| c.is_rotation()).map(|c| c.index()).collect();
+    if !rotations.is_empty() && rotations.len() < 3 {
+        let free = (3..6).filter(|r| !rotations.contains(r)).any(|r| moves[r]);
+        if p.frame == TaskFrame::Target || free {
+            return Err(ParamError::new(
+                field,
+                "a subset of RX, RY, RZ is a potential only for an arm that cannot rotate about the others (a planar arm, in the world frame); choose all three",
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl Controller {
-    /// Builds the controller for `model`, with x̂₂ = `q0` and the tank at its initial energy.
+    /// Builds the controller for `model`, with x̂₂ = `q0`, the tank at its initial energy and
+    /// the internal targets at the commanded ones.
     pub fn new(model: Arc<RobotModel>, params: ControllerParams, q0: &[f64]) -> Result<Self, ParamError> {
         let n = model.nq();
         params.validate(n)?;
-        check_state(&model, q0, &vec![0.0; n]).map_err(|e| ParamError {
-            field: "initial.q".into(),
-            reason: e.to_string(),
-        })?;
+        check_state(&model, q0, &vec![0.0; n]).map_err(|e| ParamError::new("initial.q", e.to_string()))?;
+        check_reachable_coordinates(&model, &params, q0)?;
         let p = &params.primary;
         let m = p.coordinates.len();
         let sel: Vec<usize> = p.coordinates.iter().map(|c| c.index()).collect();
@@ -153,11 +248,19 @@ impl Controller {
             k2w: DVector::from_vec(ns.stiffness.weights.clone().unwrap_or_else(|| vec![1.0; n])),
             d2: ns.damping.to_matrix(n).expect("validated"),
         };
-        let state = ControllerState {
+        let targets = Targets::new(&params);
+        let start = targets.primary_command(0.0);
+        let mut state = ControllerState {
             null_state: DVector::from_column_slice(q0),
             tank: EnergyTank::new(&params.tank),
             unpaid_energy: 0.0,
+            primary_target: start.position,
+            primary_orientation: *start.orientation.quaternion(),
+            null_target: DVector::from_column_slice(&ns.target),
         };
+        let mut motion = TargetMotion::new(n);
+        targets.motion(0.0, &state, &mut motion);
+        state.null_target.copy_from(&motion.q_d);
         let scratch = Scratch {
             shared: Shared::new(&model, m),
             law: LawScratch::new(n, n - m),
@@ -165,10 +268,15 @@ impl Controller {
             memory: Box::new(SampleMemory::new(n)),
             diag: Box::new(Diagnostics::zeros(n)),
             dq: DVector::zeros(n),
+            motion,
         };
+        let general = p.has_rotation() || p.frame == TaskFrame::Target || params.has_moving_targets();
         Ok(Self {
             null,
             primary,
+            rotation: rotational_gains(&params),
+            targets,
+            general,
             memory: Box::new(SampleMemory::new(n)),
             diag: Box::new(Diagnostics::zeros(n)),
             state,
@@ -176,6 +284,46 @@ impl Controller {
             params,
             model,
         })
+    }
+
+    /// Streams the primary task's commanded target (world frame; for a task in the world frame
+    /// only the task's translational axes of the position count). It holds until the next
+    /// command and replaces the task's trajectory; the internal target follows it as the tank
+    /// allows.
+    pub fn set_primary_target(&mut self, command: PoseCommand) -> Result<(), ControlError> {
+        command.validate().map_err(|e| ControlError::State {
+            reason: format!("primary target: {e}"),
+        })?;
+        self.targets.streamed = Some(command);
+        self.general = true;
+        Ok(())
+    }
+
+    /// Streams the null-space task's commanded joint target and its velocity (held until the
+    /// next command; it replaces the task's trajectory).
+    pub fn set_null_target(&mut self, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
+        let n = self.model.nq();
+        for (what, v) in [("null target q", q), ("null target qd", qd)] {
+            if v.len() != n || !v.iter().all(|x| x.is_finite() && x.abs() <= crate::limits::MAX_POSITION) {
+                return Err(ControlError::State {
+                    reason: format!("{what} must have {n} finite entries within ±{}", crate::limits::MAX_POSITION),
+                });
+            }
+        }
+        match &mut self.targets.null_streamed {
+            Some((a, b)) => {
+                a.copy_from_slice(q);
+                b.copy_from_slice(qd);
+            }
+            None => self.targets.null_streamed = Some((DVector::from_column_slice(q), DVector::from_column_slice(qd))),
+        }
+        self.general = true;
+        Ok(())
+    }
+
+    /// The commanded primary target at time `t` (stream, trajectory or fixed).
+    pub fn primary_command(&self, t: f64) -> PoseCommand {
+        self.targets.primary_command(t)
     }
 
     pub fn model(&self) -> &Arc<RobotModel> {
@@ -230,31 +378,24 @@ impl Controller {
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
         let (state, memory) = (&self.state, &self.memory);
+        let task = TaskRefs {
+            rotation: self.rotation.as_ref(),
+            targets: &self.targets,
+            general: self.general,
+        };
         with_primary!(&mut self.primary, |rows, gains| {
-            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd)?;
             s.state.copy_from(state);
-            let (debit, unpaid) = settle_previous_sample(s, memory, params, rows, gains, null, q);
+            task.prepare(t, &s.state, &mut s.motion);
+            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
+            let (debit, unpaid) = settle_previous_sample(s, memory, params, rows, gains, null, &task, t, q);
             s.state.unpaid_energy += unpaid;
-            let law = LawInput {
-                rows,
-                primary: gains,
-                null,
-                sh: &s.shared,
-                params,
-            };
+            let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
             law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
             s.diag.sampling_debit = debit;
             s.diag.unpaid_energy = s.state.unpaid_energy;
-            remember_sample(
-                &mut s.memory,
-                &s.shared,
-                &s.diag,
-                controller_storage(rows, gains, null, &s.state, params),
-                &s.state,
-                q,
-                dt,
-            );
-            advance(&mut s.state, &s.diag, params, dt);
+            let storage = controller_storage(&law, null, &s.state, params, t);
+            remember_sample(&mut s.memory, &s.shared, &s.diag, storage, &s.state, q, dt);
+            advance(&mut s.state, &s.diag, params, dt, task.general);
             if let Some(quantity) = s.diag.first_non_finite().or(s.state.first_non_finite()) {
                 return Err(ControlError::NonFinite { quantity });
             }
@@ -307,15 +448,15 @@ impl Controller {
         check_controller_state(&self.model, &self.params.tank, state, false)?;
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
+        let task = TaskRefs {
+            rotation: self.rotation.as_ref(),
+            targets: &self.targets,
+            general: self.general,
+        };
         with_primary!(&mut self.primary, |rows, gains| {
-            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd)?;
-            let law = LawInput {
-                rows,
-                primary: gains,
-                null,
-                sh: &s.shared,
-                params,
-            };
+            task.prepare(t, state, &mut s.motion);
+            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
+            let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
             law.evaluate(&mut s.law, t, q, qd, state, scales, &mut s.diag);
             s.diag.sampling_debit = 0.0;
             s.diag.unpaid_energy = state.unpaid_energy;
@@ -453,27 +594,88 @@ fn law_with_step_scales<const R: usize>(
     }
 }
 
-/// Controller storage `S_c = ½x̃₁ᵀK₁c x̃₁ + ½x̃₂ᵀK₂c x̃₂ + S_t` at the evaluated structure and
-/// the state `st`.
-fn controller_storage<const R: usize>(
-    rows: &TaskRows<R>,
-    g: &PrimaryGains<R>,
-    null: &NullGains,
-    st: &ControllerState,
-    params: &ControllerParams,
-) -> f64 {
-    let mut v = 0.0;
-    for i in 0..rows.m {
-        v += 0.5 * g.k1c[i] * (rows.x1[i] - g.x1d[i]).powi(2);
+/// The parts of the task an evaluation reads besides the rows and gains.
+struct TaskRefs<'a> {
+    rotation: Option<&'a RotationalGains>,
+    targets: &'a Targets,
+    general: bool,
+}
+
+impl<'a> TaskRefs<'a> {
+    /// This evaluation's commanded targets and the internal targets' rates.
+    fn prepare(&self, t: f64, st: &ControllerState, motion: &mut TargetMotion) {
+        if self.general {
+            self.targets.motion(t, st, motion);
+        }
     }
-    for i in 0..st.null_state.len() {
-        v += 0.5 * null.k2c[i] * (st.null_state[i] - null.x2d[i]).powi(2);
+
+    /// The task frame for the structure: the internal target's, turning at its rate at unit
+    /// valve (J̇₁ only enters the workless τ_d, so the valve's exact value does not matter).
+    fn frame<'m>(
+        &self,
+        params: &ControllerParams,
+        motion: &'m TargetMotion,
+    ) -> Option<(&'m UnitQuaternion<f64>, &'m nalgebra::Vector3<f64>)> {
+        (self.general && params.primary.frame == TaskFrame::Target).then_some((&motion.orientation, &motion.nu_w))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn law<'l, const R: usize>(
+        &self,
+        rows: &'l TaskRows<R>,
+        primary: &'l PrimaryGains<R>,
+        null: &'l NullGains,
+        sh: &'l Shared,
+        params: &'l ControllerParams,
+        motion: &'l TargetMotion,
+    ) -> LawInput<'l, R>
+    where
+        'a: 'l,
+    {
+        let tip = &sh.data.tip_placement;
+        LawInput {
+            rows,
+            primary,
+            null,
+            sh,
+            params,
+            general: self.general.then_some(General {
+                motion,
+                frame: params.primary.frame,
+                rotation: self.rotation,
+                tip: (tip.translation.vector, tip.rotation),
+            }),
+        }
+    }
+}
+
+/// Controller storage `S_c = ½x̃₁ᵀK₁c x̃₁ (+ 2εᵀK_oc ε) + ½x̃₂ᵀK₂c x̃₂ + S_t` at the evaluated
+/// structure and the state `st`.
+fn controller_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &ControllerState, params: &ControllerParams, t: f64) -> f64 {
+    let (rows, g) = (law.rows, law.primary);
+    let mut v = 0.0;
+    match &law.general {
+        None => {
+            for i in 0..rows.m {
+                v += 0.5 * g.k1c[i] * (rows.x1[i] - g.x1d[i]).powi(2);
+            }
+            for i in 0..st.null_state.len() {
+                v += 0.5 * null.k2c[i] * (st.null_state[i] - null.x2d[i]).powi(2);
+            }
+        }
+        Some(_) => {
+            v += law.primary_storage(t);
+            for i in 0..st.null_state.len() {
+                v += 0.5 * null.k2c[i] * (st.null_state[i] - st.null_target[i]).powi(2);
+            }
+        }
     }
     v + st.tank.total(&params.tank)
 }
 
 /// Closes the books of the last sampling period on the displacement measured now (see
 /// [`SampleMemory`]); returns the energy debited and what the tank could not pay.
+#[allow(clippy::too_many_arguments)]
 fn settle_previous_sample<const R: usize>(
     s: &mut Scratch,
     memory: &SampleMemory,
@@ -481,6 +683,8 @@ fn settle_previous_sample<const R: usize>(
     rows: &TaskRows<R>,
     gains: &PrimaryGains<R>,
     null: &NullGains,
+    task: &TaskRefs,
+    t: f64,
     q: &[f64],
 ) -> (f64, f64) {
     if !memory.valid {
@@ -494,7 +698,8 @@ fn settle_previous_sample<const R: usize>(
     if !tank.enabled || !tank.debit_sampling {
         return (0.0, 0.0);
     }
-    let storage = controller_storage(rows, gains, null, &s.state, params);
+    let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
+    let storage = controller_storage(&law, null, &s.state, params, t);
     memory.debit_delivered_energy(&mut s.state, params, storage, &s.dq)
 }
 
@@ -502,7 +707,7 @@ fn settle_previous_sample<const R: usize>(
 fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage: f64, st: &ControllerState, q: &[f64], dt: f64) {
     mem.q.copy_from_slice(q);
     mem.null_state.copy_from(&st.null_state);
-    mem.pt.gemm(1.0, &sh.zt, &sh.nmat, 0.0);
+    gemm_by_columns(&mut mem.pt, 1.0, &sh.zt, &sh.nmat, 0.0);
     mem.tau_c.copy_from(&d.torque);
     mem.tau_c -= &sh.data.gravity_torque;
     mem.alpha = d.alpha;
@@ -511,11 +716,18 @@ fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage
     mem.valid = true;
 }
 
-/// Advances x̂₂ and the tanks with the flows of this step (x̂₂ is re-based on the measured
-/// displacement at the next sample). The step scales make the tank land in `[S_min, S_max]` up
-/// to rounding; the clamp only removes the rounding.
-fn advance(st: &mut ControllerState, d: &Diagnostics, params: &ControllerParams, dt: f64) {
+/// Advances x̂₂, the internal targets and the tanks with the flows of this step (x̂₂ is
+/// re-based on the measured displacement at the next sample; the internal orientation turns
+/// exactly, `R̂ ← exp(h ν_ω) R̂`). The step scales make the tank land in `[S_min, S_max]` up to
+/// rounding; the clamp only removes the rounding.
+fn advance(st: &mut ControllerState, d: &Diagnostics, params: &ControllerParams, dt: f64, general: bool) {
     st.null_state.axpy(dt, &d.null_state_rate, 1.0);
+    if general {
+        st.primary_target += d.target_rate * dt;
+        let r = UnitQuaternion::from_scaled_axis(d.target_angular_rate * dt) * UnitQuaternion::from_quaternion(st.primary_orientation);
+        st.primary_orientation = *r.quaternion();
+        st.null_target.axpy(dt, &d.null_target_rate, 1.0);
+    }
     let p = &params.tank;
     if p.enabled {
         for i in 0..p.count() {

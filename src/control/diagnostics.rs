@@ -1,7 +1,7 @@
 //! What one evaluation of the controller computed: the torque, the errors, every energy and power
 //! flow, the valves and the stiffnesses. Preallocated; overwritten by every evaluation.
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DVector, Quaternion, Vector3};
 
 /// The controller's record of one evaluation (see `controller.md` for every symbol).
 #[derive(Clone, Debug, PartialEq)]
@@ -63,6 +63,22 @@ pub struct Diagnostics {
     /// taken the tank below S_min [J]. The controller's own part of the energy made over any
     /// interval is at most this.
     pub unpaid_energy: f64,
+    /// Full-pose tasks: the angle between the tip's orientation and the commanded one [rad].
+    pub orientation_error: f64,
+    /// Moving targets: how far the internal targets lag the commanded ones — position [m],
+    /// orientation [rad], joints [rad].
+    pub target_lag: f64,
+    pub target_lag_rotation: f64,
+    pub null_target_lag: f64,
+    /// The internal targets' rates: ν_p, ν_ω (world), dR̂/dt as a quaternion, ν₂.
+    pub target_rate: Vector3<f64>,
+    pub target_angular_rate: Vector3<f64>,
+    pub target_quaternion_rate: Quaternion<f64>,
+    pub null_target_rate: DVector<f64>,
+    /// Power of moving each level's target into the tank [W], and the valves α₁, α₂ of the
+    /// motion.
+    pub target_power: [f64; 2],
+    pub target_valve: [f64; 2],
 }
 
 impl Diagnostics {
@@ -100,6 +116,16 @@ impl Diagnostics {
             decoupling_power: 0.0,
             sampling_debit: 0.0,
             unpaid_energy: 0.0,
+            orientation_error: 0.0,
+            target_lag: 0.0,
+            target_lag_rotation: 0.0,
+            null_target_lag: 0.0,
+            target_rate: Vector3::zeros(),
+            target_angular_rate: Vector3::zeros(),
+            target_quaternion_rate: Quaternion::new(0.0, 0.0, 0.0, 0.0),
+            null_target_rate: DVector::zeros(n),
+            target_power: [0.0; 2],
+            target_valve: [1.0; 2],
         }
     }
 
@@ -107,22 +133,20 @@ impl Diagnostics {
     pub fn copy_from(&mut self, other: &Diagnostics) {
         let mut torque = std::mem::replace(&mut self.torque, DVector::zeros(0));
         let mut rate = std::mem::replace(&mut self.null_state_rate, DVector::zeros(0));
+        let mut target_rate = std::mem::replace(&mut self.null_target_rate, DVector::zeros(0));
         torque.copy_from(&other.torque);
         rate.copy_from(&other.null_state_rate);
+        target_rate.copy_from(&other.null_target_rate);
         *self = Diagnostics {
             torque,
             null_state_rate: rate,
+            null_target_rate: target_rate,
             ..*other
         };
     }
 
-    /// True if every number of the record is finite (one branch-free pass: a sum of x·0 is NaN
-    /// exactly when some x is not finite).
+    /// True if every number of the record is finite (branch-free passes over its slices).
     pub fn all_finite(&self) -> bool {
-        let mut z = 0.0;
-        for x in self.torque.iter().chain(self.null_state_rate.iter()) {
-            z += x * 0.0;
-        }
         let scalars = [
             self.tank_rate[0],
             self.tank_rate[1],
@@ -145,11 +169,20 @@ impl Diagnostics {
             self.stiffness_power[0],
             self.stiffness_power[1],
             self.projection_power,
+            self.orientation_error,
+            self.target_lag,
+            self.target_lag_rotation,
+            self.null_target_lag,
+            self.target_power[0],
+            self.target_power[1],
         ];
-        for x in scalars {
-            z += x * 0.0;
-        }
-        z == 0.0
+        finite(&scalars)
+            & finite(self.torque.as_slice())
+            & finite(self.null_state_rate.as_slice())
+            & finite(self.null_target_rate.as_slice())
+            & finite(self.target_rate.as_slice())
+            & finite(self.target_angular_rate.as_slice())
+            & finite(self.target_quaternion_rate.coords.as_slice())
     }
 
     /// The first quantity of the record that is not a finite number, if any.
@@ -178,7 +211,24 @@ impl Diagnostics {
             ),
             ("stiffness power", (self.stiffness_power[0] + self.stiffness_power[1]).is_finite()),
             ("valves", (self.sigma + self.gamma + self.alpha).is_finite()),
+            (
+                "target rates",
+                self.target_rate
+                    .iter()
+                    .chain(self.target_angular_rate.iter())
+                    .chain(self.null_target_rate.iter())
+                    .all(|x| x.is_finite()),
+            ),
+            ("target power", (self.target_power[0] + self.target_power[1]).is_finite()),
         ];
         scalars.iter().find(|(_, ok)| !ok).map(|(what, _)| *what).or(Some("record"))
     }
+}
+
+/// True if no entry of `xs` is infinite or NaN: an OR over the exponent bits (all ones exactly
+/// for those), without branches, so that it vectorises.
+#[inline]
+pub(crate) fn finite(xs: &[f64]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    !xs.iter().fold(false, |bad, x| bad | (x.to_bits() & EXP == EXP))
 }

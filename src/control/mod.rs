@@ -10,6 +10,7 @@
 mod controller;
 pub mod diagnostics;
 mod law;
+pub mod orientation;
 pub mod params;
 pub mod profile;
 pub mod reaction;
@@ -18,11 +19,14 @@ mod small;
 mod state;
 mod structure;
 pub mod tank;
+mod targets;
+pub mod trajectory;
 
 pub use controller::{ControlError, Controller};
 pub use diagnostics::Diagnostics;
-pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, PrimaryTask, SingularityParams, Stiffness};
+pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, PrimaryTask, SingularityParams, Stiffness, TaskFrame};
 pub use profile::Profile;
 pub use reaction::FaultReaction;
 pub use state::{ControllerState, FlowScales};
 pub use tank::{EnergyTank, TankError, TankLayout, TankParams};
+pub use trajectory::{Interpolation, JointTrajectory, JointWaypoint, PoseCommand, Trajectory, Waypoint};

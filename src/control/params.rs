@@ -91,32 +91,119 @@ impl Stiffness {
     }
 }
 
-/// A Cartesian coordinate of the tip position.
+/// A coordinate of the tip: a translation along, or a rotation about, an axis of the task
+/// frame. They are the rows of the tip's geometric Jacobian `[v; ω] = J q̇` (in the task frame).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Coordinate {
     X,
     Y,
     Z,
+    RX,
+    RY,
+    RZ,
 }
 
 impl Coordinate {
+    /// The row of `[v; ω]`: 0–2 translations, 3–5 rotations.
     pub fn index(self) -> usize {
         match self {
             Coordinate::X => 0,
             Coordinate::Y => 1,
             Coordinate::Z => 2,
+            Coordinate::RX => 3,
+            Coordinate::RY => 4,
+            Coordinate::RZ => 5,
         }
+    }
+    pub fn is_rotation(self) -> bool {
+        self.index() >= 3
     }
 }
 
-/// The primary task: `m` coordinates of the tip position, held at `target` by a spring-damper.
+/// The frame whose axes the task's coordinates, stiffnesses and dampings are expressed in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum TaskFrame {
+    /// The world's axes.
+    #[default]
+    World,
+    /// The axes of the (internal) target pose, which move with it.
+    Target,
+}
+
+fn default_target_gain() -> f64 {
+    5.0
+}
+
+/// The primary task: coordinates of the tip pose held at the target by a spring-damper.
+///
+/// Translations: `target` gives one value per translational coordinate in the world frame (as
+/// before orientation existed), or the target frame's full position (three values) in the
+/// target frame. Rotations: the rotational spring `V = 2εᵀK_oε` of the error quaternion of
+/// `R_e = R̂_dᵀR` (`extensions.md`), about all three axes; a strict subset of RX, RY, RZ is a
+/// potential only for an arm that cannot rotate about the other axes (a planar arm), which is
+/// checked at validation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PrimaryTask {
     pub coordinates: Vec<Coordinate>,
+    #[serde(default)]
+    pub frame: TaskFrame,
     pub target: Vec<f64>,
+    /// The target orientation as roll, pitch, yaw [rad] (needed when the task has rotations).
+    #[serde(default)]
+    pub orientation: Option<[f64; 3]>,
+    /// Translational stiffness (diagonal) and damping.
     pub stiffness: Stiffness,
     pub damping: Gain,
+    /// Rotational stiffness K_o (3 × 3 in the target frame: isotropic, diagonal or a full SPD
+    /// matrix; its variable part is diag(weights)·k(t)) and damping D_o (3 × 3, task frame).
+    #[serde(default)]
+    pub rotational_stiffness: Option<Stiffness>,
+    #[serde(default)]
+    pub rotational_damping: Option<Gain>,
+    /// The commanded target over time (default: fixed).
+    #[serde(default)]
+    pub trajectory: Option<super::trajectory::Trajectory>,
+    /// ρ₁ [1/s]: pulls the internal target back to the commanded one while the valve is open.
+    #[serde(default = "default_target_gain")]
+    pub target_gain: f64,
+}
+
+impl Default for PrimaryTask {
+    /// The tip position (X, Y, Z) at the origin, 100 N/m, 10 N s/m.
+    fn default() -> Self {
+        Self {
+            coordinates: vec![Coordinate::X, Coordinate::Y, Coordinate::Z],
+            frame: TaskFrame::World,
+            target: vec![0.0; 3],
+            orientation: None,
+            stiffness: Stiffness::constant(100.0),
+            damping: Gain::Isotropic(10.0),
+            rotational_stiffness: None,
+            rotational_damping: None,
+            trajectory: None,
+            target_gain: default_target_gain(),
+        }
+    }
+}
+
+impl PrimaryTask {
+    /// The translational coordinates, in order.
+    pub fn translations(&self) -> impl Iterator<Item = Coordinate> + '_ {
+        self.coordinates.iter().copied().filter(|c| !c.is_rotation())
+    }
+    /// True if the task has rotations.
+    pub fn has_rotation(&self) -> bool {
+        self.coordinates.iter().any(|c| c.is_rotation())
+    }
+    /// The number of values `target` (and a waypoint's `position`) must have.
+    pub fn target_len(&self) -> usize {
+        match self.frame {
+            TaskFrame::World => self.translations().count(),
+            TaskFrame::Target if self.translations().count() > 0 => 3,
+            TaskFrame::Target => 0,
+        }
+    }
 }
 
 /// The null-space task: joint positions `x₂ = q` held at `target` by a spring-damper acting
@@ -129,6 +216,26 @@ pub struct NullSpaceTask {
     pub damping: Gain,
     /// ρ [1/s]: pulls the controller state x̂₂ back to x₂ while the valve α is open.
     pub drift_gain: f64,
+    /// The commanded joint target over time (default: fixed).
+    #[serde(default)]
+    pub trajectory: Option<super::trajectory::JointTrajectory>,
+    /// [1/s]: pulls the internal joint target back to the commanded one while the valve is open.
+    #[serde(default = "default_target_gain")]
+    pub target_gain: f64,
+}
+
+impl Default for NullSpaceTask {
+    /// No target joints (set `target`), 10 N m/rad, 1 N m s/rad, ρ = 5/s.
+    fn default() -> Self {
+        Self {
+            target: Vec::new(),
+            stiffness: Stiffness::constant(10.0),
+            damping: Gain::Isotropic(1.0),
+            drift_gain: 5.0,
+            trajectory: None,
+            target_gain: default_target_gain(),
+        }
+    }
 }
 
 /// How the controller behaves near kinematic singularities of the primary task.
@@ -234,13 +341,66 @@ fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), ParamEr
     Ok(())
 }
 
+/// `Ok` if `x` is a rate in [0, MAX_RATE] 1/s.
+fn check_rate(field: &str, x: f64) -> Result<(), ParamError> {
+    crate::error::check_range(field, x, 0.0, crate::limits::MAX_RATE, " 1/s")
+}
+
+/// A 3 × 3 rotational stiffness: K_c + k(t)·diag(w) symmetric positive semi-definite for every
+/// value k(t) takes (checked at its extremes: the set of such k is an interval).
+fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), ParamError> {
+    let kc = s.constant.to_matrix(3).map_err(|e| e.within(&format!("{field}.constant")))?;
+    s.variable.validate().map_err(|e| e.within(&format!("{field}.variable")))?;
+    let w = match &s.weights {
+        Some(w) if w.len() != 3 => return Err(err(format!("{field}.weights"), format!("has {} entries, expected 3", w.len()))),
+        Some(w) => w.clone(),
+        None => vec![1.0; 3],
+    };
+    if w.iter().any(|x| !x.is_finite() || x.abs() > crate::limits::MAX_GAIN) {
+        return Err(err(format!("{field}.weights"), "entries must be finite"));
+    }
+    let wd = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(w));
+    for k in [s.variable.min_value(), s.variable.max_value()] {
+        let total = &kc + &wd * k;
+        if (&total - total.transpose()).abs().max() > 1e-12 * (1.0 + total.abs().max()) {
+            return Err(err(format!("{field}.constant"), "is not symmetric"));
+        }
+        let e = total.symmetric_eigenvalues().min();
+        if e < -1e-12 * (1.0 + kc.abs().max()) {
+            return Err(err(
+                format!("{field}.variable"),
+                format!("the rotational stiffness would have the eigenvalue {e:.3e} < 0"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl ControllerParams {
-    /// Checks every number against a robot with `n` joints.
+    /// Checks every number against a robot with `n` joints (the checks that need the robot's
+    /// kinematics are [`super::Controller::new`]'s).
     pub fn validate(&self, n: usize) -> Result<(), ParamError> {
+        self.validate_primary(n)?;
+        self.validate_null_space(n)?;
+        self.tank.validate().map_err(|e| err(format!("tank.{}", e.field), e.reason))?;
+        let s = &self.singularity;
+        if !(s.threshold > 0.0 && s.threshold <= 1.0) {
+            return Err(err("singularity.threshold", format!("{} is not in (0, 1]", s.threshold)));
+        }
+        if !(s.max_damping.is_finite() && s.max_damping >= 0.0) {
+            return Err(err("singularity.max_damping", format!("{} must be ≥ 0", s.max_damping)));
+        }
+        Ok(())
+    }
+
+    fn validate_primary(&self, n: usize) -> Result<(), ParamError> {
         let p = &self.primary;
         let m = p.coordinates.len();
-        if m == 0 || m > 3 {
-            return Err(err("primary.coordinates", format!("{m} coordinates: choose 1 to 3 of X, Y, Z")));
+        if m == 0 || m > 6 {
+            return Err(err(
+                "primary.coordinates",
+                format!("{m} coordinates: choose 1 to 6 of X, Y, Z, RX, RY, RZ"),
+            ));
         }
         for (i, c) in p.coordinates.iter().enumerate() {
             if p.coordinates[..i].contains(c) {
@@ -253,10 +413,62 @@ impl ControllerParams {
                 format!("{m} task coordinates leave no null space on a {n}-joint arm"),
             ));
         }
-        check_target("primary.target", &p.target, m, "the task has {} coordinates")?;
-        check_stiffness("primary.stiffness", &p.stiffness, m)?;
-        let d1 = p.damping.to_matrix(m).map_err(|e| e.within("primary.damping"))?;
-        check_spd(&d1).map_err(|r| err("primary.damping", r))?;
+        let mt = p.translations().count();
+        let what = match p.frame {
+            TaskFrame::World => "the task has {} translational coordinates",
+            TaskFrame::Target => "the target frame's position has {} coordinates",
+        };
+        check_target("primary.target", &p.target, p.target_len(), what)?;
+        check_stiffness("primary.stiffness", &p.stiffness, mt)?;
+        let d1 = p.damping.to_matrix(mt).map_err(|e| e.within("primary.damping"))?;
+        if mt > 0 {
+            check_spd(&d1).map_err(|r| err("primary.damping", r))?;
+        }
+        self.validate_rotations()?;
+        if let Some(tr) = &p.trajectory {
+            tr.validate(p.target_len(), p.has_rotation())
+                .map_err(|e| e.within("primary.trajectory"))?;
+        }
+        check_rate("primary.target_gain", p.target_gain)
+    }
+
+    fn validate_rotations(&self) -> Result<(), ParamError> {
+        let p = &self.primary;
+        if !p.has_rotation() {
+            for (f, given) in [
+                ("primary.orientation", p.orientation.is_some()),
+                ("primary.rotational_stiffness", p.rotational_stiffness.is_some()),
+                ("primary.rotational_damping", p.rotational_damping.is_some()),
+            ] {
+                if given {
+                    return Err(err(f, "the task has no rotational coordinate (RX, RY, RZ)"));
+                }
+            }
+            return Ok(());
+        }
+        let rpy = p.orientation.ok_or_else(|| {
+            err(
+                "primary.orientation",
+                "a task with rotations needs the target orientation (roll, pitch, yaw)",
+            )
+        })?;
+        for x in rpy {
+            crate::error::check_range("primary.orientation", x, -1e3, 1e3, " rad")?;
+        }
+        let ks = p
+            .rotational_stiffness
+            .as_ref()
+            .ok_or_else(|| err("primary.rotational_stiffness", "a task with rotations needs a rotational stiffness"))?;
+        check_rotational_stiffness("primary.rotational_stiffness", ks)?;
+        let dg = p
+            .rotational_damping
+            .as_ref()
+            .ok_or_else(|| err("primary.rotational_damping", "a task with rotations needs a rotational damping"))?;
+        let d = dg.to_matrix(3).map_err(|e| e.within("primary.rotational_damping"))?;
+        check_spd(&d).map_err(|r| err("primary.rotational_damping", r))
+    }
+
+    fn validate_null_space(&self, n: usize) -> Result<(), ParamError> {
         let ns = &self.null_space;
         check_target("null_space.target", &ns.target, n, "the robot has {} joints")?;
         check_stiffness("null_space.stiffness", &ns.stiffness, n)?;
@@ -272,14 +484,14 @@ impl ControllerParams {
                 ),
             ));
         }
-        self.tank.validate().map_err(|e| err(format!("tank.{}", e.field), e.reason))?;
-        let s = &self.singularity;
-        if !(s.threshold > 0.0 && s.threshold <= 1.0) {
-            return Err(err("singularity.threshold", format!("{} is not in (0, 1]", s.threshold)));
+        if let Some(tr) = &ns.trajectory {
+            tr.validate(n).map_err(|e| e.within("null_space.trajectory"))?;
         }
-        if !(s.max_damping.is_finite() && s.max_damping >= 0.0) {
-            return Err(err("singularity.max_damping", format!("{} must be ≥ 0", s.max_damping)));
-        }
-        Ok(())
+        check_rate("null_space.target_gain", ns.target_gain)
+    }
+
+    /// True if either level's target moves (a trajectory).
+    pub fn has_moving_targets(&self) -> bool {
+        self.primary.trajectory.is_some() || self.null_space.trajectory.is_some()
     }
 }

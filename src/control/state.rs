@@ -2,10 +2,10 @@
 //! the tank flows.
 
 use super::tank::EnergyTank;
-use nalgebra::DVector;
+use nalgebra::{DVector, Quaternion, Vector3};
 
-/// The controller's own state: the null-space task state x̂₂, the tank energies, and the running
-/// total of the energy the tank could not pay.
+/// The controller's own state: the null-space task state x̂₂, the tank energies, the internal
+/// targets of both levels, and the running total of the energy the tank could not pay.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerState {
     /// x̂₂, initialised to x₂(0) = q(0).
@@ -13,6 +13,12 @@ pub struct ControllerState {
     pub tank: EnergyTank,
     /// Σ of the energy owed to the tank that it could not pay [J].
     pub unpaid_energy: f64,
+    /// The internal primary target: position p̂ (world) and orientation R̂ (a unit quaternion;
+    /// a reference engine's intermediate stages may hold one that is not quite unit).
+    pub primary_target: Vector3<f64>,
+    pub primary_orientation: Quaternion<f64>,
+    /// The internal null-space target x̂₂d.
+    pub null_target: DVector<f64>,
 }
 
 impl ControllerState {
@@ -21,15 +27,40 @@ impl ControllerState {
         self.null_state.copy_from(&other.null_state);
         self.tank = other.tank;
         self.unpaid_energy = other.unpaid_energy;
+        self.primary_target = other.primary_target;
+        self.primary_orientation = other.primary_orientation;
+        self.null_target.copy_from(&other.null_target);
     }
 
     pub(crate) fn first_non_finite(&self) -> Option<&'static str> {
+        use super::diagnostics::finite;
+        let target = self.primary_target.as_slice();
+        if finite(self.null_state.as_slice())
+            & finite(&self.tank.energy)
+            & self.unpaid_energy.is_finite()
+            & finite(target)
+            & finite(self.primary_orientation.coords.as_slice())
+            & finite(self.null_target.as_slice())
+            && self.primary_orientation.norm() > 1e-6
+        {
+            return None;
+        }
         if !self.null_state.iter().all(|x| x.is_finite()) {
             Some("null-space state x̂₂")
         } else if !self.tank.energy.iter().all(|x| x.is_finite()) {
             Some("tank energy")
         } else if !self.unpaid_energy.is_finite() {
             Some("unpaid energy")
+        } else if !(self
+            .primary_target
+            .iter()
+            .chain(self.primary_orientation.coords.iter())
+            .all(|x| x.is_finite())
+            && self.primary_orientation.norm() > 1e-6)
+        {
+            Some("internal primary target")
+        } else if !self.null_target.iter().all(|x| x.is_finite()) {
+            Some("internal null-space target")
         } else {
             None
         }

@@ -10,11 +10,11 @@
 
 use super::ControlError;
 use super::params::SingularityParams;
-use super::small::{conditioning, inverse};
+use super::small::{damped_spd_inverse, gemm_by_columns};
 use crate::model::dynamics::compute_all_terms;
 use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix};
 use crate::model::{Data, RobotModel};
-use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector};
+use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// Scratch of one evaluation that does not depend on the task dimension (n and r = n − m
 /// sized). Every field holds one quantity and is overwritten by every evaluation.
@@ -124,7 +124,9 @@ impl<const R: usize> TaskRows<R> {
         }
     }
 
-    /// The whole structure at (q, q̇).
+    /// The whole structure at (q, q̇). With `frame` = (R̂, ν_ω), the task rows are in the axes of
+    /// the target frame R̂ turning at ν_ω (world): J₁ = R̂ᵀJ, J̇₁ = R̂ᵀ(J̇ − S(ν_ω)J).
+    #[allow(clippy::too_many_arguments)]
     pub fn evaluate(
         &mut self,
         sh: &mut Shared,
@@ -132,9 +134,13 @@ impl<const R: usize> TaskRows<R> {
         sp: &SingularityParams,
         q: &[f64],
         qd: &[f64],
+        frame: Option<(&UnitQuaternion<f64>, &Vector3<f64>)>,
     ) -> Result<(), ControlError> {
         compute_all_terms(model, &mut sh.data, q, qd);
-        self.select_rows(&sh.data);
+        match frame {
+            None => self.select_rows(&sh.data),
+            Some((r, nu)) => self.select_rotated_rows(&sh.data, r, nu),
+        }
         sh.chol_m.copy_from(&sh.data.mass_matrix);
         cholesky_in_place(&mut sh.chol_m, model.nq()).map_err(|e| ControlError::MassMatrix {
             pivot: e.pivot,
@@ -161,17 +167,35 @@ impl<const R: usize> TaskRows<R> {
         }
     }
 
-    /// The task coordinates of the tip.
+    /// J₁ and J̇₁ in the axes of the frame R̂ turning at ν (world).
+    fn select_rotated_rows(&mut self, data: &Data, r: &UnitQuaternion<f64>, nu: &Vector3<f64>) {
+        let rt = r.inverse().to_rotation_matrix();
+        for j in 0..data.nq() {
+            let (c, cd) = (data.jacobian.column(j), data.jacobian_dot.column(j));
+            let (v, w) = (Vector3::new(c[0], c[1], c[2]), Vector3::new(c[3], c[4], c[5]));
+            let (vd, wd) = (Vector3::new(cd[0], cd[1], cd[2]), Vector3::new(cd[3], cd[4], cd[5]));
+            let rotated = [rt * v, rt * w];
+            let rotated_dot = [rt * (vd - nu.cross(&v)), rt * (wd - nu.cross(&w))];
+            for (row, &k) in self.sel.iter().enumerate().take(self.m) {
+                self.j1[(row, j)] = rotated[k / 3][k % 3];
+                self.j1dot[(row, j)] = rotated_dot[k / 3][k % 3];
+            }
+        }
+    }
+
+    /// The task coordinates of the tip (translation rows; rotation rows have none).
     fn task_position(&mut self, data: &Data) {
         let p_tip = data.tip_placement.translation.vector;
         self.x1 = SVector::zeros();
         for i in 0..self.m {
-            self.x1[i] = p_tip[self.sel[i]];
+            if self.sel[i] < 3 {
+                self.x1[i] = p_tip[self.sel[i]];
+            }
         }
     }
 
     /// `|det J_a|` of the split `cols`.
-    #[inline]
+    #[inline(always)]
     fn split_determinant(&self, cols: &[usize; R]) -> f64 {
         if self.m <= 3 {
             let mut a = [[0.0; 3]; 3];
@@ -185,13 +209,13 @@ impl<const R: usize> TaskRows<R> {
             }
             return super::small::det3(&a).abs();
         }
-        let mut ja = SMatrix::<f64, R, R>::identity();
+        let mut ja = [[0.0; R]; R];
         for (c, &col) in cols.iter().enumerate().take(self.m) {
-            for r in 0..self.m {
-                ja[(r, c)] = self.j1[(r, col)];
+            for (r, row) in ja.iter_mut().enumerate().take(self.m) {
+                row[c] = self.j1[(r, col)];
             }
         }
-        super::small::determinant(&ja).abs()
+        super::small::det_by_elimination(&mut ja, self.m).abs()
     }
 
     /// Picks the m columns `a` of J₁ for the null-space base `Zᵀ = [−J_a⁻¹ J_b ; I]`: the best
@@ -221,16 +245,13 @@ impl<const R: usize> TaskRows<R> {
         }
         cholesky_solve_matrix(&sh.chol_m, &mut self.y);
         let mut gx = SMatrix::<f64, R, R>::zeros();
-        gx.gemm(1.0, &self.j1, &self.y, 0.0);
+        gemm_by_columns(&mut gx, 1.0, &self.j1, &self.y, 0.0);
         for i in self.m..R {
             gx[(i, i)] = 1.0;
         }
-        let (w, lam) = conditioning(&gx, self.m, sp.threshold, sp.max_damping);
-        for i in 0..self.m {
-            gx[(i, i)] += lam;
-        }
+        let (lambda_x, w) = damped_spd_inverse(&gx, self.m, sp.threshold, sp.max_damping);
         sh.task_conditioning = w;
-        inverse(&gx).unwrap_or_else(SMatrix::zeros)
+        lambda_x
     }
 
     /// Zᵀ = [−J_a^# J_b ; I] with J_a^# = (J_aᵀJ_a + λI)⁻¹J_aᵀ (λ > 0 only near singularities).
@@ -254,12 +275,9 @@ impl<const R: usize> TaskRows<R> {
         for i in m..R {
             gram[(i, i)] = 1.0;
         }
-        let (w, lam) = conditioning(&gram, m, sp.threshold, sp.max_damping);
-        for i in 0..m {
-            gram[(i, i)] += lam;
-        }
+        let (gram_inv, w) = damped_spd_inverse(&gram, m, sp.threshold, sp.max_damping);
         sh.split_conditioning = w;
-        let ja_pinv = inverse(&gram).unwrap_or_else(SMatrix::zeros) * ja.transpose();
+        let ja_pinv = gram_inv * ja.transpose();
         sh.zt.fill(0.0);
         for kk in 0..n - m {
             let col = sh.not_split[kk];
@@ -288,8 +306,8 @@ impl<const R: usize> TaskRows<R> {
     fn decoupling(&mut self, sh: &mut Shared, lambda_x: &SMatrix<f64, R, R>) {
         self.a.gemm_tr(1.0, &self.y, &sh.data.coriolis_matrix, 0.0);
         self.a -= &self.j1dot;
-        self.az.gemm(1.0, &self.a, &sh.zt, 0.0);
-        self.mu.gemm(1.0, lambda_x, &self.az, 0.0);
+        gemm_by_columns(&mut self.az, 1.0, &self.a, &sh.zt, 0.0);
+        gemm_by_columns(&mut self.mu, 1.0, lambda_x, &self.az, 0.0);
         let mut mu_vn = SVector::<f64, R>::zeros();
         mu_vn.gemv(1.0, &self.mu, &sh.vn, 0.0);
         sh.tau_d.gemv_tr(1.0, &self.j1, &mu_vn, 0.0);
@@ -302,7 +320,7 @@ impl<const R: usize> TaskRows<R> {
 fn null_space_projection(sh: &mut Shared) -> Result<(), ControlError> {
     let r = sh.zt.ncols();
     sh.zm.gemm_tr(1.0, &sh.zt, &sh.data.mass_matrix, 0.0);
-    sh.chol_ln.gemm(1.0, &sh.zm, &sh.zt, 0.0);
+    gemm_by_columns(&mut sh.chol_ln, 1.0, &sh.zm, &sh.zt, 0.0);
     cholesky_in_place(&mut sh.chol_ln, r).map_err(|e| ControlError::NullSpaceInertia {
         pivot: e.pivot,
         value: e.value,

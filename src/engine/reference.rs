@@ -5,7 +5,7 @@
 
 use super::Sample;
 use crate::control::{ControlError, Controller, ControllerState, FlowScales};
-use nalgebra::DVector;
+use nalgebra::{DVector, Quaternion, UnitQuaternion, Vector3};
 
 /// RK4 integration of plant and controller together.
 #[derive(Clone, Debug)]
@@ -27,6 +27,10 @@ pub struct ReferenceSimulator {
     kqd: [DVector<f64>; 4],
     kx: [DVector<f64>; 4],
     ks: [[f64; 2]; 4],
+    /// Stage rates of the internal targets: position, orientation (quaternion), joints.
+    kp: [Vector3<f64>; 4],
+    kr: [Quaternion<f64>; 4],
+    kn: [DVector<f64>; 4],
     /// Steps in which the tank flows had to be scaled to keep the tank in range.
     pub limited_steps: usize,
 }
@@ -62,6 +66,9 @@ impl ReferenceSimulator {
             kqd: [z(), z(), z(), z()],
             kx: [z(), z(), z(), z()],
             ks: [[0.0; 2]; 4],
+            kp: [Vector3::zeros(); 4],
+            kr: [Quaternion::new(0.0, 0.0, 0.0, 0.0); 4],
+            kn: [z(), z(), z(), z()],
             limited_steps: 0,
             controller,
         })
@@ -122,6 +129,9 @@ impl ReferenceSimulator {
                 for i in 0..2 {
                     self.stage_state.tank.energy[i] += h * self.ks[s - 1][i];
                 }
+                self.stage_state.primary_target += self.kp[s - 1] * h;
+                self.stage_state.primary_orientation += self.kr[s - 1] * h;
+                self.stage_state.null_target.axpy(h, &self.kn[s - 1], 1.0);
             }
             let t = self.t + C[s] * dt;
             let d = self
@@ -129,6 +139,9 @@ impl ReferenceSimulator {
                 .evaluate_stage(t, self.stage_q.as_slice(), self.stage_qd.as_slice(), &self.stage_state, scales)?;
             self.kx[s].copy_from(&d.null_state_rate);
             self.ks[s] = d.tank_rate;
+            self.kp[s] = d.target_rate;
+            self.kr[s] = d.target_quaternion_rate;
+            self.kn[s].copy_from(&d.null_target_rate);
             if s == 0 {
                 self.sample.control.copy_from(d);
             }
@@ -203,8 +216,14 @@ impl ReferenceSimulator {
             let h = dt / 6.0 * w[s];
             self.q.axpy(h, &self.kq[s], 1.0);
             self.qd.axpy(h, &self.kqd[s], 1.0);
-            self.controller.state_mut().null_state.axpy(h, &self.kx[s], 1.0);
+            let st = self.controller.state_mut();
+            st.null_state.axpy(h, &self.kx[s], 1.0);
+            st.primary_target += self.kp[s] * h;
+            st.primary_orientation += self.kr[s] * h;
+            st.null_target.axpy(h, &self.kn[s], 1.0);
         }
+        let st = self.controller.state_mut();
+        st.primary_orientation = *UnitQuaternion::from_quaternion(st.primary_orientation).quaternion();
         for i in 0..count {
             let e = self.tank_after(dt, i);
             self.controller.state_mut().tank.energy[i] = e.clamp(tp.s_min, tp.s_max);

@@ -17,6 +17,10 @@ pub enum Values {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum When {
     Always,
+    /// Runs whose primary task has rotations.
+    Rotations,
+    /// Runs with moving targets (a trajectory on either level).
+    MovingTargets,
 }
 
 /// One output column.
@@ -31,12 +35,17 @@ pub struct Column {
 
 /// What a run has, to decide which columns it writes.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct RunFeatures {}
+pub struct RunFeatures {
+    pub rotations: bool,
+    pub moving_targets: bool,
+}
 
 impl When {
-    pub fn applies(&self, _f: &RunFeatures) -> bool {
+    pub fn applies(&self, f: &RunFeatures) -> bool {
         match self {
             When::Always => true,
+            When::Rotations => f.rotations,
+            When::MovingTargets => f.moving_targets,
         }
     }
 }
@@ -48,6 +57,16 @@ const fn scalar(name: &'static str, unit: &'static str, meaning: &'static str, f
         meaning,
         values: Values::Scalar(f),
         when: When::Always,
+    }
+}
+
+const fn scalar_when(when: When, name: &'static str, unit: &'static str, meaning: &'static str, f: fn(&Sample) -> f64) -> Column {
+    Column {
+        name,
+        unit,
+        meaning,
+        values: Values::Scalar(f),
+        when,
     }
 }
 
@@ -142,6 +161,34 @@ pub static COLUMNS: &[Column] = &[
     scalar("storage_change", "J", "S_o(t) − S_o(0)", |s| {
         s.ledger.energy_residual + s.ledger.external_work_push + s.ledger.external_work_contact
     }),
+    scalar_when(
+        When::Rotations,
+        "orientation_error",
+        "rad",
+        "angle between the tip's and the commanded orientation",
+        |s| s.control.orientation_error,
+    ),
+    scalar_when(
+        When::MovingTargets,
+        "target_lag",
+        "m",
+        "‖x₁d − x̂₁d‖: how far the internal target lags the commanded one",
+        |s| s.control.target_lag,
+    ),
+    scalar_when(
+        When::MovingTargets,
+        "target_lag_rotation",
+        "rad",
+        "angle between the internal and the commanded orientation",
+        |s| s.control.target_lag_rotation,
+    ),
+    scalar_when(
+        When::MovingTargets,
+        "null_target_lag",
+        "rad",
+        "‖q_d − x̂₂d‖: the internal joint target's lag",
+        |s| s.control.null_target_lag,
+    ),
     per_joint("q", "rad", "joint position", |s, i| s.q[i]),
     per_joint("qd", "rad/s", "joint velocity", |s, i| s.qd[i]),
     per_joint("tau", "N m", "joint torque commanded", |s, i| s.control.torque[i]),
@@ -172,6 +219,8 @@ pub fn markdown_table() -> String {
         };
         let when = match c.when {
             When::Always => "",
+            When::Rotations => " (tasks with rotations)",
+            When::MovingTargets => " (moving targets)",
         };
         out.push_str(&format!(
             "| `{name}` | {} | {}{when} |\n",

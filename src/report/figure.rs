@@ -14,7 +14,9 @@ use std::sync::Once;
 
 static FONT: Once = Once::new();
 
-fn register_font() {
+/// Registers the embedded DejaVu Sans as plotters' "sans-serif" (once; figures drawn outside
+/// this module, such as the examples', need it before any text).
+pub fn register_font() {
     FONT.call_once(|| {
         // The font is a valid TTF shipped by the `dejavu` crate.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());

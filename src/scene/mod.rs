@@ -36,8 +36,10 @@ pub enum RobotSpec {
     },
 }
 
-/// Unit of the scene's joint angles: `initial.q`, `initial.qd` (per second) and
-/// `controller.null_space.target` (prismatic joints stay in metres).
+/// Unit of the scene's angles: `initial.q`, `initial.qd` (per second), the null-space target and
+/// trajectory (prismatic joints stay in metres), and the primary task's orientations (roll,
+/// pitch, yaw of `orientation` and of trajectory waypoints). Rates and circle phases stay in
+/// radians.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum AngleUnit {
     #[default]

@@ -39,7 +39,10 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
         scene: scene.scene.name.clone(),
         figure: scene.scene.figure,
         joint_names: scene.model.joints().iter().map(|j| j.name.clone()).collect(),
-        features: RunFeatures::default(),
+        features: RunFeatures {
+            rotations: scene.variants.iter().any(|v| v.params.primary.has_rotation()),
+            moving_targets: scene.variants.iter().any(|v| v.params.has_moving_targets()),
+        },
         samples,
     }
 }

@@ -50,10 +50,7 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
     let steps = check_timing(&loc, &scene)?;
     let n = model.nq();
     let (q0, qd0) = initial_state(&loc, &scene, &model)?;
-    let mut base = scene.controller.clone();
-    if base.null_space.target.len() == n {
-        base.null_space.target = to_si(&scene, &model, &base.null_space.target);
-    }
+    let base = controller_in_si(&scene, &model);
     base.validate(n).map_err(|e| loc.nested("controller", e))?;
     let variants = resolve_variants(&loc, &scene, &base, n)?;
     check_controller_at_start(&loc, &scene.robot, path, &model, &variants, &q0, &qd0)?;
@@ -184,6 +181,31 @@ fn initial_state(loc: &Locator, scene: &Scene, model: &RobotModel) -> Result<(Ve
         return Err(loc.invalid("initial.qd", format!("{} is beyond ±{MAX_JOINT_SPEED}", num(*x))));
     }
     Ok((q0, qd0))
+}
+
+/// The scene's controller in SI units: joint angles (null-space target and trajectory) and
+/// orientations (roll, pitch, yaw) converted from the scene's angle unit.
+fn controller_in_si(scene: &Scene, model: &RobotModel) -> ControllerParams {
+    let mut c = scene.controller.clone();
+    let n = model.nq();
+    if c.null_space.target.len() == n {
+        c.null_space.target = to_si(scene, model, &c.null_space.target);
+    }
+    if let Some(tr) = &c.null_space.trajectory {
+        c.null_space.trajectory = Some(tr.map_q(|q| if q.len() == n { to_si(scene, model, q) } else { q.to_vec() }));
+    }
+    let scale = match scene.angle_unit {
+        AngleUnit::Radians => 1.0,
+        AngleUnit::Degrees => std::f64::consts::PI / 180.0,
+    };
+    let convert = |r: [f64; 3]| r.map(|x| x * scale);
+    c.primary.orientation = c.primary.orientation.map(convert);
+    if let Some(crate::control::Trajectory::Waypoints { points, .. }) = &mut c.primary.trajectory {
+        for w in points {
+            w.rpy = w.rpy.map(convert);
+        }
+    }
+    c
 }
 
 fn apply_override(p: &mut ControllerParams, v: &Variant) {

@@ -6,6 +6,7 @@ use passive_impedance::RobotModel;
 use serde::Deserialize;
 use std::path::PathBuf;
 
+pub mod full_pose_cases;
 pub mod hostile;
 
 #[derive(Deserialize)]
@@ -65,4 +66,23 @@ pub fn planar_4r_urdf() -> RobotModel {
     RobotModel::from_urdf_file(fixtures_dir().join("planar_4r.urdf"), "ee")
         .unwrap()
         .with_gravity(nalgebra::Vector3::new(0.0, -9.81, 0.0))
+}
+
+/// A serial arm of `n` revolute joints (axes alternating z, y, x), 0.15 m links of 1 kg: a
+/// generic long chain for the sizes the two shipped robots do not reach.
+pub fn chain(n: usize) -> RobotModel {
+    let mut xml = String::from("<robot name=\"chain\">\n<link name=\"l0\"/>\n");
+    for i in 1..=n {
+        let axis = ["0 0 1", "0 1 0", "1 0 0"][i % 3];
+        xml += &format!(
+            "<link name=\"l{i}\"><inertial><origin xyz=\"0.075 0 0\"/><mass value=\"1\"/><inertia ixx=\"0.002\" iyy=\"0.003\" izz=\"0.003\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\n\
+             <joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/><origin xyz=\"{}\"/><axis xyz=\"{axis}\"/><limit lower=\"-3\" upper=\"3\" effort=\"100\" velocity=\"5\"/></joint>\n",
+            i - 1,
+            if i == 1 { "0 0 0" } else { "0.15 0 0" }
+        );
+    }
+    xml += &format!(
+        "<link name=\"tip\"/><joint name=\"jt\" type=\"fixed\"><parent link=\"l{n}\"/><child link=\"tip\"/><origin xyz=\"0.15 0 0\"/></joint>\n</robot>\n"
+    );
+    RobotModel::from_urdf_str(&xml, "tip", "chain.urdf").expect("the chain parses")
 }
