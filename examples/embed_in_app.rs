@@ -60,6 +60,7 @@ fn setup(mut commands: Commands, panda: Res<PandaModel>) {
             ..Default::default()
         },
         singularity: Default::default(),
+        ..Default::default()
     };
     commands.spawn((
         Arm::new(panda.0.clone()),

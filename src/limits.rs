@@ -58,6 +58,11 @@ pub const MAX_ENERGY: f64 = 1e9;
 pub const MAX_TIME: f64 = 1e7;
 /// Largest frequency or rate (profile ω, drift and target gains, observer gain) [1/s].
 pub const MAX_RATE: f64 = 1e6;
+/// Largest product of a gain with the control period (drift, target and observer gains): an
+/// explicit step with ρ·dt beyond about 2 is unstable.
+pub const MAX_GAIN_TIMES_DT: f64 = 1.0;
+/// Shortest interval between two waypoints of a trajectory [s].
+pub const MIN_WAYPOINT_GAP: f64 = 1e-3;
 /// Largest joint velocity the controller accepts as a measurement [rad/s or m/s].
 pub const MAX_JOINT_SPEED: f64 = 1e3;
 /// How far beyond its position limits the controller accepts a joint measurement [rad or m].
@@ -123,6 +128,8 @@ pub fn table() -> Vec<Bound> {
             "rates (ω, drift and target gains, observer gain)",
             format!("|x| ≤ {MAX_RATE:e} 1/s"),
         ),
+        b("drift, target and observer gains times dt", format!("≤ {MAX_GAIN_TIMES_DT}")),
+        b("interval between waypoints", format!("≥ {MIN_WAYPOINT_GAP} s")),
         b(
             "measured joint speed accepted by the controller",
             format!("|q̇ᵢ| ≤ {MAX_JOINT_SPEED} rad/s (m/s)"),

@@ -1,7 +1,7 @@
 //! The `passive-impedance` command line: inspect a robot model, run scenes.
 //!
 //! Every error is one line on standard error and the exit status is 1; nothing is written
-//! outside `--out`, and a failed run leaves nothing half-written in it.
+//! outside `--out`, and a failed or interrupted run leaves nothing half-written in it.
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,6 +28,13 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Interrupted (Ctrl-C, SIGTERM, SIGHUP): remove the unfinished outputs, then exit like a
+    // program killed by SIGINT.
+    let _ = ctrlc::set_handler(|| {
+        passive_impedance::report::output::remove_unfinished();
+        eprintln!("passive-impedance: interrupted; unfinished outputs removed");
+        std::process::exit(130);
+    });
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Model(args)) => cli::model_cmd::run(&args),

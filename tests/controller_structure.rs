@@ -30,6 +30,7 @@ fn params(n: usize, m: usize, k1d: Profile, k2d: Profile) -> ControllerParams {
             ..Default::default()
         }, // inside the valve band: σ, γ, α < 1
         singularity: Default::default(),
+        ..Default::default()
     }
 }
 

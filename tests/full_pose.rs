@@ -86,6 +86,7 @@ fn the_torque_is_continuous_through_180_degrees() {
             },
             tank: TankParams::default(),
             singularity: Default::default(),
+            ..Default::default()
         };
         let mut c = Controller::new(model.clone(), params, &q0).unwrap();
         let st = c.state().clone();

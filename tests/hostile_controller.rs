@@ -46,6 +46,7 @@ fn params(n: usize, m: usize) -> ControllerParams {
             ..Default::default()
         },
         singularity: Default::default(),
+        ..Default::default()
     }
 }
 

@@ -110,6 +110,7 @@ fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (pas
             ..Default::default()
         },
         singularity: Default::default(),
+        ..Default::default()
     };
     (Controller::new(std::sync::Arc::new(model), p, &q0).unwrap(), q0)
 }

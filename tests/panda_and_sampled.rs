@@ -84,6 +84,7 @@ fn sampled_controller_keeps_the_tank_in_range_exactly() {
                     ..Default::default()
                 },
                 singularity: Default::default(),
+                ..Default::default()
             };
             let q = |t: f64| {
                 [

@@ -50,7 +50,7 @@ fn keep_partial_writes_the_logs_up_to_the_fault_marked_as_such() {
 fn reference_engine_divergence_is_reported_as_divergence() {
     let tree = Tree::new();
     let scene = shipped("paper_experiment_1.ron")
-        .replacen("dt: 0.001,", "dt: 0.5,", 1)
+        .replacen("dt: 0.001,", "dt: 0.1,", 1)
         .replacen(
             "stiffness: (constant: Isotropic(100.0))",
             "stiffness: (constant: Isotropic(1e6))",

@@ -27,6 +27,7 @@ fn params(target: [f64; 2], k1: Profile) -> ControllerParams {
             ..Default::default()
         },
         singularity: Default::default(),
+        ..Default::default()
     }
 }
 

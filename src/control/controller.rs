@@ -21,8 +21,10 @@
 //! tank, the memory of the previous sample, the null-space split) changes only if every result
 //! is finite. An `Err` leaves the controller bit-identical to before.
 
+use super::actuation::Actuation;
 use super::diagnostics::Diagnostics;
 use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains};
+use super::observer::MomentumObserver;
 use super::params::{ControllerParams, ParamError, TaskFrame};
 use super::sampling::SampleMemory;
 use super::small::gemm_by_columns;
@@ -64,6 +66,10 @@ pub enum ControlError {
     NonFinite { quantity: &'static str },
     #[error("controller state: {reason}")]
     State { reason: String },
+    /// Not an error of the controller: the observer's residual crossed the collision threshold
+    /// and the task's collision reaction took over (see [`super::CollisionDetection`]).
+    #[error("collision detected: ‖r‖ = {norm:.3} N m > {threshold} N m")]
+    Collision { norm: f64, threshold: f64 },
 }
 
 /// The primary task's rows and gains, stored with 3 rows (up to three coordinates) or 6.
@@ -102,6 +108,12 @@ pub struct Controller {
     rotation: Option<RotationalGains>,
     targets: Targets,
     general: bool,
+    /// The actuators' limits (none: the unlimited path) and the period of the rate window that
+    /// [`Controller::evaluate`] uses (the reference engine's step).
+    actuation: Option<Actuation>,
+    window_dt: f64,
+    /// The momentum observer (with `observer_gain`).
+    observer: Option<Box<MomentumObserver>>,
     state: ControllerState,
     memory: Box<SampleMemory>,
     /// The record of the last successful evaluation (boxed, so that committing a new one swaps
@@ -122,6 +134,7 @@ struct Scratch {
     dq: DVector<f64>,
     /// The targets of this evaluation.
     motion: TargetMotion,
+    observer: Option<Box<MomentumObserver>>,
 }
 
 /// The primary gains in task rows: the translational stiffness, weights, target and damping on
@@ -257,6 +270,10 @@ impl Controller {
             primary_target: start.position,
             primary_orientation: *start.orientation.quaternion(),
             null_target: DVector::from_column_slice(&ns.target),
+            applied_torque: DVector::from_column_slice(
+                crate::model::dynamics::gravity_torque(&model, &mut Data::new(&model), q0).as_slice(),
+            ),
+            saturation_energy: 0.0,
         };
         let mut motion = TargetMotion::new(n);
         targets.motion(0.0, &state, &mut motion);
@@ -269,6 +286,7 @@ impl Controller {
             diag: Box::new(Diagnostics::zeros(n)),
             dq: DVector::zeros(n),
             motion,
+            observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
         };
         let general = p.has_rotation() || p.frame == TaskFrame::Target || params.has_moving_targets();
         Ok(Self {
@@ -277,6 +295,9 @@ impl Controller {
             rotation: rotational_gains(&params),
             targets,
             general,
+            actuation: Actuation::new(&params.limits, &model),
+            window_dt: MAX_CONTROL_DT,
+            observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
             memory: Box::new(SampleMemory::new(n)),
             diag: Box::new(Diagnostics::zeros(n)),
             state,
@@ -346,6 +367,32 @@ impl Controller {
         self.state.copy_from(state);
         Ok(())
     }
+    /// The period of the rate limits' window for [`Controller::evaluate`] (the reference
+    /// engine's step; [`Controller::step`] uses its own `dt`).
+    pub(crate) fn set_window_dt(&mut self, dt: f64) {
+        self.window_dt = dt;
+    }
+
+    /// True if torque limits are set and settled through the tank.
+    pub(crate) fn settles_saturation(&self) -> bool {
+        self.actuation.as_ref().is_some_and(|a| a.settle) && self.params.tank.enabled
+    }
+
+    /// The reference engine's observer update: `data` holds M, C, g at (q, `qd`), `held` the
+    /// torque applied over the last step `h` (the next evaluations record the estimate).
+    pub(crate) fn observe_external_torque(&mut self, data: &Data, qd: &[f64], held: &DVector<f64>, h: f64) {
+        if let Some(obs) = self.observer.as_mut() {
+            obs.update(data, qd, held, h);
+        }
+    }
+
+    /// True if the parameters make the controller passive by design: the tank is on, the
+    /// stiffness variations go through it, and torque limits (if any) are settled.
+    pub(crate) fn passive_by_design(&self) -> bool {
+        let tank = &self.params.tank;
+        tank.enabled && tank.route_stiffness && self.actuation.as_ref().is_none_or(|a| a.settle)
+    }
+
     /// The state, for the reference engine, which integrates it with the plant.
     pub(crate) fn state_mut(&mut self) -> &mut ControllerState {
         &mut self.state
@@ -377,7 +424,7 @@ impl Controller {
         check_state(&self.model, q, qd)?;
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
-        let (state, memory) = (&self.state, &self.memory);
+        let (state, memory, actuation) = (&self.state, &self.memory, self.actuation.as_ref());
         let task = TaskRefs {
             rotation: self.rotation.as_ref(),
             targets: &self.targets,
@@ -387,15 +434,23 @@ impl Controller {
             s.state.copy_from(state);
             task.prepare(t, &s.state, &mut s.motion);
             rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
-            let (debit, unpaid) = settle_previous_sample(s, memory, params, rows, gains, null, &task, t, q);
+            let (debit, unpaid) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q);
             s.state.unpaid_energy += unpaid;
             let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
             law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
+            apply_limits(actuation, &mut s.diag, &state.applied_torque, dt, qd);
+            if let (Some(obs), Some(own)) = (s.observer.as_mut(), self.observer.as_ref()) {
+                obs.copy_from(own);
+                obs.update(&s.shared.data, qd, &state.applied_torque, memory.dt);
+                record_observer(obs, params, &mut s.diag);
+            }
             s.diag.sampling_debit = debit;
             s.diag.unpaid_energy = s.state.unpaid_energy;
+            s.diag.saturation_energy = s.state.saturation_energy;
             let storage = controller_storage(&law, null, &s.state, params, t);
             remember_sample(&mut s.memory, &s.shared, &s.diag, storage, &s.state, q, dt);
             advance(&mut s.state, &s.diag, params, dt, task.general);
+            s.state.applied_torque.copy_from(&s.diag.torque);
             if let Some(quantity) = s.diag.first_non_finite().or(s.state.first_non_finite()) {
                 return Err(ControlError::NonFinite { quantity });
             }
@@ -404,6 +459,7 @@ impl Controller {
         std::mem::swap(&mut self.state, &mut self.scratch.state);
         std::mem::swap(&mut self.memory, &mut self.scratch.memory);
         std::mem::swap(&mut self.diag, &mut self.scratch.diag);
+        std::mem::swap(&mut self.observer, &mut self.scratch.observer);
         Ok(&self.diag)
     }
 
@@ -453,13 +509,20 @@ impl Controller {
             targets: &self.targets,
             general: self.general,
         };
+        let (actuation, window_dt) = (self.actuation.as_ref(), self.window_dt);
         with_primary!(&mut self.primary, |rows, gains| {
             task.prepare(t, state, &mut s.motion);
             rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
             let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
             law.evaluate(&mut s.law, t, q, qd, state, scales, &mut s.diag);
+            apply_limits(actuation, &mut s.diag, &state.applied_torque, window_dt, qd);
+            settle_saturation_flow(actuation, params, scales, &mut s.diag);
             s.diag.sampling_debit = 0.0;
             s.diag.unpaid_energy = state.unpaid_energy;
+            s.diag.saturation_energy = state.saturation_energy;
+            if let Some(obs) = self.observer.as_ref() {
+                record_observer(obs, params, &mut s.diag);
+            }
             if let Some(quantity) = s.diag.first_non_finite() {
                 return Err(ControlError::NonFinite { quantity });
             }
@@ -539,10 +602,16 @@ fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlE
 /// A controller state given by a caller: x̂₂ of the model's length, everything finite, and with
 /// `in_range` every tank in `[S_min, S_max]`.
 fn check_controller_state(model: &RobotModel, tank: &TankParams, st: &ControllerState, in_range: bool) -> Result<(), ControlError> {
-    if st.null_state.len() != model.nq() {
-        return Err(ControlError::State {
-            reason: format!("x̂₂ has {} entries, the model has {}", st.null_state.len(), model.nq()),
-        });
+    for (what, len) in [
+        ("x̂₂", st.null_state.len()),
+        ("the internal null-space target", st.null_target.len()),
+        ("the applied torque", st.applied_torque.len()),
+    ] {
+        if len != model.nq() {
+            return Err(ControlError::State {
+                reason: format!("{what} has {len} entries, the model has {}", model.nq()),
+            });
+        }
     }
     if let Some(what) = st.first_non_finite() {
         return Err(ControlError::State {
@@ -680,6 +749,7 @@ fn settle_previous_sample<const R: usize>(
     s: &mut Scratch,
     memory: &SampleMemory,
     params: &ControllerParams,
+    actuation: Option<&Actuation>,
     rows: &TaskRows<R>,
     gains: &PrimaryGains<R>,
     null: &NullGains,
@@ -695,12 +765,56 @@ fn settle_previous_sample<const R: usize>(
     }
     memory.rebase_null_state(&mut s.state, &s.dq, params.null_space.drift_gain);
     let tank = &params.tank;
+    let mut unpaid = 0.0;
+    if let Some(a) = actuation {
+        let moved = memory.tau_sat.dot(&s.dq);
+        s.state.saturation_energy += moved;
+        if a.settle && tank.enabled {
+            unpaid += memory.settle_saturation(&mut s.state, params, moved);
+        }
+    }
     if !tank.enabled || !tank.debit_sampling {
-        return (0.0, 0.0);
+        return (0.0, unpaid);
     }
     let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
     let storage = controller_storage(&law, null, &s.state, params, t);
-    memory.debit_delivered_energy(&mut s.state, params, storage, &s.dq)
+    let (debit, owed) = memory.debit_delivered_energy(&mut s.state, params, storage, &s.dq);
+    (debit, owed + unpaid)
+}
+
+/// τ_a from the law's torque in `d` (see [`super::actuation`]): `d.law_torque` keeps τ_law,
+/// `d.torque` becomes τ_a, `d.saturation_power` = q̇ᵀ(τ_a − τ_law). Without limits τ_a = τ_law.
+fn apply_limits(actuation: Option<&Actuation>, d: &mut Diagnostics, previous: &DVector<f64>, dt: f64, qd: &[f64]) {
+    d.law_torque.copy_from(&d.torque);
+    d.saturation_power = match actuation {
+        Some(a) => a.limit(&d.law_torque, previous, dt, &mut d.torque, qd),
+        None => 0.0,
+    };
+}
+
+/// The continuous-time settlement: the tank flow `−q̇ᵀ(τ_a − τ_law)`, on the null-space
+/// level's tank (the shared one by default). It cannot be refused by a valve (the torque is
+/// already at its limit): a debit the tank cannot pay is the engine's to report; a credit into
+/// a full tank is scaled by the fill scale (discarded, dissipated).
+fn settle_saturation_flow(actuation: Option<&Actuation>, params: &ControllerParams, scales: FlowScales, d: &mut Diagnostics) {
+    let tank = &params.tank;
+    if !(actuation.is_some_and(|a| a.settle) && tank.enabled) {
+        return;
+    }
+    let i = tank.tank_of(1);
+    let flow = -d.saturation_power;
+    d.tank_rate[i] += if flow > 0.0 { flow * scales.fill[i] } else { flow };
+    if flow >= 0.0 {
+        d.tank_fill[i] += flow;
+    } else {
+        d.tank_drain[i] += flow;
+    }
+}
+
+/// The observer's estimate and the collision flag into the record.
+fn record_observer(obs: &MomentumObserver, params: &ControllerParams, d: &mut Diagnostics) {
+    d.external_torque_estimate.copy_from(&obs.residual);
+    d.collision = params.collision.as_ref().is_some_and(|c| obs.residual.norm() > c.threshold);
 }
 
 /// Remembers what the next sample needs to settle this one.
@@ -708,8 +822,10 @@ fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage
     mem.q.copy_from_slice(q);
     mem.null_state.copy_from(&st.null_state);
     gemm_by_columns(&mut mem.pt, 1.0, &sh.zt, &sh.nmat, 0.0);
-    mem.tau_c.copy_from(&d.torque);
+    mem.tau_c.copy_from(&d.law_torque);
     mem.tau_c -= &sh.data.gravity_torque;
+    mem.tau_sat.copy_from(&d.torque);
+    mem.tau_sat -= &d.law_torque;
     mem.alpha = d.alpha;
     mem.dt = dt;
     mem.storage = storage;

@@ -79,6 +79,16 @@ pub struct Diagnostics {
     /// motion.
     pub target_power: [f64; 2],
     pub target_valve: [f64; 2],
+    /// The law's torque τ_law; `torque` is what the plant receives, τ_a, which differs only where
+    /// a torque limit is active.
+    pub law_torque: DVector<f64>,
+    /// q̇ᵀ(τ_a − τ_law) [W], and its integral since t = 0 [J] (see [`super::actuation`]).
+    pub saturation_power: f64,
+    pub saturation_energy: f64,
+    /// The momentum observer's estimate r of the external joint torque [N m] (zero without it),
+    /// and the collision flag ‖r‖ > threshold.
+    pub external_torque_estimate: DVector<f64>,
+    pub collision: bool,
 }
 
 impl Diagnostics {
@@ -126,6 +136,11 @@ impl Diagnostics {
             null_target_rate: DVector::zeros(n),
             target_power: [0.0; 2],
             target_valve: [1.0; 2],
+            law_torque: DVector::zeros(n),
+            saturation_power: 0.0,
+            saturation_energy: 0.0,
+            external_torque_estimate: DVector::zeros(n),
+            collision: false,
         }
     }
 
@@ -134,13 +149,19 @@ impl Diagnostics {
         let mut torque = std::mem::replace(&mut self.torque, DVector::zeros(0));
         let mut rate = std::mem::replace(&mut self.null_state_rate, DVector::zeros(0));
         let mut target_rate = std::mem::replace(&mut self.null_target_rate, DVector::zeros(0));
+        let mut law_torque = std::mem::replace(&mut self.law_torque, DVector::zeros(0));
+        let mut estimate = std::mem::replace(&mut self.external_torque_estimate, DVector::zeros(0));
         torque.copy_from(&other.torque);
         rate.copy_from(&other.null_state_rate);
         target_rate.copy_from(&other.null_target_rate);
+        law_torque.copy_from(&other.law_torque);
+        estimate.copy_from(&other.external_torque_estimate);
         *self = Diagnostics {
             torque,
             null_state_rate: rate,
             null_target_rate: target_rate,
+            law_torque,
+            external_torque_estimate: estimate,
             ..*other
         };
     }
@@ -175,6 +196,8 @@ impl Diagnostics {
             self.null_target_lag,
             self.target_power[0],
             self.target_power[1],
+            self.saturation_power,
+            self.saturation_energy,
         ];
         finite(&scalars)
             & finite(self.torque.as_slice())
@@ -183,6 +206,8 @@ impl Diagnostics {
             & finite(self.target_rate.as_slice())
             & finite(self.target_angular_rate.as_slice())
             & finite(self.target_quaternion_rate.coords.as_slice())
+            & finite(self.law_torque.as_slice())
+            & finite(self.external_torque_estimate.as_slice())
     }
 
     /// The first quantity of the record that is not a finite number, if any.
@@ -220,6 +245,12 @@ impl Diagnostics {
                     .all(|x| x.is_finite()),
             ),
             ("target power", (self.target_power[0] + self.target_power[1]).is_finite()),
+            ("law torque", self.law_torque.iter().all(|x| x.is_finite())),
+            ("saturation power", (self.saturation_power + self.saturation_energy).is_finite()),
+            (
+                "external torque estimate",
+                self.external_torque_estimate.iter().all(|x| x.is_finite()),
+            ),
         ];
         scalars.iter().find(|(_, ok)| !ok).map(|(what, _)| *what).or(Some("record"))
     }

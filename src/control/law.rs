@@ -304,8 +304,9 @@ impl<const R: usize> LawInput<'_, R> {
         let energy = st.tank.energy;
         let drain = |u: f64, i: usize| if u < 0.0 { scales.drain[i] } else { 1.0 };
         let route = tank.route_stiffness;
-        let sigma = if route { tank.valve(energy[t1]) * drain(p.u1, t1) } else { 1.0 };
-        let gamma = if route { tank.valve(energy[t2]) * drain(p.u2, t2) } else { 1.0 };
+        let (stiff1, stiff2) = (tank.stiffness_valve(energy[t1]), tank.stiffness_valve(energy[t2]));
+        let sigma = if route { stiff1 * drain(p.u1, t1) } else { 1.0 };
+        let gamma = if route { stiff2 * drain(p.u2, t2) } else { 1.0 };
         let alpha = tank.valve(energy[t2]) * drain(p.u3, t2);
         let beta = [tank.beta(0, energy[t1]), tank.beta(1, energy[t2])];
         let target = [
@@ -324,8 +325,8 @@ impl<const R: usize> LawInput<'_, R> {
         add(t1, beta[0] * p.diss1, beta[0] * p.diss1);
         add(t2, beta[1] * p.diss2, beta[1] * p.diss2);
         if route {
-            add(t1, tank.valve(energy[t1]) * p.u1, sigma * p.u1);
-            add(t2, tank.valve(energy[t2]) * p.u2, gamma * p.u2);
+            add(t1, stiff1 * p.u1, sigma * p.u1);
+            add(t2, stiff2 * p.u2, gamma * p.u2);
         }
         add(t2, tank.valve(energy[t2]) * p.u3, alpha * p.u3);
         if self.general.is_some() {

@@ -5,11 +5,15 @@
 //! - [`structure`](self) (private): the `(q, q̇)` part — J₁, Λ_x, Z, N, the velocities, τ_d.
 //! - [`law`](self) (private): the state part — errors, valves, tank flows, forces, torque.
 //! - [`sampling`](self) (private): the sampled controller's books of the previous period.
+//! - [`actuation`]: torque and torque-rate limits, settled through the tank.
+//! - [`observer`]: the momentum observer of the external joint torque.
 //! - [`Diagnostics`]: the record of an evaluation.
 
+pub mod actuation;
 mod controller;
 pub mod diagnostics;
 mod law;
+pub mod observer;
 pub mod orientation;
 pub mod params;
 pub mod profile;
@@ -22,11 +26,13 @@ pub mod tank;
 mod targets;
 pub mod trajectory;
 
+pub use actuation::{EffortLimits, JointValues, TorqueLimits};
 pub use controller::{ControlError, Controller};
 pub use diagnostics::Diagnostics;
+pub use observer::CollisionDetection;
 pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, PrimaryTask, SingularityParams, Stiffness, TaskFrame};
 pub use profile::Profile;
 pub use reaction::FaultReaction;
 pub use state::{ControllerState, FlowScales};
-pub use tank::{EnergyTank, TankError, TankLayout, TankParams};
+pub use tank::{EmptyTank, EnergyTank, TankError, TankLayout, TankParams};
 pub use trajectory::{Interpolation, JointTrajectory, JointWaypoint, PoseCommand, Trajectory, Waypoint};

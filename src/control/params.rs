@@ -1,5 +1,7 @@
 //! Parameters of the hierarchical impedance controller (serde, so scenes can embed them).
 
+use super::actuation::TorqueLimits;
+use super::observer::CollisionDetection;
 use super::profile::Profile;
 use super::tank::TankParams;
 use nalgebra::DMatrix;
@@ -267,6 +269,31 @@ pub struct ControllerParams {
     pub tank: TankParams,
     #[serde(default)]
     pub singularity: SingularityParams,
+    /// Torque and torque-rate limits of the actuators (default: none).
+    #[serde(default)]
+    pub limits: TorqueLimits,
+    /// K_O [1/s] of the momentum observer of the external joint torque (default: no observer).
+    #[serde(default)]
+    pub observer_gain: Option<f64>,
+    /// Collision detection on the observer's residual (needs `observer_gain`).
+    #[serde(default)]
+    pub collision: Option<CollisionDetection>,
+}
+
+impl Default for ControllerParams {
+    /// The default tasks (set the null-space target), tank and singularity handling; no limits,
+    /// no observer.
+    fn default() -> Self {
+        Self {
+            primary: PrimaryTask::default(),
+            null_space: NullSpaceTask::default(),
+            tank: TankParams::default(),
+            singularity: SingularityParams::default(),
+            limits: TorqueLimits::default(),
+            observer_gain: None,
+            collision: None,
+        }
+    }
 }
 
 /// A parameter that does not fit: the field (a path such as `primary.damping`) and the reason.
@@ -360,6 +387,17 @@ fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), ParamErr
         return Err(err(format!("{field}.weights"), "entries must be finite"));
     }
     let wd = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(w));
+    // The constant part on its own first, so that its own fault is named as its.
+    if (&kc - kc.transpose()).abs().max() > 1e-12 * (1.0 + kc.abs().max()) {
+        return Err(err(format!("{field}.constant"), "is not symmetric"));
+    }
+    let e = kc.clone().symmetric_eigenvalues().min();
+    if e < -1e-12 * (1.0 + kc.abs().max()) {
+        return Err(err(
+            format!("{field}.constant"),
+            format!("the rotational stiffness would have the eigenvalue {e:.3e} < 0"),
+        ));
+    }
     for k in [s.variable.min_value(), s.variable.max_value()] {
         let total = &kc + &wd * k;
         if (&total - total.transpose()).abs().max() > 1e-12 * (1.0 + total.abs().max()) {
@@ -389,6 +427,29 @@ impl ControllerParams {
         }
         if !(s.max_damping.is_finite() && s.max_damping >= 0.0) {
             return Err(err("singularity.max_damping", format!("{} must be ≥ 0", s.max_damping)));
+        }
+        self.limits.validate(n)?;
+        self.validate_observer()
+    }
+
+    fn validate_observer(&self) -> Result<(), ParamError> {
+        if let Some(k) = self.observer_gain {
+            crate::error::check_range("observer_gain", k, 0.0, crate::limits::MAX_RATE, " 1/s")?;
+            if k <= 0.0 {
+                return Err(err("observer_gain", format!("{k} must be > 0")));
+            }
+        }
+        if let Some(c) = &self.collision {
+            if self.observer_gain.is_none() {
+                return Err(err("collision", "collision detection needs the observer: set observer_gain"));
+            }
+            crate::error::check_range("collision.threshold", c.threshold, 0.0, crate::limits::MAX_GAIN, " N m")?;
+            if c.threshold <= 0.0 {
+                return Err(err("collision.threshold", format!("{} must be > 0", c.threshold)));
+            }
+            if let Some(r) = &c.reaction {
+                r.validate().map_err(|e| e.within("collision.reaction"))?;
+            }
         }
         Ok(())
     }

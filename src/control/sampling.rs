@@ -15,8 +15,10 @@ pub(crate) struct SampleMemory {
     pub null_state: DVector<f64>,
     /// Pᵀ = ZᵀN at the previous sample.
     pub pt: DMatrix<f64>,
-    /// τ_c = τ − g(q) held over the period.
+    /// τ_c = τ_law − g(q) of the law over the period, and τ_a − τ_law (the limits' part of the
+    /// held torque).
     pub tau_c: DVector<f64>,
+    pub tau_sat: DVector<f64>,
     /// α of the previous sample and the period length.
     pub alpha: f64,
     pub dt: f64,
@@ -33,6 +35,7 @@ impl SampleMemory {
             null_state: DVector::zeros(n),
             pt: DMatrix::zeros(n, n),
             tau_c: DVector::zeros(n),
+            tau_sat: DVector::zeros(n),
             alpha: 1.0,
             dt: 0.0,
             storage: 0.0,
@@ -79,5 +82,30 @@ impl SampleMemory {
             owed -= pay;
         }
         (delta - owed, owed)
+    }
+
+    /// Settles `moved = (τ_a − τ_law)ᵀΔq`, what the torque limits delivered over the period
+    /// beyond the law's plan: debited when positive (the null-space level's tank first, never
+    /// below S_min), credited when negative (up to S_max; the rest is dissipated). Returns the
+    /// part of a debit the tanks could not pay.
+    pub fn settle_saturation(&self, st: &mut ControllerState, params: &ControllerParams, moved: f64) -> f64 {
+        let tank = &params.tank;
+        let mut owed = moved;
+        for level in [1, 0] {
+            let e = &mut st.tank.energy[tank.tank_of(level)];
+            if owed > 0.0 {
+                let pay = owed.min((*e - tank.s_min).max(0.0));
+                *e -= pay;
+                owed -= pay;
+            } else if owed < 0.0 {
+                let take = (-owed).min((tank.s_max - *e).max(0.0));
+                *e += take;
+                owed += take;
+            }
+            if tank.count() == 1 {
+                break;
+            }
+        }
+        owed.max(0.0)
     }
 }

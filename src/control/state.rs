@@ -19,6 +19,12 @@ pub struct ControllerState {
     pub primary_orientation: Quaternion<f64>,
     /// The internal null-space target x̂₂d.
     pub null_target: DVector<f64>,
+    /// The torque applied over the last period, τ_a⁻ (the centre of the rate limit's window;
+    /// `g(q₀)` before the first period).
+    pub applied_torque: DVector<f64>,
+    /// Σ of the energy the torque limits moved, `∫ q̇ᵀ(τ_a − τ_law) dt` [J] (settled through the
+    /// tank when the limits' `settle` is on).
+    pub saturation_energy: f64,
 }
 
 impl ControllerState {
@@ -30,6 +36,8 @@ impl ControllerState {
         self.primary_target = other.primary_target;
         self.primary_orientation = other.primary_orientation;
         self.null_target.copy_from(&other.null_target);
+        self.applied_torque.copy_from(&other.applied_torque);
+        self.saturation_energy = other.saturation_energy;
     }
 
     pub(crate) fn first_non_finite(&self) -> Option<&'static str> {
@@ -41,6 +49,8 @@ impl ControllerState {
             & finite(target)
             & finite(self.primary_orientation.coords.as_slice())
             & finite(self.null_target.as_slice())
+            & finite(self.applied_torque.as_slice())
+            & self.saturation_energy.is_finite()
             && self.primary_orientation.norm() > 1e-6
         {
             return None;
@@ -61,6 +71,8 @@ impl ControllerState {
             Some("internal primary target")
         } else if !self.null_target.iter().all(|x| x.is_finite()) {
             Some("internal null-space target")
+        } else if !(self.applied_torque.iter().all(|x| x.is_finite()) && self.saturation_energy.is_finite()) {
+            Some("applied torque")
         } else {
             None
         }

@@ -17,6 +17,21 @@ pub enum TankLayout {
     PerLevel,
 }
 
+/// What the controller gives up as the tank runs low.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+pub enum EmptyTank {
+    /// The paper's behaviour: every valve (σ, γ, α, and the moving targets' α₁, α₂) closes over
+    /// the band above S_min — x̂₂ departs from x₂ and the stiffness falls back to its constant
+    /// part together, at the last moment.
+    #[default]
+    CloseValves,
+    /// The stiffness valves σ, γ close first and smoothly, over `width` J above the band
+    /// (a raised cosine on [S_min + band, S_min + band + width]): the variable stiffness is
+    /// scaled down gradually while the tank still has energy, and the band's energy is kept for
+    /// the projection (α) and the moving targets.
+    Taper { width: f64 },
+}
+
 /// Parameters of the energy tank.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -46,6 +61,9 @@ pub struct TankParams {
     /// controller is passive with respect to the work it actually did.
     #[serde(default = "yes")]
     pub debit_sampling: bool,
+    /// What is given up first as the tank runs low.
+    #[serde(default)]
+    pub empty: EmptyTank,
 }
 
 fn yes() -> bool {
@@ -64,6 +82,7 @@ impl Default for TankParams {
             kappa: [0.8, 0.8],
             route_stiffness: true,
             debit_sampling: true,
+            empty: EmptyTank::CloseValves,
         }
     }
 }
@@ -78,6 +97,24 @@ impl TankParams {
             1.0
         } else {
             0.5 * (1.0 - (std::f64::consts::PI * (s - self.s_min) / self.band).cos())
+        }
+    }
+
+    /// The valve of the stiffness variations (σ, γ before the step scaling): [`Self::valve`],
+    /// or with [`EmptyTank::Taper`] the raised cosine over `width` J above the band.
+    pub fn stiffness_valve(&self, s: f64) -> f64 {
+        match self.empty {
+            EmptyTank::CloseValves => self.valve(s),
+            EmptyTank::Taper { width } => {
+                let start = self.s_min + self.band;
+                if s <= start {
+                    0.0
+                } else if s >= start + width {
+                    1.0
+                } else {
+                    0.5 * (1.0 - (std::f64::consts::PI * (s - start) / width).cos())
+                }
+            }
         }
     }
 
@@ -143,6 +180,24 @@ impl TankParams {
         for k in self.kappa {
             if !(0.0..=1.0).contains(&k) {
                 return Err(bad("kappa", format!("{k} is not in [0, 1]")));
+            }
+        }
+        if let EmptyTank::Taper { width } = self.empty {
+            if !(width.is_finite() && width > 0.0) {
+                return Err(bad(
+                    "empty.width",
+                    format!("{} must be a finite energy > 0 J", crate::text::num(width)),
+                ));
+            }
+            if self.s_min + self.band + width >= self.s_max {
+                return Err(bad(
+                    "empty.width",
+                    format!(
+                        "s_min + band + width = {} J must stay below s_max = {} J",
+                        self.s_min + self.band + width,
+                        self.s_max
+                    ),
+                ));
             }
         }
         Ok(())

@@ -9,7 +9,7 @@
 //! the target holds still.
 
 use crate::error::{FieldError, check_range};
-use crate::limits::{MAX_POSITION, MAX_SAMPLES, MAX_TIME};
+use crate::limits::{MAX_POSITION, MAX_SAMPLES, MAX_TIME, MIN_WAYPOINT_GAP};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -226,8 +226,11 @@ impl Trajectory {
                 for (i, w) in points.iter().enumerate() {
                     let f = |x: &str| format!("points[{i}].{x}");
                     check_range(&f("t"), w.t, -MAX_TIME, MAX_TIME, " s")?;
-                    if i > 0 && w.t <= points[i - 1].t {
-                        return Err(FieldError::new(f("t"), "waypoint times must increase"));
+                    if i > 0 && w.t < points[i - 1].t + MIN_WAYPOINT_GAP {
+                        return Err(FieldError::new(
+                            f("t"),
+                            format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
+                        ));
                     }
                     if w.position.len() != position_len {
                         return Err(FieldError::new(
@@ -259,6 +262,12 @@ impl Trajectory {
                     check_range("center", x, -MAX_POSITION, MAX_POSITION, " m")?;
                 }
                 check_range("radius", *radius, 0.0, MAX_POSITION, " m")?;
+                if Vector3::from(*center).norm() + radius > MAX_POSITION {
+                    return Err(FieldError::new(
+                        "radius",
+                        format!("the circle leaves the workspace bound: |center| + radius must be ≤ {MAX_POSITION} m"),
+                    ));
+                }
                 let n = Vector3::from(*normal);
                 if !(n.iter().all(|x| x.is_finite() && x.abs() <= 1e6) && n.norm() > 1e-9) {
                     return Err(FieldError::new("normal", "must be a finite, non-zero direction"));
@@ -310,8 +319,11 @@ impl JointTrajectory {
         for (i, w) in points.iter().enumerate() {
             let f = |x: &str| format!("points[{i}].{x}");
             check_range(&f("t"), w.t, -MAX_TIME, MAX_TIME, " s")?;
-            if i > 0 && w.t <= points[i - 1].t {
-                return Err(FieldError::new(f("t"), "waypoint times must increase"));
+            if i > 0 && w.t < points[i - 1].t + MIN_WAYPOINT_GAP {
+                return Err(FieldError::new(
+                    f("t"),
+                    format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
+                ));
             }
             if w.q.len() != n {
                 return Err(FieldError::new(

@@ -5,7 +5,9 @@
 //! energy made), and closes the previous period's engine books,
 //! `ΔKE − τ_cᵀΔq − W_ext` with τ_c = τ − g(q) the held torque less gravity: what the plant's
 //! integrator, contact handling and model mismatch made or lost. The rest of the residual is the
-//! controller's own balance `ΔS_c + τ_cᵀΔq`. Allocation-free after [`EnergyLedger::new`].
+//! controller's own balance `ΔS_c + τ_cᵀΔq`. With the controller's momentum observer it also
+//! keeps the books a real robot can keep, from the estimate alone: `W_est = Σ r_kᵀΔq_k` and
+//! `S_o − S_o(0) − W_est`. Allocation-free after [`EnergyLedger::new`].
 
 use super::LedgerEntry;
 use crate::control::Diagnostics;
@@ -35,6 +37,8 @@ pub struct EnergyLedger {
     prev_tau_c: DVector<f64>,
     prev_work: f64,
     has_prev: bool,
+    /// Σ r_kᵀ(q_k − q_{k−1}) of the observer's estimate.
+    work_estimate: f64,
 }
 
 impl EnergyLedger {
@@ -49,6 +53,7 @@ impl EnergyLedger {
             prev_tau_c: DVector::zeros(n),
             prev_work: 0.0,
             has_prev: false,
+            work_estimate: 0.0,
         }
     }
 
@@ -57,11 +62,15 @@ impl EnergyLedger {
     pub fn book(&mut self, d: &Diagnostics, q: &[f64], held: &DVector<f64>, gravity: &DVector<f64>, period: &PeriodWork) -> LedgerEntry {
         let s0 = *self.initial_total_energy.get_or_insert(d.total_energy);
         if self.has_prev {
-            let mut work = 0.0;
+            let (mut work, mut estimate) = (0.0, 0.0);
             for i in 0..q.len() {
-                work += self.prev_tau_c[i] * (q[i] - self.prev_q[i]);
+                let dq = q[i] - self.prev_q[i];
+                work += self.prev_tau_c[i] * dq;
+                // r_k estimates the external torque of the period that just ended.
+                estimate += d.external_torque_estimate[i] * dq;
             }
             self.engine_residual += d.kinetic_energy - self.prev_kinetic - work - self.prev_work;
+            self.work_estimate += estimate;
         }
         let entry = LedgerEntry {
             external_work_push: self.work_push,
@@ -70,6 +79,8 @@ impl EnergyLedger {
             engine_residual: self.engine_residual,
             push_force: period.push_force,
             contact_force: period.contact_force,
+            external_work_estimate: self.work_estimate,
+            energy_residual_estimate: d.total_energy - s0 - self.work_estimate,
         };
         self.work_push += period.push;
         self.work_contact += period.contact;

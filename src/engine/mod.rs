@@ -32,6 +32,11 @@ pub struct LedgerEntry {
     /// Total push and contact force on the arm over the period [N].
     pub push_force: Vector3<f64>,
     pub contact_force: Vector3<f64>,
+    /// The books a real robot can keep, from the momentum observer's estimate r instead of the
+    /// engine's truth (zero without an observer): `W_est = Σ r_kᵀ(q_k − q_{k−1})` and
+    /// `S_o(t) − S_o(0) − W_est(t)` [J].
+    pub external_work_estimate: f64,
+    pub energy_residual_estimate: f64,
 }
 
 impl LedgerEntry {
@@ -42,6 +47,8 @@ impl LedgerEntry {
         engine_residual: 0.0,
         push_force: Vector3::new(0.0, 0.0, 0.0),
         contact_force: Vector3::new(0.0, 0.0, 0.0),
+        external_work_estimate: 0.0,
+        energy_residual_estimate: 0.0,
     };
 
     /// The controller's part of the residual, `ΔS_c + τ_cᵀΔq` summed [J].
@@ -59,6 +66,9 @@ pub struct Sample {
     pub qd: DVector<f64>,
     pub control: Diagnostics,
     pub ledger: LedgerEntry,
+    /// The true external joint torque of the period [N m]: the engine's pushes and contacts
+    /// (`Σ J_pᵀ f`; the reference engine's constant τ_ext).
+    pub tau_ext: DVector<f64>,
     /// The controller had failed and the arm was under its safe reaction.
     pub fault: bool,
 }
@@ -71,6 +81,7 @@ impl Sample {
             qd: DVector::zeros(n),
             control: Diagnostics::zeros(n),
             ledger: LedgerEntry::ZERO,
+            tau_ext: DVector::zeros(n),
             fault: false,
         }
     }
@@ -82,7 +93,7 @@ impl Sample {
 
     /// The first quantity of the sample that is not finite, naming what diverged.
     pub fn first_non_finite(&self) -> Option<String> {
-        for (what, v) in [("q", &self.q), ("qd", &self.qd)] {
+        for (what, v) in [("q", &self.q), ("qd", &self.qd), ("external torque", &self.tau_ext)] {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Some(format!("the engine's {what}[{i}] became {}", v[i]));
             }
@@ -91,7 +102,14 @@ impl Sample {
             return Some(format!("the controller's {what} became non-finite"));
         }
         let l = &self.ledger;
-        let sums = [l.external_work_push, l.external_work_contact, l.energy_residual, l.engine_residual];
+        let sums = [
+            l.external_work_push,
+            l.external_work_contact,
+            l.energy_residual,
+            l.engine_residual,
+            l.external_work_estimate,
+            l.energy_residual_estimate,
+        ];
         if !sums
             .iter()
             .chain(l.push_force.iter())

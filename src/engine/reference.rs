@@ -1,10 +1,20 @@
 //! The reference engine: classical RK4 on the model's own dynamics with the controller inside
-//! every stage. The ODE state is (q, q̇, x̂₂, S_t), so the only error is integration error;
-//! passivity is checked against it to integration precision. There is no external work
-//! (`W_ext = 0`): the ledger's residual is `S_o(t) − S_o(0)` and the engine's part is zero.
+//! every stage. The ODE state is (q, q̇, x̂₂, S_t, the internal targets), so the only error is
+//! integration error; passivity is checked against it to integration precision. There is no
+//! external work (`W_ext = 0`): the ledger's residual is `S_o(t) − S_o(0)` and the engine's part
+//! is zero.
+//!
+//! Integration error can itself make energy where a step does not resolve the motion (a target
+//! trajectory faster than the step, a kink of a piecewise-linear one inside a step). For a
+//! controller that is passive by design (tank on, stiffness routed through it, limits settled),
+//! every step is therefore checked: if S_o at its end exceeds S_o at its start by more than
+//! the tolerance ([`PASSIVITY_TOLERANCE`], 1e-12 J, plus 1e-13 of |S_o|) plus the external work and the unpaid energy of the step, the step is
+//! redone as two half steps, recursively (down to dt/2⁶); what a step of dt/64 still makes is
+//! debited from the tank (and is unpaid energy where the tank cannot pay), so that S_o never
+//! rises from one step to the next by more than the tolerance.
 
 use super::Sample;
-use crate::control::{ControlError, Controller, ControllerState, FlowScales};
+use crate::control::{ControlError, Controller, ControllerState, Diagnostics, FlowScales};
 use nalgebra::{DVector, Quaternion, UnitQuaternion, Vector3};
 
 /// RK4 integration of plant and controller together.
@@ -31,8 +41,44 @@ pub struct ReferenceSimulator {
     kp: [Vector3<f64>; 4],
     kr: [Quaternion<f64>; 4],
     kn: [DVector<f64>; 4],
+    /// Stage torques applied to the plant, and the stage powers of the torque limits.
+    kt: [DVector<f64>; 4],
+    ksat: [f64; 4],
+    /// The torque applied over the last step (its RK4 average) and the step, for the observer,
+    /// and the dynamics at the step's start it reads.
+    held: DVector<f64>,
+    held_dt: f64,
+    observer_data: Option<crate::model::Data>,
+    /// The first stage of the first attempt of the current step (the record), its S_o, and the
+    /// external work and unpaid energy of the current (sub)step.
+    first: Diagnostics,
+    first_pending: bool,
+    start_energy: f64,
+    step_work: f64,
+    /// The (sub)step start of each refinement depth.
+    saved: Vec<Saved>,
     /// Steps in which the tank flows had to be scaled to keep the tank in range.
     pub limited_steps: usize,
+    /// Steps redone in halves because they made energy, and the energy debited from the tank
+    /// for what a step of dt/64 still made [J].
+    pub refined_steps: usize,
+    pub guard_debit: f64,
+}
+
+/// Bound on what one step may add to S_o beyond its external work and unpaid energy: this many
+/// joules plus [`PASSIVITY_TOLERANCE_RELATIVE`] of |S_o| (rounding).
+pub const PASSIVITY_TOLERANCE: f64 = 1e-12;
+pub const PASSIVITY_TOLERANCE_RELATIVE: f64 = 1e-13;
+/// Refinement depth: a step that makes energy is halved down to dt/2⁶.
+const MAX_DEPTH: usize = 6;
+
+/// The integrated state at a (sub)step's start.
+#[derive(Clone, Debug)]
+struct Saved {
+    t: f64,
+    q: DVector<f64>,
+    qd: DVector<f64>,
+    state: ControllerState,
 }
 
 impl ReferenceSimulator {
@@ -69,7 +115,29 @@ impl ReferenceSimulator {
             kp: [Vector3::zeros(); 4],
             kr: [Quaternion::new(0.0, 0.0, 0.0, 0.0); 4],
             kn: [z(), z(), z(), z()],
+            kt: [z(), z(), z(), z()],
+            ksat: [0.0; 4],
+            held: controller.state().applied_torque.clone(),
+            held_dt: 0.0,
+            observer_data: controller
+                .params()
+                .observer_gain
+                .map(|_| crate::model::Data::new(controller.model())),
+            first: Diagnostics::zeros(n),
+            first_pending: false,
+            start_energy: 0.0,
+            step_work: 0.0,
+            saved: (0..=MAX_DEPTH)
+                .map(|_| Saved {
+                    t: 0.0,
+                    q: z(),
+                    qd: z(),
+                    state: controller.state().clone(),
+                })
+                .collect(),
             limited_steps: 0,
+            refined_steps: 0,
+            guard_debit: 0.0,
             controller,
         })
     }
@@ -109,6 +177,7 @@ impl ReferenceSimulator {
     fn book_sample(&mut self) {
         self.sample.q.copy_from(&self.q);
         self.sample.qd.copy_from(&self.qd);
+        self.sample.tau_ext.copy_from(&self.tau_ext);
         let s0 = *self.initial_total_energy.get_or_insert(self.sample.control.total_energy);
         self.sample.ledger.energy_residual = self.sample.control.total_energy - s0;
     }
@@ -142,8 +211,13 @@ impl ReferenceSimulator {
             self.kp[s] = d.target_rate;
             self.kr[s] = d.target_quaternion_rate;
             self.kn[s].copy_from(&d.null_target_rate);
+            self.kt[s].copy_from(&d.torque);
+            self.ksat[s] = d.saturation_power;
             if s == 0 {
-                self.sample.control.copy_from(d);
+                self.start_energy = d.total_energy;
+                if self.first_pending {
+                    self.first.copy_from(d);
+                }
             }
             self.kq[s].copy_from(&self.stage_qd);
             self.controller.plant_acceleration(Some(self.tau_ext.as_slice()), &mut self.kqd[s]);
@@ -159,18 +233,65 @@ impl ReferenceSimulator {
     /// One RK4 step of length `dt`; returns the record of the state at the step's start. If the
     /// step would take a tank out of `[S_min, S_max]`, the offending flows are scaled down for
     /// this step (bisection; scale 0 always succeeds, because with no outflow — or no inflow —
-    /// the tank cannot cross the bound). On `Err` nothing changes.
+    /// the tank cannot cross the bound). A step that makes energy is refined (see the module).
+    /// On `Err` nothing changes.
     pub fn step(&mut self, dt: f64) -> Result<&Sample, ControlError> {
         if !(dt.is_finite() && dt > 0.0 && dt <= crate::limits::MAX_CONTROL_DT) {
             return Err(ControlError::TimeStep { dt });
         }
+        let t0 = self.t;
+        self.save(0);
+        self.controller.set_window_dt(dt);
+        self.observe_external_torque();
+        self.first_pending = true;
+        self.held.fill(0.0);
+        let result = if self.controller.passive_by_design() {
+            self.checked_step(dt, 0)
+        } else {
+            self.advance(dt)
+        };
+        if let Err(e) = result {
+            self.restore(0);
+            return Err(e);
+        }
+        // The record is the state at the step's start (stage 0 of the first attempt).
+        self.finish_step(t0, dt);
+        Ok(&self.sample)
+    }
+
+    /// The controller's momentum observer at the step's start, on the torque held over the
+    /// last step (the RK4 average of its stage torques, which integrates as the plant saw it to
+    /// the method's order); the step's first stage records the estimate.
+    fn observe_external_torque(&mut self) {
+        let Some(data) = self.observer_data.as_mut() else { return };
+        crate::model::dynamics::compute_all_terms(self.controller.model(), data, self.q.as_slice(), self.qd.as_slice());
+        self.controller
+            .observe_external_torque(data, self.qd.as_slice(), &self.held, self.held_dt);
+    }
+
+    /// Books the record of the step that started at `t0` and took `dt`.
+    fn finish_step(&mut self, t0: f64, dt: f64) {
+        self.sample.control.copy_from(&self.first);
+        self.sample.q.copy_from(&self.saved[0].q);
+        self.sample.qd.copy_from(&self.saved[0].qd);
+        self.sample.tau_ext.copy_from(&self.tau_ext);
+        let s0 = *self.initial_total_energy.get_or_insert(self.sample.control.total_energy);
+        self.sample.ledger.energy_residual = self.sample.control.total_energy - s0;
+        self.controller.state_mut().applied_torque.copy_from(&self.sample.control.torque);
+        self.held /= dt;
+        self.held_dt = dt;
+        self.t = t0 + dt;
+    }
+
+    /// One attempt at a (sub)step of `h`: RK4, the tank scaling, the commit.
+    fn advance(&mut self, h: f64) -> Result<(), ControlError> {
         let tp = self.controller.tank_params().clone();
         let count = if tp.enabled { tp.count() } else { 0 };
-        self.rk4(dt, FlowScales::ONE)?;
+        self.rk4(h, FlowScales::ONE)?;
         // Which bound each tank would cross at unit scales: −1 below S_min, +1 above S_max.
         let mut crossing = [0i8; 2];
         for (i, c) in crossing.iter_mut().enumerate().take(count) {
-            let e = self.tank_after(dt, i);
+            let e = self.tank_after(h, i);
             *c = if e < tp.s_min {
                 -1
             } else if e > tp.s_max {
@@ -192,28 +313,101 @@ impl ReferenceSimulator {
                 }
                 sc
             };
-            let in_range = |sim: &Self| (0..count).all(|i| (tp.s_min..=tp.s_max).contains(&sim.tank_after(dt, i)));
+            let in_range = |sim: &Self| (0..count).all(|i| (tp.s_min..=tp.s_max).contains(&sim.tank_after(h, i)));
             // The largest scale in [0, 1] that keeps every tank in range (to 2⁻³⁰).
             let (mut lo, mut hi) = (0.0, 1.0);
             for _ in 0..30 {
                 let mid = 0.5 * (lo + hi);
-                self.rk4(dt, scales_for(mid))?;
+                self.rk4(h, scales_for(mid))?;
                 if in_range(self) { lo = mid } else { hi = mid }
             }
-            self.rk4(dt, scales_for(lo))?;
+            self.rk4(h, scales_for(lo))?;
         }
-        // The record is the state at the step's start (stage 0 of the last pass).
-        self.book_sample();
-        self.commit(dt, count, &tp);
-        Ok(&self.sample)
+        self.commit(h, count, &tp);
+        // The record is stage 0 of the last pass of the first attempt.
+        self.first_pending = false;
+        Ok(())
+    }
+
+    /// [`Self::advance`], redone in halves while it makes energy (see the module).
+    fn checked_step(&mut self, h: f64, depth: usize) -> Result<(), ControlError> {
+        self.save(depth);
+        let unpaid0 = self.controller.state().unpaid_energy;
+        self.advance(h)?;
+        let start = self.start_energy;
+        let excess = self.end_energy()? - start - self.step_work - (self.controller.state().unpaid_energy - unpaid0);
+        if excess <= PASSIVITY_TOLERANCE + PASSIVITY_TOLERANCE_RELATIVE * start.abs() {
+            return Ok(());
+        }
+        if depth == MAX_DEPTH {
+            self.debit(excess);
+            return Ok(());
+        }
+        if depth == 0 {
+            self.refined_steps += 1;
+        }
+        self.restore(depth);
+        self.held_remove_last(h);
+        self.checked_step(0.5 * h, depth + 1)?;
+        self.checked_step(0.5 * h, depth + 1)
+    }
+
+    /// S_o at the current (end) state.
+    fn end_energy(&mut self) -> Result<f64, ControlError> {
+        self.stage_state.copy_from(self.controller.state());
+        let d = self
+            .controller
+            .evaluate(self.t, self.q.as_slice(), self.qd.as_slice(), &self.stage_state, FlowScales::ONE)?;
+        Ok(d.total_energy)
+    }
+
+    /// Debits what a finest step still made from the tanks (the null-space level's first, never
+    /// below S_min); the rest is unpaid.
+    fn debit(&mut self, excess: f64) {
+        let tp = self.controller.tank_params().clone();
+        let st = self.controller.state_mut();
+        let mut owed = excess;
+        for level in [1, 0] {
+            let e = &mut st.tank.energy[tp.tank_of(level)];
+            let pay = owed.min((*e - tp.s_min).max(0.0));
+            *e -= pay;
+            owed -= pay;
+        }
+        st.unpaid_energy += owed;
+        self.guard_debit += excess - owed;
+    }
+
+    fn save(&mut self, depth: usize) {
+        let s = &mut self.saved[depth];
+        s.t = self.t;
+        s.q.copy_from(&self.q);
+        s.qd.copy_from(&self.qd);
+        s.state.copy_from(self.controller.state());
+    }
+
+    fn restore(&mut self, depth: usize) {
+        let s = &self.saved[depth];
+        self.t = s.t;
+        self.q.copy_from(&s.q);
+        self.qd.copy_from(&s.qd);
+        self.controller.state_mut().copy_from(&s.state);
+    }
+
+    /// Takes back the held-torque share of a (sub)step of `h` that is redone.
+    fn held_remove_last(&mut self, h: f64) {
+        for (s, w) in [1.0, 2.0, 2.0, 1.0].into_iter().enumerate() {
+            self.held.axpy(-h * w / 6.0, &self.kt[s], 1.0);
+        }
     }
 
     /// y ← y + dt/6 (k1 + 2k2 + 2k3 + k4); the tanks land in range up to rounding, which the
     /// clamp removes.
     fn commit(&mut self, dt: f64, count: usize, tp: &crate::control::TankParams) {
         let w = [1.0, 2.0, 2.0, 1.0];
+        self.step_work = 0.0;
         for s in 0..4 {
             let h = dt / 6.0 * w[s];
+            self.step_work += h * self.kq[s].dot(&self.tau_ext);
             self.q.axpy(h, &self.kq[s], 1.0);
             self.qd.axpy(h, &self.kqd[s], 1.0);
             let st = self.controller.state_mut();
@@ -221,11 +415,19 @@ impl ReferenceSimulator {
             st.primary_target += self.kp[s] * h;
             st.primary_orientation += self.kr[s] * h;
             st.null_target.axpy(h, &self.kn[s], 1.0);
+            self.held.axpy(h, &self.kt[s], 1.0);
         }
         let st = self.controller.state_mut();
         st.primary_orientation = *UnitQuaternion::from_quaternion(st.primary_orientation).quaternion();
+        st.saturation_energy += dt / 6.0 * (self.ksat[0] + 2.0 * self.ksat[1] + 2.0 * self.ksat[2] + self.ksat[3]);
+        let settles = self.controller.settles_saturation();
         for i in 0..count {
             let e = self.tank_after(dt, i);
+            // A settlement the tank cannot pay even with every valve closed (the limits' flow
+            // cannot be refused) is unpaid energy.
+            if settles && e < tp.s_min {
+                self.controller.state_mut().unpaid_energy += tp.s_min - e;
+            }
             self.controller.state_mut().tank.energy[i] = e.clamp(tp.s_min, tp.s_max);
         }
         self.t += dt;

@@ -21,6 +21,10 @@ pub enum When {
     Rotations,
     /// Runs with moving targets (a trajectory on either level).
     MovingTargets,
+    /// Runs with torque or torque-rate limits.
+    Limits,
+    /// Runs with the momentum observer.
+    Observer,
 }
 
 /// One output column.
@@ -38,6 +42,8 @@ pub struct Column {
 pub struct RunFeatures {
     pub rotations: bool,
     pub moving_targets: bool,
+    pub limits: bool,
+    pub observer: bool,
 }
 
 impl When {
@@ -46,6 +52,8 @@ impl When {
             When::Always => true,
             When::Rotations => f.rotations,
             When::MovingTargets => f.moving_targets,
+            When::Limits => f.limits,
+            When::Observer => f.observer,
         }
     }
 }
@@ -71,12 +79,16 @@ const fn scalar_when(when: When, name: &'static str, unit: &'static str, meaning
 }
 
 const fn per_joint(name: &'static str, unit: &'static str, meaning: &'static str, f: fn(&Sample, usize) -> f64) -> Column {
+    per_joint_when(When::Always, name, unit, meaning, f)
+}
+
+const fn per_joint_when(when: When, name: &'static str, unit: &'static str, meaning: &'static str, f: fn(&Sample, usize) -> f64) -> Column {
     Column {
         name,
         unit,
         meaning,
         values: Values::PerJoint(f),
-        when: When::Always,
+        when,
     }
 }
 
@@ -189,9 +201,81 @@ pub static COLUMNS: &[Column] = &[
         "‖q_d − x̂₂d‖: the internal joint target's lag",
         |s| s.control.null_target_lag,
     ),
+    scalar_when(
+        When::Limits,
+        "saturation_energy",
+        "J",
+        "∫ q̇ᵀ(τ_a − τ_law) dt: the energy the torque limits moved (settled through the tank)",
+        |s| s.control.saturation_energy,
+    ),
+    scalar_when(
+        When::Limits,
+        "limited_joints",
+        "",
+        "how many joints are held at a torque or rate limit (τ_a ≠ τ_law)",
+        |s| {
+            s.control
+                .torque
+                .iter()
+                .zip(s.control.law_torque.iter())
+                .filter(|(a, l)| a != l)
+                .count() as f64
+        },
+    ),
+    scalar_when(
+        When::Observer,
+        "collision",
+        "",
+        "1 while ‖r‖ of the momentum observer is above the collision threshold",
+        |s| s.control.collision as u8 as f64,
+    ),
+    scalar_when(
+        When::Observer,
+        "external_work_estimate",
+        "J",
+        "W_est = Σ r_kᵀΔq_k: the port work from the observer's estimate",
+        |s| s.ledger.external_work_estimate,
+    ),
+    scalar_when(
+        When::Observer,
+        "energy_residual_estimate",
+        "J",
+        "S_o(t) − S_o(0) − W_est(t): the books a real robot can keep",
+        |s| s.ledger.energy_residual_estimate,
+    ),
     per_joint("q", "rad", "joint position", |s, i| s.q[i]),
     per_joint("qd", "rad/s", "joint velocity", |s, i| s.qd[i]),
-    per_joint("tau", "N m", "joint torque commanded", |s, i| s.control.torque[i]),
+    per_joint("tau", "N m", "joint torque commanded by the law, τ_law", |s, i| {
+        s.control.law_torque[i]
+    }),
+    per_joint_when(
+        When::Limits,
+        "tau_applied",
+        "N m",
+        "joint torque applied, τ_a (within the torque and rate limits)",
+        |s, i| s.control.torque[i],
+    ),
+    per_joint_when(
+        When::Limits,
+        "limited",
+        "",
+        "1 where the joint's torque is held at a limit (τ_a ≠ τ_law)",
+        |s, i| (s.control.torque[i] != s.control.law_torque[i]) as u8 as f64,
+    ),
+    per_joint_when(
+        When::Observer,
+        "tau_ext",
+        "N m",
+        "true external joint torque of the period (the engine's pushes and contacts)",
+        |s, i| s.tau_ext[i],
+    ),
+    per_joint_when(
+        When::Observer,
+        "tau_ext_est",
+        "N m",
+        "the momentum observer's estimate r of the external joint torque (from the samples up to t)",
+        |s, i| s.control.external_torque_estimate[i],
+    ),
 ];
 
 /// The column called `name`.
@@ -221,6 +305,8 @@ pub fn markdown_table() -> String {
             When::Always => "",
             When::Rotations => " (tasks with rotations)",
             When::MovingTargets => " (moving targets)",
+            When::Limits => " (torque limits)",
+            When::Observer => " (momentum observer)",
         };
         out.push_str(&format!(
             "| `{name}` | {} | {}{when} |\n",

@@ -114,6 +114,14 @@ fn panels(kind: FigureKind) -> Vec<Panel> {
                 dashed("null", "null_stiffness"),
             ),
         ],
+        FigureKind::Saturation => vec![
+            single("energy moved by the limits ∫q̇ᵀ(τ_a − τ_law)dt", "J", "saturation_energy"),
+            single("residual S_o − S_o(0) − W_ext", "J", "energy_residual"),
+            single("tank energy S_t", "J", "tank_energy"),
+            single("primary error ‖x₁ − x₁d‖", "m", "primary_error"),
+            single("joints held at a limit", "", "limited_joints"),
+            single("unpaid energy", "J", "unpaid_energy"),
+        ],
         FigureKind::Stiffness => vec![
             pair(
                 "primary stiffness (dashed: desired)",
@@ -253,7 +261,12 @@ impl FigureData {
         if !lo.is_finite() {
             (lo, hi) = (0.0, 1.0);
         }
-        let pad = ((hi - lo) * 0.05).max(1e-9);
+        // A flat series gets a readable range around its value.
+        let pad = if hi - lo > 1e-12 * (1.0 + hi.abs().max(lo.abs())) {
+            (hi - lo) * 0.05
+        } else {
+            0.1 * lo.abs().max(1.0)
+        };
         let mut chart = ChartBuilder::on(area)
             .caption(panel.title, ("sans-serif", 20))
             .margin(10)

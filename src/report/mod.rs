@@ -33,6 +33,9 @@ pub enum FigureKind {
     Stiffness,
     /// Interaction: push and contact forces, port work, S_o against S_o(0) + W_ext, residual.
     Interaction,
+    /// Torque limits: the energy they moved, the residual S_o − S_o(0) − W_ext, the tank, the
+    /// primary error.
+    Saturation,
 }
 
 /// What every variant of a run shares.

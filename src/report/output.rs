@@ -6,6 +6,39 @@
 
 use crate::text::path as shown;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// The staging folders (and the `--out` folders made for them) of the outputs being written
+/// now, so that a program interrupted by a signal can remove them ([`remove_unfinished`]).
+static UNFINISHED: Mutex<Vec<(PathBuf, Vec<PathBuf>)>> = Mutex::new(Vec::new());
+
+/// Removes the staging folders of every output still being written, and the `--out` folders
+/// made for them if empty: for a signal handler, before the program exits (a killed run then
+/// leaves nothing behind either).
+pub fn remove_unfinished() {
+    let list = match UNFINISHED.lock() {
+        Ok(mut l) => std::mem::take(&mut *l),
+        Err(p) => std::mem::take(&mut *p.into_inner()),
+    };
+    for (staging, created) in list {
+        let _ = std::fs::remove_dir_all(&staging);
+        for d in &created {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+}
+
+fn register(staging: &Path, created: &[PathBuf]) {
+    if let Ok(mut l) = UNFINISHED.lock() {
+        l.push((staging.to_path_buf(), created.to_vec()));
+    }
+}
+
+fn unregister(staging: &Path) {
+    if let Ok(mut l) = UNFINISHED.lock() {
+        l.retain(|(s, _)| s != staging);
+    }
+}
 
 /// The file every output folder of this crate carries.
 pub const MARKER: &str = ".passive-impedance-output";
@@ -79,6 +112,7 @@ impl Staging {
             .prefix(".staging-")
             .tempdir_in(out)
             .map_err(|e| err(out, format!("cannot create a staging folder: {e}")))?;
+        register(dir.path(), &created);
         Ok(Self {
             dir: Some(dir),
             dest,
@@ -95,6 +129,7 @@ impl Staging {
     /// output of this crate there.
     pub fn commit(mut self) -> Result<PathBuf, OutputError> {
         let dir = self.dir.take().expect("committed once");
+        unregister(dir.path());
         std::fs::write(
             dir.path().join(MARKER),
             "written by passive-impedance; this folder is replaced by the next run\n",
@@ -128,6 +163,9 @@ impl Drop for Staging {
     fn drop(&mut self) {
         // Not committed: the staging folder goes with its TempDir, and the folders made for
         // `--out` (only if still empty).
+        if let Some(d) = &self.dir {
+            unregister(d.path());
+        }
         drop(self.dir.take());
         for d in &self.created {
             let _ = std::fs::remove_dir(d);

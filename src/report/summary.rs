@@ -78,6 +78,21 @@ pub struct Summary {
     /// Energy the tank owed but could not pay, over the run [J]; the controller's part of the
     /// energy made over any interval is at most this.
     pub unpaid_energy: f64,
+    /// With torque limits: the energy they moved over the run (settled through the tank unless
+    /// `settle` is off) [J], and the share of the periods in which any joint was limited.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub saturation_energy: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limited_fraction: Option<f64>,
+    /// With the momentum observer: its gain K_O [1/s], and the energy made over any interval by
+    /// the books kept from its estimate, `S_o − S_o(0) − W_est` [J].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub observer_gain: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_residual_estimate_window: Option<f64>,
+    /// The first time the collision flag fired [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision_at: Option<f64>,
 }
 
 /// Builds a [`Summary`] from samples as they come.
@@ -90,6 +105,9 @@ pub struct SummaryBuilder {
     residual: MaxRise,
     engine: MaxRise,
     controller: MaxRise,
+    estimate: MaxRise,
+    samples: usize,
+    limited_samples: usize,
 }
 
 impl SummaryBuilder {
@@ -123,6 +141,11 @@ impl SummaryBuilder {
                 max_engine_residual_window: 0.0,
                 max_controller_residual_window: 0.0,
                 unpaid_energy: 0.0,
+                saturation_energy: None,
+                limited_fraction: None,
+                observer_gain: None,
+                max_residual_estimate_window: None,
+                collision_at: None,
             },
             empty_level,
             prev_total: None,
@@ -130,7 +153,24 @@ impl SummaryBuilder {
             residual: MaxRise::default(),
             engine: MaxRise::default(),
             controller: MaxRise::default(),
+            estimate: MaxRise::default(),
+            samples: 0,
+            limited_samples: 0,
         }
+    }
+
+    /// A run with torque limits and/or the momentum observer of gain `observer_gain`: their
+    /// figures are added to the summary.
+    pub fn with_features(mut self, limits: bool, observer_gain: Option<f64>) -> Self {
+        if limits {
+            self.s.saturation_energy = Some(0.0);
+            self.s.limited_fraction = Some(0.0);
+        }
+        if observer_gain.is_some() {
+            self.s.observer_gain = observer_gain;
+            self.s.max_residual_estimate_window = Some(0.0);
+        }
+        self
     }
 
     /// Takes one sample into account.
@@ -165,6 +205,17 @@ impl SummaryBuilder {
         self.engine.push(l.engine_residual);
         self.controller.push(l.energy_residual - l.engine_residual);
         s.unpaid_energy = d.unpaid_energy;
+        self.samples += 1;
+        if s.saturation_energy.is_some() {
+            s.saturation_energy = Some(d.saturation_energy);
+            self.limited_samples += (d.torque != d.law_torque) as usize;
+        }
+        if s.observer_gain.is_some() {
+            self.estimate.push(l.energy_residual_estimate);
+            if d.collision && s.collision_at.is_none() {
+                s.collision_at = Some(d.t);
+            }
+        }
     }
 
     /// The summary of a run of `steps` periods in `wall_seconds`.
@@ -177,6 +228,12 @@ impl SummaryBuilder {
         s.max_residual_window = self.residual.value();
         s.max_engine_residual_window = self.engine.value();
         s.max_controller_residual_window = self.controller.value();
+        if s.limited_fraction.is_some() {
+            s.limited_fraction = Some(self.limited_samples as f64 / self.samples.max(1) as f64);
+        }
+        if s.max_residual_estimate_window.is_some() {
+            s.max_residual_estimate_window = Some(self.estimate.value());
+        }
         self.s
     }
 }

@@ -10,7 +10,7 @@ pub mod run;
 pub mod spans;
 mod validate;
 
-use crate::control::{ControllerParams, FaultReaction, Profile, TankLayout};
+use crate::control::{ControllerParams, EmptyTank, FaultReaction, Profile, TankLayout};
 use crate::engine::push::{Push, PushTrain, ResolvedPush};
 use crate::engine::scenery::{ArmOptions, Obstacle};
 use crate::model::RobotModel;
@@ -109,6 +109,19 @@ pub struct TankOverride {
     pub route_stiffness: Option<bool>,
     #[serde(default)]
     pub layout: Option<TankLayout>,
+    #[serde(default)]
+    pub empty: Option<EmptyTank>,
+}
+
+/// Changes a variant makes to the scene's torque limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsOverride {
+    /// `false` removes the limits.
+    #[serde(default)]
+    pub enabled: Option<bool>,
+    #[serde(default)]
+    pub settle: Option<bool>,
 }
 
 /// One run of the scene with some parameters changed.
@@ -126,6 +139,8 @@ pub struct Variant {
     /// Replaces the variable part of the null-space stiffness.
     #[serde(default)]
     pub null_variable: Option<Profile>,
+    #[serde(default)]
+    pub limits: LimitsOverride,
 }
 
 /// A scene as written in its RON file.

@@ -42,6 +42,8 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
         features: RunFeatures {
             rotations: scene.variants.iter().any(|v| v.params.primary.has_rotation()),
             moving_targets: scene.variants.iter().any(|v| v.params.has_moving_targets()),
+            limits: scene.variants.iter().any(|v| v.params.limits.any()),
+            observer: scene.variants.iter().any(|v| v.params.observer_gain.is_some()),
         },
         samples,
     }
@@ -58,7 +60,8 @@ pub fn run(scene: &LoadedScene, sink: &mut dyn RunSink) -> Result<Vec<Summary>, 
         };
         sink.begin_variant(&info).map_err(|e| output_error(scene, e))?;
         let tank = &v.params.tank;
-        let mut summary = SummaryBuilder::new(&v.name, &v.label, tank.enabled, tank.s_min + tank.band);
+        let mut summary = SummaryBuilder::new(&v.name, &v.label, tank.enabled, tank.s_min + tank.band)
+            .with_features(v.params.limits.any(), v.params.observer_gain);
         let started = std::time::Instant::now();
         let limited = match scene.scene.engine {
             Engine::Reference => run_reference(scene, v, sink, &mut summary)?,
@@ -168,7 +171,8 @@ fn run_rapier(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summ
                 format!("diverged: {}", s.first_non_finite().unwrap_or_default()),
             ));
         }
-        if let Some(f) = &arm.fault {
+        // A detected collision is not a failure: the arm is under its collision reaction.
+        if let Some(f) = arm.fault.as_ref().filter(|f| !matches!(f.error, ControlError::Collision { .. })) {
             return Err(fault(scene, v, f.t, describe(&f.error)));
         }
         feed(scene, v, sink, summary, s)?;

@@ -52,6 +52,7 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
     let (q0, qd0) = initial_state(&loc, &scene, &model)?;
     let base = controller_in_si(&scene, &model);
     base.validate(n).map_err(|e| loc.nested("controller", e))?;
+    check_gains_against_dt(&loc, &base, scene.dt)?;
     let variants = resolve_variants(&loc, &scene, &base, n)?;
     check_controller_at_start(&loc, &scene.robot, path, &model, &variants, &q0, &qd0)?;
     let pushes = match &scene.engine {
@@ -101,6 +102,28 @@ fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotMode
             }
         }
     }
+}
+
+/// The first-order gains a control period must resolve: ρ·dt ≤ [`MAX_GAIN_TIMES_DT`] (an
+/// explicit step is unstable beyond about 2).
+fn check_gains_against_dt(loc: &Locator, p: &crate::control::ControllerParams, dt: f64) -> Result<(), SceneError> {
+    for (field, gain) in [
+        ("controller.null_space.drift_gain", Some(p.null_space.drift_gain)),
+        ("controller.primary.target_gain", Some(p.primary.target_gain)),
+        ("controller.null_space.target_gain", Some(p.null_space.target_gain)),
+        ("controller.observer_gain", p.observer_gain),
+    ] {
+        if let Some(k) = gain.filter(|k| k * dt > MAX_GAIN_TIMES_DT) {
+            return Err(loc.invalid(
+                field,
+                format!(
+                    "{k} 1/s times dt = {dt} s is {}, more than {MAX_GAIN_TIMES_DT}: the control period cannot resolve it",
+                    k * dt
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// dt in range and 1 ≤ duration/dt ≤ MAX_STEPS; returns the number of control periods.
@@ -225,6 +248,15 @@ fn apply_override(p: &mut ControllerParams, v: &Variant) {
     if let Some(x) = t.layout {
         p.tank.layout = x;
     }
+    if let Some(x) = t.empty {
+        p.tank.empty = x;
+    }
+    if v.limits.enabled == Some(false) {
+        p.limits = Default::default();
+    }
+    if let Some(x) = v.limits.settle {
+        p.limits.settle = x;
+    }
     if let Some(prof) = &v.primary_variable {
         p.primary.stiffness.variable = prof.clone();
     }
@@ -257,6 +289,7 @@ fn resolve_variants(loc: &Locator, scene: &Scene, base: &ControllerParams, n: us
             tank: Default::default(),
             primary_variable: None,
             null_variable: None,
+            limits: Default::default(),
         }]
     } else {
         scene.variants.clone()

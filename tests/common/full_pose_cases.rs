@@ -146,6 +146,7 @@ pub fn params_for(c: &Case, model: &RobotModel, q0: &[f64], tank_on: bool) -> Co
             ..Default::default()
         },
         singularity: Default::default(),
+        ..Default::default()
     }
 }
 

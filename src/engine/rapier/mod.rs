@@ -105,17 +105,48 @@ pub struct ControlPhase<'a> {
 impl ControlPhase<'_> {
     pub fn run(&mut self, t: f64, q: &[f64], qd: &[f64], dt: f64, torque: &mut DVector<f64>) -> bool {
         if self.fault.is_none() {
+            let reacts = self
+                .controller
+                .params()
+                .collision
+                .as_ref()
+                .filter(|c| c.reaction.is_some())
+                .map(|c| c.threshold);
             match self.controller.step(t, q, qd, dt) {
-                Ok(d) => {
-                    torque.copy_from(&d.torque);
-                    return false;
-                }
+                Ok(d) => match reacts {
+                    Some(threshold) if d.collision => {
+                        let norm = d.external_torque_estimate.norm();
+                        *self.fault = Some(ArmFault {
+                            t,
+                            error: ControlError::Collision { norm, threshold },
+                        });
+                    }
+                    _ => {
+                        torque.copy_from(&d.torque);
+                        return false;
+                    }
+                },
                 Err(error) => *self.fault = Some(ArmFault { t, error }),
             }
         }
         let model = self.controller.model().clone();
-        self.reaction.torque(&model, self.reaction_data, q, qd, torque);
+        self.reaction().torque(&model, self.reaction_data, q, qd, torque);
         true
+    }
+
+    /// The reaction in force: a detected collision's own (the task's `collision.reaction`), or
+    /// the arm's fault reaction.
+    fn reaction(&self) -> FaultReaction {
+        match (&self.fault, self.controller.params().collision.as_ref()) {
+            (
+                Some(ArmFault {
+                    error: ControlError::Collision { .. },
+                    ..
+                }),
+                Some(c),
+            ) => c.reaction.unwrap_or(self.reaction),
+            _ => self.reaction,
+        }
     }
 
     /// The kinematics the apply phase needs at this period's q.
@@ -149,6 +180,7 @@ pub fn book_period(
         d.total_energy += ke - d.kinetic_energy;
         d.kinetic_energy = ke;
         d.torque.copy_from(torque);
+        d.law_torque.copy_from(torque);
     }
     let gravity = if faulted {
         &data.gravity_torque
@@ -156,6 +188,8 @@ pub fn book_period(
         &controller.dynamics().gravity_torque
     };
     sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, &wrench.period_work());
+    sample.tau_ext.copy_from(&wrench.tau_push);
+    sample.tau_ext += &wrench.tau_contact;
     sample.fault = faulted;
 }
 
