@@ -3,6 +3,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use passive_impedance::Data;
+use passive_impedance::control::{ControllerParams, EffortLimits, JointValues, TorqueLimits};
 use passive_impedance::engine::reference::ReferenceSimulator;
 use passive_impedance::model::dynamics::*;
 use passive_impedance::scene::Scene;
@@ -10,15 +11,20 @@ use std::hint::black_box;
 use std::path::Path;
 
 fn bench_scene(c: &mut Criterion, label: &str, scene: &str) {
+    bench_scene_with(c, label, scene, |_| {});
+}
+
+fn bench_scene_with(c: &mut Criterion, label: &str, scene: &str, change: impl Fn(&mut ControllerParams)) {
     let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
     // A variant with refill, so that the tank-limited step below can be provoked.
-    let params = loaded
+    let mut params = loaded
         .variants
         .iter()
         .find(|v| v.params.tank.kappa[0] > 0.0)
         .unwrap()
         .params
         .clone();
+    change(&mut params);
     let model = loaded.model.clone();
     let mut g = c.benchmark_group(label);
     // The state visited by the scene after 0.5 s (a generic, moving state).
@@ -90,6 +96,16 @@ fn controller(c: &mut Criterion) {
     // (issue 9: within 1.5x), and the 4R arm tracking a circle with a moving posture.
     bench_scene(c, "panda_full_pose", "panda_pose_push.ron");
     bench_scene(c, "planar_4r_moving_targets", "tracking_circle.ron");
+    // Issue 10: the position-only Panda above with its URDF effort limits, the 1000 N m/s rate
+    // limit and the momentum observer (within 1.3x).
+    bench_scene_with(c, "panda_limits_observer", "panda_variable_stiffness.ron", |p| {
+        p.limits = TorqueLimits {
+            effort: Some(EffortLimits::Urdf),
+            rate: Some(JointValues::Uniform(1000.0)),
+            settle: true,
+        };
+        p.observer_gain = Some(200.0);
+    });
 }
 
 criterion_group! {

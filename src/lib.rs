@@ -37,8 +37,9 @@ pub mod prelude {
     #[cfg(feature = "bevy")]
     pub use crate::bevy::{Arm, ArmController, InitialJointState, PassiveImpedanceConfig, PassiveImpedancePlugin, PassiveImpedanceSet};
     pub use crate::control::{
-        ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, FaultReaction, Gain, NullSpaceTask,
-        PrimaryTask, Profile, Stiffness, TankLayout, TankParams,
+        CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
+        FaultReaction, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, NullSpaceTask, PoseCommand, PrimaryTask, Profile,
+        Stiffness, TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint,
     };
     pub use crate::engine::Sample;
     #[cfg(feature = "rapier")]

@@ -185,16 +185,23 @@ fn ecs_tick_allocations() {
     assert_eq!(arm_systems, 0, "the arm systems allocate");
 }
 
-/// Full-pose tasks and moving targets allocate nothing either: the Panda holding a pose with a
-/// varying rotational stiffness while an application streams a moving pose command, and the 4R
-/// arm tracking its circle with a moving posture (trajectories evaluated inside the step), both
-/// through the controller step and the RK4 step.
+/// Full-pose tasks, moving targets, torque limits and the observer allocate nothing either: the
+/// Panda holding a pose with a varying rotational stiffness while an application streams a
+/// moving pose command (also with its effort and rate limits and the momentum observer), the 4R
+/// arm tracking its circle with a moving posture, and the 4R arm at its torque limits, both
+/// through the controller step and the RK4 step (with its passivity check and refinement).
 #[test]
 fn full_pose_and_moving_targets_allocate_nothing() {
     use passive_impedance::control::{Controller, PoseCommand};
     use passive_impedance::engine::reference::ReferenceSimulator;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
-    for (scene, stream) in [("panda_pose_push.ron", true), ("tracking_circle.ron", false)] {
+    for (scene, stream) in [
+        ("panda_pose_push.ron", true),
+        ("tracking_circle.ron", false),
+        // Torque limits, the observer and the collision flag; limits settled on the RK4 path.
+        ("panda_limits_push.ron", true),
+        ("saturation.ron", false),
+    ] {
         let loaded = passive_impedance::scene::Scene::load(dir.join(scene)).unwrap();
         let params = loaded.variants[0].params.clone();
         let mut c = Controller::new(loaded.model.clone(), params, &loaded.q0).unwrap();
@@ -227,4 +234,33 @@ fn full_pose_and_moving_targets_allocate_nothing() {
         });
         assert_eq!(rk4, 0, "{scene}: {rk4} allocations in 200 RK4 steps");
     }
+}
+
+/// The reference engine's refinement of steps that make energy (a circle far faster than the
+/// step) allocates nothing either.
+#[test]
+fn refined_reference_steps_allocate_nothing() {
+    use passive_impedance::control::{Controller, Trajectory};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/tracking_circle.ron");
+    let loaded = passive_impedance::scene::Scene::load(&path).unwrap();
+    let mut params = loaded.variants[0].params.clone();
+    params.primary.trajectory = Some(Trajectory::Circle {
+        center: [0.6, 0.6, 0.0],
+        radius: 0.15,
+        normal: [0.0, 0.0, 1.0],
+        period: 0.002,
+        phase: 0.0,
+        start: 0.0,
+        ramp: 0.0,
+    });
+    let c = Controller::new(loaded.model.clone(), params, &loaded.q0).unwrap();
+    let mut sim = passive_impedance::engine::reference::ReferenceSimulator::new(c, &loaded.q0, &loaded.qd0).unwrap();
+    sim.step(1e-3).unwrap();
+    let count = allocations(|| {
+        for _ in 0..100 {
+            std::hint::black_box(sim.step(1e-3).unwrap());
+        }
+    });
+    assert!(sim.refined_steps > 0, "no step was refined");
+    assert_eq!(count, 0, "{count} allocations in 100 refined RK4 steps");
 }
