@@ -24,7 +24,10 @@ pub mod error;
 pub mod limits;
 pub mod model;
 pub mod report;
+pub mod rng;
 pub mod scene;
+#[cfg(feature = "sweep")]
+pub mod sweep;
 pub mod text;
 
 #[cfg(feature = "bevy")]

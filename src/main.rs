@@ -1,4 +1,4 @@
-//! The `passive-impedance` command line: inspect a robot model, run scenes.
+//! The `passive-impedance` command line: inspect a robot model, run scenes and campaigns.
 //!
 //! Every error is one line on standard error and the exit status is 1; nothing is written
 //! outside `--out`, and a failed or interrupted run leaves nothing half-written in it.
@@ -25,6 +25,8 @@ enum Command {
     Model(cli::model_cmd::ModelArgs),
     /// Run a scene: a CSV log per variant, summary.json and a figure in OUT/<scene name>/.
     Run(cli::run_cmd::RunArgs),
+    /// Run a campaign of randomized cases (cases.csv, summary.json, a figure), or merge shards.
+    Sweep(cli::sweep_cmd::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Model(args)) => cli::model_cmd::run(&args),
         Some(Command::Run(args)) => cli::run_cmd::run(&args).map(|_| ()),
+        Some(Command::Sweep(args)) => cli::sweep_cmd::run_sweep(&args),
         None => cli::run_cmd::default_job(),
     };
     match result {

@@ -2,6 +2,7 @@
 
 pub mod model_cmd;
 pub mod run_cmd;
+pub mod sweep_cmd;
 
 use std::io::Write;
 

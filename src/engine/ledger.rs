@@ -19,9 +19,11 @@ pub struct PeriodWork {
     /// Port work of the pushes and of the contacts over the period [J].
     pub push: f64,
     pub contact: f64,
-    /// Total push and contact force on the arm [N].
+    /// Total push and contact force on the arm [N], and where they act (world).
     pub push_force: Vector3<f64>,
     pub contact_force: Vector3<f64>,
+    pub push_point: Vector3<f64>,
+    pub contact_point: Vector3<f64>,
 }
 
 /// The running books of one arm.
@@ -79,6 +81,8 @@ impl EnergyLedger {
             engine_residual: self.engine_residual,
             push_force: period.push_force,
             contact_force: period.contact_force,
+            push_point: period.push_point,
+            contact_point: period.contact_point,
             external_work_estimate: self.work_estimate,
             energy_residual_estimate: d.total_energy - s0 - self.work_estimate,
         };

@@ -29,9 +29,12 @@ pub struct LedgerEntry {
     /// integrator, its contact handling and the model mismatch made or lost [J]. The rest is
     /// the controller's balance `ΔS_c + τ_cᵀΔq`.
     pub engine_residual: f64,
-    /// Total push and contact force on the arm over the period [N].
+    /// Total push and contact force on the arm over the period [N], and where they act
+    /// (force-weighted mean of the points, world; zero without force).
     pub push_force: Vector3<f64>,
     pub contact_force: Vector3<f64>,
+    pub push_point: Vector3<f64>,
+    pub contact_point: Vector3<f64>,
     /// The books a real robot can keep, from the momentum observer's estimate r instead of the
     /// engine's truth (zero without an observer): `W_est = Σ r_kᵀ(q_k − q_{k−1})` and
     /// `S_o(t) − S_o(0) − W_est(t)` [J].
@@ -47,6 +50,8 @@ impl LedgerEntry {
         engine_residual: 0.0,
         push_force: Vector3::new(0.0, 0.0, 0.0),
         contact_force: Vector3::new(0.0, 0.0, 0.0),
+        push_point: Vector3::new(0.0, 0.0, 0.0),
+        contact_point: Vector3::new(0.0, 0.0, 0.0),
         external_work_estimate: 0.0,
         energy_residual_estimate: 0.0,
     };

@@ -123,20 +123,7 @@ impl Push {
     }
 }
 
-/// SplitMix64: a small, seeded, platform-independent generator.
-struct SplitMix(u64);
-impl SplitMix {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, (a, b): (f64, f64)) -> f64 {
-        a + (b - a) * self.next()
-    }
-}
+use crate::rng::SplitMix64 as SplitMix;
 
 impl PushTrain {
     /// Checks the train's numbers (the count against [`crate::limits::MAX_PUSHES`], before
@@ -181,13 +168,13 @@ impl PushTrain {
         let mut t = self.start;
         let mut out = Vec::with_capacity(self.count);
         for _ in 0..self.count {
-            let link = self.links[(rng.next() * self.links.len() as f64) as usize % self.links.len()].clone();
-            let angle = 2.0 * std::f64::consts::PI * rng.next();
+            let link = self.links[(rng.next_f64() * self.links.len() as f64) as usize % self.links.len()].clone();
+            let angle = 2.0 * std::f64::consts::PI * rng.next_f64();
             let d = u * angle.cos() + v * angle.sin();
             let duration = rng.range(self.duration);
             out.push(Push {
                 link,
-                point: [self.reach * rng.next(), 0.0, 0.0],
+                point: [self.reach * rng.next_f64(), 0.0, 0.0],
                 direction: [d.x, d.y, d.z],
                 peak: rng.range(self.peak),
                 onset: t,

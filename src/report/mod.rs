@@ -12,6 +12,7 @@ pub mod csv;
 #[cfg(feature = "plot")]
 pub mod figure;
 pub mod output;
+pub mod replay;
 pub mod summary;
 
 pub use columns::{COLUMNS, Column, RunFeatures};
@@ -20,7 +21,7 @@ pub use summary::{Summary, SummaryBuilder, max_rise};
 
 use crate::engine::Sample;
 use serde::{Deserialize, Serialize};
-use std::io::{self, BufWriter};
+use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// Which figure a scene's variants are overlaid in.
@@ -47,6 +48,8 @@ pub struct RunInfo {
     pub features: RunFeatures,
     /// Samples each variant produces (periods + 1).
     pub samples: usize,
+    /// What `replay.html` needs of the scene (none: no replay is written).
+    pub replay: Option<replay::ReplayScene>,
 }
 
 /// One variant of a run.
@@ -136,6 +139,7 @@ pub struct OutputWriter {
     summaries: Vec<Summary>,
     #[cfg(feature = "plot")]
     figure: figure::FigureData,
+    replay: Option<replay::ReplayData>,
 }
 
 impl OutputWriter {
@@ -145,6 +149,7 @@ impl OutputWriter {
         Ok(Self {
             #[cfg(feature = "plot")]
             figure: figure::FigureData::new(&info),
+            replay: info.replay.clone().map(replay::ReplayData::new),
             staging,
             csv: None,
             summaries: Vec::new(),
@@ -168,6 +173,14 @@ impl OutputWriter {
         let json = serde_json::json!({ "scene": self.info.scene, "fault": fault, "variants": self.summaries });
         let text = serde_json::to_string_pretty(&json).map_err(|e| self.io_error(io::Error::other(e)))?;
         std::fs::write(self.staging.path().join("summary.json"), text).map_err(|e| self.io_error(e))?;
+        if let Some(r) = &self.replay {
+            let write = || -> io::Result<()> {
+                let mut f = BufWriter::new(std::fs::File::create(self.staging.path().join("replay.html"))?);
+                r.write_html(&self.info.scene, &mut f)?;
+                f.flush()
+            };
+            write().map_err(|e| self.io_error(e))?;
+        }
         if let Some(f) = fault {
             std::fs::write(self.staging.path().join("PARTIAL"), format!("{}\n", crate::text::escape(f))).map_err(|e| self.io_error(e))?;
         }
@@ -196,11 +209,17 @@ impl RunSink for OutputWriter {
         )?);
         #[cfg(feature = "plot")]
         self.figure.begin_variant(v);
+        if let Some(r) = &mut self.replay {
+            r.begin_variant(&v.name, &v.label);
+        }
         Ok(())
     }
     fn sample(&mut self, s: &Sample) -> io::Result<()> {
         #[cfg(feature = "plot")]
         self.figure.sample(s);
+        if let Some(r) = &mut self.replay {
+            r.sample(s);
+        }
         self.csv.as_mut().expect("begun").write(s)
     }
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {

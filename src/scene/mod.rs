@@ -203,6 +203,11 @@ impl SceneError {
     pub fn field(&self) -> &str {
         &self.field
     }
+
+    /// `FIELD.PATH: reason`, without the file and location (for scenes made in code).
+    pub fn field_and_reason(&self) -> String {
+        format!("{}: {}", Escaped(field_or_scene(&self.field)), Escaped(&self.reason))
+    }
 }
 
 /// One variant, resolved: its name, label and full controller parameters (SI units).
@@ -256,6 +261,12 @@ impl Scene {
             kind: SceneErrorKind::Read,
         })?;
         Self::load_str(&src, path)
+    }
+
+    /// Checks a scene made or changed in code (a sweep's case) as [`Scene::load`] checks a
+    /// file; `path` anchors relative URDF paths. Errors name the field but have no location.
+    pub fn check(self, path: &Path) -> Result<LoadedScene, SceneError> {
+        validate::check(self, "", &spans::Spans::default(), path)
     }
 
     /// Parses and checks scene text; `path` labels errors and anchors relative URDF paths.

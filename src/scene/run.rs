@@ -46,6 +46,18 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
             observer: scene.variants.iter().any(|v| v.params.observer_gain.is_some()),
         },
         samples,
+        replay: Some(crate::report::replay::ReplayScene {
+            model: scene.model.clone(),
+            base: match &scene.scene.engine {
+                Engine::Rapier(r) => r.arm.base,
+                Engine::Reference => [0.0; 3],
+            },
+            obstacles: match &scene.scene.engine {
+                Engine::Rapier(r) => r.obstacles.clone(),
+                Engine::Reference => Vec::new(),
+            },
+            duration: scene.steps as f64 * scene.scene.dt,
+        }),
     }
 }
 

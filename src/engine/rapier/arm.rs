@@ -287,10 +287,10 @@ impl RapierArm {
     /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
     /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
     /// `jp` is a 3 × n scratch matrix.
-    pub fn add_contact_torque(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> Vector3<f64> {
-        let mut total = Vector3::zeros();
+    pub fn add_contact_torque(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> ContactSum {
+        let mut sum = ContactSum::default();
         if dt <= 0.0 {
-            return total;
+            return sum;
         }
         for &(ch, body) in &self.colliders {
             for pair in world.narrow_phase.contact_pairs_with(ch) {
@@ -323,11 +323,22 @@ impl RapierArm {
                         for k in 0..tau.len() {
                             tau[k] += jp.column(k).dot(&f);
                         }
-                        total += f;
+                        sum.force += f;
+                        sum.weighted_point += 0.5 * (w1 + w2) * f.norm();
+                        sum.weight += f.norm();
                     }
                 }
             }
         }
-        total
+        sum
     }
+}
+
+/// The contact forces on an arm over one physics step: their total [N] and their points
+/// weighted by the force magnitudes (world), for where to draw the total.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactSum {
+    pub force: Vector3<f64>,
+    pub weighted_point: Vector3<f64>,
+    pub weight: f64,
 }

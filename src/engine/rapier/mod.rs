@@ -17,7 +17,7 @@ pub mod wrench;
 
 pub use super::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
 pub use super::scenery::{ArmOptions, Obstacle, ObstacleShape, PoseWaypoint};
-pub use arm::{ArmError, RapierArm};
+pub use arm::{ArmError, ContactSum, RapierArm};
 pub use obstacle::ObstacleHandle;
 pub use wrench::ExternalWrench;
 

@@ -20,9 +20,13 @@ pub struct ExternalWrench {
     pub tau_push: DVector<f64>,
     /// `Σ J_pᵀ f` of the contacts (average over the substeps).
     pub tau_contact: DVector<f64>,
-    /// Total push and contact force on the arm [N].
+    /// Total push and contact force on the arm [N], and where they act (force-weighted mean of
+    /// the points, world).
     pub push_force: Vector3<f64>,
     pub contact_force: Vector3<f64>,
+    pub push_point: Vector3<f64>,
+    pub contact_point: Vector3<f64>,
+    contact_weight: f64,
     /// Port work of this period [J].
     pub work_push: f64,
     pub work_contact: f64,
@@ -43,6 +47,9 @@ impl ExternalWrench {
             tau_contact: DVector::zeros(n),
             push_force: Vector3::zeros(),
             contact_force: Vector3::zeros(),
+            push_point: Vector3::zeros(),
+            contact_point: Vector3::zeros(),
+            contact_weight: 0.0,
             work_push: 0.0,
             work_contact: 0.0,
             forces: Vec::with_capacity(pushes + 4),
@@ -77,12 +84,16 @@ impl ExternalWrench {
         arm.reset_forces(world);
         arm.add_joint_torques(world, data, tau);
         self.tau_push.fill(0.0);
+        let (mut at, mut weight) = (Vector3::zeros(), 0.0);
         for (body, point, f) in &self.forces {
             let p_model = data.body_position[*body] + data.body_rotation[*body] * point;
             arm.add_force_at_point(world, *body, &(p_model + arm.base), f);
+            at += (p_model + arm.base) * f.norm();
+            weight += f.norm();
             data.point_jacobian(*body, &p_model, &mut self.jp);
             self.tau_push.gemv_tr(1.0, &self.jp, f, 1.0);
         }
+        self.push_point = if weight > 0.0 { at / weight } else { Vector3::zeros() };
     }
 
     /// Before the first substep: zeroes the period's sums and reads the state at its start.
@@ -91,6 +102,8 @@ impl ExternalWrench {
         self.work_contact = 0.0;
         self.tau_contact.fill(0.0);
         self.contact_force = Vector3::zeros();
+        self.contact_point = Vector3::zeros();
+        self.contact_weight = 0.0;
         arm.read_state(world, &mut self.q, &mut self.qd);
     }
 
@@ -99,13 +112,15 @@ impl ExternalWrench {
     pub fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
         forward_kinematics(&arm.model, &mut self.data, &self.q, None);
         self.substep_tau.fill(0.0);
-        let f = arm.add_contact_torque(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp);
+        let c = arm.add_contact_torque(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp);
         arm.read_state(world, &mut self.q, &mut self.qd);
         let qd = nalgebra::DVectorView::from_slice(&self.qd, self.qd.len());
         self.work_push += h * self.tau_push.dot(&qd);
         self.work_contact += h * self.substep_tau.dot(&qd);
         self.tau_contact.axpy(1.0 / substeps as f64, &self.substep_tau, 1.0);
-        self.contact_force += f / substeps as f64;
+        self.contact_force += c.force / substeps as f64;
+        self.contact_point += c.weighted_point;
+        self.contact_weight += c.weight;
     }
 
     /// The period's work and forces, for the ledger.
@@ -115,6 +130,12 @@ impl ExternalWrench {
             contact: self.work_contact,
             push_force: self.push_force,
             contact_force: self.contact_force,
+            push_point: self.push_point,
+            contact_point: if self.contact_weight > 0.0 {
+                self.contact_point / self.contact_weight
+            } else {
+                Vector3::zeros()
+            },
         }
     }
 }

@@ -1,0 +1,335 @@
+//! The cases of a sweep: case `k`'s parameters from the sweep and `k` alone, the scene they
+//! make, and the row each variant gives.
+
+use super::{Campaign, Param, Sweep, Vary};
+use crate::control::{Gain, Profile};
+use crate::error::FieldError;
+use crate::report::{RunSink, Summary, VariantInfo};
+use crate::rng::SplitMix64;
+use crate::scene::{Engine, LoadedScene, Scene};
+use serde::{Deserialize, Serialize};
+
+/// One case: its index, seed, the values it varies (column, value as written in `cases.csv`)
+/// and the scene they make.
+#[derive(Clone, Debug)]
+pub struct Case {
+    pub index: usize,
+    pub seed: u64,
+    pub values: Vec<(String, String)>,
+    /// The case's scene, or why the changed scene was refused.
+    pub scene: Result<LoadedScene, String>,
+}
+
+/// One variant's row of a case.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CaseRow {
+    pub variant: String,
+    /// Energy made over any interval: the whole residual, the engine's part, the controller's
+    /// part [J] (none if the run failed).
+    pub made: Option<f64>,
+    pub made_engine: Option<f64>,
+    pub made_controller: Option<f64>,
+    pub tank_min: Option<f64>,
+    pub unpaid: Option<f64>,
+    pub final_primary_error: Option<f64>,
+    pub final_null_error: Option<f64>,
+    /// Why the run did not finish (empty if it did).
+    pub fault: String,
+    pub wall_seconds: f64,
+}
+
+/// What a case's file holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CaseResult {
+    pub sweep_id: String,
+    pub index: usize,
+    pub seed: u64,
+    pub scene: String,
+    pub values: Vec<(String, String)>,
+    pub rows: Vec<CaseRow>,
+}
+
+/// Checks the sweep's own numbers; returns the grid axes.
+pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
+    if !crate::report::output::is_identifier(&s.name) {
+        return Err(FieldError::new(
+            "name",
+            format!(
+                "'{}' must be 1 to 64 ASCII letters, digits, '_' or '-'",
+                crate::text::escape(&s.name)
+            ),
+        ));
+    }
+    if s.scenes.is_empty() || s.scenes.len() > 64 {
+        return Err(FieldError::new("scenes", "1 to 64 base scenes"));
+    }
+    if let Some(d) = s.duration {
+        crate::error::check_range("duration", d, 1e-6, crate::limits::MAX_TIME, " s")?;
+    }
+    let mut grids = Vec::new();
+    let mut count = s.scenes.len() as f64 * s.samples as f64;
+    for (i, v) in s.vary.iter().enumerate() {
+        let f = |x: &str| format!("vary[{i}]{x}");
+        match v {
+            Vary::PushSeed => {}
+            Vary::Uniform { low, high, .. } => {
+                for (name, x) in [("low", low), ("high", high)] {
+                    crate::error::check_range(&f(&format!(".{name}")), *x, -crate::limits::MAX_GAIN, crate::limits::MAX_GAIN, "")?;
+                }
+                if low > high {
+                    return Err(FieldError::new(f(".high"), format!("{high} is below low = {low}")));
+                }
+            }
+            Vary::Grid { param, values } => {
+                if values.is_empty() || values.len() > crate::limits::MAX_SAMPLES {
+                    return Err(FieldError::new(f(".values"), format!("1 to {} values", crate::limits::MAX_SAMPLES)));
+                }
+                for x in values {
+                    crate::error::check_range(&f(".values"), *x, -crate::limits::MAX_GAIN, crate::limits::MAX_GAIN, "")?;
+                }
+                count *= values.len() as f64;
+                grids.push((*param, values.clone()));
+            }
+            Vary::ObstaclePose { position, rpy, .. } => {
+                for (name, ranges, bound) in [("position", position, crate::limits::MAX_POSITION), ("rpy", rpy, 1e3)] {
+                    for (lo, hi) in ranges {
+                        crate::error::check_range(&f(&format!(".{name}")), *lo, -bound, bound, "")?;
+                        crate::error::check_range(&f(&format!(".{name}")), *hi, *lo, bound, "")?;
+                    }
+                }
+            }
+        }
+    }
+    if !(1.0..=crate::limits::MAX_SWEEP_CASES as f64).contains(&count) {
+        return Err(FieldError::new(
+            "samples",
+            format!("{count} cases (scenes × grids × samples); 1 to {}", crate::limits::MAX_SWEEP_CASES),
+        ));
+    }
+    Ok(grids)
+}
+
+/// Checks what the sweep varies against a base scene (obstacles and push trains it has,
+/// variants it names).
+pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), FieldError> {
+    let rapier = match &scene.scene.engine {
+        Engine::Rapier(r) => Some(r),
+        Engine::Reference => None,
+    };
+    for (i, v) in s.vary.iter().enumerate() {
+        match v {
+            Vary::PushSeed if rapier.and_then(|r| r.random_pushes.as_ref()).is_none() => {
+                return Err(FieldError::new(
+                    format!("vary[{i}]"),
+                    "the base scene has no random push train to reseed",
+                ));
+            }
+            Vary::ObstaclePose { obstacle, .. } if rapier.is_none_or(|r| *obstacle >= r.obstacles.len()) => {
+                return Err(FieldError::new(
+                    format!("vary[{i}].obstacle"),
+                    format!("the base scene has no obstacle {obstacle}"),
+                ));
+            }
+            _ => {}
+        }
+    }
+    for (i, name) in s.variants.iter().enumerate() {
+        if scene.variant(name).is_none() {
+            return Err(FieldError::new(
+                format!("variants[{i}]"),
+                format!("the base scene has no variant '{}'", crate::text::escape(name)),
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl Campaign {
+    /// Case `index` (< [`Campaign::len`]): the same for the same sweep whatever else runs.
+    pub fn case(&self, index: usize) -> Case {
+        let seed = SplitMix64(self.sweep.seed ^ (index as u64 + 1).wrapping_mul(0xD1B54A32D192ED03)).next_u64();
+        let mut rng = SplitMix64(seed);
+        // index = ((scene · G₁ + g₁) · G₂ + g₂ …) · samples + sample.
+        let mut rest = index / self.sweep.samples.max(1);
+        let mut grid_values = vec![0.0; self.grids.len()];
+        for (k, (_, values)) in self.grids.iter().enumerate().rev() {
+            grid_values[k] = values[rest % values.len()];
+            rest /= values.len();
+        }
+        let base = &self.scenes[rest.min(self.scenes.len() - 1)];
+        let mut scene = base.scene.clone();
+        if let Some(d) = self.sweep.duration {
+            scene.duration = d;
+        }
+        let mut values = Vec::new();
+        if self.scenes.len() > 1 {
+            values.push(("scene".to_string(), base.scene.name.clone()));
+        }
+        let mut grid = grid_values.into_iter();
+        for v in &self.sweep.vary {
+            match v {
+                Vary::PushSeed => {
+                    let s = rng.next_u64();
+                    if let Engine::Rapier(r) = &mut scene.engine
+                        && let Some(t) = &mut r.random_pushes
+                    {
+                        t.seed = s;
+                    }
+                    values.push(("push_seed".into(), s.to_string()));
+                }
+                Vary::Uniform { param, low, high } => {
+                    let x = rng.range((*low, *high));
+                    apply(&mut scene, *param, x);
+                    values.push((param.column().into(), x.to_string()));
+                }
+                Vary::Grid { param, .. } => {
+                    let x = grid.next().expect("one value per grid");
+                    apply(&mut scene, *param, x);
+                    values.push((param.column().into(), x.to_string()));
+                }
+                Vary::ObstaclePose { obstacle, position, rpy } => {
+                    let p = position.map(|r| rng.range(r));
+                    let a = rpy.map(|r| rng.range(r));
+                    if let Engine::Rapier(r) = &mut scene.engine {
+                        r.obstacles[*obstacle].position = p;
+                        r.obstacles[*obstacle].rpy = a;
+                    }
+                    for (axis, x) in ["x", "y", "z"].iter().zip(p) {
+                        values.push((format!("obstacle{obstacle}_{axis}"), x.to_string()));
+                    }
+                    for (axis, x) in ["roll", "pitch", "yaw"].iter().zip(a) {
+                        values.push((format!("obstacle{obstacle}_{axis}"), x.to_string()));
+                    }
+                }
+            }
+        }
+        if !self.sweep.variants.is_empty() {
+            scene.variants.retain(|v| self.sweep.variants.contains(&v.name));
+        }
+        let checked = Scene::check(scene, &base.path).map_err(|e| format!("the case's scene was refused: {}", e.field_and_reason()));
+        Case {
+            index,
+            seed,
+            values,
+            scene: checked,
+        }
+    }
+
+    /// Runs a case: one row per variant (a failed variant's row carries its fault).
+    pub fn run_case(&self, case: &Case) -> CaseResult {
+        let names: Vec<String> = self.variant_names(case);
+        let rows = match &case.scene {
+            Err(reason) => names.iter().map(|v| refused_row(v, reason)).collect(),
+            Ok(scene) => run_rows(scene),
+        };
+        CaseResult {
+            sweep_id: self.id.clone(),
+            index: case.index,
+            seed: case.seed,
+            scene: case.scene.as_ref().map_or_else(|_| String::new(), |s| s.scene.name.clone()),
+            values: case.values.clone(),
+            rows,
+        }
+    }
+
+    fn variant_names(&self, case: &Case) -> Vec<String> {
+        match &case.scene {
+            Ok(s) => s.variants.iter().map(|v| v.name.clone()).collect(),
+            Err(_) if !self.sweep.variants.is_empty() => self.sweep.variants.clone(),
+            Err(_) => self.scenes[0].variants.iter().map(|v| v.name.clone()).collect(),
+        }
+    }
+}
+
+/// Sets one parameter of a scene.
+fn apply(scene: &mut Scene, param: Param, x: f64) {
+    let c = &mut scene.controller;
+    let sinusoid = |p: &mut Profile, set_amplitude: bool| {
+        let (mut amplitude, mut omega, phase) = match p {
+            Profile::Sinusoid { amplitude, omega, phase } => (*amplitude, *omega, *phase),
+            _ => (0.0, 5.0, 0.0),
+        };
+        if set_amplitude {
+            amplitude = x
+        } else {
+            omega = x
+        }
+        *p = Profile::Sinusoid { amplitude, omega, phase };
+    };
+    match param {
+        Param::PrimaryStiffnessAmplitude => sinusoid(&mut c.primary.stiffness.variable, true),
+        Param::PrimaryStiffnessOmega => sinusoid(&mut c.primary.stiffness.variable, false),
+        Param::NullStiffnessAmplitude => sinusoid(&mut c.null_space.stiffness.variable, true),
+        Param::NullStiffnessOmega => sinusoid(&mut c.null_space.stiffness.variable, false),
+        Param::PrimaryDamping => c.primary.damping = Gain::Isotropic(x),
+        Param::NullDamping => c.null_space.damping = Gain::Isotropic(x),
+        Param::Kappa => c.tank.kappa = [x, x],
+        Param::SMax => c.tank.s_max = x,
+        Param::TankInitial => c.tank.initial = x,
+        Param::Dt => scene.dt = x,
+    }
+}
+
+fn refused_row(variant: &str, reason: &str) -> CaseRow {
+    CaseRow {
+        variant: variant.to_string(),
+        made: None,
+        made_engine: None,
+        made_controller: None,
+        tank_min: None,
+        unpaid: None,
+        final_primary_error: None,
+        final_null_error: None,
+        fault: reason.to_string(),
+        wall_seconds: 0.0,
+    }
+}
+
+/// A sink that keeps nothing: a case needs only the summaries.
+struct Discard;
+impl RunSink for Discard {
+    fn begin_variant(&mut self, _: &VariantInfo) -> std::io::Result<()> {
+        Ok(())
+    }
+    fn sample(&mut self, _: &crate::engine::Sample) -> std::io::Result<()> {
+        Ok(())
+    }
+    fn end_variant(&mut self, _: &Summary) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Every variant of a case's scene, run one by one, so that a fault ends only its own.
+fn run_rows(scene: &LoadedScene) -> Vec<CaseRow> {
+    scene
+        .variants
+        .iter()
+        .map(|v| {
+            let mut one = scene.clone();
+            one.variants = vec![v.clone()];
+            let started = std::time::Instant::now();
+            match crate::scene::run::run(&one, &mut Discard) {
+                Ok(s) => row_of(&s[0]),
+                Err(e) => CaseRow {
+                    wall_seconds: started.elapsed().as_secs_f64(),
+                    ..refused_row(&v.name, &e.to_string())
+                },
+            }
+        })
+        .collect()
+}
+
+fn row_of(s: &Summary) -> CaseRow {
+    CaseRow {
+        variant: s.variant.clone(),
+        made: Some(s.max_residual_window),
+        made_engine: Some(s.max_engine_residual_window),
+        made_controller: Some(s.max_controller_residual_window),
+        tank_min: Some(s.min_tank_energy).filter(|_| s.tank_enabled),
+        unpaid: Some(s.unpaid_energy),
+        final_primary_error: Some(s.final_primary_error),
+        final_null_error: Some(s.final_null_error),
+        fault: String::new(),
+        wall_seconds: s.wall_seconds,
+    }
+}

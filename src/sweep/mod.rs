@@ -1,0 +1,187 @@
+//! Campaigns: thousands of randomized cases of a scene, on every core and across a cluster's
+//! job array, with no coordinator of our own.
+//!
+//! A sweep file names base scenes (one per robot) and what varies: seeds of the random push
+//! trains, obstacle poses, grids or random samples of controller and tank parameters, dt. Case
+//! `k` is fully determined by the sweep and `k` — its parameters come from a generator seeded by
+//! the sweep's seed and `k` alone — so the numbers are the same whatever the thread count or the
+//! shard. [`run`] runs the cases (rayon), writing one small file per case (a rerun skips the
+//! complete ones), then `cases.csv`, `summary.json` (with the worst cases to rerun) and a figure.
+
+pub mod cases;
+#[cfg(feature = "plot")]
+mod figure;
+pub mod run;
+
+use crate::scene::{LoadedScene, Scene, SceneError};
+use crate::text::{Escaped, Position, path as shown};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub use cases::{Case, CaseResult, CaseRow};
+pub use run::{Progress, SweepReport, merge, run, run_case_to_folder};
+
+/// A parameter a sweep varies (SI values, as the base scene's controller has them; the scene's
+/// `angle_unit` applies to joint angles only).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Param {
+    /// Amplitude and frequency of the sinusoidal variable stiffness of each level (a base
+    /// scene without one gets `Sinusoid(amplitude, omega: 5)`).
+    PrimaryStiffnessAmplitude,
+    PrimaryStiffnessOmega,
+    NullStiffnessAmplitude,
+    NullStiffnessOmega,
+    /// Isotropic damping of each level.
+    PrimaryDamping,
+    NullDamping,
+    /// Both refill factors κ₁ = κ₂.
+    Kappa,
+    SMax,
+    TankInitial,
+    /// The control period [s] (the duration is kept).
+    Dt,
+}
+
+impl Param {
+    /// The column name in `cases.csv`.
+    pub fn column(self) -> &'static str {
+        match self {
+            Param::PrimaryStiffnessAmplitude => "primary_stiffness_amplitude",
+            Param::PrimaryStiffnessOmega => "primary_stiffness_omega",
+            Param::NullStiffnessAmplitude => "null_stiffness_amplitude",
+            Param::NullStiffnessOmega => "null_stiffness_omega",
+            Param::PrimaryDamping => "primary_damping",
+            Param::NullDamping => "null_damping",
+            Param::Kappa => "kappa",
+            Param::SMax => "s_max",
+            Param::TankInitial => "tank_initial",
+            Param::Dt => "dt",
+        }
+    }
+}
+
+/// One thing a sweep varies.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Vary {
+    /// A fresh seed for the base scene's random push train in every case.
+    PushSeed,
+    /// A uniform random value in `[low, high]` in every case.
+    Uniform { param: Param, low: f64, high: f64 },
+    /// Every one of `values` (the cases are the product of the grids, times `samples`).
+    Grid { param: Param, values: Vec<f64> },
+    /// The pose of obstacle `obstacle`: each coordinate uniform in its `(low, high)` range
+    /// (position [m], roll/pitch/yaw [rad], as a scene's obstacles have them).
+    ObstaclePose {
+        obstacle: usize,
+        position: [(f64, f64); 3],
+        #[serde(default)]
+        rpy: [(f64, f64); 3],
+    },
+}
+
+/// A sweep as written in its RON file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// The base scenes, relative to the sweep file (more than one: a grid over them).
+    pub scenes: Vec<PathBuf>,
+    /// Random cases per grid point (and base scene).
+    pub samples: usize,
+    pub seed: u64,
+    #[serde(default)]
+    pub vary: Vec<Vary>,
+    /// The variants to run (default: every variant of the base scene).
+    #[serde(default)]
+    pub variants: Vec<String>,
+    /// Replaces the base scenes' duration [s].
+    #[serde(default)]
+    pub duration: Option<f64>,
+}
+
+/// Why a sweep could not be loaded: the file, where, which field, why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}:{at}: {}{}", shown(file), if field.is_empty() { String::new() } else { format!("{field}: ") }, Escaped(reason))]
+pub struct SweepError {
+    pub file: PathBuf,
+    pub at: Position,
+    pub field: String,
+    pub reason: String,
+}
+
+/// A sweep checked and its base scenes loaded, ready to make cases.
+#[derive(Clone, Debug)]
+pub struct Campaign {
+    pub path: PathBuf,
+    pub sweep: Sweep,
+    pub scenes: Vec<LoadedScene>,
+    /// A fingerprint of the sweep file and its base scenes' files: case files of another sweep
+    /// are never mixed in.
+    pub id: String,
+    /// The grid axes (their values) in the order of `vary`.
+    grids: Vec<(Param, Vec<f64>)>,
+}
+
+impl Campaign {
+    /// Number of cases: base scenes × the grids' product × samples.
+    pub fn len(&self) -> usize {
+        self.scenes.len() * self.grids.iter().map(|(_, v)| v.len()).product::<usize>() * self.sweep.samples
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Reads and checks a sweep file and its base scenes.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, SweepError> {
+        let path = path.as_ref();
+        let src = crate::model::read_bounded(path, crate::limits::MAX_SWEEP_BYTES).map_err(|e| SweepError {
+            file: path.to_path_buf(),
+            at: Position::START,
+            field: String::new(),
+            reason: match e {
+                crate::model::ReadError::Io(r) => format!("cannot read the sweep file: {r}"),
+                crate::model::ReadError::TooLarge(b) => format!("the file has {b} bytes, more than {}", crate::limits::MAX_SWEEP_BYTES),
+            },
+        })?;
+        let (sweep, spans) = crate::scene::parse::<Sweep>(&src, path).map_err(|e| SweepError {
+            file: e.file,
+            at: e.at,
+            field: e.field,
+            reason: e.reason,
+        })?;
+        let located = |field: &str, reason: String| SweepError {
+            file: path.to_path_buf(),
+            at: spans.offset_of(field).map_or(Position::START, |o| Position::of_offset(&src, o)),
+            field: field.to_string(),
+            reason,
+        };
+        let grids = cases::check(&sweep).map_err(|e| located(&e.field, e.reason))?;
+        let mut fingerprint = crate::rng::Fnv::new();
+        fingerprint.write(src.as_bytes());
+        let mut scenes = Vec::with_capacity(sweep.scenes.len());
+        for (i, rel) in sweep.scenes.iter().enumerate() {
+            let file = path.parent().unwrap_or(Path::new(".")).join(rel);
+            let scene_src = std::fs::read(&file).unwrap_or_default();
+            fingerprint.write(&scene_src);
+            let scene = Scene::load(&file).map_err(|e| located(&format!("scenes[{i}]"), scene_error(&e)))?;
+            cases::check_against_scene(&sweep, &scene).map_err(|e| located(&e.field, e.reason))?;
+            scenes.push(scene);
+        }
+        fingerprint.write(env!("CARGO_PKG_VERSION").as_bytes());
+        Ok(Self {
+            path: path.to_path_buf(),
+            id: format!("{:016x}", fingerprint.finish()),
+            sweep,
+            scenes,
+            grids,
+        })
+    }
+}
+
+/// A base scene's error, as one reason.
+fn scene_error(e: &SceneError) -> String {
+    format!("the base scene: {e}")
+}

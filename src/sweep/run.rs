@@ -1,0 +1,398 @@
+//! Running a campaign into `OUT/<sweep name>/`: one file per case in `cases/` (written whole or
+//! not at all, so a rerun after a crash or a pre-empted job skips exactly the complete ones),
+//! then `cases.csv`, `summary.json` and the figure from every case file present. `--shard I/N`
+//! runs the cases `k ≡ I (mod N)`; [`merge`] joins the folders of several shards.
+
+use super::Campaign;
+use super::cases::{CaseResult, CaseRow};
+use crate::report::output::{MARKER, OutputError, check_destination};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// How far a campaign is: cases finished (run or found complete) of the cases to do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Progress {
+    pub done: usize,
+    pub total: usize,
+}
+
+/// What a campaign run did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepReport {
+    pub dir: PathBuf,
+    /// Cases of the sweep, of this shard, run now, skipped as complete, and present in the
+    /// folder (complete).
+    pub cases: usize,
+    pub shard_cases: usize,
+    pub ran: usize,
+    pub skipped: usize,
+    pub present: usize,
+    pub wall_seconds: f64,
+}
+
+/// `sweep.json`: which sweep a folder's cases belong to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Identity {
+    name: String,
+    id: String,
+    cases: usize,
+    sweep: PathBuf,
+}
+
+fn err(path: &Path, reason: impl Into<String>) -> OutputError {
+    OutputError {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
+}
+
+/// Opens (creating it if needed) `OUT/<name>/` for `campaign`: a folder of another sweep, or one
+/// not written by this crate, is refused.
+fn open_folder(campaign: &Campaign, out: &Path) -> Result<PathBuf, OutputError> {
+    let dir = out.join(&campaign.sweep.name);
+    check_destination(&dir)?;
+    let identity = Identity {
+        name: campaign.sweep.name.clone(),
+        id: campaign.id.clone(),
+        cases: campaign.len(),
+        sweep: campaign.path.clone(),
+    };
+    if dir.exists() {
+        let found = read_identity(&dir)?;
+        if found.id != identity.id {
+            return Err(err(
+                &dir,
+                format!(
+                    "holds the cases of another sweep (id {}, this one is {}); remove it or choose another --out",
+                    found.id, identity.id
+                ),
+            ));
+        }
+    } else {
+        std::fs::create_dir_all(dir.join("cases")).map_err(|e| err(&dir, format!("cannot create the folder: {e}")))?;
+        std::fs::write(dir.join(MARKER), "written by passive-impedance sweep; cases are resumed from it\n")
+            .map_err(|e| err(&dir, e.to_string()))?;
+        write_atomic(
+            &dir.join("sweep.json"),
+            serde_json::to_string_pretty(&identity).expect("plain data").as_bytes(),
+        )?;
+    }
+    std::fs::create_dir_all(dir.join("cases")).map_err(|e| err(&dir, e.to_string()))?;
+    Ok(dir)
+}
+
+fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
+    let path = dir.join("sweep.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| err(&path, format!("not a sweep folder: {e}")))?;
+    serde_json::from_str(&text).map_err(|e| err(&path, format!("not a sweep folder: {e}")))
+}
+
+/// Writes `path` whole or not at all (a temporary file in the same folder, renamed).
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    use std::io::Write;
+    let dir = path.parent().expect("a file in a folder");
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".tmp-")
+        .tempfile_in(dir)
+        .map_err(|e| err(dir, e.to_string()))?;
+    tmp.write_all(bytes).map_err(|e| err(path, e.to_string()))?;
+    tmp.persist(path).map_err(|e| err(path, e.error.to_string()))?;
+    Ok(())
+}
+
+fn case_path(dir: &Path, index: usize) -> PathBuf {
+    dir.join("cases").join(format!("{index:07}.json"))
+}
+
+/// The case file of `index` if it is complete and of this sweep.
+fn read_case(dir: &Path, id: &str, index: usize) -> Option<CaseResult> {
+    let text = std::fs::read_to_string(case_path(dir, index)).ok()?;
+    serde_json::from_str::<CaseResult>(&text)
+        .ok()
+        .filter(|c| c.sweep_id == id && c.index == index)
+}
+
+/// Runs the cases of `shard` (`(I, N)`: the cases k with k mod N = I) that the folder does not
+/// hold complete yet, on `jobs` threads, then writes the results of every case present.
+pub fn run(
+    campaign: &Campaign,
+    out: &Path,
+    jobs: usize,
+    shard: (usize, usize),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<SweepReport, OutputError> {
+    let started = std::time::Instant::now();
+    let (i, n) = shard;
+    if n == 0 || i >= n {
+        return Err(err(out, format!("shard {i}/{n}: need 0 ≤ I < N")));
+    }
+    let dir = open_folder(campaign, out)?;
+    let mine: Vec<usize> = (i..campaign.len()).step_by(n).collect();
+    let todo: Vec<usize> = mine
+        .iter()
+        .copied()
+        .filter(|&k| read_case(&dir, &campaign.id, k).is_none())
+        .collect();
+    let total = mine.len();
+    let done = AtomicUsize::new(total - todo.len());
+    progress(Progress {
+        done: done.load(Ordering::Relaxed),
+        total,
+    });
+    let failure: Mutex<Option<OutputError>> = Mutex::new(None);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| err(out, format!("cannot start {jobs} threads: {e}")))?;
+    pool.install(|| {
+        todo.par_iter().for_each(|&k| {
+            let result = campaign.run_case(&campaign.case(k));
+            let text = serde_json::to_string(&result).expect("plain data");
+            if let Err(e) = write_atomic(&case_path(&dir, k), text.as_bytes()) {
+                failure.lock().expect("not poisoned").get_or_insert(e);
+            }
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(Progress { done: d, total });
+        })
+    });
+    if let Some(e) = failure.into_inner().expect("not poisoned") {
+        return Err(e);
+    }
+    let present = write_results(&dir, campaign.len(), &campaign.id, &campaign.path)?;
+    Ok(SweepReport {
+        dir,
+        cases: campaign.len(),
+        shard_cases: total,
+        ran: todo.len(),
+        skipped: total - todo.len(),
+        present,
+        wall_seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Every complete case of the folder, in index order.
+fn collect_cases(dir: &Path, cases: usize, id: &str) -> Vec<CaseResult> {
+    (0..cases).filter_map(|k| read_case(dir, id, k)).collect()
+}
+
+/// `cases.csv`, `summary.json` and the figure of the cases present; returns how many.
+fn write_results(dir: &Path, cases: usize, id: &str, sweep: &Path) -> Result<usize, OutputError> {
+    let all = collect_cases(dir, cases, id);
+    write_atomic(&dir.join("cases.csv"), cases_csv(&all).as_bytes())?;
+    let summary = super::run::summary_json(&all, cases, id, sweep);
+    write_atomic(
+        &dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary).expect("plain data").as_bytes(),
+    )?;
+    #[cfg(feature = "plot")]
+    {
+        let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        let path = dir.join(format!("{name}.png"));
+        super::figure::draw(&all, &path).map_err(|e| err(&path, e))?;
+    }
+    Ok(all.len())
+}
+
+/// Joins the folders of several shards of one sweep into `OUT/<name>/` (their case files, then
+/// the results of all of them).
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, OutputError> {
+    let started = std::time::Instant::now();
+    let first = dirs.first().ok_or_else(|| err(out, "no folder to merge"))?;
+    let identity = read_identity(first)?;
+    let dest = out.join(&identity.name);
+    check_destination(&dest)?;
+    let mut found = Vec::new();
+    for d in dirs {
+        let other = read_identity(d)?;
+        if other.id != identity.id {
+            return Err(err(d, format!("holds another sweep (id {}, not {})", other.id, identity.id)));
+        }
+        found.push(d.clone());
+    }
+    let same_folder = |d: &Path| d.canonicalize().ok() == dest.canonicalize().ok();
+    if !dest.exists() {
+        std::fs::create_dir_all(dest.join("cases")).map_err(|e| err(&dest, e.to_string()))?;
+        std::fs::write(dest.join(MARKER), "written by passive-impedance sweep merge\n").map_err(|e| err(&dest, e.to_string()))?;
+        write_atomic(
+            &dest.join("sweep.json"),
+            serde_json::to_string_pretty(&identity).expect("plain data").as_bytes(),
+        )?;
+    }
+    let mut copied = 0;
+    for d in found.iter().filter(|d| !same_folder(d)) {
+        for k in 0..identity.cases {
+            if read_case(&dest, &identity.id, k).is_none()
+                && let Some(c) = read_case(d, &identity.id, k)
+            {
+                write_atomic(&case_path(&dest, k), serde_json::to_string(&c).expect("plain data").as_bytes())?;
+                copied += 1;
+            }
+        }
+    }
+    let present = write_results(&dest, identity.cases, &identity.id, &identity.sweep)?;
+    Ok(SweepReport {
+        dir: dest,
+        cases: identity.cases,
+        shard_cases: identity.cases,
+        ran: 0,
+        skipped: copied,
+        present,
+        wall_seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Reruns case `index` with its full logs, figures and replay in `OUT/<sweep>_case_<index>/`;
+/// returns the case's rows (the same numbers as in `cases.csv`) and the folder.
+pub fn run_case_to_folder(campaign: &Campaign, index: usize, out: &Path) -> Result<(CaseResult, Option<PathBuf>), String> {
+    if index >= campaign.len() {
+        return Err(format!(
+            "{}: case {index}: the sweep has {} cases (0 to {})",
+            crate::text::path(&campaign.path),
+            campaign.len(),
+            campaign.len().saturating_sub(1)
+        ));
+    }
+    let case = campaign.case(index);
+    let result = campaign.run_case(&case);
+    let dir = match &case.scene {
+        Ok(scene) => {
+            let mut named = scene.clone();
+            named.scene.name = format!("{}_case_{index}", campaign.sweep.name);
+            match crate::scene::run::run_to_folder(&named, out, true) {
+                Ok((dir, _)) => Some(dir),
+                Err(crate::scene::run::RunError::Fault { .. }) => Some(out.join(&named.scene.name)),
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+        Err(_) => None,
+    };
+    Ok((result, dir))
+}
+
+/// The value of an optional number in a CSV cell (empty if none).
+fn cell(x: Option<f64>) -> String {
+    x.map_or_else(String::new, |x| x.to_string())
+}
+
+/// A CSV cell for text: quoted, quotes doubled, control characters escaped.
+fn text_cell(s: &str) -> String {
+    if s.is_empty() {
+        return String::new();
+    }
+    format!("\"{}\"", crate::text::escape(s).replace('"', "\"\""))
+}
+
+/// One row per case and variant: the case, its seed and varied values, then the figures.
+pub fn cases_csv(all: &[CaseResult]) -> String {
+    let names: Vec<&str> = all
+        .first()
+        .map_or_else(Vec::new, |c| c.values.iter().map(|(n, _)| n.as_str()).collect());
+    let mut out = String::from("case,seed");
+    for n in &names {
+        out += &format!(",{n}");
+    }
+    out +=
+        ",variant,made_total,made_engine,made_controller,tank_min,unpaid_energy,final_primary_error,final_null_error,fault,wall_seconds\n";
+    for c in all {
+        for r in &c.rows {
+            out += &format!("{},{}", c.index, c.seed);
+            for (_, v) in &c.values {
+                out += &format!(",{v}");
+            }
+            out += &format!(
+                ",{},{},{},{},{},{},{},{},{},{}\n",
+                r.variant,
+                cell(r.made),
+                cell(r.made_engine),
+                cell(r.made_controller),
+                cell(r.tank_min),
+                cell(r.unpaid),
+                cell(r.final_primary_error),
+                cell(r.final_null_error),
+                text_cell(&r.fault),
+                r.wall_seconds
+            );
+        }
+    }
+    out
+}
+
+/// Quantiles of a sample (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let k = ((q * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1);
+    Some(sorted[k])
+}
+
+fn stats(mut xs: Vec<f64>) -> serde_json::Value {
+    xs.sort_by(f64::total_cmp);
+    serde_json::json!({
+        "min": quantile(&xs, 0.0),
+        "median": quantile(&xs, 0.5),
+        "p99": quantile(&xs, 0.99),
+        "max": quantile(&xs, 1.0),
+    })
+}
+
+/// The worst `k` cases of a variant by `key`, with the command that reruns each.
+fn worst(all: &[CaseResult], variant: &str, key: fn(&CaseRow) -> Option<f64>, sweep: &Path, k: usize) -> Vec<serde_json::Value> {
+    let mut rows: Vec<(&CaseResult, f64)> = all
+        .iter()
+        .filter_map(|c| c.rows.iter().find(|r| r.variant == variant).and_then(key).map(|x| (c, x)))
+        .collect();
+    rows.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.index.cmp(&b.0.index)));
+    rows.iter()
+        .take(k)
+        .map(|(c, x)| {
+            serde_json::json!({
+                "case": c.index,
+                "seed": c.seed,
+                "value": x,
+                "values": c.values.iter().map(|(n, v)| (n.clone(), serde_json::Value::String(v.clone()))).collect::<serde_json::Map<_, _>>(),
+                "rerun": format!("passive-impedance sweep {} --case {} --out out", sweep.display(), c.index),
+            })
+        })
+        .collect()
+}
+
+/// `summary.json`: per variant the distribution of the energy made and of the tank minimum,
+/// the faults, and the worst cases to rerun.
+pub(super) fn summary_json(all: &[CaseResult], cases: usize, id: &str, sweep: &Path) -> serde_json::Value {
+    let mut variants: Vec<String> = Vec::new();
+    for r in all.iter().flat_map(|c| &c.rows) {
+        if !variants.contains(&r.variant) {
+            variants.push(r.variant.clone());
+        }
+    }
+    let per_variant: Vec<serde_json::Value> = variants
+        .iter()
+        .map(|v| {
+            let rows: Vec<&CaseRow> = all.iter().flat_map(|c| &c.rows).filter(|r| &r.variant == v).collect();
+            let of = |f: fn(&CaseRow) -> Option<f64>| rows.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
+            serde_json::json!({
+                "variant": v,
+                "cases": rows.len(),
+                "faults": rows.iter().filter(|r| !r.fault.is_empty()).count(),
+                "made_total": stats(of(|r| r.made)),
+                "made_controller": stats(of(|r| r.made_controller)),
+                "made_engine": stats(of(|r| r.made_engine)),
+                "tank_min": stats(of(|r| r.tank_min)),
+                "cases_making_more_than_1e-6_J": of(|r| r.made_controller).iter().filter(|x| **x > 1e-6).count(),
+                "wall_seconds": of(|r| Some(r.wall_seconds)).iter().sum::<f64>(),
+                "worst_by_made_total": worst(all, v, |r| r.made, sweep, 5),
+                "worst_by_made_controller": worst(all, v, |r| r.made_controller, sweep, 5),
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "sweep_id": id,
+        "cases": cases,
+        "complete": all.len(),
+        "variants": per_variant,
+    })
+}

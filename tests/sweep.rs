@@ -1,0 +1,202 @@
+//! Campaigns: every case determined by the sweep and its index — the same rows with 1 and 2
+//! threads, four shards merged equal the unsharded run, a rerun after losing half the case
+//! files redoes exactly those, `--case K` reproduces its row — and bad sweep files refused.
+
+use passive_impedance::sweep::{Campaign, merge, run};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn sweep_file(dir: &Path, samples: usize) -> PathBuf {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push_train.ron");
+    let text = format!(
+        "Sweep(\n    name: \"small\",\n    scenes: [{scene:?}],\n    samples: {samples},\n    seed: 11,\n    vary: [PushSeed, Uniform(param: PrimaryStiffnessAmplitude, low: 10.0, high: 60.0), Grid(param: Kappa, values: [0.3, 0.8])],\n    duration: 0.4,\n)\n"
+    );
+    let path = dir.join("small.ron");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// cases.csv without its wall-time column (the one number that differs from run to run).
+fn rows(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("cases.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let wall = header.iter().position(|h| h.contains("wall")).expect("a wall-time column");
+    assert!(
+        ["made", "engine", "controller"]
+            .iter()
+            .all(|k| header.iter().any(|h| h.contains(k)))
+    );
+    lines
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != wall)
+                .map(|(_, c)| c)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn threads_shards_and_reruns_give_the_same_rows() {
+    let tmp = tempfile::tempdir().unwrap();
+    let campaign = Campaign::load(sweep_file(tmp.path(), 4)).unwrap();
+    assert_eq!(campaign.len(), 8);
+    let none = |_| {};
+    let one = run(&campaign, &tmp.path().join("one"), 1, (0, 1), &none).unwrap();
+    let two = run(&campaign, &tmp.path().join("two"), 2, (0, 1), &none).unwrap();
+    assert_eq!((one.ran, two.ran, one.present), (8, 8, 8));
+    let reference = rows(&one.dir);
+    assert_eq!(reference.len(), 8 * 3);
+    assert_eq!(rows(&two.dir), reference, "1 and 2 threads");
+    // Four shards, each in its own folder, merged.
+    let shards: Vec<PathBuf> = (0..4)
+        .map(|i| run(&campaign, &tmp.path().join(format!("shard{i}")), 1, (i, 4), &none).unwrap().dir)
+        .collect();
+    assert!(shards.iter().all(|d| rows(d).len() == 2 * 3));
+    let merged = merge(&shards, &tmp.path().join("merged")).unwrap();
+    assert_eq!(rows(&merged.dir), reference, "four shards merged");
+    // Half the case files lost: the rerun redoes exactly those.
+    let cases = one.dir.join("cases");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&cases).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    for f in files.iter().step_by(2) {
+        std::fs::remove_file(f).unwrap();
+    }
+    let rerun = run(&campaign, &tmp.path().join("one"), 2, (0, 1), &none).unwrap();
+    assert_eq!((rerun.ran, rerun.skipped), (4, 4));
+    assert_eq!(rows(&rerun.dir), reference, "the rerun");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(one.dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["complete"], 8);
+    assert!(
+        summary["variants"][0]["worst_by_made_total"][0]["rerun"]
+            .as_str()
+            .unwrap()
+            .contains("--case")
+    );
+}
+
+#[test]
+fn rerunning_one_case_reproduces_its_row_and_writes_its_logs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = sweep_file(tmp.path(), 2);
+    let campaign = Campaign::load(&file).unwrap();
+    let all = run(&campaign, &tmp.path().join("out"), 2, (0, 1), &|_| {}).unwrap();
+    let reference = rows(&all.dir);
+    let (result, dir) = passive_impedance::sweep::run_case_to_folder(&campaign, 3, &tmp.path().join("case")).unwrap();
+    let csv = passive_impedance::sweep::run::cases_csv(std::slice::from_ref(&result));
+    let mine: Vec<String> = csv.lines().skip(1).map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
+    let theirs: Vec<String> = reference.iter().filter(|r| r.starts_with("3,")).cloned().collect();
+    assert_eq!(mine, theirs);
+    let dir = dir.unwrap();
+    for f in ["refill.csv", "no_refill.csv", "tank_off.csv", "summary.json"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    // The command line does the same, and refuses a case out of range with one line.
+    let bin = env!("CARGO_BIN_EXE_passive-impedance");
+    let o = Command::new(bin)
+        .arg("sweep")
+        .arg(&file)
+        .args(["--case", "3", "--out"])
+        .arg(tmp.path().join("cli"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(bin)
+        .arg("sweep")
+        .arg(&file)
+        .args(["--case", "99", "--out"])
+        .arg(tmp.path().join("cli"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!((o.status.code(), err.lines().count()), (Some(1), 1), "{err}");
+    assert!(err.contains("case 99"), "{err}");
+}
+
+#[test]
+fn bad_sweeps_and_foreign_folders_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = std::fs::read_to_string(sweep_file(tmp.path(), 2)).unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_experiment_1.ron");
+    for (what, text, field) in [
+        ("unknown field", good.replace("seed: 11,", "seed: 11, speed: 2,"), ""),
+        ("no cases", good.replace("samples: 2,", "samples: 0,"), "samples"),
+        ("empty grid", good.replace("values: [0.3, 0.8]", "values: []"), "vary[2].values"),
+        (
+            "low above high",
+            good.replace("low: 10.0, high: 60.0", "low: 70.0, high: 60.0"),
+            "vary[1].high",
+        ),
+        ("bad name", good.replace("name: \"small\"", "name: \"../up\""), "name"),
+        (
+            "no push train",
+            good.replace(
+                &format!("{:?}", Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push_train.ron")),
+                &format!("{scene:?}"),
+            ),
+            "vary[0]",
+        ),
+        (
+            "no such variant",
+            good.replace("duration: 0.4,", "duration: 0.4, variants: [\"nope\"],"),
+            "variants[0]",
+        ),
+    ] {
+        let path = tmp.path().join("bad.ron");
+        std::fs::write(&path, &text).unwrap();
+        let e = Campaign::load(&path).unwrap_err();
+        assert!(e.field.starts_with(field), "{what}: {e}");
+        assert!(!e.to_string().contains('\n'), "{what}: {e}");
+    }
+    // A folder of another sweep is not mixed in; one not written by this crate is not touched.
+    let a = Campaign::load(sweep_file(tmp.path(), 1)).unwrap();
+    run(&a, &tmp.path().join("out"), 1, (0, 1), &|_| {}).unwrap();
+    let b = Campaign::load(sweep_file(tmp.path(), 3)).unwrap();
+    let e = run(&b, &tmp.path().join("out"), 1, (0, 1), &|_| {}).unwrap_err();
+    assert!(e.reason.contains("another sweep"), "{e}");
+    std::fs::create_dir_all(tmp.path().join("mine/small")).unwrap();
+    std::fs::write(tmp.path().join("mine/small/notes.txt"), "keep").unwrap();
+    assert!(run(&a, &tmp.path().join("mine"), 1, (0, 1), &|_| {}).is_err());
+    assert_eq!(std::fs::read_to_string(tmp.path().join("mine/small/notes.txt")).unwrap(), "keep");
+}
+
+/// The shipped campaigns' first cases: with the tank on, the controller's part of the energy
+/// made is at most 1e-6 J in every case; with it off, the arm is made to gain energy. (All the
+/// cases: `cargo test --release --test sweep -- --ignored`, about 2 minutes on one thread.)
+fn campaign_check(file: &str, cases: std::ops::Range<usize>) {
+    let campaign = Campaign::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps").join(file)).unwrap();
+    let mut off_making = 0;
+    let n = cases.len();
+    for k in cases {
+        let result = campaign.run_case(&campaign.case(k));
+        for r in &result.rows {
+            assert!(r.fault.is_empty(), "{file} case {k} {}: {}", r.variant, r.fault);
+            let made = r.made_controller.unwrap();
+            if r.variant.contains("off") {
+                off_making += (made > 1e-3) as usize;
+            } else {
+                assert!(made <= 1e-6, "{file} case {k} {}: the controller made {made:e} J", r.variant);
+            }
+        }
+    }
+    assert!(
+        off_making * 10 >= n * 9,
+        "{file}: only {off_making} of {n} tank-off cases made energy"
+    );
+}
+
+#[test]
+fn the_shipped_campaigns_first_cases_are_passive_with_the_tank() {
+    campaign_check("push_campaign.ron", 0..12);
+    campaign_check("contact_campaign.ron", 0..6);
+}
+
+#[test]
+#[ignore = "the whole campaigns, one thread: about 2 minutes in release"]
+fn the_whole_push_campaign_is_passive_with_the_tank() {
+    campaign_check("push_campaign.ron", 0..1000);
+    campaign_check("contact_campaign.ron", 0..200);
+}
