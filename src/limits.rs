@@ -75,6 +75,11 @@ pub const MAX_CONTROL_TIME: f64 = 1e9;
 pub const MAX_CONTROL_DT: f64 = 1.0;
 /// Most cases of a sweep.
 pub const MAX_SWEEP_CASES: usize = 1_000_000;
+/// Longest sweep name [characters]: `<sweep>_case_<K>` (the folder of `--case K`) must still be
+/// a name, for every K below `MAX_SWEEP_CASES`.
+pub const MAX_SWEEP_NAME_CHARS: usize = MAX_NAME_CHARS - "_case_".len() - 6;
+/// Most threads of a campaign (`--jobs`).
+pub const MAX_JOBS: usize = 1024;
 
 /// One documented bound: what it bounds and its value as text.
 pub struct Bound {
@@ -143,6 +148,11 @@ pub fn table() -> Vec<Bound> {
             format!("|t| ≤ {MAX_CONTROL_TIME:e} s, 0 < dt ≤ {MAX_CONTROL_DT} s"),
         ),
         b("cases of a sweep", MAX_SWEEP_CASES.to_string()),
+        b(
+            "sweep names",
+            format!("1 to {MAX_SWEEP_NAME_CHARS} ASCII letters, digits, `_` or `-`"),
+        ),
+        b("threads of a campaign (`--jobs`)", format!("1 to {MAX_JOBS}")),
     ]
 }
 

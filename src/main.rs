@@ -37,7 +37,17 @@ fn main() -> ExitCode {
         eprintln!("passive-impedance: interrupted; unfinished outputs removed");
         std::process::exit(130);
     });
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            // clap's message without its usage block and tips: one line, like every error.
+            let text = e.to_string();
+            let message: Vec<&str> = text.lines().take_while(|l| !l.trim().is_empty()).map(str::trim).collect();
+            cli::eprint_line(&format!("{} (see --help)", message.join(" ").trim_start_matches("error: ")));
+            return ExitCode::FAILURE;
+        }
+    };
     let result = match cli.command {
         Some(Command::Model(args)) => cli::model_cmd::run(&args),
         Some(Command::Run(args)) => cli::run_cmd::run(&args).map(|_| ()),

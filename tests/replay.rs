@@ -11,8 +11,11 @@ use std::process::Command;
 
 /// A short contact scene (an obstacle, contact and push forces) run into a fresh tree.
 fn replay_of(scene: &str, seconds: f64) -> (Tree, PathBuf) {
+    replay_of_text(scene, &common::hostile::shipped(scene), seconds)
+}
+
+fn replay_of_text(scene: &str, text: &str, seconds: f64) -> (Tree, PathBuf) {
     let tree = Tree::new();
-    let text = common::hostile::shipped(scene);
     let at = text.find("\n    duration: ").expect("a scene duration") + 1;
     let end = at + text[at..].find('\n').unwrap();
     let text = format!("{}    duration: {seconds:?},{}", &text[..at], &text[end..]);
@@ -47,7 +50,7 @@ fn the_replay_is_self_contained_and_small() {
     assert_eq!(chain.len(), 3 * 6, "base, four joints, the tip");
     let tip = [chain[15].as_f64().unwrap(), chain[16].as_f64().unwrap()];
     assert!((tip[0] - 0.8536).abs() < 1e-3 && (tip[1] - 0.3536).abs() < 1e-3, "{tip:?}");
-    assert_eq!(tracks[0]["obstacles"][0]["kind"], "box");
+    assert_eq!(json["obstacles"][0]["kind"], "box");
 }
 
 fn chromium() -> Option<PathBuf> {
@@ -96,4 +99,16 @@ fn the_replay_runs_in_a_real_browser() {
         assert_eq!(report["ok"], true, "{scene}: {report}");
         assert_eq!(report["errors"].as_array().unwrap().len(), 0);
     }
+    // Labels are text, never markup: these would end or comment out the page's script.
+    let text = common::hostile::shipped("contact_wall.ron")
+        .replace("label: \"tank off\"", "label: \"<!--<script>\"")
+        .replace(
+            "label: \"tank on (2 J, no refill)\"",
+            "label: \"</script><script>throw 1</script>\"",
+        );
+    assert!(text.contains("<!--<script>") && text.contains("throw 1"));
+    let (_tree, page) = replay_of_text("contact_wall.ron", &text, 0.5);
+    let report = self_test(&browser, &page);
+    assert_eq!(report["ok"], true, "hostile labels: {report}");
+    assert_eq!(report["errors"].as_array().unwrap().len(), 0);
 }

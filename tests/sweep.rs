@@ -86,7 +86,7 @@ fn rerunning_one_case_reproduces_its_row_and_writes_its_logs() {
     let all = run(&campaign, &tmp.path().join("out"), 2, (0, 1), &|_| {}).unwrap();
     let reference = rows(&all.dir);
     let (result, dir) = passive_impedance::sweep::run_case_to_folder(&campaign, 3, &tmp.path().join("case")).unwrap();
-    let csv = passive_impedance::sweep::run::cases_csv(std::slice::from_ref(&result));
+    let csv = passive_impedance::sweep::run::cases_csv(&campaign.columns(), std::slice::from_ref(&result));
     let mine: Vec<String> = csv.lines().skip(1).map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
     let theirs: Vec<String> = reference.iter().filter(|r| r.starts_with("3,")).cloned().collect();
     assert_eq!(mine, theirs);
@@ -138,6 +138,29 @@ fn bad_sweeps_and_foreign_folders_are_refused() {
                 &format!("{scene:?}"),
             ),
             "vary[0]",
+        ),
+        (
+            "unknown field in a vary entry",
+            good.replace("high: 60.0)", "high: 60.0, extra: 1)"),
+            "vary[1]",
+        ),
+        (
+            "a misspelt pose range",
+            good.replace(
+                "Grid(param: Kappa, values: [0.3, 0.8])",
+                "ObstaclePose(obstacle: 0, position: ((1.0, 1.1), (0.0, 0.1), (0.0, 0.0)), rpyy: ((0.0, 0.0), (0.0, 0.0), (-0.2, 0.2)))",
+            ),
+            "vary[2]",
+        ),
+        (
+            "a name too long for its cases' folders",
+            good.replace("name: \"small\"", &format!("name: \"{}\"", "s".repeat(53))),
+            "name",
+        ),
+        (
+            "a duration no case can run",
+            good.replace("duration: 0.4,", "duration: 1e6,"),
+            "duration",
         ),
         (
             "no such variant",
@@ -199,4 +222,109 @@ fn the_shipped_campaigns_first_cases_are_passive_with_the_tank() {
 fn the_whole_push_campaign_is_passive_with_the_tank() {
     campaign_check("push_campaign.ron", 0..1000);
     campaign_check("contact_campaign.ron", 0..200);
+}
+
+/// Folders are input too: a merge never writes another sweep's folder, never trusts a forged
+/// `sweep.json` (its name is a path, its count a loop), a run never replaces a campaign folder
+/// nor a campaign a run's; a changed URDF is a changed sweep; bad arguments are one line.
+#[test]
+fn foreign_and_forged_folders_and_bad_arguments_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    let none = |_| {};
+    let a = Campaign::load(sweep_file(t, 1)).unwrap();
+    let a_dir = run(&a, &t.join("out"), 1, (0, 1), &none).unwrap().dir;
+    let before = std::fs::read_to_string(a_dir.join("cases.csv")).unwrap();
+    // The same name, another sweep: its shard is not merged into `out`.
+    let b = Campaign::load(sweep_file(t, 3)).unwrap();
+    let b_dir = run(&b, &t.join("b"), 1, (0, 1), &none).unwrap().dir;
+    let e = merge(std::slice::from_ref(&b_dir), &t.join("out")).unwrap_err();
+    assert!(e.reason.contains("another sweep"), "{e}");
+    assert_eq!(std::fs::read_to_string(a_dir.join("cases.csv")).unwrap(), before);
+    // A forged sweep.json: a name that is a path, an endless count.
+    let identity = std::fs::read_to_string(a_dir.join("sweep.json")).unwrap();
+    for (what, forged) in [
+        (
+            "a path as name",
+            identity.replace("\"name\": \"small\"", "\"name\": \"../../escaped\""),
+        ),
+        (
+            "an absolute name",
+            identity.replace("\"name\": \"small\"", &format!("\"name\": {:?}", t.join("abs"))),
+        ),
+        (
+            "an endless count",
+            identity.replace("\"cases\": 2", "\"cases\": 18446744073709551615"),
+        ),
+    ] {
+        assert_ne!(forged, identity, "{what}");
+        std::fs::write(a_dir.join("sweep.json"), &forged).unwrap();
+        let e = merge(std::slice::from_ref(&a_dir), &t.join("m/deep")).unwrap_err();
+        assert!(e.reason.contains("not a campaign folder"), "{what}: {e}");
+        assert!(
+            !t.join("escaped").exists() && !t.join("abs").exists() && !t.join("m/deep").exists(),
+            "{what}"
+        );
+    }
+    std::fs::write(a_dir.join("sweep.json"), &identity).unwrap();
+    // A run never replaces a campaign folder, and a campaign never resumes into a run's.
+    let e = passive_impedance::report::output::Staging::new(&t.join("out"), "small")
+        .err()
+        .unwrap();
+    assert!(e.reason.contains("campaign"), "{e}");
+    let run_dir = passive_impedance::report::output::Staging::new(&t.join("runs"), "small")
+        .unwrap()
+        .commit()
+        .unwrap();
+    let e = run(&a, &t.join("runs"), 1, (0, 1), &none).unwrap_err();
+    assert!(e.reason.contains("a run's outputs"), "{e}");
+    assert!(run_dir.join(passive_impedance::report::output::MARKER).is_file());
+    // An empty shard still names the varied columns.
+    let empty = run(&a, &t.join("empty"), 1, (5, 8), &none).unwrap();
+    assert_eq!(empty.shard_cases, 0);
+    let header = std::fs::read_to_string(empty.dir.join("cases.csv")).unwrap();
+    assert!(
+        header.starts_with("case,seed,push_seed,primary_stiffness_amplitude,kappa,variant,"),
+        "{header}"
+    );
+    // A URDF changed on disk changes the sweep.
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::create_dir_all(t.join("robots")).unwrap();
+    std::fs::create_dir_all(t.join("scenes")).unwrap();
+    let urdf = std::fs::read_to_string(manifest.join("robots/panda_arm.urdf")).unwrap();
+    std::fs::write(t.join("robots/panda_arm.urdf"), &urdf).unwrap();
+    std::fs::copy(manifest.join("scenes/panda_push.ron"), t.join("scenes/panda_push.ron")).unwrap();
+    let panda = t.join("scenes/panda.ron");
+    std::fs::write(
+        &panda,
+        "Sweep(name: \"panda\", scenes: [\"panda_push.ron\"], samples: 2, seed: 1, vary: [Uniform(param: Kappa, low: 0.1, high: 0.9)])",
+    )
+    .unwrap();
+    let before = Campaign::load(&panda).unwrap().id;
+    let link3 = urdf.find("<link name=\"panda_link3\"").unwrap();
+    let at = link3 + urdf[link3..].find("<mass value=\"").unwrap() + 13;
+    std::fs::write(t.join("robots/panda_arm.urdf"), format!("{}9{}", &urdf[..at], &urdf[at..])).unwrap();
+    assert_ne!(Campaign::load(&panda).unwrap().id, before, "the mass of a moving link changed");
+    // Bad arguments: one line, exit 1.
+    let file = sweep_file(t, 1);
+    for args in [
+        &["--jobs", "0"][..],
+        &["--jobs", "100000"],
+        &["--shard", "3/2"],
+        &["--shard", "1/18446744073709551616"],
+        &["--case", "1", "--jobs", "2"],
+        &["--case", "-1"],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_passive-impedance"))
+            .arg("sweep")
+            .arg(&file)
+            .args(args)
+            .arg("--out")
+            .arg(t.join("cli"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!((o.status.code(), err.lines().count()), (Some(1), 1), "{args:?}: {err}");
+        assert!(!t.join("cli").exists(), "{args:?}");
+    }
 }

@@ -19,14 +19,14 @@ pub struct SweepArgs {
     /// Output folder: the campaign writes OUT/<sweep name>/ (resumed if it exists).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
-    /// Threads (default: every core).
-    #[arg(long)]
+    /// Threads, 1 to 1024 (default: every core).
+    #[arg(long, value_parser = parse_jobs)]
     pub jobs: Option<usize>,
     /// Run only the cases k with k mod N = I (0 ≤ I < N): one task of a job array.
     #[arg(long, value_parser = parse_shard)]
     pub shard: Option<(usize, usize)>,
     /// Rerun one case with its full logs, figures and replay (OUT/<sweep>_case_<K>/).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["jobs", "shard"])]
     pub case: Option<usize>,
 }
 
@@ -40,6 +40,14 @@ pub enum SweepCommand {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+}
+
+fn parse_jobs(s: &str) -> Result<usize, String> {
+    let max = passive_impedance::limits::MAX_JOBS;
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("'{s}': 1 to {max} threads")),
+    }
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
@@ -91,9 +99,11 @@ pub fn run_sweep(args: &SweepArgs) -> Result<(), String> {
         }
         return Ok(());
     }
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(passive_impedance::limits::MAX_JOBS)
+    });
     let shard = args.shard.unwrap_or((0, 1));
     let bar = Reporter::new(&campaign.sweep.name);
     let report = run(&campaign, &args.out, jobs, shard, &|p| bar.update(p)).map_err(|e| e.to_string())?;

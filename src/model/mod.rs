@@ -557,6 +557,15 @@ pub(crate) enum ReadError {
     TooLarge(u64),
 }
 
+impl std::fmt::Display for ReadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReadError::Io(r) => f.write_str(r),
+            ReadError::TooLarge(b) => write!(f, "{b} bytes, too large"),
+        }
+    }
+}
+
 /// Reads a UTF-8 text file of at most `limit` bytes, without reading more than that.
 pub(crate) fn read_bounded(path: &std::path::Path, limit: usize) -> Result<String, ReadError> {
     use std::io::Read;

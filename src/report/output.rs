@@ -40,8 +40,41 @@ fn unregister(staging: &Path) {
     }
 }
 
-/// The file every output folder of this crate carries.
+/// The file every run's output folder carries.
 pub const MARKER: &str = ".passive-impedance-output";
+/// The file every campaign folder (`passive-impedance sweep`) carries instead: a run never
+/// replaces a campaign, and a campaign never resumes into a run's folder.
+pub const CAMPAIGN_MARKER: &str = ".passive-impedance-campaign";
+
+/// What an output folder of this crate holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Holds {
+    /// A run's outputs (replaced by the next run).
+    Run,
+    /// A campaign's cases (resumed by the next run of the same sweep).
+    Campaign,
+}
+
+impl Holds {
+    pub fn marker(self) -> &'static str {
+        match self {
+            Holds::Run => MARKER,
+            Holds::Campaign => CAMPAIGN_MARKER,
+        }
+    }
+    fn other(self) -> Self {
+        match self {
+            Holds::Run => Holds::Campaign,
+            Holds::Campaign => Holds::Run,
+        }
+    }
+    fn what(self) -> &'static str {
+        match self {
+            Holds::Run => "a run's outputs",
+            Holds::Campaign => "the cases of a campaign (passive-impedance sweep)",
+        }
+    }
+}
 
 /// Why outputs could not be written.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -63,16 +96,26 @@ pub fn is_identifier(name: &str) -> bool {
     (1..=crate::limits::MAX_NAME_CHARS).contains(&name.len()) && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
-/// Checks that `OUT/<name>` may be (re)written: absent, or a folder with the marker.
-pub fn check_destination(dest: &Path) -> Result<(), OutputError> {
+/// Checks that `OUT/<name>` may be (re)written with what `holds` says: absent, or a folder with
+/// that kind's marker.
+pub fn check_destination(dest: &Path, holds: Holds) -> Result<(), OutputError> {
+    let marker = holds.marker();
     match std::fs::symlink_metadata(dest) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
         Err(e) => Err(err(dest, e.to_string())),
-        Ok(m) if m.file_type().is_symlink() => Err(err(dest, "exists and is a link; this run will not replace it")),
-        Ok(m) if !m.is_dir() => Err(err(dest, "exists and is not a folder; this run will not replace it")),
-        Ok(_) if !dest.join(MARKER).is_file() => Err(err(
+        Ok(m) if m.file_type().is_symlink() => Err(err(dest, "exists and is a link; it will not be replaced")),
+        Ok(m) if !m.is_dir() => Err(err(dest, "exists and is not a folder; it will not be replaced")),
+        Ok(_) if dest.join(holds.other().marker()).is_file() => Err(err(
             dest,
-            format!("exists but was not written by passive-impedance (no {MARKER} in it); remove it or choose another --out"),
+            format!(
+                "holds {}, not {}; it will not be replaced: remove it or choose another --out",
+                holds.other().what(),
+                holds.what()
+            ),
+        )),
+        Ok(_) if !dest.join(marker).is_file() => Err(err(
+            dest,
+            format!("exists but was not written by passive-impedance (no {marker} in it); remove it or choose another --out"),
         )),
         Ok(_) => Ok(()),
     }
@@ -94,7 +137,7 @@ impl Staging {
             return Err(err(out, format!("'{}' is not a safe output name", crate::text::escape(name))));
         }
         let dest = out.join(name);
-        check_destination(&dest)?;
+        check_destination(&dest, Holds::Run)?;
         let created = match std::fs::symlink_metadata(out) {
             Ok(m) if m.is_dir() || (m.file_type().is_symlink() && out.is_dir()) => Vec::new(),
             Ok(_) => return Err(err(out, "is not a folder")),
@@ -135,7 +178,7 @@ impl Staging {
             "written by passive-impedance; this folder is replaced by the next run\n",
         )
         .map_err(|e| err(dir.path(), e.to_string()))?;
-        check_destination(&self.dest)?;
+        check_destination(&self.dest, Holds::Run)?;
         let out = self.dest.parent().expect("OUT/<name> has a parent");
         let old = if self.dest.exists() {
             let old = tempfile::Builder::new()

@@ -16,9 +16,11 @@ use serde::ser::{SerializeSeq, Serializer};
 use std::io::{self, Write};
 use std::sync::Arc;
 
-/// Frames per second of the replay, and the most frames a variant keeps.
+/// Frames per second of the replay, the most frames a variant keeps, and the most poses of
+/// moving obstacles the page holds (a pose every `stride` frames).
 const FPS: f64 = 30.0;
 const MAX_FRAMES: usize = 1800;
+const MAX_OBSTACLE_POSES: usize = 20_000;
 
 /// What the replay needs of the scene besides the samples.
 #[derive(Clone, Debug)]
@@ -36,12 +38,14 @@ impl PartialEq for ReplayScene {
     }
 }
 
-/// One obstacle as the page draws it: its shape and its pose per frame (one pose if fixed).
+/// One obstacle as the page draws it: its shape and its pose every `stride` frames (one pose
+/// if fixed). Obstacles move by their scripts alone, so the variants share them.
 #[derive(Serialize)]
 struct ObstacleView {
     kind: &'static str,
     size: [f64; 3],
-    /// Rows of a 3 × 3 rotation and a position, per frame.
+    stride: usize,
+    /// Rows of a 3 × 3 rotation and a position.
     poses: Vec<[f64; 12]>,
 }
 
@@ -61,7 +65,6 @@ struct Track {
     contact: Vec<[f64; 6]>,
     tank: Vec<f64>,
     residual: Vec<f64>,
-    obstacles: Vec<ObstacleView>,
 }
 
 /// Equal-length frames kept in one vector.
@@ -78,29 +81,23 @@ fn frames_of<S: Serializer>(f: &Frames, s: S) -> Result<S::Ok, S::Error> {
     seq.end()
 }
 
-/// Writes through to `inner`, turning `</` into `<\/` so the JSON cannot end the script
-/// element it is embedded in (`</` can only occur inside a JSON string, where `\/` is `/`).
-struct ScriptSafe<W: Write> {
-    inner: W,
-    after_lt: bool,
-}
+/// Writes through to `inner`, turning every `<` into `\u003c`, so that nothing in the JSON
+/// (`</script>`, `<!--`) can end or change the script element it is embedded in (`<` can only
+/// occur inside a JSON string, where `\u003c` is `<`).
+struct ScriptSafe<W: Write>(W);
 
 impl<W: Write> Write for ScriptSafe<W> {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let mut start = 0;
-        for (i, &b) in buf.iter().enumerate() {
-            if b == b'/' && self.after_lt {
-                self.inner.write_all(&buf[start..i])?;
-                self.inner.write_all(b"\\")?;
-                start = i;
+        for (i, part) in buf.split(|&b| b == b'<').enumerate() {
+            if i > 0 {
+                self.0.write_all(b"\\u003c")?;
             }
-            self.after_lt = b == b'<';
+            self.0.write_all(part)?;
         }
-        self.inner.write_all(&buf[start..])?;
         Ok(buf.len())
     }
     fn flush(&mut self) -> io::Result<()> {
-        self.inner.flush()
+        self.0.flush()
     }
 }
 
@@ -176,20 +173,6 @@ impl ReplayData {
             contact: Vec::with_capacity(MAX_FRAMES),
             tank: Vec::with_capacity(MAX_FRAMES),
             residual: Vec::with_capacity(MAX_FRAMES),
-            obstacles: self
-                .scene
-                .obstacles
-                .iter()
-                .map(|o| {
-                    let (kind, size) = shape_of(o);
-                    let frames = if o.script.is_empty() { 1 } else { MAX_FRAMES };
-                    ObstacleView {
-                        kind,
-                        size,
-                        poses: Vec::with_capacity(frames),
-                    }
-                })
-                .collect(),
         });
     }
 
@@ -220,11 +203,27 @@ impl ReplayData {
         track.contact.push(arrow(&l.contact_force, &l.contact_point));
         track.tank.push(r4(s.control.tank_energy));
         track.residual.push(r4(l.energy_residual));
-        for (view, o) in track.obstacles.iter_mut().zip(&self.scene.obstacles) {
-            if view.poses.is_empty() || !o.script.is_empty() {
-                view.poses.push(pose_row(o, t));
-            }
-        }
+    }
+
+    /// The obstacles at the frames of the longest track, a pose every `stride` frames for the
+    /// moving ones so that all of them together hold at most `MAX_OBSTACLE_POSES`.
+    fn obstacle_views(&self) -> Vec<ObstacleView> {
+        let times: &[f64] = self.tracks.iter().map(|t| t.t.as_slice()).max_by_key(|t| t.len()).unwrap_or(&[]);
+        let moving = self.scene.obstacles.iter().filter(|o| !o.script.is_empty()).count();
+        let stride = (moving * times.len()).div_ceil(MAX_OBSTACLE_POSES).max(1);
+        self.scene
+            .obstacles
+            .iter()
+            .map(|o| {
+                let (kind, size) = shape_of(o);
+                let poses = if o.script.is_empty() {
+                    vec![pose_row(o, times.first().copied().unwrap_or(0.0))]
+                } else {
+                    times.iter().step_by(stride).map(|&t| pose_row(o, t)).collect()
+                };
+                ObstacleView { kind, size, stride, poses }
+            })
+            .collect()
     }
 
     /// Writes the page: the template with the frames streamed in as JSON, never held whole.
@@ -233,6 +232,7 @@ impl ReplayData {
         struct Page<'a> {
             title: &'a str,
             tracks: &'a [Track],
+            obstacles: Vec<ObstacleView>,
         }
         let title_html = crate::text::escape(title).replace('&', "&amp;").replace('<', "&lt;");
         let (head, tail) = TEMPLATE.split_once("@DATA@").expect("the template has a data slot");
@@ -240,15 +240,9 @@ impl ReplayData {
         let page = Page {
             title,
             tracks: &self.tracks,
+            obstacles: self.obstacle_views(),
         };
-        serde_json::to_writer(
-            ScriptSafe {
-                inner: &mut *out,
-                after_lt: false,
-            },
-            &page,
-        )
-        .map_err(io::Error::other)?;
+        serde_json::to_writer(ScriptSafe(&mut *out), &page).map_err(io::Error::other)?;
         out.write_all(tail.replace("@TITLE@", &title_html).as_bytes())
     }
 }
@@ -262,18 +256,15 @@ mod tests {
     #[test]
     fn embedded_json_cannot_end_its_script_element() {
         let mut out = Vec::new();
-        let text = serde_json::json!({ "label": "a</script><script>alert(1)</script>", "n": [1.5, 2] });
+        let text = serde_json::json!({ "label": "a</script><!--<script>alert(1)</script>", "n": [1.5, 2] });
         // Split writes: `<` at the end of one write, `/` at the start of the next.
-        let mut w = ScriptSafe {
-            inner: &mut out,
-            after_lt: false,
-        };
+        let mut w = ScriptSafe(&mut out);
         let json = serde_json::to_vec(&text).unwrap();
         let at = json.iter().position(|&b| b == b'<').unwrap() + 1;
         w.write_all(&json[..at]).unwrap();
         w.write_all(&json[at..]).unwrap();
         let s = String::from_utf8(out).unwrap();
-        assert!(!s.contains("</"), "{s}");
+        assert!(!s.contains('<'), "{s}");
         let back: serde_json::Value = serde_json::from_str(&s).unwrap();
         assert_eq!(back, text);
     }

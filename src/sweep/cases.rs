@@ -16,6 +16,8 @@ pub struct Case {
     pub index: usize,
     pub seed: u64,
     pub values: Vec<(String, String)>,
+    /// The variants it runs (of its base scene, in the scene's order).
+    pub variants: Vec<String>,
     /// The case's scene, or why the changed scene was refused.
     pub scene: Result<LoadedScene, String>,
 }
@@ -49,14 +51,20 @@ pub struct CaseResult {
     pub rows: Vec<CaseRow>,
 }
 
+/// A sweep's name: an output name short enough that `<name>_case_<K>` is one too.
+pub(super) fn is_sweep_name(name: &str) -> bool {
+    name.len() <= crate::limits::MAX_SWEEP_NAME_CHARS && crate::report::output::is_identifier(name)
+}
+
 /// Checks the sweep's own numbers; returns the grid axes.
 pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
-    if !crate::report::output::is_identifier(&s.name) {
+    if !is_sweep_name(&s.name) {
         return Err(FieldError::new(
             "name",
             format!(
-                "'{}' must be 1 to 64 ASCII letters, digits, '_' or '-'",
-                crate::text::escape(&s.name)
+                "'{}' must be 1 to {} ASCII letters, digits, '_' or '-'",
+                crate::text::escape(&s.name),
+                crate::limits::MAX_SWEEP_NAME_CHARS
             ),
         ));
     }
@@ -130,6 +138,12 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
                     format!("the base scene has no obstacle {obstacle}"),
                 ));
             }
+            Vary::ObstaclePose { obstacle, .. } if rapier.is_some_and(|r| !r.obstacles[*obstacle].script.is_empty()) => {
+                return Err(FieldError::new(
+                    format!("vary[{i}].obstacle"),
+                    format!("obstacle {obstacle} of the base scene moves by its script; only a fixed obstacle's pose can be varied"),
+                ));
+            }
             _ => {}
         }
     }
@@ -145,6 +159,27 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
 }
 
 impl Campaign {
+    /// The names of the values a case varies, in `cases.csv`'s order: `scene` (if there are
+    /// several base scenes), then per entry of `vary` its parameter's column (six for a pose).
+    pub fn columns(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        if self.scenes.len() > 1 {
+            names.push("scene".to_string());
+        }
+        for v in &self.sweep.vary {
+            match v {
+                Vary::PushSeed => names.push("push_seed".into()),
+                Vary::Uniform { param, .. } | Vary::Grid { param, .. } => names.push(param.column().into()),
+                Vary::ObstaclePose { obstacle, .. } => {
+                    for axis in ["x", "y", "z", "roll", "pitch", "yaw"] {
+                        names.push(format!("obstacle{obstacle}_{axis}"));
+                    }
+                }
+            }
+        }
+        names
+    }
+
     /// Case `index` (< [`Campaign::len`]): the same for the same sweep whatever else runs.
     pub fn case(&self, index: usize) -> Case {
         let seed = SplitMix64(self.sweep.seed ^ (index as u64 + 1).wrapping_mul(0xD1B54A32D192ED03)).next_u64();
@@ -156,14 +191,14 @@ impl Campaign {
             grid_values[k] = values[rest % values.len()];
             rest /= values.len();
         }
-        let base = &self.scenes[rest.min(self.scenes.len() - 1)];
-        let mut scene = base.scene.clone();
+        let base = rest.min(self.scenes.len() - 1);
+        let mut scene = self.scenes[base].scene.clone();
         if let Some(d) = self.sweep.duration {
             scene.duration = d;
         }
         let mut values = Vec::new();
         if self.scenes.len() > 1 {
-            values.push(("scene".to_string(), base.scene.name.clone()));
+            values.push(scene.name.clone());
         }
         let mut grid = grid_values.into_iter();
         for v in &self.sweep.vary {
@@ -175,17 +210,17 @@ impl Campaign {
                     {
                         t.seed = s;
                     }
-                    values.push(("push_seed".into(), s.to_string()));
+                    values.push(s.to_string());
                 }
                 Vary::Uniform { param, low, high } => {
                     let x = rng.range((*low, *high));
                     apply(&mut scene, *param, x);
-                    values.push((param.column().into(), x.to_string()));
+                    values.push(x.to_string());
                 }
                 Vary::Grid { param, .. } => {
                     let x = grid.next().expect("one value per grid");
                     apply(&mut scene, *param, x);
-                    values.push((param.column().into(), x.to_string()));
+                    values.push(x.to_string());
                 }
                 Vary::ObstaclePose { obstacle, position, rpy } => {
                     let p = position.map(|r| rng.range(r));
@@ -194,32 +229,29 @@ impl Campaign {
                         r.obstacles[*obstacle].position = p;
                         r.obstacles[*obstacle].rpy = a;
                     }
-                    for (axis, x) in ["x", "y", "z"].iter().zip(p) {
-                        values.push((format!("obstacle{obstacle}_{axis}"), x.to_string()));
-                    }
-                    for (axis, x) in ["roll", "pitch", "yaw"].iter().zip(a) {
-                        values.push((format!("obstacle{obstacle}_{axis}"), x.to_string()));
-                    }
+                    values.extend(p.iter().chain(&a).map(|x| x.to_string()));
                 }
             }
         }
         if !self.sweep.variants.is_empty() {
             scene.variants.retain(|v| self.sweep.variants.contains(&v.name));
         }
-        let checked = Scene::check(scene, &base.path).map_err(|e| format!("the case's scene was refused: {}", e.field_and_reason()));
+        let variants = scene.variants.iter().map(|v| v.name.clone()).collect();
+        let checked =
+            Scene::check(scene, &self.scenes[base].path).map_err(|e| format!("the case's scene was refused: {}", e.field_and_reason()));
         Case {
             index,
             seed,
-            values,
+            values: self.columns().into_iter().zip(values).collect(),
+            variants,
             scene: checked,
         }
     }
 
     /// Runs a case: one row per variant (a failed variant's row carries its fault).
     pub fn run_case(&self, case: &Case) -> CaseResult {
-        let names: Vec<String> = self.variant_names(case);
         let rows = match &case.scene {
-            Err(reason) => names.iter().map(|v| refused_row(v, reason)).collect(),
+            Err(reason) => case.variants.iter().map(|v| refused_row(v, reason)).collect(),
             Ok(scene) => run_rows(scene),
         };
         CaseResult {
@@ -229,14 +261,6 @@ impl Campaign {
             scene: case.scene.as_ref().map_or_else(|_| String::new(), |s| s.scene.name.clone()),
             values: case.values.clone(),
             rows,
-        }
-    }
-
-    fn variant_names(&self, case: &Case) -> Vec<String> {
-        match &case.scene {
-            Ok(s) => s.variants.iter().map(|v| v.name.clone()).collect(),
-            Err(_) if !self.sweep.variants.is_empty() => self.sweep.variants.clone(),
-            Err(_) => self.scenes[0].variants.iter().map(|v| v.name.clone()).collect(),
         }
     }
 }

@@ -62,6 +62,7 @@ impl Param {
 
 /// One thing a sweep varies.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum Vary {
     /// A fresh seed for the base scene's random push train in every case.
     PushSeed,
@@ -159,15 +160,21 @@ impl Campaign {
             reason,
         };
         let grids = cases::check(&sweep).map_err(|e| located(&e.field, e.reason))?;
+        // What decides the numbers: the sweep's text, each base scene's text and model (a URDF
+        // changed on disk changes the model), and the crate's version.
         let mut fingerprint = crate::rng::Fnv::new();
         fingerprint.write(src.as_bytes());
         let mut scenes = Vec::with_capacity(sweep.scenes.len());
         for (i, rel) in sweep.scenes.iter().enumerate() {
             let file = path.parent().unwrap_or(Path::new(".")).join(rel);
-            let scene_src = std::fs::read(&file).unwrap_or_default();
-            fingerprint.write(&scene_src);
-            let scene = Scene::load(&file).map_err(|e| located(&format!("scenes[{i}]"), scene_error(&e)))?;
+            let field = format!("scenes[{i}]");
+            let scene = Scene::load(&file).map_err(|e| located(&field, scene_error(&e)))?;
             cases::check_against_scene(&sweep, &scene).map_err(|e| located(&e.field, e.reason))?;
+            let scene_src = crate::model::read_bounded(&file, crate::limits::MAX_SCENE_BYTES)
+                .map_err(|_| located(&field, "the base scene changed while it was read".into()))?;
+            fingerprint.write(scene_src.as_bytes());
+            fingerprint.write(format!("{:?}", scene.model).as_bytes());
+            check_duration(&sweep, &scene).map_err(|reason| located("duration", reason))?;
             scenes.push(scene);
         }
         fingerprint.write(env!("CARGO_PKG_VERSION").as_bytes());
@@ -178,6 +185,25 @@ impl Campaign {
             scenes,
             grids,
         })
+    }
+}
+
+/// The sweep's duration on a base scene, unless a grid or sample varies dt (then each case is
+/// checked on its own): a duration no case could run is an error of the sweep, not of every case.
+fn check_duration(sweep: &Sweep, base: &LoadedScene) -> Result<(), String> {
+    let varies_dt = sweep
+        .vary
+        .iter()
+        .any(|v| matches!(v, Vary::Uniform { param: Param::Dt, .. } | Vary::Grid { param: Param::Dt, .. }));
+    match sweep.duration {
+        Some(d) if !varies_dt => {
+            let mut scene = base.scene.clone();
+            scene.duration = d;
+            Scene::check(scene, &base.path)
+                .map(|_| ())
+                .map_err(|e| format!("on the base scene {}: {}", base.scene.name, e.field_and_reason()))
+        }
+        _ => Ok(()),
     }
 }
 

@@ -5,7 +5,7 @@
 
 use super::Campaign;
 use super::cases::{CaseResult, CaseRow};
-use crate::report::output::{MARKER, OutputError, check_destination};
+use crate::report::output::{Holds, OutputError, check_destination};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -33,13 +33,27 @@ pub struct SweepReport {
     pub wall_seconds: f64,
 }
 
-/// `sweep.json`: which sweep a folder's cases belong to.
+/// `sweep.json`: which sweep a folder's cases belong to, and the names of the varied values
+/// (the columns of `cases.csv`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Identity {
     name: String,
     id: String,
     cases: usize,
     sweep: PathBuf,
+    columns: Vec<String>,
+}
+
+impl Identity {
+    fn of(campaign: &Campaign) -> Self {
+        Self {
+            name: campaign.sweep.name.clone(),
+            id: campaign.id.clone(),
+            cases: campaign.len(),
+            sweep: campaign.path.clone(),
+            columns: campaign.columns(),
+        }
+    }
 }
 
 fn err(path: &Path, reason: impl Into<String>) -> OutputError {
@@ -53,51 +67,99 @@ fn err(path: &Path, reason: impl Into<String>) -> OutputError {
 /// not written by this crate, is refused.
 fn open_folder(campaign: &Campaign, out: &Path) -> Result<PathBuf, OutputError> {
     let dir = out.join(&campaign.sweep.name);
-    check_destination(&dir)?;
-    let identity = Identity {
-        name: campaign.sweep.name.clone(),
-        id: campaign.id.clone(),
-        cases: campaign.len(),
-        sweep: campaign.path.clone(),
-    };
-    if dir.exists() {
-        let found = read_identity(&dir)?;
-        if found.id != identity.id {
-            return Err(err(
-                &dir,
-                format!(
-                    "holds the cases of another sweep (id {}, this one is {}); remove it or choose another --out",
-                    found.id, identity.id
-                ),
-            ));
-        }
-    } else {
-        std::fs::create_dir_all(dir.join("cases")).map_err(|e| err(&dir, format!("cannot create the folder: {e}")))?;
-        std::fs::write(dir.join(MARKER), "written by passive-impedance sweep; cases are resumed from it\n")
-            .map_err(|e| err(&dir, e.to_string()))?;
-        write_atomic(
-            &dir.join("sweep.json"),
-            serde_json::to_string_pretty(&identity).expect("plain data").as_bytes(),
-        )?;
-    }
-    std::fs::create_dir_all(dir.join("cases")).map_err(|e| err(&dir, e.to_string()))?;
+    open_or_create(out, &dir, &Identity::of(campaign))?;
     Ok(dir)
 }
 
-fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
-    let path = dir.join("sweep.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| err(&path, format!("not a sweep folder: {e}")))?;
-    serde_json::from_str(&text).map_err(|e| err(&path, format!("not a sweep folder: {e}")))
+/// `dir` as a campaign folder of `identity`'s sweep: created if absent, else checked to be one
+/// (with the campaign marker) of the same sweep.
+fn open_or_create(out: &Path, dir: &Path, identity: &Identity) -> Result<(), OutputError> {
+    check_destination(dir, Holds::Campaign)?;
+    if !dir.exists() {
+        create_folder(out, dir, identity)?;
+    }
+    check_destination(dir, Holds::Campaign)?;
+    let found = read_identity(dir)?;
+    if found.id != identity.id {
+        return Err(err(
+            dir,
+            format!(
+                "holds the cases of another sweep (id {}, this one is {}); remove it or choose another --out",
+                found.id, identity.id
+            ),
+        ));
+    }
+    Ok(())
 }
 
-/// Writes `path` whole or not at all (a temporary file in the same folder, renamed).
+/// Creates `dir` with its marker, `sweep.json` and `cases/` at once (a staging folder renamed
+/// into place), so that a crash never leaves a half-made campaign folder; if another shard made
+/// it first, that one stands.
+fn create_folder(out: &Path, dir: &Path, identity: &Identity) -> Result<(), OutputError> {
+    std::fs::create_dir_all(out).map_err(|e| err(out, format!("cannot create the folder: {e}")))?;
+    let staging = tempfile::Builder::new()
+        .prefix(".staging-")
+        .tempdir_in(out)
+        .map_err(|e| err(out, format!("cannot create a staging folder: {e}")))?;
+    let fill = || -> std::io::Result<()> {
+        std::fs::create_dir(staging.path().join("cases"))?;
+        std::fs::write(
+            staging.path().join("sweep.json"),
+            serde_json::to_string_pretty(identity).expect("plain data"),
+        )?;
+        std::fs::write(
+            staging.path().join(Holds::Campaign.marker()),
+            "written by passive-impedance sweep; cases are resumed from it\n",
+        )?;
+        #[cfg(unix)]
+        std::fs::set_permissions(staging.path(), std::os::unix::fs::PermissionsExt::from_mode(0o755))?;
+        Ok(())
+    };
+    fill().map_err(|e| err(dir, e.to_string()))?;
+    match std::fs::rename(staging.path(), dir) {
+        Ok(()) => {
+            let _ = staging.keep();
+            Ok(())
+        }
+        Err(_) if dir.is_dir() => Ok(()),
+        Err(e) => Err(err(dir, e.to_string())),
+    }
+}
+
+/// `sweep.json` of a campaign folder, checked as input from anywhere: a campaign marker, a
+/// sweep name, a bounded number of cases, column names that are names.
+fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
+    if !dir.join(Holds::Campaign.marker()).is_file() {
+        return Err(err(dir, "not a campaign folder of passive-impedance sweep"));
+    }
+    let path = dir.join("sweep.json");
+    let text = crate::model::read_bounded(&path, 1 << 20).map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
+    let id: Identity = serde_json::from_str(&text).map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
+    let bad = if !super::cases::is_sweep_name(&id.name) {
+        Some(format!("'{}' is not a sweep name", crate::text::escape(&id.name)))
+    } else if !(1..=crate::limits::MAX_SWEEP_CASES).contains(&id.cases) {
+        Some(format!("{} cases; 1 to {}", id.cases, crate::limits::MAX_SWEEP_CASES))
+    } else if id.columns.len() > 4096 || !id.columns.iter().all(|c| crate::report::output::is_identifier(c)) {
+        Some("the column names are not names".to_string())
+    } else {
+        None
+    };
+    match bad {
+        Some(reason) => Err(err(&path, format!("not a campaign folder: {reason}"))),
+        None => Ok(id),
+    }
+}
+
+/// Writes `path` whole or not at all (a temporary file in the same folder, renamed), readable
+/// by all as the run's own outputs are (shards merged on a shared disk).
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     use std::io::Write;
     let dir = path.parent().expect("a file in a folder");
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".tmp-")
-        .tempfile_in(dir)
-        .map_err(|e| err(dir, e.to_string()))?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".tmp-");
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o644));
+    let mut tmp = builder.tempfile_in(dir).map_err(|e| err(dir, e.to_string()))?;
     tmp.write_all(bytes).map_err(|e| err(path, e.to_string()))?;
     tmp.persist(path).map_err(|e| err(path, e.error.to_string()))?;
     Ok(())
@@ -107,12 +169,16 @@ fn case_path(dir: &Path, index: usize) -> PathBuf {
     dir.join("cases").join(format!("{index:07}.json"))
 }
 
-/// The case file of `index` if it is complete and of this sweep.
-fn read_case(dir: &Path, id: &str, index: usize) -> Option<CaseResult> {
-    let text = std::fs::read_to_string(case_path(dir, index)).ok()?;
-    serde_json::from_str::<CaseResult>(&text)
-        .ok()
-        .filter(|c| c.sweep_id == id && c.index == index)
+/// The case file of `index` if it is complete, of this sweep and has its columns (a case file
+/// is small: a larger one is not ours).
+fn read_case(dir: &Path, identity: &Identity, index: usize) -> Option<CaseResult> {
+    let text = crate::model::read_bounded(&case_path(dir, index), 1 << 20).ok()?;
+    serde_json::from_str::<CaseResult>(&text).ok().filter(|c| {
+        c.sweep_id == identity.id
+            && c.index == index
+            && c.values.len() == identity.columns.len()
+            && c.values.iter().zip(&identity.columns).all(|((n, _), c)| n == c)
+    })
 }
 
 /// Runs the cases of `shard` (`(I, N)`: the cases k with k mod N = I) that the folder does not
@@ -129,13 +195,13 @@ pub fn run(
     if n == 0 || i >= n {
         return Err(err(out, format!("shard {i}/{n}: need 0 ≤ I < N")));
     }
+    if !(1..=crate::limits::MAX_JOBS).contains(&jobs) {
+        return Err(err(out, format!("{jobs} threads: 1 to {}", crate::limits::MAX_JOBS)));
+    }
     let dir = open_folder(campaign, out)?;
+    let identity = Identity::of(campaign);
     let mine: Vec<usize> = (i..campaign.len()).step_by(n).collect();
-    let todo: Vec<usize> = mine
-        .iter()
-        .copied()
-        .filter(|&k| read_case(&dir, &campaign.id, k).is_none())
-        .collect();
+    let todo: Vec<usize> = mine.iter().copied().filter(|&k| read_case(&dir, &identity, k).is_none()).collect();
     let total = mine.len();
     let done = AtomicUsize::new(total - todo.len());
     progress(Progress {
@@ -144,7 +210,7 @@ pub fn run(
     });
     let failure: Mutex<Option<OutputError>> = Mutex::new(None);
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
+        .num_threads(jobs)
         .build()
         .map_err(|e| err(out, format!("cannot start {jobs} threads: {e}")))?;
     pool.install(|| {
@@ -161,7 +227,7 @@ pub fn run(
     if let Some(e) = failure.into_inner().expect("not poisoned") {
         return Err(e);
     }
-    let present = write_results(&dir, campaign.len(), &campaign.id, &campaign.path)?;
+    let present = write_results(&dir, &identity)?;
     Ok(SweepReport {
         dir,
         cases: campaign.len(),
@@ -174,65 +240,55 @@ pub fn run(
 }
 
 /// Every complete case of the folder, in index order.
-fn collect_cases(dir: &Path, cases: usize, id: &str) -> Vec<CaseResult> {
-    (0..cases).filter_map(|k| read_case(dir, id, k)).collect()
+fn collect_cases(dir: &Path, identity: &Identity) -> Vec<CaseResult> {
+    (0..identity.cases).filter_map(|k| read_case(dir, identity, k)).collect()
 }
 
 /// `cases.csv`, `summary.json` and the figure of the cases present; returns how many.
-fn write_results(dir: &Path, cases: usize, id: &str, sweep: &Path) -> Result<usize, OutputError> {
-    let all = collect_cases(dir, cases, id);
-    write_atomic(&dir.join("cases.csv"), cases_csv(&all).as_bytes())?;
-    let summary = super::run::summary_json(&all, cases, id, sweep);
+fn write_results(dir: &Path, identity: &Identity) -> Result<usize, OutputError> {
+    let all = collect_cases(dir, identity);
+    write_atomic(&dir.join("cases.csv"), cases_csv(&identity.columns, &all).as_bytes())?;
+    let summary = super::run::summary_json(&all, identity.cases, &identity.id, &identity.sweep);
     write_atomic(
         &dir.join("summary.json"),
         serde_json::to_string_pretty(&summary).expect("plain data").as_bytes(),
     )?;
     #[cfg(feature = "plot")]
     {
-        let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-        let path = dir.join(format!("{name}.png"));
+        let path = dir.join(format!("{}.png", identity.name));
         super::figure::draw(&all, &path).map_err(|e| err(&path, e))?;
     }
     Ok(all.len())
 }
 
 /// Joins the folders of several shards of one sweep into `OUT/<name>/` (their case files, then
-/// the results of all of them).
+/// the results of all of them). The folders must hold the same sweep, and so must `OUT/<name>/`
+/// if it exists.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, OutputError> {
     let started = std::time::Instant::now();
     let first = dirs.first().ok_or_else(|| err(out, "no folder to merge"))?;
     let identity = read_identity(first)?;
-    let dest = out.join(&identity.name);
-    check_destination(&dest)?;
-    let mut found = Vec::new();
     for d in dirs {
         let other = read_identity(d)?;
-        if other.id != identity.id {
+        if other.id != identity.id || other.columns != identity.columns {
             return Err(err(d, format!("holds another sweep (id {}, not {})", other.id, identity.id)));
         }
-        found.push(d.clone());
     }
+    let dest = out.join(&identity.name);
+    open_or_create(out, &dest, &identity)?;
     let same_folder = |d: &Path| d.canonicalize().ok() == dest.canonicalize().ok();
-    if !dest.exists() {
-        std::fs::create_dir_all(dest.join("cases")).map_err(|e| err(&dest, e.to_string()))?;
-        std::fs::write(dest.join(MARKER), "written by passive-impedance sweep merge\n").map_err(|e| err(&dest, e.to_string()))?;
-        write_atomic(
-            &dest.join("sweep.json"),
-            serde_json::to_string_pretty(&identity).expect("plain data").as_bytes(),
-        )?;
-    }
     let mut copied = 0;
-    for d in found.iter().filter(|d| !same_folder(d)) {
+    for d in dirs.iter().filter(|d| !same_folder(d)) {
         for k in 0..identity.cases {
-            if read_case(&dest, &identity.id, k).is_none()
-                && let Some(c) = read_case(d, &identity.id, k)
+            if read_case(&dest, &identity, k).is_none()
+                && let Some(c) = read_case(d, &identity, k)
             {
                 write_atomic(&case_path(&dest, k), serde_json::to_string(&c).expect("plain data").as_bytes())?;
                 copied += 1;
             }
         }
     }
-    let present = write_results(&dest, identity.cases, &identity.id, &identity.sweep)?;
+    let present = write_results(&dest, &identity)?;
     Ok(SweepReport {
         dir: dest,
         cases: identity.cases,
@@ -285,14 +341,21 @@ fn text_cell(s: &str) -> String {
     format!("\"{}\"", crate::text::escape(s).replace('"', "\"\""))
 }
 
-/// One row per case and variant: the case, its seed and varied values, then the figures.
-pub fn cases_csv(all: &[CaseResult]) -> String {
-    let names: Vec<&str> = all
-        .first()
-        .map_or_else(Vec::new, |c| c.values.iter().map(|(n, _)| n.as_str()).collect());
+/// A CSV cell for a value or a name: as it is, unless it needs quoting.
+fn value_cell(s: &str) -> String {
+    if s.bytes().all(|b| b.is_ascii_graphic() && b != b',' && b != b'"') {
+        s.to_string()
+    } else {
+        format!("\"{}\"", crate::text::escape(s).replace('"', "\"\""))
+    }
+}
+
+/// One row per case and variant: the case, its seed and varied values (`columns`), then the
+/// figures.
+pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
     let mut out = String::from("case,seed");
-    for n in &names {
-        out += &format!(",{n}");
+    for n in columns {
+        out += &format!(",{}", value_cell(n));
     }
     out +=
         ",variant,made_total,made_engine,made_controller,tank_min,unpaid_energy,final_primary_error,final_null_error,fault,wall_seconds\n";
@@ -300,11 +363,11 @@ pub fn cases_csv(all: &[CaseResult]) -> String {
         for r in &c.rows {
             out += &format!("{},{}", c.index, c.seed);
             for (_, v) in &c.values {
-                out += &format!(",{v}");
+                out += &format!(",{}", value_cell(v));
             }
             out += &format!(
                 ",{},{},{},{},{},{},{},{},{},{}\n",
-                r.variant,
+                value_cell(&r.variant),
                 cell(r.made),
                 cell(r.made_engine),
                 cell(r.made_controller),
