@@ -267,6 +267,26 @@ fn foreign_and_forged_folders_and_bad_arguments_are_refused() {
         );
     }
     std::fs::write(a_dir.join("sweep.json"), &identity).unwrap();
+    // Links inside a campaign folder are not followed: `cases/` is refused, the figure replaced.
+    #[cfg(unix)]
+    {
+        let linked = t.join("linked/small");
+        std::fs::create_dir_all(&linked).unwrap();
+        std::fs::create_dir_all(t.join("elsewhere")).unwrap();
+        for f in ["sweep.json", passive_impedance::report::output::CAMPAIGN_MARKER] {
+            std::fs::copy(a_dir.join(f), linked.join(f)).unwrap();
+        }
+        std::os::unix::fs::symlink(t.join("elsewhere"), linked.join("cases")).unwrap();
+        let e = merge(std::slice::from_ref(&a_dir), &t.join("linked")).unwrap_err();
+        assert!(e.reason.contains("link"), "{e}");
+        assert!(run(&a, &t.join("linked"), 1, (0, 1), &none).is_err());
+        assert_eq!(std::fs::read_dir(t.join("elsewhere")).unwrap().count(), 0);
+        std::fs::write(t.join("victim"), "precious").unwrap();
+        std::fs::remove_file(a_dir.join("small.png")).ok();
+        std::os::unix::fs::symlink(t.join("victim"), a_dir.join("small.png")).unwrap();
+        run(&a, &t.join("out"), 1, (0, 1), &none).unwrap();
+        assert_eq!(std::fs::read_to_string(t.join("victim")).unwrap(), "precious");
+    }
     // A run never replaces a campaign folder, and a campaign never resumes into a run's.
     let e = passive_impedance::report::output::Staging::new(&t.join("out"), "small")
         .err()

@@ -36,6 +36,7 @@ pub struct SweepReport {
 /// `sweep.json`: which sweep a folder's cases belong to, and the names of the varied values
 /// (the columns of `cases.csv`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct Identity {
     name: String,
     id: String,
@@ -79,6 +80,13 @@ fn open_or_create(out: &Path, dir: &Path, identity: &Identity) -> Result<(), Out
         create_folder(out, dir, identity)?;
     }
     check_destination(dir, Holds::Campaign)?;
+    let cases = dir.join("cases");
+    if !std::fs::symlink_metadata(&cases).is_ok_and(|m| m.is_dir()) {
+        return Err(err(
+            &cases,
+            "is not a folder (a link is not followed); remove the campaign folder or choose another --out",
+        ));
+    }
     let found = read_identity(dir)?;
     if found.id != identity.id {
         return Err(err(
@@ -133,9 +141,14 @@ fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
         return Err(err(dir, "not a campaign folder of passive-impedance sweep"));
     }
     let path = dir.join("sweep.json");
+    if !path.is_file() {
+        return Err(err(&path, "not a campaign folder: no sweep.json file"));
+    }
     let text = crate::model::read_bounded(&path, 1 << 20).map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
     let id: Identity = serde_json::from_str(&text).map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
-    let bad = if !super::cases::is_sweep_name(&id.name) {
+    let bad = if !(1..=64).contains(&id.id.len()) || !id.id.bytes().all(|b| b.is_ascii_alphanumeric()) {
+        Some("the sweep's id is not a fingerprint".to_string())
+    } else if !super::cases::is_sweep_name(&id.name) {
         Some(format!("'{}' is not a sweep name", crate::text::escape(&id.name)))
     } else if !(1..=crate::limits::MAX_SWEEP_CASES).contains(&id.cases) {
         Some(format!("{} cases; 1 to {}", id.cases, crate::limits::MAX_SWEEP_CASES))
@@ -172,12 +185,21 @@ fn case_path(dir: &Path, index: usize) -> PathBuf {
 /// The case file of `index` if it is complete, of this sweep and has its columns (a case file
 /// is small: a larger one is not ours).
 fn read_case(dir: &Path, identity: &Identity, index: usize) -> Option<CaseResult> {
-    let text = crate::model::read_bounded(&case_path(dir, index), 1 << 20).ok()?;
+    let path = case_path(dir, index);
+    if !path.is_file() {
+        return None;
+    }
+    let text = crate::model::read_bounded(&path, 1 << 20).ok()?;
+    let name = crate::report::output::is_identifier;
     serde_json::from_str::<CaseResult>(&text).ok().filter(|c| {
         c.sweep_id == identity.id
             && c.index == index
             && c.values.len() == identity.columns.len()
-            && c.values.iter().zip(&identity.columns).all(|((n, _), c)| n == c)
+            && c.values
+                .iter()
+                .zip(&identity.columns)
+                .all(|((n, v), c)| n == c && (name(v) || v.parse::<f64>().is_ok()))
+            && c.rows.iter().all(|r| name(&r.variant))
     })
 }
 
@@ -255,8 +277,18 @@ fn write_results(dir: &Path, identity: &Identity) -> Result<usize, OutputError> 
     )?;
     #[cfg(feature = "plot")]
     {
+        // Drawn into a file of its own, then renamed over the figure (a link there is replaced,
+        // never written through).
         let path = dir.join(format!("{}.png", identity.name));
-        super::figure::draw(&all, &path).map_err(|e| err(&path, e))?;
+        let tmp = tempfile::Builder::new()
+            .prefix(".tmp-")
+            .suffix(".png")
+            .tempfile_in(dir)
+            .map_err(|e| err(dir, e.to_string()))?;
+        super::figure::draw(&all, tmp.path()).map_err(|e| err(&path, e))?;
+        #[cfg(unix)]
+        std::fs::set_permissions(tmp.path(), std::os::unix::fs::PermissionsExt::from_mode(0o644)).map_err(|e| err(&path, e.to_string()))?;
+        tmp.persist(&path).map_err(|e| err(&path, e.error.to_string()))?;
     }
     Ok(all.len())
 }
@@ -338,7 +370,9 @@ fn text_cell(s: &str) -> String {
     if s.is_empty() {
         return String::new();
     }
-    format!("\"{}\"", crate::text::escape(s).replace('"', "\"\""))
+    // A leading `=`, `+`, `-` or `@` would make a spreadsheet read the text as a formula.
+    let guard = if s.starts_with(['=', '+', '-', '@']) { "'" } else { "" };
+    format!("\"{guard}{}\"", crate::text::escape(s).replace('"', "\"\""))
 }
 
 /// A CSV cell for a value or a name: as it is, unless it needs quoting.
@@ -402,6 +436,15 @@ fn stats(mut xs: Vec<f64>) -> serde_json::Value {
     })
 }
 
+/// `s` as one word of a POSIX shell command: as it is if plain, else single-quoted.
+fn shell_word(s: &str) -> String {
+    if !s.is_empty() && s.bytes().all(|b| b.is_ascii_alphanumeric() || b"_-./+:=@%,".contains(&b)) {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
 /// The worst `k` cases of a variant by `key`, with the command that reruns each.
 fn worst(all: &[CaseResult], variant: &str, key: fn(&CaseRow) -> Option<f64>, sweep: &Path, k: usize) -> Vec<serde_json::Value> {
     let mut rows: Vec<(&CaseResult, f64)> = all
@@ -417,7 +460,7 @@ fn worst(all: &[CaseResult], variant: &str, key: fn(&CaseRow) -> Option<f64>, sw
                 "seed": c.seed,
                 "value": x,
                 "values": c.values.iter().map(|(n, v)| (n.clone(), serde_json::Value::String(v.clone()))).collect::<serde_json::Map<_, _>>(),
-                "rerun": format!("passive-impedance sweep {} --case {} --out out", sweep.display(), c.index),
+                "rerun": format!("passive-impedance sweep {} --case {} --out out", shell_word(&sweep.to_string_lossy()), c.index),
             })
         })
         .collect()
