@@ -220,18 +220,10 @@ impl Trajectory {
     pub fn validate(&self, position_len: usize, rotations: bool) -> Result<(), FieldError> {
         match self {
             Trajectory::Waypoints { points, .. } => {
-                if points.is_empty() || points.len() > MAX_SAMPLES {
-                    return Err(FieldError::new("points", format!("{} waypoints; 1 to {MAX_SAMPLES}", points.len())));
-                }
+                check_waypoint_count(points.len())?;
                 for (i, w) in points.iter().enumerate() {
                     let f = |x: &str| format!("points[{i}].{x}");
-                    check_range(&f("t"), w.t, -MAX_TIME, MAX_TIME, " s")?;
-                    if i > 0 && w.t < points[i - 1].t + MIN_WAYPOINT_GAP {
-                        return Err(FieldError::new(
-                            f("t"),
-                            format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
-                        ));
-                    }
+                    check_waypoint_time(i, w.t, i.checked_sub(1).map(|p| points[p].t))?;
                     if w.position.len() != position_len {
                         return Err(FieldError::new(
                             f("position"),
@@ -313,18 +305,10 @@ impl JointTrajectory {
     /// Checks the numbers against a robot with `n` joints.
     pub fn validate(&self, n: usize) -> Result<(), FieldError> {
         let JointTrajectory::Waypoints { points, .. } = self;
-        if points.is_empty() || points.len() > MAX_SAMPLES {
-            return Err(FieldError::new("points", format!("{} waypoints; 1 to {MAX_SAMPLES}", points.len())));
-        }
+        check_waypoint_count(points.len())?;
         for (i, w) in points.iter().enumerate() {
             let f = |x: &str| format!("points[{i}].{x}");
-            check_range(&f("t"), w.t, -MAX_TIME, MAX_TIME, " s")?;
-            if i > 0 && w.t < points[i - 1].t + MIN_WAYPOINT_GAP {
-                return Err(FieldError::new(
-                    f("t"),
-                    format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
-                ));
-            }
+            check_waypoint_time(i, w.t, i.checked_sub(1).map(|p| points[p].t))?;
             if w.q.len() != n {
                 return Err(FieldError::new(
                     f("q"),
@@ -345,6 +329,27 @@ impl JointTrajectory {
             interpolation: *interpolation,
             points: points.iter().map(|w| JointWaypoint { t: w.t, q: f(&w.q) }).collect(),
         }
+    }
+}
+
+/// 1 to `MAX_SAMPLES` waypoints.
+fn check_waypoint_count(n: usize) -> Result<(), FieldError> {
+    if n == 0 || n > MAX_SAMPLES {
+        return Err(FieldError::new("points", format!("{n} waypoints; 1 to {MAX_SAMPLES}")));
+    }
+    Ok(())
+}
+
+/// Waypoint `i`'s time: in range, and at least `MIN_WAYPOINT_GAP` after the one before.
+fn check_waypoint_time(i: usize, t: f64, before: Option<f64>) -> Result<(), FieldError> {
+    let field = format!("points[{i}].t");
+    check_range(&field, t, -MAX_TIME, MAX_TIME, " s")?;
+    match before {
+        Some(b) if t < b + MIN_WAYPOINT_GAP => Err(FieldError::new(
+            field,
+            format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
+        )),
+        _ => Ok(()),
     }
 }
 
