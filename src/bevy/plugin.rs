@@ -73,18 +73,12 @@ impl PassiveImpedancePlugin {
 
     /// The sets of one period, chained in order.
     pub fn sets() -> ScheduleConfigs<bevy_ecs::schedule::InternedSystemSet> {
-        use PassiveImpedanceSet::*;
-        (
-            SyncBackend,
-            ExternalForces,
-            ReadState,
-            Control,
-            ApplyTorques,
-            StepSimulation,
-            Ledger,
-            Writeback,
-        )
-            .chain()
+        ScheduleConfigs::Configs {
+            configs: ALL_SETS.map(IntoScheduleConfigs::into_configs).into(),
+            collective_conditions: Vec::new(),
+            metadata: bevy_ecs::schedule::Chain::Unchained,
+        }
+        .chain()
     }
 
     /// Adds every system in its set to a bare `Schedule` (headless use without an `App`).
@@ -106,6 +100,7 @@ impl PassiveImpedancePlugin {
     }
 }
 
+/// The sets of one period in their order (the one list of them).
 const ALL_SETS: [PassiveImpedanceSet; 8] = {
     use PassiveImpedanceSet::*;
     [

@@ -224,15 +224,13 @@ impl Trajectory {
                 for (i, w) in points.iter().enumerate() {
                     let f = |x: &str| format!("points[{i}].{x}");
                     check_waypoint_time(i, w.t, i.checked_sub(1).map(|p| points[p].t))?;
-                    if w.position.len() != position_len {
-                        return Err(FieldError::new(
-                            f("position"),
-                            format!("has {} entries, the task needs {position_len}", w.position.len()),
-                        ));
-                    }
-                    for &x in &w.position {
-                        check_range(&f("position"), x, -MAX_POSITION, MAX_POSITION, " m")?;
-                    }
+                    check_waypoint_values(
+                        &f("position"),
+                        &w.position,
+                        position_len,
+                        || format!("the task needs {position_len}"),
+                        " m",
+                    )?;
                     match (w.rpy, rotations) {
                         (Some(_), false) => return Err(FieldError::new(f("rpy"), "the task has no rotations")),
                         (Some(r), true) => r.iter().try_for_each(|&x| check_range(&f("rpy"), x, -1e3, 1e3, ""))?,
@@ -309,15 +307,7 @@ impl JointTrajectory {
         for (i, w) in points.iter().enumerate() {
             let f = |x: &str| format!("points[{i}].{x}");
             check_waypoint_time(i, w.t, i.checked_sub(1).map(|p| points[p].t))?;
-            if w.q.len() != n {
-                return Err(FieldError::new(
-                    f("q"),
-                    format!("has {} entries, the robot has {n} joints", w.q.len()),
-                ));
-            }
-            for &x in &w.q {
-                check_range(&f("q"), x, -MAX_POSITION, MAX_POSITION, "")?;
-            }
+            check_waypoint_values(&f("q"), &w.q, n, || format!("the robot has {n} joints"), "")?;
         }
         Ok(())
     }
@@ -338,6 +328,17 @@ fn check_waypoint_count(n: usize) -> Result<(), FieldError> {
         return Err(FieldError::new("points", format!("{n} waypoints; 1 to {MAX_SAMPLES}")));
     }
     Ok(())
+}
+
+/// A waypoint's position or joint values: `len` of them (`expected` says why, for the error),
+/// each within ±`MAX_POSITION`.
+fn check_waypoint_values(field: &str, values: &[f64], len: usize, expected: impl Fn() -> String, unit: &str) -> Result<(), FieldError> {
+    if values.len() != len {
+        return Err(FieldError::new(field, format!("has {} entries, {}", values.len(), expected())));
+    }
+    values
+        .iter()
+        .try_for_each(|&x| check_range(field, x, -MAX_POSITION, MAX_POSITION, unit))
 }
 
 /// Waypoint `i`'s time: in range, and at least `MIN_WAYPOINT_GAP` after the one before.
