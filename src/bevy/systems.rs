@@ -318,8 +318,9 @@ pub fn write_link_poses(
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         for child in children.iter() {
             if let Ok((link, mut pose, mut transform)) = links.get_mut(child) {
-                pose.0 = arm.0.link_pose(data, link.body);
-                *transform = transform_of(&data.body_placement(link.body));
+                let local = data.body_placement(link.body);
+                *transform = transform_of(&local);
+                pose.0 = arm.0.world_pose(local);
             }
         }
     }

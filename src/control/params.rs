@@ -303,9 +303,16 @@ fn err(field: impl Into<String>, reason: impl Into<String>) -> ParamError {
     ParamError::new(field, reason)
 }
 
+/// Whether `m` is symmetric up to round-off of its entries (a NaN entry is left to the
+/// finiteness checks).
+fn is_symmetric(m: &DMatrix<f64>) -> bool {
+    let asymmetry = (m - m.transpose()).abs().max();
+    asymmetry.is_nan() || asymmetry <= 1e-12 * (1.0 + m.abs().max())
+}
+
 /// Checks that a symmetric matrix is positive definite (the reason names the eigenvalue).
 pub(crate) fn check_spd(m: &DMatrix<f64>) -> Result<(), String> {
-    if (m - m.transpose()).abs().max() > 1e-12 * (1.0 + m.abs().max()) {
+    if !is_symmetric(m) {
         return Err("is not symmetric".into());
     }
     let e = m.clone().symmetric_eigenvalues();
@@ -388,7 +395,7 @@ fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), ParamErr
     }
     let wd = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(w));
     // The constant part on its own first, so that its own fault is named as its.
-    if (&kc - kc.transpose()).abs().max() > 1e-12 * (1.0 + kc.abs().max()) {
+    if !is_symmetric(&kc) {
         return Err(err(format!("{field}.constant"), "is not symmetric"));
     }
     let e = kc.clone().symmetric_eigenvalues().min();
@@ -400,7 +407,7 @@ fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), ParamErr
     }
     for k in [s.variable.min_value(), s.variable.max_value()] {
         let total = &kc + &wd * k;
-        if (&total - total.transpose()).abs().max() > 1e-12 * (1.0 + total.abs().max()) {
+        if !is_symmetric(&total) {
             return Err(err(format!("{field}.constant"), "is not symmetric"));
         }
         let e = total.symmetric_eigenvalues().min();
@@ -514,7 +521,13 @@ impl ControllerParams {
             )
         })?;
         for x in rpy {
-            crate::error::check_range("primary.orientation", x, -1e3, 1e3, " rad")?;
+            crate::error::check_range(
+                "primary.orientation",
+                x,
+                -crate::limits::MAX_ANGLE,
+                crate::limits::MAX_ANGLE,
+                " rad",
+            )?;
         }
         let ks = p
             .rotational_stiffness

@@ -73,14 +73,7 @@ impl SampleMemory {
         if delta <= 0.0 {
             return (0.0, 0.0);
         }
-        let mut owed = delta;
-        for level in [1, 0] {
-            let i = tank.tank_of(level);
-            let e = &mut st.tank.energy[i];
-            let pay = owed.min((*e - tank.s_min).max(0.0));
-            *e -= pay;
-            owed -= pay;
-        }
+        let owed = st.tank.debit(tank, delta);
         (delta - owed, owed)
     }
 
@@ -89,23 +82,13 @@ impl SampleMemory {
     /// below S_min), credited when negative (up to S_max; the rest is dissipated). Returns the
     /// part of a debit the tanks could not pay.
     pub fn settle_saturation(&self, st: &mut ControllerState, params: &ControllerParams, moved: f64) -> f64 {
-        let tank = &params.tank;
-        let mut owed = moved;
-        for level in [1, 0] {
-            let e = &mut st.tank.energy[tank.tank_of(level)];
-            if owed > 0.0 {
-                let pay = owed.min((*e - tank.s_min).max(0.0));
-                *e -= pay;
-                owed -= pay;
-            } else if owed < 0.0 {
-                let take = (-owed).min((tank.s_max - *e).max(0.0));
-                *e += take;
-                owed += take;
+        if moved > 0.0 {
+            st.tank.debit(&params.tank, moved)
+        } else {
+            if moved < 0.0 {
+                st.tank.credit(&params.tank, -moved);
             }
-            if tank.count() == 1 {
-                break;
-            }
+            0.0
         }
-        owed.max(0.0)
     }
 }

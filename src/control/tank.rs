@@ -251,6 +251,38 @@ impl EnergyTank {
     pub fn total(&self, params: &TankParams) -> f64 {
         self.energy[..params.count()].iter().sum()
     }
+
+    /// Takes `amount` ≥ 0 [J] from the tanks, the null-space level's first, never below S_min;
+    /// returns the part they could not pay.
+    pub fn debit(&mut self, params: &TankParams, amount: f64) -> f64 {
+        let mut owed = amount;
+        for level in [1, 0] {
+            let e = &mut self.energy[params.tank_of(level)];
+            let pay = owed.min((*e - params.s_min).max(0.0));
+            *e -= pay;
+            owed -= pay;
+            if params.count() == 1 {
+                break;
+            }
+        }
+        owed
+    }
+
+    /// Gives `amount` ≥ 0 [J] to the tanks, the null-space level's first, never above S_max;
+    /// returns the part they could not hold (dissipated).
+    pub fn credit(&mut self, params: &TankParams, amount: f64) -> f64 {
+        let mut left = amount;
+        for level in [1, 0] {
+            let e = &mut self.energy[params.tank_of(level)];
+            let take = left.min((params.s_max - *e).max(0.0));
+            *e += take;
+            left -= take;
+            if params.count() == 1 {
+                break;
+            }
+        }
+        left
+    }
 }
 
 #[cfg(test)]

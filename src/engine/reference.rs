@@ -366,13 +366,7 @@ impl ReferenceSimulator {
     fn debit(&mut self, excess: f64) {
         let tp = self.controller.tank_params().clone();
         let st = self.controller.state_mut();
-        let mut owed = excess;
-        for level in [1, 0] {
-            let e = &mut st.tank.energy[tp.tank_of(level)];
-            let pay = owed.min((*e - tp.s_min).max(0.0));
-            *e -= pay;
-            owed -= pay;
-        }
+        let owed = st.tank.debit(&tp, excess);
         st.unpaid_energy += owed;
         self.guard_debit += excess - owed;
     }

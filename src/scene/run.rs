@@ -166,7 +166,7 @@ fn run_reference(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, s
 
 #[cfg(feature = "rapier")]
 fn run_rapier(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summary: &mut SummaryBuilder) -> Result<usize, RunError> {
-    let mut sim = rapier_sim(scene, &v.params, &[]).map_err(|e| RunError::Engine {
+    let mut sim = rapier_sim(scene, &v.params).map_err(|e| RunError::Engine {
         file: scene.path.clone(),
         variant: v.name.clone(),
         reason: e.to_string(),
@@ -201,13 +201,11 @@ fn run_rapier(scene: &LoadedScene, v: &VariantSpec, _sink: &mut dyn RunSink, _su
     })
 }
 
-/// The rapier world of a scene: its obstacles and one arm with `params` and the scene's pushes
-/// at each of `bases` (the scene's own base if empty).
+/// The rapier world of a scene: its obstacles and its arm with `params` and the scene's pushes.
 #[cfg(feature = "rapier")]
 pub fn rapier_sim(
     scene: &LoadedScene,
     params: &crate::control::ControllerParams,
-    bases: &[[f64; 3]],
 ) -> Result<crate::engine::rapier::RapierSim, crate::engine::rapier::SpawnError> {
     use crate::engine::rapier::*;
     let Engine::Rapier(settings) = &scene.scene.engine else {
@@ -221,20 +219,14 @@ pub fn rapier_sim(
     for o in &settings.obstacles {
         sim.add_obstacle(o.clone())?;
     }
-    let own = [settings.arm.base];
-    for base in if bases.is_empty() { &own[..] } else { bases } {
-        sim.add_arm(ArmSpec {
-            model: scene.model.clone(),
-            params: params.clone(),
-            q0: scene.q0.clone(),
-            qd0: scene.qd0.clone(),
-            options: ArmOptions {
-                base: *base,
-                ..settings.arm.clone()
-            },
-            pushes: scene.pushes.clone(),
-            reaction: settings.fault_reaction,
-        })?;
-    }
+    sim.add_arm(ArmSpec {
+        model: scene.model.clone(),
+        params: params.clone(),
+        q0: scene.q0.clone(),
+        qd0: scene.qd0.clone(),
+        options: settings.arm.clone(),
+        pushes: scene.pushes.clone(),
+        reaction: settings.fault_reaction,
+    })?;
     Ok(sim)
 }

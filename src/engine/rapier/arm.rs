@@ -219,12 +219,11 @@ impl RapierArm {
         world.remove_body(self.root);
     }
 
-    /// The world pose of body `body`, from the model's forward kinematics in `data` (which must
-    /// be at the current q), with the base offset.
-    pub fn link_pose(&self, data: &Data, body: usize) -> nalgebra::Isometry3<f64> {
-        let mut iso = data.body_placement(body);
-        iso.translation.vector += self.base;
-        iso
+    /// The world pose of a placement in the arm's base frame (a body's, from the model's
+    /// forward kinematics): the base offset added.
+    pub fn world_pose(&self, mut local: nalgebra::Isometry3<f64>) -> nalgebra::Isometry3<f64> {
+        local.translation.vector += self.base;
+        local
     }
 
     /// Reads q and q̇ from the multibody.
