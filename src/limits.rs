@@ -80,6 +80,14 @@ pub const MAX_SWEEP_CASES: usize = 1_000_000;
 pub const MAX_SWEEP_NAME_CHARS: usize = MAX_NAME_CHARS - "_case_".len() - 6;
 /// Most threads of a campaign (`--jobs`).
 pub const MAX_JOBS: usize = 1024;
+/// Most base scenes of a sweep.
+pub const MAX_SWEEP_SCENES: usize = 64;
+/// Most varied values (columns of `cases.csv`) a campaign folder may name.
+pub const MAX_SWEEP_COLUMNS: usize = 4096;
+/// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) [bytes].
+pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
+/// Largest angle given as roll, pitch, yaw or a phase [rad].
+pub const MAX_ANGLE: f64 = 1e3;
 
 /// One documented bound: what it bounds and its value as text.
 pub struct Bound {
@@ -153,6 +161,13 @@ pub fn table() -> Vec<Bound> {
             format!("1 to {MAX_SWEEP_NAME_CHARS} ASCII letters, digits, `_` or `-`"),
         ),
         b("threads of a campaign (`--jobs`)", format!("1 to {MAX_JOBS}")),
+        b("base scenes of a sweep", format!("1 to {MAX_SWEEP_SCENES}")),
+        b("varied values of a campaign folder", MAX_SWEEP_COLUMNS.to_string()),
+        b(
+            "a campaign folder's `sweep.json` and case files",
+            format!("{} MiB each", MAX_CAMPAIGN_FILE_BYTES >> 20),
+        ),
+        b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
     ]
 }
 
@@ -160,7 +175,8 @@ pub fn table() -> Vec<Bound> {
 pub fn markdown_table() -> String {
     let mut out = String::from("| what | bound |\n|---|---|\n");
     for b in table() {
-        out.push_str(&format!("| {} | {} |\n", b.what, b.value));
+        // `|` inside a cell (|x| ≤ …) is escaped, or it would split the cell.
+        out.push_str(&format!("| {} | {} |\n", b.what.replace('|', "\\|"), b.value.replace('|', "\\|")));
     }
     out
 }

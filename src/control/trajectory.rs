@@ -9,7 +9,7 @@
 //! the target holds still.
 
 use crate::error::{FieldError, check_range};
-use crate::limits::{MAX_POSITION, MAX_SAMPLES, MAX_TIME, MIN_WAYPOINT_GAP};
+use crate::limits::{MAX_ANGLE, MAX_POSITION, MAX_SAMPLES, MAX_TIME, MIN_WAYPOINT_GAP};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -233,7 +233,7 @@ impl Trajectory {
                     )?;
                     match (w.rpy, rotations) {
                         (Some(_), false) => return Err(FieldError::new(f("rpy"), "the task has no rotations")),
-                        (Some(r), true) => r.iter().try_for_each(|&x| check_range(&f("rpy"), x, -1e3, 1e3, ""))?,
+                        (Some(r), true) => r.iter().try_for_each(|&x| check_range(&f("rpy"), x, -MAX_ANGLE, MAX_ANGLE, ""))?,
                         _ => {}
                     }
                 }
@@ -263,7 +263,7 @@ impl Trajectory {
                     return Err(FieldError::new("normal", "must be a finite, non-zero direction"));
                 }
                 check_range("period", *period, 1e-3, MAX_TIME, " s")?;
-                check_range("phase", *phase, -1e3, 1e3, " rad")?;
+                check_range("phase", *phase, -MAX_ANGLE, MAX_ANGLE, " rad")?;
                 check_range("start", *start, -MAX_TIME, MAX_TIME, " s")?;
                 check_range("ramp", *ramp, 0.0, MAX_TIME, " s")
             }

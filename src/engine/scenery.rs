@@ -3,7 +3,7 @@
 //! (`crate::engine::rapier`); without it they can still be read and checked.
 
 use crate::error::{FieldError, check_range};
-use crate::limits::{MAX_POSITION, OBSTACLE_SIZE_RANGE};
+use crate::limits::{MAX_ANGLE, MAX_POSITION, OBSTACLE_SIZE_RANGE};
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -106,7 +106,7 @@ fn check_pose(field: &str, position: &[f64; 3], rpy: &[f64; 3]) -> Result<(), Fi
         check_range(&format!("{field}position"), x, -MAX_POSITION, MAX_POSITION, " m")?;
     }
     for &x in rpy {
-        check_range(&format!("{field}rpy"), x, -1e3, 1e3, " rad")?;
+        check_range(&format!("{field}rpy"), x, -MAX_ANGLE, MAX_ANGLE, " rad")?;
     }
     Ok(())
 }

@@ -28,13 +28,13 @@ pub fn remove_unfinished() {
     }
 }
 
-fn register(staging: &Path, created: &[PathBuf]) {
+pub(crate) fn register(staging: &Path, created: &[PathBuf]) {
     if let Ok(mut l) = UNFINISHED.lock() {
         l.push((staging.to_path_buf(), created.to_vec()));
     }
 }
 
-fn unregister(staging: &Path) {
+pub(crate) fn unregister(staging: &Path) {
     if let Ok(mut l) = UNFINISHED.lock() {
         l.retain(|(s, _)| s != staging);
     }
@@ -84,7 +84,7 @@ pub struct OutputError {
     pub reason: String,
 }
 
-fn err(path: &Path, reason: impl Into<String>) -> OutputError {
+pub(crate) fn err(path: &Path, reason: impl Into<String>) -> OutputError {
     OutputError {
         path: path.to_path_buf(),
         reason: reason.into(),

@@ -245,7 +245,12 @@ impl Scene {
     /// Reads and checks a scene file (at most [`crate::limits::MAX_SCENE_BYTES`]).
     pub fn load(path: impl AsRef<Path>) -> Result<LoadedScene, SceneError> {
         let path = path.as_ref();
-        let src = crate::model::read_bounded(path, crate::limits::MAX_SCENE_BYTES).map_err(|e| SceneError {
+        Self::load_str(&Self::read_source(path)?, path)
+    }
+
+    /// A scene file's text, read with the size bound.
+    pub(crate) fn read_source(path: &Path) -> Result<String, SceneError> {
+        crate::model::read_bounded(path, crate::limits::MAX_SCENE_BYTES).map_err(|e| SceneError {
             file: path.to_path_buf(),
             at: Position::START,
             field: String::new(),
@@ -259,8 +264,7 @@ impl Scene {
                 }
             },
             kind: SceneErrorKind::Read,
-        })?;
-        Self::load_str(&src, path)
+        })
     }
 
     /// Checks a scene made or changed in code (a sweep's case) as [`Scene::load`] checks a

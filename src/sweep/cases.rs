@@ -68,8 +68,11 @@ pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
             ),
         ));
     }
-    if s.scenes.is_empty() || s.scenes.len() > 64 {
-        return Err(FieldError::new("scenes", "1 to 64 base scenes"));
+    if s.scenes.is_empty() || s.scenes.len() > crate::limits::MAX_SWEEP_SCENES {
+        return Err(FieldError::new(
+            "scenes",
+            format!("1 to {} base scenes", crate::limits::MAX_SWEEP_SCENES),
+        ));
     }
     if let Some(d) = s.duration {
         crate::error::check_range("duration", d, 1e-6, crate::limits::MAX_TIME, " s")?;
@@ -99,7 +102,10 @@ pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
                 grids.push((*param, values.clone()));
             }
             Vary::ObstaclePose { position, rpy, .. } => {
-                for (name, ranges, bound) in [("position", position, crate::limits::MAX_POSITION), ("rpy", rpy, 1e3)] {
+                for (name, ranges, bound) in [
+                    ("position", position, crate::limits::MAX_POSITION),
+                    ("rpy", rpy, crate::limits::MAX_ANGLE),
+                ] {
                     for (lo, hi) in ranges {
                         crate::error::check_range(&f(&format!(".{name}")), *lo, -bound, bound, "")?;
                         crate::error::check_range(&f(&format!(".{name}")), *hi, *lo, bound, "")?;

@@ -14,16 +14,6 @@ const COLORS: [RGBColor; 4] = [
 /// Values below this are drawn at it (log axis).
 const FLOOR: f64 = 1e-16;
 
-fn variants(all: &[CaseResult]) -> Vec<String> {
-    let mut v: Vec<String> = Vec::new();
-    for r in all.iter().flat_map(|c| &c.rows) {
-        if !v.contains(&r.variant) {
-            v.push(r.variant.clone());
-        }
-    }
-    v
-}
-
 /// The first varied value that is a number, its name.
 fn axis(all: &[CaseResult]) -> Option<(usize, String)> {
     let first = all.first()?;
@@ -39,7 +29,7 @@ pub(super) fn draw(all: &[CaseResult], path: &Path) -> Result<(), String> {
     let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (left, right) = root.split_horizontally(700);
-    let names = variants(all);
+    let names = super::run::variant_names(all);
     cdf(&left, all, &names).map_err(|e| e.to_string())?;
     scatter(&right, all, &names).map_err(|e| e.to_string())?;
     root.present().map_err(|e| e.to_string())

@@ -168,10 +168,9 @@ impl Campaign {
         for (i, rel) in sweep.scenes.iter().enumerate() {
             let file = path.parent().unwrap_or(Path::new(".")).join(rel);
             let field = format!("scenes[{i}]");
-            let scene = Scene::load(&file).map_err(|e| located(&field, scene_error(&e)))?;
+            let scene_src = Scene::read_source(&file).map_err(|e| located(&field, scene_error(&e)))?;
+            let scene = Scene::load_str(&scene_src, &file).map_err(|e| located(&field, scene_error(&e)))?;
             cases::check_against_scene(&sweep, &scene).map_err(|e| located(&e.field, e.reason))?;
-            let scene_src = crate::model::read_bounded(&file, crate::limits::MAX_SCENE_BYTES)
-                .map_err(|_| located(&field, "the base scene changed while it was read".into()))?;
             fingerprint.write(scene_src.as_bytes());
             fingerprint.write(format!("{:?}", scene.model).as_bytes());
             check_duration(&sweep, &scene).map_err(|reason| located("duration", reason))?;

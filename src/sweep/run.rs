@@ -5,7 +5,7 @@
 
 use super::Campaign;
 use super::cases::{CaseResult, CaseRow};
-use crate::report::output::{Holds, OutputError, check_destination};
+use crate::report::output::{Holds, OutputError, check_destination, err};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -57,13 +57,6 @@ impl Identity {
     }
 }
 
-fn err(path: &Path, reason: impl Into<String>) -> OutputError {
-    OutputError {
-        path: path.to_path_buf(),
-        reason: reason.into(),
-    }
-}
-
 /// Opens (creating it if needed) `OUT/<name>/` for `campaign`: a folder of another sweep, or one
 /// not written by this crate, is refused.
 fn open_folder(campaign: &Campaign, out: &Path) -> Result<PathBuf, OutputError> {
@@ -109,6 +102,7 @@ fn create_folder(out: &Path, dir: &Path, identity: &Identity) -> Result<(), Outp
         .prefix(".staging-")
         .tempdir_in(out)
         .map_err(|e| err(out, format!("cannot create a staging folder: {e}")))?;
+    crate::report::output::register(staging.path(), &[]);
     let fill = || -> std::io::Result<()> {
         std::fs::create_dir(staging.path().join("cases"))?;
         std::fs::write(
@@ -123,12 +117,14 @@ fn create_folder(out: &Path, dir: &Path, identity: &Identity) -> Result<(), Outp
         std::fs::set_permissions(staging.path(), std::os::unix::fs::PermissionsExt::from_mode(0o755))?;
         Ok(())
     };
-    fill().map_err(|e| err(dir, e.to_string()))?;
-    match std::fs::rename(staging.path(), dir) {
+    let placed = fill().and_then(|()| std::fs::rename(staging.path(), dir));
+    crate::report::output::unregister(staging.path());
+    match placed {
         Ok(()) => {
             let _ = staging.keep();
             Ok(())
         }
+        // Another shard made the folder first: that one stands.
         Err(_) if dir.is_dir() => Ok(()),
         Err(e) => Err(err(dir, e.to_string())),
     }
@@ -144,7 +140,8 @@ fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
     if !path.is_file() {
         return Err(err(&path, "not a campaign folder: no sweep.json file"));
     }
-    let text = crate::model::read_bounded(&path, 1 << 20).map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
+    let text = crate::model::read_bounded(&path, crate::limits::MAX_CAMPAIGN_FILE_BYTES)
+        .map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
     let id: Identity = serde_json::from_str(&text).map_err(|e| err(&path, format!("not a campaign folder: {e}")))?;
     let bad = if !(1..=64).contains(&id.id.len()) || !id.id.bytes().all(|b| b.is_ascii_alphanumeric()) {
         Some("the sweep's id is not a fingerprint".to_string())
@@ -152,7 +149,7 @@ fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
         Some(format!("'{}' is not a sweep name", crate::text::escape(&id.name)))
     } else if !(1..=crate::limits::MAX_SWEEP_CASES).contains(&id.cases) {
         Some(format!("{} cases; 1 to {}", id.cases, crate::limits::MAX_SWEEP_CASES))
-    } else if id.columns.len() > 4096 || !id.columns.iter().all(|c| crate::report::output::is_identifier(c)) {
+    } else if id.columns.len() > crate::limits::MAX_SWEEP_COLUMNS || !id.columns.iter().all(|c| crate::report::output::is_identifier(c)) {
         Some("the column names are not names".to_string())
     } else {
         None
@@ -163,19 +160,24 @@ fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
     }
 }
 
-/// Writes `path` whole or not at all (a temporary file in the same folder, renamed), readable
-/// by all as the run's own outputs are (shards merged on a shared disk).
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    use std::io::Write;
+/// Writes `path` whole or not at all: `write` fills a temporary file in the same folder (with
+/// the same extension), renamed over `path` (a link there is replaced, never written through);
+/// readable by all as the run's own outputs are (shards merged on a shared disk).
+fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), OutputError> {
     let dir = path.parent().expect("a file in a folder");
+    let suffix = path.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
     let mut builder = tempfile::Builder::new();
-    builder.prefix(".tmp-");
+    builder.prefix(".tmp-").suffix(&suffix);
     #[cfg(unix)]
     builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o644));
-    let mut tmp = builder.tempfile_in(dir).map_err(|e| err(dir, e.to_string()))?;
-    tmp.write_all(bytes).map_err(|e| err(path, e.to_string()))?;
+    let tmp = builder.tempfile_in(dir).map_err(|e| err(dir, e.to_string()))?;
+    write(tmp.path()).map_err(|e| err(path, e))?;
     tmp.persist(path).map_err(|e| err(path, e.error.to_string()))?;
     Ok(())
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_atomic_with(path, |tmp| std::fs::write(tmp, bytes).map_err(|e| e.to_string()))
 }
 
 fn case_path(dir: &Path, index: usize) -> PathBuf {
@@ -189,7 +191,7 @@ fn read_case(dir: &Path, identity: &Identity, index: usize) -> Option<CaseResult
     if !path.is_file() {
         return None;
     }
-    let text = crate::model::read_bounded(&path, 1 << 20).ok()?;
+    let text = crate::model::read_bounded(&path, crate::limits::MAX_CAMPAIGN_FILE_BYTES).ok()?;
     let name = crate::report::output::is_identifier;
     serde_json::from_str::<CaseResult>(&text).ok().filter(|c| {
         c.sweep_id == identity.id
@@ -276,20 +278,7 @@ fn write_results(dir: &Path, identity: &Identity) -> Result<usize, OutputError> 
         serde_json::to_string_pretty(&summary).expect("plain data").as_bytes(),
     )?;
     #[cfg(feature = "plot")]
-    {
-        // Drawn into a file of its own, then renamed over the figure (a link there is replaced,
-        // never written through).
-        let path = dir.join(format!("{}.png", identity.name));
-        let tmp = tempfile::Builder::new()
-            .prefix(".tmp-")
-            .suffix(".png")
-            .tempfile_in(dir)
-            .map_err(|e| err(dir, e.to_string()))?;
-        super::figure::draw(&all, tmp.path()).map_err(|e| err(&path, e))?;
-        #[cfg(unix)]
-        std::fs::set_permissions(tmp.path(), std::os::unix::fs::PermissionsExt::from_mode(0o644)).map_err(|e| err(&path, e.to_string()))?;
-        tmp.persist(&path).map_err(|e| err(&path, e.error.to_string()))?;
-    }
+    write_atomic_with(&dir.join(format!("{}.png", identity.name)), |tmp| super::figure::draw(&all, tmp))?;
     Ok(all.len())
 }
 
@@ -436,6 +425,17 @@ fn stats(mut xs: Vec<f64>) -> serde_json::Value {
     })
 }
 
+/// The variants of the cases, in the order they first appear.
+pub(super) fn variant_names(all: &[CaseResult]) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for r in all.iter().flat_map(|c| &c.rows) {
+        if !names.contains(&r.variant) {
+            names.push(r.variant.clone());
+        }
+    }
+    names
+}
+
 /// `s` as one word of a POSIX shell command: as it is if plain, else single-quoted.
 fn shell_word(s: &str) -> String {
     if !s.is_empty() && s.bytes().all(|b| b.is_ascii_alphanumeric() || b"_-./+:=@%,".contains(&b)) {
@@ -469,13 +469,7 @@ fn worst(all: &[CaseResult], variant: &str, key: fn(&CaseRow) -> Option<f64>, sw
 /// `summary.json`: per variant the distribution of the energy made and of the tank minimum,
 /// the faults, and the worst cases to rerun.
 pub(super) fn summary_json(all: &[CaseResult], cases: usize, id: &str, sweep: &Path) -> serde_json::Value {
-    let mut variants: Vec<String> = Vec::new();
-    for r in all.iter().flat_map(|c| &c.rows) {
-        if !variants.contains(&r.variant) {
-            variants.push(r.variant.clone());
-        }
-    }
-    let per_variant: Vec<serde_json::Value> = variants
+    let per_variant: Vec<serde_json::Value> = variant_names(all)
         .iter()
         .map(|v| {
             let rows: Vec<&CaseRow> = all.iter().flat_map(|c| &c.rows).filter(|r| &r.variant == v).collect();
