@@ -5,7 +5,7 @@ use super::components::*;
 use crate::control::Controller;
 use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
-use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, book_period, check_gravity, new_world};
+use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, book_period, check_gravity, new_world, substeps};
 use crate::model::Data;
 use bevy_ecs::prelude::*;
 use bevy_transform::components::Transform;
@@ -247,28 +247,32 @@ pub fn physics_step(
     mut obstacles: Query<(&ObstacleCollider, &mut ObstacleBody, Option<&ObstaclePose>)>,
 ) {
     let subs = config.substeps.max(1);
-    let h = config.control_period / subs as f64;
     for (arm, mut w) in &mut arms {
         w.0.begin_substeps(&rw.0, &arm.0);
     }
-    for k in 0..subs {
-        let s = (k + 1) as f64 / subs as f64;
-        for (o, body, pose) in &obstacles {
-            if body.handle.body.is_none() {
-                continue;
+    substeps(
+        &mut rw.0,
+        config.control_period,
+        subs,
+        |world, k, h| {
+            let s = (k + 1) as f64 / subs as f64;
+            for (o, body, pose) in &obstacles {
+                if body.handle.body.is_none() {
+                    continue;
+                }
+                let next = match pose {
+                    Some(p) => interpolate(&body.pose, &p.0, s),
+                    None => o.0.pose_at(clock.t + (k + 1) as f64 * h),
+                };
+                body.handle.set_next_pose(world, &next);
             }
-            let next = match pose {
-                Some(p) => interpolate(&body.pose, &p.0, s),
-                None => o.0.pose_at(clock.t + (k + 1) as f64 * h),
-            };
-            body.handle.set_next_pose(&mut rw.0, &next);
-        }
-        rw.0.integration_parameters.dt = h;
-        rw.0.step();
-        for (arm, mut w) in &mut arms {
-            w.0.after_substep(&rw.0, &arm.0, h, subs);
-        }
-    }
+        },
+        |world, h| {
+            for (arm, mut w) in &mut arms {
+                w.0.after_substep(world, &arm.0, h, subs);
+            }
+        },
+    );
     for (o, mut body, pose) in &mut obstacles {
         body.pose = pose.map_or_else(|| o.0.pose_at(clock.t + config.control_period), |p| p.0);
     }

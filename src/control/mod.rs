@@ -34,5 +34,5 @@ pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, 
 pub use profile::Profile;
 pub use reaction::FaultReaction;
 pub use state::{ControllerState, FlowScales};
-pub use tank::{EmptyTank, EnergyTank, TankError, TankLayout, TankParams};
+pub use tank::{EmptyTank, EnergyTank, TankLayout, TankParams};
 pub use trajectory::{Interpolation, JointTrajectory, JointWaypoint, PoseCommand, Trajectory, Waypoint};

@@ -427,7 +427,7 @@ impl ControllerParams {
     pub fn validate(&self, n: usize) -> Result<(), ParamError> {
         self.validate_primary(n)?;
         self.validate_null_space(n)?;
-        self.tank.validate().map_err(|e| err(format!("tank.{}", e.field), e.reason))?;
+        self.tank.validate().map_err(|e| e.within("tank"))?;
         let s = &self.singularity;
         if !(s.threshold > 0.0 && s.threshold <= 1.0) {
             return Err(err("singularity.threshold", format!("{} is not in (0, 1]", s.threshold)));

@@ -141,8 +141,8 @@ impl TankParams {
 
     /// Checks the numbers: `s_min > 0`, `band > 0`, `s_max > s_min + band`,
     /// `s_min ≤ initial ≤ s_max`, κ ∈ [0, 1], energies within [`crate::limits::MAX_ENERGY`].
-    pub fn validate(&self) -> Result<(), TankError> {
-        let bad = |field: &'static str, reason: String| TankError { field, reason };
+    pub fn validate(&self) -> Result<(), crate::error::FieldError> {
+        let bad = |field: &str, reason: String| crate::error::FieldError::new(field, reason);
         for (f, x) in [
             ("s_min", self.s_min),
             ("band", self.band),
@@ -221,14 +221,6 @@ impl TankParams {
         };
         (fill_scale, drain_scale)
     }
-}
-
-/// A tank parameter that does not fit.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct TankError {
-    pub field: &'static str,
-    pub reason: String,
 }
 
 /// The energy `S_t` of each tank (one entry used with the shared layout). Its parameters are the

@@ -328,22 +328,48 @@ impl RapierSim {
     /// The physics substeps of one period, with the kinematic obstacles moved along their
     /// scripts and each arm's contact torque and port work accumulated.
     fn physics(&mut self, t: f64, dt: f64, subs: usize) {
-        let h = dt / subs as f64;
-        for a in &mut self.arms {
-            a.wrench.begin_substeps(&self.world, &a.plant);
+        let Self {
+            world, obstacles, arms, ..
+        } = self;
+        for a in arms.iter_mut() {
+            a.wrench.begin_substeps(world, &a.plant);
         }
-        for k in 0..subs {
-            for (o, handle) in &self.obstacles {
-                if handle.body.is_some() {
-                    handle.set_next_pose(&mut self.world, &o.pose_at(t + (k + 1) as f64 * h));
+        substeps(
+            world,
+            dt,
+            subs,
+            |world, k, h| {
+                for (o, handle) in obstacles.iter() {
+                    if handle.body.is_some() {
+                        handle.set_next_pose(world, &o.pose_at(t + (k + 1) as f64 * h));
+                    }
                 }
-            }
-            self.world.integration_parameters.dt = h;
-            self.world.step();
-            for a in &mut self.arms {
-                a.wrench.after_substep(&self.world, &a.plant, h, subs);
-            }
-        }
+            },
+            |world, h| {
+                for a in arms.iter_mut() {
+                    a.wrench.after_substep(world, &a.plant, h, subs);
+                }
+            },
+        );
+    }
+}
+
+/// The physics phase of one period, as both drivers run it: `subs` steps of `h = dt / subs`,
+/// each after `move_obstacles(world, k, h)` has set the kinematic obstacles' next poses and
+/// followed by `after_substep(world, h)` (the arms' contact torques and port work).
+pub fn substeps(
+    world: &mut PhysicsWorld,
+    dt: f64,
+    subs: usize,
+    mut move_obstacles: impl FnMut(&mut PhysicsWorld, usize, f64),
+    mut after_substep: impl FnMut(&PhysicsWorld, f64),
+) {
+    let h = dt / subs as f64;
+    for k in 0..subs {
+        move_obstacles(world, k, h);
+        world.integration_parameters.dt = h;
+        world.step();
+        after_substep(world, h);
     }
 }
 
