@@ -9,15 +9,26 @@ use passive_impedance::bevy::{RapierWorld, scene_world};
 use passive_impedance::scene::Scene;
 use std::path::Path;
 
-fn world_for(scene: &str) -> (World, Schedule, f64) {
+/// The scene's first variant in an ECS world; `observer`: keep the scene's momentum observer
+/// (push.ron has one since the observer was added; without it the tick is the workload the
+/// 1.15× budget against the bare rapier step was set for).
+fn world_for(scene: &str, observer: bool) -> (World, Schedule, f64) {
     let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
-    let (world, schedule, _) = scene_world(&loaded, &loaded.variants[0].params, &[], false).unwrap();
+    let mut params = loaded.variants[0].params.clone();
+    if !observer {
+        params.observer_gain = None;
+    }
+    let (world, schedule, _) = scene_world(&loaded, &params, &[], false).unwrap();
     (world, schedule, loaded.scene.dt)
 }
 
 fn ecs(c: &mut Criterion) {
-    for (label, scene) in [("planar_4r", "push.ron"), ("panda", "panda_push.ron")] {
-        let (mut world, mut schedule, dt) = world_for(scene);
+    for (label, scene, observer) in [
+        ("planar_4r", "push.ron", false),
+        ("planar_4r with observer", "push.ron", true),
+        ("panda", "panda_push.ron", false),
+    ] {
+        let (mut world, mut schedule, dt) = world_for(scene, observer);
         for _ in 0..1000 {
             schedule.run(&mut world); // into the pushes
         }
@@ -28,7 +39,7 @@ fn ecs(c: &mut Criterion) {
             b.iter(|| world.resource_mut::<RapierWorld>().0.step())
         });
         // A whole run from the start, for simulated seconds per wall second.
-        let (mut world, mut schedule, _) = world_for(scene);
+        let (mut world, mut schedule, _) = world_for(scene, observer);
         let ticks = 4000;
         let t0 = std::time::Instant::now();
         for _ in 0..ticks {
