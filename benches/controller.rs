@@ -3,10 +3,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use passive_impedance::Data;
-use passive_impedance::control::{ControllerParams, EffortLimits, JointValues, TorqueLimits};
-use passive_impedance::engine::reference::ReferenceSimulator;
-use passive_impedance::model::dynamics::*;
-use passive_impedance::scene::Scene;
+use passive_impedance::{ControllerParams, EffortLimits, JointValues, TorqueLimits};
+use passive_impedance::ReferenceSimulator;
+use passive_impedance::dynamics::*;
+use passive_impedance::Scene;
 use std::hint::black_box;
 use std::path::Path;
 
@@ -28,7 +28,7 @@ fn bench_scene_with(c: &mut Criterion, label: &str, scene: &str, change: impl Fn
     let model = loaded.model.clone();
     let mut g = c.benchmark_group(label);
     // The state visited by the scene after 0.5 s (a generic, moving state).
-    let controller = passive_impedance::control::Controller::new(model.clone(), params.clone(), &loaded.q0).unwrap();
+    let controller = passive_impedance::Controller::new(model.clone(), params.clone(), &loaded.q0).unwrap();
     let mut sim = ReferenceSimulator::new(controller, &loaded.q0, &loaded.qd0).unwrap();
     for _ in 0..500 {
         sim.step(1e-3).unwrap();
@@ -37,16 +37,16 @@ fn bench_scene_with(c: &mut Criterion, label: &str, scene: &str, change: impl Fn
     let mut data = Data::new(&model);
     g.bench_function("M + C + g + J (separate calls)", |b| {
         b.iter(|| {
-            black_box(mass_matrix(&model, &mut data, &q)[(0, 0)]);
-            black_box(coriolis_matrix(&model, &mut data, &q, &qd)[(0, 0)]);
-            black_box(gravity_torque(&model, &mut data, &q)[0]);
-            black_box(jacobian(&model, &mut data, &q)[(0, 0)]);
+            black_box(mass_matrix(&model, &mut data, &q).unwrap()[(0, 0)]);
+            black_box(coriolis_matrix(&model, &mut data, &q, &qd).unwrap()[(0, 0)]);
+            black_box(gravity_torque(&model, &mut data, &q).unwrap()[0]);
+            black_box(jacobian(&model, &mut data, &q).unwrap()[(0, 0)]);
         })
     });
     g.bench_function("M + C + g + J (compute_all_terms)", |b| {
         b.iter(|| {
-            compute_all_terms(&model, &mut data, &q, &qd);
-            black_box(data.jacobian[(0, 0)]);
+            compute_all_terms(&model, &mut data, &q, &qd).unwrap();
+            black_box(data.jacobian()[(0, 0)]);
         })
     });
     // The controller step at the scene's state after 0.5 s. The state is restored before each

@@ -2,7 +2,7 @@
 //! `../shared/bench/pinocchio-bench` times for Pinocchio: 64 random states cycled, as there.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use passive_impedance::model::dynamics::*;
+use passive_impedance::dynamics::*;
 use passive_impedance::{Data, RobotModel};
 use std::hint::black_box;
 
@@ -28,41 +28,41 @@ fn bench_robot(c: &mut Criterion, label: &str, model: &RobotModel) {
         i
     };
     g.bench_function("M (crba)", |b| {
-        b.iter(|| black_box(mass_matrix(model, &mut data, &xs[next()].0)[(0, 0)]))
+        b.iter(|| black_box(mass_matrix(model, &mut data, &xs[next()].0).unwrap()[(0, 0)]))
     });
     g.bench_function("C (coriolis matrix)", |b| {
         b.iter(|| {
             let k = next();
-            black_box(coriolis_matrix(model, &mut data, &xs[k].0, &xs[k].1)[(0, 0)])
+            black_box(coriolis_matrix(model, &mut data, &xs[k].0, &xs[k].1).unwrap()[(0, 0)])
         })
     });
     g.bench_function("C qd + g (rnea)", |b| {
         b.iter(|| {
             let k = next();
-            black_box(nonlinear_effects(model, &mut data, &xs[k].0, &xs[k].1)[0])
+            black_box(nonlinear_effects(model, &mut data, &xs[k].0, &xs[k].1).unwrap()[0])
         })
     });
     g.bench_function("g (gravity)", |b| {
-        b.iter(|| black_box(gravity_torque(model, &mut data, &xs[next()].0)[0]))
+        b.iter(|| black_box(gravity_torque(model, &mut data, &xs[next()].0).unwrap()[0]))
     });
     g.bench_function("J (tip jacobian)", |b| {
-        b.iter(|| black_box(jacobian(model, &mut data, &xs[next()].0)[(0, 0)]))
+        b.iter(|| black_box(jacobian(model, &mut data, &xs[next()].0).unwrap()[(0, 0)]))
     });
     g.bench_function("M + C + g + J (separate calls)", |b| {
         b.iter(|| {
             let k = next();
             let (q, qd) = (&xs[k].0, &xs[k].1);
-            black_box(mass_matrix(model, &mut data, q)[(0, 0)]);
-            black_box(coriolis_matrix(model, &mut data, q, qd)[(0, 0)]);
-            black_box(gravity_torque(model, &mut data, q)[0]);
-            black_box(jacobian(model, &mut data, q)[(0, 0)]);
+            black_box(mass_matrix(model, &mut data, q).unwrap()[(0, 0)]);
+            black_box(coriolis_matrix(model, &mut data, q, qd).unwrap()[(0, 0)]);
+            black_box(gravity_torque(model, &mut data, q).unwrap()[0]);
+            black_box(jacobian(model, &mut data, q).unwrap()[(0, 0)]);
         })
     });
     g.bench_function("M + C + g + J (compute_all_terms)", |b| {
         b.iter(|| {
             let k = next();
-            compute_all_terms(model, &mut data, &xs[k].0, &xs[k].1);
-            black_box(data.jacobian[(0, 0)]);
+            compute_all_terms(model, &mut data, &xs[k].0, &xs[k].1).unwrap();
+            black_box(data.jacobian()[(0, 0)]);
         })
     });
     g.finish();

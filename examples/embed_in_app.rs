@@ -15,10 +15,9 @@ use bevy_time::{TimePlugin, TimeUpdateStrategy};
 use bevy_transform::TransformPlugin;
 use nalgebra::{Isometry3, Vector3};
 use passive_impedance::RobotModel;
-use passive_impedance::bevy::*;
-use passive_impedance::control::*;
-use passive_impedance::engine::push::HandForce;
-use passive_impedance::engine::scenery::{Obstacle, ObstacleShape};
+use passive_impedance::prelude::*;
+use passive_impedance::HandForce;
+use passive_impedance::{Obstacle, ObstacleShape};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -64,7 +63,7 @@ fn setup(mut commands: Commands, panda: Res<PandaModel>) {
     };
     commands.spawn((
         Arm::new(panda.0.clone()),
-        ArmController(params),
+        ArmControllerParams(params),
         InitialJointState::at_rest(q0),
         HandForces::default(),
     ));

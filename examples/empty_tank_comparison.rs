@@ -6,11 +6,11 @@
 //!
 //! `cargo run --release --example empty_tank_comparison [WIDTH_J]`
 
-use passive_impedance::control::EmptyTank;
-use passive_impedance::engine::Sample;
-use passive_impedance::report::max_rise;
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::simulate;
+use passive_impedance::EmptyTank;
+use passive_impedance::Sample;
+use passive_impedance::max_rise;
+use passive_impedance::Scene;
+use passive_impedance::simulate;
 use std::path::Path;
 
 /// What the table reports of one run.

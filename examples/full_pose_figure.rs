@@ -9,7 +9,7 @@
 #[path = "../tests/common/full_pose_cases.rs"]
 mod cases;
 
-use passive_impedance::report::{figure::register_font, max_rise};
+use passive_impedance::{max_rise, register_font};
 use plotters::prelude::*;
 
 const CASES: usize = 12;

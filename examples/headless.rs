@@ -4,8 +4,8 @@
 //!
 //!     cargo run --release --example headless [-- SCENE.ron]
 
-use passive_impedance::bevy::{ArmFaulted, ArmSample, scene_world};
-use passive_impedance::scene::Scene;
+use passive_impedance::{ArmFaulted, ArmSample, scene_world};
+use passive_impedance::Scene;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args()

@@ -6,8 +6,8 @@
 //!
 //! The CSVs (about 1.5 GB for 600 s) go to a temporary folder that is removed at the end.
 
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::run_to_folder;
+use passive_impedance::Scene;
+use passive_impedance::run_scene_to_folder;
 
 fn peak_rss_kib() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -22,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scene = Scene::load_str(&text, &path)?;
     let out = tempfile::tempdir()?;
     let started = std::time::Instant::now();
-    let (dir, summaries) = run_to_folder(&scene, out.path(), false)?;
+    let (dir, summaries) = run_scene_to_folder(&scene, out.path(), false)?;
     let wall = started.elapsed().as_secs_f64();
     let bytes: u64 = std::fs::read_dir(&dir)?
         .filter_map(|e| e.ok()?.metadata().ok())

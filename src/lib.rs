@@ -1,54 +1,120 @@
-//! # passive-impedance
-//!
-//! Hierarchical variable-impedance control for redundant manipulators, kept passive by an
-//! energy tank (Michel, Ott, Lee: "Passivity-based variable impedance control for redundant
-//! manipulators").
-//!
-//! Layers, with dependencies pointing one way (each uses only those to its left):
-//!
-//! ```text
-//! model ← control ← engine::{reference, rapier*} ← report ← scene ← sweep* ← CLI*
-//!                               ↖ bevy* (the plugin, on engine::rapier)
-//! ```
-//!
-//! (* behind the features `rapier`, `bevy`, `sweep`, `cli`; `plot` draws the figures.)
-//! [`model`] and [`control`] know nothing of rapier or bevy. `report` does not depend on
-//! `scene`: the scene runner streams [`engine::Sample`]s into a [`report::RunSink`].
-
+#![doc = include_str!("../docs/crate.md")]
+#![warn(missing_docs)]
 // The numeric kernels index several arrays with one loop variable, as the equations do.
 #![allow(clippy::needless_range_loop)]
 
-pub mod control;
-pub mod engine;
-pub mod error;
+// The layers are private; every public item has exactly one path: the crate root (types,
+// errors, functions of the scene and campaign runners) or one of the function modules
+// `dynamics` and `limits`. `prelude` gathers what an application needs.
+mod control;
+mod engine;
+mod error;
 pub mod limits;
-pub mod model;
-pub mod report;
-pub mod rng;
-pub mod scene;
+mod model;
+mod report;
+mod rng;
+mod scene;
 #[cfg(feature = "sweep")]
-pub mod sweep;
-pub mod text;
+mod sweep;
+mod text;
 
 #[cfg(feature = "bevy")]
-pub mod bevy;
+mod bevy;
 
-pub use model::{Data, RobotModel};
+/// nalgebra, whose types the public signatures use (so an app needs no second copy).
+pub use nalgebra;
+/// rapier (f64), whose world the rapier engine and the plugin own.
+#[cfg(feature = "rapier")]
+pub use rapier3d_f64;
 
-/// The types most programs need.
+pub use error::FieldError;
+
+// The robot model and its workspace.
+pub use model::linalg::NotPositiveDefinite;
+pub use model::{Data, Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, StateError, pose_from_xyz_rpy};
+
+// The controller.
+pub use control::orientation::{error_quaternion, spring as orientation_spring};
+pub use control::{
+    CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
+    EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, NullSpaceTask, PoseCommand,
+    PrimaryTask, Profile, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory,
+    Waypoint,
+};
+
+// The engines: the record of a period, the reference engine, the scenery and the rapier plant.
+pub use engine::ledger::{EnergyLedger, PeriodWork};
+pub use engine::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
+pub use engine::reference::{PASSIVITY_TOLERANCE, PASSIVITY_TOLERANCE_RELATIVE, ReferenceSimulator};
+#[cfg(feature = "rapier")]
+pub use engine::rapier::{new_world as new_rapier_world, ArmError, ArmFault, ArmSpec, ContactSum, ExternalWrench, ObstacleHandle, RapierArm, RapierSim, SpawnError, Timing};
+pub use engine::scenery::{ArmParams, Obstacle, ObstacleShape, PoseWaypoint};
+pub use engine::{LedgerEntry, Sample};
+
+// Reports: columns, CSV, summaries, figures, outputs, the paper's claims.
+pub use report::claims::{Claim, ENERGY_STEP_TOLERANCE, MissingVariant, PRIMARY_SAME_FRACTION, SAME_ERROR, max_difference, paper_claims};
+pub use report::columns::{COLUMNS, Column, RunFeatures, Values, When, column, markdown_table as columns_markdown_table};
+pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};
+pub use report::summary::{MaxRise, Summary, SummaryBuilder, max_rise};
+#[cfg(feature = "plot")]
+pub use report::figure::{FigureError, register_font};
+pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
+
+// Scenes and their runner.
+pub use scene::run::{RunError, run as run_scene, run_info, run_to_folder as run_scene_to_folder, simulate};
+pub use scene::{
+    AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind, TankOverride, Variant,
+    VariantSpec,
+};
+pub use text::{Position, escape};
+
+// Campaigns.
+#[cfg(feature = "sweep")]
+pub use sweep::{
+    Campaign, Case, CaseResult, CaseRow, Param, Progress, Sweep, SweepError, SweepReport, Vary, merge as merge_sweeps, run as run_sweep,
+    run_case_to_folder as run_sweep_case,
+};
+#[cfg(feature = "sweep")]
+pub use sweep::run::cases_csv;
+
+// The bevy plugin.
+#[cfg(feature = "bevy")]
+pub use bevy::{
+    Arm, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog, ArmParamsComponent, ArmSample, ArmSpawnFailed, ArmWrench,
+    ArmController, HandForces, InitialJointState, JointState, JointTorques, LinkPose, ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose,
+    PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin, PluginError, AcceptedInputs, AcceptedParams, PassiveImpedanceSet, Pushes, RapierMultibody, RapierWorld,
+    SimClock, TargetCommand, scene_world,
+};
+
+/// Rigid-body kinematics and dynamics of a [`RobotModel`] in a [`Data`] workspace (the
+/// algorithms of Featherstone and Pinocchio: forward kinematics, CRBA, RNEA, the
+/// Christoffel-consistent Coriolis matrix). Each function checks that `q` (and `qd`, `qdd`)
+/// have the model's length and that `data` was made for a model of this size, and returns a
+/// [`StateError`] otherwise; none allocates.
+pub mod dynamics {
+    pub use crate::model::checked::*;
+}
+
+/// The types most programs need: the model, the controller and its parameters, the engines,
+/// scenes, and (with `bevy`) the plugin's components; with the nalgebra types their signatures
+/// use.
 pub mod prelude {
-    #[cfg(feature = "bevy")]
-    pub use crate::bevy::{Arm, ArmController, InitialJointState, PassiveImpedanceConfig, PassiveImpedancePlugin, PassiveImpedanceSet};
-    pub use crate::control::{
-        CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
-        FaultReaction, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, NullSpaceTask, PoseCommand, PrimaryTask, Profile,
-        Stiffness, TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint,
+    pub use crate::nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+    pub use crate::{
+        CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Data, Diagnostics, EffortLimits, EmptyTank,
+        FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits, JointTrajectory, JointValues,
+        JointWaypoint, LoadedScene, ModelError, NullSpaceTask, Obstacle, ObstacleShape, PoseCommand, PoseWaypoint, PrimaryTask, Profile, Push,
+        PushProfile, ReferenceSimulator, RobotModel, Sample, Scene, SceneError, SingularityParams, StateError, Stiffness, StiffnessCommand,
+        TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint, ArmParams, dynamics,
     };
-    pub use crate::engine::Sample;
     #[cfg(feature = "rapier")]
-    pub use crate::engine::rapier::{ArmOptions, Obstacle, ObstacleShape, Push, PushProfile, RapierSim};
-    pub use crate::engine::reference::ReferenceSimulator;
-    pub use crate::error::FieldError;
-    pub use crate::model::{Data, ModelError, RobotModel};
-    pub use crate::scene::{LoadedScene, Scene, SceneError};
+    pub use crate::{ArmError, ArmSpec, RapierSim, SpawnError, Timing};
+    #[cfg(feature = "bevy")]
+    pub use crate::{
+        Arm, ArmController, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLink, ArmParamsComponent, ArmSample, ArmSpawnFailed, HandForces,
+        InitialJointState, JointState, LinkPose, ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose, PassiveImpedanceError,
+        PassiveImpedanceParams, PassiveImpedancePlugin, PassiveImpedanceSet, PluginError, Pushes, SimClock, TargetCommand, ArmLog, ArmLedger,
+        ArmWrench, JointTorques, RapierMultibody, RapierWorld, scene_world,
+    };
+    pub use std::sync::Arc;
 }

@@ -33,7 +33,7 @@ fn main() -> ExitCode {
     // Interrupted (Ctrl-C, SIGTERM, SIGHUP): remove the unfinished outputs, then exit like a
     // program killed by SIGINT.
     let _ = ctrlc::set_handler(|| {
-        passive_impedance::report::output::remove_unfinished();
+        passive_impedance::remove_unfinished();
         eprintln!("passive-impedance: interrupted; unfinished outputs removed");
         std::process::exit(130);
     });

@@ -10,16 +10,16 @@ use bevy_transform::TransformPlugin;
 use bevy_transform::components::Transform;
 use nalgebra::{Isometry3, Vector3};
 use passive_impedance::RobotModel;
-use passive_impedance::bevy::*;
-use passive_impedance::control::{ControlError, ControllerParams, FaultReaction};
-use passive_impedance::engine::scenery::{Obstacle, ObstacleShape};
-use passive_impedance::model::dynamics::{forward_kinematics, gravity_torque, kinetic_energy};
-use passive_impedance::scene::Scene;
+use passive_impedance::prelude::*;
+use passive_impedance::{ControlError, ControllerParams, FaultReaction};
+use passive_impedance::{Obstacle, ObstacleShape};
+use passive_impedance::dynamics::{forward_kinematics, gravity_torque, kinetic_energy};
+use passive_impedance::Scene;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-fn push_scene() -> passive_impedance::scene::LoadedScene {
+fn push_scene() -> passive_impedance::LoadedScene {
     Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap()
 }
 
@@ -33,7 +33,7 @@ struct Spec {
 fn spawn_one(mut commands: Commands, spec: Res<Spec>) {
     commands.spawn((
         Arm::new(spec.model.clone()),
-        ArmController(spec.params.clone()),
+        ArmControllerParams(spec.params.clone()),
         InitialJointState::at_rest(spec.q0.clone()),
     ));
 }
@@ -43,7 +43,7 @@ fn app() -> App {
     let s = push_scene();
     let mut app = App::new();
     // The user's configuration, inserted first, is the one the plugin uses.
-    app.insert_resource(PassiveImpedanceConfig {
+    app.insert_resource(PassiveImpedanceParams {
         gravity: s.model.gravity(),
         ..Default::default()
     });
@@ -69,7 +69,7 @@ fn arms(app: &mut App) -> Vec<Entity> {
 fn the_fixed_schedule_follows_the_apps_clock_and_links_follow_the_model() {
     let mut app = app();
     assert_eq!(
-        app.world().resource::<PassiveImpedanceConfig>().gravity,
+        app.world().resource::<PassiveImpedanceParams>().gravity,
         Vector3::new(0.0, -9.81, 0.0),
         "the user's configuration was replaced"
     );
@@ -90,7 +90,7 @@ fn the_fixed_schedule_follows_the_apps_clock_and_links_follow_the_model() {
     let model = world.get::<Arm>(arm).unwrap().model.clone();
     let q = world.get::<JointState>(arm).unwrap().q.clone();
     let mut data = passive_impedance::Data::new(&model);
-    forward_kinematics(&model, &mut data, q.as_slice(), None);
+    forward_kinematics(&model, &mut data, q.as_slice(), None).unwrap();
     let mut links = world.query::<(&ArmLink, &LinkPose, &Transform, &ChildOf)>();
     let mut seen = 0;
     for (link, pose, transform, parent) in links.iter(world) {
@@ -127,13 +127,13 @@ fn arms_spawned_and_despawned_mid_run_behave() {
         |mut commands: Commands, spec: Res<Spec>, mut done: Local<bool>| {
             if !*done {
                 *done = true;
-                let options = ArmOptionsComponent(passive_impedance::engine::scenery::ArmOptions {
+                let options = ArmParamsComponent(passive_impedance::ArmParams {
                     base: [0.0, 0.0, 1.0],
                     ..Default::default()
                 });
                 commands.spawn((
                     Arm::new(spec.model.clone()),
-                    ArmController(spec.params.clone()),
+                    ArmControllerParams(spec.params.clone()),
                     InitialJointState::at_rest(spec.q0.clone()),
                     options,
                 ));
@@ -175,8 +175,8 @@ fn a_kinematic_obstacle_moved_into_the_arm_does_contact_work() {
         let model = app.world().get::<Arm>(arm).unwrap().model.clone();
         let q = app.world().get::<JointState>(arm).unwrap().q.clone();
         let mut data = passive_impedance::Data::new(&model);
-        forward_kinematics(&model, &mut data, q.as_slice(), None);
-        data.tip_placement.translation.vector
+        forward_kinematics(&model, &mut data, q.as_slice(), None).unwrap();
+        data.tip_placement().translation.vector
     };
     // A ball 20 cm to the right of the tip, moved 25 cm towards it over 0.5 s.
     let start = tip + Vector3::new(0.2, 0.0, 0.0);
@@ -245,7 +245,7 @@ fn a_fault_is_recorded_and_each_reaction_is_applied() {
         for period in 0..1000 {
             let state = world.get::<JointState>(arm).unwrap().clone();
             let tau = world.get::<JointTorques>(arm).unwrap().0.clone();
-            let mut want = gravity_torque(&model, &mut data, state.q.as_slice()).clone();
+            let mut want = gravity_torque(&model, &mut data, state.q.as_slice()).unwrap().clone();
             if let FaultReaction::Brake { damping } = reaction {
                 want -= &state.qd * damping;
             }
@@ -255,14 +255,14 @@ fn a_fault_is_recorded_and_each_reaction_is_applied() {
             );
             let sample = &world.get::<ArmSample>(arm).unwrap().0;
             assert!(sample.fault, "the ledger does not show the fault");
-            ke.push(kinetic_energy(&model, &mut data, state.q.as_slice(), state.qd.as_slice()));
+            ke.push(kinetic_energy(&model, &mut data, state.q.as_slice(), state.qd.as_slice()).unwrap());
             schedule.run(&mut world);
         }
         match reaction {
             FaultReaction::Brake { .. } => {
                 // Passive and dissipative: the kinetic energy climbs back above its running
                 // minimum only by the sampling error of the held gravity torque (≈ 1e-4 J here).
-                let rise = passive_impedance::report::max_rise(ke.iter().copied());
+                let rise = passive_impedance::max_rise(ke.iter().copied());
                 assert!(rise < 1e-3 * ke[0], "braking: kinetic energy rose by {rise} J");
                 assert!(ke[999] < 0.7 * ke[0], "braking: kinetic energy {} → {}", ke[0], ke[999]);
                 eprintln!(
@@ -289,11 +289,11 @@ fn a_fault_is_recorded_and_each_reaction_is_applied() {
 fn gravity_is_checked_at_spawn() {
     let s = push_scene();
     let mut world = World::new();
-    PassiveImpedancePlugin::init_world(&mut world, PassiveImpedanceConfig::default()); // −9.81 along z
+    PassiveImpedancePlugin::init_world(&mut world, PassiveImpedanceParams::default()); // −9.81 along z
     let arm = world
         .spawn((
             Arm::new(s.model.clone()),
-            ArmController(s.variants[0].params.clone()),
+            ArmControllerParams(s.variants[0].params.clone()),
             InitialJointState::at_rest(s.q0.clone()),
         ))
         .id();

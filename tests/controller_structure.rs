@@ -4,7 +4,7 @@
 mod common;
 use nalgebra::{DMatrix, DVector};
 use passive_impedance::RobotModel;
-use passive_impedance::control::*;
+use passive_impedance::prelude::*;
 use proptest::prelude::*;
 use std::sync::Arc;
 
@@ -65,9 +65,9 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
     let mut qdd = DVector::zeros(n);
     c.plant_acceleration(None, &mut qdd);
     let dy = c.dynamics();
-    let (mm, cc) = (dy.mass_matrix.clone(), dy.coriolis_matrix.clone());
-    let j1 = dy.jacobian.rows(0, m).into_owned();
-    let j1dot = dy.jacobian_dot.rows(0, m).into_owned();
+    let (mm, cc) = (dy.mass_matrix().clone(), dy.coriolis_matrix().clone());
+    let j1 = dy.jacobian().rows(0, m).into_owned();
+    let j1dot = dy.jacobian_dot().rows(0, m).into_owned();
     let minv = mm.clone().try_inverse().unwrap();
     let qdv = DVector::from_column_slice(qd);
     let lx_inv = &j1 * &minv * j1.transpose();
@@ -75,7 +75,7 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
     let j1pinv = &minv * j1.transpose() * &lx;
     let xd1 = &j1 * &qdv;
     // Task-space closed loop: ẍ₁ = Λ_x⁻¹ F₁ − (J₁M⁻¹C − J̇₁) J₁⁺ ẋ₁.
-    let x1 = dy.tip_placement.translation.vector.rows(0, m).into_owned();
+    let x1 = dy.tip_placement().translation.vector.rows(0, m).into_owned();
     let x1err = DVector::from_iterator(m, (0..m).map(|i| x1[i] - 0.3));
     let k1 = 100.0 + d.sigma * 10.0 * (5.0 * t + 0.3f64).sin();
     let d1 = DMatrix::from_fn(m, m, |i, j| if i == j { 5.0 } else { 0.5 });
@@ -117,7 +117,7 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
     let nu_expected = (&xi + (DVector::from_column_slice(q) - DVector::from_column_slice(xhat)) * 5.0) * d.alpha;
     prop_assert!((&nu - &nu_expected).abs().max() < 1e-9 * (1.0 + nu_expected.abs().max()));
     // The null-space torque: τ − g − τ_d − J₁ᵀF₁ = P F₂ lies in the range of Nᵀ, so J₁⁺ᵀ of it is 0.
-    let tau_rest = &d.torque - &dy.gravity_torque - j1.transpose() * &f1;
+    let tau_rest = &d.torque - dy.gravity_torque() - j1.transpose() * &f1;
     let seen_by_primary = j1pinv.transpose() * &tau_rest;
     let mu_xn_vn = &lx * (&j1 * &minv * &cc - &j1dot) * &v2;
     prop_assert!((&seen_by_primary - &mu_xn_vn).abs().max() < 1e-8 * (1.0 + mu_xn_vn.abs().max()));

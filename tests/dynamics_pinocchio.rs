@@ -4,7 +4,7 @@
 mod common;
 use common::*;
 use nalgebra::Vector3;
-use passive_impedance::model::dynamics::*;
+use passive_impedance::dynamics::*;
 use passive_impedance::{Data, RobotModel};
 
 const TOL: f64 = 1e-9;
@@ -20,40 +20,40 @@ fn check_against(model: &RobotModel, fx: &Fixture) {
     for (k, s) in fx.samples.iter().enumerate() {
         let (q, qd) = (&s.q[..], &s.qd[..]);
         let e = [
-            rel_err(mass_matrix(model, &mut data, q).as_slice(), mat(&s.M).as_slice()),
-            rel_err(coriolis_matrix(model, &mut data, q, qd).as_slice(), mat(&s.C).as_slice()),
-            rel_err(gravity_torque(model, &mut data, q).as_slice(), &s.g),
-            rel_err(nonlinear_effects(model, &mut data, q, qd).as_slice(), &s.nle),
+            rel_err(mass_matrix(model, &mut data, q).unwrap().as_slice(), mat(&s.M).as_slice()),
+            rel_err(coriolis_matrix(model, &mut data, q, qd).unwrap().as_slice(), mat(&s.C).as_slice()),
+            rel_err(gravity_torque(model, &mut data, q).unwrap().as_slice(), &s.g),
+            rel_err(nonlinear_effects(model, &mut data, q, qd).unwrap().as_slice(), &s.nle),
             {
-                jacobian(model, &mut data, q);
-                rel_err(data.tip_placement.translation.vector.as_slice(), &s.ee_pos)
+                jacobian(model, &mut data, q).unwrap();
+                rel_err(data.tip_placement().translation.vector.as_slice(), &s.ee_pos)
             },
             rel_err(
-                data.tip_placement.rotation.to_rotation_matrix().matrix().as_slice(),
+                data.tip_placement().rotation.to_rotation_matrix().matrix().as_slice(),
                 mat(&s.ee_rot).as_slice(),
             ),
-            rel_err(data.jacobian.fixed_rows::<3>(0).into_owned().as_slice(), mat(&s.J_pos).as_slice()),
+            rel_err(data.jacobian().fixed_rows::<3>(0).into_owned().as_slice(), mat(&s.J_pos).as_slice()),
             {
-                jacobian_time_derivative(model, &mut data, q, qd);
-                rel_err(&data.jacobian_dot_qd.as_slice()[..3], &s.Jdot_qd_pos)
+                jacobian_time_derivative(model, &mut data, q, qd).unwrap();
+                rel_err(&data.jacobian_dot_qd().as_slice()[..3], &s.Jdot_qd_pos)
             },
             {
                 // Ṁ = C + Cᵀ against Pinocchio's Ṁ
-                let c = coriolis_matrix(model, &mut data, q, qd).clone();
+                let c = coriolis_matrix(model, &mut data, q, qd).unwrap().clone();
                 rel_err((&c + c.transpose()).as_slice(), mat(&s.Mdot).as_slice())
             },
             {
                 // compute_all_terms gives the same as the separate algorithms
-                compute_all_terms(model, &mut data, q, qd);
-                rel_err(data.mass_matrix.as_slice(), mat(&s.M).as_slice())
-                    .max(rel_err(data.coriolis_matrix.as_slice(), mat(&s.C).as_slice()))
-                    .max(rel_err(data.nonlinear_effects.as_slice(), &s.nle))
-                    .max(rel_err(data.gravity_torque.as_slice(), &s.g))
+                compute_all_terms(model, &mut data, q, qd).unwrap();
+                rel_err(data.mass_matrix().as_slice(), mat(&s.M).as_slice())
+                    .max(rel_err(data.coriolis_matrix().as_slice(), mat(&s.C).as_slice()))
+                    .max(rel_err(data.nonlinear_effects().as_slice(), &s.nle))
+                    .max(rel_err(data.gravity_torque().as_slice(), &s.g))
                     .max(rel_err(
-                        data.jacobian.fixed_rows::<3>(0).into_owned().as_slice(),
+                        data.jacobian().fixed_rows::<3>(0).into_owned().as_slice(),
                         mat(&s.J_pos).as_slice(),
                     ))
-                    .max(rel_err(&data.jacobian_dot_qd.as_slice()[..3], &s.Jdot_qd_pos))
+                    .max(rel_err(&data.jacobian_dot_qd().as_slice()[..3], &s.Jdot_qd_pos))
             },
         ];
         for (w, e) in worst.iter_mut().zip(e) {
@@ -109,10 +109,10 @@ fn mdot_equals_c_plus_ct_by_finite_difference() {
             let h = 1e-6;
             let qp: Vec<f64> = s.q.iter().zip(&s.qd).map(|(q, v)| q + h * v).collect();
             let qm: Vec<f64> = s.q.iter().zip(&s.qd).map(|(q, v)| q - h * v).collect();
-            let mp = mass_matrix(&model, &mut data, &qp).clone();
-            let mm = mass_matrix(&model, &mut data, &qm).clone();
+            let mp = mass_matrix(&model, &mut data, &qp).unwrap().clone();
+            let mm = mass_matrix(&model, &mut data, &qm).unwrap().clone();
             let mdot_fd = (mp - mm) / (2.0 * h);
-            let c = coriolis_matrix(&model, &mut data, &s.q, &s.qd).clone();
+            let c = coriolis_matrix(&model, &mut data, &s.q, &s.qd).unwrap().clone();
             let e = rel_err((&c + c.transpose()).as_slice(), mdot_fd.as_slice());
             assert!(e < 1e-7, "{}: finite-difference Ṁ differs by {e:.2e}", model.name());
         }

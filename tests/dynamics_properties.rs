@@ -3,7 +3,7 @@
 mod common;
 use common::*;
 use nalgebra::{DMatrix, DVector};
-use passive_impedance::model::dynamics::*;
+use passive_impedance::dynamics::*;
 use passive_impedance::{Data, RobotModel};
 use proptest::prelude::*;
 
@@ -17,7 +17,7 @@ fn state(n: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>, Vec<f64>)> {
 
 fn check_properties(model: &RobotModel, q: &[f64], qd: &[f64], x: &[f64]) -> Result<(), TestCaseError> {
     let mut data = Data::new(model);
-    let m = mass_matrix(model, &mut data, q).clone();
+    let m = mass_matrix(model, &mut data, q).unwrap().clone();
     // M symmetric positive definite.
     prop_assert!((&m - m.transpose()).abs().max() <= 1e-14 * m.abs().max());
     let eig = m.clone().symmetric_eigenvalues();
@@ -25,8 +25,8 @@ fn check_properties(model: &RobotModel, q: &[f64], qd: &[f64], x: &[f64]) -> Res
     // Ṁ by a central finite difference along q̇ (independent of C).
     let h = 1e-6;
     let shift = |s: f64| q.iter().zip(qd).map(|(a, b)| a + s * h * b).collect::<Vec<_>>();
-    let mdot = (mass_matrix(model, &mut data, &shift(1.0)).clone() - mass_matrix(model, &mut data, &shift(-1.0)).clone()) / (2.0 * h);
-    let c = coriolis_matrix(model, &mut data, q, qd).clone();
+    let mdot = (mass_matrix(model, &mut data, &shift(1.0)).unwrap().clone() - mass_matrix(model, &mut data, &shift(-1.0)).unwrap().clone()) / (2.0 * h);
+    let c = coriolis_matrix(model, &mut data, q, qd).unwrap().clone();
     let n_skew = &mdot - &c * 2.0;
     let scale = mdot.abs().max().max(c.abs().max()).max(1e-12);
     // Ṁ − 2C skew-symmetric (to the finite-difference error, ~1e-9 relative).
@@ -39,11 +39,11 @@ fn check_properties(model: &RobotModel, q: &[f64], qd: &[f64], x: &[f64]) -> Res
         prop_assert!(quad.abs() <= 1e-7 * scale * v.norm_squared().max(1e-12), "vᵀ(Ṁ − 2C)v = {quad}");
     }
     // C q̇ + g from the matrix equals RNEA's.
-    let g = gravity_torque(model, &mut data, q).clone();
-    let nle = nonlinear_effects(model, &mut data, q, qd).clone();
+    let g = gravity_torque(model, &mut data, q).unwrap().clone();
+    let nle = nonlinear_effects(model, &mut data, q, qd).unwrap().clone();
     prop_assert!((&c * &qdv + &g - &nle).abs().max() <= 1e-12 * (1.0 + nle.abs().max()));
     // Forward dynamics inverts inverse dynamics.
-    let tau = inverse_dynamics(model, &mut data, q, qd, x).clone();
+    let tau = inverse_dynamics(model, &mut data, q, qd, x).unwrap().clone();
     let qdd = forward_dynamics(model, &mut data, q, qd, tau.as_slice()).unwrap().clone();
     prop_assert!(
         (&qdd - &xv).abs().max() <= 1e-9 * (1.0 + xv.abs().max()),
@@ -51,15 +51,15 @@ fn check_properties(model: &RobotModel, q: &[f64], qd: &[f64], x: &[f64]) -> Res
         (&qdd - &xv).abs().max()
     );
     // Kinetic energy is ½ q̇ᵀ M q̇.
-    let ke = kinetic_energy(model, &mut data, q, qd);
+    let ke = kinetic_energy(model, &mut data, q, qd).unwrap();
     prop_assert!((ke - 0.5 * qdv.dot(&(&m * &qdv))).abs() <= 1e-12 * (1.0 + ke));
     // The Jacobian's linear rows are the derivative of the tip position (central difference).
-    jacobian(model, &mut data, q);
-    let j = data.jacobian.clone();
-    forward_kinematics(model, &mut data, &shift(1.0), None);
-    let pp = data.tip_placement.translation.vector;
-    forward_kinematics(model, &mut data, &shift(-1.0), None);
-    let pm = data.tip_placement.translation.vector;
+    jacobian(model, &mut data, q).unwrap();
+    let j = data.jacobian().clone();
+    forward_kinematics(model, &mut data, &shift(1.0), None).unwrap();
+    let pp = data.tip_placement().translation.vector;
+    forward_kinematics(model, &mut data, &shift(-1.0), None).unwrap();
+    let pm = data.tip_placement().translation.vector;
     let v_fd = (pp - pm) / (2.0 * h);
     let v = j.fixed_rows::<3>(0) * &qdv;
     prop_assert!((v - v_fd).abs().max() <= 1e-7 * (1.0 + v.abs().max()));

@@ -7,8 +7,8 @@
 
 mod common;
 use passive_impedance::RobotModel;
-use passive_impedance::control::*;
-use passive_impedance::engine::reference::ReferenceSimulator;
+use passive_impedance::prelude::*;
+use passive_impedance::ReferenceSimulator;
 use proptest::prelude::*;
 use std::sync::Arc;
 
@@ -47,9 +47,9 @@ fn fast() -> impl Strategy<Value = Fast> {
 
 fn params(c: &Fast, model: &RobotModel, q0: &[f64], tank_on: bool) -> ControllerParams {
     let mut data = passive_impedance::Data::new(model);
-    passive_impedance::model::dynamics::forward_kinematics(model, &mut data, q0, None);
-    let p = data.tip_placement.translation.vector;
-    let (r, pi, y) = data.tip_placement.rotation.euler_angles();
+    passive_impedance::dynamics::forward_kinematics(model, &mut data, q0, None).unwrap();
+    let p = data.tip_placement().translation.vector;
+    let (r, pi, y) = data.tip_placement().rotation.euler_angles();
     let coords = if c.panda {
         vec![
             Coordinate::X,
@@ -160,7 +160,7 @@ fn run(c: &Fast, tank_on: bool) -> (f64, f64, f64) {
         prev = Some((e, unpaid));
         residual.push(e - unpaid);
     }
-    (worst, prev.unwrap().1, passive_impedance::report::max_rise(residual))
+    (worst, prev.unwrap().1, passive_impedance::max_rise(residual))
 }
 
 proptest! {

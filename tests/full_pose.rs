@@ -7,11 +7,11 @@
 mod common;
 use common::full_pose_cases::*;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use passive_impedance::control::orientation::{error_quaternion, spring};
-use passive_impedance::control::*;
-use passive_impedance::report::max_rise;
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::simulate;
+use passive_impedance::{error_quaternion, orientation_spring as spring};
+use passive_impedance::prelude::*;
+use passive_impedance::max_rise;
+use passive_impedance::Scene;
+use passive_impedance::simulate;
 use proptest::prelude::*;
 use std::sync::Arc;
 
@@ -58,8 +58,8 @@ fn the_torque_is_continuous_through_180_degrees() {
     let model = Arc::new(common::panda());
     let q0 = [0.0, -0.5, 0.0, -2.1, 0.0, 1.6, 0.8];
     let mut data = passive_impedance::Data::new(&model);
-    passive_impedance::model::dynamics::forward_kinematics(&model, &mut data, &q0, None);
-    let tip = data.tip_placement;
+    passive_impedance::dynamics::forward_kinematics(&model, &mut data, &q0, None).unwrap();
+    let tip = data.tip_placement();
     let torque_at = |theta: f64| {
         let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
         let target = UnitQuaternion::from_scaled_axis(axis * theta) * tip.rotation;
@@ -133,7 +133,7 @@ fn with_the_tank_off_the_same_tasks_make_energy() {
     assert!(makes >= 9, "only {makes} of 12 tank-off runs made energy: {made:?}");
 }
 
-fn shipped(name: &str) -> passive_impedance::scene::LoadedScene {
+fn shipped(name: &str) -> passive_impedance::LoadedScene {
     Scene::load(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
 }
 

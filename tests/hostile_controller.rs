@@ -6,7 +6,7 @@
 
 mod common;
 use passive_impedance::RobotModel;
-use passive_impedance::control::*;
+use passive_impedance::prelude::*;
 use std::sync::Arc;
 
 fn params(n: usize, m: usize) -> ControllerParams {

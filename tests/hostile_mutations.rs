@@ -5,8 +5,8 @@
 //! either and fails only with one-line errors. 2000 cases in the normal run, 20,000 in the
 //! ignored long run.
 
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::simulate;
+use passive_impedance::Scene;
+use passive_impedance::simulate;
 use proptest::prelude::*;
 use std::path::{Path, PathBuf};
 

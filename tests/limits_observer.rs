@@ -11,11 +11,11 @@
 //!   kept from its estimate.
 //! - A detected collision switches the arm to its braking reaction and the run goes on.
 
-use passive_impedance::control::{CollisionDetection, FaultReaction};
-use passive_impedance::engine::Sample;
-use passive_impedance::report::max_rise;
-use passive_impedance::scene::run::simulate;
-use passive_impedance::scene::{LoadedScene, Scene};
+use passive_impedance::{CollisionDetection, FaultReaction};
+use passive_impedance::Sample;
+use passive_impedance::max_rise;
+use passive_impedance::simulate;
+use passive_impedance::{LoadedScene, Scene};
 use std::path::Path;
 
 fn shipped(name: &str) -> LoadedScene {
@@ -81,7 +81,7 @@ fn saturation_settled_is_passive_and_clipping_alone_is_not() {
         .sum();
     assert!((trapezoid - last.control.saturation_energy).abs() < 0.02 * last.control.saturation_energy.abs());
     let params = &scene.variant("settled").unwrap().params;
-    let passive_impedance::control::EffortLimits::PerJoint(effort) = params.limits.effort.clone().unwrap() else {
+    let passive_impedance::EffortLimits::PerJoint(effort) = params.limits.effort.clone().unwrap() else {
         panic!()
     };
     assert_within_limits(settled, &effort, &[2000.0; 4], scene.scene.dt, "saturation");
@@ -182,8 +182,8 @@ fn the_observer_step_response_is_the_first_order_filter() {
     let mut params = scene.variant("2c").unwrap().params.clone();
     let (k, h) = (20.0, 1e-3);
     params.observer_gain = Some(k);
-    let controller = passive_impedance::control::Controller::new(scene.model.clone(), params, &scene.q0).unwrap();
-    let mut sim = passive_impedance::engine::reference::ReferenceSimulator::new(controller, &scene.q0, &scene.qd0).unwrap();
+    let controller = passive_impedance::Controller::new(scene.model.clone(), params, &scene.q0).unwrap();
+    let mut sim = passive_impedance::ReferenceSimulator::new(controller, &scene.q0, &scene.qd0).unwrap();
     let tau = [1.5, -0.8, 0.6, 0.3];
     sim.tau_ext.copy_from_slice(&tau);
     let a = (1.0 - 0.5 * k * h) / (1.0 + 0.5 * k * h);

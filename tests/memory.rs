@@ -2,8 +2,8 @@
 //! run and written to disk (CSV streamed, summaries online, figure from envelopes) is the same
 //! for 2 s and for 8 s of simulated time. Counted by a per-thread allocator.
 
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::run_to_folder;
+use passive_impedance::Scene;
+use passive_impedance::run_scene_to_folder;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -45,7 +45,7 @@ fn peak_of_run(duration: f64) -> isize {
     let out = tempfile::tempdir().unwrap();
     let base = LIVE.with(|c| c.get());
     PEAK.with(|p| p.set(base));
-    run_to_folder(&scene, out.path(), false).unwrap();
+    run_scene_to_folder(&scene, out.path(), false).unwrap();
     PEAK.with(|p| p.get()) - base
 }
 

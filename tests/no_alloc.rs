@@ -1,7 +1,7 @@
 //! Evaluating the dynamics allocates nothing after setup (counting global allocator).
 
 mod common;
-use passive_impedance::model::dynamics::*;
+use passive_impedance::dynamics::*;
 use passive_impedance::{Data, RobotModel};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -56,24 +56,24 @@ fn dynamics_allocate_nothing_after_setup() {
         let tau = vec![0.5; n];
         let count = allocations(|| {
             for _ in 0..10 {
-                std::hint::black_box(mass_matrix(&model, &mut data, &q));
-                std::hint::black_box(coriolis_matrix(&model, &mut data, &q, &qd));
-                std::hint::black_box(gravity_torque(&model, &mut data, &q));
-                std::hint::black_box(jacobian(&model, &mut data, &q));
-                std::hint::black_box(jacobian_time_derivative(&model, &mut data, &q, &qd));
-                std::hint::black_box(nonlinear_effects(&model, &mut data, &q, &qd));
-                std::hint::black_box(inverse_dynamics(&model, &mut data, &q, &qd, &tau));
-                let _ = std::hint::black_box(forward_dynamics(&model, &mut data, &q, &qd, &tau));
-                std::hint::black_box(kinetic_energy(&model, &mut data, &q, &qd));
-                compute_all_terms(&model, &mut data, &q, &qd);
+                std::hint::black_box(mass_matrix(&model, &mut data, &q).unwrap());
+                std::hint::black_box(coriolis_matrix(&model, &mut data, &q, &qd).unwrap());
+                std::hint::black_box(gravity_torque(&model, &mut data, &q).unwrap());
+                std::hint::black_box(jacobian(&model, &mut data, &q).unwrap());
+                std::hint::black_box(jacobian_time_derivative(&model, &mut data, &q, &qd).unwrap());
+                std::hint::black_box(nonlinear_effects(&model, &mut data, &q, &qd).unwrap());
+                std::hint::black_box(inverse_dynamics(&model, &mut data, &q, &qd, &tau).unwrap());
+                let _ = std::hint::black_box(forward_dynamics(&model, &mut data, &q, &qd, &tau).unwrap());
+                std::hint::black_box(kinetic_energy(&model, &mut data, &q, &qd).unwrap());
+                compute_all_terms(&model, &mut data, &q, &qd).unwrap();
             }
         });
         assert_eq!(count, 0, "{}: {count} allocations in 10 evaluations", model.name());
     }
 }
 
-fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (passive_impedance::control::Controller, Vec<f64>) {
-    use passive_impedance::control::*;
+fn controller_for(model: RobotModel, m: usize, initial: f64, kappa: f64) -> (passive_impedance::Controller, Vec<f64>) {
+    use passive_impedance::prelude::*;
     let n = model.nq();
     let coords = [Coordinate::X, Coordinate::Y, Coordinate::Z];
     let q0: Vec<f64> = (0..n).map(|i| 0.4 - 0.25 * i as f64).collect();
@@ -140,7 +140,7 @@ fn reference_simulator_step_allocates_nothing() {
         // A nearly full tank with refill: the steps must cap the refill at S_max (bisection).
         let (c, q0) = controller_for(model, m, 40.0 - 1e-7, 0.8);
         let qd = vec![0.3; q0.len()];
-        let mut sim = passive_impedance::engine::reference::ReferenceSimulator::new(c, &q0, &qd).unwrap();
+        let mut sim = passive_impedance::ReferenceSimulator::new(c, &q0, &qd).unwrap();
         sim.step(1e-3).unwrap();
         let count = allocations(|| {
             for _ in 0..50 {
@@ -156,9 +156,9 @@ fn reference_simulator_step_allocates_nothing() {
 /// does, and is counted for the record.
 #[test]
 fn ecs_tick_allocations() {
-    use passive_impedance::bevy::*;
+    use passive_impedance::prelude::*;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron");
-    let loaded = passive_impedance::scene::Scene::load(&path).unwrap();
+    let loaded = passive_impedance::Scene::load(&path).unwrap();
     let (mut world, mut schedule, _) = scene_world(&loaded, &loaded.variants[0].params, &[], false).unwrap();
     for _ in 0..1100 {
         schedule.run(&mut world); // warm up, into the first push (t = 1 s)
@@ -192,8 +192,8 @@ fn ecs_tick_allocations() {
 /// through the controller step and the RK4 step (with its passivity check and refinement).
 #[test]
 fn full_pose_and_moving_targets_allocate_nothing() {
-    use passive_impedance::control::{Controller, PoseCommand};
-    use passive_impedance::engine::reference::ReferenceSimulator;
+    use passive_impedance::{Controller, PoseCommand};
+    use passive_impedance::ReferenceSimulator;
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
     for (scene, stream) in [
         ("panda_pose_push.ron", true),
@@ -202,7 +202,7 @@ fn full_pose_and_moving_targets_allocate_nothing() {
         ("panda_limits_push.ron", true),
         ("saturation.ron", false),
     ] {
-        let loaded = passive_impedance::scene::Scene::load(dir.join(scene)).unwrap();
+        let loaded = passive_impedance::Scene::load(dir.join(scene)).unwrap();
         let params = loaded.variants[0].params.clone();
         let mut c = Controller::new(loaded.model.clone(), params, &loaded.q0).unwrap();
         let qd = vec![0.2; loaded.q0.len()];
@@ -240,9 +240,9 @@ fn full_pose_and_moving_targets_allocate_nothing() {
 /// step) allocates nothing either.
 #[test]
 fn refined_reference_steps_allocate_nothing() {
-    use passive_impedance::control::{Controller, Trajectory};
+    use passive_impedance::{Controller, Trajectory};
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/tracking_circle.ron");
-    let loaded = passive_impedance::scene::Scene::load(&path).unwrap();
+    let loaded = passive_impedance::Scene::load(&path).unwrap();
     let mut params = loaded.variants[0].params.clone();
     params.primary.trajectory = Some(Trajectory::Circle {
         center: [0.6, 0.6, 0.0],
@@ -254,7 +254,7 @@ fn refined_reference_steps_allocate_nothing() {
         ramp: 0.0,
     });
     let c = Controller::new(loaded.model.clone(), params, &loaded.q0).unwrap();
-    let mut sim = passive_impedance::engine::reference::ReferenceSimulator::new(c, &loaded.q0, &loaded.qd0).unwrap();
+    let mut sim = passive_impedance::ReferenceSimulator::new(c, &loaded.q0, &loaded.qd0).unwrap();
     sim.step(1e-3).unwrap();
     let count = allocations(|| {
         for _ in 0..100 {

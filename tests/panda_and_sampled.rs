@@ -2,9 +2,9 @@
 //! discrete-time tank guarantee.
 
 mod common;
-use passive_impedance::control::*;
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::simulate;
+use passive_impedance::prelude::*;
+use passive_impedance::Scene;
+use passive_impedance::simulate;
 use std::path::Path;
 use std::sync::Arc;
 

@@ -1,13 +1,13 @@
 //! The paper's two experiments (scenes/paper_experiment_*.ron) on the RK4 reference simulator:
 //! passivity to integration precision and every claim of Figs. 3 and 4.
 
-use passive_impedance::report::SceneRun;
-use passive_impedance::report::claims::{ENERGY_STEP_TOLERANCE, paper_claims};
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::simulate;
+use passive_impedance::SceneRun;
+use passive_impedance::{ENERGY_STEP_TOLERANCE, paper_claims};
+use passive_impedance::Scene;
+use passive_impedance::simulate;
 use std::path::Path;
 
-fn run(name: &str) -> (SceneRun, passive_impedance::control::TankParams) {
+fn run(name: &str) -> (SceneRun, passive_impedance::TankParams) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name);
     let loaded = Scene::load(&path).unwrap();
     let tank = loaded.variants[0].params.tank.clone();

@@ -5,20 +5,20 @@
 
 mod common;
 use nalgebra::Vector3;
-use passive_impedance::bevy::{ArmLog, scene_world};
-use passive_impedance::engine::Sample;
-use passive_impedance::engine::rapier::*;
-use passive_impedance::model::dynamics::*;
-use passive_impedance::report::SceneRun;
-use passive_impedance::report::claims::paper_claims;
-use passive_impedance::report::max_rise;
-use passive_impedance::scene::Scene;
-use passive_impedance::scene::run::simulate;
+use passive_impedance::{ArmLog, RapierArm, ResolvedPush, new_rapier_world as new_world, scene_world};
+use passive_impedance::Sample;
+use passive_impedance::prelude::*;
+use passive_impedance::dynamics::*;
+use passive_impedance::SceneRun;
+use passive_impedance::paper_claims;
+use passive_impedance::max_rise;
+use passive_impedance::Scene;
+use passive_impedance::simulate;
 use passive_impedance::{Data, RobotModel};
 use std::path::Path;
 use std::sync::Arc;
 
-fn scene(name: &str) -> passive_impedance::scene::LoadedScene {
+fn scene(name: &str) -> passive_impedance::LoadedScene {
     Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
 }
 
@@ -47,8 +47,8 @@ fn one_rapier_step_gives_the_models_acceleration() {
             let qdd = forward_dynamics(&model, &mut data, &q, &qd, &tau).unwrap().clone();
             for (k, dt) in [1e-3, 1e-4].into_iter().enumerate() {
                 let mut w = new_world(model.gravity(), dt, 4);
-                let arm = RapierArm::spawn(&mut w, model.clone(), &ArmOptions::default(), &q, &qd).unwrap();
-                forward_kinematics(&model, &mut data, &q, None);
+                let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &q, &qd).unwrap();
+                forward_kinematics(&model, &mut data, &q, None).unwrap();
                 arm.reset_forces(&mut w);
                 arm.add_joint_torques(&mut w, &data, &tau);
                 let (mut q1, mut qd1) = (vec![0.0; n], vec![0.0; n]);
@@ -78,15 +78,15 @@ fn uncontrolled_energy_drift_over_ten_seconds() {
         let q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64).collect();
         let qd: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 0.5 } else { -0.5 }).collect();
         let mut w = new_world(Vector3::zeros(), 1e-3, 4);
-        let arm = RapierArm::spawn(&mut w, model.clone(), &ArmOptions::default(), &q, &qd).unwrap();
+        let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &q, &qd).unwrap();
         let mut data = Data::new(&model);
-        let ke0 = kinetic_energy(&model, &mut data, &q, &qd);
+        let ke0 = kinetic_energy(&model, &mut data, &q, &qd).unwrap();
         for _ in 0..10_000 {
             w.step();
         }
         let (mut q1, mut qd1) = (vec![0.0; n], vec![0.0; n]);
         arm.read_state(&w, &mut q1, &mut qd1);
-        let drift = (kinetic_energy(&model, &mut data, &q1, &qd1) - ke0) / ke0;
+        let drift = (kinetic_energy(&model, &mut data, &q1, &qd1).unwrap() - ke0) / ke0;
         eprintln!(
             "{}: kinetic energy drift over 10 s of free motion (1 ms, 4 iterations): {:+.4} %",
             model.name(),
@@ -104,19 +104,19 @@ fn contact_torque_balances_gravity_at_rest() {
     let mut w = new_world(model.gravity(), 1e-3, 8);
     // Floor just below the stretched arm (capsule radius 0.03).
     Obstacle::fixed(ObstacleShape::HalfSpace { normal: [0.0, 1.0, 0.0] }, [0.0, -0.031, 0.0]).insert(&mut w);
-    let arm = RapierArm::spawn(&mut w, model.clone(), &ArmOptions::default(), &[0.0; 4], &[0.0; 4]).unwrap();
+    let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &[0.0; 4], &[0.0; 4]).unwrap();
     let (mut q, mut qd) = (vec![0.0; 4], vec![0.0; 4]);
     let mut data = Data::new(&model);
     let mut jp = nalgebra::Matrix3xX::zeros(4);
     let mut tau_c = vec![0.0; 4];
     for _ in 0..3000 {
         arm.read_state(&w, &mut q, &mut qd);
-        forward_kinematics(&model, &mut data, &q, None);
+        forward_kinematics(&model, &mut data, &q, None).unwrap();
         w.step();
         tau_c.fill(0.0);
         arm.add_contact_torque(&w, &data, 1e-3, &mut tau_c, &mut jp);
     }
-    let g = gravity_torque(&model, &mut data, &q).clone();
+    let g = gravity_torque(&model, &mut data, &q).unwrap().clone();
     let err = (0..4).map(|i| (tau_c[i] - g[i]).abs()).fold(0.0, f64::max) / g.abs().max();
     eprintln!(
         "at rest on the floor: τ_contact = {tau_c:.4?}, g(q) = {:.4?}, relative error {err:.2e}",
@@ -199,7 +199,7 @@ fn passivity_under_pushes_and_contacts() {
 fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
     let loaded = scene("contact_wall.ron");
     let model = loaded.model.clone();
-    let passive_impedance::scene::Engine::Rapier(settings) = &loaded.scene.engine else {
+    let passive_impedance::Engine::Rapier(settings) = &loaded.scene.engine else {
         panic!("rapier scene")
     };
     let mut w = new_world(model.gravity(), loaded.scene.dt, settings.solver_iterations);
@@ -207,7 +207,7 @@ fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
         o.insert(&mut w);
     }
     let arm = RapierArm::spawn(&mut w, model.clone(), &settings.arm, &loaded.q0, &loaded.qd0).unwrap();
-    let push = passive_impedance::engine::push::Push {
+    let push = passive_impedance::Push {
         link: "ee".into(),
         point: [0.0; 3],
         direction: [1.0, 0.2, 0.0],
@@ -225,7 +225,7 @@ fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
 
     // The same for push.ron: the uncontrolled arm under the scene's own push train.
     let loaded = scene("push.ron");
-    let passive_impedance::scene::Engine::Rapier(settings) = &loaded.scene.engine else {
+    let passive_impedance::Engine::Rapier(settings) = &loaded.scene.engine else {
         panic!("rapier scene")
     };
     let mut w = new_world(loaded.model.gravity(), loaded.scene.dt, settings.solver_iterations);
@@ -256,29 +256,29 @@ fn uncontrolled_engine_residual(
     let mut jp = nalgebra::Matrix3xX::zeros(n);
     let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
     arm.read_state(w, &mut q, &mut qd);
-    let mut ke = kinetic_energy(&model, &mut data, &q, &qd);
+    let mut ke = kinetic_energy(&model, &mut data, &q, &qd).unwrap();
     let mut res = vec![0.0];
     for k in 0..steps {
         let t = k as f64 * dt;
         arm.read_state(w, &mut q, &mut qd);
-        let g = gravity_torque(&model, &mut data, &q).clone();
+        let g = gravity_torque(&model, &mut data, &q).unwrap().clone();
         arm.reset_forces(w);
         arm.add_joint_torques(w, &data, g.as_slice());
         let mut tau_p = nalgebra::DVector::zeros(n);
         for p in pushes {
             let f = p.force(t);
-            let point = data.body_position[p.body] + data.body_rotation[p.body] * p.point;
+            let point = data.body_position()[p.body] + data.body_rotation()[p.body] * p.point;
             arm.add_force_at_point(w, p.body, &(point + arm.base), &f);
             data.point_jacobian(p.body, &point, &mut jp);
             tau_p += jp.transpose() * f;
         }
-        forward_kinematics(&model, &mut cdata, &q, None);
+        forward_kinematics(&model, &mut cdata, &q, None).unwrap();
         w.step();
         let mut tau_c = vec![0.0; n];
         arm.add_contact_torque(w, &cdata, dt, &mut tau_c, &mut jp);
         arm.read_state(w, &mut q, &mut qd);
         let work: f64 = (0..n).map(|i| dt * (tau_p[i] + tau_c[i]) * qd[i]).sum();
-        let ke1 = kinetic_energy(&model, &mut data, &q, &qd);
+        let ke1 = kinetic_energy(&model, &mut data, &q, &qd).unwrap();
         res.push(res.last().unwrap() + ke1 - ke - work);
         ke = ke1;
     }
@@ -364,8 +364,8 @@ fn paper_experiments_on_rapier_agree_with_the_reference() {
     ] {
         let (a, b) = (run(reference), run(rapier));
         for (x, y) in a.logs.iter().zip(&b.logs) {
-            let e1 = passive_impedance::report::claims::max_difference(x, y, |r| r.control.primary_error);
-            let e2 = passive_impedance::report::claims::max_difference(x, y, |r| r.control.null_error);
+            let e1 = passive_impedance::max_difference(x, y, |r| r.control.primary_error);
+            let e2 = passive_impedance::max_difference(x, y, |r| r.control.null_error);
             eprintln!("{}: rapier − reference: max |Δe1| = {e1:.2e} m, max |Δe2| = {e2:.2e} rad", x.name);
             assert!(
                 e1 < 0.02 * x.samples[0].control.primary_error && e2 < 0.05,

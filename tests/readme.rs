@@ -38,7 +38,7 @@ fn check_section(name: &str, want: String) {
 
 #[test]
 fn readme_lists_exactly_the_columns_of_the_table() {
-    check_section("columns", passive_impedance::report::columns::markdown_table());
+    check_section("columns", passive_impedance::columns_markdown_table());
 }
 
 #[test]

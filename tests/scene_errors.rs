@@ -159,7 +159,7 @@ fn model_subcommand_json_matches_the_library() {
     let model = passive_impedance::RobotModel::from_urdf_file(&urdf, "panda_hand_tcp").unwrap();
     let mut d = passive_impedance::Data::new(&model);
     let q = [0.1, -0.2, 0.3, -1.4, 0.5, 1.6, 0.7];
-    let m = passive_impedance::model::dynamics::mass_matrix(&model, &mut d, &q);
+    let m = passive_impedance::dynamics::mass_matrix(&model, &mut d, &q).unwrap();
     assert_eq!(v["M"][2][5].as_f64().unwrap(), m[(2, 5)]);
     assert_eq!(v["J"].as_array().unwrap().len(), 6);
 }

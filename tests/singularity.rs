@@ -2,8 +2,8 @@
 //! the torque stays finite and S_o still never increases.
 
 use passive_impedance::RobotModel;
-use passive_impedance::control::*;
-use passive_impedance::engine::reference::ReferenceSimulator;
+use passive_impedance::prelude::*;
+use passive_impedance::ReferenceSimulator;
 use std::sync::Arc;
 
 fn params(target: [f64; 2], k1: Profile) -> ControllerParams {

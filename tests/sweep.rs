@@ -2,7 +2,7 @@
 //! threads, four shards merged equal the unsharded run, a rerun after losing half the case
 //! files redoes exactly those, `--case K` reproduces its row — and bad sweep files refused.
 
-use passive_impedance::sweep::{Campaign, merge, run};
+use passive_impedance::{Campaign, merge_sweeps as merge, run_sweep as run};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -85,8 +85,8 @@ fn rerunning_one_case_reproduces_its_row_and_writes_its_logs() {
     let campaign = Campaign::load(&file).unwrap();
     let all = run(&campaign, &tmp.path().join("out"), 2, (0, 1), &|_| {}).unwrap();
     let reference = rows(&all.dir);
-    let (result, dir) = passive_impedance::sweep::run_case_to_folder(&campaign, 3, &tmp.path().join("case")).unwrap();
-    let csv = passive_impedance::sweep::run::cases_csv(&campaign.columns(), std::slice::from_ref(&result));
+    let (result, dir) = passive_impedance::run_sweep_case(&campaign, 3, &tmp.path().join("case")).unwrap();
+    let csv = passive_impedance::cases_csv(&campaign.columns(), std::slice::from_ref(&result));
     let mine: Vec<String> = csv.lines().skip(1).map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
     let theirs: Vec<String> = reference.iter().filter(|r| r.starts_with("3,")).cloned().collect();
     assert_eq!(mine, theirs);
@@ -273,7 +273,7 @@ fn foreign_and_forged_folders_and_bad_arguments_are_refused() {
         let linked = t.join("linked/small");
         std::fs::create_dir_all(&linked).unwrap();
         std::fs::create_dir_all(t.join("elsewhere")).unwrap();
-        for f in ["sweep.json", passive_impedance::report::output::CAMPAIGN_MARKER] {
+        for f in ["sweep.json", passive_impedance::CAMPAIGN_MARKER] {
             std::fs::copy(a_dir.join(f), linked.join(f)).unwrap();
         }
         std::os::unix::fs::symlink(t.join("elsewhere"), linked.join("cases")).unwrap();
@@ -288,17 +288,17 @@ fn foreign_and_forged_folders_and_bad_arguments_are_refused() {
         assert_eq!(std::fs::read_to_string(t.join("victim")).unwrap(), "precious");
     }
     // A run never replaces a campaign folder, and a campaign never resumes into a run's.
-    let e = passive_impedance::report::output::Staging::new(&t.join("out"), "small")
+    let e = passive_impedance::Staging::new(&t.join("out"), "small")
         .err()
         .unwrap();
     assert!(e.reason.contains("campaign"), "{e}");
-    let run_dir = passive_impedance::report::output::Staging::new(&t.join("runs"), "small")
+    let run_dir = passive_impedance::Staging::new(&t.join("runs"), "small")
         .unwrap()
         .commit()
         .unwrap();
     let e = run(&a, &t.join("runs"), 1, (0, 1), &none).unwrap_err();
     assert!(e.reason.contains("a run's outputs"), "{e}");
-    assert!(run_dir.join(passive_impedance::report::output::MARKER).is_file());
+    assert!(run_dir.join(passive_impedance::MARKER).is_file());
     // An empty shard still names the varied columns.
     let empty = run(&a, &t.join("empty"), 1, (5, 8), &none).unwrap();
     assert_eq!(empty.shard_cases, 0);

@@ -2,7 +2,7 @@
 
 mod common;
 use passive_impedance::RobotModel;
-use passive_impedance::model::{JointKind, ModelError};
+use passive_impedance::{JointKind, ModelError};
 
 fn load(xml: &str, tip: &str) -> Result<RobotModel, ModelError> {
     RobotModel::from_urdf_str(xml, tip, "test.urdf")
@@ -85,7 +85,7 @@ fn continuous_and_prismatic_joints() {
     assert_eq!(m.joints()[0].kind, JointKind::Prismatic);
     // A prismatic joint along x moves a 1 kg body: M = [1], g = 0 along z-gravity.
     let mut d = passive_impedance::Data::new(&m);
-    let mm = passive_impedance::model::dynamics::mass_matrix(&m, &mut d, &[0.3]);
+    let mm = passive_impedance::dynamics::mass_matrix(&m, &mut d, &[0.3]).unwrap();
     assert!((mm[(0, 0)] - 1.0).abs() < 1e-15);
 }
 

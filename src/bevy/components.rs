@@ -2,14 +2,14 @@
 //! arm or an obstacle with a few description components, an init system builds it in the rapier
 //! world and adds the runtime components, and despawning the entity removes it again.
 //!
-//! Spawn an arm with [`Arm`], [`ArmController`] and, optionally, [`InitialJointState`],
-//! [`ArmOptionsComponent`], [`ArmFaultReaction`], [`Pushes`], [`HandForces`]:
+//! Spawn an arm with [`Arm`], [`ArmControllerParams`] and, optionally, [`InitialJointState`],
+//! [`ArmParamsComponent`], [`ArmFaultReaction`], [`Pushes`], [`HandForces`]:
 //!
 //! ```ignore
-//! commands.spawn((Arm::new(model), ArmController(params), InitialJointState::at_rest(q0)));
+//! commands.spawn((Arm::new(model), ArmControllerParams(params), InitialJointState::at_rest(q0)));
 //! ```
 //!
-//! The init system adds [`ImpedanceController`], [`JointState`], [`JointTorques`],
+//! The init system adds [`ArmController`], [`JointState`], [`JointTorques`],
 //! [`RapierMultibody`], [`ArmWrench`], [`ArmLedger`], [`ArmSample`], a `Transform` at the base,
 //! and one child entity per link with [`ArmLink`], [`LinkPose`] and a `Transform` written back
 //! every period. A controller error adds [`ArmFaulted`]; removing it resumes control.
@@ -18,8 +18,9 @@ use crate::control::{Controller, ControllerParams, FaultReaction};
 use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
 use crate::engine::rapier::{
-    ArmFault, ArmOptions, ExternalWrench, HandForce, Obstacle, ObstacleHandle, RapierArm, ResolvedPush, SpawnError,
+    ArmFault, ArmParams, ExternalWrench, HandForce, Obstacle, ObstacleHandle, RapierArm, ResolvedPush, SpawnError,
 };
+use crate::error::FieldError;
 use crate::model::{Data, RobotModel};
 use bevy_ecs::prelude::*;
 use nalgebra::{DVector, Isometry3, Vector3};
@@ -29,7 +30,7 @@ use std::sync::Arc;
 
 /// The plugin's configuration. Installed with `init_resource`: one the user inserted first wins.
 #[derive(Resource, Clone, Debug, PartialEq)]
-pub struct PassiveImpedanceConfig {
+pub struct PassiveImpedanceParams {
     /// World gravity [m/s²]; every arm's model must have the same.
     pub gravity: Vector3<f64>,
     /// Control period [s] (in the fixed schedule, also `Time<Fixed>`'s timestep).
@@ -42,7 +43,91 @@ pub struct PassiveImpedanceConfig {
     pub fault_reaction: FaultReaction,
 }
 
-impl Default for PassiveImpedanceConfig {
+impl PassiveImpedanceParams {
+    /// Checks every number against [`crate::limits`] (the same bounds as a scene's `dt`,
+    /// `substeps`, `solver_iterations`, gravity and fault reaction).
+    pub fn validate(&self) -> Result<(), FieldError> {
+        use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+        for &g in self.gravity.iter() {
+            crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
+        }
+        crate::error::check_range("control_period", self.control_period, DT_RANGE.0, DT_RANGE.1, " s")?;
+        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
+            return Err(FieldError::new("substeps", format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps)));
+        }
+        let (lo, hi) = SOLVER_ITERATIONS_RANGE;
+        if !(lo..=hi).contains(&self.solver_iterations) {
+            return Err(FieldError::new("solver_iterations", format!("{} is not in {lo}..={hi}", self.solver_iterations)));
+        }
+        self.fault_reaction.validate().map_err(|e| e.within("fault_reaction"))
+    }
+
+    /// Whether `other` differs only in what may change while the world runs (the fault
+    /// reaction): gravity, the period, substeps and solver iterations are the world's.
+    pub(crate) fn same_world(&self, other: &Self) -> bool {
+        self.gravity == other.gravity
+            && self.control_period == other.control_period
+            && self.substeps == other.substeps
+            && self.solver_iterations == other.solver_iterations
+    }
+}
+
+/// The parameters the systems run with: the last [`PassiveImpedanceParams`] that passed
+/// [`PassiveImpedanceParams::validate`] (none before the first valid one; then no world is
+/// built). An invalid edit is reported and never applied.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct AcceptedParams(pub(crate) Option<PassiveImpedanceParams>);
+
+impl AcceptedParams {
+    /// The accepted parameters (the defaults before any were accepted).
+    pub fn get(&self) -> PassiveImpedanceParams {
+        self.0.clone().unwrap_or_default()
+    }
+}
+
+/// What went wrong with an entity or resource of the plugin.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PluginError {
+    /// An arm could not be built (it carries [`ArmSpawnFailed`]).
+    #[error("the arm could not be built: {0}")]
+    Spawn(#[from] SpawnError),
+    /// The controller refused a period or a command (the arm carries [`ArmFaulted`] and is
+    /// under its fault reaction).
+    #[error("controller: {0}")]
+    Control(#[from] crate::control::ControlError),
+    /// A component or resource value was refused and not applied; the field names the
+    /// component (`ArmFaultReaction.damping`, `HandForces[0].force`, ...).
+    #[error("{0}")]
+    Invalid(#[from] FieldError),
+}
+
+/// A message for the app: which entity (none for a resource) and what went wrong. Every
+/// refused value, failed spawn and controller fault sends one (read it with a
+/// `MessageReader<PassiveImpedanceError>`).
+#[derive(bevy_ecs::message::Message, Clone, Debug, PartialEq)]
+pub struct PassiveImpedanceError {
+    /// The arm or obstacle, or `None` for [`PassiveImpedanceParams`].
+    pub entity: Option<Entity>,
+    /// What went wrong.
+    pub error: PluginError,
+}
+
+/// The obstacle could not be built, or its [`ObstaclePose`] was refused: why. A refused pose
+/// is not applied (the obstacle stays where it was); a refused collider builds nothing.
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct ObstacleFailed(pub FieldError);
+
+/// The last valid values of an arm's inputs, the ones the systems apply (an invalid edit of
+/// [`ArmFaultReaction`], [`Pushes`] or [`HandForces`] is refused and reported, and these stay).
+#[derive(Component, Clone, Debug, Default)]
+pub struct AcceptedInputs {
+    pub(crate) reaction: FaultReaction,
+    pub(crate) pushes: Vec<ResolvedPush>,
+    pub(crate) hands: Vec<HandForce>,
+}
+
+impl Default for PassiveImpedanceParams {
     fn default() -> Self {
         Self {
             gravity: crate::model::STANDARD_GRAVITY,
@@ -88,7 +173,7 @@ impl Arm {
 
 /// The arm's controller parameters.
 #[derive(Component, Clone, Debug)]
-pub struct ArmController(pub ControllerParams);
+pub struct ArmControllerParams(pub ControllerParams);
 
 /// The arm's joint state at spawn (default: the zero configuration at rest).
 #[derive(Component, Clone, Debug, PartialEq)]
@@ -107,7 +192,7 @@ impl InitialJointState {
 
 /// The arm's rapier options (base position, capsule radius, armature).
 #[derive(Component, Clone, Debug, Default, PartialEq)]
-pub struct ArmOptionsComponent(pub ArmOptions);
+pub struct ArmParamsComponent(pub ArmParams);
 
 /// The arm's reaction to a controller failure (default: the configuration's).
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
@@ -139,7 +224,7 @@ pub struct ArmSpawnFailed(pub SpawnError);
 
 /// The arm's controller, with its tank and x̂₂.
 #[derive(Component, Clone)]
-pub struct ImpedanceController(pub Controller);
+pub struct ArmController(pub Controller);
 
 /// Joint positions and velocities read from the engine at the start of the period.
 #[derive(Component, Clone, Debug)]

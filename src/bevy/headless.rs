@@ -6,7 +6,7 @@
 use super::components::*;
 use super::plugin::PassiveImpedancePlugin;
 use crate::control::ControllerParams;
-use crate::engine::rapier::{ArmOptions, SpawnError};
+use crate::engine::rapier::{ArmParams, SpawnError};
 use crate::error::FieldError;
 use crate::scene::{Engine, LoadedScene};
 use bevy_ecs::prelude::*;
@@ -26,7 +26,7 @@ pub fn scene_world(
     let mut world = World::new();
     PassiveImpedancePlugin::init_world(
         &mut world,
-        PassiveImpedanceConfig {
+        PassiveImpedanceParams {
             gravity: scene.model.gravity(),
             control_period: scene.scene.dt,
             substeps: settings.substeps,
@@ -42,12 +42,12 @@ pub fn scene_world(
     for base in if bases.is_empty() { &own[..] } else { bases } {
         let mut e = world.spawn((
             Arm::new(scene.model.clone()),
-            ArmController(params.clone()),
+            ArmControllerParams(params.clone()),
             InitialJointState {
                 q: scene.q0.clone(),
                 qd: scene.qd0.clone(),
             },
-            ArmOptionsComponent(ArmOptions {
+            ArmParamsComponent(ArmParams {
                 base: *base,
                 ..settings.arm.clone()
             }),

@@ -6,10 +6,10 @@
 //! bevy_rapier3d itself needs a newer rustc than this crate's (and only exists for f32 rapier),
 //! so the plugin owns its f64 rapier world as the [`RapierWorld`] resource.
 
-pub mod components;
-pub mod headless;
-pub mod plugin;
-pub mod systems;
+pub(crate) mod components;
+pub(crate) mod headless;
+pub(crate) mod plugin;
+pub(crate) mod systems;
 
 pub use components::*;
 pub use headless::scene_world;

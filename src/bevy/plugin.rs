@@ -91,8 +91,8 @@ impl PassiveImpedancePlugin {
 
     /// Inserts the resources a bare `World` needs (the configuration, if absent, with
     /// `config`).
-    pub fn init_world(world: &mut World, config: PassiveImpedanceConfig) {
-        if !world.contains_resource::<PassiveImpedanceConfig>() {
+    pub fn init_world(world: &mut World, config: PassiveImpedanceParams) {
+        if !world.contains_resource::<PassiveImpedanceParams>() {
             world.insert_resource(config);
         }
         world.init_resource::<SimClock>();
@@ -117,7 +117,7 @@ const ALL_SETS: [PassiveImpedanceSet; 8] = {
 
 impl Plugin for PassiveImpedancePlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<PassiveImpedanceConfig>();
+        app.init_resource::<PassiveImpedanceParams>();
         app.init_resource::<SimClock>();
         app.init_resource::<BackendRegistry>();
         if self.fixed {
@@ -141,6 +141,6 @@ impl Plugin for PassiveImpedancePlugin {
 
 /// `Time<Fixed>`'s timestep = the configured control period.
 fn set_fixed_timestep(app: &mut App) {
-    let dt = app.world().resource::<PassiveImpedanceConfig>().control_period;
+    let dt = app.world().resource::<PassiveImpedanceParams>().control_period;
     app.insert_resource(bevy_time::Time::<bevy_time::Fixed>::from_seconds(dt));
 }

@@ -33,7 +33,7 @@ pub enum PassiveImpedanceSet {
 }
 
 /// Creates the rapier world from the configuration if there is none.
-pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, config: Res<PassiveImpedanceConfig>) {
+pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, config: Res<PassiveImpedanceParams>) {
     if world.is_none() {
         let h = config.control_period / config.substeps.max(1) as f64;
         commands.insert_resource(RapierWorld(new_world(config.gravity, h, config.solver_iterations)));
@@ -46,15 +46,15 @@ pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, confi
 pub fn spawn_arms(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
-    config: Res<PassiveImpedanceConfig>,
+    config: Res<PassiveImpedanceParams>,
     mut registry: ResMut<BackendRegistry>,
     arms: Query<
         (
             Entity,
             &Arm,
-            &ArmController,
+            &ArmControllerParams,
             Option<&InitialJointState>,
-            Option<&ArmOptionsComponent>,
+            Option<&ArmParamsComponent>,
             Option<&Pushes>,
         ),
         (Without<RapierMultibody>, Without<ArmSpawnFailed>),
@@ -80,7 +80,7 @@ pub fn spawn_arms(
         let pushes = pushes.map_or(0, |p| p.0.len());
         let mut e = commands.entity(entity);
         e.insert((
-            ImpedanceController(controller),
+            ArmController(controller),
             JointState {
                 q: DVector::from_column_slice(&initial.q),
                 qd: DVector::from_column_slice(&initial.qd),
@@ -164,7 +164,7 @@ pub fn read_state(rw: Res<RapierWorld>, mut arms: Query<(&RapierMultibody, &mut 
 #[allow(clippy::type_complexity)]
 type ControlQuery<'a> = (
     Entity,
-    &'a mut ImpedanceController,
+    &'a mut ArmController,
     &'a JointState,
     &'a mut JointTorques,
     &'a ArmFaultReaction,
@@ -176,7 +176,7 @@ type ControlQuery<'a> = (
 #[allow(clippy::type_complexity)]
 type ApplyQuery<'a> = (
     &'a RapierMultibody,
-    &'a ImpedanceController,
+    &'a ArmController,
     &'a JointTorques,
     &'a mut ArmWrench,
     &'a ArmScratch,
@@ -188,7 +188,7 @@ type ApplyQuery<'a> = (
 pub fn stream_targets(
     mut commands: Commands,
     clock: Res<SimClock>,
-    mut arms: Query<(Entity, &mut ImpedanceController, Ref<TargetCommand>)>,
+    mut arms: Query<(Entity, &mut ArmController, Ref<TargetCommand>)>,
 ) {
     for (entity, mut c, cmd) in &mut arms {
         if !cmd.is_changed() {
@@ -211,7 +211,7 @@ pub fn stream_targets(
 
 /// Runs every arm's controller for one period; a controller error records an [`ArmFaulted`]
 /// and switches the arm to its fault reaction (never silently to zero torque).
-pub fn control(mut commands: Commands, clock: Res<SimClock>, config: Res<PassiveImpedanceConfig>, mut arms: Query<ControlQuery>) {
+pub fn control(mut commands: Commands, clock: Res<SimClock>, config: Res<PassiveImpedanceParams>, mut arms: Query<ControlQuery>) {
     for (entity, mut c, s, mut tau, reaction, mut scratch, faulted) in &mut arms {
         let mut fault = faulted.map(|f| f.0.clone());
         let was_faulted = fault.is_some();
@@ -241,7 +241,7 @@ pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut arms: Query<ApplyQuery>) {
 /// each arm's contact torque and port work summed.
 pub fn physics_step(
     mut rw: ResMut<RapierWorld>,
-    config: Res<PassiveImpedanceConfig>,
+    config: Res<PassiveImpedanceParams>,
     clock: Res<SimClock>,
     mut arms: Query<(&RapierMultibody, &mut ArmWrench)>,
     mut obstacles: Query<(&ObstacleCollider, &mut ObstacleBody, Option<&ObstaclePose>)>,
@@ -289,7 +289,7 @@ fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64>
 pub fn ledger(
     clock: Res<SimClock>,
     mut arms: Query<(
-        &ImpedanceController,
+        &ArmController,
         &JointState,
         &JointTorques,
         &ArmWrench,
@@ -315,7 +315,7 @@ pub fn ledger(
 /// controller — or the fault reaction — computed it) into its [`LinkPose`] and, relative to the
 /// arm at its base, its `Transform`.
 pub fn write_link_poses(
-    arms: Query<(&RapierMultibody, &ImpedanceController, &ArmScratch, &Children, Option<&ArmFaulted>)>,
+    arms: Query<(&RapierMultibody, &ArmController, &ArmScratch, &Children, Option<&ArmFaulted>)>,
     mut links: Query<(&ArmLink, &mut LinkPose, &mut Transform)>,
 ) {
     for (arm, c, scratch, children, faulted) in &arms {
@@ -331,7 +331,7 @@ pub fn write_link_poses(
 }
 
 /// Advances the clock by one control period.
-pub fn advance_clock(mut clock: ResMut<SimClock>, config: Res<PassiveImpedanceConfig>) {
+pub fn advance_clock(mut clock: ResMut<SimClock>, config: Res<PassiveImpedanceParams>) {
     clock.ticks += 1;
     clock.t = clock.ticks as f64 * config.control_period;
 }

@@ -16,6 +16,6 @@ pub fn println(line: &str) {
 
 /// Prints an error as one line of visible text on standard error.
 pub fn eprint_line(e: &str) {
-    let line = passive_impedance::text::escape(e);
+    let line = passive_impedance::escape(e);
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }

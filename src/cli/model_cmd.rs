@@ -2,7 +2,7 @@
 
 use super::println;
 use nalgebra::DMatrix;
-use passive_impedance::model::dynamics::compute_all_terms;
+use passive_impedance::dynamics::compute_all_terms;
 use passive_impedance::{Data, RobotModel};
 
 #[derive(clap::Args)]
@@ -59,38 +59,38 @@ pub fn run(args: &ModelArgs) -> Result<(), String> {
     let q = parse_vector("q", args.q.as_deref(), &model)?;
     let qd = parse_vector("qd", args.qd.as_deref(), &model)?;
     let mut data = Data::new(&model);
-    compute_all_terms(&model, &mut data, &q, &qd);
+    compute_all_terms(&model, &mut data, &q, &qd).map_err(|e| e.to_string())?;
     if args.json {
         let numbers = data
-            .mass_matrix
+            .mass_matrix()
             .iter()
-            .chain(data.coriolis_matrix.iter())
-            .chain(data.gravity_torque.iter())
-            .chain(data.nonlinear_effects.iter())
-            .chain(data.jacobian.iter())
-            .chain(data.jacobian_dot_qd.iter())
-            .chain(data.tip_placement.translation.vector.iter());
+            .chain(data.coriolis_matrix().iter())
+            .chain(data.gravity_torque().iter())
+            .chain(data.nonlinear_effects().iter())
+            .chain(data.jacobian().iter())
+            .chain(data.jacobian_dot_qd().iter())
+            .chain(data.tip_placement().translation.vector.iter());
         if let Some(x) = numbers.into_iter().find(|x| !x.is_finite()) {
             return Err(format!(
                 "{}: the dynamics at this state are not finite numbers ({x}); JSON cannot hold them",
-                passive_impedance::text::escape(&args.robot)
+                passive_impedance::escape(&args.robot)
             ));
         }
-        let j = DMatrix::from_iterator(6, model.nq(), data.jacobian.iter().copied());
-        let rot = data.tip_placement.rotation.to_rotation_matrix();
+        let j = DMatrix::from_iterator(6, model.nq(), data.jacobian().iter().copied());
+        let rot = data.tip_placement().rotation.to_rotation_matrix();
         let rot = DMatrix::from_iterator(3, 3, rot.matrix().iter().copied());
         let out = serde_json::json!({
             "robot": model.name(),
             "tip": model.tip().name,
             "q": q, "qd": qd,
-            "M": rows(&data.mass_matrix),
-            "C": rows(&data.coriolis_matrix),
-            "g": data.gravity_torque.as_slice(),
-            "nle": data.nonlinear_effects.as_slice(),
-            "ee_pos": data.tip_placement.translation.vector.as_slice(),
+            "M": rows(&data.mass_matrix()),
+            "C": rows(&data.coriolis_matrix()),
+            "g": data.gravity_torque().as_slice(),
+            "nle": data.nonlinear_effects().as_slice(),
+            "ee_pos": data.tip_placement().translation.vector.as_slice(),
             "ee_rot": rows(&rot),
             "J": rows(&j),
-            "Jdot_qd": data.jacobian_dot_qd.as_slice(),
+            "Jdot_qd": data.jacobian_dot_qd().as_slice(),
         });
         println(&serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
         return Ok(());
@@ -129,11 +129,11 @@ pub fn run(args: &ModelArgs) -> Result<(), String> {
             model.excluded_joints().join(", ")
         ));
     }
-    let p = data.tip_placement.translation.vector;
+    let p = data.tip_placement().translation.vector;
     println(&format!("at q = {q:?}, qd = {qd:?}:"));
     println(&format!("  tip position [{:.6}, {:.6}, {:.6}] m", p.x, p.y, p.z));
-    println(&format!("  g(q)      = {:.6?}", data.gravity_torque.as_slice()));
-    println(&format!("  C qd + g  = {:.6?}", data.nonlinear_effects.as_slice()));
-    println(&format!("  M(q) ={:.6}", data.mass_matrix));
+    println(&format!("  g(q)      = {:.6?}", data.gravity_torque().as_slice()));
+    println(&format!("  C qd + g  = {:.6?}", data.nonlinear_effects().as_slice()));
+    println(&format!("  M(q) ={:.6}", data.mass_matrix()));
     Ok(())
 }

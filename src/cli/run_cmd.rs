@@ -2,10 +2,10 @@
 //! their claims, then the push scene).
 
 use super::println;
-use passive_impedance::report::claims::paper_claims;
-use passive_impedance::report::{OutputWriter, RunSink, SceneRun, Summary, VariantInfo};
-use passive_impedance::scene::run::{run_info, run_to_folder};
-use passive_impedance::scene::{LoadedScene, Scene};
+use passive_impedance::paper_claims;
+use passive_impedance::{OutputWriter, RunSink, SceneRun, Summary, VariantInfo};
+use passive_impedance::{run_info, run_scene_to_folder as run_to_folder};
+use passive_impedance::{LoadedScene, Scene};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -64,7 +64,7 @@ fn shipped(rel: &str) -> PathBuf {
 /// runs are 3 s).
 struct Both {
     writer: OutputWriter,
-    memory: passive_impedance::report::Recorder,
+    memory: passive_impedance::Recorder,
 }
 
 impl RunSink for Both {
@@ -72,7 +72,7 @@ impl RunSink for Both {
         self.writer.begin_variant(v)?;
         self.memory.begin_variant(v)
     }
-    fn sample(&mut self, s: &passive_impedance::engine::Sample) -> std::io::Result<()> {
+    fn sample(&mut self, s: &passive_impedance::Sample) -> std::io::Result<()> {
         self.writer.sample(s)?;
         self.memory.sample(s)
     }
@@ -87,9 +87,9 @@ fn run_recorded(rel: &str, out: &Path) -> Result<(LoadedScene, SceneRun), String
     let info = run_info(&loaded);
     let mut both = Both {
         writer: OutputWriter::new(info.clone(), out).map_err(|e| e.to_string())?,
-        memory: passive_impedance::report::Recorder::new(info),
+        memory: passive_impedance::Recorder::new(info),
     };
-    let summaries = passive_impedance::scene::run::run(&loaded, &mut both).map_err(|e| e.to_string())?;
+    let summaries = passive_impedance::run_scene(&loaded, &mut both).map_err(|e| e.to_string())?;
     let dir = both.writer.finish(None).map_err(|e| e.to_string())?;
     print_summaries(&loaded, &dir, &summaries);
     Ok((loaded, both.memory.run))

@@ -3,7 +3,7 @@
 
 use super::println;
 use indicatif::{ProgressBar, ProgressStyle};
-use passive_impedance::sweep::{Campaign, Progress, SweepReport, merge, run, run_case_to_folder};
+use passive_impedance::{Campaign, Progress, SweepReport, merge_sweeps as merge, run_sweep as run, run_sweep_case as run_case_to_folder};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Mutex;

@@ -15,7 +15,7 @@
 //! debited when positive, credited (up to S_max) when negative. What the tank cannot pay is
 //! unpaid energy.
 
-use super::params::ParamError;
+use crate::error::FieldError;
 use crate::model::RobotModel;
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -76,15 +76,15 @@ impl TorqueLimits {
     }
 
     /// Checks the numbers for a robot with `n` joints: finite and > 0, one per joint.
-    pub fn validate(&self, n: usize) -> Result<(), ParamError> {
-        let values = |field: &str, v: &[f64], unit: &str| -> Result<(), ParamError> {
+    pub fn validate(&self, n: usize) -> Result<(), FieldError> {
+        let values = |field: &str, v: &[f64], unit: &str| -> Result<(), FieldError> {
             if v.len() != n {
-                return Err(ParamError::new(field, format!("has {} entries, expected {n}", v.len())));
+                return Err(FieldError::new(field, format!("has {} entries, expected {n}", v.len())));
             }
             for (i, x) in v.iter().enumerate() {
                 crate::error::check_range(&format!("{field}[{i}]"), *x, 0.0, crate::limits::MAX_GAIN, unit)?;
                 if *x <= 0.0 {
-                    return Err(ParamError::new(format!("{field}[{i}]"), format!("{x} must be > 0")));
+                    return Err(FieldError::new(format!("{field}[{i}]"), format!("{x} must be > 0")));
                 }
             }
             Ok(())

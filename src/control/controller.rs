@@ -23,9 +23,11 @@
 
 use super::actuation::Actuation;
 use super::diagnostics::Diagnostics;
+use super::impedance::{Candidate, StiffnessCommand, StiffnessGoal, transition};
 use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains};
 use super::observer::MomentumObserver;
-use super::params::{ControllerParams, ParamError, TaskFrame};
+use super::params::{ControllerParams, TaskFrame};
+use crate::error::FieldError;
 use super::sampling::SampleMemory;
 use super::small::gemm_by_columns;
 use super::state::{ControllerState, FlowScales};
@@ -41,7 +43,11 @@ use std::sync::Arc;
 
 /// Why the controller refused an evaluation. The controller's state is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ControlError {
+    /// A parameter or command does not fit (the field and the reason).
+    #[error(transparent)]
+    Param(#[from] FieldError),
     #[error("{what} has {got} entries, the model has {expected} degrees of freedom")]
     Length { what: &'static str, expected: usize, got: usize },
     #[error("measured {what}[{index}] is {value}, not a finite number")]
@@ -114,6 +120,9 @@ pub struct Controller {
     window_dt: f64,
     /// The momentum observer (with `observer_gain`).
     observer: Option<Box<MomentumObserver>>,
+    /// The commanded constant stiffnesses the applied ones move towards
+    /// ([`Controller::set_stiffness`]).
+    goal: Box<StiffnessGoal>,
     state: ControllerState,
     memory: Box<SampleMemory>,
     /// The record of the last successful evaluation (boxed, so that committing a new one swaps
@@ -135,6 +144,8 @@ struct Scratch {
     /// The targets of this evaluation.
     motion: TargetMotion,
     observer: Option<Box<MomentumObserver>>,
+    /// The null-space gains of a stiffness transition (equal to the applied ones but for K₂c).
+    null_cand: NullGains,
 }
 
 /// The primary gains in task rows: the translational stiffness, weights, target and damping on
@@ -194,7 +205,7 @@ fn rotational_gains(params: &ControllerParams) -> Option<RotationalGains> {
 /// and, for rotations, a strict subset of RX, RY, RZ unless the arm cannot rotate about the
 /// others: the rotational spring is a potential only when every rotation it resists is a task
 /// row (checked on configurations spread over the joint ranges).
-fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0: &[f64]) -> Result<(), ParamError> {
+fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0: &[f64]) -> Result<(), FieldError> {
     let p = &params.primary;
     let n = model.nq();
     let mut data = Data::new(model);
@@ -220,7 +231,7 @@ fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0
     if p.frame == TaskFrame::World
         && let Some(c) = p.coordinates.iter().find(|c| !moves[c.index()])
     {
-        return Err(ParamError::new(
+        return Err(FieldError::new(
             field,
             format!("the tip cannot move along {c:?} (that row of its Jacobian is zero)"),
         ));
@@ -229,7 +240,7 @@ fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0
     if !rotations.is_empty() && rotations.len() < 3 {
         let free = (3..6).filter(|r| !rotations.contains(r)).any(|r| moves[r]);
         if p.frame == TaskFrame::Target || free {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 field,
                 "a subset of RX, RY, RZ is a potential only for an arm that cannot rotate about the others (a planar arm, in the world frame); choose all three",
             ));
@@ -241,10 +252,10 @@ fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0
 impl Controller {
     /// Builds the controller for `model`, with x̂₂ = `q0`, the tank at its initial energy and
     /// the internal targets at the commanded ones.
-    pub fn new(model: Arc<RobotModel>, params: ControllerParams, q0: &[f64]) -> Result<Self, ParamError> {
+    pub fn new(model: Arc<RobotModel>, params: ControllerParams, q0: &[f64]) -> Result<Self, FieldError> {
         let n = model.nq();
         params.validate(n)?;
-        check_state(&model, q0, &vec![0.0; n]).map_err(|e| ParamError::new("initial.q", e.to_string()))?;
+        check_state(&model, q0, &vec![0.0; n]).map_err(|e| FieldError::new("initial.q", e.to_string()))?;
         check_reachable_coordinates(&model, &params, q0)?;
         let p = &params.primary;
         let m = p.coordinates.len();
@@ -287,6 +298,7 @@ impl Controller {
             dq: DVector::zeros(n),
             motion,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
+            null_cand: null.clone(),
         };
         let general = p.has_rotation() || p.frame == TaskFrame::Target || params.has_moving_targets();
         Ok(Self {
@@ -298,6 +310,7 @@ impl Controller {
             actuation: Actuation::new(&params.limits, &model),
             window_dt: MAX_CONTROL_DT,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
+            goal: Box::new(StiffnessGoal::of(&params, n)),
             memory: Box::new(SampleMemory::new(n)),
             diag: Box::new(Diagnostics::zeros(n)),
             state,
@@ -312,9 +325,7 @@ impl Controller {
     /// command and replaces the task's trajectory; the internal target follows it as the tank
     /// allows.
     pub fn set_primary_target(&mut self, command: PoseCommand) -> Result<(), ControlError> {
-        command.validate().map_err(|e| ControlError::State {
-            reason: format!("primary target: {e}"),
-        })?;
+        command.validate().map_err(|e| e.within("primary_target"))?;
         self.targets.streamed = Some(command);
         self.general = true;
         Ok(())
@@ -340,6 +351,108 @@ impl Controller {
         }
         self.general = true;
         Ok(())
+    }
+
+    /// Commands a level's constant stiffness while the controller runs (online impedance). The
+    /// command is checked like the parameters (the same checks as a scene's `stiffness`), and
+    /// the parameters' constant stiffness becomes the commanded one. From the next
+    /// [`Controller::step`] the applied stiffness moves towards it as far as the tank can pay
+    /// the spring energy a raise adds (`½x̃ᵀΔK x̃`, debited from the tank); a lowered stiffness
+    /// is applied at once. [`Diagnostics`] reports the applied stiffness against the desired.
+    /// A refused command changes nothing.
+    pub fn set_stiffness(&mut self, command: StiffnessCommand) -> Result<(), ControlError> {
+        let mut p = self.params.clone();
+        let has_rotation = p.primary.has_rotation();
+        match command {
+            StiffnessCommand::Translational(k) => p.primary.stiffness.constant = super::Gain::Diagonal(k),
+            StiffnessCommand::Rotational(k) => match p.primary.rotational_stiffness.as_mut() {
+                Some(s) if has_rotation => {
+                    s.constant = super::Gain::Matrix((0..3).map(|i| (0..3).map(|j| k[(i, j)]).collect()).collect())
+                }
+                _ => {
+                    return Err(FieldError::new("primary.rotational_stiffness", "the task has no rotational coordinate (RX, RY, RZ)").into());
+                }
+            },
+            StiffnessCommand::Joint(k) => p.null_space.stiffness.constant = super::Gain::Diagonal(k),
+        }
+        p.validate(self.model.nq())?;
+        self.params = p;
+        self.load_goal();
+        Ok(())
+    }
+
+    /// Replaces the parameters while the controller runs, keeping its state (x̂₂, the tank, the
+    /// internal targets, the memory of the last sample). Checked like [`Controller::new`]; the
+    /// task's coordinates, frame and tank layout cannot change (respawn for that), and the
+    /// tank must hold an energy the new bounds accept. A changed constant stiffness is a
+    /// commanded one ([`Controller::set_stiffness`]): a raise is applied as far as the tank
+    /// pays the spring energy it adds. A refused edit changes nothing.
+    pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ControlError> {
+        let old = &self.params;
+        for (field, same) in [
+            ("primary.coordinates", old.primary.coordinates == params.primary.coordinates),
+            ("primary.frame", old.primary.frame == params.primary.frame),
+            ("tank.layout", old.tank.layout == params.tank.layout),
+        ] {
+            if !same {
+                return Err(FieldError::new(field, "cannot change while the controller runs (build a new controller)").into());
+            }
+        }
+        let q = if self.memory.valid { self.memory.q.clone() } else { self.state.null_state.clone() };
+        let mut fresh = Controller::new(self.model.clone(), params, q.as_slice())?;
+        if fresh.params.tank.enabled {
+            check_controller_state(&self.model, &fresh.params.tank, &self.state, true)?;
+        }
+        fresh.state.clone_from(&self.state);
+        fresh.memory.clone_from(&self.memory);
+        fresh.diag.clone_from(&self.diag);
+        fresh.targets.streamed = self.targets.streamed;
+        fresh.targets.null_streamed.clone_from(&self.targets.null_streamed);
+        fresh.general |= self.general;
+        fresh.window_dt = self.window_dt;
+        if let (Some(new), Some(old)) = (fresh.observer.as_mut(), self.observer.as_ref()) {
+            new.copy_from(old);
+        }
+        // The applied constant stiffness stays; the new one is the goal.
+        fresh.null.k2c.copy_from(&self.null.k2c);
+        if let (Some(new), Some(old)) = (fresh.rotation.as_mut(), self.rotation.as_ref()) {
+            new.k_c = old.k_c;
+        }
+        match (&mut fresh.primary, &self.primary) {
+            (Primary::Three(a), Primary::Three(b)) => a.1.k1c = b.1.k1c,
+            (Primary::Six(a), Primary::Six(b)) => a.1.k1c = b.1.k1c,
+            _ => {}
+        }
+        fresh.load_goal();
+        *self = fresh;
+        Ok(())
+    }
+
+    /// Takes the goal from the parameters' constant stiffnesses; a transition starts if they
+    /// differ from the applied ones.
+    fn load_goal(&mut self) {
+        let goal = StiffnessGoal::of(&self.params, self.model.nq());
+        *self.goal = goal;
+        let differs = with_primary!(&mut self.primary, |_rows, gains| self.goal.differs(gains, self.rotation.as_ref(), &self.null));
+        self.goal.pending = differs;
+        self.scratch.null_cand.clone_from(&self.null);
+    }
+
+    /// Commits the gains a transition step applied.
+    fn commit_stiffness(&mut self, k1c: [f64; 6], rotation: Option<RotationalGains>) {
+        self.rotation = rotation;
+        self.null.k2c.copy_from(&self.scratch.null_cand.k2c);
+        let differs = match &mut self.primary {
+            Primary::Three(b) => {
+                b.1.k1c.copy_from_slice(&k1c[..3]);
+                self.goal.differs(&b.1, self.rotation.as_ref(), &self.null)
+            }
+            Primary::Six(b) => {
+                b.1.k1c.copy_from_slice(&k1c);
+                self.goal.differs(&b.1, self.rotation.as_ref(), &self.null)
+            }
+        };
+        self.goal.pending = differs;
     }
 
     /// The commanded primary target at time `t` (stream, trajectory or fixed).
@@ -424,18 +537,32 @@ impl Controller {
         check_state(&self.model, q, qd)?;
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
-        let (state, memory, actuation) = (&self.state, &self.memory, self.actuation.as_ref());
+        let (state, memory, actuation, goal) = (&self.state, &self.memory, self.actuation.as_ref(), &self.goal);
         let task = TaskRefs {
             rotation: self.rotation.as_ref(),
             targets: &self.targets,
             general: self.general,
         };
+        let mut committed = ([0.0; 6], self.rotation.clone());
         with_primary!(&mut self.primary, |rows, gains| {
             s.state.copy_from(state);
             task.prepare(t, &s.state, &mut s.motion);
             rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
             let (debit, unpaid) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q);
             s.state.unpaid_energy += unpaid;
+            let mut cand = Candidate {
+                primary: gains.clone(),
+                rotation: task.rotation.cloned(),
+            };
+            if goal.pending {
+                let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
+                transition(goal, &law, task.rotation, &mut s.state, params, &mut cand, &mut s.null_cand);
+            }
+            let (gains, null) = if goal.pending { (&cand.primary, &s.null_cand) } else { (gains, null) };
+            let task = TaskRefs {
+                rotation: cand.rotation.as_ref(),
+                ..task
+            };
             let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
             law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
             apply_limits(actuation, &mut s.diag, &state.applied_torque, dt, qd);
@@ -447,6 +574,10 @@ impl Controller {
             s.diag.sampling_debit = debit;
             s.diag.unpaid_energy = s.state.unpaid_energy;
             s.diag.saturation_energy = s.state.saturation_energy;
+            if goal.pending {
+                s.diag.primary_stiffness_desired += goal.k1c[0] - gains.k1c[0];
+                s.diag.null_stiffness_desired += goal.k2c[0] - null.k2c[0];
+            }
             let storage = controller_storage(&law, null, &s.state, params, t);
             remember_sample(&mut s.memory, &s.shared, &s.diag, storage, &s.state, q, dt);
             advance(&mut s.state, &s.diag, params, dt, task.general);
@@ -455,7 +586,14 @@ impl Controller {
                 return Err(ControlError::NonFinite { quantity });
             }
             rows.split = rows.candidate;
+            for i in 0..gains.k1c.len() {
+                committed.0[i] = gains.k1c[i];
+            }
+            committed.1 = cand.rotation;
         });
+        if self.goal.pending {
+            self.commit_stiffness(committed.0, committed.1);
+        }
         std::mem::swap(&mut self.state, &mut self.scratch.state);
         std::mem::swap(&mut self.memory, &mut self.scratch.memory);
         std::mem::swap(&mut self.diag, &mut self.scratch.diag);

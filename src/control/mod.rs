@@ -9,30 +9,33 @@
 //! - [`observer`]: the momentum observer of the external joint torque.
 //! - [`Diagnostics`]: the record of an evaluation.
 
-pub mod actuation;
+pub(crate) mod actuation;
 mod controller;
-pub mod diagnostics;
+pub(crate) mod diagnostics;
+pub(crate) mod impedance;
 mod law;
-pub mod observer;
-pub mod orientation;
-pub mod params;
-pub mod profile;
-pub mod reaction;
+pub(crate) mod observer;
+pub(crate) mod orientation;
+pub(crate) mod params;
+pub(crate) mod profile;
+pub(crate) mod reaction;
 mod sampling;
 mod small;
 mod state;
 mod structure;
-pub mod tank;
+pub(crate) mod tank;
 mod targets;
-pub mod trajectory;
+pub(crate) mod trajectory;
 
 pub use actuation::{EffortLimits, JointValues, TorqueLimits};
 pub use controller::{ControlError, Controller};
 pub use diagnostics::Diagnostics;
+pub use impedance::StiffnessCommand;
 pub use observer::CollisionDetection;
-pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, ParamError, PrimaryTask, SingularityParams, Stiffness, TaskFrame};
+pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, PrimaryTask, SingularityParams, Stiffness, TaskFrame};
 pub use profile::Profile;
 pub use reaction::FaultReaction;
 pub use state::{ControllerState, FlowScales};
 pub use tank::{EmptyTank, EnergyTank, TankLayout, TankParams};
+pub(crate) use trajectory::check_unit_quaternion;
 pub use trajectory::{Interpolation, JointTrajectory, JointWaypoint, PoseCommand, Trajectory, Waypoint};

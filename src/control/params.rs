@@ -4,6 +4,7 @@ use super::actuation::TorqueLimits;
 use super::observer::CollisionDetection;
 use super::profile::Profile;
 use super::tank::TankParams;
+use crate::error::FieldError;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -18,9 +19,9 @@ pub enum Gain {
 
 impl Gain {
     /// The `dim × dim` matrix, or why it cannot be one (the error's field is the gain itself:
-    /// put it in place with [`ParamError::within`]).
-    pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, ParamError> {
-        self.matrix(dim).map_err(|reason| ParamError::new("", reason))
+    /// put it in place with [`FieldError::within`]).
+    pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, FieldError> {
+        self.matrix(dim).map_err(|reason| FieldError::new("", reason))
     }
 
     fn matrix(&self, dim: usize) -> Result<DMatrix<f64>, String> {
@@ -51,9 +52,9 @@ impl Gain {
     }
 
     /// The diagonal (for stiffness, which must be diagonal).
-    pub fn diagonal(&self, dim: usize) -> Result<Vec<f64>, ParamError> {
+    pub fn diagonal(&self, dim: usize) -> Result<Vec<f64>, FieldError> {
         if matches!(self, Gain::Matrix(_)) {
-            return Err(ParamError::new("", "a stiffness must be Isotropic(k) or Diagonal([..])"));
+            return Err(FieldError::new("", "a stiffness must be Isotropic(k) or Diagonal([..])"));
         }
         let m = self.to_matrix(dim)?;
         Ok((0..dim).map(|i| m[(i, i)]).collect())
@@ -296,11 +297,8 @@ impl Default for ControllerParams {
     }
 }
 
-/// A parameter that does not fit: the field (a path such as `primary.damping`) and the reason.
-pub type ParamError = crate::error::FieldError;
-
-fn err(field: impl Into<String>, reason: impl Into<String>) -> ParamError {
-    ParamError::new(field, reason)
+fn err(field: impl Into<String>, reason: impl Into<String>) -> FieldError {
+    FieldError::new(field, reason)
 }
 
 /// Whether `m` is symmetric up to round-off of its entries (a NaN entry is left to the
@@ -323,7 +321,7 @@ pub(crate) fn check_spd(m: &DMatrix<f64>) -> Result<(), String> {
 }
 
 /// A target of `expected` finite entries; `what` says what the length counts (`{}` = expected).
-fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(), ParamError> {
+fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(), FieldError> {
     if v.len() != expected {
         return Err(err(
             field,
@@ -339,7 +337,7 @@ fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(
     Ok(())
 }
 
-fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), ParamError> {
+fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), FieldError> {
     let kc = s.constant.diagonal(dim).map_err(|e| e.within(&format!("{field}.constant")))?;
     if let Some(k) = kc.iter().find(|k| **k < 0.0) {
         return Err(err(
@@ -376,13 +374,13 @@ fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), ParamEr
 }
 
 /// `Ok` if `x` is a rate in [0, MAX_RATE] 1/s.
-fn check_rate(field: &str, x: f64) -> Result<(), ParamError> {
+fn check_rate(field: &str, x: f64) -> Result<(), FieldError> {
     crate::error::check_range(field, x, 0.0, crate::limits::MAX_RATE, " 1/s")
 }
 
 /// A 3 × 3 rotational stiffness: K_c + k(t)·diag(w) symmetric positive semi-definite for every
 /// value k(t) takes (checked at its extremes: the set of such k is an interval).
-fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), ParamError> {
+fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), FieldError> {
     let kc = s.constant.to_matrix(3).map_err(|e| e.within(&format!("{field}.constant")))?;
     s.variable.validate().map_err(|e| e.within(&format!("{field}.variable")))?;
     let w = match &s.weights {
@@ -424,7 +422,7 @@ fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), ParamErr
 impl ControllerParams {
     /// Checks every number against a robot with `n` joints (the checks that need the robot's
     /// kinematics are [`super::Controller::new`]'s).
-    pub fn validate(&self, n: usize) -> Result<(), ParamError> {
+    pub fn validate(&self, n: usize) -> Result<(), FieldError> {
         self.validate_primary(n)?;
         self.validate_null_space(n)?;
         self.tank.validate().map_err(|e| e.within("tank"))?;
@@ -439,7 +437,7 @@ impl ControllerParams {
         self.validate_observer()
     }
 
-    fn validate_observer(&self) -> Result<(), ParamError> {
+    fn validate_observer(&self) -> Result<(), FieldError> {
         if let Some(k) = self.observer_gain {
             crate::error::check_range("observer_gain", k, 0.0, crate::limits::MAX_RATE, " 1/s")?;
             if k <= 0.0 {
@@ -461,7 +459,7 @@ impl ControllerParams {
         Ok(())
     }
 
-    fn validate_primary(&self, n: usize) -> Result<(), ParamError> {
+    fn validate_primary(&self, n: usize) -> Result<(), FieldError> {
         let p = &self.primary;
         let m = p.coordinates.len();
         if m == 0 || m > 6 {
@@ -500,7 +498,7 @@ impl ControllerParams {
         check_rate("primary.target_gain", p.target_gain)
     }
 
-    fn validate_rotations(&self) -> Result<(), ParamError> {
+    fn validate_rotations(&self) -> Result<(), FieldError> {
         let p = &self.primary;
         if !p.has_rotation() {
             for (f, given) in [
@@ -542,7 +540,7 @@ impl ControllerParams {
         check_spd(&d).map_err(|r| err("primary.rotational_damping", r))
     }
 
-    fn validate_null_space(&self, n: usize) -> Result<(), ParamError> {
+    fn validate_null_space(&self, n: usize) -> Result<(), FieldError> {
         let ns = &self.null_space;
         check_target("null_space.target", &ns.target, n, "the robot has {} joints")?;
         check_stiffness("null_space.stiffness", &ns.stiffness, n)?;

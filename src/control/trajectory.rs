@@ -114,10 +114,7 @@ impl PoseCommand {
                 return Err(FieldError::new(f, format!("must be finite, each component within ±{bound:e}")));
             }
         }
-        if !self.orientation.coords.iter().all(|x| x.is_finite()) {
-            return Err(FieldError::new("orientation", "not finite"));
-        }
-        Ok(())
+        check_unit_quaternion("orientation", self.orientation.quaternion())
     }
 }
 
@@ -410,5 +407,16 @@ mod tests {
         let fd = (at(t + h).orientation * at(t - h).orientation.inverse()).scaled_axis() / (2.0 * h);
         assert!((fd - at(t).angular_velocity).norm() < 1e-6, "{fd} vs {}", at(t).angular_velocity);
         assert!(at(1.0).orientation.angle_to(&ori(&w(1.0, [0.4, -0.3, 1.2]))) < 1e-12);
+    }
+}
+
+/// A rotation given in code: a finite quaternion of unit norm (to 1e-6). A quaternion built
+/// with `new_unchecked` may be zero or of any norm; it is refused rather than normalised.
+pub(crate) fn check_unit_quaternion(field: &str, q: &nalgebra::Quaternion<f64>) -> Result<(), FieldError> {
+    let norm = q.norm();
+    if q.coords.iter().all(|x| x.is_finite()) && (norm - 1.0).abs() <= 1e-6 {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("the rotation's quaternion has norm {}: it must be a finite unit quaternion", crate::text::num(norm))))
     }
 }

@@ -7,12 +7,12 @@
 //!   and the energy ledger of [`ledger`]; what it is made of ([`scenery`], [`push`]) is plain
 //!   data that every build can read and check.
 
-pub mod ledger;
-pub mod push;
+pub(crate) mod ledger;
+pub(crate) mod push;
 #[cfg(feature = "rapier")]
-pub mod rapier;
-pub mod reference;
-pub mod scenery;
+pub(crate) mod rapier;
+pub(crate) mod reference;
+pub(crate) mod scenery;
 
 use crate::control::Diagnostics;
 use nalgebra::{DVector, Vector3};

@@ -103,15 +103,10 @@ impl Push {
         let body = frame
             .body
             .ok_or_else(|| FieldError::new("link", format!("'{}' is fixed to the base and cannot be pushed", self.link)))?;
-        for &x in &self.point {
-            check_range("point", x, -MAX_POSITION, MAX_POSITION, " m")?;
-        }
+        check_point("point", &Vector3::from(self.point))?;
         let d = check_direction("direction", &self.direction)?;
-        check_range("peak", self.peak, 0.0, MAX_FORCE, " N")?;
-        check_range("onset", self.onset, 0.0, MAX_TIME, " s")?;
-        check_range("duration", self.duration, 1e-6, MAX_TIME, " s")?;
         let point = (frame.placement * nalgebra::Point3::from(Vector3::from(self.point))).coords;
-        Ok(ResolvedPush {
+        let resolved = ResolvedPush {
             body,
             point,
             direction: d.normalize(),
@@ -119,7 +114,57 @@ impl Push {
             onset: self.onset,
             duration: self.duration,
             profile: self.profile,
-        })
+        };
+        resolved.validate(model.nq())?;
+        Ok(resolved)
+    }
+}
+
+/// A point within ±[`MAX_POSITION`] on every axis.
+fn check_point(field: &str, p: &Vector3<f64>) -> Result<(), FieldError> {
+    for &x in p.iter() {
+        check_range(field, x, -MAX_POSITION, MAX_POSITION, " m")?;
+    }
+    Ok(())
+}
+
+/// A body of an arm with `bodies` links.
+fn check_body(body: usize, bodies: usize) -> Result<(), FieldError> {
+    if body < bodies {
+        Ok(())
+    } else {
+        Err(FieldError::new("body", format!("{body} is not a link of the arm (it has {bodies}: 0 to {})", bodies.saturating_sub(1))))
+    }
+}
+
+impl ResolvedPush {
+    /// Checks a push for an arm of `bodies` links (the same bounds as a scene's pushes): the
+    /// body exists, the point is within reach of the limits, the direction is a finite unit
+    /// vector, the peak, onset and duration are in range.
+    pub fn validate(&self, bodies: usize) -> Result<(), FieldError> {
+        check_body(self.body, bodies)?;
+        check_point("point", &self.point)?;
+        let d = self.direction;
+        if !(d.iter().all(|x| x.is_finite()) && (d.norm() - 1.0).abs() <= 1e-6) {
+            return Err(FieldError::new("direction", "must be a finite unit vector"));
+        }
+        check_range("peak", self.peak, 0.0, MAX_FORCE, " N")?;
+        check_range("onset", self.onset, 0.0, MAX_TIME, " s")?;
+        check_range("duration", self.duration, 1e-6, MAX_TIME, " s")
+    }
+}
+
+impl HandForce {
+    /// Checks a held force for an arm of `bodies` links: the body exists, the point and the
+    /// force are finite and within the limits ([`MAX_POSITION`], [`MAX_FORCE`]).
+    pub fn validate(&self, bodies: usize) -> Result<(), FieldError> {
+        check_body(self.body, bodies)?;
+        check_point("point", &self.point)?;
+        let f = self.force.norm();
+        if !(self.force.iter().all(|x| x.is_finite()) && f <= MAX_FORCE) {
+            return Err(FieldError::new("force", format!("|force| = {} N is not a finite number in [0, {MAX_FORCE:e}] N", crate::text::num(f))));
+        }
+        Ok(())
     }
 }
 

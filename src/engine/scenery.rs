@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 /// Options of the rapier arm.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ArmOptions {
+pub struct ArmParams {
     /// Position of the arm's base in the world [m] (the base is not rotated, so the model's
     /// gravity is the world's).
     #[serde(default)]
@@ -27,7 +27,7 @@ fn default_radius() -> f64 {
     0.03
 }
 
-impl ArmOptions {
+impl ArmParams {
     /// Checks the numbers against [`crate::limits`].
     pub fn validate(&self) -> Result<(), FieldError> {
         use crate::limits::{LINK_RADIUS_RANGE, MAX_GAIN, MAX_POSITION};
@@ -39,7 +39,7 @@ impl ArmOptions {
     }
 }
 
-impl Default for ArmOptions {
+impl Default for ArmParams {
     fn default() -> Self {
         Self {
             base: [0.0; 3],
@@ -183,4 +183,13 @@ impl Obstacle {
         };
         crate::model::pose_from_xyz_rpy(position, rpy)
     }
+}
+
+/// A pose given in code (an app's [`Isometry3`]): every coordinate within ±[`crate::limits::MAX_POSITION`]
+/// and a finite unit rotation (a quaternion built unchecked may be neither).
+pub(crate) fn check_isometry(field: &str, pose: &Isometry3<f64>) -> Result<(), FieldError> {
+    for &x in pose.translation.vector.iter() {
+        check_range(field, x, -crate::limits::MAX_POSITION, crate::limits::MAX_POSITION, " m")?;
+    }
+    crate::control::check_unit_quaternion(field, pose.rotation.quaternion())
 }

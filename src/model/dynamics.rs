@@ -28,14 +28,14 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Translation3, Un
 pub struct Data {
     n: usize,
     /// World rotation and position of each body frame.
-    pub body_rotation: Vec<Matrix3<f64>>,
-    pub body_position: Vec<Vector3<f64>>,
+    pub(crate) body_rotation: Vec<Matrix3<f64>>,
+    pub(crate) body_position: Vec<Vector3<f64>>,
     /// Motion subspace of each joint (world frame, at the origin).
-    pub motion_subspace: Vec<Motion>,
+    pub(crate) motion_subspace: Vec<Motion>,
     /// Twist of each body.
-    pub twist: Vec<Motion>,
+    pub(crate) twist: Vec<Motion>,
     /// `Ṡ_i = v_i × S_i`.
-    pub motion_subspace_dot: Vec<Motion>,
+    pub(crate) motion_subspace_dot: Vec<Motion>,
     inertia: Vec<SpatialInertia>,
     composite: Vec<SpatialInertia>,
     composite_dot: Vec<SpatialInertia>,
@@ -43,27 +43,27 @@ pub struct Data {
     accel: Vec<Motion>,
     force: Vec<Force>,
     /// Mass matrix `M(q)` (after [`mass_matrix`] or [`compute_all_terms`]).
-    pub mass_matrix: DMatrix<f64>,
+    pub(crate) mass_matrix: DMatrix<f64>,
     /// Christoffel-consistent Coriolis matrix `C(q, q̇)`.
-    pub coriolis_matrix: DMatrix<f64>,
+    pub(crate) coriolis_matrix: DMatrix<f64>,
     /// Gravity torque `g(q)`.
-    pub gravity_torque: DVector<f64>,
+    pub(crate) gravity_torque: DVector<f64>,
     /// `C(q, q̇) q̇ + g(q)`.
-    pub nonlinear_effects: DVector<f64>,
+    pub(crate) nonlinear_effects: DVector<f64>,
     /// Result of [`inverse_dynamics`].
-    pub tau: DVector<f64>,
+    pub(crate) tau: DVector<f64>,
     /// Result of [`forward_dynamics`].
-    pub qdd: DVector<f64>,
+    pub(crate) qdd: DVector<f64>,
     /// Tip frame Jacobian, world-aligned, at the tip point: rows vx vy vz wx wy wz.
-    pub jacobian: Matrix6xX<f64>,
+    pub(crate) jacobian: Matrix6xX<f64>,
     /// Its time derivative along q̇.
-    pub jacobian_dot: Matrix6xX<f64>,
+    pub(crate) jacobian_dot: Matrix6xX<f64>,
     /// World placement of the tip frame.
-    pub tip_placement: Isometry3<f64>,
+    pub(crate) tip_placement: Isometry3<f64>,
     /// `J̇ q̇` of the tip (linear part: the classical acceleration of the tip point at q̈ = 0).
-    pub jacobian_dot_qd: Vector6<f64>,
+    pub(crate) jacobian_dot_qd: Vector6<f64>,
     /// Cholesky factor of M (lower triangle), after [`forward_dynamics`].
-    pub mass_matrix_cholesky: DMatrix<f64>,
+    pub(crate) mass_matrix_cholesky: DMatrix<f64>,
 }
 
 impl Data {
@@ -95,6 +95,62 @@ impl Data {
             jacobian_dot_qd: Vector6::zeros(),
             mass_matrix_cholesky: DMatrix::zeros(n, n),
         }
+    }
+
+
+    // Read access to the results; the fields are private so that a workspace always has the
+    // sizes of the model it was made for.
+    /// World rotation of each body, from the last forward kinematics.
+    pub fn body_rotation(&self) -> &[Matrix3<f64>] {
+        &self.body_rotation
+    }
+    /// World position of each body's joint frame, from the last forward kinematics.
+    pub fn body_position(&self) -> &[Vector3<f64>] {
+        &self.body_position
+    }
+    /// The mass matrix `M(q)` of the last [`mass_matrix`] or [`compute_all_terms`].
+    pub fn mass_matrix(&self) -> &DMatrix<f64> {
+        &self.mass_matrix
+    }
+    /// The Coriolis matrix `C(q, q̇)` of the last [`coriolis_matrix`] or [`compute_all_terms`].
+    pub fn coriolis_matrix(&self) -> &DMatrix<f64> {
+        &self.coriolis_matrix
+    }
+    /// The gravity torque `g(q)` of the last [`gravity_torque`] or [`compute_all_terms`].
+    pub fn gravity_torque(&self) -> &DVector<f64> {
+        &self.gravity_torque
+    }
+    /// `C(q, q̇) q̇ + g(q)` of the last [`nonlinear_effects`] or [`compute_all_terms`].
+    pub fn nonlinear_effects(&self) -> &DVector<f64> {
+        &self.nonlinear_effects
+    }
+    /// The torque of the last [`inverse_dynamics`].
+    pub fn tau(&self) -> &DVector<f64> {
+        &self.tau
+    }
+    /// The acceleration of the last [`forward_dynamics`].
+    pub fn qdd(&self) -> &DVector<f64> {
+        &self.qdd
+    }
+    /// The tip's geometric Jacobian `[v; ω] = J q̇` (world frame) of the last [`jacobian`] or [`compute_all_terms`].
+    pub fn jacobian(&self) -> &Matrix6xX<f64> {
+        &self.jacobian
+    }
+    /// `J̇(q, q̇)` of the last [`jacobian_time_derivative`] or [`compute_all_terms`].
+    pub fn jacobian_dot(&self) -> &Matrix6xX<f64> {
+        &self.jacobian_dot
+    }
+    /// World placement of the tip frame, from the last forward kinematics.
+    pub fn tip_placement(&self) -> &Isometry3<f64> {
+        &self.tip_placement
+    }
+    /// `J̇ q̇` of the tip, from the last [`jacobian_time_derivative`] or [`compute_all_terms`].
+    pub fn jacobian_dot_qd(&self) -> &Vector6<f64> {
+        &self.jacobian_dot_qd
+    }
+    /// The Cholesky factor of M (lower triangle), after [`forward_dynamics`].
+    pub fn mass_matrix_cholesky(&self) -> &DMatrix<f64> {
+        &self.mass_matrix_cholesky
     }
 
     /// Number of degrees of freedom this workspace was made for.

@@ -6,9 +6,10 @@
 //! a [`Data`] made from it holds every intermediate and result, so evaluating the dynamics after
 //! setup allocates nothing.
 
-pub mod dynamics;
-pub mod linalg;
-pub mod spatial;
+pub(crate) mod checked;
+pub(crate) mod dynamics;
+pub(crate) mod linalg;
+pub(crate) mod spatial;
 mod urdf;
 
 pub use dynamics::Data;

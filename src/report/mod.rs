@@ -6,14 +6,14 @@
 //! memory (tests, the claims), [`OutputWriter`] streams them to `OUT/<scene>/` and keeps only
 //! bounded copies for the figure, so that a run's memory does not depend on its duration.
 
-pub mod claims;
-pub mod columns;
-pub mod csv;
+pub(crate) mod claims;
+pub(crate) mod columns;
+pub(crate) mod csv;
 #[cfg(feature = "plot")]
-pub mod figure;
-pub mod output;
-pub mod replay;
-pub mod summary;
+pub(crate) mod figure;
+pub(crate) mod output;
+pub(crate) mod replay;
+pub(crate) mod summary;
 
 pub use columns::{COLUMNS, Column, RunFeatures};
 pub use output::{OutputError, Staging};

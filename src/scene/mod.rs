@@ -6,13 +6,13 @@
 //! ([`spans`]) and the column counted in characters; echoed strings are escaped. Relative URDF
 //! paths are resolved against the scene file's folder.
 
-pub mod run;
-pub mod spans;
+pub(crate) mod run;
+pub(crate) mod spans;
 mod validate;
 
 use crate::control::{ControllerParams, EmptyTank, FaultReaction, Profile, TankLayout};
 use crate::engine::push::{Push, PushTrain, ResolvedPush};
-use crate::engine::scenery::{ArmOptions, Obstacle};
+use crate::engine::scenery::{ArmParams, Obstacle};
 use crate::model::RobotModel;
 use crate::report::FigureKind;
 use crate::text::{Escaped, Position};
@@ -63,20 +63,20 @@ pub enum Engine {
     #[default]
     Reference,
     /// The rapier (f64) multibody (feature `rapier`).
-    Rapier(Box<RapierSettings>),
+    Rapier(Box<RapierParams>),
 }
 
 /// The rapier plant of a scene.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct RapierSettings {
+pub struct RapierParams {
     /// Physics steps per control period (torques held).
     #[serde(default = "one")]
     pub substeps: usize,
     #[serde(default = "four")]
     pub solver_iterations: usize,
     #[serde(default)]
-    pub arm: ArmOptions,
+    pub arm: ArmParams,
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
     #[serde(default)]

@@ -366,7 +366,7 @@ fn check_controller_at_start(
 
 fn check_rapier(
     loc: &Locator,
-    r: &super::RapierSettings,
+    r: &super::RapierParams,
     model: &RobotModel,
     steps: usize,
     q0: &[f64],
@@ -405,7 +405,7 @@ fn check_rapier(
 
 fn resolve_pushes(
     loc: &Locator,
-    r: &super::RapierSettings,
+    r: &super::RapierParams,
     model: &RobotModel,
 ) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
     let random = match &r.random_pushes {
@@ -435,7 +435,7 @@ fn resolve_pushes(
 }
 
 #[cfg(feature = "rapier")]
-fn check_initial_contact(loc: &Locator, r: &super::RapierSettings, model: &RobotModel, q0: &[f64]) -> Result<(), SceneError> {
+fn check_initial_contact(loc: &Locator, r: &super::RapierParams, model: &RobotModel, q0: &[f64]) -> Result<(), SceneError> {
     let model = Arc::new(model.clone());
     match crate::engine::rapier::initial_contact(&model, &r.arm, q0, &r.obstacles) {
         Ok(None) => Ok(()),
@@ -448,7 +448,7 @@ fn check_initial_contact(loc: &Locator, r: &super::RapierSettings, model: &Robot
 }
 
 #[cfg(not(feature = "rapier"))]
-fn check_initial_contact(loc: &Locator, _r: &super::RapierSettings, _model: &RobotModel, _q0: &[f64]) -> Result<(), SceneError> {
+fn check_initial_contact(loc: &Locator, _r: &super::RapierParams, _model: &RobotModel, _q0: &[f64]) -> Result<(), SceneError> {
     Err(loc.invalid(
         "engine",
         "this build has no rapier engine (it was built without the `rapier` feature)",

@@ -8,10 +8,10 @@
 //! shard. [`run`] runs the cases (rayon), writing one small file per case (a rerun skips the
 //! complete ones), then `cases.csv`, `summary.json` (with the worst cases to rerun) and a figure.
 
-pub mod cases;
+pub(crate) mod cases;
 #[cfg(feature = "plot")]
 mod figure;
-pub mod run;
+pub(crate) mod run;
 
 use crate::scene::{LoadedScene, Scene, SceneError};
 use crate::text::{Escaped, Position, path as shown};

@@ -4,8 +4,8 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use passive_impedance::RobotModel;
-use passive_impedance::control::*;
-use passive_impedance::engine::reference::ReferenceSimulator;
+use passive_impedance::prelude::*;
+use passive_impedance::ReferenceSimulator;
 use proptest::prelude::*;
 use std::path::Path;
 use std::sync::Arc;
@@ -54,8 +54,8 @@ pub fn case() -> impl Strategy<Value = Case> {
 pub fn params_for(c: &Case, model: &RobotModel, q0: &[f64], tank_on: bool) -> ControllerParams {
     let o = &c.offsets;
     let mut data = passive_impedance::Data::new(model);
-    passive_impedance::model::dynamics::forward_kinematics(model, &mut data, q0, None);
-    let (p, r) = (data.tip_placement.translation.vector, data.tip_placement.rotation);
+    passive_impedance::dynamics::forward_kinematics(model, &mut data, q0, None).unwrap();
+    let (p, r) = (data.tip_placement().translation.vector, data.tip_placement().rotation);
     let (coords, frame) = if c.panda {
         (
             vec![

@@ -10,7 +10,7 @@
 //! defaults to 0.1 and is zeroed; user forces persist across steps and are reset every step.
 
 use super::{pose_of, to_glam, to_na};
-use crate::engine::scenery::ArmOptions;
+use crate::engine::scenery::ArmParams;
 use crate::error::FieldError;
 use crate::model::{Data, RobotModel};
 use nalgebra::{Matrix3xX, Vector3};
@@ -52,7 +52,7 @@ impl RapierArm {
     pub fn spawn(
         world: &mut PhysicsWorld,
         model: Arc<RobotModel>,
-        options: &ArmOptions,
+        options: &ArmParams,
         q0: &[f64],
         qd0: &[f64],
     ) -> Result<Self, ArmError> {

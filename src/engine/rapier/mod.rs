@@ -11,12 +11,12 @@
 //! defaults to 0.1 and is zeroed; user forces persist across steps and are reset every period;
 //! multibody self-contacts are on by default and are switched off.
 
-pub mod arm;
-pub mod obstacle;
-pub mod wrench;
+pub(crate) mod arm;
+pub(crate) mod obstacle;
+pub(crate) mod wrench;
 
 pub use super::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
-pub use super::scenery::{ArmOptions, Obstacle, ObstacleShape, PoseWaypoint};
+pub use super::scenery::{ArmParams, Obstacle, ObstacleShape, PoseWaypoint};
 pub use arm::{ArmError, ContactSum, RapierArm};
 pub use obstacle::ObstacleHandle;
 pub use wrench::ExternalWrench;
@@ -200,7 +200,7 @@ pub struct ArmSpec {
     pub params: ControllerParams,
     pub q0: Vec<f64>,
     pub qd0: Vec<f64>,
-    pub options: ArmOptions,
+    pub options: ArmParams,
     pub pushes: Vec<ResolvedPush>,
     pub reaction: FaultReaction,
 }
@@ -378,7 +378,7 @@ pub fn substeps(
 /// arbitrary impulse.
 pub fn initial_contact(
     model: &Arc<RobotModel>,
-    options: &ArmOptions,
+    options: &ArmParams,
     q0: &[f64],
     obstacles: &[Obstacle],
 ) -> Result<Option<(usize, String)>, SpawnError> {

@@ -1,0 +1,132 @@
+//! Impedance commanded while the controller runs: [`StiffnessCommand`] and the transition of
+//! the applied constant stiffness towards the commanded one.
+//!
+//! Raising a spring's constant stiffness from `K` to `K'` at the error `x̃` stores
+//! `ΔV = ½ x̃ᵀ(K' − K)x̃` (translations and joints) or `ΔV = 2εᵀ(K'_o − K_o)ε` (the rotational
+//! spring) that the controller did not have: a non-passive action like the variable part of a
+//! profile. The tank pays it: a step applies `K + λ(K' − K)` with `λ = min(1, (S_t − S_min)/ΔV)`
+//! and debits `λ ΔV`, so `S_o` does not jump; what it could not pay is applied at later steps as
+//! the tank refills (the log shows `*_stiffness` against `*_stiffness_desired`). Lowering a
+//! stiffness (`ΔV ≤ 0`) releases spring energy; it is applied at once and dissipated, adding
+//! nothing.
+
+use super::law::{LawInput, NullGains, PrimaryGains, RotationalGains};
+use super::orientation;
+use super::params::ControllerParams;
+use super::state::ControllerState;
+use nalgebra::{DVector, Matrix3};
+
+/// A stiffness an application commands while the controller runs: the new constant part of
+/// one level's stiffness (the variable part of its profile stays). It takes effect from the
+/// next [`crate::Controller::step`], paid by the tank (see [`crate::Controller::set_stiffness`]).
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum StiffnessCommand {
+    /// The primary task's translational stiffness, one entry per translational coordinate
+    /// [N/m].
+    Translational(Vec<f64>),
+    /// The primary task's rotational stiffness `K_o` (3 × 3, symmetric positive semi-definite,
+    /// target frame) [N m/rad].
+    Rotational(Matrix3<f64>),
+    /// The null-space joint stiffness, one entry per joint [N m/rad or N/m].
+    Joint(Vec<f64>),
+}
+
+/// The commanded constant stiffnesses (the parameters' constant parts), in task rows.
+#[derive(Clone, Debug)]
+pub(crate) struct StiffnessGoal {
+    /// K₁c by task row (rows past the task's and rotation rows are zero).
+    pub k1c: [f64; 6],
+    pub k_oc: Matrix3<f64>,
+    pub k2c: DVector<f64>,
+    /// True while the applied stiffness differs from the commanded one.
+    pub pending: bool,
+}
+
+impl StiffnessGoal {
+    /// The constant stiffnesses of validated parameters.
+    pub fn of(params: &ControllerParams, n: usize) -> Self {
+        let p = &params.primary;
+        let mt = p.translations().count();
+        let kc = p.stiffness.constant.diagonal(mt).unwrap_or_else(|_| vec![0.0; mt]);
+        let mut k1c = [0.0; 6];
+        let mut k = kc.iter();
+        for (row, c) in p.coordinates.iter().enumerate() {
+            if !c.is_rotation() {
+                k1c[row] = *k.next().unwrap_or(&0.0);
+            }
+        }
+        let k_oc = p
+            .rotational_stiffness
+            .as_ref()
+            .filter(|_| p.has_rotation())
+            .and_then(|s| s.constant.to_matrix(3).ok())
+            .map_or(Matrix3::zeros(), |m| Matrix3::from_fn(|i, j| m[(i, j)]));
+        let k2c = params.null_space.stiffness.constant.diagonal(n).unwrap_or_else(|_| vec![0.0; n]);
+        Self {
+            k1c,
+            k_oc,
+            k2c: DVector::from_vec(k2c),
+            pending: false,
+        }
+    }
+
+    /// Whether the applied gains differ from these.
+    pub fn differs<const R: usize>(&self, primary: &PrimaryGains<R>, rotation: Option<&RotationalGains>, null: &NullGains) -> bool {
+        (0..R).any(|i| primary.k1c[i] != self.k1c[i]) || rotation.is_some_and(|r| r.k_c != self.k_oc) || null.k2c != self.k2c
+    }
+}
+
+/// The gains one step applies during a transition.
+pub(crate) struct Candidate<const R: usize> {
+    pub primary: PrimaryGains<R>,
+    pub rotation: Option<RotationalGains>,
+}
+
+/// Moves the applied constant stiffness towards `goal` as far as the tank pays (module docs):
+/// writes the step's gains into `cand` and `null_cand` (whose other gains must equal the
+/// applied ones) and debits the tank of `st`. Returns the energy paid.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn transition<const R: usize>(
+    goal: &StiffnessGoal,
+    law: &LawInput<R>,
+    rotation: Option<&RotationalGains>,
+    st: &mut ControllerState,
+    params: &ControllerParams,
+    cand: &mut Candidate<R>,
+    null_cand: &mut NullGains,
+) -> f64 {
+    let (applied, null) = (law.primary, law.null);
+    let x1err = law.primary_error();
+    let mut dv = 0.0;
+    for i in 0..R {
+        dv += 0.5 * (goal.k1c[i] - applied.k1c[i]) * x1err[i] * x1err[i];
+    }
+    if let (Some(r), Some(gp)) = (rotation, &law.general) {
+        let (eta, eps) = orientation::error_quaternion(&gp.motion.orientation, &gp.tip.1);
+        dv += orientation::spring(eta, &eps, &(goal.k_oc - r.k_c)).0;
+    }
+    for i in 0..null.k2c.len() {
+        let target = if law.general.is_some() { st.null_target[i] } else { null.x2d[i] };
+        let e = st.null_state[i] - target;
+        dv += 0.5 * (goal.k2c[i] - null.k2c[i]) * e * e;
+    }
+    let tank = &params.tank;
+    let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
+    let lambda = if tank.enabled && dv > 0.0 { (available / dv).min(1.0) } else { 1.0 };
+    let paid = if tank.enabled && dv > 0.0 { lambda * dv } else { 0.0 };
+    if paid > 0.0 {
+        st.tank.debit(tank, paid);
+    }
+    let towards = |a: f64, g: f64| if lambda >= 1.0 { g } else { a + lambda * (g - a) };
+    for i in 0..R {
+        cand.primary.k1c[i] = towards(applied.k1c[i], goal.k1c[i]);
+    }
+    if let (Some(c), Some(r)) = (cand.rotation.as_mut(), rotation) {
+        c.k_c = if lambda >= 1.0 { goal.k_oc } else { r.k_c + (goal.k_oc - r.k_c) * lambda };
+    }
+    for i in 0..null.k2c.len() {
+        null_cand.k2c[i] = towards(null.k2c[i], goal.k2c[i]);
+    }
+    paid
+}
