@@ -6,11 +6,14 @@
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{field}: {}", crate::text::Escaped(reason))]
 pub struct FieldError {
+    /// Path of the field, dot-separated (e.g. `primary.damping`); empty for the value itself.
     pub field: String,
+    /// Why the value was refused.
     pub reason: String,
 }
 
 impl FieldError {
+    /// The error for `field` with `reason`.
     pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self {
             field: field.into(),

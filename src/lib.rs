@@ -83,8 +83,10 @@ pub use bevy::{
     Arm, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog, ArmParamsComponent, ArmSample, ArmSpawnFailed, ArmWrench,
     ArmController, HandForces, InitialJointState, JointState, JointTorques, LinkPose, ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose,
     PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin, PluginError, AcceptedInputs, AcceptedParams, PassiveImpedanceSet, Pushes, RapierMultibody, RapierWorld,
-    SimClock, TargetCommand, scene_world,
+    SimClock, TargetCommand,
 };
+#[cfg(feature = "bevy")]
+pub use scene::ecs::scene_world;
 
 /// Rigid-body kinematics and dynamics of a [`RobotModel`] in a [`Data`] workspace (the
 /// algorithms of Featherstone and Pinocchio: forward kinematics, CRBA, RNEA, the
@@ -118,3 +120,8 @@ pub mod prelude {
     };
     pub use std::sync::Arc;
 }
+
+/// The README's examples, compiled and run as doctests (`cargo test --doc`).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -91,7 +91,9 @@ pub const MAX_ANGLE: f64 = 1e3;
 
 /// One documented bound: what it bounds and its value as text.
 pub struct Bound {
+    /// What is bounded (e.g. `scene file size`).
     pub what: &'static str,
+    /// The bound, with its unit, as text (e.g. `4 MiB`).
     pub value: String,
 }
 

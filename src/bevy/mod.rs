@@ -7,11 +7,9 @@
 //! so the plugin owns its f64 rapier world as the [`RapierWorld`] resource.
 
 pub(crate) mod components;
-pub(crate) mod headless;
 pub(crate) mod plugin;
 pub(crate) mod systems;
 
 pub use components::*;
-pub use headless::scene_world;
 pub use plugin::PassiveImpedancePlugin;
 pub use systems::PassiveImpedanceSet;

@@ -58,7 +58,13 @@ impl PassiveImpedancePlugin {
     pub fn get_systems(set: PassiveImpedanceSet) -> ScheduleConfigs<ScheduleSystem> {
         use PassiveImpedanceSet::*;
         match set {
-            SyncBackend => (init_world, spawn_obstacles, spawn_arms, remove_despawned)
+            SyncBackend => (
+                check_params,
+                init_world,
+                (remove_despawned, spawn_obstacles, check_obstacle_poses, spawn_arms, check_inputs)
+                    .chain()
+                    .run_if(resource_exists::<RapierWorld>),
+            )
                 .chain()
                 .in_set(SyncBackend),
             ExternalForces => push_forces.in_set(ExternalForces),
@@ -73,8 +79,13 @@ impl PassiveImpedancePlugin {
 
     /// The sets of one period, chained in order.
     pub fn sets() -> ScheduleConfigs<bevy_ecs::schedule::InternedSystemSet> {
+        // Nothing but the parameters' check runs before a world exists (no valid parameters yet).
+        let gated = |set: PassiveImpedanceSet| match set {
+            PassiveImpedanceSet::SyncBackend => set.into_configs(),
+            _ => set.run_if(resource_exists::<RapierWorld>),
+        };
         ScheduleConfigs::Configs {
-            configs: ALL_SETS.map(IntoScheduleConfigs::into_configs).into(),
+            configs: ALL_SETS.map(gated).into(),
             collective_conditions: Vec::new(),
             metadata: bevy_ecs::schedule::Chain::Unchained,
         }
@@ -97,6 +108,8 @@ impl PassiveImpedancePlugin {
         }
         world.init_resource::<SimClock>();
         world.init_resource::<BackendRegistry>();
+        world.init_resource::<AcceptedParams>();
+        world.init_resource::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
     }
 }
 
@@ -120,6 +133,8 @@ impl Plugin for PassiveImpedancePlugin {
         app.init_resource::<PassiveImpedanceParams>();
         app.init_resource::<SimClock>();
         app.init_resource::<BackendRegistry>();
+        app.init_resource::<AcceptedParams>();
+        app.add_message::<PassiveImpedanceError>();
         if self.fixed {
             set_fixed_timestep(app);
         }
@@ -139,8 +154,12 @@ impl Plugin for PassiveImpedancePlugin {
     }
 }
 
-/// `Time<Fixed>`'s timestep = the configured control period.
+/// `Time<Fixed>`'s timestep = the configured control period, if the parameters are valid (an
+/// invalid period never reaches `Time<Fixed>`: `check_params` reports it and no world is built).
 fn set_fixed_timestep(app: &mut App) {
-    let dt = app.world().resource::<PassiveImpedanceParams>().control_period;
-    app.insert_resource(bevy_time::Time::<bevy_time::Fixed>::from_seconds(dt));
+    let params = app.world().resource::<PassiveImpedanceParams>();
+    if params.validate().is_ok() {
+        let dt = params.control_period;
+        app.insert_resource(bevy_time::Time::<bevy_time::Fixed>::from_seconds(dt));
+    }
 }

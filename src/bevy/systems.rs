@@ -2,7 +2,10 @@
 //! (`crate::engine::rapier`), in the ordered sets of [`PassiveImpedanceSet`].
 
 use super::components::*;
-use crate::control::Controller;
+use crate::control::{Controller, FaultReaction};
+use crate::engine::push::{HandForce, ResolvedPush};
+use crate::engine::scenery::check_isometry;
+use crate::error::FieldError;
 use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
 use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, book_period, check_gravity, new_world, substeps};
@@ -32,11 +35,129 @@ pub enum PassiveImpedanceSet {
     Writeback,
 }
 
-/// Creates the rapier world from the configuration if there is none.
-pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, config: Res<PassiveImpedanceParams>) {
-    if world.is_none() {
+/// Sends one message to the app.
+fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<Entity>, error: impl Into<PluginError>) {
+    messages.write(PassiveImpedanceError {
+        entity,
+        error: error.into(),
+    });
+}
+
+/// Accepts a changed [`PassiveImpedanceParams`] if it is valid and, once the world exists,
+/// changes only what may change while it runs (the fault reaction); otherwise reports it and
+/// keeps the accepted one.
+pub fn check_params(
+    params: Res<PassiveImpedanceParams>,
+    mut accepted: ResMut<AcceptedParams>,
+    world: Option<Res<RapierWorld>>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+) {
+    if !params.is_changed() && accepted.0.is_some() {
+        return;
+    }
+    if accepted.0.as_ref() == Some(&*params) {
+        return;
+    }
+    let verdict = params.validate().map_err(|e| e.within("PassiveImpedanceParams")).and_then(|()| match &accepted.0 {
+        Some(old) if world.is_some() && !old.same_world(&params) => Err(FieldError::new(
+            "PassiveImpedanceParams",
+            "gravity, control_period, substeps and solver_iterations cannot change once the world runs",
+        )),
+        _ => Ok(()),
+    });
+    match verdict {
+        Ok(()) => accepted.0 = Some(params.clone()),
+        Err(e) => report(&mut messages, None, e),
+    }
+}
+
+/// Creates the rapier world from the accepted parameters if there is none (and none while no
+/// valid parameters were given).
+pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, accepted: Res<AcceptedParams>) {
+    if let (None, Some(config)) = (world, accepted.0.as_ref()) {
         let h = config.control_period / config.substeps.max(1) as f64;
         commands.insert_resource(RapierWorld(new_world(config.gravity, h, config.solver_iterations)));
+    }
+}
+
+/// The inputs of a new arm, checked: its fault reaction, pushes and hand forces.
+fn check_arm_inputs(n: usize, reaction: FaultReaction, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<AcceptedInputs, FieldError> {
+    reaction.validate().map_err(|e| e.within("ArmFaultReaction"))?;
+    check_forces(n, pushes, hands)?;
+    Ok(AcceptedInputs {
+        reaction,
+        pushes: pushes.to_vec(),
+        hands: hands.to_vec(),
+    })
+}
+
+/// Pushes and hand forces for an arm of `n` links.
+fn check_forces(n: usize, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<(), FieldError> {
+    if pushes.len() > crate::limits::MAX_PUSHES {
+        return Err(FieldError::new("Pushes", format!("{} pushes; at most {}", pushes.len(), crate::limits::MAX_PUSHES)));
+    }
+    for (i, p) in pushes.iter().enumerate() {
+        p.validate(n).map_err(|e| e.within(&format!("Pushes[{i}]")))?;
+    }
+    for (i, h) in hands.iter().enumerate() {
+        h.validate(n).map_err(|e| e.within(&format!("HandForces[{i}]")))?;
+    }
+    Ok(())
+}
+
+/// The initial joint velocities an arm may start with (finite, within the controller's bound).
+fn check_initial(n: usize, initial: &InitialJointState) -> Result<(), FieldError> {
+    if initial.qd.len() != n {
+        return Err(FieldError::new("InitialJointState.qd", format!("has {} entries, the model has {n}", initial.qd.len())));
+    }
+    for &v in &initial.qd {
+        crate::error::check_range("InitialJointState.qd", v, -crate::limits::MAX_JOINT_SPEED, crate::limits::MAX_JOINT_SPEED, "")?;
+    }
+    Ok(())
+}
+
+/// Applies edits of a built arm's inputs that pass their checks; reports and ignores the rest
+/// (the arm keeps the last valid ones). A changed [`ArmControllerParams`] goes to
+/// [`crate::Controller::set_params`].
+#[allow(clippy::type_complexity)]
+pub fn check_inputs(
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut arms: Query<
+        (
+            Entity,
+            &Arm,
+            &mut AcceptedInputs,
+            &mut ArmController,
+            Ref<ArmControllerParams>,
+            Ref<ArmFaultReaction>,
+            Ref<Pushes>,
+            Ref<HandForces>,
+        ),
+        With<RapierMultibody>,
+    >,
+) {
+    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands) in &mut arms {
+        let n = arm.model.nq();
+        if reaction.is_changed() && reaction.0 != accepted.reaction {
+            match reaction.0.validate() {
+                Ok(()) => accepted.reaction = reaction.0,
+                Err(e) => report(&mut messages, Some(entity), e.within("ArmFaultReaction")),
+            }
+        }
+        if (pushes.is_changed() || hands.is_changed()) && (pushes.0 != accepted.pushes || hands.0 != accepted.hands) {
+            match check_forces(n, &pushes.0, &hands.0) {
+                Ok(()) => {
+                    accepted.pushes.clone_from(&pushes.0);
+                    accepted.hands.clone_from(&hands.0);
+                }
+                Err(e) => report(&mut messages, Some(entity), e),
+            }
+        }
+        if params.is_changed() && !params.is_added() && &params.0 != controller.0.params() {
+            if let Err(e) = controller.0.set_params(params.0.clone()) {
+                report(&mut messages, Some(entity), e);
+            }
+        }
     }
 }
 
@@ -46,7 +167,7 @@ pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, confi
 pub fn spawn_arms(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
-    config: Res<PassiveImpedanceParams>,
+    config: Res<AcceptedParams>,
     mut registry: ResMut<BackendRegistry>,
     arms: Query<
         (
@@ -56,22 +177,31 @@ pub fn spawn_arms(
             Option<&InitialJointState>,
             Option<&ArmParamsComponent>,
             Option<&Pushes>,
+            Option<&HandForces>,
+            Option<&ArmFaultReaction>,
         ),
         (Without<RapierMultibody>, Without<ArmSpawnFailed>),
     >,
+    mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
-    for (entity, arm, params, initial, options, pushes) in &arms {
+    for (entity, arm, params, initial, options, pushes, hands, reaction) in &arms {
         let n = arm.model.nq();
         let initial = initial.cloned().unwrap_or_else(|| InitialJointState::at_rest(vec![0.0; n]));
         let options = options.map(|o| o.0.clone()).unwrap_or_default();
+        let reaction = reaction.map_or(config.get().fault_reaction, |r| r.0);
+        let no_pushes: &[ResolvedPush] = &[];
+        let no_hands: &[HandForce] = &[];
         let built = check_gravity(&rw.0, &arm.model).and_then(|_| {
+            let inputs = check_arm_inputs(n, reaction, pushes.map_or(no_pushes, |p| &p.0), hands.map_or(no_hands, |h| &h.0))?;
+            check_initial(n, &initial)?;
             let controller = Controller::new(arm.model.clone(), params.0.clone(), &initial.q)?;
             let plant = RapierArm::spawn(&mut rw.0, arm.model.clone(), &options, &initial.q, &initial.qd)?;
-            Ok((controller, plant))
+            Ok((controller, plant, inputs))
         });
-        let (controller, plant) = match built {
+        let (controller, plant, inputs) = match built {
             Ok(b) => b,
             Err(e) => {
+                report(&mut messages, Some(entity), e.clone());
                 commands.entity(entity).insert(ArmSpawnFailed(e));
                 continue;
             }
@@ -90,9 +220,10 @@ pub fn spawn_arms(
             ArmLedger(EnergyLedger::new(n)),
             ArmSample(Sample::zeros(n)),
             ArmScratch(Data::new(&arm.model)),
+            inputs,
             Transform::from_xyz(options.base[0] as f32, options.base[1] as f32, options.base[2] as f32),
         ));
-        e.insert_if_new((Pushes::default(), HandForces::default(), ArmFaultReaction(config.fault_reaction)));
+        e.insert_if_new((Pushes::default(), HandForces::default(), ArmFaultReaction(reaction)));
         for body in 0..n {
             commands.spawn((
                 ArmLink { body },
@@ -111,10 +242,17 @@ pub fn spawn_obstacles(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
     mut registry: ResMut<BackendRegistry>,
-    obstacles: Query<(Entity, &ObstacleCollider, Option<&ObstaclePose>), Without<ObstacleBody>>,
+    obstacles: Query<(Entity, &ObstacleCollider, Option<&ObstaclePose>), (Without<ObstacleBody>, Without<ObstacleFailed>)>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
     for (entity, o, user_pose) in &obstacles {
-        if o.0.validate().is_err() {
+        let checked = o.0.validate().map_err(|e| e.within("ObstacleCollider")).and_then(|()| match user_pose {
+            Some(p) => check_isometry("ObstaclePose", &p.0),
+            None => Ok(()),
+        });
+        if let Err(e) = checked {
+            report(&mut messages, Some(entity), e.clone());
+            commands.entity(entity).insert(ObstacleFailed(e));
             continue;
         }
         let (handle, pose) = match user_pose {
@@ -123,6 +261,31 @@ pub fn spawn_obstacles(
         };
         registry.obstacles.insert(entity, handle);
         commands.entity(entity).insert((ObstacleBody { handle, pose }, transform_of(&pose)));
+    }
+}
+
+/// Refuses an [`ObstaclePose`] that is not a finite pose within the limits (the obstacle stays
+/// at its last pose) and reports it; a later valid pose clears the refusal.
+#[allow(clippy::type_complexity)]
+pub fn check_obstacle_poses(
+    mut commands: Commands,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    obstacles: Query<(Entity, Ref<ObstaclePose>, Option<&ObstacleFailed>), With<ObstacleBody>>,
+) {
+    for (entity, pose, failed) in &obstacles {
+        if !pose.is_changed() {
+            continue;
+        }
+        match check_isometry("ObstaclePose", &pose.0) {
+            Ok(()) if failed.is_some() => {
+                commands.entity(entity).remove::<ObstacleFailed>();
+            }
+            Ok(()) => {}
+            Err(e) => {
+                report(&mut messages, Some(entity), e.clone());
+                commands.entity(entity).insert(ObstacleFailed(e));
+            }
+        }
     }
 }
 
@@ -146,9 +309,9 @@ pub fn remove_despawned(
 }
 
 /// The forces of every push and hand at the period's time.
-pub fn push_forces(clock: Res<SimClock>, mut arms: Query<(&Pushes, &HandForces, &mut ArmWrench)>) {
-    for (pushes, hands, mut w) in &mut arms {
-        w.0.collect_forces(clock.t, &pushes.0, &hands.0);
+pub fn push_forces(clock: Res<SimClock>, mut arms: Query<(&AcceptedInputs, &mut ArmWrench)>) {
+    for (inputs, mut w) in &mut arms {
+        w.0.collect_forces(clock.t, &inputs.pushes, &inputs.hands);
     }
 }
 
@@ -156,6 +319,12 @@ pub fn push_forces(clock: Res<SimClock>, mut arms: Query<(&Pushes, &HandForces, 
 pub fn read_state(rw: Res<RapierWorld>, mut arms: Query<(&RapierMultibody, &mut JointState)>) {
     for (arm, mut s) in &mut arms {
         let s = &mut *s;
+        // The engine's output: a replaced component of another size is made whole again.
+        let n = arm.0.model.nq();
+        if s.q.len() != n || s.qd.len() != n {
+            s.q = DVector::zeros(n);
+            s.qd = DVector::zeros(n);
+        }
         arm.0.read_state(&rw.0, s.q.as_mut_slice(), s.qd.as_mut_slice());
     }
 }
@@ -167,7 +336,7 @@ type ControlQuery<'a> = (
     &'a mut ArmController,
     &'a JointState,
     &'a mut JointTorques,
-    &'a ArmFaultReaction,
+    &'a AcceptedInputs,
     &'a mut ArmScratch,
     Option<&'a ArmFaulted>,
 );
@@ -185,11 +354,7 @@ type ApplyQuery<'a> = (
 
 /// Hands changed target commands to the controllers; a command a controller refuses (not finite,
 /// wrong length) records an [`ArmFaulted`].
-pub fn stream_targets(
-    mut commands: Commands,
-    clock: Res<SimClock>,
-    mut arms: Query<(Entity, &mut ArmController, Ref<TargetCommand>)>,
-) {
+pub fn stream_targets(mut messages: MessageWriter<PassiveImpedanceError>, mut arms: Query<(Entity, &mut ArmController, Ref<TargetCommand>)>) {
     for (entity, mut c, cmd) in &mut arms {
         if !cmd.is_changed() {
             continue;
@@ -202,27 +367,32 @@ pub fn stream_targets(
             result = c.0.set_null_target(q, qd);
         }
         if let Err(error) = result {
-            commands
-                .entity(entity)
-                .insert(ArmFaulted(crate::engine::rapier::ArmFault { t: clock.t, error }));
+            report(&mut messages, Some(entity), error);
         }
     }
 }
 
 /// Runs every arm's controller for one period; a controller error records an [`ArmFaulted`]
 /// and switches the arm to its fault reaction (never silently to zero torque).
-pub fn control(mut commands: Commands, clock: Res<SimClock>, config: Res<PassiveImpedanceParams>, mut arms: Query<ControlQuery>) {
+pub fn control(
+    mut commands: Commands,
+    clock: Res<SimClock>,
+    config: Res<AcceptedParams>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut arms: Query<ControlQuery>,
+) {
     for (entity, mut c, s, mut tau, reaction, mut scratch, faulted) in &mut arms {
         let mut fault = faulted.map(|f| f.0.clone());
         let was_faulted = fault.is_some();
         let mut phase = ControlPhase {
             controller: &mut c.0,
             fault: &mut fault,
-            reaction: reaction.0,
+            reaction: reaction.reaction,
             reaction_data: &mut scratch.0,
         };
-        phase.run(clock.t, s.q.as_slice(), s.qd.as_slice(), config.control_period, &mut tau.0);
+        phase.run(clock.t, s.q.as_slice(), s.qd.as_slice(), config.get().control_period, &mut tau.0);
         if let (false, Some(f)) = (was_faulted, fault) {
+            report(&mut messages, Some(entity), f.error.clone());
             commands.entity(entity).insert(ArmFaulted(f));
         }
     }
@@ -241,11 +411,12 @@ pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut arms: Query<ApplyQuery>) {
 /// each arm's contact torque and port work summed.
 pub fn physics_step(
     mut rw: ResMut<RapierWorld>,
-    config: Res<PassiveImpedanceParams>,
+    config: Res<AcceptedParams>,
     clock: Res<SimClock>,
     mut arms: Query<(&RapierMultibody, &mut ArmWrench)>,
-    mut obstacles: Query<(&ObstacleCollider, &mut ObstacleBody, Option<&ObstaclePose>)>,
+    mut obstacles: Query<(&ObstacleCollider, &mut ObstacleBody, Option<&ObstaclePose>), Without<ObstacleFailed>>,
 ) {
+    let config = config.get();
     let subs = config.substeps.max(1);
     for (arm, mut w) in &mut arms {
         w.0.begin_substeps(&rw.0, &arm.0);
@@ -331,9 +502,9 @@ pub fn write_link_poses(
 }
 
 /// Advances the clock by one control period.
-pub fn advance_clock(mut clock: ResMut<SimClock>, config: Res<PassiveImpedanceParams>) {
+pub fn advance_clock(mut clock: ResMut<SimClock>, config: Res<AcceptedParams>) {
     clock.ticks += 1;
-    clock.t = clock.ticks as f64 * config.control_period;
+    clock.t = clock.ticks as f64 * config.get().control_period;
 }
 
 /// A `Transform` (f32) from an f64 pose.

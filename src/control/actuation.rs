@@ -23,7 +23,9 @@ use serde::{Deserialize, Serialize};
 /// One value for every joint, or one per joint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum JointValues {
+    /// The same value for every joint.
     Uniform(f64),
+    /// One value per joint, in the model's joint order.
     PerJoint(Vec<f64>),
 }
 
@@ -34,6 +36,7 @@ pub enum EffortLimits {
     Urdf,
     /// Given here [N m]: overrides the URDF.
     Uniform(f64),
+    /// Given per joint, in the model's joint order [N m]: overrides the URDF.
     PerJoint(Vec<f64>),
 }
 

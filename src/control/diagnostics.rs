@@ -6,37 +6,41 @@ use nalgebra::{DVector, Quaternion, Vector3};
 /// The controller's record of one evaluation (see `controller.md` for every symbol).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Diagnostics {
+    /// Time of the evaluation [s].
     pub t: f64,
     /// Joint torque command τ = g + τ_d + J₁ᵀF₁ + P F₂.
     pub torque: DVector<f64>,
     /// dx̂₂/dt = v₂ + ν.
     pub null_state_rate: DVector<f64>,
-    /// dS_t/dt of each tank.
+    /// dS_t/dt of each tank [W].
     pub tank_rate: [f64; 2],
-    /// Sum of the positive and of the negative flows into each tank at unit scales.
+    /// Sum of the positive flows into each tank at unit scales [W].
     pub tank_fill: [f64; 2],
+    /// Sum of the negative flows into each tank at unit scales [W].
     pub tank_drain: [f64; 2],
-    /// Task position x₁ (first m entries).
+    /// Task position x₁ (first m entries) [m].
     pub primary_position: Vector3<f64>,
-    /// ‖x₁ − x₁d‖.
+    /// ‖x₁ − x₁d‖ [m].
     pub primary_error: f64,
-    /// ‖x₂ − x₂d‖.
+    /// ‖x₂ − x₂d‖ [rad].
     pub null_error: f64,
-    /// ‖x₂ − x̂₂‖.
+    /// ‖x₂ − x̂₂‖ [rad].
     pub deviation: f64,
-    /// ½ q̇ᵀ M q̇.
+    /// ½ q̇ᵀ M q̇ [J].
     pub kinetic_energy: f64,
-    /// ½ x̃₁ᵀ K₁c x̃₁.
+    /// ½ x̃₁ᵀ K₁c x̃₁ [J].
     pub primary_spring_energy: f64,
-    /// ½ x̃₂ᵀ K₂c x̃₂.
+    /// ½ x̃₂ᵀ K₂c x̃₂ [J].
     pub null_spring_energy: f64,
-    /// Σ S_t.
+    /// Σ S_t [J].
     pub tank_energy: f64,
-    /// S_o = kinetic + springs + tank.
+    /// S_o = kinetic + springs + tank [J].
     pub total_energy: f64,
-    /// Valves: σ (primary stiffness variation), γ (null-space stiffness variation), α (projection).
+    /// Valve σ ∈ [0, 1] of the primary stiffness variation.
     pub sigma: f64,
+    /// Valve γ ∈ [0, 1] of the null-space stiffness variation.
     pub gamma: f64,
+    /// Valve α ∈ [0, 1] of the null-space projection.
     pub alpha: f64,
     /// Refill factors β₁, β₂.
     pub beta: [f64; 2],
@@ -46,15 +50,19 @@ pub struct Diagnostics {
     pub stiffness_power: [f64; 2],
     /// Power of the projection into the tank: −νᵀK₂c x̃₂ [W].
     pub projection_power: f64,
-    /// Actual and desired stiffness (first diagonal entry) of both levels.
+    /// Actual primary stiffness K₁c + σ K₁d, first diagonal entry [N/m].
     pub primary_stiffness: f64,
+    /// Desired primary stiffness K₁c + K₁d, first diagonal entry [N/m].
     pub primary_stiffness_desired: f64,
+    /// Actual null-space stiffness K₂c + γ K₂d, first diagonal entry [N m/rad].
     pub null_stiffness: f64,
+    /// Desired null-space stiffness K₂c + K₂d, first diagonal entry [N m/rad].
     pub null_stiffness_desired: f64,
-    /// Conditioning w ∈ [0, 1] of the task inertia and of the null-space split (1 is best).
+    /// Conditioning w ∈ [0, 1] of the task inertia (1 is best).
     pub task_conditioning: f64,
+    /// Conditioning w ∈ [0, 1] of the null-space split (1 is best).
     pub split_conditioning: f64,
-    /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction).
+    /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction) [W].
     pub decoupling_power: f64,
     /// Sampled controller only: energy debited from the tank at this sample for what the held
     /// torque of the last period delivered beyond the controller's storage [J].
@@ -65,29 +73,34 @@ pub struct Diagnostics {
     pub unpaid_energy: f64,
     /// Full-pose tasks: the angle between the tip's orientation and the commanded one [rad].
     pub orientation_error: f64,
-    /// Moving targets: how far the internal targets lag the commanded ones — position [m],
-    /// orientation [rad], joints [rad].
+    /// Moving targets: how far the internal primary target p̂ lags the commanded position [m].
     pub target_lag: f64,
+    /// How far the internal orientation R̂ lags the commanded one [rad].
     pub target_lag_rotation: f64,
+    /// How far the internal null-space target x̂₂d lags the commanded joints [rad].
     pub null_target_lag: f64,
-    /// The internal targets' rates: ν_p, ν_ω (world), dR̂/dt as a quaternion, ν₂.
+    /// Rate ν_p of the internal primary target p̂, world frame [m/s].
     pub target_rate: Vector3<f64>,
+    /// Angular rate ν_ω of the internal orientation R̂, world frame [rad/s].
     pub target_angular_rate: Vector3<f64>,
+    /// dR̂/dt as a quaternion [1/s].
     pub target_quaternion_rate: Quaternion<f64>,
+    /// Rate ν₂ of the internal null-space target x̂₂d [rad/s].
     pub null_target_rate: DVector<f64>,
-    /// Power of moving each level's target into the tank [W], and the valves α₁, α₂ of the
-    /// motion.
+    /// Power of moving each level's target into the tank [W].
     pub target_power: [f64; 2],
+    /// The valves α₁, α₂ ∈ [0, 1] of the targets' motion.
     pub target_valve: [f64; 2],
     /// The law's torque τ_law; `torque` is what the plant receives, τ_a, which differs only where
     /// a torque limit is active.
     pub law_torque: DVector<f64>,
-    /// q̇ᵀ(τ_a − τ_law) [W], and its integral since t = 0 [J] (see [`super::actuation`]).
+    /// q̇ᵀ(τ_a − τ_law) [W] (see [`super::actuation`]).
     pub saturation_power: f64,
+    /// Integral of `saturation_power` since t = 0 [J].
     pub saturation_energy: f64,
-    /// The momentum observer's estimate r of the external joint torque [N m] (zero without it),
-    /// and the collision flag ‖r‖ > threshold.
+    /// The momentum observer's estimate r of the external joint torque [N m] (zero without it).
     pub external_torque_estimate: DVector<f64>,
+    /// The collision flag ‖r‖ > threshold.
     pub collision: bool,
 }
 

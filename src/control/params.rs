@@ -12,8 +12,11 @@ use serde::{Deserialize, Serialize};
 /// a full (symmetric) matrix — the last is accepted for damping only.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Gain {
+    /// `k·I`.
     Isotropic(f64),
+    /// `diag(d)`, one entry per coordinate.
     Diagonal(Vec<f64>),
+    /// A full symmetric matrix, row by row (damping only).
     Matrix(Vec<Vec<f64>>),
 }
 
@@ -65,7 +68,9 @@ impl Gain {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Stiffness {
+    /// The constant part K_c (N/m, N m/rad).
     pub constant: Gain,
+    /// The time profile k(t) of the variable part K_d(t) (default: zero).
     #[serde(default = "zero_profile")]
     pub variable: Profile,
     /// Per-axis weights of the variable part (default: all ones).
@@ -78,6 +83,7 @@ fn zero_profile() -> Profile {
 }
 
 impl Stiffness {
+    /// The constant stiffness `k·I`, no variable part.
     pub fn constant(k: f64) -> Self {
         Self {
             constant: Gain::Isotropic(k),
@@ -85,6 +91,7 @@ impl Stiffness {
             weights: None,
         }
     }
+    /// The constant part `k·I` plus the variable part `variable` with unit weights.
     pub fn varying(k: f64, variable: Profile) -> Self {
         Self {
             constant: Gain::Isotropic(k),
@@ -98,11 +105,17 @@ impl Stiffness {
 /// frame. They are the rows of the tip's geometric Jacobian `[v; ω] = J q̇` (in the task frame).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Coordinate {
+    /// Translation along x.
     X,
+    /// Translation along y.
     Y,
+    /// Translation along z.
     Z,
+    /// Rotation about x.
     RX,
+    /// Rotation about y.
     RY,
+    /// Rotation about z.
     RZ,
 }
 
@@ -118,6 +131,7 @@ impl Coordinate {
             Coordinate::RZ => 5,
         }
     }
+    /// True for RX, RY and RZ.
     pub fn is_rotation(self) -> bool {
         self.index() >= 3
     }
@@ -148,20 +162,25 @@ fn default_target_gain() -> f64 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PrimaryTask {
+    /// The controlled coordinates of the tip, in order (the rows of x₁).
     pub coordinates: Vec<Coordinate>,
+    /// The frame whose axes the coordinates, stiffness and damping use (default: world).
     #[serde(default)]
     pub frame: TaskFrame,
+    /// The target position [m]: [`PrimaryTask::target_len`] values, as described above.
     pub target: Vec<f64>,
     /// The target orientation as roll, pitch, yaw [rad] (needed when the task has rotations).
     #[serde(default)]
     pub orientation: Option<[f64; 3]>,
-    /// Translational stiffness (diagonal) and damping.
+    /// Translational stiffness K₁ (diagonal) [N/m].
     pub stiffness: Stiffness,
+    /// Translational damping D₁ [N s/m].
     pub damping: Gain,
-    /// Rotational stiffness K_o (3 × 3 in the target frame: isotropic, diagonal or a full SPD
-    /// matrix; its variable part is diag(weights)·k(t)) and damping D_o (3 × 3, task frame).
+    /// Rotational stiffness K_o [N m/rad] (3 × 3 in the target frame: isotropic, diagonal or a
+    /// full SPD matrix; its variable part is diag(weights)·k(t)).
     #[serde(default)]
     pub rotational_stiffness: Option<Stiffness>,
+    /// Rotational damping D_o [N m s/rad] (3 × 3, task frame).
     #[serde(default)]
     pub rotational_damping: Option<Gain>,
     /// The commanded target over time (default: fixed).
@@ -214,8 +233,11 @@ impl PrimaryTask {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NullSpaceTask {
+    /// The target joint positions x₂d, one per joint [rad, or m for a prismatic joint].
     pub target: Vec<f64>,
+    /// Joint stiffness K₂ (diagonal) [N m/rad].
     pub stiffness: Stiffness,
+    /// Joint damping D₂ [N m s/rad].
     pub damping: Gain,
     /// ρ [1/s]: pulls the controller state x̂₂ back to x₂ while the valve α is open.
     pub drift_gain: f64,
@@ -265,9 +287,13 @@ impl Default for SingularityParams {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerParams {
+    /// The primary (task-space) impedance.
     pub primary: PrimaryTask,
+    /// The null-space (joint) impedance.
     pub null_space: NullSpaceTask,
+    /// The energy tank.
     pub tank: TankParams,
+    /// The handling of singularities of the primary task.
     #[serde(default)]
     pub singularity: SingularityParams,
     /// Torque and torque-rate limits of the actuators (default: none).

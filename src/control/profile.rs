@@ -10,16 +10,29 @@ pub enum Profile {
     Zero,
     /// `k(t) = amplitude · sin(omega t + phase)`: the paper's eq. (45) with amplitude 10, ω = 5.
     Sinusoid {
+        /// Amplitude, in the level's stiffness unit (N/m, N m/rad).
         amplitude: f64,
+        /// Angular frequency ω [rad/s].
         omega: f64,
+        /// Phase at t = 0 [rad].
         #[serde(default)]
         phase: f64,
     },
     /// The paper's eq. (46): 0 before `t_min`, `final_value` after `t_max`, and in between the
     /// raised cosine `K_f − (K_f/2 + K_f/2 · cos(π (t − t_min)/(t_max − t_min)))`.
-    RaisedCosineRamp { final_value: f64, t_min: f64, t_max: f64 },
+    RaisedCosineRamp {
+        /// K_f, the value after `t_max`, in the level's stiffness unit (N/m, N m/rad).
+        final_value: f64,
+        /// Start of the ramp [s].
+        t_min: f64,
+        /// End of the ramp [s].
+        t_max: f64,
+    },
     /// Linear interpolation of `(t, k)` samples, held constant outside them.
-    PiecewiseLinear { samples: Vec<(f64, f64)> },
+    PiecewiseLinear {
+        /// `(t [s], k)` samples in increasing time.
+        samples: Vec<(f64, f64)>,
+    },
 }
 
 impl Profile {

@@ -14,7 +14,10 @@ pub enum FaultReaction {
     /// Gravity compensation only: the arm floats.
     Float,
     /// Gravity compensation and joint damping `−D q̇` (D in N m s/rad, N s/m): the arm brakes.
-    Brake { damping: f64 },
+    Brake {
+        /// Joint damping D [N m s/rad, N s/m], ≥ 0.
+        damping: f64,
+    },
 }
 
 impl Default for FaultReaction {

@@ -10,12 +10,14 @@ use nalgebra::{DVector, Quaternion, Vector3};
 pub struct ControllerState {
     /// x̂₂, initialised to x₂(0) = q(0).
     pub null_state: DVector<f64>,
+    /// The tank energies S_t.
     pub tank: EnergyTank,
     /// Σ of the energy owed to the tank that it could not pay [J].
     pub unpaid_energy: f64,
-    /// The internal primary target: position p̂ (world) and orientation R̂ (a unit quaternion;
-    /// a reference engine's intermediate stages may hold one that is not quite unit).
+    /// The internal primary target position p̂ (world) [m].
     pub primary_target: Vector3<f64>,
+    /// The internal primary target orientation R̂ (a unit quaternion; a reference engine's
+    /// intermediate stages may hold one that is not quite unit).
     pub primary_orientation: Quaternion<f64>,
     /// The internal null-space target x̂₂d.
     pub null_target: DVector<f64>,
@@ -84,11 +86,14 @@ impl ControllerState {
 /// dissipated; the torque is unchanged), and the valves of its outflows by `drain[i]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FlowScales {
+    /// Multiplier ∈ [0, 1] of the energy stored from the inflows of each tank.
     pub fill: [f64; 2],
+    /// Multiplier ∈ [0, 1] of the valves of the outflows of each tank.
     pub drain: [f64; 2],
 }
 
 impl FlowScales {
+    /// No scaling: every multiplier 1.
     pub const ONE: FlowScales = FlowScales {
         fill: [1.0; 2],
         drain: [1.0; 2],

@@ -12,8 +12,10 @@ use serde::{Deserialize, Serialize};
 /// variation and the projection).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum TankLayout {
+    /// One tank for both levels.
     #[default]
     Shared,
+    /// One tank per level.
     PerLevel,
 }
 
@@ -29,7 +31,10 @@ pub enum EmptyTank {
     /// (a raised cosine on [S_min + band, S_min + band + width]): the variable stiffness is
     /// scaled down gradually while the tank still has energy, and the band's energy is kept for
     /// the projection (α) and the moving targets.
-    Taper { width: f64 },
+    Taper {
+        /// Width of the stiffness valves' raised cosine above the band [J] (> 0).
+        width: f64,
+    },
 }
 
 /// Parameters of the energy tank.
@@ -39,6 +44,7 @@ pub struct TankParams {
     /// With `false` the tank is off: σ = γ = α = 1 and the tank is not integrated (case 1a).
     #[serde(default = "yes")]
     pub enabled: bool,
+    /// One shared tank or one per level.
     #[serde(default)]
     pub layout: TankLayout,
     /// The tank never goes below this energy [J] (> 0).
@@ -228,6 +234,7 @@ impl TankParams {
 /// `[S_min, S_max]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EnergyTank {
+    /// S_t of each tank [J]; the second entry is unused (0) with the shared layout.
     pub energy: [f64; 2],
 }
 

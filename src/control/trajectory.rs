@@ -29,9 +29,12 @@ pub enum Interpolation {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
+    /// Time of the waypoint [s].
     pub t: f64,
+    /// The translational target [m] (empty for a task without translations).
     #[serde(default)]
     pub position: Vec<f64>,
+    /// The orientation as roll, pitch, yaw (rad in code; the scene's angle unit in a scene).
     #[serde(default)]
     pub rpy: Option<[f64; 3]>,
 }
@@ -40,23 +43,33 @@ pub struct Waypoint {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum Trajectory {
+    /// Waypoints at increasing times, joined by `interpolation`.
     Waypoints {
+        /// How consecutive waypoints are joined (default: minimum jerk).
         #[serde(default)]
         interpolation: Interpolation,
+        /// The waypoints, in increasing time.
         points: Vec<Waypoint>,
     },
     /// A circle of `radius` about `center` in the plane normal to `normal` (world frame),
     /// starting at angle `phase` at time `start`, one revolution per `period`, its angular speed
     /// ramped up from rest over `ramp` seconds. The orientation holds the task's `orientation`.
     Circle {
+        /// Centre of the circle, world frame [m].
         center: [f64; 3],
+        /// Radius [m].
         radius: f64,
+        /// Normal of the circle's plane, world frame (need not be unit).
         normal: [f64; 3],
+        /// Duration of one revolution [s].
         period: f64,
+        /// Angle on the circle at `start` [rad].
         #[serde(default)]
         phase: f64,
+        /// Time the motion starts [s].
         #[serde(default)]
         start: f64,
+        /// Duration of the minimum-jerk ramp of the angular speed from rest [s].
         #[serde(default)]
         ramp: f64,
     },
@@ -66,7 +79,9 @@ pub enum Trajectory {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointWaypoint {
+    /// Time of the waypoint [s].
     pub t: f64,
+    /// The joint target, one value per joint (rad in code; the scene's angle unit in a scene).
     pub q: Vec<f64>,
 }
 
@@ -74,9 +89,12 @@ pub struct JointWaypoint {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum JointTrajectory {
+    /// Joint waypoints at increasing times, joined by `interpolation`.
     Waypoints {
+        /// How consecutive waypoints are joined (default: minimum jerk).
         #[serde(default)]
         interpolation: Interpolation,
+        /// The waypoints, in increasing time.
         points: Vec<JointWaypoint>,
     },
 }
@@ -85,9 +103,13 @@ pub enum JointTrajectory {
 /// an application streams.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseCommand {
+    /// Commanded tip position [m].
     pub position: Vector3<f64>,
+    /// Its velocity [m/s].
     pub velocity: Vector3<f64>,
+    /// Commanded tip orientation.
     pub orientation: UnitQuaternion<f64>,
+    /// Its angular velocity [rad/s].
     pub angular_velocity: Vector3<f64>,
 }
 

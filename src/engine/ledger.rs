@@ -16,13 +16,17 @@ use nalgebra::{DVector, Vector3};
 /// What one period did to the arm from outside: port work and forces.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PeriodWork {
-    /// Port work of the pushes and of the contacts over the period [J].
+    /// Port work of the pushes over the period [J].
     pub push: f64,
+    /// Port work of the contacts over the period [J].
     pub contact: f64,
-    /// Total push and contact force on the arm [N], and where they act (world).
+    /// Total push force on the arm, world frame [N].
     pub push_force: Vector3<f64>,
+    /// Total contact force on the arm, world frame [N].
     pub contact_force: Vector3<f64>,
+    /// Where the pushes act: force-weighted mean of their points, world [m].
     pub push_point: Vector3<f64>,
+    /// Where the contacts act: force-weighted mean of their points, world [m].
     pub contact_point: Vector3<f64>,
 }
 
@@ -44,6 +48,7 @@ pub struct EnergyLedger {
 }
 
 impl EnergyLedger {
+    /// Empty books for an arm with `n` joints (the only allocation).
     pub fn new(n: usize) -> Self {
         Self {
             initial_total_energy: None,

@@ -22,6 +22,7 @@ use nalgebra::{DVector, Vector3};
 pub struct LedgerEntry {
     /// Port work `W_ext = Σ q̇ᵀτ_ext dt` done on the arm by pushes and by contacts since t = 0 [J].
     pub external_work_push: f64,
+    /// Port work done on the arm by contacts since t = 0 [J].
     pub external_work_contact: f64,
     /// `S_o(t) − S_o(0) − W_ext(t)` [J]: what was made (positive) or dissipated (negative).
     pub energy_residual: f64,
@@ -29,20 +30,24 @@ pub struct LedgerEntry {
     /// integrator, its contact handling and the model mismatch made or lost [J]. The rest is
     /// the controller's balance `ΔS_c + τ_cᵀΔq`.
     pub engine_residual: f64,
-    /// Total push and contact force on the arm over the period [N], and where they act
-    /// (force-weighted mean of the points, world; zero without force).
+    /// Total push force on the arm over the period, world frame [N].
     pub push_force: Vector3<f64>,
+    /// Total contact force on the arm over the period, world frame [N].
     pub contact_force: Vector3<f64>,
+    /// Where the pushes act: force-weighted mean of their points, world [m] (zero without force).
     pub push_point: Vector3<f64>,
+    /// Where the contacts act: force-weighted mean of their points, world [m] (zero without
+    /// force).
     pub contact_point: Vector3<f64>,
     /// The books a real robot can keep, from the momentum observer's estimate r instead of the
-    /// engine's truth (zero without an observer): `W_est = Σ r_kᵀ(q_k − q_{k−1})` and
-    /// `S_o(t) − S_o(0) − W_est(t)` [J].
+    /// engine's truth (zero without an observer): `W_est = Σ r_kᵀ(q_k − q_{k−1})` [J].
     pub external_work_estimate: f64,
+    /// `S_o(t) − S_o(0) − W_est(t)` [J] (zero without an observer).
     pub energy_residual_estimate: f64,
 }
 
 impl LedgerEntry {
+    /// Empty books: every number zero.
     pub const ZERO: LedgerEntry = LedgerEntry {
         external_work_push: 0.0,
         external_work_contact: 0.0,
@@ -67,9 +72,13 @@ impl LedgerEntry {
 /// the report's column table reads every output column from it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sample {
+    /// Joint positions at the period's start [rad, m].
     pub q: DVector<f64>,
+    /// Joint velocities at the period's start [rad/s, m/s].
     pub qd: DVector<f64>,
+    /// The controller's record of its evaluation at this state.
     pub control: Diagnostics,
+    /// The engine's energy books.
     pub ledger: LedgerEntry,
     /// The true external joint torque of the period [N m]: the engine's pushes and contacts
     /// (`Σ J_pᵀ f`; the reference engine's constant τ_ext).

@@ -59,15 +59,16 @@ pub struct ReferenceSimulator {
     saved: Vec<Saved>,
     /// Steps in which the tank flows had to be scaled to keep the tank in range.
     pub limited_steps: usize,
-    /// Steps redone in halves because they made energy, and the energy debited from the tank
-    /// for what a step of dt/64 still made [J].
+    /// Steps redone in halves because they made energy.
     pub refined_steps: usize,
+    /// The energy debited from the tank for what a step of dt/64 still made [J].
     pub guard_debit: f64,
 }
 
 /// Bound on what one step may add to S_o beyond its external work and unpaid energy: this many
 /// joules plus [`PASSIVITY_TOLERANCE_RELATIVE`] of |S_o| (rounding).
 pub const PASSIVITY_TOLERANCE: f64 = 1e-12;
+/// The relative part of that bound: this fraction of |S_o|.
 pub const PASSIVITY_TOLERANCE_RELATIVE: f64 = 1e-13;
 /// Refinement depth: a step that makes energy is halved down to dt/2⁶.
 const MAX_DEPTH: usize = 6;
@@ -142,6 +143,7 @@ impl ReferenceSimulator {
         })
     }
 
+    /// The controller inside the simulator.
     pub fn controller(&self) -> &Controller {
         &self.controller
     }
@@ -149,9 +151,11 @@ impl ReferenceSimulator {
     pub fn t(&self) -> f64 {
         self.t
     }
+    /// Joint positions [rad, m].
     pub fn q(&self) -> &DVector<f64> {
         &self.q
     }
+    /// Joint velocities [rad/s, m/s].
     pub fn qd(&self) -> &DVector<f64> {
         &self.qd
     }

@@ -53,19 +53,26 @@ impl Default for ArmParams {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum ObstacleShape {
+    /// A box, centred on the obstacle's position.
     Cuboid {
+        /// Half of its size along local x, y, z [m].
         half_extents: [f64; 3],
     },
+    /// A sphere.
     Ball {
+        /// Its radius [m].
         radius: f64,
     },
     /// Along local z, between `-half_height` and `+half_height`.
     Capsule {
+        /// Half the length of its axis segment [m].
         half_height: f64,
+        /// Its radius [m].
         radius: f64,
     },
     /// The half-space below the plane through `position` with the outward normal `normal`.
     HalfSpace {
+        /// The outward normal (finite, non-zero; need not be unit).
         normal: [f64; 3],
     },
 }
@@ -74,8 +81,11 @@ pub enum ObstacleShape {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PoseWaypoint {
+    /// Time [s].
     pub t: f64,
+    /// Position in the world [m].
     pub position: [f64; 3],
+    /// Rotation as roll, pitch, yaw [rad].
     #[serde(default)]
     pub rpy: [f64; 3],
 }
@@ -86,13 +96,18 @@ pub struct PoseWaypoint {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
+    /// Its shape.
     pub shape: ObstacleShape,
+    /// Position in the world [m] (unused with a script).
     #[serde(default)]
     pub position: [f64; 3],
+    /// Rotation as roll, pitch, yaw [rad] (unused with a script).
     #[serde(default)]
     pub rpy: [f64; 3],
+    /// Friction coefficient of its collider (dimensionless, default 0).
     #[serde(default)]
     pub friction: f64,
+    /// Waypoints of a kinematic obstacle, in increasing time (empty: fixed).
     #[serde(default)]
     pub script: Vec<PoseWaypoint>,
 }

@@ -7,7 +7,9 @@ use nalgebra::{DMatrix, DVector, Dim, Dyn, OMatrix};
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("matrix is not positive definite (pivot {pivot} is {value:.3e})")]
 pub struct NotPositiveDefinite {
+    /// Index of the first pivot that is not positive and finite.
     pub pivot: usize,
+    /// Its value (the diagonal entry left after elimination).
     pub value: f64,
 }
 
@@ -76,7 +78,9 @@ where
     }
 }
 
-/// Inverse of an SPD matrix from its Cholesky factor, written into `out` (`n × n`).
+/// Inverse of an SPD matrix from its Cholesky factor, written into `out` (`n × n`) (used by the
+/// tests).
+#[cfg(test)]
 pub fn cholesky_inverse(l: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     out.fill(0.0);
     out.fill_diagonal(1.0);

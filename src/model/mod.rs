@@ -21,25 +21,62 @@ use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 /// the line and column of the element, the element, and the reason; every message is one line
 /// (names from the file are escaped).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ModelError {
+    /// The URDF file could not be opened or read (or is a folder, or not UTF-8 text).
     #[error("{}: cannot read the file: {reason}", Escaped(file))]
-    Io { file: String, reason: String },
+    Io {
+        /// The file.
+        file: String,
+        /// Why reading failed.
+        reason: String,
+    },
+    /// The URDF file is larger than [`limits::MAX_URDF_BYTES`](crate::limits::MAX_URDF_BYTES).
     #[error("{}: the file has {bytes} bytes, more than the {limit} a URDF may have", Escaped(file))]
-    TooLarge { file: String, bytes: u64, limit: usize },
+    TooLarge {
+        /// The file.
+        file: String,
+        /// Its size [bytes].
+        bytes: u64,
+        /// The largest size accepted [bytes].
+        limit: usize,
+    },
+    /// The XML is malformed or not allowed in a URDF (a DTD, an unknown entity, an unclosed
+    /// element, too many elements, an attribute that is not a finite number where one is due).
     #[error("{}:{at}: {}", Escaped(file), Escaped(reason))]
-    Xml { file: String, at: Position, reason: String },
+    Xml {
+        /// The file (or `<code>`).
+        file: String,
+        /// Where the problem is.
+        at: Position,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The XML is not a URDF robot the URDF reader accepts.
     #[error("{}:{at}: robot: not a valid URDF: {}", Escaped(file), Escaped(reason))]
-    NotUrdf { file: String, at: Position, reason: String },
+    NotUrdf {
+        /// The file (or `<code>`).
+        file: String,
+        /// Position of the `<robot>` element.
+        at: Position,
+        /// The URDF reader's message, on one line.
+        reason: String,
+    },
     #[error(
         "{}:{at}: robot: unknown tip frame '{}' (links in the file: {})",
         Escaped(file),
         Escaped(frame),
         Escaped(available)
     )]
+    /// The requested tip frame is not a link (frame) of the model.
     UnknownFrame {
+        /// The file (or `<code>`, or the model's name).
         file: String,
+        /// Position of the `<robot>` element.
         at: Position,
+        /// The requested frame.
         frame: String,
+        /// The first frames that do exist, comma-separated.
         available: String,
     },
     #[error(
@@ -47,10 +84,15 @@ pub enum ModelError {
         Escaped(file),
         Escaped(joint)
     )]
+    /// A joint on the chain has a type other than revolute, continuous, prismatic or fixed.
     UnsupportedJoint {
+        /// The file (or `<code>`).
         file: String,
+        /// Position of the `<joint>` element.
         at: Position,
+        /// The joint's name.
         joint: String,
+        /// Its URDF type (e.g. `floating`, `planar`).
         kind: String,
     },
     #[error(
@@ -59,23 +101,44 @@ pub enum ModelError {
         Escaped(root),
         Escaped(tip)
     )]
+    /// The chain from the root to the tip has no moving joint.
     NoMovingJoint {
+        /// The file (or `<code>`).
         file: String,
+        /// Position of the `<robot>` element.
         at: Position,
+        /// The root link.
         root: String,
+        /// The tip frame.
         tip: String,
     },
+    /// A number of a joint, link or of the robot is out of range (not finite, negative mass,
+    /// inertia not symmetric positive semi-definite, lower limit above upper, too many joints...).
     #[error("{}:{at}: {element} '{}': {field}: {}", Escaped(file), Escaped(name), Escaped(reason))]
     Invalid {
+        /// The file (or `<code>`).
         file: String,
+        /// Position of the element (of `<robot>` for code-built models).
         at: Position,
+        /// The kind of element: `robot`, `joint` or `link`.
         element: &'static str,
+        /// The element's name.
         name: String,
+        /// The offending field (e.g. `mass`, `inertia`, `limit`).
         field: &'static str,
+        /// What is wrong with it.
         reason: String,
     },
+    /// The links and joints do not form a tree (a link with two parents, a cycle, no root...).
     #[error("{}:{at}: robot: the URDF is not a tree: {}", Escaped(file), Escaped(reason))]
-    NotATree { file: String, at: Position, reason: String },
+    NotATree {
+        /// The file (or `<code>`).
+        file: String,
+        /// Position of the element where the problem shows.
+        at: Position,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 impl ModelError {
@@ -110,13 +173,18 @@ pub enum JointKind {
 /// Position, velocity and effort limits of a joint (infinite where the source gives none).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct JointLimits {
+    /// Lower position limit [rad, or m for a prismatic joint].
     pub lower: f64,
+    /// Upper position limit [rad, or m for a prismatic joint].
     pub upper: f64,
+    /// Velocity limit, as a magnitude [rad/s, or m/s].
     pub velocity: f64,
+    /// Effort limit, as a magnitude [N·m, or N].
     pub effort: f64,
 }
 
 impl JointLimits {
+    /// No limits: every bound infinite.
     pub const NONE: JointLimits = JointLimits {
         lower: f64::NEG_INFINITY,
         upper: f64::INFINITY,
@@ -128,13 +196,16 @@ impl JointLimits {
 /// One moving joint of the chain.
 #[derive(Clone, Debug)]
 pub struct Joint {
+    /// The joint's name (from the URDF).
     pub name: String,
+    /// Revolute, continuous or prismatic.
     pub kind: JointKind,
     /// Placement of the joint frame in the frame of the previous body (the base for the first
     /// joint), fixed joints in between already composed in.
     pub origin: Isometry3<f64>,
     /// Unit axis in the joint frame.
     pub axis: Unit<Vector3<f64>>,
+    /// Position, velocity and effort limits.
     pub limits: JointLimits,
 }
 
@@ -159,6 +230,7 @@ impl Joint {
             limits: JointLimits::NONE,
         }
     }
+    /// The same joint with these limits.
     pub fn with_limits(mut self, limits: JointLimits) -> Self {
         self.limits = limits;
         self
@@ -172,20 +244,24 @@ impl Joint {
 /// Rigid-body inertia of one body, in the body (joint) frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inertia {
+    /// Mass [kg].
     pub mass: f64,
-    /// Centre of mass in the body frame.
+    /// Centre of mass in the body frame [m].
     pub com: Vector3<f64>,
-    /// Rotational inertia about the centre of mass, body axes. Zero is allowed (point mass).
+    /// Rotational inertia about the centre of mass, body axes [kg·m²]. Zero is allowed (point
+    /// mass).
     pub inertia: Matrix3<f64>,
 }
 
 impl Inertia {
+    /// No mass, no inertia.
     pub const ZERO: Inertia = Inertia {
         mass: 0.0,
         com: Vector3::new(0.0, 0.0, 0.0),
         inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     };
 
+    /// A point mass `mass` [kg] at `com` [m] in the body frame (zero rotational inertia).
     pub fn point_mass(mass: f64, com: Vector3<f64>) -> Self {
         Self {
             mass,
@@ -226,6 +302,7 @@ impl Inertia {
 /// A named frame rigidly attached to a body of the chain (every URDF link becomes one).
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// The frame's name (the URDF link's name).
     pub name: String,
     /// Index of the body it is attached to; `None` for frames fixed to the base.
     pub body: Option<usize>,
@@ -437,6 +514,7 @@ impl RobotModel {
         Ok(self)
     }
 
+    /// The model's name (the URDF robot's name).
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -444,6 +522,7 @@ impl RobotModel {
     pub fn nq(&self) -> usize {
         self.joints.len()
     }
+    /// The moving joints, from the base to the tip.
     pub fn joints(&self) -> &[Joint] {
         &self.joints
     }
@@ -451,9 +530,11 @@ impl RobotModel {
     pub fn bodies(&self) -> &[Inertia] {
         &self.bodies
     }
+    /// Every named frame (one per URDF link).
     pub fn frames(&self) -> &[Frame] {
         &self.frames
     }
+    /// Index in [`RobotModel::frames`] of the frame called `name`, if there is one.
     pub fn frame_index(&self, name: &str) -> Option<usize> {
         self.frames.iter().position(|f| f.name == name)
     }
@@ -465,6 +546,7 @@ impl RobotModel {
     pub fn tip_index(&self) -> usize {
         self.tip
     }
+    /// Gravity acceleration in the world (base) frame [m/s²].
     pub fn gravity(&self) -> Vector3<f64> {
         self.gravity
     }
@@ -499,11 +581,28 @@ impl RobotModel {
 
 /// A state vector that does not fit the model.
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum StateError {
+    /// The vector's length is not the model's number of degrees of freedom.
     #[error("{what} has {got} entries, the model has {expected} degrees of freedom")]
-    Length { what: &'static str, expected: usize, got: usize },
+    Length {
+        /// The vector's name (`q`, `qd`, `tau`...).
+        what: &'static str,
+        /// The model's number of degrees of freedom.
+        expected: usize,
+        /// The vector's length.
+        got: usize,
+    },
+    /// An entry is NaN or infinite.
     #[error("{what}[{index}] is {value}, not a finite number")]
-    NotFinite { what: &'static str, index: usize, value: f64 },
+    NotFinite {
+        /// The vector's name (`q`, `qd`, `tau`...).
+        what: &'static str,
+        /// Index of the first entry that is not finite.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
 }
 
 /// Checks a joint's numbers; returns the field and the reason.

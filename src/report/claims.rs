@@ -6,9 +6,13 @@ use crate::engine::Sample;
 /// One claim, what was measured, and whether it holds.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Claim {
+    /// Short identifier (e.g. `primary`).
     pub id: &'static str,
+    /// What the paper claims, in words.
     pub statement: &'static str,
+    /// What was measured on the runs, with units.
     pub measured: String,
+    /// Whether the measurement supports the claim.
     pub holds: bool,
 }
 
@@ -40,7 +44,9 @@ pub const PRIMARY_SAME_FRACTION: f64 = 0.05;
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("scene '{scene}' has no variant '{variant}' (the paper's claims need it)")]
 pub struct MissingVariant {
+    /// The scene's name.
     pub scene: String,
+    /// The variant it lacks.
     pub variant: String,
 }
 

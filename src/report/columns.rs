@@ -16,6 +16,7 @@ pub enum Values {
 /// Which runs a column appears in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum When {
+    /// Every run.
     Always,
     /// Runs whose primary task has rotations.
     Rotations,
@@ -30,23 +31,33 @@ pub enum When {
 /// One output column.
 #[derive(Clone, Copy)]
 pub struct Column {
+    /// The CSV column name (the prefix of `<name>_<joint>` for per-joint columns).
     pub name: &'static str,
+    /// Its unit (e.g. `J`, `N m`).
     pub unit: &'static str,
+    /// What it is, in words.
     pub meaning: &'static str,
+    /// How its values are read from a sample.
     pub values: Values,
+    /// Which runs write it.
     pub when: When,
 }
 
 /// What a run has, to decide which columns it writes.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RunFeatures {
+    /// A variant's primary task has rotations.
     pub rotations: bool,
+    /// A variant has moving targets (a trajectory on either level).
     pub moving_targets: bool,
+    /// A variant has torque or torque-rate limits.
     pub limits: bool,
+    /// A variant has the momentum observer.
     pub observer: bool,
 }
 
 impl When {
+    /// True if a run with features `f` writes a column of this kind.
     pub fn applies(&self, f: &RunFeatures) -> bool {
         match self {
             When::Always => true,

@@ -317,6 +317,7 @@ impl FigureData {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("cannot draw the figure: {reason}")]
 pub struct FigureError {
+    /// Why.
     pub reason: String,
 }
 

@@ -15,9 +15,9 @@ pub(crate) mod output;
 pub(crate) mod replay;
 pub(crate) mod summary;
 
-pub use columns::{COLUMNS, Column, RunFeatures};
+pub use columns::RunFeatures;
 pub use output::{OutputError, Staging};
-pub use summary::{Summary, SummaryBuilder, max_rise};
+pub use summary::{Summary, SummaryBuilder};
 
 use crate::engine::Sample;
 use serde::{Deserialize, Serialize};
@@ -42,9 +42,13 @@ pub enum FigureKind {
 /// What every variant of a run shares.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunInfo {
+    /// The scene's name (it names the output folder).
     pub scene: String,
+    /// The figure the variants are overlaid in.
     pub figure: FigureKind,
+    /// The robot's joint names (they name the per-joint CSV columns).
     pub joint_names: Vec<String>,
+    /// Which optional column groups the CSV has.
     pub features: RunFeatures,
     /// Samples each variant produces (periods + 1).
     pub samples: usize,
@@ -55,34 +59,46 @@ pub struct RunInfo {
 /// One variant of a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VariantInfo {
+    /// The variant's name (it names its CSV file).
     pub name: String,
+    /// Its label in figures.
     pub label: String,
 }
 
 /// Receives a run's samples as they are produced.
 pub trait RunSink {
+    /// A variant starts; its samples follow.
     fn begin_variant(&mut self, variant: &VariantInfo) -> io::Result<()>;
+    /// One sample of the current variant.
     fn sample(&mut self, s: &Sample) -> io::Result<()>;
+    /// The current variant ended, with its summary.
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()>;
 }
 
 /// The samples and summary of one variant, in memory.
 #[derive(Clone, Debug)]
 pub struct VariantLog {
+    /// The variant's name.
     pub name: String,
+    /// Its label in figures.
     pub label: String,
+    /// Every sample, in time order.
     pub samples: Vec<Sample>,
+    /// Its summary.
     pub summary: Summary,
 }
 
 /// Every variant of a run, in memory.
 #[derive(Clone, Debug)]
 pub struct SceneRun {
+    /// What the variants share.
     pub info: RunInfo,
+    /// One log per variant, in run order.
     pub logs: Vec<VariantLog>,
 }
 
 impl SceneRun {
+    /// The log of the variant called `name`.
     pub fn variant(&self, name: &str) -> Option<&VariantLog> {
         self.logs.iter().find(|l| l.name == name)
     }
@@ -99,10 +115,12 @@ impl SceneRun {
 
 /// Keeps every sample (memory grows with the run: for tests and short runs).
 pub struct Recorder {
+    /// What was recorded so far.
     pub run: SceneRun,
 }
 
 impl Recorder {
+    /// An empty recorder for a run described by `info`.
     pub fn new(info: RunInfo) -> Self {
         Self {
             run: SceneRun { info, logs: Vec::new() },

@@ -80,7 +80,9 @@ impl Holds {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}: {reason}", shown(path))]
 pub struct OutputError {
+    /// The file or folder that could not be written.
     pub path: PathBuf,
+    /// Why.
     pub reason: String,
 }
 

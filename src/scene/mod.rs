@@ -6,6 +6,8 @@
 //! ([`spans`]) and the column counted in characters; echoed strings are escaped. Relative URDF
 //! paths are resolved against the scene file's folder.
 
+#[cfg(feature = "bevy")]
+pub(crate) mod ecs;
 pub(crate) mod run;
 pub(crate) mod spans;
 mod validate;
@@ -29,8 +31,11 @@ pub enum RobotSpec {
     /// A URDF file (relative to the scene file), the tip frame, and gravity (default
     /// `(0, 0, -9.81)`).
     Urdf {
+        /// Path of the URDF file, relative to the scene file's folder unless absolute.
         path: String,
+        /// The tip frame (a link of the URDF) the primary task refers to.
         tip: String,
+        /// Gravity in the world frame [m/s²].
         #[serde(default)]
         gravity: Option<[f64; 3]>,
     },
@@ -42,16 +47,20 @@ pub enum RobotSpec {
 /// radians.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum AngleUnit {
+    /// Radians (the default).
     #[default]
     Radians,
+    /// Degrees.
     Degrees,
 }
 
+/// The robot's state at t = 0, in the scene's angle unit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InitialState {
+    /// Joint positions q(0), one per joint.
     pub q: Vec<f64>,
-    /// Default: zeros.
+    /// Joint velocities q̇(0), one per joint (per second). Default: zeros.
     #[serde(default)]
     pub qd: Option<Vec<f64>>,
 }
@@ -73,14 +82,19 @@ pub struct RapierParams {
     /// Physics steps per control period (torques held).
     #[serde(default = "one")]
     pub substeps: usize,
+    /// Rapier's constraint-solver iterations per physics step (default 4).
     #[serde(default = "four")]
     pub solver_iterations: usize,
+    /// The arm's base position, link capsule radius and armature.
     #[serde(default)]
     pub arm: ArmParams,
+    /// Obstacles in the world, fixed or moved by a script.
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
+    /// Pushes on the arm's links, listed one by one.
     #[serde(default)]
     pub pushes: Vec<Push>,
+    /// A seeded random train of pushes, added to `pushes`.
     #[serde(default)]
     pub random_pushes: Option<PushTrain>,
     /// What the arm does if its controller fails (the run then ends with the fault).
@@ -99,16 +113,22 @@ fn four() -> usize {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct TankOverride {
+    /// Replaces [`TankParams::enabled`](crate::TankParams::enabled).
     #[serde(default)]
     pub enabled: Option<bool>,
+    /// Replaces the refill factors κ₁, κ₂.
     #[serde(default)]
     pub kappa: Option<[f64; 2]>,
+    /// Replaces the initial tank energy [J].
     #[serde(default)]
     pub initial: Option<f64>,
+    /// Replaces [`TankParams::route_stiffness`](crate::TankParams::route_stiffness).
     #[serde(default)]
     pub route_stiffness: Option<bool>,
+    /// Replaces the tank layout (shared or per level).
     #[serde(default)]
     pub layout: Option<TankLayout>,
+    /// Replaces what is given up as the tank runs low.
     #[serde(default)]
     pub empty: Option<EmptyTank>,
 }
@@ -120,6 +140,7 @@ pub struct LimitsOverride {
     /// `false` removes the limits.
     #[serde(default)]
     pub enabled: Option<bool>,
+    /// Replaces [`TorqueLimits::settle`](crate::TorqueLimits::settle).
     #[serde(default)]
     pub settle: Option<bool>,
 }
@@ -128,9 +149,13 @@ pub struct LimitsOverride {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Variant {
+    /// The variant's name: 1 to [`limits::MAX_NAME_CHARS`](crate::limits::MAX_NAME_CHARS) ASCII
+    /// letters, digits, `_` or `-`, unique in the scene (it names a CSV file).
     pub name: String,
+    /// The label in figures (default: the name).
     #[serde(default)]
     pub label: String,
+    /// Changes to the tank.
     #[serde(default)]
     pub tank: TankOverride,
     /// Replaces the variable part of the primary stiffness.
@@ -139,6 +164,7 @@ pub struct Variant {
     /// Replaces the variable part of the null-space stiffness.
     #[serde(default)]
     pub null_variable: Option<Profile>,
+    /// Changes to the torque limits.
     #[serde(default)]
     pub limits: LimitsOverride,
 }
@@ -147,14 +173,22 @@ pub struct Variant {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// The scene's name: 1 to [`limits::MAX_NAME_CHARS`](crate::limits::MAX_NAME_CHARS) ASCII
+    /// letters, digits, `_` or `-` (it names the output folder).
     pub name: String,
+    /// Free text, at most [`limits::MAX_TEXT_CHARS`](crate::limits::MAX_TEXT_CHARS) characters.
     #[serde(default)]
     pub description: String,
+    /// The robot.
     pub robot: RobotSpec,
+    /// The unit of the scene's angles (default: radians).
     #[serde(default)]
     pub angle_unit: AngleUnit,
+    /// The robot's state at t = 0.
     pub initial: InitialState,
+    /// The controller, in the scene's angle unit.
     pub controller: ControllerParams,
+    /// The plant (default: the reference engine).
     #[serde(default)]
     pub engine: Engine,
     /// Control and integration step [s].
@@ -164,12 +198,14 @@ pub struct Scene {
     /// Runs to overlay; none means one run named after the scene.
     #[serde(default)]
     pub variants: Vec<Variant>,
+    /// The figure the variants are overlaid in.
     #[serde(default)]
     pub figure: FigureKind,
 }
 
 /// What kind of problem a [`SceneError`] is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum SceneErrorKind {
     /// The file cannot be read (missing, too large, not UTF-8).
     Read,
@@ -185,12 +221,16 @@ pub enum SceneErrorKind {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}:{at}: {}: {}", crate::text::path(file), Escaped(field_or_scene(field)), Escaped(reason))]
 pub struct SceneError {
+    /// The scene file (or the path given to [`Scene::check`]).
     pub file: PathBuf,
+    /// Where in the file ([`Position::START`] when there is no location).
     pub at: Position,
     /// The field path (`controller.primary.damping`, `variants[1].tank.kappa`); empty for the
     /// scene as a whole.
     pub field: String,
+    /// What is wrong.
     pub reason: String,
+    /// The kind of problem.
     pub kind: SceneErrorKind,
 }
 
@@ -213,20 +253,28 @@ impl SceneError {
 /// One variant, resolved: its name, label and full controller parameters (SI units).
 #[derive(Clone, Debug, PartialEq)]
 pub struct VariantSpec {
+    /// The variant's name (the scene's name when it lists no variants).
     pub name: String,
+    /// The label in figures (the name when none is given).
     pub label: String,
+    /// The scene's controller with the variant's changes, in SI units.
     pub params: ControllerParams,
 }
 
 /// A scene checked against its robot, ready to run.
 #[derive(Clone, Debug)]
 pub struct LoadedScene {
+    /// The scene file (or the path given to [`Scene::check`]).
     pub path: PathBuf,
+    /// The scene as written (angles in its own unit).
     pub scene: Scene,
+    /// The robot model.
     pub model: Arc<RobotModel>,
-    /// Initial state in SI units (radians).
+    /// Initial joint positions in SI units [rad, m].
     pub q0: Vec<f64>,
+    /// Initial joint velocities in SI units [rad/s, m/s].
     pub qd0: Vec<f64>,
+    /// The variants to run, resolved (one named after the scene if it lists none).
     pub variants: Vec<VariantSpec>,
     /// The pushes of a rapier scene (listed and random), resolved against the model.
     pub pushes: Vec<ResolvedPush>,

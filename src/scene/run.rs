@@ -12,19 +12,56 @@ use std::path::{Path, PathBuf};
 
 /// Why a run failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum RunError {
     /// The run diverged or the controller refused a state.
     #[error("{}: scene '{scene}', variant '{variant}', t = {t} s: {}", shown(file), Escaped(what))]
     Fault {
+        /// The scene file.
         file: PathBuf,
+        /// The scene's name.
         scene: String,
+        /// The variant that failed.
         variant: String,
+        /// Simulated time of the failure [s].
         t: f64,
+        /// What failed (`diverged: ...`, `the controller failed: ...`).
         what: String,
     },
-    /// The engine could not be built.
+    /// The engine could not be built (here: this build has no rapier engine).
     #[error("{}: variant '{variant}': {}", shown(file), Escaped(reason))]
-    Engine { file: PathBuf, variant: String, reason: String },
+    Engine {
+        /// The scene file.
+        file: PathBuf,
+        /// The variant.
+        variant: String,
+        /// Why.
+        reason: String,
+    },
+    /// The controller of a variant refused its parameters or the initial state.
+    #[error("{}: variant '{variant}': {}", shown(file), Escaped(&source.to_string()))]
+    Controller {
+        /// The scene file.
+        file: PathBuf,
+        /// The variant.
+        variant: String,
+        /// The parameter or state the controller refused, and why.
+        #[source]
+        source: crate::error::FieldError,
+    },
+    /// The rapier world of a variant could not be built (an obstacle or the arm refused).
+    #[cfg(feature = "rapier")]
+    #[error("{}: variant '{variant}': {}", shown(file), Escaped(&source.to_string()))]
+    Spawn {
+        /// The scene file.
+        file: PathBuf,
+        /// The variant.
+        variant: String,
+        /// Why the world could not be built.
+        #[source]
+        source: crate::engine::rapier::SpawnError,
+    },
+    /// The outputs could not be written.
     #[error("{0}")]
     Output(#[from] OutputError),
 }
@@ -146,10 +183,10 @@ fn feed(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summary: &
 
 /// The reference engine: `steps` RK4 steps and the final state; returns the limited steps.
 fn run_reference(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summary: &mut SummaryBuilder) -> Result<usize, RunError> {
-    let controller = Controller::new(scene.model.clone(), v.params.clone(), &scene.q0).map_err(|e| RunError::Engine {
+    let controller = Controller::new(scene.model.clone(), v.params.clone(), &scene.q0).map_err(|source| RunError::Controller {
         file: scene.path.clone(),
         variant: v.name.clone(),
-        reason: e.to_string(),
+        source,
     })?;
     let mut sim = ReferenceSimulator::new(controller, &scene.q0, &scene.qd0).map_err(|e| fault(scene, v, 0.0, describe(&e)))?;
     let dt = scene.scene.dt;
@@ -166,10 +203,10 @@ fn run_reference(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, s
 
 #[cfg(feature = "rapier")]
 fn run_rapier(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summary: &mut SummaryBuilder) -> Result<usize, RunError> {
-    let mut sim = rapier_sim(scene, &v.params).map_err(|e| RunError::Engine {
+    let mut sim = rapier_sim(scene, &v.params).map_err(|source| RunError::Spawn {
         file: scene.path.clone(),
         variant: v.name.clone(),
-        reason: e.to_string(),
+        source,
     })?;
     for _ in 0..scene.steps {
         sim.step();

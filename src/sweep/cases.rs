@@ -13,8 +13,11 @@ use serde::{Deserialize, Serialize};
 /// and the scene they make.
 #[derive(Clone, Debug)]
 pub struct Case {
+    /// Its index k in the campaign (< [`Campaign::len`]).
     pub index: usize,
+    /// The seed of its random draws, from the sweep's seed and k alone.
     pub seed: u64,
+    /// What it varies: (`cases.csv` column, value as written there).
     pub values: Vec<(String, String)>,
     /// The variants it runs (of its base scene, in the scene's order).
     pub variants: Vec<String>,
@@ -25,29 +28,42 @@ pub struct Case {
 /// One variant's row of a case.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CaseRow {
+    /// The variant's name.
     pub variant: String,
-    /// Energy made over any interval: the whole residual, the engine's part, the controller's
-    /// part [J] (none if the run failed).
+    /// Energy made over any interval by the whole residual [J] (none if the run failed).
     pub made: Option<f64>,
+    /// The same of the engine's part of the residual [J].
     pub made_engine: Option<f64>,
+    /// The same of the controller's part of the residual [J].
     pub made_controller: Option<f64>,
+    /// Lowest tank energy Σ S_t of the run [J] (none if the tank is off or the run failed).
     pub tank_min: Option<f64>,
+    /// Energy the tank owed but could not pay over the run [J].
     pub unpaid: Option<f64>,
+    /// ‖x₁ − x₁d‖ at the end of the run [m].
     pub final_primary_error: Option<f64>,
+    /// ‖x₂ − x₂d‖ at the end of the run [rad].
     pub final_null_error: Option<f64>,
     /// Why the run did not finish (empty if it did).
     pub fault: String,
+    /// Wall-clock time of the run [s].
     pub wall_seconds: f64,
 }
 
 /// What a case's file holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CaseResult {
+    /// The fingerprint [`Campaign::id`] of the sweep it belongs to.
     pub sweep_id: String,
+    /// The case's index k.
     pub index: usize,
+    /// The case's seed.
     pub seed: u64,
+    /// The name of its base scene (empty if its scene was refused).
     pub scene: String,
+    /// What it varies: (`cases.csv` column, value).
     pub values: Vec<(String, String)>,
+    /// One row per variant.
     pub rows: Vec<CaseRow>,
 }
 

@@ -25,18 +25,24 @@ pub use run::{Progress, SweepReport, merge, run, run_case_to_folder};
 /// `angle_unit` applies to joint angles only).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Param {
-    /// Amplitude and frequency of the sinusoidal variable stiffness of each level (a base
-    /// scene without one gets `Sinusoid(amplitude, omega: 5)`).
+    /// Amplitude of the primary level's sinusoidal variable stiffness [N/m] (a base scene
+    /// without one gets `Sinusoid(amplitude, omega: 5)`, as for the three below).
     PrimaryStiffnessAmplitude,
+    /// Angular frequency ω of the primary level's sinusoidal variable stiffness [rad/s].
     PrimaryStiffnessOmega,
+    /// Amplitude of the null-space level's sinusoidal variable stiffness [N m/rad].
     NullStiffnessAmplitude,
+    /// Angular frequency ω of the null-space level's sinusoidal variable stiffness [rad/s].
     NullStiffnessOmega,
-    /// Isotropic damping of each level.
+    /// Isotropic damping D₁ of the primary level [N s/m].
     PrimaryDamping,
+    /// Isotropic damping D₂ of the null-space level [N m s/rad].
     NullDamping,
     /// Both refill factors κ₁ = κ₂.
     Kappa,
+    /// The tank's upper energy S_max [J].
     SMax,
+    /// The tank's initial energy [J].
     TankInitial,
     /// The control period [s] (the duration is kept).
     Dt,
@@ -67,14 +73,29 @@ pub enum Vary {
     /// A fresh seed for the base scene's random push train in every case.
     PushSeed,
     /// A uniform random value in `[low, high]` in every case.
-    Uniform { param: Param, low: f64, high: f64 },
+    Uniform {
+        /// The parameter.
+        param: Param,
+        /// Lower end of the range.
+        low: f64,
+        /// Upper end of the range (≥ `low`).
+        high: f64,
+    },
     /// Every one of `values` (the cases are the product of the grids, times `samples`).
-    Grid { param: Param, values: Vec<f64> },
+    Grid {
+        /// The parameter.
+        param: Param,
+        /// Its values.
+        values: Vec<f64>,
+    },
     /// The pose of obstacle `obstacle`: each coordinate uniform in its `(low, high)` range
     /// (position [m], roll/pitch/yaw [rad], as a scene's obstacles have them).
     ObstaclePose {
+        /// Index of the obstacle in the base scene's `obstacles`.
         obstacle: usize,
+        /// `(low, high)` of each coordinate of the position [m].
         position: [(f64, f64); 3],
+        /// `(low, high)` of roll, pitch and yaw [rad] (default: all zero).
         #[serde(default)]
         rpy: [(f64, f64); 3],
     },
@@ -84,14 +105,20 @@ pub enum Vary {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
+    /// The sweep's name: ASCII letters, digits, `_` or `-`, at most
+    /// [`limits::MAX_SWEEP_NAME_CHARS`](crate::limits::MAX_SWEEP_NAME_CHARS) (it names the output
+    /// folder).
     pub name: String,
+    /// Free text.
     #[serde(default)]
     pub description: String,
     /// The base scenes, relative to the sweep file (more than one: a grid over them).
     pub scenes: Vec<PathBuf>,
     /// Random cases per grid point (and base scene).
     pub samples: usize,
+    /// The seed every case's random draws derive from (with the case's index).
     pub seed: u64,
+    /// What varies across the cases.
     #[serde(default)]
     pub vary: Vec<Vary>,
     /// The variants to run (default: every variant of the base scene).
@@ -106,17 +133,24 @@ pub struct Sweep {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}:{at}: {}{}", shown(file), if field.is_empty() { String::new() } else { format!("{field}: ") }, Escaped(reason))]
 pub struct SweepError {
+    /// The sweep file (or the base scene file, for its syntax errors).
     pub file: PathBuf,
+    /// Where in the file ([`Position::START`] when there is no location).
     pub at: Position,
+    /// The field path; empty for the sweep as a whole.
     pub field: String,
+    /// What is wrong.
     pub reason: String,
 }
 
 /// A sweep checked and its base scenes loaded, ready to make cases.
 #[derive(Clone, Debug)]
 pub struct Campaign {
+    /// The sweep file.
     pub path: PathBuf,
+    /// The sweep as written.
     pub sweep: Sweep,
+    /// Its base scenes, loaded and checked, in the order of `sweep.scenes`.
     pub scenes: Vec<LoadedScene>,
     /// A fingerprint of the sweep file and its base scenes' files: case files of another sweep
     /// are never mixed in.
@@ -131,6 +165,7 @@ impl Campaign {
         self.scenes.len() * self.grids.iter().map(|(_, v)| v.len()).product::<usize>() * self.sweep.samples
     }
 
+    /// True if the campaign has no case.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

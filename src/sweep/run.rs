@@ -15,21 +15,28 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// How far a campaign is: cases finished (run or found complete) of the cases to do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Progress {
+    /// Cases finished (run or found complete).
     pub done: usize,
+    /// Cases to do.
     pub total: usize,
 }
 
 /// What a campaign run did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepReport {
+    /// The campaign's output folder.
     pub dir: PathBuf,
-    /// Cases of the sweep, of this shard, run now, skipped as complete, and present in the
-    /// folder (complete).
+    /// Cases of the sweep.
     pub cases: usize,
+    /// Cases of this shard.
     pub shard_cases: usize,
+    /// Cases run now.
     pub ran: usize,
+    /// Cases skipped as already complete (for a merge: the case files copied).
     pub skipped: usize,
+    /// Complete cases present in the folder.
     pub present: usize,
+    /// Wall-clock time [s].
     pub wall_seconds: f64,
 }
 

@@ -11,32 +11,56 @@
 
 use super::{pose_of, to_glam, to_na};
 use crate::engine::scenery::ArmParams;
-use crate::error::FieldError;
-use crate::model::{Data, RobotModel};
+use crate::model::{Data, RobotModel, StateError};
 use nalgebra::{Matrix3xX, Vector3};
 use rapier3d_f64::prelude::*;
 use std::sync::Arc;
 
 /// Errors building an arm in the rapier world.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum ArmError {
+    /// Rapier did not insert (or no longer has) a joint of the multibody.
     #[error("rapier refused the multibody joint '{joint}'")]
-    Joint { joint: String },
+    Joint {
+        /// The model's joint (`root` for the fixed root joint).
+        joint: String,
+    },
+    /// The multibody rapier assembled has another number of degrees of freedom than the model.
     #[error("the multibody of the arm was not assembled ({got} degrees of freedom instead of {expected})")]
-    Assembly { got: usize, expected: usize },
+    Assembly {
+        /// Degrees of freedom of rapier's multibody.
+        got: usize,
+        /// Degrees of freedom of the model.
+        expected: usize,
+    },
+    /// An option of the arm ([`ArmParams`]) is out of range.
     #[error("{0}")]
     Field(#[from] crate::error::FieldError),
+    /// A joint state (`q0`, `qd0`, `q`, `qd`) does not fit the model.
+    #[error("{field}: {}", crate::text::Escaped(&source.to_string()))]
+    State {
+        /// The argument (`q0`, `qd0`, `q` or `qd`).
+        field: &'static str,
+        /// Why it does not fit.
+        #[source]
+        source: StateError,
+    },
 }
 
 /// The arm in a rapier world: its bodies, joints and colliders, and the model it was built
 /// from.
 #[derive(Clone, Debug)]
 pub struct RapierArm {
+    /// The model the arm was built from (and its controller uses).
     pub model: Arc<RobotModel>,
+    /// Position of the fixed base in the world [m].
     pub base: Vector3<f64>,
+    /// The fixed root body.
     pub root: RigidBodyHandle,
     /// One rigid body per model body.
     pub links: Vec<RigidBodyHandle>,
+    /// One multibody joint per model joint.
     pub joints: Vec<MultibodyJointHandle>,
     /// Each link collider and the model body it belongs to.
     pub colliders: Vec<(ColliderHandle, usize)>,
@@ -57,8 +81,8 @@ impl RapierArm {
         qd0: &[f64],
     ) -> Result<Self, ArmError> {
         options.validate()?;
-        model.check_vector("q0", q0).map_err(|e| FieldError::new("q0", e.to_string()))?;
-        model.check_vector("qd0", qd0).map_err(|e| FieldError::new("qd0", e.to_string()))?;
+        model.check_vector("q0", q0).map_err(|source| ArmError::State { field: "q0", source })?;
+        model.check_vector("qd0", qd0).map_err(|source| ArmError::State { field: "qd0", source })?;
         let n = model.nq();
         let base = Vector3::from(options.base);
         let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).build());
@@ -177,10 +201,10 @@ impl RapierArm {
 
     /// Sets the joint positions and velocities (forward kinematics and body poses updated).
     pub fn set_state(&self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), ArmError> {
-        self.model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
+        self.model.check_vector("q", q).map_err(|source| ArmError::State { field: "q", source })?;
         self.model
             .check_vector("qd", qd)
-            .map_err(|e| FieldError::new("qd", e.to_string()))?;
+            .map_err(|source| ArmError::State { field: "qd", source })?;
         let n = self.model.nq();
         let mut current = vec![0.0; n];
         let mut dummy = vec![0.0; n];
@@ -337,7 +361,10 @@ impl RapierArm {
 /// weighted by the force magnitudes (world), for where to draw the total.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ContactSum {
+    /// Total contact force on the arm, world frame [N].
     pub force: Vector3<f64>,
+    /// Σ of the contact points weighted by their force magnitudes, world frame [N·m].
     pub weighted_point: Vector3<f64>,
+    /// Σ of the force magnitudes [N]; `weighted_point / weight` is the mean contact point.
     pub weight: f64,
 }

@@ -59,7 +59,9 @@ impl Obstacle {
 /// An obstacle in the world: its collider and, for a kinematic one, its body.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ObstacleHandle {
+    /// The obstacle's collider.
     pub collider: ColliderHandle,
+    /// Its kinematic body; `None` for a fixed obstacle (a collider without a body).
     pub body: Option<RigidBodyHandle>,
 }
 
