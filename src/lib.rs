@@ -61,7 +61,7 @@ pub use report::figure::{FigureError, register_font};
 pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
 
 // Scenes and their runner.
-pub use scene::run::{RunError, run as run_scene, run_info, run_to_folder as run_scene_to_folder, simulate};
+pub use scene::run::{RunError, run as run_scene, run_info, run_to_folder as run_scene_to_folder, run_to_folder_with_progress as run_scene_to_folder_with_progress, simulate};
 pub use scene::{
     AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind, TankOverride, Variant,
     VariantSpec,

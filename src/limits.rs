@@ -86,6 +86,9 @@ pub const MAX_SWEEP_SCENES: usize = 64;
 pub const MAX_SWEEP_COLUMNS: usize = 4096;
 /// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) [bytes].
 pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
+/// Largest damping added at a singularity, relative to the mean eigenvalue of the task's Gram
+/// matrix (`singularity.max_damping`; the default is 0.01).
+pub const MAX_SINGULARITY_DAMPING: f64 = 1.0;
 /// Largest angle given as roll, pitch, yaw or a phase [rad].
 pub const MAX_ANGLE: f64 = 1e3;
 
@@ -170,6 +173,7 @@ pub fn table() -> Vec<Bound> {
             format!("{} MiB each", MAX_CAMPAIGN_FILE_BYTES >> 20),
         ),
         b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
+        b("singularity damping (relative)", format!("0 to {MAX_SINGULARITY_DAMPING}")),
     ]
 }
 

@@ -4,7 +4,7 @@
 use super::println;
 use passive_impedance::paper_claims;
 use passive_impedance::{OutputWriter, RunSink, SceneRun, Summary, VariantInfo};
-use passive_impedance::{run_info, run_scene_to_folder as run_to_folder};
+use passive_impedance::{run_info, run_scene_to_folder_with_progress};
 use passive_impedance::{LoadedScene, Scene};
 use std::path::{Path, PathBuf};
 
@@ -45,12 +45,69 @@ fn print_summaries(loaded: &LoadedScene, dir: &Path, summaries: &[Summary]) {
 
 pub fn run(args: &RunArgs) -> Result<Vec<Summary>, String> {
     let loaded = Scene::load(&args.scene).map_err(|e| e.to_string())?;
-    let (dir, summaries) = run_to_folder(&loaded, &args.out, args.keep_partial).map_err(|e| e.to_string())?;
+    let total = (run_info(&loaded).samples * loaded.variants.len()) as u64;
+    let mut progress = RunProgress::new(total);
+    let result = run_scene_to_folder_with_progress(&loaded, &args.out, args.keep_partial, &mut |done| progress.update(done));
+    progress.finish();
+    let (dir, summaries) = result.map_err(|e| e.to_string())?;
     print_summaries(&loaded, &dir, &summaries);
     Ok(summaries)
 }
 
 /// Finds a file shipped with the crate: relative to the current folder, else to the crate.
+/// Progress of a run that lasts more than about a second: a bar with rate and ETA on a
+/// terminal, a plain line at every tenth otherwise (standard error, so standard output keeps the
+/// summaries).
+struct RunProgress {
+    total: u64,
+    started: std::time::Instant,
+    bar: Option<indicatif::ProgressBar>,
+    tenths: u64,
+}
+
+impl RunProgress {
+    fn new(total: u64) -> Self {
+        Self {
+            total: total.max(1),
+            started: std::time::Instant::now(),
+            bar: None,
+            tenths: 0,
+        }
+    }
+
+    fn update(&mut self, done: u64) {
+        if self.started.elapsed().as_secs_f64() < 1.0 {
+            return;
+        }
+        use std::io::IsTerminal;
+        if std::io::stderr().is_terminal() {
+            let total = self.total;
+            let bar = self.bar.get_or_insert_with(|| {
+                let b = indicatif::ProgressBar::new(total);
+                if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} periods, {per_sec}, ETA {eta}") {
+                    b.set_style(style);
+                }
+                b
+            });
+            bar.set_position(done);
+        } else {
+            let tenth = done * 10 / self.total;
+            if tenth > self.tenths {
+                self.tenths = tenth;
+                let s = self.started.elapsed().as_secs_f64();
+                let eta = s * (self.total - done.min(self.total)) as f64 / done as f64;
+                eprintln!("run: {}0 % of {} periods, {s:.0} s, ETA {eta:.0} s", tenth, self.total);
+            }
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+    }
+}
+
 fn shipped(rel: &str) -> PathBuf {
     let here = PathBuf::from(rel);
     if here.exists() {

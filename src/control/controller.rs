@@ -533,6 +533,7 @@ impl Controller {
         if !(dt.is_finite() && dt > 0.0 && dt <= MAX_CONTROL_DT) {
             return Err(ControlError::TimeStep { dt });
         }
+        self.params.validate_against_dt(dt)?;
         check_time(t)?;
         check_state(&self.model, q, qd)?;
         let s = &mut self.scratch;
@@ -640,6 +641,7 @@ impl Controller {
         check_time(t)?;
         check_state(&self.model, q, qd)?;
         check_controller_state(&self.model, &self.params.tank, state, false)?;
+        check_scales(&scales)?;
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
         let task = TaskRefs {
@@ -674,13 +676,30 @@ impl Controller {
 
     /// Plant acceleration at the last evaluated state under the controller's torque plus
     /// `tau_ext`: `q̈ = M⁻¹ (τ + τ_ext − C q̇ − g)` (reuses the factorised M).
-    pub fn plant_acceleration(&mut self, tau_ext: Option<&[f64]>, qdd: &mut DVector<f64>) {
+    pub fn plant_acceleration(&mut self, tau_ext: Option<&[f64]>, qdd: &mut DVector<f64>) -> Result<(), ControlError> {
+        let n = self.model.nq();
+        for (what, got) in [("tau_ext", tau_ext.map_or(n, |t| t.len())), ("qdd", qdd.len())] {
+            if got != n {
+                return Err(ControlError::Length { what, expected: n, got });
+            }
+        }
         let sh = &self.scratch.shared;
         for i in 0..qdd.len() {
             qdd[i] = self.diag.torque[i] - sh.data.nonlinear_effects[i] + tau_ext.map_or(0.0, |t| t[i]);
         }
         cholesky_solve_matrix(&sh.chol_m, qdd);
+        Ok(())
     }
+}
+
+/// Flow scales of an evaluation: each in [0, 1] (a valve can only close a flow).
+fn check_scales(scales: &FlowScales) -> Result<(), ControlError> {
+    for &x in scales.fill.iter().chain(&scales.drain) {
+        if !(0.0..=1.0).contains(&x) {
+            return Err(FieldError::new("scales", format!("{} is not a flow scale in [0, 1]", crate::text::num(x))).into());
+        }
+    }
+    Ok(())
 }
 
 fn check_time(t: f64) -> Result<(), ControlError> {
@@ -756,6 +775,7 @@ fn check_controller_state(model: &RobotModel, tank: &TankParams, st: &Controller
             reason: format!("the {what} is not finite"),
         });
     }
+    check_state_bounds(model, st, in_range)?;
     if in_range && tank.enabled {
         for &e in &st.tank.energy[..tank.count()] {
             if !(tank.s_min..=tank.s_max).contains(&e) {
@@ -764,6 +784,41 @@ fn check_controller_state(model: &RobotModel, tank: &TankParams, st: &Controller
                 });
             }
         }
+    }
+    Ok(())
+}
+
+/// The bounds of a controller state given by a caller: x̂₂ and the internal joint target within
+/// the joints' limits ± [`JOINT_LIMIT_MARGIN`] (as a measured q) when `strict` (a state to
+/// restore), else within ±[`MAX_JOINT_POSITION`] (an evaluation's trial state), the internal primary target
+/// within ±[`crate::limits::MAX_POSITION`], energies within ±[`crate::limits::MAX_ENERGY`] and
+/// the unpaid energy ≥ 0, the held torque within ±[`crate::limits::MAX_GAIN`].
+fn check_state_bounds(model: &RobotModel, st: &ControllerState, strict: bool) -> Result<(), ControlError> {
+    use crate::limits::{MAX_ENERGY, MAX_GAIN, MAX_POSITION};
+    let bad = |reason: String| Err(ControlError::State { reason });
+    for (what, v) in [("x̂₂", &st.null_state), ("internal null-space target", &st.null_target)] {
+        for (i, (j, &x)) in model.joints().iter().zip(v.iter()).enumerate() {
+            let (lower, upper) = if strict {
+                ((j.limits.lower - JOINT_LIMIT_MARGIN).max(-MAX_JOINT_POSITION), (j.limits.upper + JOINT_LIMIT_MARGIN).min(MAX_JOINT_POSITION))
+            } else {
+                (-MAX_JOINT_POSITION, MAX_JOINT_POSITION)
+            };
+            if !(lower..=upper).contains(&x) {
+                return bad(format!("{what}[{i}] = {x:e} is outside [{lower:e}, {upper:e}]"));
+            }
+        }
+    }
+    if st.primary_target.iter().any(|x| x.abs() > MAX_POSITION) {
+        return bad(format!("the internal primary target is beyond ±{MAX_POSITION} m"));
+    }
+    if st.applied_torque.iter().any(|x| x.abs() > MAX_GAIN) {
+        return bad(format!("the applied torque is beyond ±{MAX_GAIN:e}"));
+    }
+    if !(0.0..=MAX_ENERGY).contains(&st.unpaid_energy) {
+        return bad(format!("the unpaid energy {:e} J is not in [0, {MAX_ENERGY:e}] J", st.unpaid_energy));
+    }
+    if st.saturation_energy.abs() > MAX_ENERGY || st.tank.energy.iter().any(|e| e.abs() > MAX_ENERGY) {
+        return bad(format!("an energy is beyond ±{MAX_ENERGY:e} J"));
     }
     Ok(())
 }

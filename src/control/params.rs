@@ -395,6 +395,13 @@ fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), FieldEr
                 format!("the total stiffness of axis {i} would reach {low:.3} < 0"),
             ));
         }
+        let high = c + (kmin * wi).max(kmax * wi);
+        if high > crate::limits::MAX_GAIN {
+            return Err(err(
+                format!("{field}.variable"),
+                format!("the total stiffness of axis {i} would reach {high:e}, beyond the limit of {:e}", crate::limits::MAX_GAIN),
+            ));
+        }
     }
     Ok(())
 }
@@ -456,9 +463,7 @@ impl ControllerParams {
         if !(s.threshold > 0.0 && s.threshold <= 1.0) {
             return Err(err("singularity.threshold", format!("{} is not in (0, 1]", s.threshold)));
         }
-        if !(s.max_damping.is_finite() && s.max_damping >= 0.0) {
-            return Err(err("singularity.max_damping", format!("{} must be ≥ 0", s.max_damping)));
-        }
+        crate::error::check_range("singularity.max_damping", s.max_damping, 0.0, crate::limits::MAX_SINGULARITY_DAMPING, "")?;
         self.limits.validate(n)?;
         self.validate_observer()
     }
@@ -586,6 +591,30 @@ impl ControllerParams {
             tr.validate(n).map_err(|e| e.within("null_space.trajectory"))?;
         }
         check_rate("null_space.target_gain", ns.target_gain)
+    }
+
+    /// The first-order gains a control period `dt` must resolve: ρ·dt ≤
+    /// [`crate::limits::MAX_GAIN_TIMES_DT`] for the drift, target and observer gains (an explicit
+    /// step is unstable beyond about 2).
+    pub fn validate_against_dt(&self, dt: f64) -> Result<(), FieldError> {
+        use crate::limits::MAX_GAIN_TIMES_DT;
+        for (field, gain) in [
+            ("null_space.drift_gain", Some(self.null_space.drift_gain)),
+            ("primary.target_gain", Some(self.primary.target_gain)),
+            ("null_space.target_gain", Some(self.null_space.target_gain)),
+            ("observer_gain", self.observer_gain),
+        ] {
+            if let Some(k) = gain.filter(|k| k * dt > MAX_GAIN_TIMES_DT) {
+                return Err(err(
+                    field,
+                    format!(
+                        "{k} 1/s times dt = {dt} s is {}, more than {MAX_GAIN_TIMES_DT}: the control period cannot resolve it",
+                        k * dt
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// True if either level's target moves (a trajectory).

@@ -112,7 +112,7 @@ impl Profile {
             Profile::Sinusoid { amplitude, omega, phase } => {
                 within("amplitude", *amplitude, MAX_GAIN)?;
                 within("omega", *omega, MAX_RATE)?;
-                within("phase", *phase, MAX_TIME)
+                within("phase", *phase, crate::limits::MAX_ANGLE)
             }
             Profile::RaisedCosineRamp { final_value, t_min, t_max } => {
                 within("final_value", *final_value, MAX_GAIN)?;

@@ -402,8 +402,8 @@ impl RobotModel {
         for (j, b) in joints.iter().zip(&bodies) {
             check_inertia(b).map_err(|(field, reason)| bad("link", &j.name, field, reason))?;
         }
-        if !gravity.iter().all(|g| g.is_finite()) {
-            return Err(bad("robot", &name, "gravity", "not finite".into()));
+        if !gravity.iter().all(|g| g.is_finite() && g.abs() <= 1e3) {
+            return Err(bad("robot", &name, "gravity", "not finite within ±1000 m/s²".into()));
         }
         let tip_idx = frames.iter().position(|f| f.name == tip).ok_or_else(|| ModelError::UnknownFrame {
             file: file.into(),
@@ -413,6 +413,9 @@ impl RobotModel {
         })?;
         if frames.iter().any(|f| f.body.is_some_and(|b| b >= joints.len())) {
             return Err(bad("robot", &name, "frames", "a frame refers to a body that does not exist".into()));
+        }
+        for f in &frames {
+            check_placement(&f.placement).map_err(|r| bad("frame", &f.name, "placement", r))?;
         }
         Ok(Self {
             name,
@@ -498,9 +501,19 @@ impl RobotModel {
     }
 
     /// The same model under another gravity vector (world frame, m/s²).
-    pub fn with_gravity(mut self, gravity: Vector3<f64>) -> Self {
+    pub fn with_gravity(mut self, gravity: Vector3<f64>) -> Result<Self, ModelError> {
+        if let Some(&g) = gravity.iter().find(|g| !(g.is_finite() && g.abs() <= 1e3)) {
+            return Err(ModelError::Invalid {
+                file: "<code>".into(),
+                at: Position::START,
+                element: "robot",
+                name: self.name.clone(),
+                field: "gravity",
+                reason: format!("{} is not a finite number within ±1000 m/s²", crate::text::num(g)),
+            });
+        }
         self.gravity = gravity;
-        self
+        Ok(self)
     }
 
     /// The same model with another tip frame.
@@ -607,18 +620,28 @@ pub enum StateError {
 
 /// Checks a joint's numbers; returns the field and the reason.
 fn check_joint(j: &Joint) -> Result<(), (&'static str, String)> {
-    if !j.axis.iter().all(|a| a.is_finite()) {
-        return Err(("axis", "the axis is zero or not finite".into()));
+    if !(j.axis.iter().all(|a| a.is_finite()) && (j.axis.norm() - 1.0).abs() <= 1e-9) {
+        return Err(("axis", format!("the axis has norm {}: it must be a finite unit vector", j.axis.norm())));
     }
-    if !j.origin.translation.vector.iter().all(|a| a.is_finite()) || !j.origin.rotation.coords.iter().all(|a| a.is_finite()) {
-        return Err(("origin", "not finite".into()));
-    }
+    check_placement(&j.origin).map_err(|r| ("origin", r))?;
     let l = &j.limits;
-    if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper {
-        return Err(("limit", format!("lower {} is above upper {}", l.lower, l.upper)));
+    if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper || l.lower == f64::INFINITY || l.upper == f64::NEG_INFINITY {
+        return Err(("limit", format!("lower {} and upper {} are not a range of positions", l.lower, l.upper)));
     }
     if l.velocity.is_nan() || l.velocity < 0.0 || l.effort.is_nan() || l.effort < 0.0 {
         return Err(("limit", "velocity and effort limits must be ≥ 0".into()));
+    }
+    Ok(())
+}
+
+/// A placement given in code: finite, and its rotation a unit quaternion (to 1e-9).
+fn check_placement(p: &Isometry3<f64>) -> Result<(), String> {
+    let q = p.rotation.quaternion();
+    if !p.translation.vector.iter().chain(q.coords.iter()).all(|a| a.is_finite()) {
+        return Err("not finite".into());
+    }
+    if (q.norm() - 1.0).abs() > 1e-9 {
+        return Err(format!("the rotation's quaternion has norm {}, not 1", q.norm()));
     }
     Ok(())
 }

@@ -134,8 +134,50 @@ pub fn simulate(scene: &LoadedScene) -> Result<SceneRun, RunError> {
 /// with `keep_partial`, a faulted run still writes what it had, marked `PARTIAL`, before
 /// returning the fault. Returns the folder and the summaries.
 pub fn run_to_folder(scene: &LoadedScene, out: &Path, keep_partial: bool) -> Result<(PathBuf, Vec<Summary>), RunError> {
+    run_to_folder_with_progress(scene, out, keep_partial, &mut |_| {})
+}
+
+/// A sink that counts the samples it forwards (for a progress display).
+struct Counting<'a> {
+    inner: &'a mut OutputWriter,
+    done: u64,
+    progress: &'a mut dyn FnMut(u64),
+}
+
+impl RunSink for Counting<'_> {
+    fn begin_variant(&mut self, variant: &VariantInfo) -> std::io::Result<()> {
+        self.inner.begin_variant(variant)
+    }
+    fn sample(&mut self, s: &crate::engine::Sample) -> std::io::Result<()> {
+        self.done += 1;
+        if self.done % 1024 == 0 {
+            (self.progress)(self.done);
+        }
+        self.inner.sample(s)
+    }
+    fn end_variant(&mut self, summary: &Summary) -> std::io::Result<()> {
+        self.inner.end_variant(summary)
+    }
+}
+
+/// [`run_to_folder`], calling `progress` with the number of samples written so far (every 1024
+/// samples; the total is the scene's periods times its variants).
+pub fn run_to_folder_with_progress(
+    scene: &LoadedScene,
+    out: &Path,
+    keep_partial: bool,
+    progress: &mut dyn FnMut(u64),
+) -> Result<(PathBuf, Vec<Summary>), RunError> {
     let mut writer = OutputWriter::new(run_info(scene), out)?;
-    match run(scene, &mut writer) {
+    let result = run(
+        scene,
+        &mut Counting {
+            inner: &mut writer,
+            done: 0,
+            progress,
+        },
+    );
+    match result {
         Ok(summaries) => Ok((writer.finish(None)?, summaries)),
         Err(fault @ RunError::Fault { .. }) if keep_partial => {
             writer.finish(Some(&fault.to_string()))?;

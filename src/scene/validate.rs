@@ -96,8 +96,9 @@ fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotMode
             let file = base.join(urdf);
             let m = RobotModel::from_urdf_file(&file, tip).map_err(|e| loc.error("robot", e.to_string(), SceneErrorKind::Robot))?;
             match gravity {
-                Some(g) if g.iter().all(|x| x.is_finite() && x.abs() <= 1e3) => Ok(m.with_gravity((*g).into())),
-                Some(_) => Err(loc.invalid("robot.gravity", "must be finite, each component within ±1000 m/s²")),
+                Some(g) => m
+                    .with_gravity((*g).into())
+                    .map_err(|_| loc.invalid("robot.gravity", "must be finite, each component within ±1000 m/s²")),
                 None => Ok(m),
             }
         }
@@ -107,23 +108,7 @@ fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotMode
 /// The first-order gains a control period must resolve: ρ·dt ≤ [`MAX_GAIN_TIMES_DT`] (an
 /// explicit step is unstable beyond about 2).
 fn check_gains_against_dt(loc: &Locator, p: &crate::control::ControllerParams, dt: f64) -> Result<(), SceneError> {
-    for (field, gain) in [
-        ("controller.null_space.drift_gain", Some(p.null_space.drift_gain)),
-        ("controller.primary.target_gain", Some(p.primary.target_gain)),
-        ("controller.null_space.target_gain", Some(p.null_space.target_gain)),
-        ("controller.observer_gain", p.observer_gain),
-    ] {
-        if let Some(k) = gain.filter(|k| k * dt > MAX_GAIN_TIMES_DT) {
-            return Err(loc.invalid(
-                field,
-                format!(
-                    "{k} 1/s times dt = {dt} s is {}, more than {MAX_GAIN_TIMES_DT}: the control period cannot resolve it",
-                    k * dt
-                ),
-            ));
-        }
-    }
-    Ok(())
+    p.validate_against_dt(dt).map_err(|e| loc.nested("controller", e))
 }
 
 /// dt in range and 1 ≤ duration/dt ≤ MAX_STEPS; returns the number of control periods.

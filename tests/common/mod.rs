@@ -66,6 +66,7 @@ pub fn planar_4r_urdf() -> RobotModel {
     RobotModel::from_urdf_file(fixtures_dir().join("planar_4r.urdf"), "ee")
         .unwrap()
         .with_gravity(nalgebra::Vector3::new(0.0, -9.81, 0.0))
+        .unwrap()
 }
 
 /// A serial arm of `n` revolute joints (axes alternating z, y, x), 0.15 m links of 1 kg: a
