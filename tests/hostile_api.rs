@@ -375,12 +375,20 @@ fn refused_unchanged(what: &str, build: impl Fn() -> Controller, call: impl FnOn
         Ok(()) => panic!("{what}: accepted (it must be refused with an Err)"),
         Err(e) => eprintln!("{what}: refused: {e}"),
     }
-    assert_same_bits(&format!("{what}: the controller right after the refused call"), &snapshot(&a), &before);
+    assert_same_bits(
+        &format!("{what}: the controller right after the refused call"),
+        &snapshot(&a),
+        &before,
+    );
     history(&mut a, 10..20, &mut ha);
     let mut b = build();
     let mut hb = Vec::new();
     history(&mut b, 0..20, &mut hb);
-    assert_same_bits(&format!("{what}: the history with the refused call against the history alone"), &ha, &hb);
+    assert_same_bits(
+        &format!("{what}: the history with the refused call against the history alone"),
+        &ha,
+        &hb,
+    );
 }
 
 /// Controller::new with the benign parameters changed by `f` must refuse them.
@@ -514,7 +522,8 @@ fn plant_acceleration_refused(what: &str, tau_ext: Option<Vec<f64>>, out_len: us
     }
 }
 
-/// The parts of the planar nR arm (the built-in 4R's for n = 4).
+/// The parts of the planar nR arm (the built-in 4R's for n = 4, with the URDF's ±6.2832 rad).
+#[allow(clippy::approx_constant)]
 fn planar_parts(n: usize) -> (Vec<Joint>, Vec<Inertia>, Vec<Frame>) {
     let link = 0.5;
     let mut joints = Vec::new();
@@ -630,17 +639,17 @@ fn good_push() -> ResolvedPush {
 }
 
 fn sim_bits(s: &RapierSim, arm: usize) -> Vec<f64> {
-    let a = &s.arms[arm];
+    let a = &s.arms()[arm];
     let mut v = Vec::new();
-    push_v(&mut v, &a.sample.q);
-    push_v(&mut v, &a.sample.qd);
-    push_v(&mut v, &a.torque);
-    push_diag(&a.sample.control, &mut v);
+    push_v(&mut v, &a.sample().q);
+    push_v(&mut v, &a.sample().qd);
+    push_v(&mut v, a.torque());
+    push_diag(&a.sample().control, &mut v);
     v
 }
 
 fn sim_counts(s: &RapierSim) -> (usize, usize) {
-    (s.world.bodies.len(), s.world.colliders.len())
+    (s.world().bodies.len(), s.world().colliders.len())
 }
 
 /// add_arm with a hostile spec next to a valid arm: `Err`, nothing built, and the valid arm
@@ -655,14 +664,18 @@ fn add_arm_refused(what: &str, f: impl FnOnce(&mut ArmSpec)) {
         Ok(i) => panic!("{what}: add_arm accepted it (arm {i})"),
         Err(e) => eprintln!("{what}: refused: {e}"),
     }
-    assert_eq!(s.arms.len(), 1, "{what}: an arm was added");
+    assert_eq!(s.arms().len(), 1, "{what}: an arm was added");
     assert_eq!(sim_counts(&s), counts, "{what}: (bodies, colliders) of the world changed");
     let mut alone = sim();
     alone.add_arm(arm_spec([0.0; 3])).unwrap();
     for k in 0..20 {
         s.step();
         alone.step();
-        assert_same_bits(&format!("{what}: the valid arm at period {k}"), &sim_bits(&s, 0), &sim_bits(&alone, 0));
+        assert_same_bits(
+            &format!("{what}: the valid arm at period {k}"),
+            &sim_bits(&s, 0),
+            &sim_bits(&alone, 0),
+        );
     }
     assert_finite(what, &sim_bits(&s, 0));
 }
@@ -684,7 +697,11 @@ fn sim_field_not_applied(what: &str, f: impl FnOnce(&mut RapierSim)) {
         alone.step();
     }
     assert_finite(&format!("{what}: the arm"), &sim_bits(&s, 0));
-    assert_same_bits(&format!("{what}: the arm against the same arm without the value"), &sim_bits(&s, 0), &sim_bits(&alone, 0));
+    assert_same_bits(
+        &format!("{what}: the arm against the same arm without the value"),
+        &sim_bits(&s, 0),
+        &sim_bits(&alone, 0),
+    );
 }
 
 fn add_obstacle_refused(what: &str, o: Obstacle) {
@@ -695,7 +712,7 @@ fn add_obstacle_refused(what: &str, o: Obstacle) {
         Ok(i) => panic!("{what}: add_obstacle accepted it (obstacle {i})"),
         Err(e) => eprintln!("{what}: refused: {e}"),
     }
-    assert!(s.obstacles.is_empty(), "{what}: an obstacle was added");
+    assert!(s.obstacles().is_empty(), "{what}: an obstacle was added");
     assert_eq!(sim_counts(&s), counts, "{what}: (bodies, colliders) of the world changed");
     for _ in 0..10 {
         s.step();
@@ -837,10 +854,8 @@ fn assert_arm_sane(w: &World, e: Entity, what: &str) {
     push_v(&mut v, &s.q);
     push_v(&mut v, &s.qd);
     assert_finite(&format!("{what}: the arm's joint state"), &v);
-    if let Some(sample) = w.get::<ArmSample>(e) {
-        if let Some(bad) = sample.0.first_non_finite() {
-            panic!("{what}: the arm's sample: {bad}");
-        }
+    if let Some(bad) = w.get::<ArmSample>(e).and_then(|s| s.0.first_non_finite()) {
+        panic!("{what}: the arm's sample: {bad}");
     }
     let model = w.get::<Arm>(e).unwrap().model.clone();
     if s.q.len() == model.nq() && s.qd.len() == model.nq() {
@@ -863,11 +878,7 @@ fn force_fault(w: &mut World, e: Entity) {
 /// Two arms; `at_spawn` edits the first one's entity before the first period, `later` after 10
 /// periods; with `fault`, both harnesses' first arm is put under its fault reaction after 15
 /// periods. Returns the edited harness and the reference (no edits), and the arms.
-fn two_arm_runs(
-    at_spawn: impl Fn(&mut World, Entity),
-    later: impl Fn(&mut World, Entity),
-    fault: bool,
-) -> (Harness, Harness, [Entity; 2]) {
+fn two_arm_runs(at_spawn: impl Fn(&mut World, Entity), later: impl Fn(&mut World, Entity), fault: bool) -> (Harness, Harness, [Entity; 2]) {
     let mut a = Harness::new(plugin_config());
     let mut b = Harness::new(plugin_config());
     let arms = [a.spawn_arm(BASES[0]), a.spawn_arm(BASES[1])];
@@ -897,6 +908,21 @@ fn plugin_refused(what: &str, at_spawn: impl Fn(&mut World, Entity), later: impl
 /// With `must_run`, the arm must also not be faulted by the refused value: it keeps running.
 fn plugin_refused_with(what: &str, at_spawn: impl Fn(&mut World, Entity), later: impl Fn(&mut World, Entity), fault: bool, must_run: bool) {
     let (a, b, arms) = two_arm_runs(at_spawn, later, fault);
+    if a.world().get::<ArmSpawnFailed>(arms[0]).is_some() {
+        // Refused at spawn: the arm is not built at all, which never applies the value either.
+        a.assert_message(Some(arms[0]), what);
+        assert!(
+            a.world().get::<RapierMultibody>(arms[0]).is_none(),
+            "{what}: the arm failed to spawn but was built"
+        );
+        assert_arm_sane(a.world(), arms[1], &format!("{what}: the other arm"));
+        assert_same_bits(
+            &format!("{what}: the other arm against the run without the value"),
+            &arm_bits(a.world(), arms[1]),
+            &arm_bits(b.world(), arms[1]),
+        );
+        return;
+    }
     if must_run && let Some(f) = a.world().get::<ArmFaulted>(arms[0]) {
         panic!("{what}: the arm was faulted ({}) instead of refusing the value and running on", f.0);
     }
@@ -960,7 +986,11 @@ fn plugin_refused_running(what: &str, later: impl Fn(&mut World, Entity)) {
 fn config_refused_at_start(what: &str, fixed: bool, f: fn(&mut PassiveImpedanceParams)) {
     let mut config = plugin_config();
     f(&mut config);
-    let mut h = if fixed { Harness::fixed(config.clone()) } else { Harness::new(config.clone()) };
+    let mut h = if fixed {
+        Harness::fixed(config.clone())
+    } else {
+        Harness::new(config.clone())
+    };
     let arm = h.spawn_arm(BASES[0]);
     h.run(20);
     h.assert_message(None, what);
@@ -1022,7 +1052,10 @@ fn obstacle_refused(what: &str, collider: Obstacle, pose: Option<Isometry3<f64>>
     b.run(10);
     assert!(a.world().get::<ObstacleBody>(o).is_none(), "{what}: the obstacle was built");
     assert_eq!(a.counts(), counts, "{what}: (bodies, colliders) of the rapier world changed");
-    assert!(a.world().get::<ObstacleFailed>(o).is_some(), "{what}: the obstacle has no ObstacleFailed");
+    assert!(
+        a.world().get::<ObstacleFailed>(o).is_some(),
+        "{what}: the obstacle has no ObstacleFailed"
+    );
     a.assert_message(Some(o), what);
     assert_arm_sane(a.world(), arm, what);
     assert_same_bits(&format!("{what}: the arm"), &arm_bits(a.world(), arm), &arm_bits(b.world(), arm));
@@ -1033,11 +1066,24 @@ fn obstacle_pose_refused(what: &str, pose: Isometry3<f64>) {
     let mut h = Harness::new(plugin_config());
     let arm = h.spawn_arm(BASES[0]);
     let start = Isometry3::translation(3.0, 3.0, 0.0);
-    let o = h.world_mut().spawn((ObstacleCollider(ball(0.05, [0.0; 3])), ObstaclePose(start))).id();
+    let o = h
+        .world_mut()
+        .spawn((ObstacleCollider(ball(0.05, [0.0; 3])), ObstaclePose(start)))
+        .id();
     h.run(5);
     let body = *h.world().get::<ObstacleBody>(o).expect("the valid obstacle is built");
     let rb = body.handle.body.expect("a kinematic obstacle has a body");
-    let position = |h: &Harness| format!("{:?}", h.world().resource::<RapierWorld>().0.bodies.get(rb).map(|b| format!("{:?}", b.position())));
+    let position = |h: &Harness| {
+        format!(
+            "{:?}",
+            h.world()
+                .resource::<RapierWorld>()
+                .0
+                .bodies
+                .get(rb)
+                .map(|b| format!("{:?}", b.position()))
+        )
+    };
     let before = position(&h);
     h.world_mut().get_mut::<ObstaclePose>(o).unwrap().0 = pose;
     h.run(5);
@@ -1083,11 +1129,18 @@ fn arm_spawn_refused(what: &str, f: impl Fn(&mut EntityWorldMut)) {
     let bad = e.id();
     a.run(10);
     b.run(10);
-    assert!(a.world().get::<ArmSpawnFailed>(bad).is_some(), "{what}: the arm has no ArmSpawnFailed");
+    assert!(
+        a.world().get::<ArmSpawnFailed>(bad).is_some(),
+        "{what}: the arm has no ArmSpawnFailed"
+    );
     assert!(a.world().get::<RapierMultibody>(bad).is_none(), "{what}: the arm was built");
     assert_eq!(a.counts(), counts, "{what}: (bodies, colliders) of the rapier world changed");
     a.assert_message(Some(bad), what);
-    assert_same_bits(&format!("{what}: the other arm"), &arm_bits(a.world(), good), &arm_bits(b.world(), good));
+    assert_same_bits(
+        &format!("{what}: the other arm"),
+        &arm_bits(a.world(), good),
+        &arm_bits(b.world(), good),
+    );
 }
 
 /// JointState replaced by the app with vectors of the wrong length: no panic, the other arm
@@ -1104,7 +1157,11 @@ fn joint_state_replaced(what: &str, n: usize) {
         false,
     );
     assert_arm_sane(a.world(), arms[0], what);
-    assert_same_bits(&format!("{what}: the other arm"), &arm_bits(a.world(), arms[1]), &arm_bits(b.world(), arms[1]));
+    assert_same_bits(
+        &format!("{what}: the other arm"),
+        &arm_bits(a.world(), arms[1]),
+        &arm_bits(b.world(), arms[1]),
+    );
 }
 
 // ------------------------------------------------------------------------------------------
@@ -1116,21 +1173,38 @@ fn cases() -> Vec<(&'static str, fn())> {
     let mut c = |name: &'static str, f: fn()| v.push((name, f));
 
     // --- Controller::new with bad parameters ---------------------------------------------
-    c("new_primary_stiffness_nan", || new_refused("K1 NaN", |p| p.primary.stiffness.constant = Gain::Isotropic(f64::NAN)));
-    c("new_primary_stiffness_inf", || new_refused("K1 inf", |p| p.primary.stiffness.constant = Gain::Isotropic(f64::INFINITY)));
-    c("new_primary_stiffness_negative", || new_refused("K1 < 0", |p| p.primary.stiffness.constant = Gain::Isotropic(-100.0)));
-    c("new_primary_stiffness_1e300", || new_refused("K1 1e300", |p| p.primary.stiffness.constant = Gain::Isotropic(1e300)));
-    c("new_null_stiffness_nan", || new_refused("K2 NaN", |p| p.null_space.stiffness.constant = Gain::Diagonal(vec![20.0, f64::NAN, 20.0, 20.0])));
-    c("new_null_stiffness_negative", || new_refused("K2 < 0", |p| p.null_space.stiffness.constant = Gain::Isotropic(-1.0)));
-    c("new_primary_damping_nan", || new_refused("D1 NaN", |p| p.primary.damping = Gain::Isotropic(f64::NAN)));
-    c("new_primary_damping_negative", || new_refused("D1 < 0", |p| p.primary.damping = Gain::Isotropic(-5.0)));
-    c("new_null_damping_1e300", || new_refused("D2 1e300", |p| p.null_space.damping = Gain::Isotropic(1e300)));
+    c("new_primary_stiffness_nan", || {
+        new_refused("K1 NaN", |p| p.primary.stiffness.constant = Gain::Isotropic(f64::NAN))
+    });
+    c("new_primary_stiffness_inf", || {
+        new_refused("K1 inf", |p| p.primary.stiffness.constant = Gain::Isotropic(f64::INFINITY))
+    });
+    c("new_primary_stiffness_negative", || {
+        new_refused("K1 < 0", |p| p.primary.stiffness.constant = Gain::Isotropic(-100.0))
+    });
+    c("new_primary_stiffness_1e300", || {
+        new_refused("K1 1e300", |p| p.primary.stiffness.constant = Gain::Isotropic(1e300))
+    });
+    c("new_null_stiffness_nan", || {
+        new_refused("K2 NaN", |p| {
+            p.null_space.stiffness.constant = Gain::Diagonal(vec![20.0, f64::NAN, 20.0, 20.0])
+        })
+    });
+    c("new_null_stiffness_negative", || {
+        new_refused("K2 < 0", |p| p.null_space.stiffness.constant = Gain::Isotropic(-1.0))
+    });
+    c("new_primary_damping_nan", || {
+        new_refused("D1 NaN", |p| p.primary.damping = Gain::Isotropic(f64::NAN))
+    });
+    c("new_primary_damping_negative", || {
+        new_refused("D1 < 0", |p| p.primary.damping = Gain::Isotropic(-5.0))
+    });
+    c("new_null_damping_1e300", || {
+        new_refused("D2 1e300", |p| p.null_space.damping = Gain::Isotropic(1e300))
+    });
     c("new_null_damping_asymmetric", || {
         new_refused("D2 asymmetric", |p| {
-            let mut m = vec![vec![0.0; 4]; 4];
-            for i in 0..4 {
-                m[i][i] = 1.0;
-            }
+            let mut m: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| if i == j { 1.0 } else { 0.0 }).collect()).collect();
             m[0][1] = 0.5;
             p.null_space.damping = Gain::Matrix(m);
         })
@@ -1178,18 +1252,42 @@ fn cases() -> Vec<(&'static str, fn())> {
             }
         })
     });
-    c("new_weights_wrong_length", || new_refused("weights of 3 for 4 joints", |p| p.null_space.stiffness.weights = Some(vec![1.0; 3])));
-    c("new_singularity_max_damping_1e300", || new_refused("max_damping 1e300", |p| p.singularity.max_damping = 1e300));
-    c("new_singularity_max_damping_nan", || new_refused("max_damping NaN", |p| p.singularity.max_damping = f64::NAN));
-    c("new_singularity_max_damping_negative", || new_refused("max_damping < 0", |p| p.singularity.max_damping = -0.01));
-    c("new_singularity_threshold_nan", || new_refused("threshold NaN", |p| p.singularity.threshold = f64::NAN));
-    c("new_drift_gain_nan", || new_refused("drift_gain NaN", |p| p.null_space.drift_gain = f64::NAN));
-    c("new_drift_gain_negative", || new_refused("drift_gain < 0", |p| p.null_space.drift_gain = -5.0));
-    c("new_drift_gain_1e7", || new_refused("drift_gain 1e7 > MAX_RATE", |p| p.null_space.drift_gain = 1e7));
-    c("new_primary_target_gain_nan", || new_refused("target_gain NaN", |p| p.primary.target_gain = f64::NAN));
-    c("new_null_target_gain_negative", || new_refused("null target_gain < 0", |p| p.null_space.target_gain = -1.0));
-    c("new_observer_gain_nan", || new_refused("observer_gain NaN", |p| p.observer_gain = Some(f64::NAN)));
-    c("new_observer_gain_zero", || new_refused("observer_gain 0", |p| p.observer_gain = Some(0.0)));
+    c("new_weights_wrong_length", || {
+        new_refused("weights of 3 for 4 joints", |p| p.null_space.stiffness.weights = Some(vec![1.0; 3]))
+    });
+    c("new_singularity_max_damping_1e300", || {
+        new_refused("max_damping 1e300", |p| p.singularity.max_damping = 1e300)
+    });
+    c("new_singularity_max_damping_nan", || {
+        new_refused("max_damping NaN", |p| p.singularity.max_damping = f64::NAN)
+    });
+    c("new_singularity_max_damping_negative", || {
+        new_refused("max_damping < 0", |p| p.singularity.max_damping = -0.01)
+    });
+    c("new_singularity_threshold_nan", || {
+        new_refused("threshold NaN", |p| p.singularity.threshold = f64::NAN)
+    });
+    c("new_drift_gain_nan", || {
+        new_refused("drift_gain NaN", |p| p.null_space.drift_gain = f64::NAN)
+    });
+    c("new_drift_gain_negative", || {
+        new_refused("drift_gain < 0", |p| p.null_space.drift_gain = -5.0)
+    });
+    c("new_drift_gain_1e7", || {
+        new_refused("drift_gain 1e7 > MAX_RATE", |p| p.null_space.drift_gain = 1e7)
+    });
+    c("new_primary_target_gain_nan", || {
+        new_refused("target_gain NaN", |p| p.primary.target_gain = f64::NAN)
+    });
+    c("new_null_target_gain_negative", || {
+        new_refused("null target_gain < 0", |p| p.null_space.target_gain = -1.0)
+    });
+    c("new_observer_gain_nan", || {
+        new_refused("observer_gain NaN", |p| p.observer_gain = Some(f64::NAN))
+    });
+    c("new_observer_gain_zero", || {
+        new_refused("observer_gain 0", |p| p.observer_gain = Some(0.0))
+    });
     c("new_collision_without_observer", || {
         new_refused("collision without observer", |p| {
             p.collision = Some(CollisionDetection {
@@ -1198,10 +1296,18 @@ fn cases() -> Vec<(&'static str, fn())> {
             })
         })
     });
-    c("new_primary_target_too_long", || new_refused("3 target values for X, Y", |p| p.primary.target = vec![0.6, 0.7, 0.0]));
-    c("new_null_target_too_short", || new_refused("3 null targets for 4 joints", |p| p.null_space.target = vec![0.0; 3]));
-    c("new_primary_target_nan", || new_refused("target NaN", |p| p.primary.target = vec![f64::NAN, 0.7]));
-    c("new_null_target_1e300", || new_refused("null target 1e300", |p| p.null_space.target[2] = 1e300));
+    c("new_primary_target_too_long", || {
+        new_refused("3 target values for X, Y", |p| p.primary.target = vec![0.6, 0.7, 0.0])
+    });
+    c("new_null_target_too_short", || {
+        new_refused("3 null targets for 4 joints", |p| p.null_space.target = vec![0.0; 3])
+    });
+    c("new_primary_target_nan", || {
+        new_refused("target NaN", |p| p.primary.target = vec![f64::NAN, 0.7])
+    });
+    c("new_null_target_1e300", || {
+        new_refused("null target 1e300", |p| p.null_space.target[2] = 1e300)
+    });
     c("new_duplicated_coordinates", || {
         new_refused("X, X", |p| {
             p.primary.coordinates = vec![Coordinate::X, Coordinate::X];
@@ -1230,7 +1336,9 @@ fn cases() -> Vec<(&'static str, fn())> {
             p.primary.rotational_stiffness = None;
         })
     });
-    c("new_orientation_without_rotation", || new_refused("orientation on a position task", |p| p.primary.orientation = Some([0.0; 3])));
+    c("new_orientation_without_rotation", || {
+        new_refused("orientation on a position task", |p| p.primary.orientation = Some([0.0; 3]))
+    });
     c("new_orientation_nan", || {
         new_refused("orientation NaN", |p| {
             with_rotation(p);
@@ -1247,20 +1355,32 @@ fn cases() -> Vec<(&'static str, fn())> {
             });
         })
     });
-    c("new_tank_initial_below_s_min", || new_refused("tank initial < s_min", |p| p.tank.initial = 0.01));
+    c("new_tank_initial_below_s_min", || {
+        new_refused("tank initial < s_min", |p| p.tank.initial = 0.01)
+    });
     c("new_tank_s_min_zero", || new_refused("tank s_min 0", |p| p.tank.s_min = 0.0));
     c("new_tank_nan", || new_refused("tank s_max NaN", |p| p.tank.s_max = f64::NAN));
     c("new_tank_kappa_2", || new_refused("kappa 2", |p| p.tank.kappa = [2.0, 0.8]));
-    c("new_effort_limit_negative", || new_refused("effort limit < 0", |p| p.limits.effort = Some(EffortLimits::Uniform(-1.0))));
+    c("new_effort_limit_negative", || {
+        new_refused("effort limit < 0", |p| p.limits.effort = Some(EffortLimits::Uniform(-1.0)))
+    });
     c("new_q0_nan", || new_refused_q0("q0 NaN", vec![f64::NAN, 0.0, 0.0, 0.0]));
     c("new_q0_short", || new_refused_q0("q0 of 3", vec![0.0; 3]));
     c("new_q0_beyond_limits", || new_refused_q0("q0 100 rad", vec![100.0, 0.0, 0.0, 0.0]));
 
     // --- gain × dt: a step too long for the gains ------------------------------------------
-    c("step_drift_gain_times_dt", || gain_dt_refused("drift_gain 500 × dt 0.01", |p| p.null_space.drift_gain = 500.0));
-    c("step_primary_target_gain_times_dt", || gain_dt_refused("primary target_gain 500 × dt 0.01", |p| p.primary.target_gain = 500.0));
-    c("step_null_target_gain_times_dt", || gain_dt_refused("null target_gain 500 × dt 0.01", |p| p.null_space.target_gain = 500.0));
-    c("step_observer_gain_times_dt", || gain_dt_refused("observer_gain 500 × dt 0.01", |p| p.observer_gain = Some(500.0)));
+    c("step_drift_gain_times_dt", || {
+        gain_dt_refused("drift_gain 500 × dt 0.01", |p| p.null_space.drift_gain = 500.0)
+    });
+    c("step_primary_target_gain_times_dt", || {
+        gain_dt_refused("primary target_gain 500 × dt 0.01", |p| p.primary.target_gain = 500.0)
+    });
+    c("step_null_target_gain_times_dt", || {
+        gain_dt_refused("null target_gain 500 × dt 0.01", |p| p.null_space.target_gain = 500.0)
+    });
+    c("step_observer_gain_times_dt", || {
+        gain_dt_refused("observer_gain 500 × dt 0.01", |p| p.observer_gain = Some(500.0))
+    });
     c("step_default_gains_with_dt_0_5", || {
         // The defaults (drift and target gains 5/s) with a step of 0.5 s: 2.5 > 1.
         let (t, q, qd) = mid();
@@ -1281,29 +1401,57 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
 
     // --- streamed targets ----------------------------------------------------------------
-    c("primary_target_zero_quaternion", || primary_target_refused("zero quaternion", pose_command(Vector3::new(0.6, 0.7, 0.0), zero_quaternion())));
+    c("primary_target_zero_quaternion", || {
+        primary_target_refused("zero quaternion", pose_command(Vector3::new(0.6, 0.7, 0.0), zero_quaternion()))
+    });
     c("primary_target_nonunit_quaternion", || {
         primary_target_refused(
             "quaternion of norm 2",
-            pose_command(Vector3::new(0.6, 0.7, 0.0), UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0))),
+            pose_command(
+                Vector3::new(0.6, 0.7, 0.0),
+                UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0)),
+            ),
         )
     });
     c("primary_target_nan_quaternion", || {
         primary_target_refused(
             "NaN quaternion",
-            pose_command(Vector3::new(0.6, 0.7, 0.0), UnitQuaternion::new_unchecked(Quaternion::new(f64::NAN, 0.0, 0.0, 0.0))),
+            pose_command(
+                Vector3::new(0.6, 0.7, 0.0),
+                UnitQuaternion::new_unchecked(Quaternion::new(f64::NAN, 0.0, 0.0, 0.0)),
+            ),
         )
     });
-    c("primary_target_nan_position", || primary_target_refused("NaN position", pose_command(Vector3::new(f64::NAN, 0.7, 0.0), UnitQuaternion::identity())));
-    c("primary_target_1e300_position", || primary_target_refused("position 1e300", pose_command(Vector3::new(1e300, 0.7, 0.0), UnitQuaternion::identity())));
+    c("primary_target_nan_position", || {
+        primary_target_refused(
+            "NaN position",
+            pose_command(Vector3::new(f64::NAN, 0.7, 0.0), UnitQuaternion::identity()),
+        )
+    });
+    c("primary_target_1e300_position", || {
+        primary_target_refused(
+            "position 1e300",
+            pose_command(Vector3::new(1e300, 0.7, 0.0), UnitQuaternion::identity()),
+        )
+    });
     c("primary_target_inf_velocity", || {
         let mut cmd = pose_command(Vector3::new(0.6, 0.7, 0.0), UnitQuaternion::identity());
         cmd.velocity.x = f64::INFINITY;
         primary_target_refused("velocity inf", cmd);
     });
-    c("null_target_short", || refused_unchanged("null target of 3", controller, |c| r(c.set_null_target(&[0.0; 3], &[0.0; 3]))));
-    c("null_target_nan", || refused_unchanged("null target NaN", controller, |c| r(c.set_null_target(&[0.0, f64::NAN, 0.0, 0.0], &[0.0; 4]))));
-    c("null_target_qd_inf", || refused_unchanged("null target qd inf", controller, |c| r(c.set_null_target(&[0.0; 4], &[0.0, 0.0, f64::INFINITY, 0.0]))));
+    c("null_target_short", || {
+        refused_unchanged("null target of 3", controller, |c| r(c.set_null_target(&[0.0; 3], &[0.0; 3])))
+    });
+    c("null_target_nan", || {
+        refused_unchanged("null target NaN", controller, |c| {
+            r(c.set_null_target(&[0.0, f64::NAN, 0.0, 0.0], &[0.0; 4]))
+        })
+    });
+    c("null_target_qd_inf", || {
+        refused_unchanged("null target qd inf", controller, |c| {
+            r(c.set_null_target(&[0.0; 4], &[0.0, 0.0, f64::INFINITY, 0.0]))
+        })
+    });
 
     // --- step with hostile samples -------------------------------------------------------
     c("step_q_short", || {
@@ -1449,16 +1597,38 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
 
     // --- set_state -----------------------------------------------------------------------
-    c("set_state_null_state_1e300", || set_state_refused("x̂₂ = 1e300", |s| s.null_state.fill(1e300)));
-    c("set_state_null_state_nan", || set_state_refused("x̂₂ NaN", |s| s.null_state[0] = f64::NAN));
-    c("set_state_tank_nan", || set_state_refused("tank NaN", |s| s.tank.energy[0] = f64::NAN));
-    c("set_state_tank_below_s_min", || set_state_refused("tank below s_min", |s| s.tank.energy[0] = 0.0));
-    c("set_state_unpaid_minus_1e300", || set_state_refused("unpaid −1e300", |s| s.unpaid_energy = -1e300));
-    c("set_state_unpaid_nan", || set_state_refused("unpaid NaN", |s| s.unpaid_energy = f64::NAN));
-    c("set_state_null_state_short", || set_state_refused("x̂₂ of 3", |s| s.null_state = DVector::zeros(3)));
-    c("set_state_applied_torque_long", || set_state_refused("applied torque of 6", |s| s.applied_torque = DVector::zeros(6)));
-    c("set_state_zero_orientation", || set_state_refused("internal orientation zero", |s| s.primary_orientation = Quaternion::new(0.0, 0.0, 0.0, 0.0)));
-    c("set_state_saturation_energy_inf", || set_state_refused("saturation energy inf", |s| s.saturation_energy = f64::INFINITY));
+    c("set_state_null_state_1e300", || {
+        set_state_refused("x̂₂ = 1e300", |s| s.null_state.fill(1e300))
+    });
+    c("set_state_null_state_nan", || {
+        set_state_refused("x̂₂ NaN", |s| s.null_state[0] = f64::NAN)
+    });
+    c("set_state_tank_nan", || {
+        set_state_refused("tank NaN", |s| s.tank.energy[0] = f64::NAN)
+    });
+    c("set_state_tank_below_s_min", || {
+        set_state_refused("tank below s_min", |s| s.tank.energy[0] = 0.0)
+    });
+    c("set_state_unpaid_minus_1e300", || {
+        set_state_refused("unpaid −1e300", |s| s.unpaid_energy = -1e300)
+    });
+    c("set_state_unpaid_nan", || {
+        set_state_refused("unpaid NaN", |s| s.unpaid_energy = f64::NAN)
+    });
+    c("set_state_null_state_short", || {
+        set_state_refused("x̂₂ of 3", |s| s.null_state = DVector::zeros(3))
+    });
+    c("set_state_applied_torque_long", || {
+        set_state_refused("applied torque of 6", |s| s.applied_torque = DVector::zeros(6))
+    });
+    c("set_state_zero_orientation", || {
+        set_state_refused("internal orientation zero", |s| {
+            s.primary_orientation = Quaternion::new(0.0, 0.0, 0.0, 0.0)
+        })
+    });
+    c("set_state_saturation_energy_inf", || {
+        set_state_refused("saturation energy inf", |s| s.saturation_energy = f64::INFINITY)
+    });
     c("set_state_own_state_roundtrip", || {
         // Restoring the controller's own state is accepted and changes nothing.
         let mut a = controller();
@@ -1474,10 +1644,18 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
 
     // --- plant_acceleration --------------------------------------------------------------
-    c("plant_acceleration_short_tau_ext", || plant_acceleration_refused("tau_ext of 2", Some(vec![0.0; 2]), 4));
-    c("plant_acceleration_long_tau_ext", || plant_acceleration_refused("tau_ext of 6", Some(vec![0.0; 6]), 4));
-    c("plant_acceleration_nan_tau_ext", || plant_acceleration_refused("tau_ext NaN", Some(vec![f64::NAN, 0.0, 0.0, 0.0]), 4));
-    c("plant_acceleration_short_output", || plant_acceleration_refused("qdd of 2", None, 2));
+    c("plant_acceleration_short_tau_ext", || {
+        plant_acceleration_refused("tau_ext of 2", Some(vec![0.0; 2]), 4)
+    });
+    c("plant_acceleration_long_tau_ext", || {
+        plant_acceleration_refused("tau_ext of 6", Some(vec![0.0; 6]), 4)
+    });
+    c("plant_acceleration_nan_tau_ext", || {
+        plant_acceleration_refused("tau_ext NaN", Some(vec![f64::NAN, 0.0, 0.0, 0.0]), 4)
+    });
+    c("plant_acceleration_short_output", || {
+        plant_acceleration_refused("qdd of 2", None, 2)
+    });
     c("plant_acceleration_long_output", || plant_acceleration_refused("qdd of 6", None, 6));
     c("plant_acceleration_valid_is_finite", || {
         let mut ctl = controller();
@@ -1499,12 +1677,24 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
 
     // --- set_stiffness -------------------------------------------------------------------
-    c("set_stiffness_translational_wrong_length", || set_stiffness_refused("3 entries for X, Y", controller, StiffnessCommand::Translational(vec![100.0; 3])));
-    c("set_stiffness_joint_wrong_length", || set_stiffness_refused("5 entries for 4 joints", controller, StiffnessCommand::Joint(vec![20.0; 5])));
-    c("set_stiffness_negative", || set_stiffness_refused("K1 < 0", controller, StiffnessCommand::Translational(vec![100.0, -1.0])));
-    c("set_stiffness_nan", || set_stiffness_refused("K2 NaN", controller, StiffnessCommand::Joint(vec![20.0, 20.0, f64::NAN, 20.0])));
-    c("set_stiffness_1e300", || set_stiffness_refused("K1 1e300", controller, StiffnessCommand::Translational(vec![1e300, 100.0])));
-    c("set_stiffness_rotational_on_position_task", || set_stiffness_refused("K_o on X, Y", controller, StiffnessCommand::Rotational(Matrix3::identity())));
+    c("set_stiffness_translational_wrong_length", || {
+        set_stiffness_refused("3 entries for X, Y", controller, StiffnessCommand::Translational(vec![100.0; 3]))
+    });
+    c("set_stiffness_joint_wrong_length", || {
+        set_stiffness_refused("5 entries for 4 joints", controller, StiffnessCommand::Joint(vec![20.0; 5]))
+    });
+    c("set_stiffness_negative", || {
+        set_stiffness_refused("K1 < 0", controller, StiffnessCommand::Translational(vec![100.0, -1.0]))
+    });
+    c("set_stiffness_nan", || {
+        set_stiffness_refused("K2 NaN", controller, StiffnessCommand::Joint(vec![20.0, 20.0, f64::NAN, 20.0]))
+    });
+    c("set_stiffness_1e300", || {
+        set_stiffness_refused("K1 1e300", controller, StiffnessCommand::Translational(vec![1e300, 100.0]))
+    });
+    c("set_stiffness_rotational_on_position_task", || {
+        set_stiffness_refused("K_o on X, Y", controller, StiffnessCommand::Rotational(Matrix3::identity()))
+    });
     c("set_stiffness_rotational_nan", || {
         fn rot() -> Controller {
             controller_with(with_rotation)
@@ -1527,7 +1717,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         let mut hb = Vec::new();
         history(&mut b, 0..20, &mut hb);
         assert_ne!(ha, hb, "the lowered stiffness changed nothing");
-        assert_ne!(a.diagnostics().null_stiffness, b.diagnostics().null_stiffness, "the applied K₂ did not change");
+        assert_ne!(
+            a.diagnostics().null_stiffness,
+            b.diagnostics().null_stiffness,
+            "the applied K₂ did not change"
+        );
     });
 
     // --- set_params ----------------------------------------------------------------------
@@ -1537,12 +1731,18 @@ fn cases() -> Vec<(&'static str, fn())> {
             p.primary.target = vec![0.6];
         })
     });
-    c("set_params_change_frame", || set_params_refused("frame Target", |p| {
-        p.primary.frame = TaskFrame::Target;
-        p.primary.target = vec![0.6, 0.7, 0.0];
-    }));
-    c("set_params_change_tank_layout", || set_params_refused("tank per level", |p| p.tank.layout = TankLayout::PerLevel));
-    c("set_params_nan_gain", || set_params_refused("K2 NaN", |p| p.null_space.stiffness.constant = Gain::Isotropic(f64::NAN)));
+    c("set_params_change_frame", || {
+        set_params_refused("frame Target", |p| {
+            p.primary.frame = TaskFrame::Target;
+            p.primary.target = vec![0.6, 0.7, 0.0];
+        })
+    });
+    c("set_params_change_tank_layout", || {
+        set_params_refused("tank per level", |p| p.tank.layout = TankLayout::PerLevel)
+    });
+    c("set_params_nan_gain", || {
+        set_params_refused("K2 NaN", |p| p.null_space.stiffness.constant = Gain::Isotropic(f64::NAN))
+    });
     c("set_params_tank_bounds_exclude_the_energy", || {
         set_params_refused("s_max 5 J below the tank's 10 J", |p| {
             p.tank.s_max = 5.0;
@@ -1587,7 +1787,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         assert!(d.all_finite());
         let paid = energies[4] - ctl.state().tank.energy[0];
         assert!((paid - want).abs() < 1e-9, "the raise debited {paid} J, ½x̃ᵀΔKx̃ = {want} J");
-        assert!((ctl.diagnostics().null_stiffness - 25.0).abs() < 1e-12, "applied K₂c {}", ctl.diagnostics().null_stiffness);
+        assert!(
+            (ctl.diagnostics().null_stiffness - 25.0).abs() < 1e-12,
+            "applied K₂c {}",
+            ctl.diagnostics().null_stiffness
+        );
     });
     c("set_params_valid_target_takes_effect", || {
         let mut a = controller();
@@ -1608,18 +1812,32 @@ fn cases() -> Vec<(&'static str, fn())> {
         let (j, b, f) = planar_parts(4);
         RobotModel::new("planar", j, b, f, "ee", Vector3::new(0.0, -9.81, 0.0)).expect("the planar 4R from its parts");
     });
-    c("model_zero_axis", || model_refused("zero axis", |p| p.joints[1].axis = Unit::new_unchecked(Vector3::zeros())));
-    c("model_nonunit_axis", || model_refused("axis of norm 2", |p| p.joints[1].axis = Unit::new_unchecked(Vector3::new(0.0, 0.0, 2.0))));
-    c("model_axis_from_zero_vector", || model_refused("Joint::revolute about zero", |p| {
-        p.joints[0] = Joint::revolute("joint1", Isometry3::identity(), Vector3::zeros());
-    }));
+    c("model_zero_axis", || {
+        model_refused("zero axis", |p| p.joints[1].axis = Unit::new_unchecked(Vector3::zeros()))
+    });
+    c("model_nonunit_axis", || {
+        model_refused("axis of norm 2", |p| {
+            p.joints[1].axis = Unit::new_unchecked(Vector3::new(0.0, 0.0, 2.0))
+        })
+    });
+    c("model_axis_from_zero_vector", || {
+        model_refused("Joint::revolute about zero", |p| {
+            p.joints[0] = Joint::revolute("joint1", Isometry3::identity(), Vector3::zeros());
+        })
+    });
     c("model_nonunit_origin_rotation", || {
         model_refused("origin rotation of norm 2", |p| {
             p.joints[2].origin.rotation = UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0))
         })
     });
-    c("model_zero_origin_rotation", || model_refused("origin rotation zero", |p| p.joints[2].origin.rotation = zero_quaternion()));
-    c("model_nan_origin", || model_refused("origin NaN", |p| p.joints[1].origin.translation = Translation3::new(f64::NAN, 0.0, 0.0)));
+    c("model_zero_origin_rotation", || {
+        model_refused("origin rotation zero", |p| p.joints[2].origin.rotation = zero_quaternion())
+    });
+    c("model_nan_origin", || {
+        model_refused("origin NaN", |p| {
+            p.joints[1].origin.translation = Translation3::new(f64::NAN, 0.0, 0.0)
+        })
+    });
     c("model_limits_both_plus_inf", || {
         model_refused("limits lower = upper = +inf", |p| {
             p.joints[0].limits.lower = f64::INFINITY;
@@ -1638,8 +1856,12 @@ fn cases() -> Vec<(&'static str, fn())> {
             p.joints[3].limits.upper = -1.0;
         })
     });
-    c("model_limits_nan", || model_refused("upper NaN", |p| p.joints[3].limits.upper = f64::NAN));
-    c("model_velocity_limit_negative", || model_refused("velocity < 0", |p| p.joints[2].limits.velocity = -1.0));
+    c("model_limits_nan", || {
+        model_refused("upper NaN", |p| p.joints[3].limits.upper = f64::NAN)
+    });
+    c("model_velocity_limit_negative", || {
+        model_refused("velocity < 0", |p| p.joints[2].limits.velocity = -1.0)
+    });
     c("model_nan_tip_placement", || {
         model_refused("tip placement NaN", |p| {
             let ee = p.frames.len() - 1;
@@ -1654,41 +1876,61 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("model_negative_mass", || model_refused("mass < 0", |p| p.bodies[1].mass = -0.5));
     c("model_nan_mass", || model_refused("mass NaN", |p| p.bodies[1].mass = f64::NAN));
-    c("model_nan_inertia", || model_refused("inertia NaN", |p| p.bodies[2].inertia[(1, 1)] = f64::NAN));
-    c("model_indefinite_inertia", || model_refused("inertia < 0", |p| p.bodies[2].inertia = Matrix3::identity() * -1.0));
+    c("model_nan_inertia", || {
+        model_refused("inertia NaN", |p| p.bodies[2].inertia[(1, 1)] = f64::NAN)
+    });
+    c("model_indefinite_inertia", || {
+        model_refused("inertia < 0", |p| p.bodies[2].inertia = Matrix3::identity() * -1.0)
+    });
     c("model_nan_com", || model_refused("com NaN", |p| p.bodies[0].com.y = f64::NAN));
     c("model_nan_gravity", || model_refused("gravity NaN", |p| p.gravity.y = f64::NAN));
-    c("model_unknown_tip", || model_refused("no frame 'ee'", |p| p.frames.retain(|f| f.name != "ee")));
-    c("model_frame_on_missing_body", || model_refused("frame on body 9", |p| p.frames[1].body = Some(9)));
-    c("model_bodies_count_mismatch", || model_refused("3 bodies for 4 joints", |p| {
-        p.bodies.pop();
-    }));
-    c("model_no_joints", || model_refused("no joint", |p| {
-        p.joints.clear();
-        p.bodies.clear();
-        p.frames.retain(|f| f.body.is_none());
-        p.frames.push(Frame {
-            name: "ee".into(),
-            body: None,
-            placement: Isometry3::identity(),
-        });
-    }));
+    c("model_unknown_tip", || {
+        model_refused("no frame 'ee'", |p| p.frames.retain(|f| f.name != "ee"))
+    });
+    c("model_frame_on_missing_body", || {
+        model_refused("frame on body 9", |p| p.frames[1].body = Some(9))
+    });
+    c("model_bodies_count_mismatch", || {
+        model_refused("3 bodies for 4 joints", |p| {
+            p.bodies.pop();
+        })
+    });
+    c("model_no_joints", || {
+        model_refused("no joint", |p| {
+            p.joints.clear();
+            p.bodies.clear();
+            p.frames.retain(|f| f.body.is_none());
+            p.frames.push(Frame {
+                name: "ee".into(),
+                body: None,
+                placement: Isometry3::identity(),
+            });
+        })
+    });
     c("model_with_gravity_nan", || {
         match RobotModel::planar_4r().with_gravity(Vector3::new(0.0, f64::NAN, 0.0)).model() {
             Err(e) => eprintln!("refused: {e}"),
-            Ok(m) => panic!("with_gravity(NaN) was accepted silently: the model's gravity is {:?}", m.gravity().as_slice()),
+            Ok(m) => panic!(
+                "with_gravity(NaN) was accepted silently: the model's gravity is {:?}",
+                m.gravity().as_slice()
+            ),
         }
     });
     c("model_with_gravity_inf", || {
         match RobotModel::planar_4r().with_gravity(Vector3::new(f64::INFINITY, 0.0, 0.0)).model() {
             Err(e) => eprintln!("refused: {e}"),
-            Ok(m) => panic!("with_gravity(inf) was accepted silently: the model's gravity is {:?}", m.gravity().as_slice()),
+            Ok(m) => panic!(
+                "with_gravity(inf) was accepted silently: the model's gravity is {:?}",
+                m.gravity().as_slice()
+            ),
         }
     });
 
     // --- dynamics ------------------------------------------------------------------------
     c("dynamics_mass_matrix_short_q", || {
-        dynamics_refused("q of 3", Data::new(&RobotModel::planar_4r()), |m, d| r(passive_impedance::dynamics::mass_matrix(m, d, &[0.0; 3])))
+        dynamics_refused("q of 3", Data::new(&RobotModel::planar_4r()), |m, d| {
+            r(passive_impedance::dynamics::mass_matrix(m, d, &[0.0; 3]))
+        })
     });
     c("dynamics_inverse_dynamics_short_qdd", || {
         dynamics_refused("qdd of 2", Data::new(&RobotModel::planar_4r()), |m, d| {
@@ -1697,11 +1939,19 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("dynamics_forward_dynamics_nan_tau", || {
         dynamics_refused("tau NaN", Data::new(&RobotModel::planar_4r()), |m, d| {
-            r(passive_impedance::dynamics::forward_dynamics(m, d, &q0(), &[0.0; 4], &[f64::NAN, 0.0, 0.0, 0.0]))
+            r(passive_impedance::dynamics::forward_dynamics(
+                m,
+                d,
+                &q0(),
+                &[0.0; 4],
+                &[f64::NAN, 0.0, 0.0, 0.0],
+            ))
         })
     });
     c("dynamics_kinetic_energy_long_qd", || {
-        dynamics_refused("qd of 5", Data::new(&RobotModel::planar_4r()), |m, d| r(passive_impedance::dynamics::kinetic_energy(m, d, &q0(), &[0.0; 5])))
+        dynamics_refused("qd of 5", Data::new(&RobotModel::planar_4r()), |m, d| {
+            r(passive_impedance::dynamics::kinetic_energy(m, d, &q0(), &[0.0; 5]))
+        })
     });
     c("dynamics_forward_kinematics_short_qd", || {
         dynamics_refused("qd of 1", Data::new(&RobotModel::planar_4r()), |m, d| {
@@ -1714,7 +1964,9 @@ fn cases() -> Vec<(&'static str, fn())> {
         })
     });
     c("dynamics_jacobian_data_of_another_model", || {
-        dynamics_refused("Data of a 3R arm", Data::new(&planar_model(3)), |m, d| r(passive_impedance::dynamics::jacobian(m, d, &q0())))
+        dynamics_refused("Data of a 3R arm", Data::new(&planar_model(3)), |m, d| {
+            r(passive_impedance::dynamics::jacobian(m, d, &q0()))
+        })
     });
     c("dynamics_compute_all_terms_data_of_another_model", || {
         dynamics_refused("Data of a 6R arm", Data::new(&planar_model(6)), |m, d| {
@@ -1728,11 +1980,21 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
 
     // --- RapierSim -----------------------------------------------------------------------
-    c("sim_add_arm_nan_base", || add_arm_refused("base NaN", |s| s.options.base[1] = f64::NAN));
-    c("sim_add_arm_radius_zero", || add_arm_refused("link radius 0", |s| s.options.link_radius = 0.0));
-    c("sim_add_arm_armature_negative", || add_arm_refused("armature < 0", |s| s.options.armature = -1.0));
-    c("sim_add_arm_brake_negative", || add_arm_refused("Brake −20", |s| s.reaction = FaultReaction::Brake { damping: -20.0 }));
-    c("sim_add_arm_brake_nan", || add_arm_refused("Brake NaN", |s| s.reaction = FaultReaction::Brake { damping: f64::NAN }));
+    c("sim_add_arm_nan_base", || {
+        add_arm_refused("base NaN", |s| s.options.base[1] = f64::NAN)
+    });
+    c("sim_add_arm_radius_zero", || {
+        add_arm_refused("link radius 0", |s| s.options.link_radius = 0.0)
+    });
+    c("sim_add_arm_armature_negative", || {
+        add_arm_refused("armature < 0", |s| s.options.armature = -1.0)
+    });
+    c("sim_add_arm_brake_negative", || {
+        add_arm_refused("Brake −20", |s| s.reaction = FaultReaction::Brake { damping: -20.0 })
+    });
+    c("sim_add_arm_brake_nan", || {
+        add_arm_refused("Brake NaN", |s| s.reaction = FaultReaction::Brake { damping: f64::NAN })
+    });
     c("sim_add_arm_push_body_past_last_link", || {
         add_arm_refused("push on body 4 of 4", |s| {
             s.pushes = vec![ResolvedPush { body: 4, ..good_push() }];
@@ -1754,10 +2016,19 @@ fn cases() -> Vec<(&'static str, fn())> {
             }];
         })
     });
-    c("sim_add_arm_push_peak_1e300", || add_arm_refused("push peak 1e300", |s| s.pushes = vec![ResolvedPush { peak: 1e300, ..good_push() }]));
+    c("sim_add_arm_push_peak_1e300", || {
+        add_arm_refused("push peak 1e300", |s| {
+            s.pushes = vec![ResolvedPush {
+                peak: 1e300,
+                ..good_push()
+            }]
+        })
+    });
     c("sim_add_arm_q0_nan", || add_arm_refused("q0 NaN", |s| s.q0[0] = f64::NAN));
     c("sim_add_arm_qd0_short", || add_arm_refused("qd0 of 2", |s| s.qd0 = vec![0.0; 2]));
-    c("sim_add_arm_params_nan", || add_arm_refused("K1 NaN", |s| s.params.primary.stiffness.constant = Gain::Isotropic(f64::NAN)));
+    c("sim_add_arm_params_nan", || {
+        add_arm_refused("K1 NaN", |s| s.params.primary.stiffness.constant = Gain::Isotropic(f64::NAN))
+    });
     c("sim_add_arm_gravity_mismatch", || {
         add_arm_refused("model gravity along z", |s| {
             s.model = Arc::new(RobotModel::planar_4r().with_gravity(Vector3::new(0.0, 0.0, -9.81)).model().unwrap());
@@ -1765,27 +2036,42 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("sim_hand_force_body_past_last_link", || {
         sim_field_not_applied("hand force on body 4 of 4", |s| {
-            s.arms[0].hands = vec![HandForce {
-                body: 4,
-                point: Vector3::zeros(),
-                force: Vector3::new(0.0, 5.0, 0.0),
-            }]
+            let refused = s.set_hand_forces(
+                0,
+                vec![HandForce {
+                    body: 4,
+                    point: Vector3::zeros(),
+                    force: Vector3::new(0.0, 5.0, 0.0),
+                }],
+            );
+            assert!(refused.is_err(), "a hand force on body 4 of 4 was accepted");
         })
     });
     c("sim_hand_force_nan", || {
         sim_field_not_applied("hand force NaN", |s| {
-            s.arms[0].hands = vec![HandForce {
-                body: 1,
-                point: Vector3::zeros(),
-                force: Vector3::new(f64::NAN, 0.0, 0.0),
-            }]
+            let refused = s.set_hand_forces(
+                0,
+                vec![HandForce {
+                    body: 1,
+                    point: Vector3::zeros(),
+                    force: Vector3::new(f64::NAN, 0.0, 0.0),
+                }],
+            );
+            assert!(refused.is_err(), "a NaN hand force was accepted");
         })
     });
     c("sim_push_field_body_past_last_link", || {
-        sim_field_not_applied("push on body 7 of 4", |s| s.arms[0].pushes = vec![ResolvedPush { body: 7, ..good_push() }])
+        sim_field_not_applied("push on body 7 of 4", |s| {
+            let refused = s.add_push(0, ResolvedPush { body: 7, ..good_push() });
+            assert!(refused.is_err(), "a push on body 7 of 4 was accepted");
+        })
     });
-    c("sim_add_obstacle_nan_position", || add_obstacle_refused("position NaN", ball(0.1, [f64::NAN, 0.0, 0.0])));
-    c("sim_add_obstacle_zero_radius", || add_obstacle_refused("radius 0", ball(0.0, [1.0, 1.0, 0.0])));
+    c("sim_add_obstacle_nan_position", || {
+        add_obstacle_refused("position NaN", ball(0.1, [f64::NAN, 0.0, 0.0]))
+    });
+    c("sim_add_obstacle_zero_radius", || {
+        add_obstacle_refused("radius 0", ball(0.0, [1.0, 1.0, 0.0]))
+    });
     c("sim_add_obstacle_nan_rotation", || {
         let mut o = Obstacle::fixed(
             ObstacleShape::Cuboid {
@@ -1797,7 +2083,10 @@ fn cases() -> Vec<(&'static str, fn())> {
         add_obstacle_refused("rpy NaN", o);
     });
     c("sim_add_obstacle_zero_normal", || {
-        add_obstacle_refused("half space of normal 0", Obstacle::fixed(ObstacleShape::HalfSpace { normal: [0.0; 3] }, [0.0, -1.0, 0.0]))
+        add_obstacle_refused(
+            "half space of normal 0",
+            Obstacle::fixed(ObstacleShape::HalfSpace { normal: [0.0; 3] }, [0.0, -1.0, 0.0]),
+        )
     });
     c("sim_add_obstacle_script_nan_time", || {
         let mut o = ball(0.1, [1.0, 1.0, 0.0]);
@@ -1818,43 +2107,157 @@ fn cases() -> Vec<(&'static str, fn())> {
         }
         assert!(a.msgs.is_empty(), "messages in a valid run: {:?}", a.msgs);
     });
-    c("plugin_fixed_period_zero", || config_refused_at_start("control_period 0 (FixedUpdate)", true, |c| c.control_period = 0.0));
-    c("plugin_fixed_period_nan", || config_refused_at_start("control_period NaN (FixedUpdate)", true, |c| c.control_period = f64::NAN));
-    c("plugin_fixed_period_negative", || config_refused_at_start("control_period −1e-3 (FixedUpdate)", true, |c| c.control_period = -1e-3));
-    c("plugin_fixed_period_5s", || config_refused_at_start("control_period 5 s (FixedUpdate)", true, |c| c.control_period = 5.0));
-    c("plugin_period_zero", || config_refused_at_start("control_period 0", false, |c| c.control_period = 0.0));
-    c("plugin_period_nan", || config_refused_at_start("control_period NaN", false, |c| c.control_period = f64::NAN));
-    c("plugin_gravity_nan", || config_refused_at_start("gravity (0, NaN, 0)", false, |c| c.gravity.y = f64::NAN));
-    c("plugin_substeps_zero", || config_refused_at_start("substeps 0", false, |c| c.substeps = 0));
-    c("plugin_solver_iterations_zero", || config_refused_at_start("solver_iterations 0", false, |c| c.solver_iterations = 0));
-    c("plugin_fault_reaction_negative", || {
-        config_refused_at_start("fault_reaction Brake −20", false, |c| c.fault_reaction = FaultReaction::Brake { damping: -20.0 })
+    c("plugin_fixed_period_zero", || {
+        config_refused_at_start("control_period 0 (FixedUpdate)", true, |c| c.control_period = 0.0)
     });
-    c("plugin_later_period_nan", || config_refused_later("control_period NaN", |c| c.control_period = f64::NAN));
-    c("plugin_later_period_negative", || config_refused_later("control_period −1e-3", |c| c.control_period = -1e-3));
-    c("plugin_later_period_5s", || config_refused_later("control_period 5 s", |c| c.control_period = 5.0));
-    c("plugin_later_gravity_nan", || config_refused_later("gravity (0, NaN, 0)", |c| c.gravity.y = f64::NAN));
-    c("plugin_later_substeps_zero", || config_refused_later("substeps 0", |c| c.substeps = 0));
-    c("plugin_later_solver_iterations_zero", || config_refused_later("solver_iterations 0", |c| c.solver_iterations = 0));
-    c("plugin_later_fault_reaction_nan", || config_refused_later("fault_reaction Brake NaN", |c| c.fault_reaction = FaultReaction::Brake { damping: f64::NAN }));
+    c("plugin_fixed_period_nan", || {
+        config_refused_at_start("control_period NaN (FixedUpdate)", true, |c| c.control_period = f64::NAN)
+    });
+    c("plugin_fixed_period_negative", || {
+        config_refused_at_start("control_period −1e-3 (FixedUpdate)", true, |c| c.control_period = -1e-3)
+    });
+    c("plugin_fixed_period_5s", || {
+        config_refused_at_start("control_period 5 s (FixedUpdate)", true, |c| c.control_period = 5.0)
+    });
+    c("plugin_period_zero", || {
+        config_refused_at_start("control_period 0", false, |c| c.control_period = 0.0)
+    });
+    c("plugin_period_nan", || {
+        config_refused_at_start("control_period NaN", false, |c| c.control_period = f64::NAN)
+    });
+    c("plugin_gravity_nan", || {
+        config_refused_at_start("gravity (0, NaN, 0)", false, |c| c.gravity.y = f64::NAN)
+    });
+    c("plugin_substeps_zero", || {
+        config_refused_at_start("substeps 0", false, |c| c.substeps = 0)
+    });
+    c("plugin_solver_iterations_zero", || {
+        config_refused_at_start("solver_iterations 0", false, |c| c.solver_iterations = 0)
+    });
+    c("plugin_fault_reaction_negative", || {
+        config_refused_at_start("fault_reaction Brake −20", false, |c| {
+            c.fault_reaction = FaultReaction::Brake { damping: -20.0 }
+        })
+    });
+    c("plugin_later_period_nan", || {
+        config_refused_later("control_period NaN", |c| c.control_period = f64::NAN)
+    });
+    c("plugin_later_period_negative", || {
+        config_refused_later("control_period −1e-3", |c| c.control_period = -1e-3)
+    });
+    c("plugin_later_period_5s", || {
+        config_refused_later("control_period 5 s", |c| c.control_period = 5.0)
+    });
+    c("plugin_later_gravity_nan", || {
+        config_refused_later("gravity (0, NaN, 0)", |c| c.gravity.y = f64::NAN)
+    });
+    c("plugin_later_substeps_zero", || {
+        config_refused_later("substeps 0", |c| c.substeps = 0)
+    });
+    c("plugin_later_solver_iterations_zero", || {
+        config_refused_later("solver_iterations 0", |c| c.solver_iterations = 0)
+    });
+    c("plugin_later_fault_reaction_nan", || {
+        config_refused_later("fault_reaction Brake NaN", |c| {
+            c.fault_reaction = FaultReaction::Brake { damping: f64::NAN }
+        })
+    });
 
     // --- the plugin: fault reactions -----------------------------------------------------
-    c("plugin_reaction_negative_at_spawn", || plugin_refused("ArmFaultReaction Brake −20 at spawn", reaction_at_spawn(FaultReaction::Brake { damping: -20.0 }), nothing, true));
-    c("plugin_reaction_nan_at_spawn", || plugin_refused("ArmFaultReaction Brake NaN at spawn", reaction_at_spawn(FaultReaction::Brake { damping: f64::NAN }), nothing, true));
-    c("plugin_reaction_negative_after_spawn", || plugin_refused("ArmFaultReaction Brake −20 after spawn", nothing, reaction_at_spawn(FaultReaction::Brake { damping: -20.0 }), true));
-    c("plugin_reaction_nan_after_spawn", || plugin_refused("ArmFaultReaction Brake NaN after spawn", nothing, reaction_at_spawn(FaultReaction::Brake { damping: f64::NAN }), true));
+    c("plugin_reaction_negative_at_spawn", || {
+        plugin_refused(
+            "ArmFaultReaction Brake −20 at spawn",
+            reaction_at_spawn(FaultReaction::Brake { damping: -20.0 }),
+            nothing,
+            true,
+        )
+    });
+    c("plugin_reaction_nan_at_spawn", || {
+        plugin_refused(
+            "ArmFaultReaction Brake NaN at spawn",
+            reaction_at_spawn(FaultReaction::Brake { damping: f64::NAN }),
+            nothing,
+            true,
+        )
+    });
+    c("plugin_reaction_negative_after_spawn", || {
+        plugin_refused(
+            "ArmFaultReaction Brake −20 after spawn",
+            nothing,
+            reaction_at_spawn(FaultReaction::Brake { damping: -20.0 }),
+            true,
+        )
+    });
+    c("plugin_reaction_nan_after_spawn", || {
+        plugin_refused(
+            "ArmFaultReaction Brake NaN after spawn",
+            nothing,
+            reaction_at_spawn(FaultReaction::Brake { damping: f64::NAN }),
+            true,
+        )
+    });
 
     // --- the plugin: pushes and hand forces ----------------------------------------------
-    c("plugin_push_body_n_at_spawn", || plugin_refused("push on body 4 at spawn", pushes_on(vec![ResolvedPush { body: 4, ..good_push() }]), nothing, false));
-    c("plugin_push_body_n_after_spawn", || plugin_refused("push on body 4 after spawn", nothing, pushes_on(vec![ResolvedPush { body: 4, ..good_push() }]), false));
+    c("plugin_push_body_n_at_spawn", || {
+        plugin_refused(
+            "push on body 4 at spawn",
+            pushes_on(vec![ResolvedPush { body: 4, ..good_push() }]),
+            nothing,
+            false,
+        )
+    });
+    c("plugin_push_body_n_after_spawn", || {
+        plugin_refused(
+            "push on body 4 after spawn",
+            nothing,
+            pushes_on(vec![ResolvedPush { body: 4, ..good_push() }]),
+            false,
+        )
+    });
     c("plugin_push_nan_direction_at_spawn", || {
-        plugin_refused("push direction NaN at spawn", pushes_on(vec![ResolvedPush { direction: Vector3::new(0.0, f64::NAN, 0.0), ..good_push() }]), nothing, false)
+        plugin_refused(
+            "push direction NaN at spawn",
+            pushes_on(vec![ResolvedPush {
+                direction: Vector3::new(0.0, f64::NAN, 0.0),
+                ..good_push()
+            }]),
+            nothing,
+            false,
+        )
     });
     c("plugin_push_nan_direction_after_spawn", || {
-        plugin_refused("push direction NaN after spawn", nothing, pushes_on(vec![ResolvedPush { direction: Vector3::new(0.0, f64::NAN, 0.0), ..good_push() }]), false)
+        plugin_refused(
+            "push direction NaN after spawn",
+            nothing,
+            pushes_on(vec![ResolvedPush {
+                direction: Vector3::new(0.0, f64::NAN, 0.0),
+                ..good_push()
+            }]),
+            false,
+        )
     });
-    c("plugin_push_peak_1e300_at_spawn", || plugin_refused("push peak 1e300 at spawn", pushes_on(vec![ResolvedPush { peak: 1e300, ..good_push() }]), nothing, false));
-    c("plugin_push_peak_1e300_after_spawn", || plugin_refused("push peak 1e300 after spawn", nothing, pushes_on(vec![ResolvedPush { peak: 1e300, ..good_push() }]), false));
+    c("plugin_push_peak_1e300_at_spawn", || {
+        plugin_refused(
+            "push peak 1e300 at spawn",
+            pushes_on(vec![ResolvedPush {
+                peak: 1e300,
+                ..good_push()
+            }]),
+            nothing,
+            false,
+        )
+    });
+    c("plugin_push_peak_1e300_after_spawn", || {
+        plugin_refused(
+            "push peak 1e300 after spawn",
+            nothing,
+            pushes_on(vec![ResolvedPush {
+                peak: 1e300,
+                ..good_push()
+            }]),
+            false,
+        )
+    });
     fn hand(body: usize, force: Vector3<f64>) -> Vec<HandForce> {
         vec![HandForce {
             body,
@@ -1862,11 +2265,46 @@ fn cases() -> Vec<(&'static str, fn())> {
             force,
         }]
     }
-    c("plugin_hand_body_n_at_spawn", || plugin_refused("hand on body 4 at spawn", hands_on(hand(4, Vector3::new(0.0, 5.0, 0.0))), nothing, false));
-    c("plugin_hand_body_n_after_spawn", || plugin_refused("hand on body 4 after spawn", nothing, hands_on(hand(4, Vector3::new(0.0, 5.0, 0.0))), false));
-    c("plugin_hand_nan_force_at_spawn", || plugin_refused("hand force NaN at spawn", hands_on(hand(2, Vector3::new(f64::NAN, 0.0, 0.0))), nothing, false));
-    c("plugin_hand_nan_force_after_spawn", || plugin_refused("hand force NaN after spawn", nothing, hands_on(hand(2, Vector3::new(f64::NAN, 0.0, 0.0))), false));
-    c("plugin_hand_force_1e300_after_spawn", || plugin_refused("hand force 1e300 after spawn", nothing, hands_on(hand(2, Vector3::new(0.0, 1e300, 0.0))), false));
+    c("plugin_hand_body_n_at_spawn", || {
+        plugin_refused(
+            "hand on body 4 at spawn",
+            hands_on(hand(4, Vector3::new(0.0, 5.0, 0.0))),
+            nothing,
+            false,
+        )
+    });
+    c("plugin_hand_body_n_after_spawn", || {
+        plugin_refused(
+            "hand on body 4 after spawn",
+            nothing,
+            hands_on(hand(4, Vector3::new(0.0, 5.0, 0.0))),
+            false,
+        )
+    });
+    c("plugin_hand_nan_force_at_spawn", || {
+        plugin_refused(
+            "hand force NaN at spawn",
+            hands_on(hand(2, Vector3::new(f64::NAN, 0.0, 0.0))),
+            nothing,
+            false,
+        )
+    });
+    c("plugin_hand_nan_force_after_spawn", || {
+        plugin_refused(
+            "hand force NaN after spawn",
+            nothing,
+            hands_on(hand(2, Vector3::new(f64::NAN, 0.0, 0.0))),
+            false,
+        )
+    });
+    c("plugin_hand_force_1e300_after_spawn", || {
+        plugin_refused(
+            "hand force 1e300 after spawn",
+            nothing,
+            hands_on(hand(2, Vector3::new(0.0, 1e300, 0.0))),
+            false,
+        )
+    });
     c("plugin_hand_nan_point_after_spawn", || {
         plugin_refused(
             "hand point NaN after spawn",
@@ -1883,7 +2321,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         // A valid push on the first arm: the first arm moves differently, the second does not.
         let (a, b, arms) = two_arm_runs(nothing, pushes_on(vec![ResolvedPush { peak: 30.0, ..good_push() }]), false);
         assert!(a.messages_for(Some(arms[0])).is_empty(), "a valid push was reported: {:?}", a.msgs);
-        assert_ne!(arm_bits(a.world(), arms[0]), arm_bits(b.world(), arms[0]), "the valid push did nothing");
+        assert_ne!(
+            arm_bits(a.world(), arms[0]),
+            arm_bits(b.world(), arms[0]),
+            "the valid push did nothing"
+        );
         assert_same_bits("the other arm", &arm_bits(a.world(), arms[1]), &arm_bits(b.world(), arms[1]));
         assert_arm_sane(a.world(), arms[0], "pushed arm");
     });
@@ -1926,14 +2368,25 @@ fn cases() -> Vec<(&'static str, fn())> {
             false,
         );
         assert!(a.world().get::<ArmFaulted>(arms[0]).is_none(), "a valid target faulted the arm");
-        assert!(a.messages_for(Some(arms[0])).is_empty(), "a valid target was reported: {:?}", a.msgs);
-        assert_ne!(arm_bits(a.world(), arms[0]), arm_bits(b.world(), arms[0]), "the valid target did nothing");
+        assert!(
+            a.messages_for(Some(arms[0])).is_empty(),
+            "a valid target was reported: {:?}",
+            a.msgs
+        );
+        assert_ne!(
+            arm_bits(a.world(), arms[0]),
+            arm_bits(b.world(), arms[0]),
+            "the valid target did nothing"
+        );
         assert_arm_sane(a.world(), arms[0], "retargeted arm");
     });
 
     // --- the plugin: controller parameters after spawn -----------------------------------
     c("plugin_params_invalid_after_spawn", || {
-        plugin_refused_running("ArmControllerParams with K2 NaN", arm_params_on(|p| p.null_space.stiffness.constant = Gain::Isotropic(f64::NAN)))
+        plugin_refused_running(
+            "ArmControllerParams with K2 NaN",
+            arm_params_on(|p| p.null_space.stiffness.constant = Gain::Isotropic(f64::NAN)),
+        )
     });
     c("plugin_params_changed_coordinates_after_spawn", || {
         plugin_refused_running(
@@ -1945,10 +2398,21 @@ fn cases() -> Vec<(&'static str, fn())> {
         )
     });
     c("plugin_params_valid_after_spawn_take_effect", || {
-        let (a, b, arms) = two_arm_runs(nothing, arm_params_on(|p| p.null_space.target = vec![deg(60.0), 0.2, 0.0, 0.0]), false);
+        let (a, b, arms) = two_arm_runs(
+            nothing,
+            arm_params_on(|p| p.null_space.target = vec![deg(60.0), 0.2, 0.0, 0.0]),
+            false,
+        );
         assert!(a.world().get::<ArmFaulted>(arms[0]).is_none(), "valid parameters faulted the arm");
-        assert!(a.messages_for(Some(arms[0])).is_empty(), "valid parameters were reported: {:?}", a.msgs);
-        let (ta, tb) = (&a.world().get::<JointTorques>(arms[0]).unwrap().0, &b.world().get::<JointTorques>(arms[0]).unwrap().0);
+        assert!(
+            a.messages_for(Some(arms[0])).is_empty(),
+            "valid parameters were reported: {:?}",
+            a.msgs
+        );
+        let (ta, tb) = (
+            &a.world().get::<JointTorques>(arms[0]).unwrap().0,
+            &b.world().get::<JointTorques>(arms[0]).unwrap().0,
+        );
         assert_ne!(ta, tb, "the new null-space target did not change the torque");
         assert_arm_sane(a.world(), arms[0], "re-parametrised arm");
         assert_same_bits("the other arm", &arm_bits(a.world(), arms[1]), &arm_bits(b.world(), arms[1]));
@@ -1994,23 +2458,49 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
 
     // --- the plugin: obstacles -----------------------------------------------------------
-    c("plugin_obstacle_nan_position", || obstacle_refused("ObstacleCollider at NaN", ball(0.1, [f64::NAN, 3.0, 0.0]), None));
-    c("plugin_obstacle_zero_radius", || obstacle_refused("ObstacleCollider of radius 0", ball(0.0, [3.0, 3.0, 0.0]), None));
+    c("plugin_obstacle_nan_position", || {
+        obstacle_refused("ObstacleCollider at NaN", ball(0.1, [f64::NAN, 3.0, 0.0]), None)
+    });
+    c("plugin_obstacle_zero_radius", || {
+        obstacle_refused("ObstacleCollider of radius 0", ball(0.0, [3.0, 3.0, 0.0]), None)
+    });
     c("plugin_obstacle_nan_rotation", || {
         let mut o = ball(0.1, [3.0, 3.0, 0.0]);
         o.rpy[2] = f64::NAN;
         obstacle_refused("ObstacleCollider with rpy NaN", o, None);
     });
-    c("plugin_obstacle_pose_1e300_at_spawn", || obstacle_refused("ObstaclePose at 1e300", ball(0.1, [0.0; 3]), Some(Isometry3::translation(1e300, 0.0, 0.0))));
-    c("plugin_obstacle_pose_nan_at_spawn", || obstacle_refused("ObstaclePose at NaN", ball(0.1, [0.0; 3]), Some(Isometry3::translation(3.0, f64::NAN, 0.0))));
+    c("plugin_obstacle_pose_1e300_at_spawn", || {
+        obstacle_refused(
+            "ObstaclePose at 1e300",
+            ball(0.1, [0.0; 3]),
+            Some(Isometry3::translation(1e300, 0.0, 0.0)),
+        )
+    });
+    c("plugin_obstacle_pose_nan_at_spawn", || {
+        obstacle_refused(
+            "ObstaclePose at NaN",
+            ball(0.1, [0.0; 3]),
+            Some(Isometry3::translation(3.0, f64::NAN, 0.0)),
+        )
+    });
     c("plugin_obstacle_pose_nonunit_at_spawn", || {
-        let pose = Isometry3::from_parts(Translation3::new(3.0, 3.0, 0.0), UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0)));
+        let pose = Isometry3::from_parts(
+            Translation3::new(3.0, 3.0, 0.0),
+            UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0)),
+        );
         obstacle_refused("ObstaclePose with a rotation of norm 2", ball(0.1, [0.0; 3]), Some(pose));
     });
-    c("plugin_obstacle_pose_1e300_after_spawn", || obstacle_pose_refused("ObstaclePose to 1e300", Isometry3::translation(1e300, 3.0, 0.0)));
-    c("plugin_obstacle_pose_nan_after_spawn", || obstacle_pose_refused("ObstaclePose to NaN", Isometry3::translation(3.0, f64::NAN, 0.0)));
+    c("plugin_obstacle_pose_1e300_after_spawn", || {
+        obstacle_pose_refused("ObstaclePose to 1e300", Isometry3::translation(1e300, 3.0, 0.0))
+    });
+    c("plugin_obstacle_pose_nan_after_spawn", || {
+        obstacle_pose_refused("ObstaclePose to NaN", Isometry3::translation(3.0, f64::NAN, 0.0))
+    });
     c("plugin_obstacle_pose_nonunit_after_spawn", || {
-        let pose = Isometry3::from_parts(Translation3::new(3.0, 3.0, 0.0), UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0)));
+        let pose = Isometry3::from_parts(
+            Translation3::new(3.0, 3.0, 0.0),
+            UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0)),
+        );
         obstacle_pose_refused("ObstaclePose with a rotation of norm 2", pose);
     });
     c("plugin_obstacle_pose_zero_rotation_after_spawn", || {
@@ -2063,8 +2553,12 @@ fn cases() -> Vec<(&'static str, fn())> {
         assert_eq!(h.counts(), counts, "(bodies, colliders) after the failed arm's despawn");
         assert_arm_sane(h.world(), keep, "the arm left");
     });
-    c("plugin_despawn_fixed_obstacle_mid_run", || obstacle_despawned("fixed obstacle", None));
-    c("plugin_despawn_kinematic_obstacle_mid_run", || obstacle_despawned("kinematic obstacle", Some(Isometry3::translation(3.0, 3.0, 0.0))));
+    c("plugin_despawn_fixed_obstacle_mid_run", || {
+        obstacle_despawned("fixed obstacle", None)
+    });
+    c("plugin_despawn_kinematic_obstacle_mid_run", || {
+        obstacle_despawned("kinematic obstacle", Some(Isometry3::translation(3.0, 3.0, 0.0)))
+    });
 
     v
 }

@@ -123,6 +123,8 @@ pub struct Controller {
     /// The commanded constant stiffnesses the applied ones move towards
     /// ([`Controller::set_stiffness`]).
     goal: Box<StiffnessGoal>,
+    /// True once an evaluation succeeded (the dynamics workspace then holds a state).
+    evaluated: bool,
     state: ControllerState,
     memory: Box<SampleMemory>,
     /// The record of the last successful evaluation (boxed, so that committing a new one swaps
@@ -311,6 +313,7 @@ impl Controller {
             window_dt: MAX_CONTROL_DT,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
             goal: Box::new(StiffnessGoal::of(&params, n)),
+            evaluated: false,
             memory: Box::new(SampleMemory::new(n)),
             diag: Box::new(Diagnostics::zeros(n)),
             state,
@@ -536,6 +539,8 @@ impl Controller {
         self.params.validate_against_dt(dt)?;
         check_time(t)?;
         check_state(&self.model, q, qd)?;
+        // From here the dynamics workspace is overwritten: valid again only if the step succeeds.
+        self.evaluated = false;
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
         let (state, memory, actuation, goal) = (&self.state, &self.memory, self.actuation.as_ref(), &self.goal);
@@ -599,6 +604,7 @@ impl Controller {
         std::mem::swap(&mut self.memory, &mut self.scratch.memory);
         std::mem::swap(&mut self.diag, &mut self.scratch.diag);
         std::mem::swap(&mut self.observer, &mut self.scratch.observer);
+        self.evaluated = true;
         Ok(&self.diag)
     }
 
@@ -642,6 +648,7 @@ impl Controller {
         check_state(&self.model, q, qd)?;
         check_controller_state(&self.model, &self.params.tank, state, false)?;
         check_scales(&scales)?;
+        self.evaluated = false;
         let s = &mut self.scratch;
         let (model, params, null) = (&self.model, &self.params, &self.null);
         let task = TaskRefs {
@@ -671,6 +678,7 @@ impl Controller {
             }
         });
         std::mem::swap(&mut self.diag, &mut self.scratch.diag);
+        self.evaluated = true;
         Ok(&self.diag)
     }
 
@@ -683,12 +691,29 @@ impl Controller {
                 return Err(ControlError::Length { what, expected: n, got });
             }
         }
+        if let Some(index) = tau_ext.and_then(|t| t.iter().position(|x| !(x.is_finite() && x.abs() <= crate::limits::MAX_GAIN))) {
+            return Err(ControlError::OutOfRange {
+                what: "tau_ext",
+                index,
+                value: tau_ext.map_or(0.0, |t| t[index]),
+                lower: -crate::limits::MAX_GAIN,
+                upper: crate::limits::MAX_GAIN,
+            });
+        }
+        if !self.evaluated {
+            return Err(ControlError::State {
+                reason: "no state evaluated yet: call step or evaluate first".into(),
+            });
+        }
         let sh = &self.scratch.shared;
         for i in 0..qdd.len() {
             qdd[i] = self.diag.torque[i] - sh.data.nonlinear_effects[i] + tau_ext.map_or(0.0, |t| t[i]);
         }
         cholesky_solve_matrix(&sh.chol_m, qdd);
-        Ok(())
+        match qdd.iter().all(|x| x.is_finite()) {
+            true => Ok(()),
+            false => Err(ControlError::NonFinite { quantity: "plant acceleration" }),
+        }
     }
 }
 

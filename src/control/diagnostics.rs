@@ -179,93 +179,66 @@ impl Diagnostics {
         };
     }
 
-    /// True if every number of the record is finite (branch-free passes over its slices).
-    pub fn all_finite(&self) -> bool {
-        let scalars = [
-            self.tank_rate[0],
-            self.tank_rate[1],
-            self.tank_fill[0],
-            self.tank_fill[1],
-            self.tank_drain[0],
-            self.tank_drain[1],
-            self.primary_error,
-            self.null_error,
-            self.deviation,
-            self.kinetic_energy,
-            self.primary_spring_energy,
-            self.null_spring_energy,
-            self.total_energy,
-            self.sigma,
-            self.gamma,
-            self.alpha,
-            self.dissipation[0],
-            self.dissipation[1],
-            self.stiffness_power[0],
-            self.stiffness_power[1],
-            self.projection_power,
-            self.orientation_error,
-            self.target_lag,
-            self.target_lag_rotation,
-            self.null_target_lag,
-            self.target_power[0],
-            self.target_power[1],
-            self.saturation_power,
-            self.saturation_energy,
-        ];
-        finite(&scalars)
-            & finite(self.torque.as_slice())
-            & finite(self.null_state_rate.as_slice())
-            & finite(self.null_target_rate.as_slice())
-            & finite(self.target_rate.as_slice())
-            & finite(self.target_angular_rate.as_slice())
-            & finite(self.target_quaternion_rate.coords.as_slice())
-            & finite(self.law_torque.as_slice())
-            & finite(self.external_torque_estimate.as_slice())
+    /// Every number of the record by name: the one list that [`Self::all_finite`] and
+    /// [`Self::first_non_finite`] read.
+    fn quantities(&self) -> ([(&'static str, f64); 29], [(&'static str, &[f64]); 8]) {
+        (
+            [
+                ("tank_rate", self.tank_rate[0]),
+                ("tank_rate", self.tank_rate[1]),
+                ("tank_fill", self.tank_fill[0]),
+                ("tank_fill", self.tank_fill[1]),
+                ("tank_drain", self.tank_drain[0]),
+                ("tank_drain", self.tank_drain[1]),
+                ("primary_error", self.primary_error),
+                ("null_error", self.null_error),
+                ("deviation", self.deviation),
+                ("kinetic_energy", self.kinetic_energy),
+                ("primary_spring_energy", self.primary_spring_energy),
+                ("null_spring_energy", self.null_spring_energy),
+                ("total_energy", self.total_energy),
+                ("sigma", self.sigma),
+                ("gamma", self.gamma),
+                ("alpha", self.alpha),
+                ("dissipation", self.dissipation[0]),
+                ("dissipation", self.dissipation[1]),
+                ("stiffness_power", self.stiffness_power[0]),
+                ("stiffness_power", self.stiffness_power[1]),
+                ("projection_power", self.projection_power),
+                ("orientation_error", self.orientation_error),
+                ("target_lag", self.target_lag),
+                ("target_lag_rotation", self.target_lag_rotation),
+                ("null_target_lag", self.null_target_lag),
+                ("target_power", self.target_power[0]),
+                ("target_power", self.target_power[1]),
+                ("saturation_power", self.saturation_power),
+                ("saturation_energy", self.saturation_energy),
+            ],
+            [
+                ("torque", self.torque.as_slice()),
+                ("null_state_rate", self.null_state_rate.as_slice()),
+                ("null_target_rate", self.null_target_rate.as_slice()),
+                ("target_rate", self.target_rate.as_slice()),
+                ("target_angular_rate", self.target_angular_rate.as_slice()),
+                ("target_quaternion_rate", self.target_quaternion_rate.coords.as_slice()),
+                ("law_torque", self.law_torque.as_slice()),
+                ("external_torque_estimate", self.external_torque_estimate.as_slice()),
+            ],
+        )
     }
 
-    /// The first quantity of the record that is not a finite number, if any.
+    /// True if every number of the record is finite (branch-free passes over its numbers).
+    pub fn all_finite(&self) -> bool {
+        let (scalars, vectors) = self.quantities();
+        let values = scalars.map(|(_, x)| x);
+        vectors.iter().fold(finite(&values), |ok, (_, v)| ok & finite(v))
+    }
+
+    /// The first quantity of the record (its field's name) that is not a finite number, if any.
     pub fn first_non_finite(&self) -> Option<&'static str> {
-        if self.all_finite() {
-            return None;
-        }
-        let scalars = [
-            ("torque", self.torque.iter().all(|x| x.is_finite())),
-            ("dx̂₂/dt", self.null_state_rate.iter().all(|x| x.is_finite())),
-            (
-                "tank rate",
-                self.tank_rate
-                    .iter()
-                    .chain(&self.tank_fill)
-                    .chain(&self.tank_drain)
-                    .all(|x| x.is_finite()),
-            ),
-            ("kinetic energy", self.kinetic_energy.is_finite()),
-            ("spring energy", (self.primary_spring_energy + self.null_spring_energy).is_finite()),
-            ("total energy", self.total_energy.is_finite()),
-            ("primary error", (self.primary_error + self.null_error + self.deviation).is_finite()),
-            (
-                "tank flows",
-                (self.dissipation[0] + self.dissipation[1] + self.projection_power).is_finite(),
-            ),
-            ("stiffness power", (self.stiffness_power[0] + self.stiffness_power[1]).is_finite()),
-            ("valves", (self.sigma + self.gamma + self.alpha).is_finite()),
-            (
-                "target rates",
-                self.target_rate
-                    .iter()
-                    .chain(self.target_angular_rate.iter())
-                    .chain(self.null_target_rate.iter())
-                    .all(|x| x.is_finite()),
-            ),
-            ("target power", (self.target_power[0] + self.target_power[1]).is_finite()),
-            ("law torque", self.law_torque.iter().all(|x| x.is_finite())),
-            ("saturation power", (self.saturation_power + self.saturation_energy).is_finite()),
-            (
-                "external torque estimate",
-                self.external_torque_estimate.iter().all(|x| x.is_finite()),
-            ),
-        ];
-        scalars.iter().find(|(_, ok)| !ok).map(|(what, _)| *what).or(Some("record"))
+        let (scalars, vectors) = self.quantities();
+        let scalar = scalars.iter().find(|(_, x)| !x.is_finite()).map(|(name, _)| *name);
+        scalar.or_else(|| vectors.iter().find(|(_, v)| !finite(v)).map(|(name, _)| *name))
     }
 }
 

@@ -114,9 +114,13 @@ pub(crate) fn transition<const R: usize>(
     let tank = &params.tank;
     let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
     let lambda = if tank.enabled && dv > 0.0 { (available / dv).min(1.0) } else { 1.0 };
-    let paid = if tank.enabled && dv > 0.0 { lambda * dv } else { 0.0 };
+    let paid = if tank.enabled && dv > 0.0 { (lambda * dv).min(available) } else { 0.0 };
     if paid > 0.0 {
         st.tank.debit(tank, paid);
+        // Paying all that is available leaves S_min up to the rounding of the difference.
+        for e in &mut st.tank.energy[..tank.count()] {
+            *e = e.max(tank.s_min);
+        }
     }
     let towards = |a: f64, g: f64| if lambda >= 1.0 { g } else { a + lambda * (g - a) };
     for i in 0..R {

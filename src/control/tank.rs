@@ -93,17 +93,23 @@ impl Default for TankParams {
     }
 }
 
+/// 0 at `x ≤ start`, 1 at `x ≥ start + width`, and the raised cosine
+/// `½(1 − cos(π (x − start)/width))` between (continuously differentiable): the valves' shape.
+fn raised_cosine_step(x: f64, start: f64, width: f64) -> f64 {
+    if x <= start {
+        0.0
+    } else if x >= start + width {
+        1.0
+    } else {
+        0.5 * (1.0 - (std::f64::consts::PI * (x - start) / width).cos())
+    }
+}
+
 impl TankParams {
     /// The valve `valve(S)`: 0 at `S ≤ S_min`, 1 at `S ≥ S_min + band`, a raised cosine between
     /// (continuously differentiable).
     pub fn valve(&self, s: f64) -> f64 {
-        if s <= self.s_min {
-            0.0
-        } else if s >= self.s_min + self.band {
-            1.0
-        } else {
-            0.5 * (1.0 - (std::f64::consts::PI * (s - self.s_min) / self.band).cos())
-        }
+        raised_cosine_step(s, self.s_min, self.band)
     }
 
     /// The valve of the stiffness variations (σ, γ before the step scaling): [`Self::valve`],
@@ -111,16 +117,7 @@ impl TankParams {
     pub fn stiffness_valve(&self, s: f64) -> f64 {
         match self.empty {
             EmptyTank::CloseValves => self.valve(s),
-            EmptyTank::Taper { width } => {
-                let start = self.s_min + self.band;
-                if s <= start {
-                    0.0
-                } else if s >= start + width {
-                    1.0
-                } else {
-                    0.5 * (1.0 - (std::f64::consts::PI * (s - start) / width).cos())
-                }
-            }
+            EmptyTank::Taper { width } => raised_cosine_step(s, self.s_min + self.band, width),
         }
     }
 

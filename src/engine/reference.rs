@@ -231,7 +231,7 @@ impl ReferenceSimulator {
 
     fn tank_after(&self, dt: f64, i: usize) -> f64 {
         let k = &self.ks;
-        self.controller.state().tank.energy[i] + dt / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i])
+        self.controller.state().tank.energy[i] + dt / 6.0 * rk4_sum([k[0][i], k[1][i], k[2][i], k[3][i]])
     }
 
     /// One RK4 step of length `dt`; returns the record of the state at the step's start. If the
@@ -393,7 +393,7 @@ impl ReferenceSimulator {
 
     /// Takes back the held-torque share of a (sub)step of `h` that is redone.
     fn held_remove_last(&mut self, h: f64) {
-        for (s, w) in [1.0, 2.0, 2.0, 1.0].into_iter().enumerate() {
+        for (s, w) in RK4_WEIGHTS.into_iter().enumerate() {
             self.held.axpy(-h * w / 6.0, &self.kt[s], 1.0);
         }
     }
@@ -401,7 +401,7 @@ impl ReferenceSimulator {
     /// y ← y + dt/6 (k1 + 2k2 + 2k3 + k4); the tanks land in range up to rounding, which the
     /// clamp removes.
     fn commit(&mut self, dt: f64, count: usize, tp: &crate::control::TankParams) {
-        let w = [1.0, 2.0, 2.0, 1.0];
+        let w = RK4_WEIGHTS;
         self.step_work = 0.0;
         for s in 0..4 {
             let h = dt / 6.0 * w[s];
@@ -417,7 +417,7 @@ impl ReferenceSimulator {
         }
         let st = self.controller.state_mut();
         st.primary_orientation = *UnitQuaternion::from_quaternion(st.primary_orientation).quaternion();
-        st.saturation_energy += dt / 6.0 * (self.ksat[0] + 2.0 * self.ksat[1] + 2.0 * self.ksat[2] + self.ksat[3]);
+        st.saturation_energy += dt / 6.0 * rk4_sum(self.ksat);
         let settles = self.controller.settles_saturation();
         for i in 0..count {
             let e = self.tank_after(dt, i);
@@ -430,4 +430,12 @@ impl ReferenceSimulator {
         }
         self.t += dt;
     }
+}
+
+/// The classical RK4 weights of the four stages (divided by 6).
+const RK4_WEIGHTS: [f64; 4] = [1.0, 2.0, 2.0, 1.0];
+
+/// `k₁ + 2k₂ + 2k₃ + k₄` of scalar stage rates (in this order, so that the sum rounds as written).
+fn rk4_sum(k: [f64; 4]) -> f64 {
+    k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3]
 }

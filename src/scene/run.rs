@@ -150,7 +150,7 @@ impl RunSink for Counting<'_> {
     }
     fn sample(&mut self, s: &crate::engine::Sample) -> std::io::Result<()> {
         self.done += 1;
-        if self.done % 1024 == 0 {
+        if self.done.is_multiple_of(1024) {
             (self.progress)(self.done);
         }
         self.inner.sample(s)
@@ -252,7 +252,7 @@ fn run_rapier(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summ
     })?;
     for _ in 0..scene.steps {
         sim.step();
-        let arm = &sim.arms[0];
+        let arm = &sim.arms()[0];
         let s = &arm.sample;
         if s.q.iter().chain(s.qd.iter()).any(|x| !x.is_finite()) {
             return Err(fault(

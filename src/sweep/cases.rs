@@ -379,3 +379,14 @@ fn row_of(s: &Summary) -> CaseRow {
         wall_seconds: s.wall_seconds,
     }
 }
+
+/// The variants of the cases, in the order they first appear.
+pub(super) fn variant_names(all: &[CaseResult]) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for r in all.iter().flat_map(|c| &c.rows) {
+        if !names.contains(&r.variant) {
+            names.push(r.variant.clone());
+        }
+    }
+    names
+}

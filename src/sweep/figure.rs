@@ -29,7 +29,7 @@ pub(super) fn draw(all: &[CaseResult], path: &Path) -> Result<(), String> {
     let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (left, right) = root.split_horizontally(700);
-    let names = super::run::variant_names(all);
+    let names = super::cases::variant_names(all);
     cdf(&left, all, &names).map_err(|e| e.to_string())?;
     scatter(&right, all, &names).map_err(|e| e.to_string())?;
     root.present().map_err(|e| e.to_string())

@@ -432,17 +432,6 @@ fn stats(mut xs: Vec<f64>) -> serde_json::Value {
     })
 }
 
-/// The variants of the cases, in the order they first appear.
-pub(super) fn variant_names(all: &[CaseResult]) -> Vec<String> {
-    let mut names: Vec<String> = Vec::new();
-    for r in all.iter().flat_map(|c| &c.rows) {
-        if !names.contains(&r.variant) {
-            names.push(r.variant.clone());
-        }
-    }
-    names
-}
-
 /// `s` as one word of a POSIX shell command: as it is if plain, else single-quoted.
 fn shell_word(s: &str) -> String {
     if !s.is_empty() && s.bytes().all(|b| b.is_ascii_alphanumeric() || b"_-./+:=@%,".contains(&b)) {
@@ -476,7 +465,7 @@ fn worst(all: &[CaseResult], variant: &str, key: fn(&CaseRow) -> Option<f64>, sw
 /// `summary.json`: per variant the distribution of the energy made and of the tank minimum,
 /// the faults, and the worst cases to rerun.
 pub(super) fn summary_json(all: &[CaseResult], cases: usize, id: &str, sweep: &Path) -> serde_json::Value {
-    let per_variant: Vec<serde_json::Value> = variant_names(all)
+    let per_variant: Vec<serde_json::Value> = super::cases::variant_names(all)
         .iter()
         .map(|v| {
             let rows: Vec<&CaseRow> = all.iter().flat_map(|c| &c.rows).filter(|r| &r.variant == v).collect();

@@ -209,20 +209,57 @@ pub struct ArmSpec {
 /// its last period.
 #[derive(Clone, Debug)]
 pub struct ArmRig {
-    pub plant: RapierArm,
-    pub controller: Controller,
-    pub pushes: Vec<ResolvedPush>,
-    pub hands: Vec<HandForce>,
-    pub wrench: ExternalWrench,
-    pub ledger: EnergyLedger,
+    pub(crate) plant: RapierArm,
+    pub(crate) controller: Controller,
+    pub(crate) pushes: Vec<ResolvedPush>,
+    pub(crate) hands: Vec<HandForce>,
+    pub(crate) wrench: ExternalWrench,
+    pub(crate) ledger: EnergyLedger,
     /// The state at the start of the last period, the controller's record and the ledger.
-    pub sample: Sample,
+    pub(crate) sample: Sample,
     /// The torque applied over the last period.
-    pub torque: DVector<f64>,
-    pub fault: Option<ArmFault>,
-    pub reaction: FaultReaction,
+    pub(crate) torque: DVector<f64>,
+    pub(crate) fault: Option<ArmFault>,
+    pub(crate) reaction: FaultReaction,
     reaction_data: Data,
 }
+
+impl ArmRig {
+    /// The arm's multibody in the rapier world.
+    pub fn plant(&self) -> &RapierArm {
+        &self.plant
+    }
+    /// The arm's controller (its tank, x̂₂, the record of its last step).
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+    /// The pushes on the arm.
+    pub fn pushes(&self) -> &[ResolvedPush] {
+        &self.pushes
+    }
+    /// The forces held on the arm's links.
+    pub fn hands(&self) -> &[HandForce] {
+        &self.hands
+    }
+    /// The record of the last period: state at its start, the controller's record, the ledger.
+    pub fn sample(&self) -> &Sample {
+        &self.sample
+    }
+    /// The torque applied over the last period [N m].
+    pub fn torque(&self) -> &DVector<f64> {
+        &self.torque
+    }
+    /// The controller's fault, if it failed (the arm is then under its fault reaction).
+    pub fn fault(&self) -> Option<&ArmFault> {
+        self.fault.as_ref()
+    }
+    /// The reaction to a controller fault.
+    pub fn reaction(&self) -> FaultReaction {
+        self.reaction
+    }
+}
+
+
 
 /// Timing of a sampled plant: the control period and the physics substeps in it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -234,13 +271,13 @@ pub struct Timing {
 /// A rapier world with arms and obstacles, stepped one control period at a time by plain
 /// function calls (the bevy plugin runs the same phases as systems).
 pub struct RapierSim {
-    pub world: PhysicsWorld,
-    pub timing: Timing,
+    world: PhysicsWorld,
+    timing: Timing,
     /// Simulated time at the start of the next period, and periods done.
-    pub t: f64,
-    pub ticks: u64,
-    pub arms: Vec<ArmRig>,
-    pub obstacles: Vec<(Obstacle, ObstacleHandle)>,
+    t: f64,
+    ticks: u64,
+    arms: Vec<ArmRig>,
+    obstacles: Vec<(Obstacle, ObstacleHandle)>,
 }
 
 impl RapierSim {
@@ -257,6 +294,54 @@ impl RapierSim {
         }
     }
 
+    /// The rapier world.
+    pub fn world(&self) -> &PhysicsWorld {
+        &self.world
+    }
+    /// The control period and the physics substeps.
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+    /// Simulated time at the start of the next period [s].
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+    /// Control periods done.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+    /// The arms, in the order they were added.
+    pub fn arms(&self) -> &[ArmRig] {
+        &self.arms
+    }
+    /// The obstacles, in the order they were added.
+    pub fn obstacles(&self) -> &[(Obstacle, ObstacleHandle)] {
+        &self.obstacles
+    }
+
+    /// Sets the forces held on arm `arm`'s links from the next period on (a drag), checked like
+    /// the plugin's `HandForces`; a refused set changes nothing.
+    pub fn set_hand_forces(&mut self, arm: usize, hands: Vec<HandForce>) -> Result<(), FieldError> {
+        let rig = self.arms.get_mut(arm).ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
+        for (i, h) in hands.iter().enumerate() {
+            h.validate(rig.plant.model.nq()).map_err(|e| e.within(&format!("hands[{i}]")))?;
+        }
+        rig.hands = hands;
+        Ok(())
+    }
+
+    /// Adds a push on arm `arm`, checked like a scene's; a refused push changes nothing.
+    pub fn add_push(&mut self, arm: usize, push: ResolvedPush) -> Result<(), FieldError> {
+        let rig = self.arms.get_mut(arm).ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
+        if rig.pushes.len() >= crate::limits::MAX_PUSHES {
+            return Err(FieldError::new("pushes", format!("at most {} pushes", crate::limits::MAX_PUSHES)));
+        }
+        push.validate(rig.plant.model.nq()).map_err(|e| e.within("push"))?;
+        rig.pushes.push(push);
+        rig.wrench = ExternalWrench::new(&rig.plant.model, rig.pushes.len());
+        Ok(())
+    }
+
     /// Adds an obstacle (validated); returns its index.
     pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
         obstacle.validate()?;
@@ -269,6 +354,12 @@ impl RapierSim {
     pub fn add_arm(&mut self, spec: ArmSpec) -> Result<usize, SpawnError> {
         check_gravity(&self.world, &spec.model)?;
         spec.reaction.validate().map_err(|e| e.within("reaction"))?;
+        if spec.pushes.len() > crate::limits::MAX_PUSHES {
+            return Err(FieldError::new("pushes", format!("{} pushes; at most {}", spec.pushes.len(), crate::limits::MAX_PUSHES)).into());
+        }
+        for (i, p) in spec.pushes.iter().enumerate() {
+            p.validate(spec.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
+        }
         let controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
         let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
         let n = spec.model.nq();
