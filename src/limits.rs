@@ -5,11 +5,11 @@
 //! against their ranges. The README's "Limits and errors" section lists this table (a test
 //! checks that it lists exactly these entries).
 
-/// Largest scene file [bytes].
+/// Largest scene file \[bytes\].
 pub const MAX_SCENE_BYTES: usize = 4 << 20;
-/// Largest sweep file [bytes].
+/// Largest sweep file \[bytes\].
 pub const MAX_SWEEP_BYTES: usize = 1 << 20;
-/// Largest URDF file [bytes].
+/// Largest URDF file \[bytes\].
 pub const MAX_URDF_BYTES: usize = 16 << 20;
 /// Deepest nesting of XML elements in a URDF (a URDF needs 5).
 pub const MAX_XML_DEPTH: usize = 32;
@@ -17,13 +17,13 @@ pub const MAX_XML_DEPTH: usize = 32;
 pub const MAX_XML_ELEMENTS: usize = 200_000;
 /// Most degrees of freedom of a robot model.
 pub const MAX_DOF: usize = 32;
-/// Longest scene or variant name [characters] (they name files).
+/// Longest scene or variant name \[characters\] (they name files).
 pub const MAX_NAME_CHARS: usize = 64;
-/// Longest name of a moving joint of a URDF [characters] (it names CSV columns).
+/// Longest name of a moving joint of a URDF \[characters\] (it names CSV columns).
 pub const MAX_JOINT_NAME_CHARS: usize = 128;
-/// Longest free text (description, label) [characters].
+/// Longest free text (description, label) \[characters\].
 pub const MAX_TEXT_CHARS: usize = 4096;
-/// Control period range [s].
+/// Control period range \[s\].
 pub const DT_RANGE: (f64, f64) = (1e-6, 1.0);
 /// Most control periods of one run (duration / dt).
 pub const MAX_STEPS: u64 = 10_000_000;
@@ -42,26 +42,26 @@ pub const MAX_OBSTACLES: usize = 256;
 /// Most samples of a piecewise-linear profile, waypoints of a trajectory, or entries of a
 /// gain vector.
 pub const MAX_SAMPLES: usize = 10_000;
-/// Obstacle dimensions (half extents, radii, half heights) [m].
+/// Obstacle dimensions (half extents, radii, half heights) \[m\].
 pub const OBSTACLE_SIZE_RANGE: (f64, f64) = (1e-4, 100.0);
-/// Largest coordinate of a position (obstacles, arm base, push points, targets) [m].
+/// Largest coordinate of a position (obstacles, arm base, push points, targets) \[m\].
 pub const MAX_POSITION: f64 = 1e3;
-/// Radius of the capsules generated along the links [m].
+/// Radius of the capsules generated along the links \[m\].
 pub const LINK_RADIUS_RANGE: (f64, f64) = (1e-4, 1.0);
-/// Largest stiffness or damping entry, and largest stiffness-profile value [SI].
+/// Largest stiffness or damping entry, and largest stiffness-profile value \[SI\].
 pub const MAX_GAIN: f64 = 1e9;
-/// Largest push force [N].
+/// Largest push force \[N\].
 pub const MAX_FORCE: f64 = 1e5;
-/// Largest tank energy (S_min, S_max, initial) [J].
+/// Largest tank energy (S_min, S_max, initial) \[J\].
 pub const MAX_ENERGY: f64 = 1e9;
-/// Largest time in a scene (onsets, durations, profile times) [s].
+/// Largest time in a scene (onsets, durations, profile times) \[s\].
 pub const MAX_TIME: f64 = 1e7;
 /// Largest frequency or rate (profile ω, drift and target gains, observer gain) [1/s].
 pub const MAX_RATE: f64 = 1e6;
 /// Largest product of a gain with the control period (drift, target and observer gains): an
 /// explicit step with ρ·dt beyond about 2 is unstable.
 pub const MAX_GAIN_TIMES_DT: f64 = 1.0;
-/// Shortest interval between two waypoints of a trajectory [s].
+/// Shortest interval between two waypoints of a trajectory \[s\].
 pub const MIN_WAYPOINT_GAP: f64 = 1e-3;
 /// Largest joint velocity the controller accepts as a measurement [rad/s or m/s].
 pub const MAX_JOINT_SPEED: f64 = 1e3;
@@ -69,9 +69,9 @@ pub const MAX_JOINT_SPEED: f64 = 1e3;
 pub const JOINT_LIMIT_MARGIN: f64 = 1.0;
 /// Largest joint position the controller accepts (also for joints without limits) [rad or m].
 pub const MAX_JOINT_POSITION: f64 = 1e6;
-/// Largest absolute time the controller accepts [s].
+/// Largest absolute time the controller accepts \[s\].
 pub const MAX_CONTROL_TIME: f64 = 1e9;
-/// Longest control step the controller accepts [s].
+/// Longest control step the controller accepts \[s\].
 pub const MAX_CONTROL_DT: f64 = 1.0;
 /// Most cases of a sweep.
 pub const MAX_SWEEP_CASES: usize = 1_000_000;
@@ -84,12 +84,12 @@ pub const MAX_JOBS: usize = 1024;
 pub const MAX_SWEEP_SCENES: usize = 64;
 /// Most varied values (columns of `cases.csv`) a campaign folder may name.
 pub const MAX_SWEEP_COLUMNS: usize = 4096;
-/// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) [bytes].
+/// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) \[bytes\].
 pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
 /// Largest damping added at a singularity, relative to the mean eigenvalue of the task's Gram
 /// matrix (`singularity.max_damping`; the default is 0.01).
 pub const MAX_SINGULARITY_DAMPING: f64 = 1.0;
-/// Largest angle given as roll, pitch, yaw or a phase [rad].
+/// Largest angle given as roll, pitch, yaw or a phase \[rad\].
 pub const MAX_ANGLE: f64 = 1e3;
 
 /// One documented bound: what it bounds and its value as text.

@@ -33,7 +33,7 @@ use std::sync::Arc;
 pub struct PassiveImpedanceParams {
     /// World gravity [m/s²]; every arm's model must have the same.
     pub gravity: Vector3<f64>,
-    /// Control period [s] (in the fixed schedule, also `Time<Fixed>`'s timestep).
+    /// Control period \[s\] (in the fixed schedule, also `Time<Fixed>`'s timestep).
     pub control_period: f64,
     /// Physics steps per control period (torques held).
     pub substeps: usize,

@@ -6,35 +6,35 @@ use nalgebra::{DVector, Quaternion, Vector3};
 /// The controller's record of one evaluation (see `controller.md` for every symbol).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Diagnostics {
-    /// Time of the evaluation [s].
+    /// Time of the evaluation \[s\].
     pub t: f64,
     /// Joint torque command τ = g + τ_d + J₁ᵀF₁ + P F₂.
     pub torque: DVector<f64>,
     /// dx̂₂/dt = v₂ + ν.
     pub null_state_rate: DVector<f64>,
-    /// dS_t/dt of each tank [W].
+    /// dS_t/dt of each tank \[W\].
     pub tank_rate: [f64; 2],
-    /// Sum of the positive flows into each tank at unit scales [W].
+    /// Sum of the positive flows into each tank at unit scales \[W\].
     pub tank_fill: [f64; 2],
-    /// Sum of the negative flows into each tank at unit scales [W].
+    /// Sum of the negative flows into each tank at unit scales \[W\].
     pub tank_drain: [f64; 2],
-    /// Task position x₁ (first m entries) [m].
+    /// Task position x₁ (first m entries) \[m\].
     pub primary_position: Vector3<f64>,
-    /// ‖x₁ − x₁d‖ [m].
+    /// ‖x₁ − x₁d‖ \[m\].
     pub primary_error: f64,
-    /// ‖x₂ − x₂d‖ [rad].
+    /// ‖x₂ − x₂d‖ \[rad\].
     pub null_error: f64,
-    /// ‖x₂ − x̂₂‖ [rad].
+    /// ‖x₂ − x̂₂‖ \[rad\].
     pub deviation: f64,
-    /// ½ q̇ᵀ M q̇ [J].
+    /// ½ q̇ᵀ M q̇ \[J\].
     pub kinetic_energy: f64,
-    /// ½ x̃₁ᵀ K₁c x̃₁ [J].
+    /// ½ x̃₁ᵀ K₁c x̃₁ \[J\].
     pub primary_spring_energy: f64,
-    /// ½ x̃₂ᵀ K₂c x̃₂ [J].
+    /// ½ x̃₂ᵀ K₂c x̃₂ \[J\].
     pub null_spring_energy: f64,
-    /// Σ S_t [J].
+    /// Σ S_t \[J\].
     pub tank_energy: f64,
-    /// S_o = kinetic + springs + tank [J].
+    /// S_o = kinetic + springs + tank \[J\].
     pub total_energy: f64,
     /// Valve σ ∈ [0, 1] of the primary stiffness variation.
     pub sigma: f64,
@@ -44,11 +44,11 @@ pub struct Diagnostics {
     pub alpha: f64,
     /// Refill factors β₁, β₂.
     pub beta: [f64; 2],
-    /// Damper dissipation ẋ₁ᵀD₁ẋ₁ and v₂ᵀD₂v₂ [W].
+    /// Damper dissipation ẋ₁ᵀD₁ẋ₁ and v₂ᵀD₂v₂ \[W\].
     pub dissipation: [f64; 2],
-    /// Power of the stiffness variations into the tank: σ ẋ₁ᵀK₁d x̃₁, γ v₂ᵀK₂d x̃₂ [W].
+    /// Power of the stiffness variations into the tank: σ ẋ₁ᵀK₁d x̃₁, γ v₂ᵀK₂d x̃₂ \[W\].
     pub stiffness_power: [f64; 2],
-    /// Power of the projection into the tank: −νᵀK₂c x̃₂ [W].
+    /// Power of the projection into the tank: −νᵀK₂c x̃₂ \[W\].
     pub projection_power: f64,
     /// Actual primary stiffness K₁c + σ K₁d, first diagonal entry [N/m].
     pub primary_stiffness: f64,
@@ -62,22 +62,22 @@ pub struct Diagnostics {
     pub task_conditioning: f64,
     /// Conditioning w ∈ [0, 1] of the null-space split (1 is best).
     pub split_conditioning: f64,
-    /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction) [W].
+    /// Power of the decoupling torque, q̇ᵀτ_d (zero by construction) \[W\].
     pub decoupling_power: f64,
     /// Sampled controller only: energy debited from the tank at this sample for what the held
-    /// torque of the last period delivered beyond the controller's storage [J].
+    /// torque of the last period delivered beyond the controller's storage \[J\].
     pub sampling_debit: f64,
     /// Running total of the energy the tank owed but could not pay, because paying it would have
-    /// taken the tank below S_min [J]. The controller's own part of the energy made over any
+    /// taken the tank below S_min \[J\]. The controller's own part of the energy made over any
     /// interval is at most this.
     pub unpaid_energy: f64,
-    /// Full-pose tasks: the angle between the tip's orientation and the commanded one [rad].
+    /// Full-pose tasks: the angle between the tip's orientation and the commanded one \[rad\].
     pub orientation_error: f64,
-    /// Moving targets: how far the internal primary target p̂ lags the commanded position [m].
+    /// Moving targets: how far the internal primary target p̂ lags the commanded position \[m\].
     pub target_lag: f64,
-    /// How far the internal orientation R̂ lags the commanded one [rad].
+    /// How far the internal orientation R̂ lags the commanded one \[rad\].
     pub target_lag_rotation: f64,
-    /// How far the internal null-space target x̂₂d lags the commanded joints [rad].
+    /// How far the internal null-space target x̂₂d lags the commanded joints \[rad\].
     pub null_target_lag: f64,
     /// Rate ν_p of the internal primary target p̂, world frame [m/s].
     pub target_rate: Vector3<f64>,
@@ -87,16 +87,16 @@ pub struct Diagnostics {
     pub target_quaternion_rate: Quaternion<f64>,
     /// Rate ν₂ of the internal null-space target x̂₂d [rad/s].
     pub null_target_rate: DVector<f64>,
-    /// Power of moving each level's target into the tank [W].
+    /// Power of moving each level's target into the tank \[W\].
     pub target_power: [f64; 2],
     /// The valves α₁, α₂ ∈ [0, 1] of the targets' motion.
     pub target_valve: [f64; 2],
     /// The law's torque τ_law; `torque` is what the plant receives, τ_a, which differs only where
     /// a torque limit is active.
     pub law_torque: DVector<f64>,
-    /// q̇ᵀ(τ_a − τ_law) [W] (see [`super::actuation`]).
+    /// q̇ᵀ(τ_a − τ_law) \[W\] (see [`super::actuation`]).
     pub saturation_power: f64,
-    /// Integral of `saturation_power` since t = 0 [J].
+    /// Integral of `saturation_power` since t = 0 \[J\].
     pub saturation_energy: f64,
     /// The momentum observer's estimate r of the external joint torque [N m] (zero without it).
     pub external_torque_estimate: DVector<f64>,

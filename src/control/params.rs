@@ -169,7 +169,7 @@ pub struct PrimaryTask {
     pub frame: TaskFrame,
     /// The target position [m]: [`PrimaryTask::target_len`] values, as described above.
     pub target: Vec<f64>,
-    /// The target orientation as roll, pitch, yaw [rad] (needed when the task has rotations).
+    /// The target orientation as roll, pitch, yaw \[rad\] (needed when the task has rotations).
     #[serde(default)]
     pub orientation: Option<[f64; 3]>,
     /// Translational stiffness K₁ (diagonal) [N/m].

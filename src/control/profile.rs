@@ -14,7 +14,7 @@ pub enum Profile {
         amplitude: f64,
         /// Angular frequency ω [rad/s].
         omega: f64,
-        /// Phase at t = 0 [rad].
+        /// Phase at t = 0 \[rad\].
         #[serde(default)]
         phase: f64,
     },
@@ -23,9 +23,9 @@ pub enum Profile {
     RaisedCosineRamp {
         /// K_f, the value after `t_max`, in the level's stiffness unit (N/m, N m/rad).
         final_value: f64,
-        /// Start of the ramp [s].
+        /// Start of the ramp \[s\].
         t_min: f64,
-        /// End of the ramp [s].
+        /// End of the ramp \[s\].
         t_max: f64,
     },
     /// Linear interpolation of `(t, k)` samples, held constant outside them.

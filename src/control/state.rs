@@ -12,9 +12,9 @@ pub struct ControllerState {
     pub null_state: DVector<f64>,
     /// The tank energies S_t.
     pub tank: EnergyTank,
-    /// Σ of the energy owed to the tank that it could not pay [J].
+    /// Σ of the energy owed to the tank that it could not pay \[J\].
     pub unpaid_energy: f64,
-    /// The internal primary target position p̂ (world) [m].
+    /// The internal primary target position p̂ (world) \[m\].
     pub primary_target: Vector3<f64>,
     /// The internal primary target orientation R̂ (a unit quaternion; a reference engine's
     /// intermediate stages may hold one that is not quite unit).
@@ -24,7 +24,7 @@ pub struct ControllerState {
     /// The torque applied over the last period, τ_a⁻ (the centre of the rate limit's window;
     /// `g(q₀)` before the first period).
     pub applied_torque: DVector<f64>,
-    /// Σ of the energy the torque limits moved, `∫ q̇ᵀ(τ_a − τ_law) dt` [J] (settled through the
+    /// Σ of the energy the torque limits moved, `∫ q̇ᵀ(τ_a − τ_law) dt` \[J\] (settled through the
     /// tank when the limits' `settle` is on).
     pub saturation_energy: f64,
 }

@@ -32,7 +32,7 @@ pub enum EmptyTank {
     /// scaled down gradually while the tank still has energy, and the band's energy is kept for
     /// the projection (α) and the moving targets.
     Taper {
-        /// Width of the stiffness valves' raised cosine above the band [J] (> 0).
+        /// Width of the stiffness valves' raised cosine above the band \[J\] (> 0).
         width: f64,
     },
 }
@@ -47,13 +47,13 @@ pub struct TankParams {
     /// One shared tank or one per level.
     #[serde(default)]
     pub layout: TankLayout,
-    /// The tank never goes below this energy [J] (> 0).
+    /// The tank never goes below this energy \[J\] (> 0).
     pub s_min: f64,
-    /// Width of the valves' raised-cosine band above `s_min` [J].
+    /// Width of the valves' raised-cosine band above `s_min` \[J\].
     pub band: f64,
-    /// Refills stop at this energy [J].
+    /// Refills stop at this energy \[J\].
     pub s_max: f64,
-    /// Initial energy [J] (of each tank with `PerLevel`).
+    /// Initial energy \[J\] (of each tank with `PerLevel`).
     pub initial: f64,
     /// Refill factors κ₁, κ₂ ∈ [0, 1]: the share of the damper dissipation returned to the tank.
     pub kappa: [f64; 2],
@@ -231,7 +231,7 @@ impl TankParams {
 /// `[S_min, S_max]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EnergyTank {
-    /// S_t of each tank [J]; the second entry is unused (0) with the shared layout.
+    /// S_t of each tank \[J\]; the second entry is unused (0) with the shared layout.
     pub energy: [f64; 2],
 }
 
@@ -248,7 +248,7 @@ impl EnergyTank {
         self.energy[..params.count()].iter().sum()
     }
 
-    /// Takes `amount` ≥ 0 [J] from the tanks, the null-space level's first, never below S_min;
+    /// Takes `amount` ≥ 0 \[J\] from the tanks, the null-space level's first, never below S_min;
     /// returns the part they could not pay.
     pub fn debit(&mut self, params: &TankParams, amount: f64) -> f64 {
         let mut owed = amount;
@@ -264,7 +264,7 @@ impl EnergyTank {
         owed
     }
 
-    /// Gives `amount` ≥ 0 [J] to the tanks, the null-space level's first, never above S_max;
+    /// Gives `amount` ≥ 0 \[J\] to the tanks, the null-space level's first, never above S_max;
     /// returns the part they could not hold (dissipated).
     pub fn credit(&mut self, params: &TankParams, amount: f64) -> f64 {
         let mut left = amount;

@@ -29,9 +29,9 @@ pub enum Interpolation {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
-    /// Time of the waypoint [s].
+    /// Time of the waypoint \[s\].
     pub t: f64,
-    /// The translational target [m] (empty for a task without translations).
+    /// The translational target \[m\] (empty for a task without translations).
     #[serde(default)]
     pub position: Vec<f64>,
     /// The orientation as roll, pitch, yaw (rad in code; the scene's angle unit in a scene).
@@ -55,21 +55,21 @@ pub enum Trajectory {
     /// starting at angle `phase` at time `start`, one revolution per `period`, its angular speed
     /// ramped up from rest over `ramp` seconds. The orientation holds the task's `orientation`.
     Circle {
-        /// Centre of the circle, world frame [m].
+        /// Centre of the circle, world frame \[m\].
         center: [f64; 3],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
         /// Normal of the circle's plane, world frame (need not be unit).
         normal: [f64; 3],
-        /// Duration of one revolution [s].
+        /// Duration of one revolution \[s\].
         period: f64,
-        /// Angle on the circle at `start` [rad].
+        /// Angle on the circle at `start` \[rad\].
         #[serde(default)]
         phase: f64,
-        /// Time the motion starts [s].
+        /// Time the motion starts \[s\].
         #[serde(default)]
         start: f64,
-        /// Duration of the minimum-jerk ramp of the angular speed from rest [s].
+        /// Duration of the minimum-jerk ramp of the angular speed from rest \[s\].
         #[serde(default)]
         ramp: f64,
     },
@@ -79,7 +79,7 @@ pub enum Trajectory {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointWaypoint {
-    /// Time of the waypoint [s].
+    /// Time of the waypoint \[s\].
     pub t: f64,
     /// The joint target, one value per joint (rad in code; the scene's angle unit in a scene).
     pub q: Vec<f64>,
@@ -103,7 +103,7 @@ pub enum JointTrajectory {
 /// an application streams.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseCommand {
-    /// Commanded tip position [m].
+    /// Commanded tip position \[m\].
     pub position: Vector3<f64>,
     /// Its velocity [m/s].
     pub velocity: Vector3<f64>,

@@ -16,17 +16,17 @@ use nalgebra::{DVector, Vector3};
 /// What one period did to the arm from outside: port work and forces.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PeriodWork {
-    /// Port work of the pushes over the period [J].
+    /// Port work of the pushes over the period \[J\].
     pub push: f64,
-    /// Port work of the contacts over the period [J].
+    /// Port work of the contacts over the period \[J\].
     pub contact: f64,
-    /// Total push force on the arm, world frame [N].
+    /// Total push force on the arm, world frame \[N\].
     pub push_force: Vector3<f64>,
-    /// Total contact force on the arm, world frame [N].
+    /// Total contact force on the arm, world frame \[N\].
     pub contact_force: Vector3<f64>,
-    /// Where the pushes act: force-weighted mean of their points, world [m].
+    /// Where the pushes act: force-weighted mean of their points, world \[m\].
     pub push_point: Vector3<f64>,
-    /// Where the contacts act: force-weighted mean of their points, world [m].
+    /// Where the contacts act: force-weighted mean of their points, world \[m\].
     pub contact_point: Vector3<f64>,
 }
 
@@ -103,7 +103,7 @@ impl EnergyLedger {
         entry
     }
 
-    /// W_ext of the pushes and of the contacts booked so far [J].
+    /// W_ext of the pushes and of the contacts booked so far \[J\].
     pub fn external_work(&self) -> (f64, f64) {
         (self.work_push, self.work_contact)
     }

@@ -20,29 +20,29 @@ use nalgebra::{DVector, Vector3};
 /// The energy books of one period, as the engine keeps them (see [`ledger::EnergyLedger`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LedgerEntry {
-    /// Port work `W_ext = Σ q̇ᵀτ_ext dt` done on the arm by pushes and by contacts since t = 0 [J].
+    /// Port work `W_ext = Σ q̇ᵀτ_ext dt` done on the arm by pushes and by contacts since t = 0 \[J\].
     pub external_work_push: f64,
-    /// Port work done on the arm by contacts since t = 0 [J].
+    /// Port work done on the arm by contacts since t = 0 \[J\].
     pub external_work_contact: f64,
     /// `S_o(t) − S_o(0) − W_ext(t)` [J]: what was made (positive) or dissipated (negative).
     pub energy_residual: f64,
     /// The engine's part of it, `Σ ΔKE − τ_cᵀΔq − W_ext` (τ_c = τ − g(q)): what the plant's
-    /// integrator, its contact handling and the model mismatch made or lost [J]. The rest is
+    /// integrator, its contact handling and the model mismatch made or lost \[J\]. The rest is
     /// the controller's balance `ΔS_c + τ_cᵀΔq`.
     pub engine_residual: f64,
-    /// Total push force on the arm over the period, world frame [N].
+    /// Total push force on the arm over the period, world frame \[N\].
     pub push_force: Vector3<f64>,
-    /// Total contact force on the arm over the period, world frame [N].
+    /// Total contact force on the arm over the period, world frame \[N\].
     pub contact_force: Vector3<f64>,
-    /// Where the pushes act: force-weighted mean of their points, world [m] (zero without force).
+    /// Where the pushes act: force-weighted mean of their points, world \[m\] (zero without force).
     pub push_point: Vector3<f64>,
-    /// Where the contacts act: force-weighted mean of their points, world [m] (zero without
+    /// Where the contacts act: force-weighted mean of their points, world \[m\] (zero without
     /// force).
     pub contact_point: Vector3<f64>,
     /// The books a real robot can keep, from the momentum observer's estimate r instead of the
-    /// engine's truth (zero without an observer): `W_est = Σ r_kᵀ(q_k − q_{k−1})` [J].
+    /// engine's truth (zero without an observer): `W_est = Σ r_kᵀ(q_k − q_{k−1})` \[J\].
     pub external_work_estimate: f64,
-    /// `S_o(t) − S_o(0) − W_est(t)` [J] (zero without an observer).
+    /// `S_o(t) − S_o(0) − W_est(t)` \[J\] (zero without an observer).
     pub energy_residual_estimate: f64,
 }
 
@@ -61,7 +61,7 @@ impl LedgerEntry {
         energy_residual_estimate: 0.0,
     };
 
-    /// The controller's part of the residual, `ΔS_c + τ_cᵀΔq` summed [J].
+    /// The controller's part of the residual, `ΔS_c + τ_cᵀΔq` summed \[J\].
     pub fn controller_residual(&self) -> f64 {
         self.energy_residual - self.engine_residual
     }
@@ -100,7 +100,7 @@ impl Sample {
         }
     }
 
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub fn t(&self) -> f64 {
         self.control.t
     }

@@ -52,13 +52,13 @@ pub struct Push {
 pub struct PushTrain {
     pub seed: u64,
     pub count: usize,
-    /// Links to push, each with a point range along its x axis from 0 to `reach` [m].
+    /// Links to push, each with a point range along its x axis from 0 to `reach` \[m\].
     pub links: Vec<String>,
     pub reach: f64,
     /// The pushes lie in the plane spanned by these directions (world), random in angle.
     pub plane: [[f64; 3]; 2],
     pub start: f64,
-    /// Gap between the end of a push and the next onset [s].
+    /// Gap between the end of a push and the next onset \[s\].
     pub gap: (f64, f64),
     pub peak: (f64, f64),
     pub duration: (f64, f64),
@@ -238,7 +238,7 @@ pub struct HandForce {
     pub body: usize,
     /// The point in the body frame.
     pub point: Vector3<f64>,
-    /// The force (world frame) [N].
+    /// The force (world frame) \[N\].
     pub force: Vector3<f64>,
 }
 

@@ -61,7 +61,7 @@ pub struct ReferenceSimulator {
     pub limited_steps: usize,
     /// Steps redone in halves because they made energy.
     pub refined_steps: usize,
-    /// The energy debited from the tank for what a step of dt/64 still made [J].
+    /// The energy debited from the tank for what a step of dt/64 still made \[J\].
     pub guard_debit: f64,
 }
 
@@ -147,7 +147,7 @@ impl ReferenceSimulator {
     pub fn controller(&self) -> &Controller {
         &self.controller
     }
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub fn t(&self) -> f64 {
         self.t
     }

@@ -11,11 +11,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ArmParams {
-    /// Position of the arm's base in the world [m] (the base is not rotated, so the model's
+    /// Position of the arm's base in the world \[m\] (the base is not rotated, so the model's
     /// gravity is the world's).
     #[serde(default)]
     pub base: [f64; 3],
-    /// Radius of the capsules generated along the links [m].
+    /// Radius of the capsules generated along the links \[m\].
     #[serde(default = "default_radius")]
     pub link_radius: f64,
     /// Armature added to every joint [kg m²] (0: none). Documented remedy for stiff arms.
@@ -55,19 +55,19 @@ impl Default for ArmParams {
 pub enum ObstacleShape {
     /// A box, centred on the obstacle's position.
     Cuboid {
-        /// Half of its size along local x, y, z [m].
+        /// Half of its size along local x, y, z \[m\].
         half_extents: [f64; 3],
     },
     /// A sphere.
     Ball {
-        /// Its radius [m].
+        /// Its radius \[m\].
         radius: f64,
     },
     /// Along local z, between `-half_height` and `+half_height`.
     Capsule {
-        /// Half the length of its axis segment [m].
+        /// Half the length of its axis segment \[m\].
         half_height: f64,
-        /// Its radius [m].
+        /// Its radius \[m\].
         radius: f64,
     },
     /// The half-space below the plane through `position` with the outward normal `normal`.
@@ -81,11 +81,11 @@ pub enum ObstacleShape {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PoseWaypoint {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
-    /// Position in the world [m].
+    /// Position in the world \[m\].
     pub position: [f64; 3],
-    /// Rotation as roll, pitch, yaw [rad].
+    /// Rotation as roll, pitch, yaw \[rad\].
     #[serde(default)]
     pub rpy: [f64; 3],
 }
@@ -98,10 +98,10 @@ pub struct PoseWaypoint {
 pub struct Obstacle {
     /// Its shape.
     pub shape: ObstacleShape,
-    /// Position in the world [m] (unused with a script).
+    /// Position in the world \[m\] (unused with a script).
     #[serde(default)]
     pub position: [f64; 3],
-    /// Rotation as roll, pitch, yaw [rad] (unused with a script).
+    /// Rotation as roll, pitch, yaw \[rad\] (unused with a script).
     #[serde(default)]
     pub rpy: [f64; 3],
     /// Friction coefficient of its collider (dimensionless, default 0).

@@ -36,9 +36,9 @@ pub enum ModelError {
     TooLarge {
         /// The file.
         file: String,
-        /// Its size [bytes].
+        /// Its size \[bytes\].
         bytes: u64,
-        /// The largest size accepted [bytes].
+        /// The largest size accepted \[bytes\].
         limit: usize,
     },
     /// The XML is malformed or not allowed in a URDF (a DTD, an unknown entity, an unclosed
@@ -244,9 +244,9 @@ impl Joint {
 /// Rigid-body inertia of one body, in the body (joint) frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inertia {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the body frame [m].
+    /// Centre of mass in the body frame \[m\].
     pub com: Vector3<f64>,
     /// Rotational inertia about the centre of mass, body axes [kg·m²]. Zero is allowed (point
     /// mass).
@@ -261,7 +261,7 @@ impl Inertia {
         inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     };
 
-    /// A point mass `mass` [kg] at `com` [m] in the body frame (zero rotational inertia).
+    /// A point mass `mass` \[kg\] at `com` \[m\] in the body frame (zero rotational inertia).
     pub fn point_mass(mass: f64, com: Vector3<f64>) -> Self {
         Self {
             mass,

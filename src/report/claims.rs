@@ -33,7 +33,7 @@ fn null_error(s: &Sample) -> f64 {
     s.control.null_error
 }
 
-/// Largest step-to-step increase of S_o allowed in a tank-on case [J].
+/// Largest step-to-step increase of S_o allowed in a tank-on case \[J\].
 pub const ENERGY_STEP_TOLERANCE: f64 = 1e-8;
 /// Two runs have "the same" error when they differ by less than this [m or rad].
 pub const SAME_ERROR: f64 = 1e-3;

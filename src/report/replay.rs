@@ -26,7 +26,7 @@ const MAX_OBSTACLE_POSES: usize = 20_000;
 #[derive(Clone, Debug)]
 pub struct ReplayScene {
     pub model: Arc<RobotModel>,
-    /// The arm's base in the world [m], the obstacles, the run's duration [s].
+    /// The arm's base in the world \[m\], the obstacles, the run's duration \[s\].
     pub base: [f64; 3],
     pub obstacles: Vec<Obstacle>,
     pub duration: f64,

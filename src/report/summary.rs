@@ -50,27 +50,27 @@ pub struct Summary {
     pub label: String,
     /// Control periods run.
     pub steps: usize,
-    /// Wall-clock time of the run [s].
+    /// Wall-clock time of the run \[s\].
     pub wall_seconds: f64,
-    /// ‖x₁ − x₁d‖ at the last sample [m].
+    /// ‖x₁ − x₁d‖ at the last sample \[m\].
     pub final_primary_error: f64,
-    /// ‖x₂ − x₂d‖ at the last sample [rad].
+    /// ‖x₂ − x₂d‖ at the last sample \[rad\].
     pub final_null_error: f64,
-    /// ‖x₂ − x̂₂‖ at the last sample [rad].
+    /// ‖x₂ − x̂₂‖ at the last sample \[rad\].
     pub final_deviation: f64,
-    /// max_t ‖x₂ − x̂₂‖ [rad].
+    /// max_t ‖x₂ − x̂₂‖ \[rad\].
     pub max_deviation: f64,
     /// Whether the variant's tank is on.
     pub tank_enabled: bool,
-    /// min_t Σ S_t [J].
+    /// min_t Σ S_t \[J\].
     pub min_tank_energy: f64,
-    /// max_t Σ S_t [J].
+    /// max_t Σ S_t \[J\].
     pub max_tank_energy: f64,
     /// First time the tank is below S_min + band (where the valves close), if ever.
     pub tank_empty_at: Option<f64>,
-    /// max_k S_o(t_{k+1}) − S_o(t_k) [J].
+    /// max_k S_o(t_{k+1}) − S_o(t_k) \[J\].
     pub max_total_energy_step_increase: f64,
-    /// max_t S_o(t) − min_{s ≤ t} S_o(s): how far S_o climbs back up [J].
+    /// max_t S_o(t) − min_{s ≤ t} S_o(s): how far S_o climbs back up \[J\].
     pub max_total_energy_rise: f64,
     /// max_t |K₁(t) − K₁,des(t)| of the primary stiffness, first diagonal entry [N/m].
     pub max_primary_stiffness_departure: f64,
@@ -78,28 +78,28 @@ pub struct Summary {
     pub max_null_stiffness_departure: f64,
     /// Steps in which the tank flows were scaled to keep the tank in range (reference engine).
     pub limited_steps: usize,
-    /// max_t S_o(t) − S_o(0) − W_ext(t) [J].
+    /// max_t S_o(t) − S_o(0) − W_ext(t) \[J\].
     pub max_energy_residual: f64,
-    /// Port work of the pushes over the run [J].
+    /// Port work of the pushes over the run \[J\].
     pub final_external_work_push: f64,
-    /// Port work of the contacts over the run [J].
+    /// Port work of the contacts over the run \[J\].
     pub final_external_work_contact: f64,
-    /// Largest total push force on the arm [N].
+    /// Largest total push force on the arm \[N\].
     pub max_push_force: f64,
-    /// Largest total contact force on the arm [N].
+    /// Largest total contact force on the arm \[N\].
     pub max_contact_force: f64,
     /// Largest energy made over any interval: max over s ≤ t of residual(t) − residual(s), of
-    /// the whole residual [J].
+    /// the whole residual \[J\].
     pub max_residual_window: f64,
-    /// The same of the engine's part of the residual [J].
+    /// The same of the engine's part of the residual \[J\].
     pub max_engine_residual_window: f64,
-    /// The same of the controller's part of the residual [J].
+    /// The same of the controller's part of the residual \[J\].
     pub max_controller_residual_window: f64,
-    /// Energy the tank owed but could not pay, over the run [J]; the controller's part of the
+    /// Energy the tank owed but could not pay, over the run \[J\]; the controller's part of the
     /// energy made over any interval is at most this.
     pub unpaid_energy: f64,
     /// With torque limits: the energy they moved over the run (settled through the tank unless
-    /// `settle` is off) [J].
+    /// `settle` is off) \[J\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub saturation_energy: Option<f64>,
     /// With torque limits: the share ∈ [0, 1] of the samples in which any joint was limited.
@@ -109,10 +109,10 @@ pub struct Summary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub observer_gain: Option<f64>,
     /// With the momentum observer: the energy made over any interval by the books kept from
-    /// its estimate, `S_o − S_o(0) − W_est` [J].
+    /// its estimate, `S_o − S_o(0) − W_est` \[J\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_residual_estimate_window: Option<f64>,
-    /// The first time the collision flag fired [s].
+    /// The first time the collision flag fired \[s\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub collision_at: Option<f64>,
 }

@@ -119,7 +119,7 @@ pub struct TankOverride {
     /// Replaces the refill factors κ₁, κ₂.
     #[serde(default)]
     pub kappa: Option<[f64; 2]>,
-    /// Replaces the initial tank energy [J].
+    /// Replaces the initial tank energy \[J\].
     #[serde(default)]
     pub initial: Option<f64>,
     /// Replaces [`TankParams::route_stiffness`](crate::TankParams::route_stiffness).
@@ -191,9 +191,9 @@ pub struct Scene {
     /// The plant (default: the reference engine).
     #[serde(default)]
     pub engine: Engine,
-    /// Control and integration step [s].
+    /// Control and integration step \[s\].
     pub dt: f64,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub duration: f64,
     /// Runs to overlay; none means one run named after the scene.
     #[serde(default)]
@@ -232,6 +232,9 @@ pub struct SceneError {
     pub reason: String,
     /// The kind of problem.
     pub kind: SceneErrorKind,
+    /// The robot's own error, for [`SceneErrorKind::Robot`] (its text is in `reason`).
+    #[source]
+    pub robot: Option<Box<crate::model::ModelError>>,
 }
 
 fn field_or_scene(f: &str) -> &str {
@@ -312,6 +315,7 @@ impl Scene {
                 }
             },
             kind: SceneErrorKind::Read,
+            robot: None,
         })
     }
 
@@ -338,6 +342,7 @@ pub fn parse<T: serde::de::DeserializeOwned>(src: &str, path: &Path) -> Result<(
         field,
         reason,
         kind: SceneErrorKind::Syntax,
+        robot: None,
     };
     let mut de = ron::de::Deserializer::from_str_with_options(src, &opts).map_err(|e| {
         syntax(

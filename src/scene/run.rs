@@ -23,7 +23,7 @@ pub enum RunError {
         scene: String,
         /// The variant that failed.
         variant: String,
-        /// Simulated time of the failure [s].
+        /// Simulated time of the failure \[s\].
         t: f64,
         /// What failed (`diverged: ...`, `the controller failed: ...`).
         what: String,

@@ -31,6 +31,7 @@ impl Locator<'_> {
             field: field.to_string(),
             reason: reason.into(),
             kind,
+            robot: None,
         }
     }
     fn invalid(&self, field: &str, reason: impl Into<String>) -> SceneError {
@@ -94,7 +95,10 @@ fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotMode
         RobotSpec::Urdf { path: urdf, tip, gravity } => {
             let base = path.parent().unwrap_or(Path::new("."));
             let file = base.join(urdf);
-            let m = RobotModel::from_urdf_file(&file, tip).map_err(|e| loc.error("robot", e.to_string(), SceneErrorKind::Robot))?;
+            let m = RobotModel::from_urdf_file(&file, tip).map_err(|e| SceneError {
+                robot: Some(Box::new(e.clone())),
+                ..loc.error("robot", e.to_string(), SceneErrorKind::Robot)
+            })?;
             match gravity {
                 Some(g) => m
                     .with_gravity((*g).into())

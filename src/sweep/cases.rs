@@ -30,23 +30,23 @@ pub struct Case {
 pub struct CaseRow {
     /// The variant's name.
     pub variant: String,
-    /// Energy made over any interval by the whole residual [J] (none if the run failed).
+    /// Energy made over any interval by the whole residual \[J\] (none if the run failed).
     pub made: Option<f64>,
-    /// The same of the engine's part of the residual [J].
+    /// The same of the engine's part of the residual \[J\].
     pub made_engine: Option<f64>,
-    /// The same of the controller's part of the residual [J].
+    /// The same of the controller's part of the residual \[J\].
     pub made_controller: Option<f64>,
-    /// Lowest tank energy Σ S_t of the run [J] (none if the tank is off or the run failed).
+    /// Lowest tank energy Σ S_t of the run \[J\] (none if the tank is off or the run failed).
     pub tank_min: Option<f64>,
-    /// Energy the tank owed but could not pay over the run [J].
+    /// Energy the tank owed but could not pay over the run \[J\].
     pub unpaid: Option<f64>,
-    /// ‖x₁ − x₁d‖ at the end of the run [m].
+    /// ‖x₁ − x₁d‖ at the end of the run \[m\].
     pub final_primary_error: Option<f64>,
-    /// ‖x₂ − x₂d‖ at the end of the run [rad].
+    /// ‖x₂ − x₂d‖ at the end of the run \[rad\].
     pub final_null_error: Option<f64>,
     /// Why the run did not finish (empty if it did).
     pub fault: String,
-    /// Wall-clock time of the run [s].
+    /// Wall-clock time of the run \[s\].
     pub wall_seconds: f64,
 }
 

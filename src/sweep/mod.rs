@@ -40,11 +40,11 @@ pub enum Param {
     NullDamping,
     /// Both refill factors κ₁ = κ₂.
     Kappa,
-    /// The tank's upper energy S_max [J].
+    /// The tank's upper energy S_max \[J\].
     SMax,
-    /// The tank's initial energy [J].
+    /// The tank's initial energy \[J\].
     TankInitial,
-    /// The control period [s] (the duration is kept).
+    /// The control period \[s\] (the duration is kept).
     Dt,
 }
 
@@ -89,13 +89,13 @@ pub enum Vary {
         values: Vec<f64>,
     },
     /// The pose of obstacle `obstacle`: each coordinate uniform in its `(low, high)` range
-    /// (position [m], roll/pitch/yaw [rad], as a scene's obstacles have them).
+    /// (position \[m\], roll/pitch/yaw \[rad\], as a scene's obstacles have them).
     ObstaclePose {
         /// Index of the obstacle in the base scene's `obstacles`.
         obstacle: usize,
-        /// `(low, high)` of each coordinate of the position [m].
+        /// `(low, high)` of each coordinate of the position \[m\].
         position: [(f64, f64); 3],
-        /// `(low, high)` of roll, pitch and yaw [rad] (default: all zero).
+        /// `(low, high)` of roll, pitch and yaw \[rad\] (default: all zero).
         #[serde(default)]
         rpy: [(f64, f64); 3],
     },
@@ -124,7 +124,7 @@ pub struct Sweep {
     /// The variants to run (default: every variant of the base scene).
     #[serde(default)]
     pub variants: Vec<String>,
-    /// Replaces the base scenes' duration [s].
+    /// Replaces the base scenes' duration \[s\].
     #[serde(default)]
     pub duration: Option<f64>,
 }

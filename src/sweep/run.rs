@@ -36,7 +36,7 @@ pub struct SweepReport {
     pub skipped: usize,
     /// Complete cases present in the folder.
     pub present: usize,
-    /// Wall-clock time [s].
+    /// Wall-clock time \[s\].
     pub wall_seconds: f64,
 }
 

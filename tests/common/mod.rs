@@ -7,6 +7,7 @@ use serde::Deserialize;
 use std::path::PathBuf;
 
 pub mod full_pose_cases;
+#[cfg(feature = "cli")]
 pub mod hostile;
 
 #[derive(Deserialize)]

@@ -54,7 +54,7 @@ pub enum ArmError {
 pub struct RapierArm {
     /// The model the arm was built from (and its controller uses).
     pub model: Arc<RobotModel>,
-    /// Position of the fixed base in the world [m].
+    /// Position of the fixed base in the world \[m\].
     pub base: Vector3<f64>,
     /// The fixed root body.
     pub root: RigidBodyHandle,
@@ -357,14 +357,14 @@ impl RapierArm {
     }
 }
 
-/// The contact forces on an arm over one physics step: their total [N] and their points
+/// The contact forces on an arm over one physics step: their total \[N\] and their points
 /// weighted by the force magnitudes (world), for where to draw the total.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ContactSum {
-    /// Total contact force on the arm, world frame [N].
+    /// Total contact force on the arm, world frame \[N\].
     pub force: Vector3<f64>,
     /// Σ of the contact points weighted by their force magnitudes, world frame [N·m].
     pub weighted_point: Vector3<f64>,
-    /// Σ of the force magnitudes [N]; `weighted_point / weight` is the mean contact point.
+    /// Σ of the force magnitudes \[N\]; `weighted_point / weight` is the mean contact point.
     pub weight: f64,
 }

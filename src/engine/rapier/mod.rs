@@ -61,11 +61,15 @@ pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> Ph
 
 /// Why an arm could not be spawned.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum SpawnError {
+    /// The controller's parameters (or the arm's inputs: reaction, pushes) do not fit.
     #[error("controller: {0}")]
     Params(#[from] FieldError),
+    /// The multibody could not be built.
     #[error("{0}")]
     Arm(#[from] ArmError),
+    /// The world's gravity is not the model's.
     #[error("the world's gravity {world:?} m/s² is not the model's {model:?} m/s² (the controller would compensate the wrong gravity)")]
     Gravity { world: [f64; 3], model: [f64; 3] },
 }
@@ -302,7 +306,7 @@ impl RapierSim {
     pub fn timing(&self) -> Timing {
         self.timing
     }
-    /// Simulated time at the start of the next period [s].
+    /// Simulated time at the start of the next period \[s\].
     pub fn t(&self) -> f64 {
         self.t
     }

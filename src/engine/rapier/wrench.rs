@@ -20,18 +20,18 @@ pub struct ExternalWrench {
     pub tau_push: DVector<f64>,
     /// `Σ J_pᵀ f` of the contacts (average over the substeps) [N m].
     pub tau_contact: DVector<f64>,
-    /// Total push force on the arm, world frame [N].
+    /// Total push force on the arm, world frame \[N\].
     pub push_force: Vector3<f64>,
-    /// Total contact force on the arm, world frame [N].
+    /// Total contact force on the arm, world frame \[N\].
     pub contact_force: Vector3<f64>,
-    /// Where the pushes act: force-weighted mean of their points, world [m].
+    /// Where the pushes act: force-weighted mean of their points, world \[m\].
     pub push_point: Vector3<f64>,
-    /// Where the contacts act: force-weighted mean of their points, world [m].
+    /// Where the contacts act: force-weighted mean of their points, world \[m\].
     pub contact_point: Vector3<f64>,
     contact_weight: f64,
-    /// Port work of the pushes and hand forces this period [J].
+    /// Port work of the pushes and hand forces this period \[J\].
     pub work_push: f64,
-    /// Port work of the contacts this period [J].
+    /// Port work of the contacts this period \[J\].
     pub work_contact: f64,
     /// The point forces of this period: body, point in the body frame, force (world).
     forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
