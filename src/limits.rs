@@ -2,8 +2,9 @@
 //!
 //! Counts and sizes that drive memory or time are checked against these before anything is
 //! allocated; numbers that would let a solver or a collision routine overflow are checked
-//! against their ranges. The README's "Limits and errors" section lists this table (a test
-//! checks that it lists exactly these entries).
+//! against their ranges. `docs/limits.md` lists this table (`tests/readme.rs` checks that it
+//! lists exactly these entries); the crate documentation's "Limits and errors" section shows
+//! what an error looks like when a bound is exceeded.
 
 /// Largest scene file \[bytes\].
 pub const MAX_SCENE_BYTES: usize = 4 << 20;
@@ -75,7 +76,7 @@ pub const MAX_CONTROL_TIME: f64 = 1e9;
 pub const MAX_CONTROL_DT: f64 = 1.0;
 /// Most cases of a sweep.
 pub const MAX_SWEEP_CASES: usize = 1_000_000;
-/// Longest sweep name [characters]: `<sweep>_case_<K>` (the folder of `--case K`) must still be
+/// Longest sweep name \[characters\]: `<sweep>_case_<K>` (the folder of `--case K`) must still be
 /// a name, for every K below `MAX_SWEEP_CASES`.
 pub const MAX_SWEEP_NAME_CHARS: usize = MAX_NAME_CHARS - "_case_".len() - 6;
 /// Most threads of a campaign (`--jobs`).
@@ -104,7 +105,7 @@ fn range<T: std::fmt::Display>(r: (T, T), unit: &str) -> String {
     format!("{} to {} {unit}", r.0, r.1)
 }
 
-/// The table of every bound, in the order the README lists them.
+/// The table of every bound, in the order `docs/limits.md` lists them.
 pub fn table() -> Vec<Bound> {
     let b = |what, value: String| Bound { what, value };
     vec![
@@ -177,7 +178,7 @@ pub fn table() -> Vec<Bound> {
     ]
 }
 
-/// The bounds as the README lists them (markdown).
+/// The bounds as `docs/limits.md` lists them (markdown).
 pub fn markdown_table() -> String {
     let mut out = String::from("| what | bound |\n|---|---|\n");
     for b in table() {

@@ -63,7 +63,7 @@ fn check(model: RobotModel, m: usize, q: &[f64], qd: &[f64], xhat: &[f64]) -> Re
     let w0 = p.singularity.threshold;
     prop_assume!(d.task_conditioning >= w0 && d.split_conditioning >= w0, "damped region");
     let mut qdd = DVector::zeros(n);
-    c.plant_acceleration(None, &mut qdd);
+    c.plant_acceleration(None, &mut qdd).unwrap();
     let dy = c.dynamics();
     let (mm, cc) = (dy.mass_matrix().clone(), dy.coriolis_matrix().clone());
     let j1 = dy.jacobian().rows(0, m).into_owned();

@@ -125,7 +125,6 @@ fn refused_commands_change_nothing() {
 /// Runs the push.ron world (pushes removed) for `periods`, editing the arm's parameters to
 /// `edit` before period `at`; returns the samples.
 fn ecs_run(edit: Option<&ControllerParams>, at: usize, periods: usize) -> Vec<Sample> {
-    use bevy_ecs::prelude::*;
     let mut scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap();
     scene.pushes.clear();
     let (mut world, mut schedule, arms) = scene_world(&scene, &scene.variants[0].params, &[], true).unwrap();

@@ -31,12 +31,13 @@ use std::sync::Arc;
 /// The plugin's configuration. Installed with `init_resource`: one the user inserted first wins.
 #[derive(Resource, Clone, Debug, PartialEq)]
 pub struct PassiveImpedanceParams {
-    /// World gravity [m/s²]; every arm's model must have the same.
+    /// World gravity \[m/s²\]; every arm's model must have the same.
     pub gravity: Vector3<f64>,
     /// Control period \[s\] (in the fixed schedule, also `Time<Fixed>`'s timestep).
     pub control_period: f64,
     /// Physics steps per control period (torques held).
     pub substeps: usize,
+    /// Rapier's solver iterations per physics step (`num_solver_iterations`).
     pub solver_iterations: usize,
     /// The reaction of an arm whose controller fails, unless the arm has its own
     /// [`ArmFaultReaction`].
@@ -147,7 +148,9 @@ pub struct RapierWorld(pub PhysicsWorld);
 /// Simulated time at the start of the next control period, and periods done.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
 pub struct SimClock {
+    /// Simulated time at the start of the next control period \[s\] (`ticks` times the period).
     pub t: f64,
+    /// Control periods done.
     pub ticks: u64,
 }
 
@@ -162,10 +165,12 @@ pub struct BackendRegistry {
 /// Spawns an arm: its robot model.
 #[derive(Component, Clone)]
 pub struct Arm {
+    /// The arm's robot model (its gravity must be the [`RapierWorld`]'s).
     pub model: Arc<RobotModel>,
 }
 
 impl Arm {
+    /// An arm of `model`.
     pub fn new(model: Arc<RobotModel>) -> Self {
         Self { model }
     }
@@ -178,7 +183,9 @@ pub struct ArmControllerParams(pub ControllerParams);
 /// The arm's joint state at spawn (default: the zero configuration at rest).
 #[derive(Component, Clone, Debug, PartialEq)]
 pub struct InitialJointState {
+    /// Joint positions, one per degree of freedom (rad or m).
     pub q: Vec<f64>,
+    /// Joint velocities, one per degree of freedom (rad/s or m/s).
     pub qd: Vec<f64>,
 }
 
@@ -229,7 +236,9 @@ pub struct ArmController(pub Controller);
 /// Joint positions and velocities read from the engine at the start of the period.
 #[derive(Component, Clone, Debug)]
 pub struct JointState {
+    /// Joint positions (rad or m).
     pub q: DVector<f64>,
+    /// Joint velocities (rad/s or m/s).
     pub qd: DVector<f64>,
 }
 
@@ -269,6 +278,7 @@ pub struct ArmFaulted(pub ArmFault);
 /// A link of an arm (a child entity of the arm): the model body it is.
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ArmLink {
+    /// Index of the body in the arm's model (as [`crate::Frame::body`]).
     pub body: usize,
 }
 
@@ -289,6 +299,7 @@ pub struct ObstaclePose(pub Isometry3<f64>);
 /// The obstacle in the rapier world.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct ObstacleBody {
+    /// The obstacle's collider and, for a kinematic obstacle, its rigid body.
     pub handle: ObstacleHandle,
     /// Its pose at the end of the last period.
     pub pose: Isometry3<f64>,

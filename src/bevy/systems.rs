@@ -153,10 +153,12 @@ pub fn check_inputs(
                 Err(e) => report(&mut messages, Some(entity), e),
             }
         }
-        if params.is_changed() && !params.is_added() && &params.0 != controller.0.params() {
-            if let Err(e) = controller.0.set_params(params.0.clone()) {
-                report(&mut messages, Some(entity), e);
-            }
+        if params.is_changed()
+            && !params.is_added()
+            && &params.0 != controller.0.params()
+            && let Err(e) = controller.0.set_params(params.0.clone())
+        {
+            report(&mut messages, Some(entity), e);
         }
     }
 }
@@ -238,6 +240,7 @@ pub fn spawn_arms(
 
 /// Builds every newly spawned obstacle in the rapier world: kinematic when it has an
 /// [`ObstaclePose`] (moved by the app) or a script, fixed otherwise.
+#[allow(clippy::type_complexity)]
 pub fn spawn_obstacles(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
@@ -289,13 +292,41 @@ pub fn check_obstacle_poses(
     }
 }
 
-/// Removes the bodies, joints and colliders of despawned arms and obstacles.
+/// Removes the bodies, joints and colliders of despawned arms and obstacles, and of entities
+/// whose description ([`Arm`], [`ObstacleCollider`]) was removed: their runtime components go
+/// too (an arm's link entities are despawned), so nothing is left behind in the rapier world.
+#[allow(clippy::too_many_arguments)]
 pub fn remove_despawned(
+    mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
     mut registry: ResMut<BackendRegistry>,
     mut arms: RemovedComponents<RapierMultibody>,
     mut obstacles: RemovedComponents<ObstacleBody>,
+    mut arm_descriptions: RemovedComponents<Arm>,
+    mut obstacle_descriptions: RemovedComponents<ObstacleCollider>,
+    children: Query<&Children>,
 ) {
+    for e in arm_descriptions.read() {
+        if let Some(arm) = registry.arms.remove(&e) {
+            arm.remove(&mut rw.0);
+        }
+        if let Ok(mut entity) = commands.get_entity(e) {
+            entity.remove::<(RapierMultibody, ArmController, JointState, JointTorques, ArmWrench, ArmLedger, ArmSample, ArmScratch, AcceptedInputs)>();
+        }
+        if let Ok(links) = children.get(e) {
+            for link in links.iter() {
+                commands.entity(link).despawn();
+            }
+        }
+    }
+    for e in obstacle_descriptions.read() {
+        if let Some(h) = registry.obstacles.remove(&e) {
+            h.remove(&mut rw.0);
+        }
+        if let Ok(mut entity) = commands.get_entity(e) {
+            entity.remove::<ObstacleBody>();
+        }
+    }
     for e in arms.read() {
         if let Some(arm) = registry.arms.remove(&e) {
             arm.remove(&mut rw.0);

@@ -48,34 +48,94 @@ pub enum ControlError {
     /// A parameter or command does not fit (the field and the reason).
     #[error(transparent)]
     Param(#[from] FieldError),
+    /// A vector given to the controller (a measured state, `tau_ext`, an output buffer) does not
+    /// have one entry per degree of freedom.
     #[error("{what} has {got} entries, the model has {expected} degrees of freedom")]
-    Length { what: &'static str, expected: usize, got: usize },
+    Length {
+        /// The vector's name (for example `"q"` or `"qd"`).
+        what: &'static str,
+        /// The model's number of degrees of freedom.
+        expected: usize,
+        /// The vector's length.
+        got: usize,
+    },
+    /// An entry of the measured state is NaN or infinite.
     #[error("measured {what}[{index}] is {value}, not a finite number")]
-    NotFinite { what: &'static str, index: usize, value: f64 },
+    NotFinite {
+        /// The measured vector, `"q"` or `"qd"`.
+        what: &'static str,
+        /// The joint's index.
+        index: usize,
+        /// The entry's value.
+        value: f64,
+    },
+    /// An entry is outside its accepted range: a position outside its joint's limits ±
+    /// [`crate::limits::JOINT_LIMIT_MARGIN`], a speed beyond ±[`crate::limits::MAX_JOINT_SPEED`],
+    /// or an external torque beyond ±[`crate::limits::MAX_GAIN`].
     #[error("measured {what}[{index}] = {value:e} is outside the accepted range [{lower:e}, {upper:e}]")]
     OutOfRange {
+        /// The vector's name (`"q"`, `"qd"` or `"tau_ext"`).
         what: &'static str,
+        /// The joint's index.
         index: usize,
+        /// The entry's value, in the vector's unit (rad or m; rad/s or m/s; N m or N).
         value: f64,
+        /// The lowest accepted value, in the same unit.
         lower: f64,
+        /// The highest accepted value, in the same unit.
         upper: f64,
     },
+    /// The time is not finite or is beyond ±[`crate::limits::MAX_CONTROL_TIME`].
     #[error("time {t} s is not a finite number within ±{MAX_CONTROL_TIME:e} s")]
-    Time { t: f64 },
+    Time {
+        /// The time given (s).
+        t: f64,
+    },
+    /// The time step is not in (0, [`crate::limits::MAX_CONTROL_DT`]].
     #[error("time step {dt} s is not in (0, {MAX_CONTROL_DT}] s")]
-    TimeStep { dt: f64 },
+    TimeStep {
+        /// The step given (s).
+        dt: f64,
+    },
+    /// The Cholesky factorisation of the mass matrix M(q) failed at this state.
     #[error("the mass matrix is not positive definite at this state (pivot {pivot} is {value:.3e})")]
-    MassMatrix { pivot: usize, value: f64 },
+    MassMatrix {
+        /// Index of the first pivot that is not positive and finite.
+        pivot: usize,
+        /// Its value (the diagonal entry left after elimination).
+        value: f64,
+    },
+    /// The Cholesky factorisation of the null-space inertia Λ_n = Z M Zᵀ failed at this state.
     #[error("the null-space inertia Z M Zᵀ is not positive definite at this state (pivot {pivot} is {value:.3e})")]
-    NullSpaceInertia { pivot: usize, value: f64 },
+    NullSpaceInertia {
+        /// Index of the first pivot that is not positive and finite.
+        pivot: usize,
+        /// Its value (the diagonal entry left after elimination).
+        value: f64,
+    },
+    /// A computed quantity (a torque, a diagnostic, the next state) is not finite.
     #[error("the {quantity} is not a finite number at this state")]
-    NonFinite { quantity: &'static str },
+    NonFinite {
+        /// The quantity's name.
+        quantity: &'static str,
+    },
+    /// A controller state or streamed null-space target given by the caller is refused (wrong
+    /// length, not finite, out of bounds, a tank outside `[S_min, S_max]`), or a call came before
+    /// the evaluation it needs.
     #[error("controller state: {reason}")]
-    State { reason: String },
+    State {
+        /// What is wrong.
+        reason: String,
+    },
     /// Not an error of the controller: the observer's residual crossed the collision threshold
     /// and the task's collision reaction took over (see [`super::CollisionDetection`]).
     #[error("collision detected: ‖r‖ = {norm:.3} N m > {threshold} N m")]
-    Collision { norm: f64, threshold: f64 },
+    Collision {
+        /// Norm ‖r‖ of the momentum observer's residual, the external torque estimate (N m).
+        norm: f64,
+        /// The collision threshold it exceeded (N m).
+        threshold: f64,
+    },
 }
 
 /// The primary task's rows and gains, stored with 3 rows (up to three coordinates) or 6.
@@ -463,12 +523,16 @@ impl Controller {
         self.targets.primary_command(t)
     }
 
+    /// The robot model the controller was made for.
     pub fn model(&self) -> &Arc<RobotModel> {
         &self.model
     }
+    /// The controller's parameters (as given to [`Controller::new`] or the last
+    /// [`Controller::set_params`]).
     pub fn params(&self) -> &ControllerParams {
         &self.params
     }
+    /// The energy tank's parameters (the `tank` of [`Controller::params`]).
     pub fn tank_params(&self) -> &TankParams {
         &self.params.tank
     }

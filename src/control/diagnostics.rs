@@ -94,7 +94,7 @@ pub struct Diagnostics {
     /// The law's torque τ_law; `torque` is what the plant receives, τ_a, which differs only where
     /// a torque limit is active.
     pub law_torque: DVector<f64>,
-    /// q̇ᵀ(τ_a − τ_law) \[W\] (see [`super::actuation`]).
+    /// Power the torque limits add, q̇ᵀ(τ_a − τ_law) \[W\] (see [`crate::TorqueLimits`]).
     pub saturation_power: f64,
     /// Integral of `saturation_power` since t = 0 \[J\].
     pub saturation_energy: f64,
@@ -103,6 +103,9 @@ pub struct Diagnostics {
     /// The collision flag ‖r‖ > threshold.
     pub collision: bool,
 }
+
+/// The record's scalars and vectors by name.
+type Quantities<'a> = ([(&'static str, f64); 29], [(&'static str, &'a [f64]); 8]);
 
 impl Diagnostics {
     /// An empty record for a robot with `n` joints.
@@ -181,7 +184,7 @@ impl Diagnostics {
 
     /// Every number of the record by name: the one list that [`Self::all_finite`] and
     /// [`Self::first_non_finite`] read.
-    fn quantities(&self) -> ([(&'static str, f64); 29], [(&'static str, &[f64]); 8]) {
+    fn quantities(&self) -> Quantities<'_> {
         (
             [
                 ("tank_rate", self.tank_rate[0]),

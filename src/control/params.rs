@@ -167,7 +167,7 @@ pub struct PrimaryTask {
     /// The frame whose axes the coordinates, stiffness and damping use (default: world).
     #[serde(default)]
     pub frame: TaskFrame,
-    /// The target position [m]: [`PrimaryTask::target_len`] values, as described above.
+    /// The target position \[m\]: [`PrimaryTask::target_len`] values, as described above.
     pub target: Vec<f64>,
     /// The target orientation as roll, pitch, yaw \[rad\] (needed when the task has rotations).
     #[serde(default)]

@@ -373,6 +373,17 @@ fn check_waypoint_time(i: usize, t: f64, before: Option<f64>) -> Result<(), Fiel
     }
 }
 
+/// A rotation given in code: a finite quaternion of unit norm (to 1e-6). A quaternion built
+/// with `new_unchecked` may be zero or of any norm; it is refused rather than normalised.
+pub(crate) fn check_unit_quaternion(field: &str, q: &nalgebra::Quaternion<f64>) -> Result<(), FieldError> {
+    let norm = q.norm();
+    if q.coords.iter().all(|x| x.is_finite()) && (norm - 1.0).abs() <= 1e-6 {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("the rotation's quaternion has norm {}: it must be a finite unit quaternion", crate::text::num(norm))))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -432,13 +443,3 @@ mod tests {
     }
 }
 
-/// A rotation given in code: a finite quaternion of unit norm (to 1e-6). A quaternion built
-/// with `new_unchecked` may be zero or of any norm; it is refused rather than normalised.
-pub(crate) fn check_unit_quaternion(field: &str, q: &nalgebra::Quaternion<f64>) -> Result<(), FieldError> {
-    let norm = q.norm();
-    if q.coords.iter().all(|x| x.is_finite()) && (norm - 1.0).abs() <= 1e-6 {
-        Ok(())
-    } else {
-        Err(FieldError::new(field, format!("the rotation's quaternion has norm {}: it must be a finite unit quaternion", crate::text::num(norm))))
-    }
-}

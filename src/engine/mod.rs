@@ -24,7 +24,7 @@ pub struct LedgerEntry {
     pub external_work_push: f64,
     /// Port work done on the arm by contacts since t = 0 \[J\].
     pub external_work_contact: f64,
-    /// `S_o(t) − S_o(0) − W_ext(t)` [J]: what was made (positive) or dissipated (negative).
+    /// `S_o(t) − S_o(0) − W_ext(t)` \[J\]: what was made (positive) or dissipated (negative).
     pub energy_residual: f64,
     /// The engine's part of it, `Σ ΔKE − τ_cᵀΔq − W_ext` (τ_c = τ − g(q)): what the plant's
     /// integrator, its contact handling and the model mismatch made or lost \[J\]. The rest is

@@ -19,6 +19,8 @@ pub enum PushProfile {
 }
 
 impl PushProfile {
+    /// The profile's value at the normalised time `s`, in \[0, 1\] (peak 1 at `s = ½`); zero
+    /// outside `[0, 1]`.
     pub fn shape(self, s: f64) -> f64 {
         if !(0.0..=1.0).contains(&s) {
             return 0.0;
@@ -35,13 +37,20 @@ impl PushProfile {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Push {
+    /// Name of the pushed link (a frame of the model, not one fixed to the base).
     pub link: String,
+    /// Point of application in the link's frame \[m\] (default: the frame's origin).
     #[serde(default)]
     pub point: [f64; 3],
+    /// Direction of the force (world frame; any non-zero length, normalised when resolved).
     pub direction: [f64; 3],
+    /// Peak force \[N\], ≥ 0 and at most [`crate::limits::MAX_FORCE`].
     pub peak: f64,
+    /// Time the push starts \[s\].
     pub onset: f64,
+    /// Duration of the push \[s\] (> 0).
     pub duration: f64,
+    /// Time course of the force (default: [`PushProfile::MinimumJerk`]).
     #[serde(default)]
     pub profile: PushProfile,
 }
@@ -50,29 +59,43 @@ pub struct Push {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PushTrain {
+    /// Seed of the random generator (the same seed gives the same pushes).
     pub seed: u64,
+    /// Number of pushes, at most [`crate::limits::MAX_PUSHES`].
     pub count: usize,
     /// Links to push, each with a point range along its x axis from 0 to `reach` \[m\].
     pub links: Vec<String>,
+    /// Largest distance of a push point from the link's origin, along its x axis \[m\].
     pub reach: f64,
     /// The pushes lie in the plane spanned by these directions (world), random in angle.
     pub plane: [[f64; 3]; 2],
+    /// Onset of the first push \[s\].
     pub start: f64,
-    /// Gap between the end of a push and the next onset \[s\].
+    /// `(min, max)` of the gap between the end of a push and the next onset \[s\], drawn
+    /// uniformly.
     pub gap: (f64, f64),
+    /// `(min, max)` of the pushes' peak force \[N\], drawn uniformly.
     pub peak: (f64, f64),
+    /// `(min, max)` of the pushes' duration \[s\], drawn uniformly.
     pub duration: (f64, f64),
 }
 
 /// A push resolved against a model: the body and the point in the body frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ResolvedPush {
+    /// Index of the pushed body (as [`crate::Frame::body`]).
     pub body: usize,
+    /// Point of application in the body frame \[m\].
     pub point: Vector3<f64>,
+    /// Unit direction of the force (world frame).
     pub direction: Vector3<f64>,
+    /// Peak force \[N\].
     pub peak: f64,
+    /// Time the push starts \[s\].
     pub onset: f64,
+    /// Duration of the push \[s\].
     pub duration: f64,
+    /// Time course of the force.
     pub profile: PushProfile,
 }
 
@@ -235,8 +258,9 @@ impl PushTrain {
 /// A force held on a point of a link while it is set, such as a mouse drag in a game.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HandForce {
+    /// Index of the body the force acts on (as [`crate::Frame::body`]).
     pub body: usize,
-    /// The point in the body frame.
+    /// The point in the body frame \[m\].
     pub point: Vector3<f64>,
     /// The force (world frame) \[N\].
     pub force: Vector3<f64>,

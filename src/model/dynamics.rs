@@ -108,35 +108,35 @@ impl Data {
     pub fn body_position(&self) -> &[Vector3<f64>] {
         &self.body_position
     }
-    /// The mass matrix `M(q)` of the last [`mass_matrix`] or [`compute_all_terms`].
+    /// The mass matrix `M(q)` of the last [`mass_matrix`](crate::dynamics::mass_matrix) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn mass_matrix(&self) -> &DMatrix<f64> {
         &self.mass_matrix
     }
-    /// The Coriolis matrix `C(q, q̇)` of the last [`coriolis_matrix`] or [`compute_all_terms`].
+    /// The Coriolis matrix `C(q, q̇)` of the last [`coriolis_matrix`](crate::dynamics::coriolis_matrix) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn coriolis_matrix(&self) -> &DMatrix<f64> {
         &self.coriolis_matrix
     }
-    /// The gravity torque `g(q)` of the last [`gravity_torque`] or [`compute_all_terms`].
+    /// The gravity torque `g(q)` of the last [`gravity_torque`](crate::dynamics::gravity_torque) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn gravity_torque(&self) -> &DVector<f64> {
         &self.gravity_torque
     }
-    /// `C(q, q̇) q̇ + g(q)` of the last [`nonlinear_effects`] or [`compute_all_terms`].
+    /// `C(q, q̇) q̇ + g(q)` of the last [`nonlinear_effects`](crate::dynamics::nonlinear_effects) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn nonlinear_effects(&self) -> &DVector<f64> {
         &self.nonlinear_effects
     }
-    /// The torque of the last [`inverse_dynamics`].
+    /// The torque of the last [`inverse_dynamics`](crate::dynamics::inverse_dynamics).
     pub fn tau(&self) -> &DVector<f64> {
         &self.tau
     }
-    /// The acceleration of the last [`forward_dynamics`].
+    /// The acceleration of the last [`forward_dynamics`](crate::dynamics::forward_dynamics).
     pub fn qdd(&self) -> &DVector<f64> {
         &self.qdd
     }
-    /// The tip's geometric Jacobian `[v; ω] = J q̇` (world frame) of the last [`jacobian`] or [`compute_all_terms`].
+    /// The tip's geometric Jacobian `[v; ω] = J q̇` (world frame) of the last [`jacobian`](crate::dynamics::jacobian) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn jacobian(&self) -> &Matrix6xX<f64> {
         &self.jacobian
     }
-    /// `J̇(q, q̇)` of the last [`jacobian_time_derivative`] or [`compute_all_terms`].
+    /// `J̇(q, q̇)` of the last [`jacobian_time_derivative`](crate::dynamics::jacobian_time_derivative) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn jacobian_dot(&self) -> &Matrix6xX<f64> {
         &self.jacobian_dot
     }
@@ -144,11 +144,11 @@ impl Data {
     pub fn tip_placement(&self) -> &Isometry3<f64> {
         &self.tip_placement
     }
-    /// `J̇ q̇` of the tip, from the last [`jacobian_time_derivative`] or [`compute_all_terms`].
+    /// `J̇ q̇` of the tip, from the last [`jacobian_time_derivative`](crate::dynamics::jacobian_time_derivative) or [`compute_all_terms`](crate::dynamics::compute_all_terms).
     pub fn jacobian_dot_qd(&self) -> &Vector6<f64> {
         &self.jacobian_dot_qd
     }
-    /// The Cholesky factor of M (lower triangle), after [`forward_dynamics`].
+    /// The Cholesky factor of M (lower triangle), after [`forward_dynamics`](crate::dynamics::forward_dynamics).
     pub fn mass_matrix_cholesky(&self) -> &DMatrix<f64> {
         &self.mass_matrix_cholesky
     }
@@ -174,7 +174,7 @@ impl Data {
     }
 
     /// Linear velocity of the world point `p` rigidly attached to body `b` (after
-    /// [`forward_kinematics`] with velocities).
+    /// [`forward_kinematics`](crate::dynamics::forward_kinematics) with velocities).
     pub fn point_velocity(&self, b: usize, p: &Vector3<f64>) -> Vector3<f64> {
         self.twist[b].point_velocity(p)
     }

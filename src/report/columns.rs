@@ -1,6 +1,6 @@
 //! The one table of output columns: name, unit, meaning and accessor into the [`Sample`]
-//! record. It drives the CSV header and values, the figures' series and the README's column
-//! list (a test checks that the README lists exactly these columns).
+//! record. It drives the CSV header and values, the figures' series and the column list of
+//! `docs/columns.md` (`tests/readme.rs` checks that it lists exactly these columns).
 
 use crate::engine::Sample;
 
@@ -303,8 +303,8 @@ pub fn scalar_values(name: &str) -> fn(&Sample) -> f64 {
     }
 }
 
-/// The column table as the README lists it (markdown): name, unit, meaning; per-joint columns
-/// as `name_<joint>`.
+/// The column table as `docs/columns.md` lists it (markdown): name, unit, meaning; per-joint
+/// columns as `name_<joint>`.
 pub fn markdown_table() -> String {
     let mut out = String::from("| column | unit | meaning |\n|---|---|---|\n");
     for c in COLUMNS {

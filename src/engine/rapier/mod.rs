@@ -15,8 +15,8 @@ pub(crate) mod arm;
 pub(crate) mod obstacle;
 pub(crate) mod wrench;
 
-pub use super::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
-pub use super::scenery::{ArmParams, Obstacle, ObstacleShape, PoseWaypoint};
+pub use super::push::{HandForce, ResolvedPush};
+pub use super::scenery::{ArmParams, Obstacle};
 pub use arm::{ArmError, ContactSum, RapierArm};
 pub use obstacle::ObstacleHandle;
 pub use wrench::ExternalWrench;
@@ -71,7 +71,12 @@ pub enum SpawnError {
     Arm(#[from] ArmError),
     /// The world's gravity is not the model's.
     #[error("the world's gravity {world:?} m/s² is not the model's {model:?} m/s² (the controller would compensate the wrong gravity)")]
-    Gravity { world: [f64; 3], model: [f64; 3] },
+    Gravity {
+        /// The world's gravity \[m/s²\].
+        world: [f64; 3],
+        /// The model's gravity \[m/s²\].
+        model: [f64; 3],
+    },
 }
 
 /// Checks that the world's gravity is the model's (to 1e-9 m/s²).
@@ -91,7 +96,10 @@ pub fn check_gravity(world: &PhysicsWorld, model: &RobotModel) -> Result<(), Spa
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("at t = {t} s: {error}")]
 pub struct ArmFault {
+    /// Time of the control step that failed \[s\].
     pub t: f64,
+    /// The controller's error (or [`ControlError::Collision`] when a collision reaction took
+    /// over).
     pub error: ControlError,
 }
 
@@ -200,12 +208,19 @@ pub fn book_period(
 /// What [`RapierSim::add_arm`] needs.
 #[derive(Clone, Debug)]
 pub struct ArmSpec {
+    /// The arm's robot model (its gravity must be the world's).
     pub model: Arc<RobotModel>,
+    /// The controller's parameters.
     pub params: ControllerParams,
+    /// Initial joint positions, one per degree of freedom (rad or m).
     pub q0: Vec<f64>,
+    /// Initial joint velocities, one per degree of freedom (rad/s or m/s).
     pub qd0: Vec<f64>,
+    /// The multibody's options: base position, link radius, armature.
     pub options: ArmParams,
+    /// Pushes on the arm's links, at most [`crate::limits::MAX_PUSHES`].
     pub pushes: Vec<ResolvedPush>,
+    /// What the arm does once its controller has failed.
     pub reaction: FaultReaction,
 }
 
@@ -249,7 +264,7 @@ impl ArmRig {
     pub fn sample(&self) -> &Sample {
         &self.sample
     }
-    /// The torque applied over the last period [N m].
+    /// The torque applied over the last period \[N m\].
     pub fn torque(&self) -> &DVector<f64> {
         &self.torque
     }
@@ -268,7 +283,9 @@ impl ArmRig {
 /// Timing of a sampled plant: the control period and the physics substeps in it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Timing {
+    /// The control period \[s\].
     pub dt: f64,
+    /// Physics substeps per control period (0 counts as 1); each is `dt / substeps` long.
     pub substeps: usize,
 }
 
