@@ -1164,6 +1164,18 @@ fn joint_state_replaced(what: &str, n: usize) {
     );
 }
 
+/// A runtime component replaced by the app with one of another arm's size: no panic, the arm
+/// finite, the other arm untouched.
+fn runtime_replaced(what: &'static str, replace: fn(&mut World, Entity)) {
+    let (a, b, arms) = two_arm_runs(nothing, replace, false);
+    assert_arm_sane(a.world(), arms[0], what);
+    assert_same_bits(
+        &format!("{what}: the other arm"),
+        &arm_bits(a.world(), arms[1]),
+        &arm_bits(b.world(), arms[1]),
+    );
+}
+
 // ------------------------------------------------------------------------------------------
 // The cases
 // ------------------------------------------------------------------------------------------
@@ -2511,6 +2523,47 @@ fn cases() -> Vec<(&'static str, fn())> {
     // --- the plugin: the app's writes to runtime components, despawns --------------------
     c("plugin_joint_state_short", || joint_state_replaced("JointState of 2", 2));
     c("plugin_joint_state_long", || joint_state_replaced("JointState of 7", 7));
+    c("plugin_joint_torques_short", || {
+        runtime_replaced("JointTorques of 2", |w, e| {
+            w.entity_mut(e).insert(JointTorques(DVector::zeros(2)));
+        })
+    });
+    c("plugin_arm_sample_of_the_panda", || {
+        runtime_replaced("ArmSample of 7", |w, e| {
+            w.entity_mut(e).insert(ArmSample(Sample::zeros(7)));
+        })
+    });
+    c("plugin_arm_ledger_of_the_panda", || {
+        runtime_replaced("ArmLedger of 7", |w, e| {
+            w.entity_mut(e).insert(ArmLedger(passive_impedance::EnergyLedger::new(7)));
+        })
+    });
+    c("plugin_arm_wrench_of_another_model", || {
+        runtime_replaced("ArmWrench of a 2-joint chain", |w, e| {
+            let other = passive_impedance::RobotModel::from_urdf_file(
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/panda_arm.urdf"),
+                "panda_hand_tcp",
+            )
+            .unwrap();
+            w.entity_mut(e).insert(ArmWrench(passive_impedance::ExternalWrench::new(&other, 0)));
+        })
+    });
+    c("plugin_arm_controller_of_another_model", || {
+        runtime_replaced("ArmController of the Panda", |w, e| {
+            let panda = Arc::new(
+                passive_impedance::RobotModel::from_urdf_file(
+                    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/panda_arm.urdf"),
+                    "panda_hand_tcp",
+                )
+                .unwrap(),
+            );
+            let mut p = ControllerParams::default();
+            p.null_space.target = vec![0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0];
+            p.primary.target = vec![0.4, 0.0, 0.4];
+            let c = Controller::new(panda, p, &[0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0]).unwrap();
+            w.entity_mut(e).insert(ArmController(c));
+        })
+    });
     c("plugin_despawn_arm_mid_run", || {
         let mut h = Harness::new(plugin_config());
         let keep = h.spawn_arm(BASES[0]);

@@ -68,7 +68,7 @@ impl PassiveImpedancePlugin {
                 .chain()
                 .in_set(SyncBackend),
             ExternalForces => push_forces.in_set(ExternalForces),
-            ReadState => read_state.in_set(ReadState),
+            ReadState => (check_runtime, read_state).chain().in_set(ReadState),
             Control => (stream_targets, control).chain().in_set(Control),
             ApplyTorques => apply_torques.in_set(ApplyTorques),
             StepSimulation => physics_step.in_set(StepSimulation),

@@ -8,7 +8,7 @@ use crate::engine::scenery::check_isometry;
 use crate::error::FieldError;
 use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
-use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, book_period, check_gravity, new_world, substeps};
+use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, SpawnError, book_period, check_gravity, new_world, substeps};
 use crate::model::Data;
 use bevy_ecs::prelude::*;
 use bevy_transform::components::Transform;
@@ -34,6 +34,19 @@ pub enum PassiveImpedanceSet {
     /// Writes the link poses into `LinkPose` and `Transform`, advances the clock.
     Writeback,
 }
+
+/// The components the init system adds to an arm (taken away again with it).
+type ArmRuntime = (
+    RapierMultibody,
+    ArmController,
+    JointState,
+    JointTorques,
+    ArmWrench,
+    ArmLedger,
+    ArmSample,
+    ArmScratch,
+    AcceptedInputs,
+);
 
 /// Sends one message to the app.
 fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<Entity>, error: impl Into<PluginError>) {
@@ -311,7 +324,7 @@ pub fn remove_despawned(
             arm.remove(&mut rw.0);
         }
         if let Ok(mut entity) = commands.get_entity(e) {
-            entity.remove::<(RapierMultibody, ArmController, JointState, JointTorques, ArmWrench, ArmLedger, ArmSample, ArmScratch, AcceptedInputs)>();
+            entity.remove::<ArmRuntime>();
         }
         if let Ok(links) = children.get(e) {
             for link in links.iter() {
@@ -346,16 +359,87 @@ pub fn push_forces(clock: Res<SimClock>, mut arms: Query<(&AcceptedInputs, &mut 
     }
 }
 
+/// The runtime components of an arm the app could replace with values of another arm's size.
+#[allow(clippy::type_complexity)]
+type RuntimeQuery<'a> = (
+    Entity,
+    &'a RapierMultibody,
+    &'a mut JointState,
+    &'a mut JointTorques,
+    &'a mut ArmSample,
+    &'a mut ArmWrench,
+    &'a mut ArmLedger,
+    &'a mut ArmController,
+    &'a ArmControllerParams,
+);
+
+/// Makes the plugin's own runtime components of every arm whole again where the app replaced
+/// one with a value of another size (they are the engine's outputs and books; a replaced one
+/// is rebuilt for the arm and reported), and refuses a running controller made for another
+/// model (the arm faults; its fault reaction holds it).
+pub fn check_runtime(
+    mut commands: Commands,
+    mut rw: ResMut<RapierWorld>,
+    mut registry: ResMut<BackendRegistry>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut arms: Query<RuntimeQuery>,
+) {
+    for (entity, arm, mut s, mut tau, mut sample, mut wrench, mut ledger, mut controller, params) in &mut arms {
+        let model = &arm.0.model;
+        let n = model.nq();
+        let mut replaced = Vec::new();
+        if s.q.len() != n || s.qd.len() != n {
+            *s = JointState {
+                q: DVector::zeros(n),
+                qd: DVector::zeros(n),
+            };
+            replaced.push("JointState");
+        }
+        if tau.0.len() != n {
+            tau.0 = DVector::zeros(n);
+            replaced.push("JointTorques");
+        }
+        if sample.0.q.len() != n || sample.0.qd.len() != n || sample.0.control.torque.len() != n {
+            sample.0 = Sample::zeros(n);
+            replaced.push("ArmSample");
+        }
+        if wrench.0.tau_push.len() != n {
+            wrench.0 = ExternalWrench::new(model, 0);
+            replaced.push("ArmWrench");
+        }
+        if ledger.0.nq() != n {
+            ledger.0 = EnergyLedger::new(n);
+            replaced.push("ArmLedger");
+        }
+        for what in replaced {
+            let e = FieldError::new(what, format!("has another arm's size; rebuilt for this arm's {n} joints (it is the plugin's output)"));
+            report(&mut messages, Some(entity), e);
+        }
+        if controller.0.model().nq() != n {
+            // Another model's controller: the arm's own is rebuilt from its parameters at the
+            // arm's present state (or, if they do not fit there, the arm is taken down).
+            let e = FieldError::new("ArmController", format!("was made for a model with {} joints; the arm has {n}", controller.0.model().nq()));
+            report(&mut messages, Some(entity), e.clone());
+            let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
+            arm.0.read_state(&rw.0, &mut q, &mut qd);
+            match Controller::new(model.clone(), params.0.clone(), &q) {
+                Ok(c) => controller.0 = c,
+                Err(e) => {
+                    report(&mut messages, Some(entity), e.clone());
+                    if let Some(plant) = registry.arms.remove(&entity) {
+                        plant.remove(&mut rw.0);
+                    }
+                    commands.entity(entity).remove::<ArmRuntime>().insert(ArmSpawnFailed(SpawnError::Params(e)));
+                }
+            }
+        }
+    }
+}
+
 /// Reads q, q̇ of every arm from the engine.
 pub fn read_state(rw: Res<RapierWorld>, mut arms: Query<(&RapierMultibody, &mut JointState)>) {
     for (arm, mut s) in &mut arms {
         let s = &mut *s;
-        // The engine's output: a replaced component of another size is made whole again.
-        let n = arm.0.model.nq();
-        if s.q.len() != n || s.qd.len() != n {
-            s.q = DVector::zeros(n);
-            s.qd = DVector::zeros(n);
-        }
         arm.0.read_state(&rw.0, s.q.as_mut_slice(), s.qd.as_mut_slice());
     }
 }

@@ -48,6 +48,11 @@ pub struct EnergyLedger {
 }
 
 impl EnergyLedger {
+    /// The number of joints these books are for.
+    pub fn nq(&self) -> usize {
+        self.prev_q.len()
+    }
+
     /// Empty books for an arm with `n` joints (the only allocation).
     pub fn new(n: usize) -> Self {
         Self {
