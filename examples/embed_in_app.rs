@@ -14,10 +14,7 @@ use bevy_ecs::prelude::*;
 use bevy_time::{TimePlugin, TimeUpdateStrategy};
 use bevy_transform::TransformPlugin;
 use nalgebra::{Isometry3, Vector3};
-use passive_impedance::RobotModel;
 use passive_impedance::prelude::*;
-use passive_impedance::HandForce;
-use passive_impedance::{Obstacle, ObstacleShape};
 use std::sync::Arc;
 use std::time::Duration;
 

@@ -6,11 +6,7 @@
 //!
 //! `cargo run --release --example empty_tank_comparison [WIDTH_J]`
 
-use passive_impedance::EmptyTank;
-use passive_impedance::Sample;
-use passive_impedance::max_rise;
-use passive_impedance::Scene;
-use passive_impedance::simulate;
+use passive_impedance::prelude::*;
 use std::path::Path;
 
 /// What the table reports of one run.

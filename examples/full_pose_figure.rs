@@ -9,7 +9,8 @@
 #[path = "../tests/common/full_pose_cases.rs"]
 mod cases;
 
-use passive_impedance::{max_rise, register_font};
+use passive_impedance::prelude::*;
+use passive_impedance::register_font;
 use plotters::prelude::*;
 
 const CASES: usize = 12;

@@ -4,8 +4,7 @@
 //!
 //!     cargo run --release --example headless [-- SCENE.ron]
 
-use passive_impedance::{ArmFaulted, ArmSample, scene_world};
-use passive_impedance::Scene;
+use passive_impedance::prelude::*;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args()

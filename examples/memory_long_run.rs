@@ -6,8 +6,7 @@
 //!
 //! The CSVs (about 1.5 GB for 600 s) go to a temporary folder that is removed at the end.
 
-use passive_impedance::Scene;
-use passive_impedance::run_scene_to_folder;
+use passive_impedance::prelude::*;
 
 fn peak_rss_kib() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;

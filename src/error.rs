@@ -46,3 +46,23 @@ pub(crate) fn check_range(field: &str, x: f64, lo: f64, hi: f64, unit: &str) -> 
         ))
     }
 }
+
+/// `Ok` if `x` is finite with `|x| ≤ bound`, else the reason.
+pub(crate) fn check_within(field: &str, x: f64, bound: f64) -> Result<(), FieldError> {
+    if x.is_finite() && x.abs() <= bound {
+        Ok(())
+    } else {
+        use crate::text::num;
+        Err(FieldError::new(field, format!("{} is not a finite number within ±{bound:e}", num(x))))
+    }
+}
+
+/// A direction given as three numbers: finite, each within ±10⁶, not zero (norm > 10⁻⁹).
+pub(crate) fn check_direction(field: &str, d: &[f64; 3]) -> Result<nalgebra::Vector3<f64>, FieldError> {
+    let v = nalgebra::Vector3::from(*d);
+    if v.iter().all(|x| x.is_finite() && x.abs() <= 1e6) && v.norm() > 1e-9 {
+        Ok(v)
+    } else {
+        Err(FieldError::new(field, "must be a finite, non-zero direction"))
+    }
+}

@@ -107,7 +107,7 @@ pub mod prelude {
         FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits, JointTrajectory, JointValues,
         JointWaypoint, LoadedScene, ModelError, NullSpaceTask, Obstacle, ObstacleShape, PoseCommand, PoseWaypoint, PrimaryTask, Profile, Push,
         PushProfile, ReferenceSimulator, RobotModel, Sample, Scene, SceneError, SingularityParams, StateError, Stiffness, StiffnessCommand,
-        TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint, ArmParams, dynamics,
+        TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint, ArmParams, dynamics, max_rise, run_scene_to_folder, simulate,
     };
     #[cfg(feature = "rapier")]
     pub use crate::{ArmError, ArmSpec, RapierSim, SpawnError, Timing};

@@ -65,10 +65,8 @@ pub fn check_params(
     world: Option<Res<RapierWorld>>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
-    if !params.is_changed() && accepted.0.is_some() {
-        return;
-    }
-    if accepted.0.as_ref() == Some(&*params) {
+    // Checked once per change (an invalid value is reported once, not every period).
+    if !params.is_changed() || accepted.0.as_ref() == Some(&*params) {
         return;
     }
     let verdict = params.validate().map_err(|e| e.within("PassiveImpedanceParams")).and_then(|()| match &accepted.0 {

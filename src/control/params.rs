@@ -354,11 +354,8 @@ fn check_target(field: &str, v: &[f64], expected: usize, what: &str) -> Result<(
             format!("has {} entries, {}", v.len(), what.replace("{}", &expected.to_string())),
         ));
     }
-    if let Some(x) = v.iter().find(|x| !x.is_finite() || x.abs() > crate::limits::MAX_POSITION) {
-        return Err(err(
-            field,
-            format!("{x} is not a finite number within ±{}", crate::limits::MAX_POSITION),
-        ));
+    for &x in v {
+        crate::error::check_within(field, x, crate::limits::MAX_POSITION)?;
     }
     Ok(())
 }
@@ -379,11 +376,8 @@ fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), FieldEr
         Some(w) => w.clone(),
         None => vec![1.0; dim],
     };
-    if let Some(x) = w.iter().find(|x| !x.is_finite() || x.abs() > crate::limits::MAX_GAIN) {
-        return Err(err(
-            format!("{field}.weights"),
-            format!("{x} is not a finite number within ±{:e}", crate::limits::MAX_GAIN),
-        ));
+    for &x in &w {
+        crate::error::check_within(&format!("{field}.weights"), x, crate::limits::MAX_GAIN)?;
     }
     // K_c + k(t) w ≥ 0 for every t: the lowest value of k times each weight.
     let (kmin, kmax) = (s.variable.min_value(), s.variable.max_value());

@@ -97,16 +97,7 @@ impl Profile {
     pub fn validate(&self) -> Result<(), crate::error::FieldError> {
         use crate::error::FieldError;
         use crate::limits::{MAX_GAIN, MAX_RATE, MAX_SAMPLES, MAX_TIME};
-        let within = |name: &str, x: f64, bound: f64| {
-            if x.is_finite() && x.abs() <= bound {
-                Ok(())
-            } else {
-                Err(FieldError::new(
-                    name,
-                    format!("{} is not a finite number within ±{bound:e}", crate::text::num(x)),
-                ))
-            }
-        };
+        let within = crate::error::check_within;
         match self {
             Profile::Zero => Ok(()),
             Profile::Sinusoid { amplitude, omega, phase } => {

@@ -277,10 +277,7 @@ impl Trajectory {
                         format!("the circle leaves the workspace bound: |center| + radius must be ≤ {MAX_POSITION} m"),
                     ));
                 }
-                let n = Vector3::from(*normal);
-                if !(n.iter().all(|x| x.is_finite() && x.abs() <= 1e6) && n.norm() > 1e-9) {
-                    return Err(FieldError::new("normal", "must be a finite, non-zero direction"));
-                }
+                crate::error::check_direction("normal", normal)?;
                 check_range("period", *period, 1e-3, MAX_TIME, " s")?;
                 check_range("phase", *phase, -MAX_ANGLE, MAX_ANGLE, " rad")?;
                 check_range("start", *start, -MAX_TIME, MAX_TIME, " s")?;

@@ -106,14 +106,7 @@ impl ResolvedPush {
     }
 }
 
-fn check_direction(field: &str, d: &[f64; 3]) -> Result<Vector3<f64>, FieldError> {
-    let v = Vector3::from(*d);
-    if v.iter().all(|x| x.is_finite() && x.abs() <= 1e6) && v.norm() > 1e-9 {
-        Ok(v)
-    } else {
-        Err(FieldError::new(field, "must be a finite, non-zero direction"))
-    }
-}
+use crate::error::check_direction;
 
 impl Push {
     /// Checks the numbers against [`crate::limits`] and finds the link; the error names the

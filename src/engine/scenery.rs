@@ -4,7 +4,7 @@
 
 use crate::error::{FieldError, check_range};
 use crate::limits::{MAX_ANGLE, MAX_POSITION, OBSTACLE_SIZE_RANGE};
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
 /// Options of the rapier arm.
@@ -136,14 +136,7 @@ impl ObstacleShape {
                 check_size("half_height", *half_height)?;
                 check_size("radius", *radius)
             }
-            ObstacleShape::HalfSpace { normal } => {
-                let n = Vector3::from(*normal);
-                if n.iter().all(|x| x.is_finite() && x.abs() <= 1e6) && n.norm() > 1e-9 {
-                    Ok(())
-                } else {
-                    Err(FieldError::new("normal", "must be a finite, non-zero direction"))
-                }
-            }
+            ObstacleShape::HalfSpace { normal } => crate::error::check_direction("normal", normal).map(|_| ()),
         }
     }
 }
