@@ -94,6 +94,9 @@ impl ReferenceSimulator {
                     got: v.len(),
                 });
             }
+            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+                return Err(ControlError::NotFinite { what, index, value: v[index] });
+            }
         }
         let z = || DVector::zeros(n);
         let stage_state = controller.state().clone();
@@ -243,6 +246,7 @@ impl ReferenceSimulator {
         if !(dt.is_finite() && dt > 0.0 && dt <= crate::limits::MAX_CONTROL_DT) {
             return Err(ControlError::TimeStep { dt });
         }
+        self.controller.params().validate_against_dt(dt)?;
         let t0 = self.t;
         self.save(0);
         self.controller.set_window_dt(dt);

@@ -316,6 +316,7 @@ impl FigureData {
 /// The figure could not be drawn.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("cannot draw the figure: {reason}")]
+#[non_exhaustive]
 pub struct FigureError {
     /// Why.
     pub reason: String,

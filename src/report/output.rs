@@ -79,6 +79,7 @@ impl Holds {
 /// Why outputs could not be written.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}: {reason}", shown(path))]
+#[non_exhaustive]
 pub struct OutputError {
     /// The file or folder that could not be written.
     pub path: PathBuf,

@@ -220,6 +220,7 @@ pub enum SceneErrorKind {
 /// Why a scene could not be loaded: `FILE:LINE:COLUMN: FIELD.PATH: reason`, one line.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}:{at}: {}: {}", crate::text::path(file), Escaped(field_or_scene(field)), Escaped(reason))]
+#[non_exhaustive]
 pub struct SceneError {
     /// The scene file (or the path given to [`Scene::check`]).
     pub file: PathBuf,
