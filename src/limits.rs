@@ -87,6 +87,8 @@ pub const MAX_SWEEP_SCENES: usize = 64;
 pub const MAX_SWEEP_COLUMNS: usize = 4096;
 /// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) \[bytes\].
 pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
+/// Largest speed of a commanded target, streamed or on a circle [m/s, rad/s].
+pub const MAX_TARGET_SPEED: f64 = 100.0;
 /// Largest damping added at a singularity, relative to the mean eigenvalue of the task's Gram
 /// matrix (`singularity.max_damping`; the default is 0.01).
 pub const MAX_SINGULARITY_DAMPING: f64 = 1.0;
@@ -175,6 +177,7 @@ pub fn table() -> Vec<Bound> {
         ),
         b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
         b("singularity damping (relative)", format!("0 to {MAX_SINGULARITY_DAMPING}")),
+        b("commanded target speed (streamed, circle)", format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)")),
     ]
 }
 

@@ -95,7 +95,7 @@ fn the_fixed_schedule_follows_the_apps_clock_and_links_follow_the_model() {
     let mut seen = 0;
     for (link, pose, transform, parent) in links.iter(world) {
         assert_eq!(parent.parent(), arm);
-        let fk = data.body_placement(link.body);
+        let fk = data.body_placement(link.body).unwrap();
         let dp = (pose.0.translation.vector - fk.translation.vector).norm();
         let dr = pose.0.rotation.angle_to(&fk.rotation);
         assert!(

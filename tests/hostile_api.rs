@@ -608,7 +608,7 @@ fn dynamics_refused(what: &str, data: Data, call: impl FnOnce(&RobotModel, &mut 
 // ------------------------------------------------------------------------------------------
 
 fn sim() -> RapierSim {
-    RapierSim::new(Vector3::new(0.0, -9.81, 0.0), Timing { dt: DT, substeps: 1 }, 4)
+    RapierSim::new(Vector3::new(0.0, -9.81, 0.0), Timing { dt: DT, substeps: 1 }, 4).unwrap()
 }
 
 fn arm_spec(base: [f64; 3]) -> ArmSpec {

@@ -50,10 +50,10 @@ fn one_rapier_step_gives_the_models_acceleration() {
                 let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &q, &qd).unwrap();
                 forward_kinematics(&model, &mut data, &q, None).unwrap();
                 arm.reset_forces(&mut w);
-                arm.add_joint_torques(&mut w, &data, &tau);
+                arm.add_joint_torques(&mut w, &data, &tau).unwrap();
                 let (mut q1, mut qd1) = (vec![0.0; n], vec![0.0; n]);
                 w.step();
-                arm.read_state(&w, &mut q1, &mut qd1);
+                arm.read_state(&w, &mut q1, &mut qd1).unwrap();
                 let e = (0..n).map(|i| ((qd1[i] - qd[i]) / dt - qdd[i]).abs()).fold(0.0, f64::max) / qdd.abs().max();
                 worst[k] = worst[k].max(e);
             }
@@ -85,7 +85,7 @@ fn uncontrolled_energy_drift_over_ten_seconds() {
             w.step();
         }
         let (mut q1, mut qd1) = (vec![0.0; n], vec![0.0; n]);
-        arm.read_state(&w, &mut q1, &mut qd1);
+        arm.read_state(&w, &mut q1, &mut qd1).unwrap();
         let drift = (kinetic_energy(&model, &mut data, &q1, &qd1).unwrap() - ke0) / ke0;
         eprintln!(
             "{}: kinetic energy drift over 10 s of free motion (1 ms, 4 iterations): {:+.4} %",
@@ -110,11 +110,11 @@ fn contact_torque_balances_gravity_at_rest() {
     let mut jp = nalgebra::Matrix3xX::zeros(4);
     let mut tau_c = vec![0.0; 4];
     for _ in 0..3000 {
-        arm.read_state(&w, &mut q, &mut qd);
+        arm.read_state(&w, &mut q, &mut qd).unwrap();
         forward_kinematics(&model, &mut data, &q, None).unwrap();
         w.step();
         tau_c.fill(0.0);
-        arm.add_contact_torque(&w, &data, 1e-3, &mut tau_c, &mut jp);
+        arm.add_contact_torque(&w, &data, 1e-3, &mut tau_c, &mut jp).unwrap();
     }
     let g = gravity_torque(&model, &mut data, &q).unwrap().clone();
     let err = (0..4).map(|i| (tau_c[i] - g[i]).abs()).fold(0.0, f64::max) / g.abs().max();
@@ -255,28 +255,28 @@ fn uncontrolled_engine_residual(
     let (mut data, mut cdata) = (Data::new(&model), Data::new(&model));
     let mut jp = nalgebra::Matrix3xX::zeros(n);
     let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
-    arm.read_state(w, &mut q, &mut qd);
+    arm.read_state(w, &mut q, &mut qd).unwrap();
     let mut ke = kinetic_energy(&model, &mut data, &q, &qd).unwrap();
     let mut res = vec![0.0];
     for k in 0..steps {
         let t = k as f64 * dt;
-        arm.read_state(w, &mut q, &mut qd);
+        arm.read_state(w, &mut q, &mut qd).unwrap();
         let g = gravity_torque(&model, &mut data, &q).unwrap().clone();
         arm.reset_forces(w);
-        arm.add_joint_torques(w, &data, g.as_slice());
+        arm.add_joint_torques(w, &data, g.as_slice()).unwrap();
         let mut tau_p = nalgebra::DVector::zeros(n);
         for p in pushes {
             let f = p.force(t);
             let point = data.body_position()[p.body] + data.body_rotation()[p.body] * p.point;
-            arm.add_force_at_point(w, p.body, &(point + arm.base), &f);
-            data.point_jacobian(p.body, &point, &mut jp);
+            arm.add_force_at_point(w, p.body, &(point + arm.base), &f).unwrap();
+            data.point_jacobian(p.body, &point, &mut jp).unwrap();
             tau_p += jp.transpose() * f;
         }
         forward_kinematics(&model, &mut cdata, &q, None).unwrap();
         w.step();
         let mut tau_c = vec![0.0; n];
-        arm.add_contact_torque(w, &cdata, dt, &mut tau_c, &mut jp);
-        arm.read_state(w, &mut q, &mut qd);
+        arm.add_contact_torque(w, &cdata, dt, &mut tau_c, &mut jp).unwrap();
+        arm.read_state(w, &mut q, &mut qd).unwrap();
         let work: f64 = (0..n).map(|i| dt * (tau_p[i] + tau_c[i]) * qd[i]).sum();
         let ke1 = kinetic_energy(&model, &mut data, &q, &qd).unwrap();
         res.push(res.last().unwrap() + ke1 - ke - work);

@@ -59,11 +59,12 @@ impl PassiveImpedancePlugin {
         use PassiveImpedanceSet::*;
         match set {
             SyncBackend => (
+                ensure_resources,
                 check_params,
                 init_world,
                 (remove_despawned, spawn_obstacles, check_obstacle_poses, spawn_arms, check_inputs)
                     .chain()
-                    .run_if(resource_exists::<RapierWorld>),
+                    .run_if(resources_ready),
             )
                 .chain()
                 .in_set(SyncBackend),
@@ -82,7 +83,7 @@ impl PassiveImpedancePlugin {
         // Nothing but the parameters' check runs before a world exists (no valid parameters yet).
         let gated = |set: PassiveImpedanceSet| match set {
             PassiveImpedanceSet::SyncBackend => set.into_configs(),
-            _ => set.run_if(resource_exists::<RapierWorld>),
+            _ => set.run_if(resources_ready),
         };
         ScheduleConfigs::Configs {
             configs: ALL_SETS.map(gated).into(),

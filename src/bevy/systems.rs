@@ -56,6 +56,62 @@ fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<En
     });
 }
 
+/// Puts back the plugin's resources an app removed (the clock, the registry of what was built,
+/// the accepted parameters, the message queue), rebuilding the registry from the components,
+/// and reports each.
+#[allow(clippy::too_many_arguments)]
+pub fn ensure_resources(
+    mut commands: Commands,
+    clock: Option<Res<SimClock>>,
+    registry: Option<Res<BackendRegistry>>,
+    accepted: Option<Res<AcceptedParams>>,
+    params: Option<Res<PassiveImpedanceParams>>,
+    messages: Option<Res<bevy_ecs::message::Messages<PassiveImpedanceError>>>,
+    arms: Query<(Entity, &RapierMultibody)>,
+    obstacles: Query<(Entity, &ObstacleBody)>,
+) {
+    let mut missing = Vec::new();
+    if messages.is_none() {
+        commands.init_resource::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
+    }
+    if clock.is_none() {
+        commands.init_resource::<SimClock>();
+        missing.push("SimClock (the clock restarts at t = 0)");
+    }
+    if registry.is_none() {
+        let mut r = BackendRegistry::default();
+        r.arms.extend(arms.iter().map(|(e, a)| (e, a.0.clone())));
+        r.obstacles.extend(obstacles.iter().map(|(e, o)| (e, o.handle)));
+        commands.insert_resource(r);
+        missing.push("BackendRegistry (rebuilt from the components)");
+    }
+    if accepted.is_none() {
+        commands.init_resource::<AcceptedParams>();
+        missing.push("AcceptedParams");
+    }
+    if params.is_none() {
+        commands.insert_resource(accepted.and_then(|a| a.0.clone()).unwrap_or_default());
+        missing.push("PassiveImpedanceParams (the accepted ones put back)");
+    }
+    if !missing.is_empty() {
+        commands.queue(move |world: &mut World| {
+            world.init_resource::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
+            let mut m = world.resource_mut::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
+            for what in missing {
+                m.write(PassiveImpedanceError {
+                    entity: None,
+                    error: FieldError::new(what, "was removed; the plugin put it back").into(),
+                });
+            }
+        });
+    }
+}
+
+/// True once every resource the period's systems read exists.
+pub fn resources_ready(world: Option<Res<RapierWorld>>, clock: Option<Res<SimClock>>, registry: Option<Res<BackendRegistry>>, accepted: Option<Res<AcceptedParams>>) -> bool {
+    world.is_some() && clock.is_some() && registry.is_some() && accepted.is_some()
+}
+
 /// Accepts a changed [`PassiveImpedanceParams`] if it is valid and, once the world exists,
 /// changes only what may change while it runs (the fault reaction); otherwise reports it and
 /// keeps the accepted one.
@@ -139,23 +195,30 @@ pub fn check_inputs(
             &Arm,
             &mut AcceptedInputs,
             &mut ArmController,
-            Ref<ArmControllerParams>,
-            Ref<ArmFaultReaction>,
-            Ref<Pushes>,
-            Ref<HandForces>,
+            Option<Ref<ArmControllerParams>>,
+            Option<Ref<ArmFaultReaction>>,
+            Option<Ref<Pushes>>,
+            Option<Ref<HandForces>>,
+            &RapierMultibody,
         ),
-        With<RapierMultibody>,
     >,
 ) {
-    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands) in &mut arms {
-        let n = arm.model.nq();
-        if reaction.is_changed() && reaction.0 != accepted.reaction {
+    let (no_pushes, no_hands) = (Pushes::default(), HandForces::default());
+    for (entity, _arm, mut accepted, mut controller, params, reaction, pushes, hands, plant) in &mut arms {
+        // Checked against the arm that was built (an `Arm` replaced later does not change it).
+        let n = plant.0.model.nq();
+        // A removed input is no input: no pushes, no hand forces.
+        let pushes_changed = pushes.as_ref().is_none_or(|r| r.is_changed());
+        let hands_changed = hands.as_ref().is_none_or(|r| r.is_changed());
+        let pushes = pushes.as_deref().unwrap_or(&no_pushes);
+        let hands = hands.as_deref().unwrap_or(&no_hands);
+        if let Some(reaction) = reaction.filter(|r| r.is_changed() && r.0 != accepted.reaction) {
             match reaction.0.validate() {
                 Ok(()) => accepted.reaction = reaction.0,
                 Err(e) => report(&mut messages, Some(entity), e.within("ArmFaultReaction")),
             }
         }
-        if (pushes.is_changed() || hands.is_changed()) && (pushes.0 != accepted.pushes || hands.0 != accepted.hands) {
+        if (pushes_changed || hands_changed) && (pushes.0 != accepted.pushes || hands.0 != accepted.hands) {
             match check_forces(n, &pushes.0, &hands.0) {
                 Ok(()) => {
                     accepted.pushes.clone_from(&pushes.0);
@@ -164,7 +227,8 @@ pub fn check_inputs(
                 Err(e) => report(&mut messages, Some(entity), e),
             }
         }
-        if params.is_changed()
+        if let Some(params) = params
+            && params.is_changed()
             && !params.is_added()
             && &params.0 != controller.0.params()
             && let Err(e) = controller.0.set_params(params.0.clone())
@@ -284,8 +348,36 @@ pub fn spawn_obstacles(
 pub fn check_obstacle_poses(
     mut commands: Commands,
     mut messages: MessageWriter<PassiveImpedanceError>,
+    mut registry: ResMut<BackendRegistry>,
+    mut rw_mut: ResMut<RapierWorld>,
+    built: Query<(Entity, &ObstacleBody, Ref<ObstacleCollider>)>,
     obstacles: Query<(Entity, Ref<ObstaclePose>, Option<&ObstacleFailed>), With<ObstacleBody>>,
 ) {
+    for (entity, body, collider) in &built {
+        if collider.is_changed() && !collider.is_added() {
+            // An edited collider is built again if it is valid; else it is refused and the
+            // obstacle stays as it was.
+            match collider.0.validate() {
+                Ok(()) => {
+                    body.handle.remove(&mut rw_mut.0);
+                    registry.obstacles.remove(&entity);
+                    commands.entity(entity).remove::<(ObstacleBody, ObstacleFailed)>();
+                }
+                Err(e) => {
+                    let e = e.within("ObstacleCollider");
+                    report(&mut messages, Some(entity), e.clone());
+                    commands.entity(entity).insert(ObstacleFailed(e));
+                }
+            }
+            continue;
+        }
+        if rw_mut.0.colliders.get(body.handle.collider).is_none() {
+            // The rapier world was replaced: the obstacle is built again in this one.
+            report(&mut messages, Some(entity), FieldError::new("RapierWorld", "the obstacle is not in the world; it is built again"));
+            registry.obstacles.remove(&entity);
+            commands.entity(entity).remove::<ObstacleBody>();
+        }
+    }
     for (entity, pose, failed) in &obstacles {
         if !pose.is_changed() {
             continue;
@@ -368,7 +460,7 @@ type RuntimeQuery<'a> = (
     &'a mut ArmWrench,
     &'a mut ArmLedger,
     &'a mut ArmController,
-    &'a ArmControllerParams,
+    Option<&'a ArmControllerParams>,
 );
 
 /// Makes the plugin's own runtime components of every arm whole again where the app replaced
@@ -413,14 +505,25 @@ pub fn check_runtime(
             let e = FieldError::new(what, format!("has another arm's size; rebuilt for this arm's {n} joints (it is the plugin's output)"));
             report(&mut messages, Some(entity), e);
         }
+        if arm.0.fits(&rw.0, &[]).is_err() {
+            // The rapier world was replaced: the arm is built again in this one.
+            report(&mut messages, Some(entity), FieldError::new("RapierWorld", "the arm's bodies are not in the world; it is built again"));
+            registry.arms.remove(&entity);
+            commands.entity(entity).remove::<ArmRuntime>();
+            continue;
+        }
         if controller.0.model().nq() != n {
             // Another model's controller: the arm's own is rebuilt from its parameters at the
             // arm's present state (or, if they do not fit there, the arm is taken down).
             let e = FieldError::new("ArmController", format!("was made for a model with {} joints; the arm has {n}", controller.0.model().nq()));
             report(&mut messages, Some(entity), e.clone());
             let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
-            arm.0.read_state(&rw.0, &mut q, &mut qd);
-            match Controller::new(model.clone(), params.0.clone(), &q) {
+            arm.0.read_state_unchecked(&rw.0, &mut q, &mut qd);
+            let rebuilt = match params {
+                Some(p) => Controller::new(model.clone(), p.0.clone(), &q),
+                None => Err(FieldError::new("ArmControllerParams", "the arm has no parameters to rebuild its controller from")),
+            };
+            match rebuilt {
                 Ok(c) => controller.0 = c,
                 Err(e) => {
                     report(&mut messages, Some(entity), e.clone());
@@ -438,7 +541,7 @@ pub fn check_runtime(
 pub fn read_state(rw: Res<RapierWorld>, mut arms: Query<(&RapierMultibody, &mut JointState)>) {
     for (arm, mut s) in &mut arms {
         let s = &mut *s;
-        arm.0.read_state(&rw.0, s.q.as_mut_slice(), s.qd.as_mut_slice());
+        arm.0.read_state_unchecked(&rw.0, s.q.as_mut_slice(), s.qd.as_mut_slice());
     }
 }
 
@@ -472,14 +575,8 @@ pub fn stream_targets(mut messages: MessageWriter<PassiveImpedanceError>, mut ar
         if !cmd.is_changed() {
             continue;
         }
-        let mut result = Ok(());
-        if let Some(p) = cmd.primary {
-            result = c.0.set_primary_target(p);
-        }
-        if let (Ok(()), Some((q, qd))) = (&result, &cmd.null) {
-            result = c.0.set_null_target(q, qd);
-        }
-        if let Err(error) = result {
+        let null = cmd.null.as_ref().map(|(q, qd)| (q.as_slice(), qd.as_slice()));
+        if let Err(error) = c.0.set_targets(cmd.primary, null) {
             report(&mut messages, Some(entity), error);
         }
     }
@@ -606,7 +703,7 @@ pub fn write_link_poses(
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         for child in children.iter() {
             if let Ok((link, mut pose, mut transform)) = links.get_mut(child) {
-                let local = data.body_placement(link.body);
+                let local = data.body_placement_at(link.body);
                 *transform = transform_of(&local);
                 pose.0 = arm.0.world_pose(local);
             }
@@ -616,7 +713,7 @@ pub fn write_link_poses(
 
 /// Advances the clock by one control period.
 pub fn advance_clock(mut clock: ResMut<SimClock>, config: Res<AcceptedParams>) {
-    clock.ticks += 1;
+    clock.ticks = clock.ticks.saturating_add(1);
     clock.t = clock.ticks as f64 * config.get().control_period;
 }
 

@@ -311,6 +311,20 @@ fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0
     Ok(())
 }
 
+/// The null-space target and its trajectory's waypoints within the joints' limits ± the margin
+/// of a measurement (else the internal target would leave the states the controller accepts).
+fn check_joint_targets(model: &RobotModel, params: &ControllerParams) -> Result<(), FieldError> {
+    let zeros = vec![0.0; model.nq()];
+    let within = |field: &str, q: &[f64]| check_state(model, q, &zeros).map_err(|e| FieldError::new(field, e.to_string()));
+    within("null_space.target", &params.null_space.target)?;
+    if let Some(super::JointTrajectory::Waypoints { points, .. }) = &params.null_space.trajectory {
+        for (i, w) in points.iter().enumerate() {
+            within(&format!("null_space.trajectory.points[{i}].q"), &w.q)?;
+        }
+    }
+    Ok(())
+}
+
 impl Controller {
     /// Builds the controller for `model`, with x̂₂ = `q0`, the tank at its initial energy and
     /// the internal targets at the commanded ones.
@@ -319,6 +333,7 @@ impl Controller {
         params.validate(n)?;
         check_state(&model, q0, &vec![0.0; n]).map_err(|e| FieldError::new("initial.q", e.to_string()))?;
         check_reachable_coordinates(&model, &params, q0)?;
+        check_joint_targets(&model, &params)?;
         let p = &params.primary;
         let m = p.coordinates.len();
         let sel: Vec<usize> = p.coordinates.iter().map(|c| c.index()).collect();
@@ -397,14 +412,7 @@ impl Controller {
     /// Streams the null-space task's commanded joint target and its velocity (held until the
     /// next command; it replaces the task's trajectory).
     pub fn set_null_target(&mut self, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
-        let n = self.model.nq();
-        for (what, v) in [("null target q", q), ("null target qd", qd)] {
-            if v.len() != n || !v.iter().all(|x| x.is_finite() && x.abs() <= crate::limits::MAX_POSITION) {
-                return Err(ControlError::State {
-                    reason: format!("{what} must have {n} finite entries within ±{}", crate::limits::MAX_POSITION),
-                });
-            }
-        }
+        self.check_null_target(q, qd)?;
         match &mut self.targets.null_streamed {
             Some((a, b)) => {
                 a.copy_from_slice(q);
@@ -413,6 +421,42 @@ impl Controller {
             None => self.targets.null_streamed = Some((DVector::from_column_slice(q), DVector::from_column_slice(qd))),
         }
         self.general = true;
+        Ok(())
+    }
+
+    /// Streams both levels' targets at once: either command may be absent; if either is refused
+    /// neither is applied.
+    pub fn set_targets(&mut self, primary: Option<PoseCommand>, null: Option<(&[f64], &[f64])>) -> Result<(), ControlError> {
+        if let Some(p) = &primary {
+            p.validate().map_err(|e| e.within("primary_target"))?;
+        }
+        if let Some((q, qd)) = null {
+            self.check_null_target(q, qd)?;
+        }
+        if let Some(p) = primary {
+            self.set_primary_target(p)?;
+        }
+        if let Some((q, qd)) = null {
+            self.set_null_target(q, qd)?;
+        }
+        Ok(())
+    }
+
+    /// A streamed joint target: the model's length, finite, within the joints' limits ± the
+    /// margin of a measurement; its velocity finite and bounded.
+    fn check_null_target(&self, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
+        let n = self.model.nq();
+        for (what, v) in [("null target q", q), ("null target qd", qd)] {
+            if v.len() != n || !v.iter().all(|x| x.is_finite() && x.abs() <= crate::limits::MAX_POSITION) {
+                return Err(ControlError::State {
+                    reason: format!("{what} must have {n} finite entries within ±{}", crate::limits::MAX_POSITION),
+                });
+            }
+        }
+        // The joint target within the joints' limits ± the margin a measurement may have.
+        check_state(&self.model, q, &vec![0.0; n]).map_err(|e| ControlError::State {
+            reason: format!("null target: {e}"),
+        })?;
         Ok(())
     }
 
@@ -474,8 +518,12 @@ impl Controller {
         fresh.general |= self.general;
         fresh.window_dt = self.window_dt;
         if let (Some(new), Some(old)) = (fresh.observer.as_mut(), self.observer.as_ref()) {
+            let gain = new.gain;
             new.copy_from(old);
+            new.gain = gain;
         }
+        fresh.evaluated = self.evaluated;
+        fresh.scratch.shared.clone_from(&self.scratch.shared);
         // The applied constant stiffness stays; the new one is the goal.
         fresh.null.k2c.copy_from(&self.null.k2c);
         if let (Some(new), Some(old)) = (fresh.rotation.as_mut(), self.rotation.as_ref()) {
@@ -802,7 +850,7 @@ fn check_time(t: f64) -> Result<(), ControlError> {
 /// A measured state the controller accepts: the model's length, finite, each position within
 /// its joint's limits ± [`JOINT_LIMIT_MARGIN`] (and |q| ≤ [`MAX_JOINT_POSITION`]), each speed
 /// within ± [`MAX_JOINT_SPEED`].
-fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
+pub(crate) fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
     let n = model.nq();
     for (what, v) in [("q", q), ("qd", qd)] {
         if v.len() != n {
@@ -897,8 +945,14 @@ fn check_state_bounds(model: &RobotModel, st: &ControllerState, strict: bool) ->
             }
         }
     }
-    if st.primary_target.iter().any(|x| x.abs() > MAX_POSITION) {
-        return bad(format!("the internal primary target is beyond ±{MAX_POSITION} m"));
+    // A trial state of an evaluation may hold a target slightly past the commanded bound
+    // (it moves towards the command); a state to restore must be within it.
+    let reach = if strict { MAX_POSITION } else { 2.0 * MAX_POSITION };
+    if st.primary_target.iter().any(|x| x.abs() > reach) {
+        return bad(format!("the internal primary target is beyond ±{reach} m"));
+    }
+    if strict {
+        crate::control::check_unit_quaternion("the internal primary orientation", &st.primary_orientation)?;
     }
     if st.applied_torque.iter().any(|x| x.abs() > MAX_GAIN) {
         return bad(format!("the applied torque is beyond ±{MAX_GAIN:e}"));

@@ -24,6 +24,9 @@ impl Gain {
     /// The `dim × dim` matrix, or why it cannot be one (the error's field is the gain itself:
     /// put it in place with [`FieldError::within`]).
     pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, FieldError> {
+        if dim > crate::limits::MAX_DOF.max(6) {
+            return Err(FieldError::new("", format!("a gain of {dim} × {dim}: at most {} × {}", crate::limits::MAX_DOF, crate::limits::MAX_DOF)));
+        }
         self.matrix(dim).map_err(|reason| FieldError::new("", reason))
     }
 

@@ -122,7 +122,7 @@ impl TankParams {
     }
 
     /// Refill factor `β_i`: κ_i below `S_max`, 0 at or above.
-    pub fn beta(&self, level: usize, s: f64) -> f64 {
+    pub(crate) fn beta(&self, level: usize, s: f64) -> f64 {
         if s < self.s_max { self.kappa[level] } else { 0.0 }
     }
 
@@ -135,7 +135,7 @@ impl TankParams {
     }
 
     /// Index of the tank that level `level` (0 primary, 1 null space) uses.
-    pub fn tank_of(&self, level: usize) -> usize {
+    pub(crate) fn tank_of(&self, level: usize) -> usize {
         match self.layout {
             TankLayout::Shared => 0,
             TankLayout::PerLevel => level,
@@ -210,7 +210,7 @@ impl TankParams {
     /// `drain` (≤ 0) into a tank holding `s`: inflows are credited first, the part that would
     /// fill the tank above `S_max` discarded (dissipated), then the outflow is scaled down so
     /// that the tank ends at or above `S_min`. Returns `(fill_scale, drain_scale)` in [0, 1].
-    pub fn step_scales(&self, s: f64, fill: f64, drain: f64, dt: f64) -> (f64, f64) {
+    pub(crate) fn step_scales(&self, s: f64, fill: f64, drain: f64, dt: f64) -> (f64, f64) {
         let fill_scale = if fill > 0.0 && s + dt * fill > self.s_max {
             ((self.s_max - s) / (dt * fill)).clamp(0.0, 1.0)
         } else {
@@ -250,7 +250,7 @@ impl EnergyTank {
 
     /// Takes `amount` ≥ 0 \[J\] from the tanks, the null-space level's first, never below S_min;
     /// returns the part they could not pay.
-    pub fn debit(&mut self, params: &TankParams, amount: f64) -> f64 {
+    pub(crate) fn debit(&mut self, params: &TankParams, amount: f64) -> f64 {
         let mut owed = amount;
         for level in [1, 0] {
             let e = &mut self.energy[params.tank_of(level)];
@@ -266,7 +266,7 @@ impl EnergyTank {
 
     /// Gives `amount` ≥ 0 \[J\] to the tanks, the null-space level's first, never above S_max;
     /// returns the part they could not hold (dissipated).
-    pub fn credit(&mut self, params: &TankParams, amount: f64) -> f64 {
+    pub(crate) fn credit(&mut self, params: &TankParams, amount: f64) -> f64 {
         let mut left = amount;
         for level in [1, 0] {
             let e = &mut self.energy[params.tank_of(level)];

@@ -124,13 +124,13 @@ impl PoseCommand {
         }
     }
 
-    /// Every number finite and within [`crate::limits::MAX_POSITION`] (positions) and 10⁶
-    /// (velocities).
+    /// Every number finite and within [`crate::limits::MAX_POSITION`] (positions) and
+    /// [`crate::limits::MAX_TARGET_SPEED`] (velocities).
     pub fn validate(&self) -> Result<(), FieldError> {
         for (f, v, bound) in [
             ("position", self.position, MAX_POSITION),
-            ("velocity", self.velocity, 1e6),
-            ("angular_velocity", self.angular_velocity, 1e6),
+            ("velocity", self.velocity, crate::limits::MAX_TARGET_SPEED),
+            ("angular_velocity", self.angular_velocity, crate::limits::MAX_TARGET_SPEED),
         ] {
             if !v.iter().all(|x| x.is_finite() && x.abs() <= bound) {
                 return Err(FieldError::new(f, format!("must be finite, each component within ±{bound:e}")));
@@ -168,7 +168,7 @@ fn segment<T>(points: &[T], time: impl Fn(&T) -> f64, t: f64, how: Interpolation
 impl Trajectory {
     /// The command at time `t`. `position_of` turns a waypoint's `position` into the world
     /// position, `hold` is the orientation when waypoints give none.
-    pub fn at(
+    pub(crate) fn at(
         &self,
         t: f64,
         position_of: impl Fn(&[f64]) -> Vector3<f64>,
@@ -279,6 +279,13 @@ impl Trajectory {
                 }
                 crate::error::check_direction("normal", normal)?;
                 check_range("period", *period, 1e-3, MAX_TIME, " s")?;
+                let speed = 2.0 * std::f64::consts::PI * radius / period;
+                if speed > crate::limits::MAX_TARGET_SPEED {
+                    return Err(FieldError::new(
+                        "period",
+                        format!("the circle's speed {speed:.3e} m/s is above {} m/s", crate::limits::MAX_TARGET_SPEED),
+                    ));
+                }
                 check_range("phase", *phase, -MAX_ANGLE, MAX_ANGLE, " rad")?;
                 check_range("start", *start, -MAX_TIME, MAX_TIME, " s")?;
                 check_range("ramp", *ramp, 0.0, MAX_TIME, " s")
@@ -297,7 +304,7 @@ fn plane_axes(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 
 impl JointTrajectory {
     /// q_d(t) and q̇_d(t) into `q`, `qd`.
-    pub fn at(&self, t: f64, q: &mut DVector<f64>, qd: &mut DVector<f64>) {
+    pub(crate) fn at(&self, t: f64, q: &mut DVector<f64>, qd: &mut DVector<f64>) {
         let JointTrajectory::Waypoints { interpolation, points } = self;
         let (Some(first), Some(last)) = (points.first(), points.last()) else {
             return;

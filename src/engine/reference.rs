@@ -94,10 +94,8 @@ impl ReferenceSimulator {
                     got: v.len(),
                 });
             }
-            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
-                return Err(ControlError::NotFinite { what, index, value: v[index] });
-            }
         }
+        crate::control::check_measured_state(controller.model(), q0, qd0)?;
         let z = || DVector::zeros(n);
         let stage_state = controller.state().clone();
         let start_state = controller.state().clone();

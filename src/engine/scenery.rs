@@ -179,10 +179,11 @@ impl Obstacle {
     pub fn pose_at(&self, t: f64) -> Isometry3<f64> {
         let (position, rpy) = match self.script.as_slice() {
             [] => (self.position, self.rpy),
-            [first, ..] if t <= first.t => (first.position, first.rpy),
+            // A time that is not a number holds the first pose.
+            [first, ..] if !(t > first.t) => (first.position, first.rpy),
             [.., last] if t >= last.t => (last.position, last.rpy),
             points => {
-                let k = points.partition_point(|w| w.t <= t);
+                let k = points.partition_point(|w| w.t <= t).clamp(1, points.len() - 1);
                 let (a, b) = (&points[k - 1], &points[k]);
                 let s = (t - a.t) / (b.t - a.t);
                 let mix = |x: &[f64; 3], y: &[f64; 3]| [0, 1, 2].map(|i| x[i] + s * (y[i] - x[i]));

@@ -22,6 +22,15 @@ fn check(model: &RobotModel, data: &Data, vectors: &[(&'static str, &[f64])]) ->
     Ok(())
 }
 
+/// `Ok(x)` if every entry of `x` is finite.
+fn finite<'a, T>(what: &'static str, x: &'a T, entries: &[f64]) -> Result<&'a T, StateError> {
+    if entries.iter().all(|v| v.is_finite()) {
+        Ok(x)
+    } else {
+        Err(StateError::NonFiniteResult { what })
+    }
+}
+
 /// Forward kinematics: body placements and motion subspaces; with `qd`, also the twists.
 pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) -> Result<(), StateError> {
     check(model, data, &[("q", q)])?;
@@ -29,37 +38,43 @@ pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Op
         check(model, data, &[("qd", qd)])?;
     }
     k::forward_kinematics(model, data, q, qd);
-    Ok(())
+    let p = data.tip_placement;
+    finite("tip placement", &(), p.translation.vector.as_slice()).map(|_| ())
 }
 
 /// The mass matrix `M(q)` (composite rigid body algorithm).
 pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> Result<&'d DMatrix<f64>, StateError> {
     check(model, data, &[("q", q)])?;
-    Ok(k::mass_matrix(model, data, q))
+    let m = k::mass_matrix(model, data, q);
+    finite("mass matrix", m, m.as_slice())
 }
 
 /// The Christoffel-consistent Coriolis matrix `C(q, q̇)`, with `Ṁ = C + Cᵀ`.
 pub fn coriolis_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d DMatrix<f64>, StateError> {
     check(model, data, &[("q", q), ("qd", qd)])?;
-    Ok(k::coriolis_matrix(model, data, q, qd))
+    let c = k::coriolis_matrix(model, data, q, qd);
+    finite("Coriolis matrix", c, c.as_slice())
 }
 
 /// The gravity torque `g(q)`.
 pub fn gravity_torque<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> Result<&'d DVector<f64>, StateError> {
     check(model, data, &[("q", q)])?;
-    Ok(k::gravity_torque(model, data, q))
+    let g = k::gravity_torque(model, data, q);
+    finite("gravity torque", g, g.as_slice())
 }
 
 /// `C(q, q̇) q̇ + g(q)` (RNEA at q̈ = 0).
 pub fn nonlinear_effects<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d DVector<f64>, StateError> {
     check(model, data, &[("q", q), ("qd", qd)])?;
-    Ok(k::nonlinear_effects(model, data, q, qd))
+    let h = k::nonlinear_effects(model, data, q, qd);
+    finite("nonlinear effects", h, h.as_slice())
 }
 
 /// Inverse dynamics `τ = M q̈ + C q̇ + g` (RNEA).
 pub fn inverse_dynamics<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64], qdd: &[f64]) -> Result<&'d DVector<f64>, StateError> {
     check(model, data, &[("q", q), ("qd", qd), ("qdd", qdd)])?;
-    Ok(k::inverse_dynamics(model, data, q, qd, qdd))
+    let tau = k::inverse_dynamics(model, data, q, qd, qdd);
+    finite("torque", tau, tau.as_slice())
 }
 
 /// Why [`forward_dynamics`] failed.
@@ -77,30 +92,38 @@ pub enum ForwardDynamicsError {
 /// Forward dynamics `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))`.
 pub fn forward_dynamics<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64], tau: &[f64]) -> Result<&'d DVector<f64>, ForwardDynamicsError> {
     check(model, data, &[("q", q), ("qd", qd), ("tau", tau)])?;
-    Ok(k::forward_dynamics(model, data, q, qd, tau)?)
+    let qdd = k::forward_dynamics(model, data, q, qd, tau)?;
+    Ok(finite("acceleration", qdd, qdd.as_slice())?)
 }
 
 /// The kinetic energy `½ q̇ᵀ M(q) q̇`.
 pub fn kinetic_energy(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<f64, StateError> {
     check(model, data, &[("q", q), ("qd", qd)])?;
-    Ok(k::kinetic_energy(model, data, q, qd))
+    let e = k::kinetic_energy(model, data, q, qd);
+    finite("kinetic energy", &e, &[e]).copied()
 }
 
 /// The tip's geometric Jacobian `[v; ω] = J q̇` (world frame).
 pub fn jacobian<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> Result<&'d Matrix6xX<f64>, StateError> {
     check(model, data, &[("q", q)])?;
-    Ok(k::jacobian(model, data, q))
+    let j = k::jacobian(model, data, q);
+    finite("Jacobian", j, j.as_slice())
 }
 
 /// `J̇(q, q̇)` of the tip Jacobian (also sets the Jacobian and `J̇ q̇`).
 pub fn jacobian_time_derivative<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d Matrix6xX<f64>, StateError> {
     check(model, data, &[("q", q), ("qd", qd)])?;
-    Ok(k::jacobian_time_derivative(model, data, q, qd))
+    let j = k::jacobian_time_derivative(model, data, q, qd);
+    finite("Jacobian derivative", j, j.as_slice())
 }
 
 /// Everything from one kinematics pass: M, C, g, `C q̇ + g`, the tip placement, J, `J̇`, `J̇ q̇`.
 pub fn compute_all_terms(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), StateError> {
     check(model, data, &[("q", q), ("qd", qd)])?;
     k::compute_all_terms(model, data, q, qd);
+    let d = &*data;
+    for (what, v) in [("mass matrix", d.mass_matrix.as_slice()), ("Coriolis matrix", d.coriolis_matrix.as_slice()), ("nonlinear effects", d.nonlinear_effects.as_slice()), ("Jacobian", d.jacobian.as_slice())] {
+        finite(what, &(), v)?;
+    }
     Ok(())
 }

@@ -17,7 +17,7 @@
 //! All functions take `q`, `q̇` as slices of length `model.nq()` and panic on a length mismatch
 //! (a programming error; validate user input with [`RobotModel::check_vector`]). None allocates.
 
-use super::RobotModel;
+use super::{RobotModel, StateError};
 use super::linalg::{NotPositiveDefinite, cholesky_in_place, cholesky_solve};
 use super::spatial::{Force, Motion, SpatialInertia};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
@@ -153,35 +153,56 @@ impl Data {
         &self.mass_matrix_cholesky
     }
 
+    /// World placement of body `b` from the last forward kinematics (`None` past the last body).
+    pub fn body_placement(&self, b: usize) -> Option<Isometry3<f64>> {
+        (b < self.n).then(|| self.body_placement_at(b))
+    }
+
+    /// World placement of frame `frame` of `model` from the last forward kinematics (`None` for
+    /// a frame the model does not have, or a workspace made for another model's size).
+    pub fn frame_placement(&self, model: &RobotModel, frame: usize) -> Option<Isometry3<f64>> {
+        let f = model.frames().get(frame)?;
+        (model.nq() == self.n && f.body.is_none_or(|b| b < self.n)).then(|| self.frame_placement_at(model, frame))
+    }
+
+    /// Fills `out` (3 × n) with the linear Jacobian of the world point `p` rigidly attached to
+    /// body `b` (`ṗ = out · q̇`; columns of joints after `b` are zero), from the last forward
+    /// kinematics. Refused for a body past the last or an `out` of another width.
+    pub fn point_jacobian(&self, b: usize, p: &Vector3<f64>, out: &mut nalgebra::Matrix3xX<f64>) -> Result<(), StateError> {
+        if b >= self.n || out.ncols() != self.n {
+            return Err(StateError::Length {
+                what: if b >= self.n { "body" } else { "out" },
+                expected: self.n,
+                got: if b >= self.n { b } else { out.ncols() },
+            });
+        }
+        self.point_jacobian_at(b, p, out);
+        Ok(())
+    }
+
     /// Number of degrees of freedom this workspace was made for.
     pub fn nq(&self) -> usize {
         self.n
     }
 
     /// World placement of a frame of the model, from the last forward kinematics.
-    pub fn frame_placement(&self, model: &RobotModel, frame: usize) -> Isometry3<f64> {
+    pub(crate) fn frame_placement_at(&self, model: &RobotModel, frame: usize) -> Isometry3<f64> {
         let f = &model.frames()[frame];
         match f.body {
             None => f.placement,
-            Some(b) => self.body_placement(b) * f.placement,
+            Some(b) => self.body_placement_at(b) * f.placement,
         }
     }
 
     /// World placement of body `b`, from the last forward kinematics.
-    pub fn body_placement(&self, b: usize) -> Isometry3<f64> {
+    pub(crate) fn body_placement_at(&self, b: usize) -> Isometry3<f64> {
         let r = nalgebra::Rotation3::from_matrix_unchecked(self.body_rotation[b]);
         Isometry3::from_parts(Translation3::from(self.body_position[b]), UnitQuaternion::from_rotation_matrix(&r))
     }
 
-    /// Linear velocity of the world point `p` rigidly attached to body `b` (after
-    /// [`forward_kinematics`](crate::dynamics::forward_kinematics) with velocities).
-    pub fn point_velocity(&self, b: usize, p: &Vector3<f64>) -> Vector3<f64> {
-        self.twist[b].point_velocity(p)
-    }
-
     /// Fills `out` (3 × n) with the linear Jacobian of the world point `p` rigidly attached to
     /// body `b`: `ṗ = out · q̇`; columns of joints after `b` are zero.
-    pub fn point_jacobian(&self, b: usize, p: &Vector3<f64>, out: &mut nalgebra::Matrix3xX<f64>) {
+    pub(crate) fn point_jacobian_at(&self, b: usize, p: &Vector3<f64>, out: &mut nalgebra::Matrix3xX<f64>) {
         for k in 0..self.n {
             let col = if k <= b {
                 self.motion_subspace[k].point_velocity(p)
@@ -248,7 +269,7 @@ pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Op
             data.twist[i] = v_parent;
         }
     }
-    data.tip_placement = data.frame_placement(model, model.tip_index());
+    data.tip_placement = data.frame_placement_at(model, model.tip_index());
 }
 
 fn composite_inertias(data: &mut Data) {

@@ -616,6 +616,12 @@ pub enum StateError {
         /// Its value.
         value: f64,
     },
+    /// The result is not a finite number at this state (inputs too large for the model).
+    #[error("the {what} is not a finite number at this state")]
+    NonFiniteResult {
+        /// The quantity.
+        what: &'static str,
+    },
 }
 
 /// Checks a joint's numbers; returns the field and the reason.
@@ -642,6 +648,9 @@ fn check_placement(p: &Isometry3<f64>) -> Result<(), String> {
     }
     if (q.norm() - 1.0).abs() > 1e-9 {
         return Err(format!("the rotation's quaternion has norm {}, not 1", q.norm()));
+    }
+    if p.translation.vector.iter().any(|x| x.abs() > crate::limits::MAX_POSITION) {
+        return Err(format!("the translation is beyond ±{} m", crate::limits::MAX_POSITION));
     }
     Ok(())
 }
@@ -670,6 +679,20 @@ fn check_inertia(b: &Inertia) -> Result<(), (&'static str, String)> {
                 eig[0], eig[1], eig[2]
             ),
         ));
+    }
+    // A rigid body's principal moments satisfy the triangle inequality I₁ + I₂ ≥ I₃ (as the
+    // URDF loader checks of each link; sums and shifts of bodies keep it).
+    if 2.0 * eig.max() > eig.sum() * (1.0 + 1e-6) + scale {
+        return Err((
+            "inertia",
+            format!(
+                "principal moments {:.4e}, {:.4e}, {:.4e} violate the triangle inequality (no rigid body has them)",
+                eig[0], eig[1], eig[2]
+            ),
+        ));
+    }
+    if b.mass > crate::limits::MAX_GAIN || b.com.iter().any(|c| c.abs() > crate::limits::MAX_POSITION) {
+        return Err(("mass", format!("mass {:e} kg or centre of mass beyond the limits", b.mass)));
     }
     Ok(())
 }

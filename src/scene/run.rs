@@ -294,7 +294,7 @@ pub fn rapier_sim(
         dt: scene.scene.dt,
         substeps: settings.substeps,
     };
-    let mut sim = RapierSim::new(scene.model.gravity(), timing, settings.solver_iterations);
+    let mut sim = RapierSim::new(scene.model.gravity(), timing, settings.solver_iterations)?;
     for o in &settings.obstacles {
         sim.add_obstacle(o.clone())?;
     }

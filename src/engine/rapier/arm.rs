@@ -108,7 +108,7 @@ impl RapierArm {
                 inertia[(2, 2)],
             ]);
             let mp = MassProperties::with_inertia_matrix(to_glam(&body.com), body.mass, m3);
-            let mut pose = pose_of(&data.body_placement(i));
+            let mut pose = pose_of(&data.body_placement_at(i));
             pose.translation += to_glam(&base);
             let rb = RigidBodyBuilder::dynamic()
                 .pose(pose)
@@ -208,7 +208,8 @@ impl RapierArm {
         let n = self.model.nq();
         let mut current = vec![0.0; n];
         let mut dummy = vec![0.0; n];
-        self.read_state(world, &mut current, &mut dummy);
+        self.fits(world, &[("q", q.len()), ("qd", qd.len())])?;
+        self.read_state_unchecked(world, &mut current, &mut dummy);
         let dofs: Vec<usize> = (0..n).map(|i| self.dof(world, i)).collect();
         let (mb, _) = world.multibody_joints.get_mut(self.joints[0]).expect("joint");
         let mut disp = vec![0.0; mb.ndofs()];
@@ -251,13 +252,69 @@ impl RapierArm {
     }
 
     /// Reads q and q̇ from the multibody.
-    pub fn read_state(&self, world: &PhysicsWorld, q: &mut [f64], qd: &mut [f64]) {
+    pub(crate) fn read_state_unchecked(&self, world: &PhysicsWorld, q: &mut [f64], qd: &mut [f64]) {
         for i in 0..self.joints.len() {
             let (mb, link_id) = world.multibody_joints.get(self.joints[i]).expect("the arm's joints exist");
             let link = mb.link(link_id).expect("link");
             q[i] = link.joint().coords()[self.coord[i]];
             qd[i] = mb.generalized_velocity()[link.assembly_id()];
         }
+    }
+
+    /// Whether `world` holds this arm's joints and links, and the lengths given are the model's
+    /// (the checks of the public methods below).
+    pub(crate) fn fits(&self, world: &PhysicsWorld, lengths: &[(&'static str, usize)]) -> Result<(), ArmError> {
+        let n = self.model.nq();
+        if let Some(&(what, got)) = lengths.iter().find(|(_, len)| *len != n) {
+            return Err(ArmError::State {
+                field: what,
+                source: StateError::Length { what, expected: n, got },
+            });
+        }
+        let joints = self.joints.iter().all(|&j| world.multibody_joints.get(j).is_some());
+        if !joints || !self.links.iter().all(|&l| world.bodies.get(l).is_some()) {
+            return Err(ArmError::Joint {
+                joint: "a joint or link of the arm is not in this world".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Reads q and q̇ from the multibody (refused for another world or other lengths).
+    pub fn read_state(&self, world: &PhysicsWorld, q: &mut [f64], qd: &mut [f64]) -> Result<(), ArmError> {
+        self.fits(world, &[("q", q.len()), ("qd", qd.len())])?;
+        self.read_state_unchecked(world, q, qd);
+        Ok(())
+    }
+
+    /// Adds the joint torques τ as generalized forces (world axes from the model kinematics in
+    /// `data`, at the current q); refused for another world or other sizes.
+    pub fn add_joint_torques(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) -> Result<(), ArmError> {
+        self.fits(world, &[("data", data.nq()), ("tau", tau.len())])?;
+        self.add_joint_torques_unchecked(world, data, tau);
+        Ok(())
+    }
+
+    /// Adds a force (world frame, N) at a world point of body `body`; refused for a body past
+    /// the last, non-finite numbers or another world.
+    pub fn add_force_at_point(&self, world: &mut PhysicsWorld, body: usize, point: &Vector3<f64>, force: &Vector3<f64>) -> Result<(), ArmError> {
+        self.fits(world, &[])?;
+        crate::engine::push::HandForce {
+            body,
+            point: *point - self.base,
+            force: *force,
+        }
+        .validate(self.model.nq())
+        .map_err(|e| ArmError::Field(e.within("force")))?;
+        self.add_force_at_point_unchecked(world, body, point, force);
+        Ok(())
+    }
+
+    /// The generalized force of the contacts of the last step, `Σ J_pᵀ f`, added into `tau`
+    /// (see the crate's ledger); refused for another world or other sizes.
+    pub fn add_contact_torque(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> Result<ContactSum, ArmError> {
+        self.fits(world, &[("data", data.nq()), ("tau", tau.len()), ("jp", jp.ncols())])?;
+        Ok(self.add_contact_torque_unchecked(world, data, dt, tau, jp))
     }
 
     /// Resets the user forces on the arm's links (they persist across steps otherwise).
@@ -273,7 +330,7 @@ impl RapierArm {
     /// Adds the joint torques τ as generalized forces: `+τ_i a_i` on link i, `−τ_i a_i` on its
     /// parent (world axes from the last model kinematics in `data`, which must be at the
     /// current q).
-    pub fn add_joint_torques(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) {
+    pub(crate) fn add_joint_torques_unchecked(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) {
         for i in 0..self.links.len() {
             let s = &data.motion_subspace[i];
             if self.model.joints()[i].is_rotational() {
@@ -298,7 +355,7 @@ impl RapierArm {
     }
 
     /// Adds a force (world frame, N) at a world point of body `body`.
-    pub fn add_force_at_point(&self, world: &mut PhysicsWorld, body: usize, point: &Vector3<f64>, force: &Vector3<f64>) {
+    pub(crate) fn add_force_at_point_unchecked(&self, world: &mut PhysicsWorld, body: usize, point: &Vector3<f64>, force: &Vector3<f64>) {
         world
             .bodies
             .get_mut(self.links[body])
@@ -310,7 +367,7 @@ impl RapierArm {
     /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
     /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
     /// `jp` is a 3 × n scratch matrix.
-    pub fn add_contact_torque(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> ContactSum {
+    pub(crate) fn add_contact_torque_unchecked(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> ContactSum {
         let mut sum = ContactSum::default();
         if dt <= 0.0 {
             return sum;
@@ -342,7 +399,7 @@ impl RapierArm {
                         let w1 = to_na(c1.position() * p.local_p1);
                         let w2 = to_na(c2.position() * p.local_p2);
                         let point = 0.5 * (w1 + w2) - self.base;
-                        data.point_jacobian(body, &point, jp);
+                        data.point_jacobian_at(body, &point, jp);
                         for k in 0..tau.len() {
                             tau[k] += jp.column(k).dot(&f);
                         }

@@ -83,7 +83,7 @@ pub enum SpawnError {
 pub fn check_gravity(world: &PhysicsWorld, model: &RobotModel) -> Result<(), SpawnError> {
     let w = to_na(world.gravity);
     let m = model.gravity();
-    if (w - m).abs().max() > 1e-9 {
+    if !((w - m).abs().max() <= 1e-9) {
         return Err(SpawnError::Gravity {
             world: [w.x, w.y, w.z],
             model: [m.x, m.y, m.z],
@@ -303,16 +303,28 @@ pub struct RapierSim {
 
 impl RapierSim {
     /// An empty world with `gravity`.
-    pub fn new(gravity: Vector3<f64>, timing: Timing, solver_iterations: usize) -> Self {
-        let h = timing.dt / timing.substeps.max(1) as f64;
-        Self {
+    pub fn new(gravity: Vector3<f64>, timing: Timing, solver_iterations: usize) -> Result<Self, FieldError> {
+        use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+        for &g in gravity.iter() {
+            crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
+        }
+        crate::error::check_range("timing.dt", timing.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
+        if !(1..=MAX_SUBSTEPS).contains(&timing.substeps) {
+            return Err(FieldError::new("timing.substeps", format!("{} is not in 1..={MAX_SUBSTEPS}", timing.substeps)));
+        }
+        let (lo, hi) = SOLVER_ITERATIONS_RANGE;
+        if !(lo..=hi).contains(&solver_iterations) {
+            return Err(FieldError::new("solver_iterations", format!("{solver_iterations} is not in {lo}..={hi}")));
+        }
+        let h = timing.dt / timing.substeps as f64;
+        Ok(Self {
             world: new_world(gravity, h, solver_iterations),
             timing,
             t: 0.0,
             ticks: 0,
             arms: Vec::new(),
             obstacles: Vec::new(),
-        }
+        })
     }
 
     /// The rapier world.
@@ -407,7 +419,7 @@ impl RapierSim {
         for a in &mut self.arms {
             a.wrench.collect_forces(t, &a.pushes, &a.hands);
             a.plant
-                .read_state(&self.world, a.sample.q.as_mut_slice(), a.sample.qd.as_mut_slice());
+                .read_state_unchecked(&self.world, a.sample.q.as_mut_slice(), a.sample.qd.as_mut_slice());
             let mut phase = ControlPhase {
                 controller: &mut a.controller,
                 fault: &mut a.fault,

@@ -86,15 +86,15 @@ impl ExternalWrench {
     /// `data` holds the model's kinematics at the period's q.
     pub fn apply(&mut self, world: &mut PhysicsWorld, arm: &RapierArm, data: &Data, tau: &[f64]) {
         arm.reset_forces(world);
-        arm.add_joint_torques(world, data, tau);
+        arm.add_joint_torques_unchecked(world, data, tau);
         self.tau_push.fill(0.0);
         let (mut at, mut weight) = (Vector3::zeros(), 0.0);
         for (body, point, f) in &self.forces {
             let p_model = data.body_position[*body] + data.body_rotation[*body] * point;
-            arm.add_force_at_point(world, *body, &(p_model + arm.base), f);
+            arm.add_force_at_point_unchecked(world, *body, &(p_model + arm.base), f);
             at += (p_model + arm.base) * f.norm();
             weight += f.norm();
-            data.point_jacobian(*body, &p_model, &mut self.jp);
+            data.point_jacobian_at(*body, &p_model, &mut self.jp);
             self.tau_push.gemv_tr(1.0, &self.jp, f, 1.0);
         }
         self.push_point = if weight > 0.0 { at / weight } else { Vector3::zeros() };
@@ -108,7 +108,7 @@ impl ExternalWrench {
         self.contact_force = Vector3::zeros();
         self.contact_point = Vector3::zeros();
         self.contact_weight = 0.0;
-        arm.read_state(world, &mut self.q, &mut self.qd);
+        arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
     }
 
     /// After each of the `substeps` physics steps of length `h`: the contact torque of the
@@ -116,8 +116,8 @@ impl ExternalWrench {
     pub fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
         forward_kinematics(&arm.model, &mut self.data, &self.q, None);
         self.substep_tau.fill(0.0);
-        let c = arm.add_contact_torque(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp);
-        arm.read_state(world, &mut self.q, &mut self.qd);
+        let c = arm.add_contact_torque_unchecked(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp);
+        arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
         let qd = nalgebra::DVectorView::from_slice(&self.qd, self.qd.len());
         self.work_push += h * self.tau_push.dot(&qd);
         self.work_contact += h * self.substep_tau.dot(&qd);
