@@ -88,7 +88,7 @@ pub const MAX_SWEEP_COLUMNS: usize = 4096;
 /// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) \[bytes\].
 pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
 /// Largest speed of a commanded target, streamed or on a circle [m/s, rad/s].
-pub const MAX_TARGET_SPEED: f64 = 100.0;
+pub const MAX_TARGET_SPEED: f64 = 1e3;
 /// Largest damping added at a singularity, relative to the mean eigenvalue of the task's Gram
 /// matrix (`singularity.max_damping`; the default is 0.01).
 pub const MAX_SINGULARITY_DAMPING: f64 = 1.0;
