@@ -741,7 +741,7 @@ fn cases() -> Vec<(&'static str, fn())> {
         refused_unchanged("qd = −1e3(1+ε)", controller, |c| r(c.step(t, &q, &fast, DT)));
         refused_unchanged("t = 1e9(1+ε)", controller, |c| r(c.step(1e9 * (1.0 + f64::EPSILON), &q, &qd, DT)));
         let mut far = q.clone();
-        far[1] = 6.2832 + 1.0 + 1e-9;
+        far[1] = passive_impedance::RobotModel::planar_4r().joints()[1].limits.upper + 1.0 + 1e-9;
         refused_unchanged("q 1e-9 beyond the limit margin", controller, |c| r(c.step(t, &far, &qd, DT)));
     });
     c("ctl_subnormal_dt_and_negative_zero", || {

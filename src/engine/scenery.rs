@@ -180,7 +180,7 @@ impl Obstacle {
         let (position, rpy) = match self.script.as_slice() {
             [] => (self.position, self.rpy),
             // A time that is not a number holds the first pose.
-            [first, ..] if !(t > first.t) => (first.position, first.rpy),
+            [first, ..] if t.is_nan() || t <= first.t => (first.position, first.rpy),
             [.., last] if t >= last.t => (last.position, last.rpy),
             points => {
                 let k = points.partition_point(|w| w.t <= t).clamp(1, points.len() - 1);

@@ -83,7 +83,9 @@ pub enum SpawnError {
 pub fn check_gravity(world: &PhysicsWorld, model: &RobotModel) -> Result<(), SpawnError> {
     let w = to_na(world.gravity);
     let m = model.gravity();
-    if !((w - m).abs().max() <= 1e-9) {
+    // NaN anywhere is a mismatch too.
+    let gap = (w - m).abs().max();
+    if gap.is_nan() || gap > 1e-9 {
         return Err(SpawnError::Gravity {
             world: [w.x, w.y, w.z],
             model: [m.x, m.y, m.z],
