@@ -315,7 +315,7 @@ impl FigureData {
 
 /// The figure could not be drawn.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("cannot draw the figure: {reason}")]
+#[error("cannot draw the figure: {}", crate::text::Escaped(reason))]
 #[non_exhaustive]
 pub struct FigureError {
     /// Why.

@@ -78,7 +78,7 @@ impl Holds {
 
 /// Why outputs could not be written.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}: {reason}", shown(path))]
+#[error("{}: {}", shown(path), crate::text::Escaped(reason))]
 #[non_exhaustive]
 pub struct OutputError {
     /// The file or folder that could not be written.

@@ -131,7 +131,7 @@ pub struct Sweep {
 
 /// Why a sweep could not be loaded: the file, where, which field, why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}:{at}: {}{}", shown(file), if field.is_empty() { String::new() } else { format!("{field}: ") }, Escaped(reason))]
+#[error("{}:{at}: {}{}", shown(file), if field.is_empty() { String::new() } else { format!("{}: ", Escaped(field)) }, Escaped(reason))]
 #[non_exhaustive]
 pub struct SweepError {
     /// The sweep file (or the base scene file, for its syntax errors).

@@ -21,7 +21,7 @@ use std::sync::Arc;
 #[non_exhaustive]
 pub enum ArmError {
     /// Rapier did not insert (or no longer has) a joint of the multibody.
-    #[error("rapier refused the multibody joint '{joint}'")]
+    #[error("rapier refused the multibody joint '{}'", crate::text::Escaped(joint))]
     Joint {
         /// The model's joint (`root` for the fixed root joint).
         joint: String,
