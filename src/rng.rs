@@ -29,8 +29,10 @@ impl SplitMix64 {
 
 /// FNV-1a, 64 bits.
 #[derive(Clone, Copy, Debug)]
+#[cfg(feature = "sweep")]
 pub struct Fnv(u64);
 
+#[cfg(feature = "sweep")]
 impl Fnv {
     pub fn new() -> Self {
         Self(0xcbf29ce484222325)

@@ -14,21 +14,27 @@ fn merge_with_sweep_json(json: &str) -> String {
     std::fs::write(campaign.join(CAMPAIGN_MARKER), "written by passive-impedance sweep\n").unwrap();
     std::fs::write(campaign.join("sweep.json"), json).unwrap();
     let out = root.path().join("out");
-    let e = merge_sweeps(std::slice::from_ref(&campaign), &out).expect_err("a sweep.json with an unknown field is refused");
+    let e = merge_sweeps(std::slice::from_ref(&campaign), &out).expect_err("a sweep.json with an unknown field or bad syntax is refused");
     let text = e.to_string();
     assert!(text.starts_with(&campaign.join("sweep.json").display().to_string()), "{text}");
     assert!(!Path::new(&out).join("tiny_campaign").exists(), "nothing merged");
     text
 }
 
-/// fuzz target `sweep`, crash-f32171929ff7e9683769fe62232268a2ca2224a5: a `sweep.json` key with
-/// a newline. serde_json's "unknown field" message quotes the key verbatim, and
-/// `read_identity` (src/sweep/run.rs) puts it in the `OutputError` unescaped, so the error is
-/// two lines (a key with an escape sequence would reach the terminal too).
+/// fuzz target `sweep`, crash-f32171929ff7e9683769fe62232268a2ca2224a5 (minimized by `cargo fuzz
+/// tmin` to the 5 bytes `{"\n"`, fuzz/corpus/sweep/regression-sweep-json-key-newline.json): a
+/// `sweep.json` key with a newline. serde_json's "unknown field" message quotes the key
+/// verbatim, and `read_identity` (src/sweep/run.rs) put it in the `OutputError` unescaped, so
+/// the error was two lines (a key with an escape sequence would reach the terminal too).
 #[test]
 fn a_sweep_json_key_with_a_newline_is_refused_in_one_line() {
-    let text = merge_with_sweep_json(r#"{"name": "tiny_campaign", "id": "3a941855919f9c33", "ca\nseed", "kappa"]}"#);
-    assert!(!text.contains('\n') && !text.contains('\r'), "the error is not one line: {text:?}");
+    for json in [
+        r#"{"\n""#,
+        r#"{"name": "tiny_campaign", "id": "3a941855919f9c33", "ca\nseed", "kappa"]}"#,
+    ] {
+        let text = merge_with_sweep_json(json);
+        assert!(!text.contains('\n') && !text.contains('\r'), "the error is not one line: {text:?}");
+    }
 }
 
 /// The same through a terminal escape sequence in the key.

@@ -196,6 +196,7 @@ impl Obstacle {
 
 /// A pose given in code (an app's [`Isometry3`]): every coordinate within ±[`crate::limits::MAX_POSITION`]
 /// and a finite unit rotation (a quaternion built unchecked may be neither).
+#[cfg(feature = "bevy")]
 pub(crate) fn check_isometry(field: &str, pose: &Isometry3<f64>) -> Result<(), FieldError> {
     for &x in pose.translation.vector.iter() {
         check_range(field, x, -crate::limits::MAX_POSITION, crate::limits::MAX_POSITION, " m")?;

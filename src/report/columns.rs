@@ -296,6 +296,7 @@ pub fn column(name: &str) -> Option<&'static Column> {
 
 /// The scalar accessor of the column called `name` (for figures); panics on a name that is not
 /// a scalar column (a programming error, caught by the figures' tests).
+#[cfg(feature = "plot")]
 pub fn scalar_values(name: &str) -> fn(&Sample) -> f64 {
     match column(name).map(|c| c.values) {
         Some(Values::Scalar(f)) => f,
