@@ -32,10 +32,25 @@ enum Dt {
 
 #[derive(Arbitrary, Debug)]
 enum Op {
-    Step { t: Time, q: Joints, qd: Speeds, dt: Dt },
+    Step {
+        t: Time,
+        q: Joints,
+        qd: Speeds,
+        dt: Dt,
+    },
     /// Several steps at rest near the start, to let the state evolve.
-    Run { steps: u8, q: Joints, qd: Speeds },
-    Evaluate { t: Time, q: Joints, qd: Speeds, state: Vec<StateEdit>, scales: ScalesA },
+    Run {
+        steps: u8,
+        q: Joints,
+        qd: Speeds,
+    },
+    Evaluate {
+        t: Time,
+        q: Joints,
+        qd: Speeds,
+        state: Vec<StateEdit>,
+        scales: ScalesA,
+    },
     SetState(Vec<StateEdit>),
     SetPrimaryTarget(PoseA),
     SetNullTarget(Joints, Speeds),
@@ -75,7 +90,10 @@ fn call(c: &mut Controller, op: &Op, clock: &mut (f64, f64), p: &Preset) -> Resu
                 Dt::Millisecond => 1e-3,
                 Dt::Given(x) => x.get(),
             };
-            let r = c.step(t, &q.get(&p.q0), &qd.get(n), dt).map(|d| checked(d, "step")).map_err(|e| e.to_string());
+            let r = c
+                .step(t, &q.get(&p.q0), &qd.get(n), dt)
+                .map(|d| checked(d, "step"))
+                .map_err(|e| e.to_string());
             if r.is_ok() {
                 *clock = (t, dt);
             }
@@ -153,8 +171,9 @@ fuzz_target!(|input: Input| {
         } else {
             match result {
                 Ok(out) => {
-                    let twin = call(&mut b, op, &mut clock_b, &p)
-                        .unwrap_or_else(|e| panic!("op {i} {op:?}: accepted, but refused by the twin that never saw the refused calls: {e}"));
+                    let twin = call(&mut b, op, &mut clock_b, &p).unwrap_or_else(|e| {
+                        panic!("op {i} {op:?}: accepted, but refused by the twin that never saw the refused calls: {e}")
+                    });
                     if !matches!(op, Op::PlantAcceleration(_)) {
                         assert_eq!(out, twin, "op {i} {op:?}: another result than the twin's");
                     }
@@ -162,7 +181,11 @@ fuzz_target!(|input: Input| {
                 Err(e) => {
                     assert_one_line("controller error", &e);
                     let after = snapshot(&a);
-                    assert!(before == after, "op {i} {op:?}: refused ({e}) but the controller changed:\n{}", diff(&before, &after));
+                    assert!(
+                        before == after,
+                        "op {i} {op:?}: refused ({e}) but the controller changed:\n{}",
+                        diff(&before, &after)
+                    );
                 }
             }
         }

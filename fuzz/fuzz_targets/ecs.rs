@@ -89,22 +89,69 @@ impl ObstacleA {
 
 #[derive(Arbitrary, Debug)]
 enum Edit {
-    Pushes { arm: u8, add: bool, pushes: Vec<PushA> },
-    HandForces { arm: u8, forces: Vec<(u8, [Num; 3], [Num; 3])> },
-    ObstaclePose { obstacle: u8, position: [Num; 3], rpy: [Num; 3] },
+    Pushes {
+        arm: u8,
+        add: bool,
+        pushes: Vec<PushA>,
+    },
+    HandForces {
+        arm: u8,
+        forces: Vec<(u8, [Num; 3], [Num; 3])>,
+    },
+    ObstaclePose {
+        obstacle: u8,
+        position: [Num; 3],
+        rpy: [Num; 3],
+    },
     SpawnObstacle(ObstacleA, Option<([Num; 3], [Num; 3])>),
-    ReplaceCollider { obstacle: u8, with: ObstacleA },
+    ReplaceCollider {
+        obstacle: u8,
+        with: ObstacleA,
+    },
     DespawnObstacle(u8),
-    Params { gravity: Option<[Num; 3]>, period: Option<Num>, substeps: Option<u8>, iterations: Option<u8>, reaction: Option<ReactionA> },
-    ControllerParams { arm: u8, edits: Vec<ParamEdit> },
-    SetStiffness { arm: u8, command: StiffnessCommandA },
-    Target { arm: u8, primary: Option<PoseA>, null: Option<(Joints, Speeds)> },
-    FaultReaction { arm: u8, reaction: ReactionA },
+    Params {
+        gravity: Option<[Num; 3]>,
+        period: Option<Num>,
+        substeps: Option<u8>,
+        iterations: Option<u8>,
+        reaction: Option<ReactionA>,
+    },
+    ControllerParams {
+        arm: u8,
+        edits: Vec<ParamEdit>,
+    },
+    SetStiffness {
+        arm: u8,
+        command: StiffnessCommandA,
+    },
+    Target {
+        arm: u8,
+        primary: Option<PoseA>,
+        null: Option<(Joints, Speeds)>,
+    },
+    FaultReaction {
+        arm: u8,
+        reaction: ReactionA,
+    },
     RemoveFaulted(u8),
-    ArmOptions { arm: u8, base: [Num; 3], link_radius: Num, armature: Num },
-    Initial { arm: u8, q: Joints, qd: Speeds },
+    ArmOptions {
+        arm: u8,
+        base: [Num; 3],
+        link_radius: Num,
+        armature: Num,
+    },
+    Initial {
+        arm: u8,
+        q: Joints,
+        qd: Speeds,
+    },
     DespawnArm(u8),
-    SpawnArm { base: [Num; 3], q: Joints, qd: Speeds, edits: Vec<ParamEdit> },
+    SpawnArm {
+        base: [Num; 3],
+        q: Joints,
+        qd: Speeds,
+        edits: Vec<ParamEdit>,
+    },
 }
 
 #[derive(Arbitrary, Debug)]
@@ -135,7 +182,10 @@ fn obstacles(world: &mut World) -> Vec<Entity> {
 
 fn pose(position: &[Num; 3], rpy: &[Num; 3]) -> Isometry3<f64> {
     let [a, b, c] = num3(rpy);
-    Isometry3::from_parts(Translation3::from(Vector3::from(num3(position))), UnitQuaternion::from_euler_angles(a, b, c))
+    Isometry3::from_parts(
+        Translation3::from(Vector3::from(num3(position))),
+        UnitQuaternion::from_euler_angles(a, b, c),
+    )
 }
 
 fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
@@ -155,10 +205,18 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
                     peak: p.peak.get(),
                     onset: p.onset_raw.map_or(t_now + p.onset as f64 * dt, |x| x.get()),
                     duration: p.duration.get(),
-                    profile: if p.raised_cosine { PushProfile::RaisedCosine } else { PushProfile::MinimumJerk },
+                    profile: if p.raised_cosine {
+                        PushProfile::RaisedCosine
+                    } else {
+                        PushProfile::MinimumJerk
+                    },
                 })
                 .collect();
-            let mut all = if *add { world.get::<Pushes>(e).map(|p| p.0.clone()).unwrap_or_default() } else { Vec::new() };
+            let mut all = if *add {
+                world.get::<Pushes>(e).map(|p| p.0.clone()).unwrap_or_default()
+            } else {
+                Vec::new()
+            };
             all.extend(new);
             world.entity_mut(e).insert(Pushes(all));
         }
@@ -194,7 +252,13 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
                 world.despawn(e);
             }
         }
-        Edit::Params { gravity, period, substeps, iterations, reaction } => {
+        Edit::Params {
+            gravity,
+            period,
+            substeps,
+            iterations,
+            reaction,
+        } => {
             let mut p = world.resource::<PassiveImpedanceParams>().clone();
             if let Some(g) = gravity {
                 p.gravity = Vector3::from(num3(g));
@@ -215,7 +279,9 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
         }
         Edit::ControllerParams { arm, edits } => {
             let Some(e) = pick(&arms(world), *arm) else { return };
-            let Some(p) = world.get::<ArmControllerParams>(e).map(|p| p.0.clone()) else { return };
+            let Some(p) = world.get::<ArmControllerParams>(e).map(|p| p.0.clone()) else {
+                return;
+            };
             world.entity_mut(e).insert(ArmControllerParams(edited(&p, edits, n)));
         }
         Edit::SetStiffness { arm, command } => {
@@ -224,14 +290,21 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
                 let mt = c.0.params().primary.translations().count();
                 let before = format!("{:?}{:?}", c.0.state(), c.0.params());
                 if c.0.set_stiffness(command.get(mt, n)).is_err() {
-                    assert_eq!(before, format!("{:?}{:?}", c.0.state(), c.0.params()), "a refused set_stiffness changed the controller");
+                    assert_eq!(
+                        before,
+                        format!("{:?}{:?}", c.0.state(), c.0.params()),
+                        "a refused set_stiffness changed the controller"
+                    );
                 }
             }
         }
         Edit::Target { arm, primary, null } => {
             let Some(e) = pick(&arms(world), *arm) else { return };
             let current = world.get::<ArmController>(e).map(|c| c.0.primary_command(t_now));
-            let target = world.get::<ArmControllerParams>(e).map(|p| p.0.null_space.target.clone()).unwrap_or_default();
+            let target = world
+                .get::<ArmControllerParams>(e)
+                .map(|p| p.0.null_space.target.clone())
+                .unwrap_or_default();
             let fallback = PoseCommand::at_rest(Vector3::new(0.6, 0.7, 0.0), UnitQuaternion::identity());
             let cmd = TargetCommand {
                 primary: primary.as_ref().map(|p| p.get(&current.unwrap_or(fallback))),
@@ -247,7 +320,12 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
             let Some(e) = pick(&arms(world), *arm) else { return };
             world.entity_mut(e).remove::<ArmFaulted>();
         }
-        Edit::ArmOptions { arm, base, link_radius, armature } => {
+        Edit::ArmOptions {
+            arm,
+            base,
+            link_radius,
+            armature,
+        } => {
             let Some(e) = pick(&arms(world), *arm) else { return };
             world.entity_mut(e).insert(ArmParamsComponent(ArmParams {
                 base: num3(base),
@@ -257,7 +335,10 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
         }
         Edit::Initial { arm, q, qd } => {
             let Some(e) = pick(&arms(world), *arm) else { return };
-            world.entity_mut(e).insert(InitialJointState { q: q.get(&scene.q0), qd: qd.get(n) });
+            world.entity_mut(e).insert(InitialJointState {
+                q: q.get(&scene.q0),
+                qd: qd.get(n),
+            });
         }
         Edit::DespawnArm(k) => {
             if let Some(e) = pick(&arms(world), *k) {
@@ -272,7 +353,10 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
             world.spawn((
                 Arm::new(scene.model.clone()),
                 ArmControllerParams(edited(&scene.variants[0].params, edits, n)),
-                InitialJointState { q: q.get(&scene.q0), qd: qd.get(n) },
+                InitialJointState {
+                    q: q.get(&scene.q0),
+                    qd: qd.get(n),
+                },
                 ArmParamsComponent(ArmParams {
                     base: num3(base),
                     ..ArmParams::default()
@@ -284,7 +368,11 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
 
 fuzz_target!(|input: Input| {
     let scene = scene(input.contact_wall);
-    let bases: Vec<[f64; 3]> = if input.two_arms { vec![[0.0; 3], [0.0, 0.0, 2.0]] } else { Vec::new() };
+    let bases: Vec<[f64; 3]> = if input.two_arms {
+        vec![[0.0; 3], [0.0, 0.0, 2.0]]
+    } else {
+        Vec::new()
+    };
     let (mut world, mut schedule, _) = scene_world(scene, &scene.variants[0].params, &bases, false).expect("a shipped scene's world");
     let periods = 1 + input.periods as usize % PERIODS;
     for k in 0..periods {

@@ -41,13 +41,22 @@ fn check_error(e: &SceneError, path: &std::path::Path, src: &str) {
     let mut parts = rest.splitn(3, ':');
     let line: usize = parts.next().unwrap().parse().unwrap_or_else(|_| panic!("no LINE in {text}"));
     let column: usize = parts.next().unwrap().parse().unwrap_or_else(|_| panic!("no COLUMN in {text}"));
-    assert!(parts.next().is_some_and(|r| r.starts_with(' ')), "no ': ' after the location: {text}");
+    assert!(
+        parts.next().is_some_and(|r| r.starts_with(' ')),
+        "no ': ' after the location: {text}"
+    );
     assert_eq!((line, column), (e.at.line, e.at.column), "{text}");
     let lines = src.split('\n').count();
-    assert!(line >= 1 && column >= 1 && line <= lines.max(1), "location {line}:{column} outside the text ({lines} lines): {text}");
+    assert!(
+        line >= 1 && column >= 1 && line <= lines.max(1),
+        "location {line}:{column} outside the text ({lines} lines): {text}"
+    );
     if line <= lines {
         let chars = src.split('\n').nth(line - 1).map_or(0, |l| l.chars().count());
-        assert!(column <= chars + 1, "column {column} beyond line {line} ({chars} characters): {text}");
+        assert!(
+            column <= chars + 1,
+            "column {column} beyond line {line} ({chars} characters): {text}"
+        );
     }
 }
 
@@ -57,7 +66,11 @@ fn check_ok(s: &LoadedScene) {
     finite("qd0", &s.qd0);
     assert_eq!((s.q0.len(), s.qd0.len()), (s.model.nq(), s.model.nq()));
     assert!(s.scene.dt.is_finite() && s.scene.dt > 0.0, "dt {}", s.scene.dt);
-    assert!(s.scene.duration.is_finite() && s.scene.duration >= 0.0, "duration {}", s.scene.duration);
+    assert!(
+        s.scene.duration.is_finite() && s.scene.duration >= 0.0,
+        "duration {}",
+        s.scene.duration
+    );
     assert!(s.steps >= 1, "no step");
     assert!(!s.variants.is_empty(), "no variant");
     for p in &s.pushes {

@@ -48,7 +48,11 @@ fn tree() -> &'static Tree {
         std::fs::create_dir_all(root.join("w/sweeps")).unwrap();
         let campaign = root.join("campaign");
         std::fs::create_dir_all(campaign.join("cases")).unwrap();
-        std::fs::write(campaign.join(CAMPAIGN_MARKER), "written by passive-impedance sweep; cases are resumed from it\n").unwrap();
+        std::fs::write(
+            campaign.join(CAMPAIGN_MARKER),
+            "written by passive-impedance sweep; cases are resumed from it\n",
+        )
+        .unwrap();
         for f in ["0000000.json", "0000001.json"] {
             std::fs::copy(src.join("fuzz/fixtures/campaign/cases").join(f), campaign.join("cases").join(f)).unwrap();
         }
@@ -98,7 +102,10 @@ fn sweep_file(t: &Tree, data: &[u8]) {
         Err(e) => {
             let text = e.to_string();
             assert_one_line("sweep error", &text);
-            assert!(text.starts_with(&format!("{}:", e.file.display())), "the error does not start with its file: {text}");
+            assert!(
+                text.starts_with(&format!("{}:", e.file.display())),
+                "the error does not start with its file: {text}"
+            );
         }
         Ok(c) => {
             assert!(!c.scenes.is_empty(), "a campaign without a base scene");

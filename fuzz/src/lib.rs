@@ -169,7 +169,11 @@ impl GainA {
             GainA::Matrix(rows) => Gain::Matrix(rows.iter().map(|r| nums(r)).collect()),
             GainA::Symmetric(a, b) => {
                 let (a, b) = (a.get(), b.get());
-                Gain::Matrix((0..dim).map(|i| (0..dim).map(|j| if i == j { a + b } else { b }).collect()).collect())
+                Gain::Matrix(
+                    (0..dim)
+                        .map(|i| (0..dim).map(|j| if i == j { a + b } else { b }).collect())
+                        .collect(),
+                )
             }
         }
     }
@@ -265,7 +269,13 @@ pub enum TrajectoryA {
 
 impl TrajectoryA {
     pub fn get(&self, target: &[f64], orientation: Option<[f64; 3]>) -> Trajectory {
-        let how = |linear: bool| if linear { Interpolation::Linear } else { Interpolation::MinimumJerk };
+        let how = |linear: bool| {
+            if linear {
+                Interpolation::Linear
+            } else {
+                Interpolation::MinimumJerk
+            }
+        };
         match self {
             TrajectoryA::Waypoints { linear, points } => Trajectory::Waypoints {
                 interpolation: how(*linear),
@@ -313,7 +323,10 @@ impl TrajectoryA {
 
 #[derive(Arbitrary, Debug, Clone)]
 pub enum JointTrajectoryA {
-    Waypoints { linear: bool, points: Vec<(Num, Joints)> },
+    Waypoints {
+        linear: bool,
+        points: Vec<(Num, Joints)>,
+    },
     /// Waypoints at 0.1 s steps around the target.
     Steps(Vec<i16>),
 }
@@ -322,8 +335,18 @@ impl JointTrajectoryA {
     pub fn get(&self, target: &[f64]) -> JointTrajectory {
         match self {
             JointTrajectoryA::Waypoints { linear, points } => JointTrajectory::Waypoints {
-                interpolation: if *linear { Interpolation::Linear } else { Interpolation::MinimumJerk },
-                points: points.iter().map(|(t, q)| JointWaypoint { t: t.get(), q: q.get(target) }).collect(),
+                interpolation: if *linear {
+                    Interpolation::Linear
+                } else {
+                    Interpolation::MinimumJerk
+                },
+                points: points
+                    .iter()
+                    .map(|(t, q)| JointWaypoint {
+                        t: t.get(),
+                        q: q.get(target),
+                    })
+                    .collect(),
             },
             JointTrajectoryA::Steps(s) => JointTrajectory::Waypoints {
                 interpolation: Interpolation::MinimumJerk,
@@ -437,7 +460,11 @@ impl ParamEdit {
             ParamEdit::RotationalStiffness(s) => p.primary.rotational_stiffness = s.as_ref().map(|s| s.get(3)),
             ParamEdit::RotationalDamping(g) => p.primary.rotational_damping = g.as_ref().map(|g| g.get(3)),
             ParamEdit::PrimaryTrajectory(t) => {
-                let target = if p.primary.target.len() == tl { p.primary.target.clone() } else { vec![0.0; tl] };
+                let target = if p.primary.target.len() == tl {
+                    p.primary.target.clone()
+                } else {
+                    vec![0.0; tl]
+                };
                 p.primary.trajectory = t.as_ref().map(|t| t.get(&target, p.primary.orientation));
             }
             ParamEdit::PrimaryTargetGain(k) => p.primary.target_gain = k.get(),
@@ -538,7 +565,8 @@ impl PoseA {
             orientation: match &self.orientation {
                 OrientationA::Current => current.orientation,
                 OrientationA::Turn(r) => {
-                    UnitQuaternion::from_euler_angles(r[0] as f64 / 1000.0, r[1] as f64 / 1000.0, r[2] as f64 / 1000.0) * current.orientation
+                    UnitQuaternion::from_euler_angles(r[0] as f64 / 1000.0, r[1] as f64 / 1000.0, r[2] as f64 / 1000.0)
+                        * current.orientation
                 }
                 OrientationA::Rpy(r) => {
                     let [a, b, c] = num3(r);
@@ -649,7 +677,9 @@ pub fn panda() -> Arc<RobotModel> {
     static PANDA: OnceLock<Arc<RobotModel>> = OnceLock::new();
     PANDA
         .get_or_init(|| {
-            Arc::new(RobotModel::from_urdf_file(crate_dir().join("robots/panda_arm.urdf"), "panda_hand_tcp").expect("the shipped Panda loads"))
+            Arc::new(
+                RobotModel::from_urdf_file(crate_dir().join("robots/panda_arm.urdf"), "panda_hand_tcp").expect("the shipped Panda loads"),
+            )
         })
         .clone()
 }
@@ -670,19 +700,40 @@ pub fn preset(k: u8) -> Preset {
                 primary: PrimaryTask {
                     coordinates: vec![Coordinate::X, Coordinate::Y],
                     target: vec![0.6, 0.7],
-                    stiffness: Stiffness::varying(100.0, Profile::Sinusoid { amplitude: 50.0, omega: 4.0, phase: 0.0 }),
+                    stiffness: Stiffness::varying(
+                        100.0,
+                        Profile::Sinusoid {
+                            amplitude: 50.0,
+                            omega: 4.0,
+                            phase: 0.0,
+                        },
+                    ),
                     damping: Gain::Isotropic(5.0),
                     ..Default::default()
                 },
                 null_space: NullSpaceTask {
                     target: vec![90.0 * deg, 0.0, 0.0, 0.0],
-                    stiffness: Stiffness::varying(20.0, Profile::Sinusoid { amplitude: 10.0, omega: 3.0, phase: 0.0 }),
+                    stiffness: Stiffness::varying(
+                        20.0,
+                        Profile::Sinusoid {
+                            amplitude: 10.0,
+                            omega: 3.0,
+                            phase: 0.0,
+                        },
+                    ),
                     ..Default::default()
                 },
-                tank: TankParams { initial: 20.0, ..Default::default() },
+                tank: TankParams {
+                    initial: 20.0,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
-            Preset { model: planar_4r(), params, q0 }
+            Preset {
+                model: planar_4r(),
+                params,
+                q0,
+            }
         }
         2 => {
             let q0: Vec<f64> = [0.0, -30.0, 0.0, -120.0, 0.0, 90.0, 45.0].iter().map(|a| a * deg).collect();
@@ -690,7 +741,14 @@ pub fn preset(k: u8) -> Preset {
                 primary: PrimaryTask {
                     coordinates: vec![Coordinate::X, Coordinate::Y, Coordinate::Z],
                     target: vec![0.45, 0.15, 0.45],
-                    stiffness: Stiffness::varying(400.0, Profile::Sinusoid { amplitude: 100.0, omega: 4.0, phase: 0.0 }),
+                    stiffness: Stiffness::varying(
+                        400.0,
+                        Profile::Sinusoid {
+                            amplitude: 100.0,
+                            omega: 4.0,
+                            phase: 0.0,
+                        },
+                    ),
                     damping: Gain::Isotropic(40.0),
                     ..Default::default()
                 },
@@ -701,34 +759,69 @@ pub fn preset(k: u8) -> Preset {
                     drift_gain: 5.0,
                     ..Default::default()
                 },
-                tank: TankParams { initial: 5.0, ..Default::default() },
+                tank: TankParams {
+                    initial: 5.0,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
-            Preset { model: panda(), params, q0 }
+            Preset {
+                model: panda(),
+                params,
+                q0,
+            }
         }
         _ => {
             let q0: Vec<f64> = [0.0, -30.0, 0.0, -120.0, 0.0, 90.0, 45.0].iter().map(|a| a * deg).collect();
             let params = ControllerParams {
                 primary: PrimaryTask {
-                    coordinates: vec![Coordinate::X, Coordinate::Y, Coordinate::Z, Coordinate::RX, Coordinate::RY, Coordinate::RZ],
+                    coordinates: vec![
+                        Coordinate::X,
+                        Coordinate::Y,
+                        Coordinate::Z,
+                        Coordinate::RX,
+                        Coordinate::RY,
+                        Coordinate::RZ,
+                    ],
                     target: vec![0.385447, 0.0, 0.520014],
                     orientation: Some([180.0 * deg, 0.0, 0.0]),
                     stiffness: Stiffness::constant(500.0),
                     damping: Gain::Isotropic(40.0),
-                    rotational_stiffness: Some(Stiffness::varying(30.0, Profile::Sinusoid { amplitude: 20.0, omega: 4.0, phase: 0.0 })),
+                    rotational_stiffness: Some(Stiffness::varying(
+                        30.0,
+                        Profile::Sinusoid {
+                            amplitude: 20.0,
+                            omega: 4.0,
+                            phase: 0.0,
+                        },
+                    )),
                     rotational_damping: Some(Gain::Isotropic(0.8)),
                     ..Default::default()
                 },
-                null_space: NullSpaceTask { target: q0.clone(), damping: Gain::Isotropic(0.5), ..Default::default() },
-                tank: TankParams { initial: 5.0, ..Default::default() },
+                null_space: NullSpaceTask {
+                    target: q0.clone(),
+                    damping: Gain::Isotropic(0.5),
+                    ..Default::default()
+                },
+                tank: TankParams {
+                    initial: 5.0,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
-            Preset { model: panda(), params, q0 }
+            Preset {
+                model: panda(),
+                params,
+                q0,
+            }
         }
     }
 }
 
 /// Panics unless `text` is one line.
 pub fn assert_one_line(what: &str, text: &str) {
-    assert!(!text.contains('\n') && !text.contains('\r'), "{what}: the message is not one line: {text:?}");
+    assert!(
+        !text.contains('\n') && !text.contains('\r'),
+        "{what}: the message is not one line: {text:?}"
+    );
 }
