@@ -51,8 +51,8 @@ for t in $targets; do
     cov=$(grep -oE 'cov: [0-9]+ ft: [0-9]+' <<<"$last" || true)
     echo "fuzz: $t: ${execs:-?} executions, ${cov:-no coverage line}, ${wall} s (last: ${last:-none})"
     if [ "$status" -ne 0 ]; then
-        echo "fuzz: $t FAILED (exit $status); the end of $log:"
-        grep -vE '^#[0-9]+|^INFO:|^\s*$' "$log" | tail -n 40 | sed 's/^/    | /'
+        echo "fuzz: $t FAILED (exit $status); from $log:"
+        { grep -A 4 'panicked at' "$log" | head -n 12; grep -E 'ERROR: libFuzzer|Test unit written|^Base64:' "$log"; } | sed 's/^/    | /'
         failed+=("$t")
     fi
 done
