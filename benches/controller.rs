@@ -3,10 +3,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use passive_impedance::Data;
-use passive_impedance::{ControllerParams, EffortLimits, JointValues, TorqueLimits};
 use passive_impedance::ReferenceSimulator;
-use passive_impedance::dynamics::*;
 use passive_impedance::Scene;
+use passive_impedance::dynamics::*;
+use passive_impedance::{ControllerParams, EffortLimits, JointValues, TorqueLimits};
 use std::hint::black_box;
 use std::path::Path;
 

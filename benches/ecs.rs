@@ -5,8 +5,8 @@
 use bevy_ecs::schedule::Schedule;
 use bevy_ecs::world::World;
 use criterion::{Criterion, criterion_group, criterion_main};
-use passive_impedance::{RapierWorld, scene_world};
 use passive_impedance::Scene;
+use passive_impedance::{RapierWorld, scene_world};
 use std::path::Path;
 
 /// The scene's first variant in an ECS world; `observer`: keep the scene's momentum observer

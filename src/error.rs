@@ -53,7 +53,10 @@ pub(crate) fn check_within(field: &str, x: f64, bound: f64) -> Result<(), FieldE
         Ok(())
     } else {
         use crate::text::num;
-        Err(FieldError::new(field, format!("{} is not a finite number within ±{bound:e}", num(x))))
+        Err(FieldError::new(
+            field,
+            format!("{} is not a finite number within ±{bound:e}", num(x)),
+        ))
     }
 }
 

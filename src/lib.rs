@@ -31,7 +31,9 @@ pub use error::FieldError;
 
 // The robot model and its workspace.
 pub use model::linalg::NotPositiveDefinite;
-pub use model::{Data, Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, StateError, pose_from_xyz_rpy};
+pub use model::{
+    Data, Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, StateError, pose_from_xyz_rpy,
+};
 
 // The controller.
 pub use control::orientation::{error_quaternion, spring as orientation_spring};
@@ -45,45 +47,51 @@ pub use control::{
 // The engines: the record of a period, the reference engine, the scenery and the rapier plant.
 pub use engine::ledger::{EnergyLedger, PeriodWork};
 pub use engine::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
-pub use engine::reference::{PASSIVITY_TOLERANCE, PASSIVITY_TOLERANCE_RELATIVE, ReferenceSimulator};
 #[cfg(feature = "rapier")]
-pub use engine::rapier::{new_world as new_rapier_world, ArmError, ArmFault, ArmSpec, ContactSum, ExternalWrench, ObstacleHandle, RapierArm, RapierSim, SpawnError, Timing};
+pub use engine::rapier::{
+    ArmError, ArmFault, ArmSpec, ContactSum, ExternalWrench, ObstacleHandle, RapierArm, RapierSim, SpawnError, Timing,
+    new_world as new_rapier_world,
+};
+pub use engine::reference::{PASSIVITY_TOLERANCE, PASSIVITY_TOLERANCE_RELATIVE, ReferenceSimulator};
 pub use engine::scenery::{ArmParams, Obstacle, ObstacleShape, PoseWaypoint};
 pub use engine::{LedgerEntry, Sample};
 
 // Reports: columns, CSV, summaries, figures, outputs, the paper's claims.
 pub use report::claims::{Claim, ENERGY_STEP_TOLERANCE, MissingVariant, PRIMARY_SAME_FRACTION, SAME_ERROR, max_difference, paper_claims};
 pub use report::columns::{COLUMNS, Column, RunFeatures, Values, When, column, markdown_table as columns_markdown_table};
-pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};
-pub use report::summary::{MaxRise, Summary, SummaryBuilder, max_rise};
 #[cfg(feature = "plot")]
 pub use report::figure::{FigureError, register_font};
+pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};
+pub use report::summary::{MaxRise, Summary, SummaryBuilder, max_rise};
 pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
 
 // Scenes and their runner.
-pub use scene::run::{RunError, run as run_scene, run_info, run_to_folder as run_scene_to_folder, run_to_folder_with_progress as run_scene_to_folder_with_progress, simulate};
+pub use scene::run::{
+    RunError, run as run_scene, run_info, run_to_folder as run_scene_to_folder,
+    run_to_folder_with_progress as run_scene_to_folder_with_progress, simulate,
+};
 pub use scene::{
-    AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind, TankOverride, Variant,
-    VariantSpec,
+    AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind, TankOverride,
+    Variant, VariantSpec,
 };
 pub use text::{Position, escape};
 
 // Campaigns.
 #[cfg(feature = "sweep")]
+pub use sweep::run::cases_csv;
+#[cfg(feature = "sweep")]
 pub use sweep::{
     Campaign, Case, CaseResult, CaseRow, Param, Progress, Sweep, SweepError, SweepReport, Vary, merge as merge_sweeps, run as run_sweep,
     run_case_to_folder as run_sweep_case,
 };
-#[cfg(feature = "sweep")]
-pub use sweep::run::cases_csv;
 
 // The bevy plugin.
 #[cfg(feature = "bevy")]
 pub use bevy::{
-    Arm, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog, ArmParamsComponent, ArmSample, ArmSpawnFailed, ArmWrench,
-    ArmController, HandForces, InitialJointState, JointState, JointTorques, LinkPose, ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose,
-    PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin, PluginError, AcceptedInputs, AcceptedParams, PassiveImpedanceSet, Pushes, RapierMultibody, RapierWorld,
-    SimClock, TargetCommand,
+    AcceptedInputs, AcceptedParams, Arm, ArmController, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog,
+    ArmParamsComponent, ArmSample, ArmSpawnFailed, ArmWrench, HandForces, InitialJointState, JointState, JointTorques, LinkPose,
+    ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose, PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin,
+    PassiveImpedanceSet, PluginError, Pushes, RapierMultibody, RapierWorld, SimClock, TargetCommand,
 };
 #[cfg(feature = "bevy")]
 pub use scene::ecs::scene_world;
@@ -102,21 +110,22 @@ pub mod dynamics {
 /// use.
 pub mod prelude {
     pub use crate::nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+    #[cfg(feature = "bevy")]
     pub use crate::{
-        CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Data, Diagnostics, EffortLimits, EmptyTank,
-        FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits, JointTrajectory, JointValues,
-        JointWaypoint, LoadedScene, ModelError, NullSpaceTask, Obstacle, ObstacleShape, PoseCommand, PoseWaypoint, PrimaryTask, Profile, Push,
-        PushProfile, ReferenceSimulator, RobotModel, Sample, Scene, SceneError, SingularityParams, StateError, Stiffness, StiffnessCommand,
-        TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint, ArmParams, dynamics, max_rise, run_scene_to_folder, simulate,
+        Arm, ArmController, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog, ArmParamsComponent, ArmSample,
+        ArmSpawnFailed, ArmWrench, HandForces, InitialJointState, JointState, JointTorques, LinkPose, ObstacleBody, ObstacleCollider,
+        ObstacleFailed, ObstaclePose, PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin, PassiveImpedanceSet,
+        PluginError, Pushes, RapierMultibody, RapierWorld, SimClock, TargetCommand, scene_world,
     };
     #[cfg(feature = "rapier")]
     pub use crate::{ArmError, ArmSpec, RapierSim, SpawnError, Timing};
-    #[cfg(feature = "bevy")]
     pub use crate::{
-        Arm, ArmController, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLink, ArmParamsComponent, ArmSample, ArmSpawnFailed, HandForces,
-        InitialJointState, JointState, LinkPose, ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose, PassiveImpedanceError,
-        PassiveImpedanceParams, PassiveImpedancePlugin, PassiveImpedanceSet, PluginError, Pushes, SimClock, TargetCommand, ArmLog, ArmLedger,
-        ArmWrench, JointTorques, RapierMultibody, RapierWorld, scene_world,
+        ArmParams, CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Data, Diagnostics,
+        EffortLimits, EmptyTank, FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits,
+        JointTrajectory, JointValues, JointWaypoint, LoadedScene, ModelError, NullSpaceTask, Obstacle, ObstacleShape, PoseCommand,
+        PoseWaypoint, PrimaryTask, Profile, Push, PushProfile, ReferenceSimulator, RobotModel, Sample, Scene, SceneError,
+        SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint,
+        dynamics, max_rise, run_scene_to_folder, simulate,
     };
     pub use std::sync::Arc;
 }

@@ -177,7 +177,10 @@ pub fn table() -> Vec<Bound> {
         ),
         b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
         b("singularity damping (relative)", format!("0 to {MAX_SINGULARITY_DAMPING}")),
-        b("commanded target speed (streamed, circle)", format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)")),
+        b(
+            "commanded target speed (streamed, circle)",
+            format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)"),
+        ),
     ]
 }
 

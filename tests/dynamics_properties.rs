@@ -25,7 +25,8 @@ fn check_properties(model: &RobotModel, q: &[f64], qd: &[f64], x: &[f64]) -> Res
     // Ṁ by a central finite difference along q̇ (independent of C).
     let h = 1e-6;
     let shift = |s: f64| q.iter().zip(qd).map(|(a, b)| a + s * h * b).collect::<Vec<_>>();
-    let mdot = (mass_matrix(model, &mut data, &shift(1.0)).unwrap().clone() - mass_matrix(model, &mut data, &shift(-1.0)).unwrap().clone()) / (2.0 * h);
+    let mdot = (mass_matrix(model, &mut data, &shift(1.0)).unwrap().clone() - mass_matrix(model, &mut data, &shift(-1.0)).unwrap().clone())
+        / (2.0 * h);
     let c = coriolis_matrix(model, &mut data, q, qd).unwrap().clone();
     let n_skew = &mdot - &c * 2.0;
     let scale = mdot.abs().max().max(c.abs().max()).max(1e-12);

@@ -2,9 +2,9 @@
 //! valves close first, smoothly, over `width` J above the band). Both are passive; Taper starts
 //! giving up the variable stiffness earlier and gradually instead of at the last moment.
 
-use passive_impedance::{EmptyTank, TankParams};
 use passive_impedance::Scene;
 use passive_impedance::simulate;
+use passive_impedance::{EmptyTank, TankParams};
 
 #[test]
 fn the_taper_is_a_raised_cosine_above_the_band() {

@@ -6,9 +6,9 @@
 //! 4R and Panda (proptest). With the tank off the same runs make energy.
 
 mod common;
+use passive_impedance::ReferenceSimulator;
 use passive_impedance::RobotModel;
 use passive_impedance::prelude::*;
-use passive_impedance::ReferenceSimulator;
 use proptest::prelude::*;
 use std::sync::Arc;
 

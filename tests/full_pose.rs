@@ -7,11 +7,11 @@
 mod common;
 use common::full_pose_cases::*;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use passive_impedance::{error_quaternion, orientation_spring as spring};
-use passive_impedance::prelude::*;
-use passive_impedance::max_rise;
 use passive_impedance::Scene;
+use passive_impedance::max_rise;
+use passive_impedance::prelude::*;
 use passive_impedance::simulate;
+use passive_impedance::{error_quaternion, orientation_spring as spring};
 use proptest::prelude::*;
 use std::sync::Arc;
 

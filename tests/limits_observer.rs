@@ -11,10 +11,10 @@
 //!   kept from its estimate.
 //! - A detected collision switches the arm to its braking reaction and the run goes on.
 
-use passive_impedance::{CollisionDetection, FaultReaction};
 use passive_impedance::Sample;
 use passive_impedance::max_rise;
 use passive_impedance::simulate;
+use passive_impedance::{CollisionDetection, FaultReaction};
 use passive_impedance::{LoadedScene, Scene};
 use std::path::Path;
 

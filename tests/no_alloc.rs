@@ -192,8 +192,8 @@ fn ecs_tick_allocations() {
 /// through the controller step and the RK4 step (with its passivity check and refinement).
 #[test]
 fn full_pose_and_moving_targets_allocate_nothing() {
-    use passive_impedance::{Controller, PoseCommand};
     use passive_impedance::ReferenceSimulator;
+    use passive_impedance::{Controller, PoseCommand};
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
     for (scene, stream) in [
         ("panda_pose_push.ron", true),

@@ -40,13 +40,21 @@ fn a_raised_stiffness_debits_the_tank_by_the_spring_energy_added() {
         reference.step(k as f64 * dt, &q0, &qd, dt).unwrap();
     }
     let e_primary = commanded.diagnostics().primary_error;
-    let x2err: Vec<f64> = commanded.state().null_state.iter().zip(&p.null_space.target).map(|(a, b)| a - b).collect();
+    let x2err: Vec<f64> = commanded
+        .state()
+        .null_state
+        .iter()
+        .zip(&p.null_space.target)
+        .map(|(a, b)| a - b)
+        .collect();
     let (k1, k2) = match (&p.primary.stiffness.constant, &p.null_space.stiffness.constant) {
         (Gain::Isotropic(a), Gain::Isotropic(b)) => (*a, *b),
         other => panic!("push.ron's stiffnesses are isotropic, got {other:?}"),
     };
     let m = p.primary.coordinates.len();
-    commanded.set_stiffness(StiffnessCommand::Translational(vec![k1 + 150.0; m])).unwrap();
+    commanded
+        .set_stiffness(StiffnessCommand::Translational(vec![k1 + 150.0; m]))
+        .unwrap();
     commanded.set_stiffness(StiffnessCommand::Joint(vec![k2 + 4.0; n])).unwrap();
     let added = 0.5 * 150.0 * e_primary * e_primary + 0.5 * 4.0 * x2err.iter().map(|e| e * e).sum::<f64>();
     assert!(added > 0.05, "the springs are stretched: {added} J");
@@ -79,7 +87,18 @@ fn an_empty_tank_cannot_pay_a_raise_and_the_stiffness_stays() {
     let s_min = p.tank.s_min;
     let n = q0.len();
     let qd = vec![0.0; n];
-    let mut c = Controller::new(model, ControllerParams { tank: TankParams { initial: s_min, ..p.tank.clone() }, ..p.clone() }, &q0).unwrap();
+    let mut c = Controller::new(
+        model,
+        ControllerParams {
+            tank: TankParams {
+                initial: s_min,
+                ..p.tank.clone()
+            },
+            ..p.clone()
+        },
+        &q0,
+    )
+    .unwrap();
     let dt = 1e-3;
     let k2 = match p.null_space.stiffness.constant {
         Gain::Isotropic(k) => k,
@@ -92,7 +111,12 @@ fn an_empty_tank_cannot_pay_a_raise_and_the_stiffness_stays() {
         let d = c.step(k as f64 * dt, &q0, &qd, dt).unwrap();
         assert_eq!(d.null_stiffness, k2, "the applied stiffness followed without payment at step {k}");
         assert_eq!(d.null_stiffness_desired, k2 * 10.0, "the log shows what was commanded");
-        assert!(d.total_energy <= last + 1e-12, "S_o rose at step {k}: {} -> {}", last, d.total_energy);
+        assert!(
+            d.total_energy <= last + 1e-12,
+            "S_o rose at step {k}: {} -> {}",
+            last,
+            d.total_energy
+        );
         last = d.total_energy;
     }
     assert!((tank(&c) - s_min).abs() < 1e-12);
@@ -143,7 +167,9 @@ fn ecs_run(edit: Option<&ControllerParams>, at: usize, periods: usize) -> Vec<Sa
 fn an_edit_of_the_arms_parameters_raises_the_stiffness_paid_by_the_tank() {
     let scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap();
     let mut raised = scene.variants[0].params.clone();
-    let Gain::Isotropic(k2) = raised.null_space.stiffness.constant else { unreachable!() };
+    let Gain::Isotropic(k2) = raised.null_space.stiffness.constant else {
+        unreachable!()
+    };
     raised.null_space.stiffness.constant = Gain::Isotropic(k2 * 3.0);
     let (at, periods) = (200, 260);
     let plain = ecs_run(None, at, periods);
@@ -156,7 +182,10 @@ fn an_edit_of_the_arms_parameters_raises_the_stiffness_paid_by_the_tank() {
     let gained = a.null_spring_energy - b.null_spring_energy;
     let paid = b.tank_energy - a.tank_energy;
     assert!(gained > 1e-3, "the joint spring was stretched: {gained} J");
-    assert!((gained - paid).abs() < 1e-9, "the springs gained {gained} J, the tank paid {paid} J");
+    assert!(
+        (gained - paid).abs() < 1e-9,
+        "the springs gained {gained} J, the tank paid {paid} J"
+    );
     // Applied as far as the tank pays (the rest follows as it refills); the log shows the command.
     assert!((a.null_stiffness_desired - b.null_stiffness_desired - 2.0 * k2).abs() < 1e-9);
     // A refused edit (a negative damping) is reported and changes nothing.

@@ -2,8 +2,8 @@
 //! discrete-time tank guarantee.
 
 mod common;
-use passive_impedance::prelude::*;
 use passive_impedance::Scene;
+use passive_impedance::prelude::*;
 use passive_impedance::simulate;
 use std::path::Path;
 use std::sync::Arc;

@@ -1,10 +1,10 @@
 //! The paper's two experiments (scenes/paper_experiment_*.ron) on the RK4 reference simulator:
 //! passivity to integration precision and every claim of Figs. 3 and 4.
 
-use passive_impedance::SceneRun;
-use passive_impedance::{ENERGY_STEP_TOLERANCE, paper_claims};
 use passive_impedance::Scene;
+use passive_impedance::SceneRun;
 use passive_impedance::simulate;
+use passive_impedance::{ENERGY_STEP_TOLERANCE, paper_claims};
 use std::path::Path;
 
 fn run(name: &str) -> (SceneRun, passive_impedance::TankParams) {

@@ -15,14 +15,20 @@ fn counts(world: &World) -> (usize, usize, usize) {
 fn removed_and_despawned_entities_leave_nothing_in_the_rapier_world() {
     let mut scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap();
     scene.pushes.clear();
-    let (mut world, mut schedule, arms) = scene_world(&scene, &scene.variants[0].params, &[[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]], false).unwrap();
+    let (mut world, mut schedule, arms) =
+        scene_world(&scene, &scene.variants[0].params, &[[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]], false).unwrap();
     schedule.run(&mut world);
     let empty_world = {
         let (b, c, _) = counts(&world);
         let per_arm = scene.model.nq() + 1;
         (b - 2 * per_arm, c)
     };
-    let obstacle = world.spawn(ObstacleCollider(Obstacle::fixed(ObstacleShape::Ball { radius: 0.1 }, [10.0, 10.0, 0.0]))).id();
+    let obstacle = world
+        .spawn(ObstacleCollider(Obstacle::fixed(
+            ObstacleShape::Ball { radius: 0.1 },
+            [10.0, 10.0, 0.0],
+        )))
+        .id();
     schedule.run(&mut world);
     let with_all = counts(&world);
     world.entity_mut(arms[0]).remove::<Arm>();

@@ -374,12 +374,20 @@ fn refused_unchanged(what: &str, build: impl Fn() -> Controller, call: impl FnOn
         Ok(()) => panic!("{what}: accepted (it must be refused with an Err)"),
         Err(e) => eprintln!("{what}: refused: {e}"),
     }
-    assert_same_bits(&format!("{what}: the controller right after the refused call"), &snapshot(&a), &before);
+    assert_same_bits(
+        &format!("{what}: the controller right after the refused call"),
+        &snapshot(&a),
+        &before,
+    );
     history(&mut a, 10..20, &mut ha);
     let mut b = build();
     let mut hb = Vec::new();
     history(&mut b, 0..20, &mut hb);
-    assert_same_bits(&format!("{what}: the history with the refused call against the history alone"), &ha, &hb);
+    assert_same_bits(
+        &format!("{what}: the history with the refused call against the history alone"),
+        &ha,
+        &hb,
+    );
 }
 
 fn new_refused(what: &str, f: impl FnOnce(&mut ControllerParams)) {
@@ -482,17 +490,41 @@ fn dynamics_ok_finite(what: &str, model: &RobotModel, q: &[f64], qd: &[f64], qdd
             assert_finite(&format!("{what}: dynamics::{name} returned Ok"), &v);
         }
     };
-    check("mass_matrix", dy::mass_matrix(model, &mut data, q).ok().map(|m| m.as_slice().to_vec()));
-    check("coriolis_matrix", dy::coriolis_matrix(model, &mut data, q, qd).ok().map(|m| m.as_slice().to_vec()));
-    check("gravity_torque", dy::gravity_torque(model, &mut data, q).ok().map(|m| m.as_slice().to_vec()));
-    check("nonlinear_effects", dy::nonlinear_effects(model, &mut data, q, qd).ok().map(|m| m.as_slice().to_vec()));
-    check("inverse_dynamics", dy::inverse_dynamics(model, &mut data, q, qd, qdd).ok().map(|m| m.as_slice().to_vec()));
-    check("forward_dynamics", dy::forward_dynamics(model, &mut data, q, qd, tau).ok().map(|m| m.as_slice().to_vec()));
+    check(
+        "mass_matrix",
+        dy::mass_matrix(model, &mut data, q).ok().map(|m| m.as_slice().to_vec()),
+    );
+    check(
+        "coriolis_matrix",
+        dy::coriolis_matrix(model, &mut data, q, qd).ok().map(|m| m.as_slice().to_vec()),
+    );
+    check(
+        "gravity_torque",
+        dy::gravity_torque(model, &mut data, q).ok().map(|m| m.as_slice().to_vec()),
+    );
+    check(
+        "nonlinear_effects",
+        dy::nonlinear_effects(model, &mut data, q, qd).ok().map(|m| m.as_slice().to_vec()),
+    );
+    check(
+        "inverse_dynamics",
+        dy::inverse_dynamics(model, &mut data, q, qd, qdd)
+            .ok()
+            .map(|m| m.as_slice().to_vec()),
+    );
+    check(
+        "forward_dynamics",
+        dy::forward_dynamics(model, &mut data, q, qd, tau)
+            .ok()
+            .map(|m| m.as_slice().to_vec()),
+    );
     check("kinetic_energy", dy::kinetic_energy(model, &mut data, q, qd).ok().map(|e| vec![e]));
     check("jacobian", dy::jacobian(model, &mut data, q).ok().map(|m| m.as_slice().to_vec()));
     check(
         "jacobian_time_derivative",
-        dy::jacobian_time_derivative(model, &mut data, q, qd).ok().map(|m| m.as_slice().to_vec()),
+        dy::jacobian_time_derivative(model, &mut data, q, qd)
+            .ok()
+            .map(|m| m.as_slice().to_vec()),
     );
 }
 
@@ -537,7 +569,10 @@ fn sim_refused_or_finite(what: &str, gravity: Vector3<f64>, timing: Timing) {
         s.step();
         let a = &s.arms()[0];
         if let Some(bad) = a.sample().first_non_finite() {
-            panic!("{what}: accepted, and at period {k} the arm's sample is not finite: {bad} (fault: {:?})", a.fault());
+            panic!(
+                "{what}: accepted, and at period {k} the arm's sample is not finite: {bad} (fault: {:?})",
+                a.fault()
+            );
         }
     }
 }
@@ -671,7 +706,12 @@ fn assert_arm_sane(w: &World, e: Entity, what: &str) {
 
 /// An arm run alongside a reference run of the same arm: `edit` is applied to the first
 /// harness after `at` periods (and `each` before every later period); returns both harnesses.
-fn edited_run(total: usize, at: usize, edit: impl Fn(&mut World, Entity), each: impl Fn(&mut World, Entity, usize)) -> (Harness, Harness, Entity) {
+fn edited_run(
+    total: usize,
+    at: usize,
+    edit: impl Fn(&mut World, Entity),
+    each: impl Fn(&mut World, Entity, usize),
+) -> (Harness, Harness, Entity) {
     let mut a = Harness::new(plugin_config());
     let mut b = Harness::new(plugin_config());
     let e = a.spawn_arm(BASES[0]);
@@ -702,7 +742,11 @@ fn scripted_ball(points: &[(f64, [f64; 3])]) -> Obstacle {
     let mut o = ball(0.05, points[0].1);
     o.script = points
         .iter()
-        .map(|&(t, position)| PoseWaypoint { t, position, rpy: [0.0; 3] })
+        .map(|&(t, position)| PoseWaypoint {
+            t,
+            position,
+            rpy: [0.0; 3],
+        })
         .collect();
     o
 }
@@ -732,7 +776,10 @@ fn cases() -> Vec<(&'static str, fn())> {
             let mut h = Vec::new();
             history(&mut ctl, 0..10, &mut h);
             let mut out = Vec::new();
-            push_diag(ctl.step(t_, &q, &qd_, DT).unwrap_or_else(|e| panic!("{what}: refused: {e}")), &mut out);
+            push_diag(
+                ctl.step(t_, &q, &qd_, DT).unwrap_or_else(|e| panic!("{what}: refused: {e}")),
+                &mut out,
+            );
             assert_finite(what, &out);
         }
         // Just outside: refused, nothing changed.
@@ -799,8 +846,12 @@ fn cases() -> Vec<(&'static str, fn())> {
             }
         }
         // Just above: refused.
-        new_refused("K1 1e9(1+ε)", |p| p.primary.stiffness = Stiffness::constant(1e9 * (1.0 + f64::EPSILON)));
-        new_refused("D2 1e9(1+ε)", |p| p.null_space.damping = Gain::Isotropic(1e9 * (1.0 + f64::EPSILON)));
+        new_refused("K1 1e9(1+ε)", |p| {
+            p.primary.stiffness = Stiffness::constant(1e9 * (1.0 + f64::EPSILON))
+        });
+        new_refused("D2 1e9(1+ε)", |p| {
+            p.null_space.damping = Gain::Isotropic(1e9 * (1.0 + f64::EPSILON))
+        });
     });
     c("ctl_profiles_extreme_rates_and_times", || {
         // ω = 1e6 at t = 1e9, a ramp over 1 ulp, a piecewise profile at ±1e7 s: finite.
@@ -846,9 +897,15 @@ fn cases() -> Vec<(&'static str, fn())> {
     c("huge_vectors_refused_fast", || {
         const BIG: usize = 1_000_000;
         quickly("1e6-entry inputs", 5.0, || {
-            new_refused("K2 Diagonal of 1e6", |p| p.null_space.stiffness.constant = Gain::Diagonal(vec![1.0; BIG]));
-            new_refused("D1 Matrix of 1e6 rows", |p| p.primary.damping = Gain::Matrix(vec![vec![1.0; 2]; BIG]));
-            new_refused("D2 Matrix 4 rows of 1e6", |p| p.null_space.damping = Gain::Matrix(vec![vec![1.0; BIG]; 4]));
+            new_refused("K2 Diagonal of 1e6", |p| {
+                p.null_space.stiffness.constant = Gain::Diagonal(vec![1.0; BIG])
+            });
+            new_refused("D1 Matrix of 1e6 rows", |p| {
+                p.primary.damping = Gain::Matrix(vec![vec![1.0; 2]; BIG])
+            });
+            new_refused("D2 Matrix 4 rows of 1e6", |p| {
+                p.null_space.damping = Gain::Matrix(vec![vec![1.0; BIG]; 4])
+            });
             new_refused("weights of 1e6", |p| p.primary.stiffness.weights = Some(vec![1.0; BIG]));
             new_refused("piecewise profile of 1e6 samples", |p| {
                 p.null_space.stiffness.variable = Profile::PiecewiseLinear {
@@ -867,8 +924,12 @@ fn cases() -> Vec<(&'static str, fn())> {
                         .collect(),
                 })
             });
-            new_refused("effort limits of 1e6", |p| p.limits.effort = Some(EffortLimits::PerJoint(vec![10.0; BIG])));
-            new_refused("rate limits of 1e6", |p| p.limits.rate = Some(JointValues::PerJoint(vec![10.0; BIG])));
+            new_refused("effort limits of 1e6", |p| {
+                p.limits.effort = Some(EffortLimits::PerJoint(vec![10.0; BIG]))
+            });
+            new_refused("rate limits of 1e6", |p| {
+                p.limits.rate = Some(JointValues::PerJoint(vec![10.0; BIG]))
+            });
             new_refused("primary target of 1e6", |p| p.primary.target = vec![0.5; BIG]);
             let mut ctl = controller();
             assert!(ctl.set_stiffness(StiffnessCommand::Joint(vec![1.0; BIG])).is_err());
@@ -878,7 +939,9 @@ fn cases() -> Vec<(&'static str, fn())> {
     c("gain_to_matrix_huge_dimension_refused", || {
         // Gain::to_matrix is public: a dimension of 1e6 is 8 TB of matrix. It must be refused
         // (as a Diagonal of more than MAX_SAMPLES entries is), not allocated.
-        let r = quickly("Gain::Isotropic(1).to_matrix(1e6)", 5.0, || Gain::Isotropic(1.0).to_matrix(1_000_000).map(|m| m.nrows()));
+        let r = quickly("Gain::Isotropic(1).to_matrix(1e6)", 5.0, || {
+            Gain::Isotropic(1.0).to_matrix(1_000_000).map(|m| m.nrows())
+        });
         assert!(r.is_err(), "Gain::to_matrix(1e6) was accepted: {r:?}");
     });
 
@@ -986,13 +1049,55 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("ctl_torque_limits_hostile", || {
         for (what, l) in [
-            ("effort 0", TorqueLimits { effort: Some(EffortLimits::Uniform(0.0)), ..Default::default() }),
-            ("effort −0", TorqueLimits { effort: Some(EffortLimits::Uniform(-0.0)), ..Default::default() }),
-            ("effort NaN", TorqueLimits { effort: Some(EffortLimits::PerJoint(vec![1.0, f64::NAN, 1.0, 1.0])), ..Default::default() }),
-            ("effort 5e-324 per joint of 3", TorqueLimits { effort: Some(EffortLimits::PerJoint(vec![5e-324; 3])), ..Default::default() }),
-            ("rate −1", TorqueLimits { rate: Some(JointValues::Uniform(-1.0)), ..Default::default() }),
-            ("rate inf", TorqueLimits { rate: Some(JointValues::PerJoint(vec![f64::INFINITY; 4])), ..Default::default() }),
-            ("rate 1e300", TorqueLimits { rate: Some(JointValues::Uniform(1e300)), ..Default::default() }),
+            (
+                "effort 0",
+                TorqueLimits {
+                    effort: Some(EffortLimits::Uniform(0.0)),
+                    ..Default::default()
+                },
+            ),
+            (
+                "effort −0",
+                TorqueLimits {
+                    effort: Some(EffortLimits::Uniform(-0.0)),
+                    ..Default::default()
+                },
+            ),
+            (
+                "effort NaN",
+                TorqueLimits {
+                    effort: Some(EffortLimits::PerJoint(vec![1.0, f64::NAN, 1.0, 1.0])),
+                    ..Default::default()
+                },
+            ),
+            (
+                "effort 5e-324 per joint of 3",
+                TorqueLimits {
+                    effort: Some(EffortLimits::PerJoint(vec![5e-324; 3])),
+                    ..Default::default()
+                },
+            ),
+            (
+                "rate −1",
+                TorqueLimits {
+                    rate: Some(JointValues::Uniform(-1.0)),
+                    ..Default::default()
+                },
+            ),
+            (
+                "rate inf",
+                TorqueLimits {
+                    rate: Some(JointValues::PerJoint(vec![f64::INFINITY; 4])),
+                    ..Default::default()
+                },
+            ),
+            (
+                "rate 1e300",
+                TorqueLimits {
+                    rate: Some(JointValues::Uniform(1e300)),
+                    ..Default::default()
+                },
+            ),
         ] {
             new_refused(what, |p| p.limits = l);
         }
@@ -1003,15 +1108,23 @@ fn cases() -> Vec<(&'static str, fn())> {
         history(&mut ctl, 0..30, &mut h);
         let tp = ctl.tank_params().clone();
         let e = ctl.state().tank.energy[0];
-        assert!((tp.s_min..=tp.s_max).contains(&e), "tank {e} J outside [{}, {}]", tp.s_min, tp.s_max);
+        assert!(
+            (tp.s_min..=tp.s_max).contains(&e),
+            "tank {e} J outside [{}, {}]",
+            tp.s_min,
+            tp.s_max
+        );
         own_state_accepted("effort 5e-324", &mut ctl);
     });
     c("ctl_tank_params_hostile", || {
         for (what, f) in [
-            ("s_min > s_max", (|t: &mut TankParams| {
-                t.s_min = 50.0;
-                t.s_max = 40.0;
-            }) as fn(&mut TankParams)),
+            (
+                "s_min > s_max",
+                (|t: &mut TankParams| {
+                    t.s_min = 50.0;
+                    t.s_max = 40.0;
+                }) as fn(&mut TankParams),
+            ),
             ("band 0", |t| t.band = 0.0),
             ("band −0", |t| t.band = -0.0),
             ("band NaN", |t| t.band = f64::NAN),
@@ -1039,10 +1152,34 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("ctl_collision_detection_hostile", || {
         for (what, cd) in [
-            ("threshold NaN", CollisionDetection { threshold: f64::NAN, reaction: None }),
-            ("threshold 0", CollisionDetection { threshold: 0.0, reaction: None }),
-            ("threshold −1", CollisionDetection { threshold: -1.0, reaction: None }),
-            ("threshold 1e300", CollisionDetection { threshold: 1e300, reaction: None }),
+            (
+                "threshold NaN",
+                CollisionDetection {
+                    threshold: f64::NAN,
+                    reaction: None,
+                },
+            ),
+            (
+                "threshold 0",
+                CollisionDetection {
+                    threshold: 0.0,
+                    reaction: None,
+                },
+            ),
+            (
+                "threshold −1",
+                CollisionDetection {
+                    threshold: -1.0,
+                    reaction: None,
+                },
+            ),
+            (
+                "threshold 1e300",
+                CollisionDetection {
+                    threshold: 1e300,
+                    reaction: None,
+                },
+            ),
             (
                 "reaction Brake inf",
                 CollisionDetection {
@@ -1110,7 +1247,8 @@ fn cases() -> Vec<(&'static str, fn())> {
         history(&mut b, 10..30, &mut hb);
         let (ra, rb) = (&a.diagnostics().external_torque_estimate, &b.diagnostics().external_torque_estimate);
         assert_ne!(
-            ra, rb,
+            ra,
+            rb,
             "set_params(observer_gain 200 → 20) was accepted but the observer still runs with 200/s: estimates identical ({:?})",
             ra.as_slice()
         );
@@ -1131,7 +1269,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         narrow.tank.s_max = 5.0;
         narrow.tank.initial = 1.0;
         if frozen[0] > 5.0 {
-            assert!(ctl.set_params(narrow).is_err(), "re-enabled with bounds that exclude the tank's {} J", frozen[0]);
+            assert!(
+                ctl.set_params(narrow).is_err(),
+                "re-enabled with bounds that exclude the tank's {} J",
+                frozen[0]
+            );
         }
         let mut on = ctl.params().clone();
         on.tank.enabled = true;
@@ -1169,7 +1311,9 @@ fn cases() -> Vec<(&'static str, fn())> {
         let other = Controller::new(p, pp, &q7).unwrap();
         let foreign = other.state().clone();
         let (t, q, qd) = mid();
-        refused_unchanged("evaluate with a Panda's state", controller, |c| r(c.evaluate(t, &q, &qd, &foreign, FlowScales::ONE)));
+        refused_unchanged("evaluate with a Panda's state", controller, |c| {
+            r(c.evaluate(t, &q, &qd, &foreign, FlowScales::ONE))
+        });
         refused_unchanged("set_state with a Panda's state", controller, |c| r(c.set_state(&foreign)));
     });
 
@@ -1177,11 +1321,15 @@ fn cases() -> Vec<(&'static str, fn())> {
     c("ctl_null_target_far_beyond_joint_limits_own_state", || {
         // Controller::new accepts a null-space target of 999 rad (|x| ≤ MAX_POSITION) on a joint
         // limited to ±6.28 rad; its own set_state then refuses the state it holds.
-        let ctl = Controller::new(model4(), {
-            let mut p = params4();
-            p.null_space.target = vec![999.0, 0.0, 0.0, 0.0];
-            p
-        }, &q0());
+        let ctl = Controller::new(
+            model4(),
+            {
+                let mut p = params4();
+                p.null_space.target = vec![999.0, 0.0, 0.0, 0.0];
+                p
+            },
+            &q0(),
+        );
         match ctl {
             Err(e) => eprintln!("refused at new: {e}"),
             Ok(mut c) => own_state_accepted("null target 999 rad", &mut c),
@@ -1192,8 +1340,12 @@ fn cases() -> Vec<(&'static str, fn())> {
         // off the internal target follows it; the state must stay one set_state accepts.
         let mut ctl = controller_with(|p| p.tank.enabled = false);
         // A joint target beyond the joint's limits ± 1 rad is refused like a measurement.
-        assert!(ctl.set_null_target(&[1e3, 0.0, 0.0, 0.0], &[0.0; 4]).is_err(), "a joint target of 1e3 rad was accepted");
-        ctl.set_null_target(&[6.5, 0.0, 0.0, 0.0], &[0.0; 4]).expect("within the limits ± 1 rad");
+        assert!(
+            ctl.set_null_target(&[1e3, 0.0, 0.0, 0.0], &[0.0; 4]).is_err(),
+            "a joint target of 1e3 rad was accepted"
+        );
+        ctl.set_null_target(&[6.5, 0.0, 0.0, 0.0], &[0.0; 4])
+            .expect("within the limits ± 1 rad");
         run_at_rest(&mut ctl, 0, 2000);
         own_state_accepted("null target 1e3 rad, tank off", &mut ctl);
     });
@@ -1282,26 +1434,34 @@ fn cases() -> Vec<(&'static str, fn())> {
         for l in &report {
             eprintln!("{l}");
         }
-        assert!(worst_all <= 1e-9, "a streamed target made energy not reported as unpaid:\n{}", report.join("\n"));
+        assert!(
+            worst_all <= 1e-9,
+            "a streamed target made energy not reported as unpaid:\n{}",
+            report.join("\n")
+        );
     });
     c("ctl_circle_faster_than_the_command_bound", || {
         // A circle of radius 500 m, one turn per ms, passes Trajectory::validate: its command
         // moves at 3.1e6 m/s, beyond the 1e6 m/s PoseCommand::validate allows a streamed one.
         // Tank off: refused, or the controller keeps a state within its own bounds.
-        let ctl = Controller::new(model4(), {
-            let mut p = params4();
-            p.tank.enabled = false;
-            p.primary.trajectory = Some(Trajectory::Circle {
-                center: [0.0, 0.0, 0.0],
-                radius: 500.0,
-                normal: [0.0, 0.0, 1.0],
-                period: 1e-3,
-                phase: 0.0,
-                start: 0.0,
-                ramp: 0.0,
-            });
-            p
-        }, &q0());
+        let ctl = Controller::new(
+            model4(),
+            {
+                let mut p = params4();
+                p.tank.enabled = false;
+                p.primary.trajectory = Some(Trajectory::Circle {
+                    center: [0.0, 0.0, 0.0],
+                    radius: 500.0,
+                    normal: [0.0, 0.0, 1.0],
+                    period: 1e-3,
+                    phase: 0.0,
+                    start: 0.0,
+                    ramp: 0.0,
+                });
+                p
+            },
+            &q0(),
+        );
         let mut ctl = match ctl {
             Err(e) => return eprintln!("refused: {e}"),
             Ok(c) => c,
@@ -1353,7 +1513,10 @@ fn cases() -> Vec<(&'static str, fn())> {
         let m = RobotModel::planar_4r();
         let d = Data::new(&m);
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| (d.body_placement(4), d.frame_placement(&m, 99))));
-        assert!(result.is_ok(), "Data::body_placement(4) / frame_placement(99) on the 4R arm panicked");
+        assert!(
+            result.is_ok(),
+            "Data::body_placement(4) / frame_placement(99) on the 4R arm panicked"
+        );
     });
     c("model_new_inertia_violating_triangle_inequality", || {
         // from_urdf_str refuses principal moments that violate the triangle inequality (no
@@ -1367,7 +1530,10 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("model_33_and_32_joints", || {
         let (j, b, f) = planar_parts(33, 0.1, 1.0);
-        assert!(RobotModel::new("long", j, b, f, "ee", Vector3::new(0.0, -9.81, 0.0)).is_err(), "33 joints accepted");
+        assert!(
+            RobotModel::new("long", j, b, f, "ee", Vector3::new(0.0, -9.81, 0.0)).is_err(),
+            "33 joints accepted"
+        );
         let m = planar_model(32, 0.1, 1.0);
         let q: Vec<f64> = (0..32).map(|i| if i == 0 { -1.4 } else { 0.05 }).collect();
         dynamics_ok_finite("32R", &m, &q, &[0.5; 32], &[0.5; 32], &[0.5; 32]);
@@ -1376,7 +1542,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         // "Finite numbers everywhere": 1e200 m is finite. Either refused at load, or every
         // dynamics result at q = 0 is finite (the body at 1e200 m has M ~ m·(1e200)² = inf).
         let u = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/planar_4r.urdf")).unwrap();
-        let hostile = u.replacen(r#"<origin xyz="0.5 0 0" rpy="0 0 0"/>"#, r#"<origin xyz="1e200 0 0" rpy="0 0 0"/>"#, 1);
+        let hostile = u.replacen(
+            r#"<origin xyz="0.5 0 0" rpy="0 0 0"/>"#,
+            r#"<origin xyz="1e200 0 0" rpy="0 0 0"/>"#,
+            1,
+        );
         assert_ne!(u, hostile, "the fixture changed");
         match RobotModel::from_urdf_str(&hostile, "ee", "hostile.urdf") {
             Err(e) => eprintln!("refused: {e}"),
@@ -1390,13 +1560,31 @@ fn cases() -> Vec<(&'static str, fn())> {
         let robot = |body: &str| format!(r#"<?xml version="1.0"?><robot name="r">{body}</robot>"#);
         let laughs = format!(
             "<?xml version=\"1.0\"?><!DOCTYPE lolz [<!ENTITY lol \"lol\">{}]><robot name=\"r\">&lol9;</robot>",
-            (1..10).map(|i| format!("<!ENTITY lol{i} \"{}\">", format!("&lol{};", if i == 1 { String::new() } else { (i - 1).to_string() }).repeat(10))).collect::<String>()
+            (1..10)
+                .map(|i| format!(
+                    "<!ENTITY lol{i} \"{}\">",
+                    format!("&lol{};", if i == 1 { String::new() } else { (i - 1).to_string() }).repeat(10)
+                ))
+                .collect::<String>()
         );
-        let deep = robot(&format!("<link name=\"a\">{}{}</link>", "<visual>".repeat(100_000), "</visual>".repeat(100_000)));
-        let nan_mass = robot(r#"<link name="a"><inertial><mass value="nan"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>"#);
-        let huge_exp = robot(r#"<link name="a"><inertial><mass value="1e999"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>"#);
-        let neg_inertia = robot(r#"<link name="a"><inertial><mass value="1"/><inertia ixx="-1" ixy="0" ixz="0" iyy="-1" iyz="0" izz="-1"/></inertial></link>"#);
-        let long_number = robot(&format!(r#"<link name="a"><inertial><mass value="1{}"/></inertial></link>"#, "0".repeat(500_000)));
+        let deep = robot(&format!(
+            "<link name=\"a\">{}{}</link>",
+            "<visual>".repeat(100_000),
+            "</visual>".repeat(100_000)
+        ));
+        let nan_mass = robot(
+            r#"<link name="a"><inertial><mass value="nan"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>"#,
+        );
+        let huge_exp = robot(
+            r#"<link name="a"><inertial><mass value="1e999"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>"#,
+        );
+        let neg_inertia = robot(
+            r#"<link name="a"><inertial><mass value="1"/><inertia ixx="-1" ixy="0" ixz="0" iyy="-1" iyz="0" izz="-1"/></inertial></link>"#,
+        );
+        let long_number = robot(&format!(
+            r#"<link name="a"><inertial><mass value="1{}"/></inertial></link>"#,
+            "0".repeat(500_000)
+        ));
         for (what, xml) in [
             ("billion laughs", laughs),
             ("nesting 1e5", deep),
@@ -1425,7 +1613,10 @@ fn cases() -> Vec<(&'static str, fn())> {
                 ));
             }
             for i in 3..3 + fixed {
-                u.push_str(&format!(r#"<link name="l{i}"/><joint name="j{i}" type="fixed"><parent link="l{}"/><child link="l{i}"/></joint>"#, i - 1));
+                u.push_str(&format!(
+                    r#"<link name="l{i}"/><joint name="j{i}" type="fixed"><parent link="l{}"/><child link="l{i}"/></joint>"#,
+                    i - 1
+                ));
             }
             u.push_str("</robot>");
             (u, format!("l{}", 2 + fixed))
@@ -1475,10 +1666,13 @@ fn cases() -> Vec<(&'static str, fn())> {
     c("scene_check_in_code_extremes", || {
         let loaded = Scene::load(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap();
         for (what, f) in [
-            ("dt 1e-6 for 1e7 s (1e13 periods)", (|s: &mut Scene| {
-                s.dt = 1e-6;
-                s.duration = 1e7;
-            }) as fn(&mut Scene)),
+            (
+                "dt 1e-6 for 1e7 s (1e13 periods)",
+                (|s: &mut Scene| {
+                    s.dt = 1e-6;
+                    s.duration = 1e7;
+                }) as fn(&mut Scene),
+            ),
             ("duration NaN", |s| s.duration = f64::NAN),
             ("duration −0", |s| s.duration = -0.0),
             ("dt subnormal", |s| s.dt = 5e-324),
@@ -1506,22 +1700,45 @@ fn cases() -> Vec<(&'static str, fn())> {
         ] {
             match ReferenceSimulator::new(controller(), &q, &qd) {
                 Err(e) => eprintln!("{what}: refused: {e}"),
-                Ok(sim) => panic!("{what}: ReferenceSimulator::new accepted it (q = {:?}, q̇ = {:?})", sim.q().as_slice(), sim.qd().as_slice()),
+                Ok(sim) => panic!(
+                    "{what}: ReferenceSimulator::new accepted it (q = {:?}, q̇ = {:?})",
+                    sim.q().as_slice(),
+                    sim.qd().as_slice()
+                ),
             }
         }
     });
     c("sim_nan_gravity", || {
-        sim_refused_or_finite("RapierSim::new with gravity NaN", Vector3::new(f64::NAN, f64::NAN, f64::NAN), Timing { dt: DT, substeps: 1 })
+        sim_refused_or_finite(
+            "RapierSim::new with gravity NaN",
+            Vector3::new(f64::NAN, f64::NAN, f64::NAN),
+            Timing { dt: DT, substeps: 1 },
+        )
     });
     c("sim_timing_dt_nan", || {
-        sim_refused_or_finite("Timing { dt: NaN }", Vector3::new(0.0, -9.81, 0.0), Timing { dt: f64::NAN, substeps: 1 })
+        sim_refused_or_finite(
+            "Timing { dt: NaN }",
+            Vector3::new(0.0, -9.81, 0.0),
+            Timing { dt: f64::NAN, substeps: 1 },
+        )
     });
     c("sim_timing_dt_1e300", || {
-        sim_refused_or_finite("Timing { dt: 1e300 }", Vector3::new(0.0, -9.81, 0.0), Timing { dt: 1e300, substeps: 1 })
+        sim_refused_or_finite(
+            "Timing { dt: 1e300 }",
+            Vector3::new(0.0, -9.81, 0.0),
+            Timing { dt: 1e300, substeps: 1 },
+        )
     });
     c("sim_timing_substeps_usize_max_no_hang", || {
         // MAX_SUBSTEPS is 100; Timing { substeps: usize::MAX } must be refused, not run.
-        let mut s = match RapierSim::new(Vector3::new(0.0, -9.81, 0.0), Timing { dt: DT, substeps: usize::MAX }, 4) {
+        let mut s = match RapierSim::new(
+            Vector3::new(0.0, -9.81, 0.0),
+            Timing {
+                dt: DT,
+                substeps: usize::MAX,
+            },
+            4,
+        ) {
             Ok(s) => s,
             Err(e) => return eprintln!("refused: {e}"),
         };
@@ -1539,12 +1756,21 @@ fn cases() -> Vec<(&'static str, fn())> {
             primary: Some(pose_command(Vector3::new(0.4, 0.9, 0.0))),
             null: Some((vec![0.0; 3], vec![0.0; 3])),
         };
-        let (a, b, e) = edited_run(25, 10, move |w, e| {
-            w.entity_mut(e).insert(cmd.clone());
-        }, |_, _, _| {});
+        let (a, b, e) = edited_run(
+            25,
+            10,
+            move |w, e| {
+                w.entity_mut(e).insert(cmd.clone());
+            },
+            |_, _, _| {},
+        );
         a.assert_message(Some(e), "half-invalid TargetCommand");
         assert_arm_sane(a.world(), e, "half-invalid");
-        assert_same_bits("the arm against the run without the refused command (its primary part was applied)", &arm_bits(a.world(), e), &arm_bits(b.world(), e));
+        assert_same_bits(
+            "the arm against the run without the refused command (its primary part was applied)",
+            &arm_bits(a.world(), e),
+            &arm_bits(b.world(), e),
+        );
     });
     c("plugin_target_nan_then_valid_every_frame", || {
         // Every frame a NaN command, then (next frame) the valid one: the NaN ones are reported
@@ -1573,7 +1799,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         a.assert_message(Some(e), "NaN target");
         assert!(a.world().get::<ArmFaulted>(e).is_none(), "a refused target faulted the arm");
         assert_arm_sane(a.world(), e, "NaN/valid stream");
-        assert_same_bits("the arm against the valid stream alone", &arm_bits(a.world(), e), &arm_bits(b.world(), e));
+        assert_same_bits(
+            "the arm against the valid stream alone",
+            &arm_bits(a.world(), e),
+            &arm_bits(b.world(), e),
+        );
     });
 
     // --- The plugin: hand forces ---------------------------------------------------------
@@ -1599,8 +1829,16 @@ fn cases() -> Vec<(&'static str, fn())> {
         a.run(10);
         b.run(10);
         let pf = a.world().get::<ArmSample>(e).unwrap().0.ledger.push_force;
-        assert_eq!(pf, Vector3::zeros(), "the hand force still acts after HandForces was removed: push force {pf:?}");
-        assert_same_bits("removed against emptied HandForces", &arm_bits(a.world(), e), &arm_bits(b.world(), e));
+        assert_eq!(
+            pf,
+            Vector3::zeros(),
+            "the hand force still acts after HandForces was removed: push force {pf:?}"
+        );
+        assert_same_bits(
+            "removed against emptied HandForces",
+            &arm_bits(a.world(), e),
+            &arm_bits(b.world(), e),
+        );
     });
     c("plugin_hand_forces_toggled_every_frame", || {
         let hand = HandForces(vec![passive_impedance::HandForce {
@@ -1608,13 +1846,18 @@ fn cases() -> Vec<(&'static str, fn())> {
             point: Vector3::new(0.5, 0.0, 0.0),
             force: Vector3::new(5.0, -5.0, 0.0),
         }]);
-        let (a, _b, e) = edited_run(60, 5, |_, _| {}, move |w, e, k| {
-            if k % 2 == 0 {
-                w.entity_mut(e).insert(hand.clone());
-            } else {
-                w.entity_mut(e).insert(HandForces(Vec::new()));
-            }
-        });
+        let (a, _b, e) = edited_run(
+            60,
+            5,
+            |_, _| {},
+            move |w, e, k| {
+                if k % 2 == 0 {
+                    w.entity_mut(e).insert(hand.clone());
+                } else {
+                    w.entity_mut(e).insert(HandForces(Vec::new()));
+                }
+            },
+        );
         assert!(a.msgs.is_empty(), "valid hand forces were reported: {:?}", a.msgs);
         assert_arm_sane(a.world(), e, "toggled hand forces");
     });
@@ -1658,10 +1901,17 @@ fn cases() -> Vec<(&'static str, fn())> {
             ..Default::default()
         };
         let mut h = Harness::new(plugin_config());
-        let e = h.world_mut().spawn((Arm::new(model), ArmControllerParams(params), InitialJointState::at_rest(q))).id();
+        let e = h
+            .world_mut()
+            .spawn((Arm::new(model), ArmControllerParams(params), InitialJointState::at_rest(q)))
+            .id();
         h.run(50);
         let ke = arm_finite(h.world(), e, "32R arm");
-        eprintln!("32R arm: KE {ke} J, faulted: {:?}, messages {:?}", h.world().get::<ArmFaulted>(e), h.msgs);
+        eprintln!(
+            "32R arm: KE {ke} J, faulted: {:?}, messages {:?}",
+            h.world().get::<ArmFaulted>(e),
+            h.msgs
+        );
         let mut links = h.world_mut().query::<&ArmLink>();
         assert_eq!(links.iter(h.world()).count(), 32);
         if let Some(f) = h.world().get::<ArmFaulted>(e) {
@@ -1678,7 +1928,12 @@ fn cases() -> Vec<(&'static str, fn())> {
         let o = h
             .world_mut()
             .spawn((
-                ObstacleCollider(Obstacle::fixed(ObstacleShape::Cuboid { half_extents: [0.1, 0.1, 0.1] }, [0.0; 3])),
+                ObstacleCollider(Obstacle::fixed(
+                    ObstacleShape::Cuboid {
+                        half_extents: [0.1, 0.1, 0.1],
+                    },
+                    [0.0; 3],
+                )),
                 ObstaclePose(Isometry3::translation(900.0, 0.0, 0.0)),
             ))
             .id();
@@ -1705,7 +1960,10 @@ fn cases() -> Vec<(&'static str, fn())> {
         // is NaN: never applied (the body stays finite), reported, the arm finite.
         let mut h = Harness::new(plugin_config());
         let arm = h.spawn_arm(BASES[0]);
-        let o = h.world_mut().spawn(ObstacleCollider(scripted_ball(&[(0.0, [3.0, 3.0, 0.0]), (10.0, [3.5, 3.0, 0.0])]))).id();
+        let o = h
+            .world_mut()
+            .spawn(ObstacleCollider(scripted_ball(&[(0.0, [3.0, 3.0, 0.0]), (10.0, [3.5, 3.0, 0.0])])))
+            .id();
         h.run(5);
         assert!(h.world().get::<ObstacleBody>(o).is_some());
         let mut bad = scripted_ball(&[(0.0, [3.0, 3.0, 0.0]), (10.0, [3.5, 3.0, 0.0])]);
@@ -1725,23 +1983,41 @@ fn cases() -> Vec<(&'static str, fn())> {
     c("plugin_params_edited_every_frame", || {
         // Every frame: a valid change (the fault reaction), an invalid one (gravity NaN), a
         // change of the world (control period). The arm runs exactly as untouched.
-        let (a, b, e) = edited_run(40, 5, |_, _| {}, |w, _, k| {
-            let mut p = w.resource_mut::<PassiveImpedanceParams>();
-            match k % 3 {
-                0 => p.fault_reaction = if k % 2 == 0 { FaultReaction::Float } else { FaultReaction::Brake { damping: 2.0 } },
-                1 => p.gravity.y = f64::NAN,
-                _ => {
-                    *p = plugin_config();
-                    p.control_period = 2e-3;
+        let (a, b, e) = edited_run(
+            40,
+            5,
+            |_, _| {},
+            |w, _, k| {
+                let mut p = w.resource_mut::<PassiveImpedanceParams>();
+                match k % 3 {
+                    0 => {
+                        p.fault_reaction = if k % 2 == 0 {
+                            FaultReaction::Float
+                        } else {
+                            FaultReaction::Brake { damping: 2.0 }
+                        }
+                    }
+                    1 => p.gravity.y = f64::NAN,
+                    _ => {
+                        *p = plugin_config();
+                        p.control_period = 2e-3;
+                    }
                 }
-            }
-        });
+            },
+        );
         a.assert_message(None, "invalid edits every frame");
         assert_eq!(a.world().resource::<SimClock>(), b.world().resource::<SimClock>());
         assert_arm_sane(a.world(), e, "edited every frame");
-        assert_same_bits("the arm against the untouched run", &arm_bits(a.world(), e), &arm_bits(b.world(), e));
+        assert_same_bits(
+            "the arm against the untouched run",
+            &arm_bits(a.world(), e),
+            &arm_bits(b.world(), e),
+        );
         let accepted = a.world().resource::<AcceptedParams>().get();
-        assert!(accepted.gravity.iter().all(|g| g.is_finite()) && accepted.control_period == 1e-3, "{accepted:?}");
+        assert!(
+            accepted.gravity.iter().all(|g| g.is_finite()) && accepted.control_period == 1e-3,
+            "{accepted:?}"
+        );
     });
 
     // --- The plugin: entity lifecycle edits ----------------------------------------------------
@@ -1772,35 +2048,50 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("plugin_controller_params_removed_after_spawn", || {
         // Removing ArmControllerParams after spawn: no panic, the arm finite.
-        let (a, _b, e) = edited_run(25, 10, |w, e| {
-            w.entity_mut(e).remove::<ArmControllerParams>();
-        }, |_, _, _| {});
+        let (a, _b, e) = edited_run(
+            25,
+            10,
+            |w, e| {
+                w.entity_mut(e).remove::<ArmControllerParams>();
+            },
+            |_, _, _| {},
+        );
         assert_arm_sane(a.world(), e, "params removed");
     });
     c("plugin_params_removed_then_joint_state_replaced", || {
         // ArmControllerParams removed, then JointState replaced with one of 2 joints (the
         // plugin rebuilds a replaced runtime component): no panic.
-        let (a, _b, e) = edited_run(25, 10, |w, e| {
-            w.entity_mut(e).remove::<ArmControllerParams>();
-            w.entity_mut(e).insert(JointState {
-                q: DVector::zeros(2),
-                qd: DVector::zeros(2),
-            });
-        }, |_, _, _| {});
+        let (a, _b, e) = edited_run(
+            25,
+            10,
+            |w, e| {
+                w.entity_mut(e).remove::<ArmControllerParams>();
+                w.entity_mut(e).insert(JointState {
+                    q: DVector::zeros(2),
+                    qd: DVector::zeros(2),
+                });
+            },
+            |_, _, _| {},
+        );
         arm_finite(a.world(), e, "params removed, JointState of 2");
     });
     c("plugin_arm_model_replaced_then_hand_force", || {
         // The Arm description replaced after spawn with the Panda's model (7 joints), then a
         // hand force on body 6 (valid for the Panda, not for the built 4R arm): no panic;
         // refused and reported.
-        let (a, _b, e) = edited_run(25, 10, |w, e| {
-            w.entity_mut(e).insert(Arm::new(panda()));
-            w.entity_mut(e).insert(HandForces(vec![passive_impedance::HandForce {
-                body: 6,
-                point: Vector3::zeros(),
-                force: Vector3::new(0.0, 1.0, 0.0),
-            }]));
-        }, |_, _, _| {});
+        let (a, _b, e) = edited_run(
+            25,
+            10,
+            |w, e| {
+                w.entity_mut(e).insert(Arm::new(panda()));
+                w.entity_mut(e).insert(HandForces(vec![passive_impedance::HandForce {
+                    body: 6,
+                    point: Vector3::zeros(),
+                    force: Vector3::new(0.0, 1.0, 0.0),
+                }]));
+            },
+            |_, _, _| {},
+        );
         arm_finite(a.world(), e, "Arm replaced");
         a.assert_message(Some(e), "hand force on body 6 of a 4R arm");
     });
@@ -1811,7 +2102,9 @@ fn cases() -> Vec<(&'static str, fn())> {
         let e = h.spawn_arm(BASES[0]);
         h.world_mut().entity_mut(e).insert(ArmFaulted(ArmFault {
             t: f64::NAN,
-            error: ControlError::NonFinite { quantity: "inserted by the app" },
+            error: ControlError::NonFinite {
+                quantity: "inserted by the app",
+            },
         }));
         h.run(10);
         assert_arm_sane(h.world(), e, "faulted from the start");
@@ -1838,7 +2131,11 @@ fn cases() -> Vec<(&'static str, fn())> {
         let mut h = Harness::new(plugin_config());
         let e = h.spawn_arm(BASES[0]);
         h.run(5);
-        h.world_mut().insert_resource(RapierWorld(passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4)));
+        h.world_mut().insert_resource(RapierWorld(passive_impedance::new_rapier_world(
+            Vector3::new(0.0, -9.81, 0.0),
+            1e-3,
+            4,
+        )));
         h.run(5);
         eprintln!("after replacing RapierWorld: messages {:?}", h.msgs);
         let _ = e;
@@ -1866,7 +2163,8 @@ fn cases() -> Vec<(&'static str, fn())> {
         // the controller refuses the time (reported), the obstacle stays finite.
         let mut h = Harness::new(plugin_config());
         let e = h.spawn_arm(BASES[0]);
-        h.world_mut().spawn(ObstacleCollider(scripted_ball(&[(0.0, [3.0, 3.0, 0.0]), (10.0, [3.5, 3.0, 0.0])])));
+        h.world_mut()
+            .spawn(ObstacleCollider(scripted_ball(&[(0.0, [3.0, 3.0, 0.0]), (10.0, [3.5, 3.0, 0.0])])));
         h.run(5);
         h.world_mut().resource_mut::<SimClock>().t = f64::NAN;
         h.run(3);

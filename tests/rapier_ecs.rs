@@ -5,15 +5,15 @@
 
 mod common;
 use nalgebra::Vector3;
-use passive_impedance::{ArmLog, RapierArm, ResolvedPush, new_rapier_world as new_world, scene_world};
 use passive_impedance::Sample;
-use passive_impedance::prelude::*;
-use passive_impedance::dynamics::*;
-use passive_impedance::SceneRun;
-use passive_impedance::paper_claims;
-use passive_impedance::max_rise;
 use passive_impedance::Scene;
+use passive_impedance::SceneRun;
+use passive_impedance::dynamics::*;
+use passive_impedance::max_rise;
+use passive_impedance::paper_claims;
+use passive_impedance::prelude::*;
 use passive_impedance::simulate;
+use passive_impedance::{ArmLog, RapierArm, ResolvedPush, new_rapier_world as new_world, scene_world};
 use passive_impedance::{Data, RobotModel};
 use std::path::Path;
 use std::sync::Arc;

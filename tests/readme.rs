@@ -60,7 +60,10 @@ fn docs_list_exactly_the_limits() {
 fn readme_shows_the_set_up_commands() {
     let r = read("README.md");
     for command in ["cargo run --release", "cargo test"] {
-        assert!(r.contains(&format!("\n```sh\n{command}\n```\n")), "the README does not show `{command}` in a block of its own");
+        assert!(
+            r.contains(&format!("\n```sh\n{command}\n```\n")),
+            "the README does not show `{command}` in a block of its own"
+        );
     }
 }
 
@@ -71,6 +74,9 @@ fn readme_links_the_tables_and_keeps_them_in_one_place() {
         assert!(r.contains(&format!("({file})")), "the README does not link {file}");
     }
     for name in ["columns", "limits"] {
-        assert!(!r.contains(&format!("<!-- begin {name} -->")), "the {name} table belongs in docs/{name}.md, not in the README");
+        assert!(
+            !r.contains(&format!("<!-- begin {name} -->")),
+            "the {name} table belongs in docs/{name}.md, not in the README"
+        );
     }
 }

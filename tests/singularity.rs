@@ -1,9 +1,9 @@
 //! At and near the singular configuration of the 4R arm (stretched straight, J₁ of rank 1)
 //! the torque stays finite and S_o still never increases.
 
+use passive_impedance::ReferenceSimulator;
 use passive_impedance::RobotModel;
 use passive_impedance::prelude::*;
-use passive_impedance::ReferenceSimulator;
 use std::sync::Arc;
 
 fn params(target: [f64; 2], k1: Profile) -> ControllerParams {

@@ -288,14 +288,9 @@ fn foreign_and_forged_folders_and_bad_arguments_are_refused() {
         assert_eq!(std::fs::read_to_string(t.join("victim")).unwrap(), "precious");
     }
     // A run never replaces a campaign folder, and a campaign never resumes into a run's.
-    let e = passive_impedance::Staging::new(&t.join("out"), "small")
-        .err()
-        .unwrap();
+    let e = passive_impedance::Staging::new(&t.join("out"), "small").err().unwrap();
     assert!(e.reason.contains("campaign"), "{e}");
-    let run_dir = passive_impedance::Staging::new(&t.join("runs"), "small")
-        .unwrap()
-        .commit()
-        .unwrap();
+    let run_dir = passive_impedance::Staging::new(&t.join("runs"), "small").unwrap().commit().unwrap();
     let e = run(&a, &t.join("runs"), 1, (0, 1), &none).unwrap_err();
     assert!(e.reason.contains("a run's outputs"), "{e}");
     assert!(run_dir.join(passive_impedance::MARKER).is_file());

@@ -54,11 +54,17 @@ impl PassiveImpedanceParams {
         }
         crate::error::check_range("control_period", self.control_period, DT_RANGE.0, DT_RANGE.1, " s")?;
         if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
-            return Err(FieldError::new("substeps", format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps)));
+            return Err(FieldError::new(
+                "substeps",
+                format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps),
+            ));
         }
         let (lo, hi) = SOLVER_ITERATIONS_RANGE;
         if !(lo..=hi).contains(&self.solver_iterations) {
-            return Err(FieldError::new("solver_iterations", format!("{} is not in {lo}..={hi}", self.solver_iterations)));
+            return Err(FieldError::new(
+                "solver_iterations",
+                format!("{} is not in {lo}..={hi}", self.solver_iterations),
+            ));
         }
         self.fault_reaction.validate().map_err(|e| e.within("fault_reaction"))
     }

@@ -3,12 +3,12 @@
 
 use super::components::*;
 use crate::control::{Controller, FaultReaction};
-use crate::engine::push::{HandForce, ResolvedPush};
-use crate::engine::scenery::check_isometry;
-use crate::error::FieldError;
 use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
+use crate::engine::push::{HandForce, ResolvedPush};
 use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, SpawnError, book_period, check_gravity, new_world, substeps};
+use crate::engine::scenery::check_isometry;
+use crate::error::FieldError;
 use crate::model::Data;
 use bevy_ecs::prelude::*;
 use bevy_transform::components::Transform;
@@ -108,7 +108,12 @@ pub fn ensure_resources(
 }
 
 /// True once every resource the period's systems read exists.
-pub fn resources_ready(world: Option<Res<RapierWorld>>, clock: Option<Res<SimClock>>, registry: Option<Res<BackendRegistry>>, accepted: Option<Res<AcceptedParams>>) -> bool {
+pub fn resources_ready(
+    world: Option<Res<RapierWorld>>,
+    clock: Option<Res<SimClock>>,
+    registry: Option<Res<BackendRegistry>>,
+    accepted: Option<Res<AcceptedParams>>,
+) -> bool {
     world.is_some() && clock.is_some() && registry.is_some() && accepted.is_some()
 }
 
@@ -125,13 +130,16 @@ pub fn check_params(
     if !params.is_changed() || accepted.0.as_ref() == Some(&*params) {
         return;
     }
-    let verdict = params.validate().map_err(|e| e.within("PassiveImpedanceParams")).and_then(|()| match &accepted.0 {
-        Some(old) if world.is_some() && !old.same_world(&params) => Err(FieldError::new(
-            "PassiveImpedanceParams",
-            "gravity, control_period, substeps and solver_iterations cannot change once the world runs",
-        )),
-        _ => Ok(()),
-    });
+    let verdict = params
+        .validate()
+        .map_err(|e| e.within("PassiveImpedanceParams"))
+        .and_then(|()| match &accepted.0 {
+            Some(old) if world.is_some() && !old.same_world(&params) => Err(FieldError::new(
+                "PassiveImpedanceParams",
+                "gravity, control_period, substeps and solver_iterations cannot change once the world runs",
+            )),
+            _ => Ok(()),
+        });
     match verdict {
         Ok(()) => accepted.0 = Some(params.clone()),
         Err(e) => report(&mut messages, None, e),
@@ -161,7 +169,10 @@ fn check_arm_inputs(n: usize, reaction: FaultReaction, pushes: &[ResolvedPush], 
 /// Pushes and hand forces for an arm of `n` links.
 fn check_forces(n: usize, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<(), FieldError> {
     if pushes.len() > crate::limits::MAX_PUSHES {
-        return Err(FieldError::new("Pushes", format!("{} pushes; at most {}", pushes.len(), crate::limits::MAX_PUSHES)));
+        return Err(FieldError::new(
+            "Pushes",
+            format!("{} pushes; at most {}", pushes.len(), crate::limits::MAX_PUSHES),
+        ));
     }
     for (i, p) in pushes.iter().enumerate() {
         p.validate(n).map_err(|e| e.within(&format!("Pushes[{i}]")))?;
@@ -175,10 +186,19 @@ fn check_forces(n: usize, pushes: &[ResolvedPush], hands: &[HandForce]) -> Resul
 /// The initial joint velocities an arm may start with (finite, within the controller's bound).
 fn check_initial(n: usize, initial: &InitialJointState) -> Result<(), FieldError> {
     if initial.qd.len() != n {
-        return Err(FieldError::new("InitialJointState.qd", format!("has {} entries, the model has {n}", initial.qd.len())));
+        return Err(FieldError::new(
+            "InitialJointState.qd",
+            format!("has {} entries, the model has {n}", initial.qd.len()),
+        ));
     }
     for &v in &initial.qd {
-        crate::error::check_range("InitialJointState.qd", v, -crate::limits::MAX_JOINT_SPEED, crate::limits::MAX_JOINT_SPEED, "")?;
+        crate::error::check_range(
+            "InitialJointState.qd",
+            v,
+            -crate::limits::MAX_JOINT_SPEED,
+            crate::limits::MAX_JOINT_SPEED,
+            "",
+        )?;
     }
     Ok(())
 }
@@ -189,19 +209,17 @@ fn check_initial(n: usize, initial: &InitialJointState) -> Result<(), FieldError
 #[allow(clippy::type_complexity)]
 pub fn check_inputs(
     mut messages: MessageWriter<PassiveImpedanceError>,
-    mut arms: Query<
-        (
-            Entity,
-            &Arm,
-            &mut AcceptedInputs,
-            &mut ArmController,
-            Option<Ref<ArmControllerParams>>,
-            Option<Ref<ArmFaultReaction>>,
-            Option<Ref<Pushes>>,
-            Option<Ref<HandForces>>,
-            &RapierMultibody,
-        ),
-    >,
+    mut arms: Query<(
+        Entity,
+        &Arm,
+        &mut AcceptedInputs,
+        &mut ArmController,
+        Option<Ref<ArmControllerParams>>,
+        Option<Ref<ArmFaultReaction>>,
+        Option<Ref<Pushes>>,
+        Option<Ref<HandForces>>,
+        &RapierMultibody,
+    )>,
 ) {
     let (no_pushes, no_hands) = (Pushes::default(), HandForces::default());
     for (entity, _arm, mut accepted, mut controller, params, reaction, pushes, hands, plant) in &mut arms {
@@ -324,10 +342,13 @@ pub fn spawn_obstacles(
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
     for (entity, o, user_pose) in &obstacles {
-        let checked = o.0.validate().map_err(|e| e.within("ObstacleCollider")).and_then(|()| match user_pose {
-            Some(p) => check_isometry("ObstaclePose", &p.0),
-            None => Ok(()),
-        });
+        let checked =
+            o.0.validate()
+                .map_err(|e| e.within("ObstacleCollider"))
+                .and_then(|()| match user_pose {
+                    Some(p) => check_isometry("ObstaclePose", &p.0),
+                    None => Ok(()),
+                });
         if let Err(e) = checked {
             report(&mut messages, Some(entity), e.clone());
             commands.entity(entity).insert(ObstacleFailed(e));
@@ -373,7 +394,11 @@ pub fn check_obstacle_poses(
         }
         if rw_mut.0.colliders.get(body.handle.collider).is_none() {
             // The rapier world was replaced: the obstacle is built again in this one.
-            report(&mut messages, Some(entity), FieldError::new("RapierWorld", "the obstacle is not in the world; it is built again"));
+            report(
+                &mut messages,
+                Some(entity),
+                FieldError::new("RapierWorld", "the obstacle is not in the world; it is built again"),
+            );
             registry.obstacles.remove(&entity);
             commands.entity(entity).remove::<ObstacleBody>();
         }
@@ -502,12 +527,19 @@ pub fn check_runtime(
             replaced.push("ArmLedger");
         }
         for what in replaced {
-            let e = FieldError::new(what, format!("has another arm's size; rebuilt for this arm's {n} joints (it is the plugin's output)"));
+            let e = FieldError::new(
+                what,
+                format!("has another arm's size; rebuilt for this arm's {n} joints (it is the plugin's output)"),
+            );
             report(&mut messages, Some(entity), e);
         }
         if arm.0.fits(&rw.0, &[]).is_err() {
             // The rapier world was replaced: the arm is built again in this one.
-            report(&mut messages, Some(entity), FieldError::new("RapierWorld", "the arm's bodies are not in the world; it is built again"));
+            report(
+                &mut messages,
+                Some(entity),
+                FieldError::new("RapierWorld", "the arm's bodies are not in the world; it is built again"),
+            );
             registry.arms.remove(&entity);
             commands.entity(entity).remove::<ArmRuntime>();
             continue;
@@ -515,13 +547,19 @@ pub fn check_runtime(
         if controller.0.model().nq() != n {
             // Another model's controller: the arm's own is rebuilt from its parameters at the
             // arm's present state (or, if they do not fit there, the arm is taken down).
-            let e = FieldError::new("ArmController", format!("was made for a model with {} joints; the arm has {n}", controller.0.model().nq()));
+            let e = FieldError::new(
+                "ArmController",
+                format!("was made for a model with {} joints; the arm has {n}", controller.0.model().nq()),
+            );
             report(&mut messages, Some(entity), e.clone());
             let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
             arm.0.read_state_unchecked(&rw.0, &mut q, &mut qd);
             let rebuilt = match params {
                 Some(p) => Controller::new(model.clone(), p.0.clone(), &q),
-                None => Err(FieldError::new("ArmControllerParams", "the arm has no parameters to rebuild its controller from")),
+                None => Err(FieldError::new(
+                    "ArmControllerParams",
+                    "the arm has no parameters to rebuild its controller from",
+                )),
             };
             match rebuilt {
                 Ok(c) => controller.0 = c,
@@ -530,7 +568,10 @@ pub fn check_runtime(
                     if let Some(plant) = registry.arms.remove(&entity) {
                         plant.remove(&mut rw.0);
                     }
-                    commands.entity(entity).remove::<ArmRuntime>().insert(ArmSpawnFailed(SpawnError::Params(e)));
+                    commands
+                        .entity(entity)
+                        .remove::<ArmRuntime>()
+                        .insert(ArmSpawnFailed(SpawnError::Params(e)));
                 }
             }
         }
@@ -570,7 +611,10 @@ type ApplyQuery<'a> = (
 
 /// Hands changed target commands to the controllers; a command a controller refuses (not finite,
 /// wrong length) records an [`ArmFaulted`].
-pub fn stream_targets(mut messages: MessageWriter<PassiveImpedanceError>, mut arms: Query<(Entity, &mut ArmController, Ref<TargetCommand>)>) {
+pub fn stream_targets(
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut arms: Query<(Entity, &mut ArmController, Ref<TargetCommand>)>,
+) {
     for (entity, mut c, cmd) in &mut arms {
         if !cmd.is_changed() {
             continue;

@@ -3,9 +3,9 @@
 
 use super::println;
 use passive_impedance::paper_claims;
+use passive_impedance::{LoadedScene, Scene};
 use passive_impedance::{OutputWriter, RunSink, SceneRun, Summary, VariantInfo};
 use passive_impedance::{run_info, run_scene_to_folder_with_progress};
-use passive_impedance::{LoadedScene, Scene};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]

@@ -27,7 +27,6 @@ use super::impedance::{Candidate, StiffnessCommand, StiffnessGoal, transition};
 use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains};
 use super::observer::MomentumObserver;
 use super::params::{ControllerParams, TaskFrame};
-use crate::error::FieldError;
 use super::sampling::SampleMemory;
 use super::small::gemm_by_columns;
 use super::state::{ControllerState, FlowScales};
@@ -35,6 +34,7 @@ use super::structure::{Shared, TaskRows};
 use super::tank::{EnergyTank, TankParams};
 use super::targets::{TargetMotion, Targets};
 use super::trajectory::PoseCommand;
+use crate::error::FieldError;
 use crate::limits::{JOINT_LIMIT_MARGIN, MAX_CONTROL_DT, MAX_CONTROL_TIME, MAX_JOINT_POSITION, MAX_JOINT_SPEED};
 use crate::model::linalg::cholesky_solve_matrix;
 use crate::model::{Data, RobotModel};
@@ -473,11 +473,11 @@ impl Controller {
         match command {
             StiffnessCommand::Translational(k) => p.primary.stiffness.constant = super::Gain::Diagonal(k),
             StiffnessCommand::Rotational(k) => match p.primary.rotational_stiffness.as_mut() {
-                Some(s) if has_rotation => {
-                    s.constant = super::Gain::Matrix((0..3).map(|i| (0..3).map(|j| k[(i, j)]).collect()).collect())
-                }
+                Some(s) if has_rotation => s.constant = super::Gain::Matrix((0..3).map(|i| (0..3).map(|j| k[(i, j)]).collect()).collect()),
                 _ => {
-                    return Err(FieldError::new("primary.rotational_stiffness", "the task has no rotational coordinate (RX, RY, RZ)").into());
+                    return Err(
+                        FieldError::new("primary.rotational_stiffness", "the task has no rotational coordinate (RX, RY, RZ)").into(),
+                    );
                 }
             },
             StiffnessCommand::Joint(k) => p.null_space.stiffness.constant = super::Gain::Diagonal(k),
@@ -505,7 +505,11 @@ impl Controller {
                 return Err(FieldError::new(field, "cannot change while the controller runs (build a new controller)").into());
             }
         }
-        let q = if self.memory.valid { self.memory.q.clone() } else { self.state.null_state.clone() };
+        let q = if self.memory.valid {
+            self.memory.q.clone()
+        } else {
+            self.state.null_state.clone()
+        };
         let mut fresh = Controller::new(self.model.clone(), params, q.as_slice())?;
         if fresh.params.tank.enabled {
             check_controller_state(&self.model, &fresh.params.tank, &self.state, true)?;
@@ -544,7 +548,11 @@ impl Controller {
     fn load_goal(&mut self) {
         let goal = StiffnessGoal::of(&self.params, self.model.nq());
         *self.goal = goal;
-        let differs = with_primary!(&mut self.primary, |_rows, gains| self.goal.differs(gains, self.rotation.as_ref(), &self.null));
+        let differs = with_primary!(&mut self.primary, |_rows, gains| self.goal.differs(
+            gains,
+            self.rotation.as_ref(),
+            &self.null
+        ));
         self.goal.pending = differs;
         self.scratch.null_cand.clone_from(&self.null);
     }
@@ -676,7 +684,11 @@ impl Controller {
                 let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
                 transition(goal, &law, task.rotation, &mut s.state, params, &mut cand, &mut s.null_cand);
             }
-            let (gains, null) = if goal.pending { (&cand.primary, &s.null_cand) } else { (gains, null) };
+            let (gains, null) = if goal.pending {
+                (&cand.primary, &s.null_cand)
+            } else {
+                (gains, null)
+            };
             let task = TaskRefs {
                 rotation: cand.rotation.as_ref(),
                 ..task
@@ -824,7 +836,9 @@ impl Controller {
         cholesky_solve_matrix(&sh.chol_m, qdd);
         match qdd.iter().all(|x| x.is_finite()) {
             true => Ok(()),
-            false => Err(ControlError::NonFinite { quantity: "plant acceleration" }),
+            false => Err(ControlError::NonFinite {
+                quantity: "plant acceleration",
+            }),
         }
     }
 }
@@ -936,7 +950,10 @@ fn check_state_bounds(model: &RobotModel, st: &ControllerState, strict: bool) ->
     for (what, v) in [("x̂₂", &st.null_state), ("internal null-space target", &st.null_target)] {
         for (i, (j, &x)) in model.joints().iter().zip(v.iter()).enumerate() {
             let (lower, upper) = if strict {
-                ((j.limits.lower - JOINT_LIMIT_MARGIN).max(-MAX_JOINT_POSITION), (j.limits.upper + JOINT_LIMIT_MARGIN).min(MAX_JOINT_POSITION))
+                (
+                    (j.limits.lower - JOINT_LIMIT_MARGIN).max(-MAX_JOINT_POSITION),
+                    (j.limits.upper + JOINT_LIMIT_MARGIN).min(MAX_JOINT_POSITION),
+                )
             } else {
                 (-MAX_JOINT_POSITION, MAX_JOINT_POSITION)
             };
@@ -958,7 +975,10 @@ fn check_state_bounds(model: &RobotModel, st: &ControllerState, strict: bool) ->
         return bad(format!("the applied torque is beyond ±{MAX_GAIN:e}"));
     }
     if !(0.0..=MAX_ENERGY).contains(&st.unpaid_energy) {
-        return bad(format!("the unpaid energy {:e} J is not in [0, {MAX_ENERGY:e}] J", st.unpaid_energy));
+        return bad(format!(
+            "the unpaid energy {:e} J is not in [0, {MAX_ENERGY:e}] J",
+            st.unpaid_energy
+        ));
     }
     if st.saturation_energy.abs() > MAX_ENERGY || st.tank.energy.iter().any(|e| e.abs() > MAX_ENERGY) {
         return bad(format!("an energy is beyond ±{MAX_ENERGY:e} J"));

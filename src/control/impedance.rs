@@ -114,7 +114,11 @@ pub(crate) fn transition<const R: usize>(
     let tank = &params.tank;
     let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
     let lambda = if tank.enabled && dv > 0.0 { (available / dv).min(1.0) } else { 1.0 };
-    let paid = if tank.enabled && dv > 0.0 { (lambda * dv).min(available) } else { 0.0 };
+    let paid = if tank.enabled && dv > 0.0 {
+        (lambda * dv).min(available)
+    } else {
+        0.0
+    };
     if paid > 0.0 {
         st.tank.debit(tank, paid);
         // Paying all that is available leaves S_min up to the rounding of the difference.
@@ -127,7 +131,11 @@ pub(crate) fn transition<const R: usize>(
         cand.primary.k1c[i] = towards(applied.k1c[i], goal.k1c[i]);
     }
     if let (Some(c), Some(r)) = (cand.rotation.as_mut(), rotation) {
-        c.k_c = if lambda >= 1.0 { goal.k_oc } else { r.k_c + (goal.k_oc - r.k_c) * lambda };
+        c.k_c = if lambda >= 1.0 {
+            goal.k_oc
+        } else {
+            r.k_c + (goal.k_oc - r.k_c) * lambda
+        };
     }
     for i in 0..null.k2c.len() {
         null_cand.k2c[i] = towards(null.k2c[i], goal.k2c[i]);

@@ -28,8 +28,8 @@ mod targets;
 pub(crate) mod trajectory;
 
 pub use actuation::{EffortLimits, JointValues, TorqueLimits};
-pub use controller::{ControlError, Controller};
 pub(crate) use controller::check_state as check_measured_state;
+pub use controller::{ControlError, Controller};
 pub use diagnostics::Diagnostics;
 pub use impedance::StiffnessCommand;
 pub use observer::CollisionDetection;

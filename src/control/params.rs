@@ -25,7 +25,14 @@ impl Gain {
     /// put it in place with [`FieldError::within`]).
     pub fn to_matrix(&self, dim: usize) -> Result<DMatrix<f64>, FieldError> {
         if dim > crate::limits::MAX_DOF.max(6) {
-            return Err(FieldError::new("", format!("a gain of {dim} × {dim}: at most {} × {}", crate::limits::MAX_DOF, crate::limits::MAX_DOF)));
+            return Err(FieldError::new(
+                "",
+                format!(
+                    "a gain of {dim} × {dim}: at most {} × {}",
+                    crate::limits::MAX_DOF,
+                    crate::limits::MAX_DOF
+                ),
+            ));
         }
         self.matrix(dim).map_err(|reason| FieldError::new("", reason))
     }
@@ -396,7 +403,10 @@ fn check_stiffness(field: &str, s: &Stiffness, dim: usize) -> Result<(), FieldEr
         if high > crate::limits::MAX_GAIN {
             return Err(err(
                 format!("{field}.variable"),
-                format!("the total stiffness of axis {i} would reach {high:e}, beyond the limit of {:e}", crate::limits::MAX_GAIN),
+                format!(
+                    "the total stiffness of axis {i} would reach {high:e}, beyond the limit of {:e}",
+                    crate::limits::MAX_GAIN
+                ),
             ));
         }
     }
@@ -460,7 +470,13 @@ impl ControllerParams {
         if !(s.threshold > 0.0 && s.threshold <= 1.0) {
             return Err(err("singularity.threshold", format!("{} is not in (0, 1]", s.threshold)));
         }
-        crate::error::check_range("singularity.max_damping", s.max_damping, 0.0, crate::limits::MAX_SINGULARITY_DAMPING, "")?;
+        crate::error::check_range(
+            "singularity.max_damping",
+            s.max_damping,
+            0.0,
+            crate::limits::MAX_SINGULARITY_DAMPING,
+            "",
+        )?;
         self.limits.validate(n)?;
         self.validate_observer()
     }

@@ -283,7 +283,10 @@ impl Trajectory {
                 if speed > crate::limits::MAX_TARGET_SPEED {
                     return Err(FieldError::new(
                         "period",
-                        format!("the circle's speed {speed:.3e} m/s is above {} m/s", crate::limits::MAX_TARGET_SPEED),
+                        format!(
+                            "the circle's speed {speed:.3e} m/s is above {} m/s",
+                            crate::limits::MAX_TARGET_SPEED
+                        ),
                     ));
                 }
                 check_range("phase", *phase, -MAX_ANGLE, MAX_ANGLE, " rad")?;
@@ -384,7 +387,13 @@ pub(crate) fn check_unit_quaternion(field: &str, q: &nalgebra::Quaternion<f64>) 
     if q.coords.iter().all(|x| x.is_finite()) && (norm - 1.0).abs() <= 1e-6 {
         Ok(())
     } else {
-        Err(FieldError::new(field, format!("the rotation's quaternion has norm {}: it must be a finite unit quaternion", crate::text::num(norm))))
+        Err(FieldError::new(
+            field,
+            format!(
+                "the rotation's quaternion has norm {}: it must be a finite unit quaternion",
+                crate::text::num(norm)
+            ),
+        ))
     }
 }
 
@@ -446,4 +455,3 @@ mod tests {
         assert!(at(1.0).orientation.angle_to(&ori(&w(1.0, [0.4, -0.3, 1.2]))) < 1e-12);
     }
 }
-

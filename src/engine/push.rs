@@ -149,7 +149,13 @@ fn check_body(body: usize, bodies: usize) -> Result<(), FieldError> {
     if body < bodies {
         Ok(())
     } else {
-        Err(FieldError::new("body", format!("{body} is not a link of the arm (it has {bodies}: 0 to {})", bodies.saturating_sub(1))))
+        Err(FieldError::new(
+            "body",
+            format!(
+                "{body} is not a link of the arm (it has {bodies}: 0 to {})",
+                bodies.saturating_sub(1)
+            ),
+        ))
     }
 }
 
@@ -178,7 +184,10 @@ impl HandForce {
         check_point("point", &self.point)?;
         let f = self.force.norm();
         if !(self.force.iter().all(|x| x.is_finite()) && f <= MAX_FORCE) {
-            return Err(FieldError::new("force", format!("|force| = {} N is not a finite number in [0, {MAX_FORCE:e}] N", crate::text::num(f))));
+            return Err(FieldError::new(
+                "force",
+                format!("|force| = {} N is not a finite number in [0, {MAX_FORCE:e}] N", crate::text::num(f)),
+            ));
         }
         Ok(())
     }

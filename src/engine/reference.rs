@@ -225,7 +225,8 @@ impl ReferenceSimulator {
                 }
             }
             self.kq[s].copy_from(&self.stage_qd);
-            self.controller.plant_acceleration(Some(self.tau_ext.as_slice()), &mut self.kqd[s])?;
+            self.controller
+                .plant_acceleration(Some(self.tau_ext.as_slice()), &mut self.kqd[s])?;
         }
         Ok(())
     }

@@ -71,7 +71,13 @@ pub fn nonlinear_effects<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], 
 }
 
 /// Inverse dynamics `τ = M q̈ + C q̇ + g` (RNEA).
-pub fn inverse_dynamics<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64], qdd: &[f64]) -> Result<&'d DVector<f64>, StateError> {
+pub fn inverse_dynamics<'d>(
+    model: &RobotModel,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+) -> Result<&'d DVector<f64>, StateError> {
     check(model, data, &[("q", q), ("qd", qd), ("qdd", qdd)])?;
     let tau = k::inverse_dynamics(model, data, q, qd, qdd);
     finite("torque", tau, tau.as_slice())
@@ -90,7 +96,13 @@ pub enum ForwardDynamicsError {
 }
 
 /// Forward dynamics `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))`.
-pub fn forward_dynamics<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64], tau: &[f64]) -> Result<&'d DVector<f64>, ForwardDynamicsError> {
+pub fn forward_dynamics<'d>(
+    model: &RobotModel,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+    tau: &[f64],
+) -> Result<&'d DVector<f64>, ForwardDynamicsError> {
     check(model, data, &[("q", q), ("qd", qd), ("tau", tau)])?;
     let qdd = k::forward_dynamics(model, data, q, qd, tau)?;
     Ok(finite("acceleration", qdd, qdd.as_slice())?)
@@ -111,7 +123,12 @@ pub fn jacobian<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> Result
 }
 
 /// `J̇(q, q̇)` of the tip Jacobian (also sets the Jacobian and `J̇ q̇`).
-pub fn jacobian_time_derivative<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d Matrix6xX<f64>, StateError> {
+pub fn jacobian_time_derivative<'d>(
+    model: &RobotModel,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+) -> Result<&'d Matrix6xX<f64>, StateError> {
     check(model, data, &[("q", q), ("qd", qd)])?;
     let j = k::jacobian_time_derivative(model, data, q, qd);
     finite("Jacobian derivative", j, j.as_slice())
@@ -122,7 +139,12 @@ pub fn compute_all_terms(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f
     check(model, data, &[("q", q), ("qd", qd)])?;
     k::compute_all_terms(model, data, q, qd);
     let d = &*data;
-    for (what, v) in [("mass matrix", d.mass_matrix.as_slice()), ("Coriolis matrix", d.coriolis_matrix.as_slice()), ("nonlinear effects", d.nonlinear_effects.as_slice()), ("Jacobian", d.jacobian.as_slice())] {
+    for (what, v) in [
+        ("mass matrix", d.mass_matrix.as_slice()),
+        ("Coriolis matrix", d.coriolis_matrix.as_slice()),
+        ("nonlinear effects", d.nonlinear_effects.as_slice()),
+        ("Jacobian", d.jacobian.as_slice()),
+    ] {
         finite(what, &(), v)?;
     }
     Ok(())

@@ -17,9 +17,9 @@
 //! All functions take `q`, `q̇` as slices of length `model.nq()` and panic on a length mismatch
 //! (a programming error; validate user input with [`RobotModel::check_vector`]). None allocates.
 
-use super::{RobotModel, StateError};
 use super::linalg::{NotPositiveDefinite, cholesky_in_place, cholesky_solve};
 use super::spatial::{Force, Motion, SpatialInertia};
+use super::{RobotModel, StateError};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
 
 /// The workspace of the dynamics algorithms for one [`RobotModel`]: every intermediate and
@@ -96,7 +96,6 @@ impl Data {
             mass_matrix_cholesky: DMatrix::zeros(n, n),
         }
     }
-
 
     // Read access to the results; the fields are private so that a workspace always has the
     // sizes of the model it was made for.

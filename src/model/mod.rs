@@ -627,12 +627,18 @@ pub enum StateError {
 /// Checks a joint's numbers; returns the field and the reason.
 fn check_joint(j: &Joint) -> Result<(), (&'static str, String)> {
     if !(j.axis.iter().all(|a| a.is_finite()) && (j.axis.norm() - 1.0).abs() <= 1e-9) {
-        return Err(("axis", format!("the axis has norm {}: it must be a finite unit vector", j.axis.norm())));
+        return Err((
+            "axis",
+            format!("the axis has norm {}: it must be a finite unit vector", j.axis.norm()),
+        ));
     }
     check_placement(&j.origin).map_err(|r| ("origin", r))?;
     let l = &j.limits;
     if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper || l.lower == f64::INFINITY || l.upper == f64::NEG_INFINITY {
-        return Err(("limit", format!("lower {} and upper {} are not a range of positions", l.lower, l.upper)));
+        return Err((
+            "limit",
+            format!("lower {} and upper {} are not a range of positions", l.lower, l.upper),
+        ));
     }
     if l.velocity.is_nan() || l.velocity < 0.0 || l.effort.is_nan() || l.effort < 0.0 {
         return Err(("limit", "velocity and effort limits must be ≥ 0".into()));

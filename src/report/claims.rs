@@ -42,7 +42,11 @@ pub const PRIMARY_SAME_FRACTION: f64 = 0.05;
 
 /// The claims need a variant the run does not have.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("scene '{}' has no variant '{}' (the paper's claims need it)", crate::text::Escaped(scene), crate::text::Escaped(variant))]
+#[error(
+    "scene '{}' has no variant '{}' (the paper's claims need it)",
+    crate::text::Escaped(scene),
+    crate::text::Escaped(variant)
+)]
 pub struct MissingVariant {
     /// The scene's name.
     pub scene: String,

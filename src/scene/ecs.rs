@@ -3,11 +3,11 @@
 //! obstacles and arms are spawned as entities, exactly as an app would spawn them; the first run
 //! builds them in the rapier world and runs the first period.
 
+use super::{Engine, LoadedScene};
 use crate::bevy::*;
 use crate::control::ControllerParams;
 use crate::engine::rapier::{ArmParams, SpawnError};
 use crate::error::FieldError;
-use super::{Engine, LoadedScene};
 use bevy_ecs::prelude::*;
 
 /// The world of a rapier scene with one arm of `params` at each of `bases` (the scene's own base

@@ -3,9 +3,9 @@
 #![allow(dead_code)]
 
 use nalgebra::{UnitQuaternion, Vector3};
+use passive_impedance::ReferenceSimulator;
 use passive_impedance::RobotModel;
 use passive_impedance::prelude::*;
-use passive_impedance::ReferenceSimulator;
 use proptest::prelude::*;
 use std::path::Path;
 use std::sync::Arc;

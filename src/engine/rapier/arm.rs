@@ -73,16 +73,14 @@ impl RapierArm {
     /// axes and origins, each link with exactly the model's mass, centre of mass and inertia
     /// (colliders have density 0), capsules along the links, damping zeroed, sleeping off; then
     /// sets (q0, q̇0).
-    pub fn spawn(
-        world: &mut PhysicsWorld,
-        model: Arc<RobotModel>,
-        options: &ArmParams,
-        q0: &[f64],
-        qd0: &[f64],
-    ) -> Result<Self, ArmError> {
+    pub fn spawn(world: &mut PhysicsWorld, model: Arc<RobotModel>, options: &ArmParams, q0: &[f64], qd0: &[f64]) -> Result<Self, ArmError> {
         options.validate()?;
-        model.check_vector("q0", q0).map_err(|source| ArmError::State { field: "q0", source })?;
-        model.check_vector("qd0", qd0).map_err(|source| ArmError::State { field: "qd0", source })?;
+        model
+            .check_vector("q0", q0)
+            .map_err(|source| ArmError::State { field: "q0", source })?;
+        model
+            .check_vector("qd0", qd0)
+            .map_err(|source| ArmError::State { field: "qd0", source })?;
         let n = model.nq();
         let base = Vector3::from(options.base);
         let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).build());
@@ -201,7 +199,9 @@ impl RapierArm {
 
     /// Sets the joint positions and velocities (forward kinematics and body poses updated).
     pub fn set_state(&self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), ArmError> {
-        self.model.check_vector("q", q).map_err(|source| ArmError::State { field: "q", source })?;
+        self.model
+            .check_vector("q", q)
+            .map_err(|source| ArmError::State { field: "q", source })?;
         self.model
             .check_vector("qd", qd)
             .map_err(|source| ArmError::State { field: "qd", source })?;
@@ -297,7 +297,13 @@ impl RapierArm {
 
     /// Adds a force (world frame, N) at a world point of body `body`; refused for a body past
     /// the last, non-finite numbers or another world.
-    pub fn add_force_at_point(&self, world: &mut PhysicsWorld, body: usize, point: &Vector3<f64>, force: &Vector3<f64>) -> Result<(), ArmError> {
+    pub fn add_force_at_point(
+        &self,
+        world: &mut PhysicsWorld,
+        body: usize,
+        point: &Vector3<f64>,
+        force: &Vector3<f64>,
+    ) -> Result<(), ArmError> {
         self.fits(world, &[])?;
         crate::engine::push::HandForce {
             body,
@@ -312,7 +318,14 @@ impl RapierArm {
 
     /// The generalized force of the contacts of the last step, `Σ J_pᵀ f`, added into `tau`
     /// (see the crate's ledger); refused for another world or other sizes.
-    pub fn add_contact_torque(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> Result<ContactSum, ArmError> {
+    pub fn add_contact_torque(
+        &self,
+        world: &PhysicsWorld,
+        data: &Data,
+        dt: f64,
+        tau: &mut [f64],
+        jp: &mut Matrix3xX<f64>,
+    ) -> Result<ContactSum, ArmError> {
         self.fits(world, &[("data", data.nq()), ("tau", tau.len()), ("jp", jp.ncols())])?;
         Ok(self.add_contact_torque_unchecked(world, data, dt, tau, jp))
     }
@@ -367,7 +380,14 @@ impl RapierArm {
     /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
     /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
     /// `jp` is a 3 × n scratch matrix.
-    pub(crate) fn add_contact_torque_unchecked(&self, world: &PhysicsWorld, data: &Data, dt: f64, tau: &mut [f64], jp: &mut Matrix3xX<f64>) -> ContactSum {
+    pub(crate) fn add_contact_torque_unchecked(
+        &self,
+        world: &PhysicsWorld,
+        data: &Data,
+        dt: f64,
+        tau: &mut [f64],
+        jp: &mut Matrix3xX<f64>,
+    ) -> ContactSum {
         let mut sum = ContactSum::default();
         if dt <= 0.0 {
             return sum;

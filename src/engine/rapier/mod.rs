@@ -280,8 +280,6 @@ impl ArmRig {
     }
 }
 
-
-
 /// Timing of a sampled plant: the control period and the physics substeps in it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Timing {
@@ -312,11 +310,17 @@ impl RapierSim {
         }
         crate::error::check_range("timing.dt", timing.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
         if !(1..=MAX_SUBSTEPS).contains(&timing.substeps) {
-            return Err(FieldError::new("timing.substeps", format!("{} is not in 1..={MAX_SUBSTEPS}", timing.substeps)));
+            return Err(FieldError::new(
+                "timing.substeps",
+                format!("{} is not in 1..={MAX_SUBSTEPS}", timing.substeps),
+            ));
         }
         let (lo, hi) = SOLVER_ITERATIONS_RANGE;
         if !(lo..=hi).contains(&solver_iterations) {
-            return Err(FieldError::new("solver_iterations", format!("{solver_iterations} is not in {lo}..={hi}")));
+            return Err(FieldError::new(
+                "solver_iterations",
+                format!("{solver_iterations} is not in {lo}..={hi}"),
+            ));
         }
         let h = timing.dt / timing.substeps as f64;
         Ok(Self {
@@ -357,7 +361,10 @@ impl RapierSim {
     /// Sets the forces held on arm `arm`'s links from the next period on (a drag), checked like
     /// the plugin's `HandForces`; a refused set changes nothing.
     pub fn set_hand_forces(&mut self, arm: usize, hands: Vec<HandForce>) -> Result<(), FieldError> {
-        let rig = self.arms.get_mut(arm).ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
+        let rig = self
+            .arms
+            .get_mut(arm)
+            .ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
         for (i, h) in hands.iter().enumerate() {
             h.validate(rig.plant.model.nq()).map_err(|e| e.within(&format!("hands[{i}]")))?;
         }
@@ -367,7 +374,10 @@ impl RapierSim {
 
     /// Adds a push on arm `arm`, checked like a scene's; a refused push changes nothing.
     pub fn add_push(&mut self, arm: usize, push: ResolvedPush) -> Result<(), FieldError> {
-        let rig = self.arms.get_mut(arm).ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
+        let rig = self
+            .arms
+            .get_mut(arm)
+            .ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
         if rig.pushes.len() >= crate::limits::MAX_PUSHES {
             return Err(FieldError::new("pushes", format!("at most {} pushes", crate::limits::MAX_PUSHES)));
         }
@@ -390,7 +400,11 @@ impl RapierSim {
         check_gravity(&self.world, &spec.model)?;
         spec.reaction.validate().map_err(|e| e.within("reaction"))?;
         if spec.pushes.len() > crate::limits::MAX_PUSHES {
-            return Err(FieldError::new("pushes", format!("{} pushes; at most {}", spec.pushes.len(), crate::limits::MAX_PUSHES)).into());
+            return Err(FieldError::new(
+                "pushes",
+                format!("{} pushes; at most {}", spec.pushes.len(), crate::limits::MAX_PUSHES),
+            )
+            .into());
         }
         for (i, p) in spec.pushes.iter().enumerate() {
             p.validate(spec.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
