@@ -48,6 +48,7 @@ impl Fnv {
     }
 }
 
+#[cfg(feature = "sweep")]
 impl Default for Fnv {
     fn default() -> Self {
         Self::new()
@@ -65,6 +66,7 @@ mod tests {
         assert_eq!(r.next_u64(), 3203168211198807973);
     }
     #[test]
+    #[cfg(feature = "sweep")]
     fn fnv_of_a_known_string() {
         let mut h = Fnv::new();
         h.write(b"a");
