@@ -39,9 +39,9 @@ pub use model::{
 pub use control::orientation::{error_quaternion, spring as orientation_spring};
 pub use control::{
     CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
-    EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, NullSpaceTask, PoseCommand,
-    PrimaryTask, Profile, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory,
-    Waypoint,
+    EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, LevelRecord, NullSpaceTask,
+    PoseCommand, PrimaryTask, Profile, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel,
+    TorqueLimits, Trajectory, Waypoint,
 };
 
 // The engines: the record of a period, the reference engine, the scenery and the rapier plant.
@@ -124,8 +124,8 @@ pub mod prelude {
         EffortLimits, EmptyTank, FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits,
         JointTrajectory, JointValues, JointWaypoint, LoadedScene, ModelError, NullSpaceTask, Obstacle, ObstacleShape, PoseCommand,
         PoseWaypoint, PrimaryTask, Profile, Push, PushProfile, ReferenceSimulator, RobotModel, Sample, Scene, SceneError,
-        SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TorqueLimits, Trajectory, Waypoint,
-        dynamics, max_rise, run_scene_to_folder, simulate,
+        SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel, TorqueLimits, Trajectory,
+        Waypoint, dynamics, max_rise, run_scene_to_folder, simulate,
     };
     pub use std::sync::Arc;
 }

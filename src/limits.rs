@@ -94,6 +94,9 @@ pub const MAX_TARGET_SPEED: f64 = 1e3;
 pub const MAX_SINGULARITY_DAMPING: f64 = 1.0;
 /// Largest angle given as roll, pitch, yaw or a phase \[rad\].
 pub const MAX_ANGLE: f64 = 1e3;
+/// Most priority levels of the hierarchy (the primary task, the middle `levels`, the joint
+/// posture).
+pub const MAX_LEVELS: usize = 8;
 
 /// One documented bound: what it bounds and its value as text.
 pub struct Bound {
@@ -180,6 +183,10 @@ pub fn table() -> Vec<Bound> {
         b(
             "commanded target speed (streamed, circle)",
             format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)"),
+        ),
+        b(
+            "priority levels (primary, middle levels, joint posture)",
+            format!("2 to {MAX_LEVELS}"),
         ),
     ]
 }

@@ -259,7 +259,14 @@ fn set_state_refused(what: &str, f: impl FnOnce(&mut ControllerState)) {
 }
 
 fn set_stiffness_refused(what: &str, build: fn() -> Controller, command: StiffnessCommand) {
-    refused_unchanged(what, build, |c| r(c.set_stiffness(command)));
+    refused_unchanged(what, build, |c| {
+        let level = if matches!(command, StiffnessCommand::Joint(_)) {
+            c.level_count()
+        } else {
+            1
+        };
+        r(c.set_stiffness(level, command))
+    });
 }
 
 fn set_params_refused(what: &str, f: impl FnOnce(&mut ControllerParams)) {
@@ -1497,7 +1504,8 @@ fn cases() -> Vec<(&'static str, fn())> {
         let mut a = controller();
         let mut ha = Vec::new();
         history(&mut a, 0..10, &mut ha);
-        a.set_stiffness(StiffnessCommand::Joint(vec![10.0; 4])).expect("a lower stiffness");
+        a.set_stiffness(2, StiffnessCommand::Joint(vec![10.0; 4]))
+            .expect("a lower stiffness");
         history(&mut a, 10..20, &mut ha);
         let mut b = controller();
         let mut hb = Vec::new();

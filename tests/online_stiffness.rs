@@ -53,9 +53,9 @@ fn a_raised_stiffness_debits_the_tank_by_the_spring_energy_added() {
     };
     let m = p.primary.coordinates.len();
     commanded
-        .set_stiffness(StiffnessCommand::Translational(vec![k1 + 150.0; m]))
+        .set_stiffness(1, StiffnessCommand::Translational(vec![k1 + 150.0; m]))
         .unwrap();
-    commanded.set_stiffness(StiffnessCommand::Joint(vec![k2 + 4.0; n])).unwrap();
+    commanded.set_stiffness(2, StiffnessCommand::Joint(vec![k2 + 4.0; n])).unwrap();
     let added = 0.5 * 150.0 * e_primary * e_primary + 0.5 * 4.0 * x2err.iter().map(|e| e * e).sum::<f64>();
     assert!(added > 0.05, "the springs are stretched: {added} J");
     let (s_ref, s_cmd) = (tank(&reference), tank(&commanded));
@@ -75,7 +75,7 @@ fn a_raised_stiffness_debits_the_tank_by_the_spring_energy_added() {
     assert_eq!(d_cmd.primary_stiffness, k1 + 150.0);
     // Lowering it again is applied at once and debits nothing.
     let before = tank(&commanded);
-    commanded.set_stiffness(StiffnessCommand::Joint(vec![k2; n])).unwrap();
+    commanded.set_stiffness(2, StiffnessCommand::Joint(vec![k2; n])).unwrap();
     let d = commanded.step(4.0 * dt, &q0, &qd, dt).unwrap();
     assert_eq!(d.null_stiffness, k2);
     assert!(tank(&commanded) <= before + 1e-12);
@@ -105,7 +105,7 @@ fn an_empty_tank_cannot_pay_a_raise_and_the_stiffness_stays() {
         _ => unreachable!(),
     };
     let first = c.step(0.0, &q0, &qd, dt).unwrap().total_energy;
-    c.set_stiffness(StiffnessCommand::Joint(vec![k2 * 10.0; n])).unwrap();
+    c.set_stiffness(2, StiffnessCommand::Joint(vec![k2 * 10.0; n])).unwrap();
     let mut last = first;
     for k in 1..50 {
         let d = c.step(k as f64 * dt, &q0, &qd, dt).unwrap();
@@ -136,7 +136,8 @@ fn refused_commands_change_nothing() {
         StiffnessCommand::Translational(vec![1e300; 2]),
         StiffnessCommand::Rotational(Matrix3::identity()),
     ] {
-        assert!(a.set_stiffness(cmd.clone()).is_err(), "{cmd:?} was accepted");
+        let level = if matches!(cmd, StiffnessCommand::Joint(_)) { 2 } else { 1 };
+        assert!(a.set_stiffness(level, cmd.clone()).is_err(), "{cmd:?} was accepted");
     }
     for k in 0..5 {
         let da = a.step(k as f64 * 1e-3, &q0, &qd, 1e-3).unwrap().torque.clone();

@@ -706,7 +706,7 @@ fn cases() -> Vec<(&'static str, fn())> {
             });
             new_refused("primary target of 1e6", |p| p.primary.target = vec![0.5; BIG]);
             let mut ctl = controller();
-            assert!(ctl.set_stiffness(StiffnessCommand::Joint(vec![1.0; BIG])).is_err());
+            assert!(ctl.set_stiffness(2, StiffnessCommand::Joint(vec![1.0; BIG])).is_err());
             assert!(ctl.set_null_target(&vec![0.0; BIG], &vec![0.0; BIG]).is_err());
         });
     });

@@ -131,7 +131,9 @@ fn call(c: &mut Controller, op: &Op, clock: &mut (f64, f64), p: &Preset) -> Resu
             .map_err(|e| e.to_string()),
         Op::SetStiffness(k) => {
             let mt = c.params().primary.translations().count();
-            c.set_stiffness(k.get(mt, n)).map(|()| String::new()).map_err(|e| e.to_string())
+            let command = k.get(mt, n);
+            let level = if matches!(command, StiffnessCommand::Joint(_)) { c.level_count() } else { 1 };
+            c.set_stiffness(level, command).map(|()| String::new()).map_err(|e| e.to_string())
         }
         Op::SetParams(edits) => {
             let params = edited(c.params(), edits, n);

@@ -289,7 +289,9 @@ fn apply(world: &mut World, edit: &Edit, scene: &LoadedScene, period: usize) {
             if let Some(mut c) = world.get_mut::<ArmController>(e) {
                 let mt = c.0.params().primary.translations().count();
                 let before = format!("{:?}{:?}", c.0.state(), c.0.params());
-                if c.0.set_stiffness(command.get(mt, n)).is_err() {
+                let command = command.get(mt, n);
+                let level = if matches!(command, StiffnessCommand::Joint(_)) { c.0.level_count() } else { 1 };
+                if c.0.set_stiffness(level, command).is_err() {
                     assert_eq!(
                         before,
                         format!("{:?}{:?}", c.0.state(), c.0.params()),

@@ -23,6 +23,7 @@
 
 use super::actuation::Actuation;
 use super::diagnostics::Diagnostics;
+use super::hierarchy::{Hierarchy, LevelGains, LevelLaw, level_law, level_storage, levels_of};
 use super::impedance::{Candidate, StiffnessCommand, StiffnessGoal, transition};
 use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains};
 use super::observer::MomentumObserver;
@@ -174,6 +175,10 @@ pub struct Controller {
     rotation: Option<RotationalGains>,
     targets: Targets,
     general: bool,
+    /// The middle levels (`hierarchy.md`; none: the paper's two levels) and their applied
+    /// constant stiffnesses.
+    levels: Option<Box<Hierarchy>>,
+    level_gains: Vec<LevelGains>,
     /// The actuators' limits (none: the unlimited path) and the period of the rate window that
     /// [`Controller::evaluate`] uses (the reference engine's step).
     actuation: Option<Actuation>,
@@ -208,6 +213,8 @@ struct Scratch {
     observer: Option<Box<MomentumObserver>>,
     /// The null-space gains of a stiffness transition (equal to the applied ones but for K₂c).
     null_cand: NullGains,
+    /// The middle levels' gains of a stiffness transition.
+    level_cand: Vec<LevelGains>,
 }
 
 /// The primary gains in task rows: the translational stiffness, weights, target and damping on
@@ -342,6 +349,11 @@ impl Controller {
         } else {
             Primary::Six(Box::new((TaskRows::new(&sel, n), primary_gains(&params))))
         };
+        let (level_specs, level_gains) = levels_of(&model, &params)?;
+        let ma = m + level_specs.iter().map(|l| l.m()).sum::<usize>();
+        let levels = (!level_specs.is_empty()).then(|| Box::new(Hierarchy::new(level_specs, m, n)));
+        let state_len = levels.as_ref().map_or(0, |h| h.state_len());
+        let r = 2 + params.levels.len();
         let ns = &params.null_space;
         let null = NullGains {
             x2d: DVector::from_column_slice(&ns.target),
@@ -362,40 +374,88 @@ impl Controller {
                 crate::model::dynamics::gravity_torque(&model, &mut Data::new(&model), q0).as_slice(),
             ),
             saturation_energy: 0.0,
+            level_state: DVector::zeros(state_len),
         };
+        if let Some(h) = &levels {
+            h.initial_state(&model, q0, &mut state.level_state);
+        }
         let mut motion = TargetMotion::new(n);
         targets.motion(0.0, &state, &mut motion);
         state.null_target.copy_from(&motion.q_d);
         let scratch = Scratch {
-            shared: Shared::new(&model, m),
-            law: LawScratch::new(n, n - m),
+            shared: Shared::new(&model, ma),
+            law: LawScratch::new(n, n - ma),
             state: state.clone(),
-            memory: Box::new(SampleMemory::new(n)),
-            diag: Box::new(Diagnostics::zeros(n)),
+            memory: Box::new(SampleMemory::new(n).with_levels(ma - m, state_len, r - 2)),
+            diag: Box::new(Diagnostics::with_levels(n, r, state_len)),
             dq: DVector::zeros(n),
             motion,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
             null_cand: null.clone(),
+            level_cand: level_gains.clone(),
         };
         let general = p.has_rotation() || p.frame == TaskFrame::Target || params.has_moving_targets();
-        Ok(Self {
+        let mut controller = Self {
             null,
             primary,
             rotation: rotational_gains(&params),
             targets,
             general,
+            levels,
+            level_gains,
             actuation: Actuation::new(&params.limits, &model),
             window_dt: MAX_CONTROL_DT,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
-            goal: Box::new(StiffnessGoal::of(&params, n)),
+            goal: Box::new(StiffnessGoal::of(&params, n, &scratch.level_cand)),
             evaluated: false,
-            memory: Box::new(SampleMemory::new(n)),
-            diag: Box::new(Diagnostics::zeros(n)),
+            memory: Box::new(SampleMemory::new(n).with_levels(ma - m, state_len, r - 2)),
+            diag: Box::new(Diagnostics::with_levels(n, r, state_len)),
             state,
             scratch,
             params,
             model,
-        })
+        };
+        controller.check_level_rank(q0)?;
+        Ok(controller)
+    }
+
+    /// Refuses a middle level that loses rank against the levels above it wherever the arm is
+    /// (`hierarchy.md`: a frame's X, Y, Z can have rank 2 everywhere): J^A_k M⁻¹J^A_kᵀ checked
+    /// at q0 and on configurations spread over the joint ranges.
+    fn check_level_rank(&mut self, q0: &[f64]) -> Result<(), FieldError> {
+        let Some(h) = self.levels.as_deref_mut() else { return Ok(()) };
+        let n = self.model.nq();
+        let (model, params, s) = (&self.model, &self.params, &mut self.scratch);
+        let zeros = vec![0.0; n];
+        let mut full_rank = vec![false; h.levels.len() + 1];
+        for k in 0..8 {
+            let q: Vec<f64> = (0..n)
+                .map(|i| {
+                    let l = &model.joints()[i].limits;
+                    let (lo, hi) = if l.lower.is_finite() { (l.lower, l.upper) } else { (-3.0, 3.0) };
+                    if k == 0 {
+                        q0[i]
+                    } else {
+                        lo + (hi - lo) * ((0.37 * (k * (i + 1)) as f64 + 0.11).fract())
+                    }
+                })
+                .collect();
+            let ok = with_primary!(&mut self.primary, |rows, _gains| rows
+                .evaluate(&mut s.shared, model, &params.singularity, &q, &zeros, None, Some(&mut *h))
+                .is_ok());
+            if ok {
+                for (f, w) in full_rank.iter_mut().zip(&h.conditioning) {
+                    *f |= *w > 1e-6;
+                }
+            }
+        }
+        match full_rank.iter().skip(1).position(|f| !f) {
+            None => Ok(()),
+            Some(i) => Err(FieldError::new(
+                format!("levels[{i}].coordinates"),
+                "these coordinates are not independent of each other and of the levels above wherever the arm is (the stacked Jacobian loses rank): choose coordinates the frame can move along independently",
+            )),
+        }
     }
 
     /// Streams the primary task's commanded target (world frame; for a task in the world frame
@@ -467,20 +527,46 @@ impl Controller {
     /// the spring energy a raise adds (`½x̃ᵀΔK x̃`, debited from the tank); a lowered stiffness
     /// is applied at once. [`Diagnostics`] reports the applied stiffness against the desired.
     /// A refused command changes nothing.
-    pub fn set_stiffness(&mut self, command: StiffnessCommand) -> Result<(), ControlError> {
+    ///
+    /// `level` counts from 1 (the primary task) to [`Controller::level_count`] (the joint
+    /// posture, the only level a `Joint` command fits); the middle levels are 2 … r − 1.
+    pub fn set_stiffness(&mut self, level: usize, command: StiffnessCommand) -> Result<(), ControlError> {
         let mut p = self.params.clone();
-        let has_rotation = p.primary.has_rotation();
-        match command {
-            StiffnessCommand::Translational(k) => p.primary.stiffness.constant = super::Gain::Diagonal(k),
-            StiffnessCommand::Rotational(k) => match p.primary.rotational_stiffness.as_mut() {
-                Some(s) if has_rotation => s.constant = super::Gain::Matrix((0..3).map(|i| (0..3).map(|j| k[(i, j)]).collect()).collect()),
-                _ => {
-                    return Err(
-                        FieldError::new("primary.rotational_stiffness", "the task has no rotational coordinate (RX, RY, RZ)").into(),
-                    );
-                }
+        let r = self.level_count();
+        let matrix = |k: &Matrix3<f64>| super::Gain::Matrix((0..3).map(|i| (0..3).map(|j| k[(i, j)]).collect()).collect());
+        let no_rotation = |field: String| Err(FieldError::new(field, "the level has no rotational coordinate (RX, RY, RZ)").into());
+        let no_translation = |field: String| Err(FieldError::new(field, "the level has no translational coordinate").into());
+        match (level, command) {
+            (0, _) => return Err(FieldError::new("level", format!("0: levels count from 1 (the primary task) to {r}")).into()),
+            (l, _) if l > r => return Err(FieldError::new("level", format!("{l}: the controller has {r} levels")).into()),
+            (l, StiffnessCommand::Joint(k)) if l == r => p.null_space.stiffness.constant = super::Gain::Diagonal(k),
+            (l, _) if l == r => {
+                return Err(FieldError::new(
+                    "level",
+                    format!("{l} is the joint posture: command it with StiffnessCommand::Joint"),
+                )
+                .into());
+            }
+            (_, StiffnessCommand::Joint(_)) => {
+                return Err(FieldError::new(
+                    "level",
+                    format!("{level} is a Cartesian level: Joint commands the joint posture, level {r}"),
+                )
+                .into());
+            }
+            (1, StiffnessCommand::Translational(k)) => p.primary.stiffness.constant = super::Gain::Diagonal(k),
+            (1, StiffnessCommand::Rotational(k)) => match p.primary.rotational_stiffness.as_mut() {
+                Some(s) if p.primary.coordinates.iter().any(|c| c.is_rotation()) => s.constant = matrix(&k),
+                _ => return no_rotation("primary.rotational_stiffness".into()),
             },
-            StiffnessCommand::Joint(k) => p.null_space.stiffness.constant = super::Gain::Diagonal(k),
+            (l, StiffnessCommand::Translational(k)) => match p.levels[l - 2].stiffness.as_mut() {
+                Some(s) => s.constant = super::Gain::Diagonal(k),
+                None => return no_translation(format!("levels[{}].stiffness", l - 2)),
+            },
+            (l, StiffnessCommand::Rotational(k)) => match p.levels[l - 2].rotational_stiffness.as_mut() {
+                Some(s) => s.constant = matrix(&k),
+                None => return no_rotation(format!("levels[{}].rotational_stiffness", l - 2)),
+            },
         }
         p.validate(self.model.nq())?;
         self.params = p;
@@ -512,7 +598,7 @@ impl Controller {
         };
         let mut fresh = Controller::new(self.model.clone(), params, q.as_slice())?;
         if fresh.params.tank.enabled {
-            check_controller_state(&self.model, &fresh.params.tank, &self.state, true)?;
+            check_controller_state(&self.model, &fresh.params.tank, &self.state, true, fresh.levels.as_deref())?;
         }
         fresh.state.clone_from(&self.state);
         fresh.memory.clone_from(&self.memory);
@@ -530,6 +616,9 @@ impl Controller {
         fresh.scratch.shared.clone_from(&self.scratch.shared);
         // The applied constant stiffness stays; the new one is the goal.
         fresh.null.k2c.copy_from(&self.null.k2c);
+        if fresh.level_gains.len() == self.level_gains.len() {
+            fresh.level_gains.clone_from(&self.level_gains);
+        }
         if let (Some(new), Some(old)) = (fresh.rotation.as_mut(), self.rotation.as_ref()) {
             new.k_c = old.k_c;
         }
@@ -546,29 +635,39 @@ impl Controller {
     /// Takes the goal from the parameters' constant stiffnesses; a transition starts if they
     /// differ from the applied ones.
     fn load_goal(&mut self) {
-        let goal = StiffnessGoal::of(&self.params, self.model.nq());
+        let targets = match &self.levels {
+            Some(_) => levels_of(&self.model, &self.params).map(|(_, g)| g).unwrap_or_default(),
+            None => Vec::new(),
+        };
+        let goal = StiffnessGoal::of(&self.params, self.model.nq(), &targets);
         *self.goal = goal;
         let differs = with_primary!(&mut self.primary, |_rows, gains| self.goal.differs(
             gains,
             self.rotation.as_ref(),
-            &self.null
+            &self.null,
+            &self.level_gains
         ));
         self.goal.pending = differs;
         self.scratch.null_cand.clone_from(&self.null);
+        self.scratch.level_cand.clone_from(&self.level_gains);
     }
 
     /// Commits the gains a transition step applied.
     fn commit_stiffness(&mut self, k1c: [f64; 6], rotation: Option<RotationalGains>) {
         self.rotation = rotation;
         self.null.k2c.copy_from(&self.scratch.null_cand.k2c);
+        for (a, c) in self.level_gains.iter_mut().zip(&self.scratch.level_cand) {
+            a.k_c.copy_from(&c.k_c);
+            a.k_oc = c.k_oc;
+        }
         let differs = match &mut self.primary {
             Primary::Three(b) => {
                 b.1.k1c.copy_from_slice(&k1c[..3]);
-                self.goal.differs(&b.1, self.rotation.as_ref(), &self.null)
+                self.goal.differs(&b.1, self.rotation.as_ref(), &self.null, &self.level_gains)
             }
             Primary::Six(b) => {
                 b.1.k1c.copy_from_slice(&k1c);
-                self.goal.differs(&b.1, self.rotation.as_ref(), &self.null)
+                self.goal.differs(&b.1, self.rotation.as_ref(), &self.null, &self.level_gains)
             }
         };
         self.goal.pending = differs;
@@ -577,6 +676,34 @@ impl Controller {
     /// The commanded primary target at time `t` (stream, trajectory or fixed).
     pub fn primary_command(&self, t: f64) -> PoseCommand {
         self.targets.primary_command(t)
+    }
+
+    /// The rows of the extended Jacobian J_e that belong to `level` (1 … r) at the last
+    /// evaluation (`hierarchy.md`): J̄_k = J_k P_kᵀ for k < r (J̄₁ = J₁), and N_r for the joint
+    /// posture. `None` before an evaluation or for a level the controller does not have. (A
+    /// diagnostic: it allocates the returned matrix.)
+    pub fn level_jacobian(&self, level: usize) -> Option<nalgebra::DMatrix<f64>> {
+        let r = self.level_count();
+        if !self.evaluated || level == 0 || level > r {
+            return None;
+        }
+        if level == r {
+            return Some(self.scratch.shared.nmat.clone());
+        }
+        if let Some(h) = &self.levels {
+            return Some(h.projected_jacobian(level - 1).clone());
+        }
+        let m = self.params.primary.coordinates.len();
+        let n = self.model.nq();
+        Some(match &self.primary {
+            Primary::Three(b) => nalgebra::DMatrix::from_fn(m, n, |i, j| b.0.j1[(i, j)]),
+            Primary::Six(b) => nalgebra::DMatrix::from_fn(m, n, |i, j| b.0.j1[(i, j)]),
+        })
+    }
+
+    /// The number r of priority levels: the primary task, the middle levels, the joint posture.
+    pub fn level_count(&self) -> usize {
+        2 + self.params.levels.len()
     }
 
     /// The robot model the controller was made for.
@@ -599,7 +726,7 @@ impl Controller {
     /// Replaces the controller state (for example to restore a saved one). Refused unless x̂₂
     /// has the model's length and finite entries, and every tank is in `[S_min, S_max]`.
     pub fn set_state(&mut self, state: &ControllerState) -> Result<(), ControlError> {
-        check_controller_state(&self.model, &self.params.tank, state, true)?;
+        check_controller_state(&self.model, &self.params.tank, state, true, self.levels.as_deref())?;
         self.state.copy_from(state);
         Ok(())
     }
@@ -627,6 +754,13 @@ impl Controller {
     pub(crate) fn passive_by_design(&self) -> bool {
         let tank = &self.params.tank;
         tank.enabled && tank.route_stiffness && self.actuation.as_ref().is_none_or(|a| a.settle)
+    }
+
+    /// Normalises the middle levels' internal orientations after an integration step.
+    pub(crate) fn normalise_level_orientations(&mut self) {
+        if let Some(h) = &self.levels {
+            super::hierarchy::normalise_orientations(&h.levels, &mut self.state);
+        }
     }
 
     /// The state, for the reference engine, which integrates it with the plant.
@@ -670,30 +804,58 @@ impl Controller {
             general: self.general,
         };
         let mut committed = ([0.0; 6], self.rotation.clone());
+        let (mut levels, level_gains) = (self.levels.as_deref_mut(), &self.level_gains);
         with_primary!(&mut self.primary, |rows, gains| {
             s.state.copy_from(state);
             task.prepare(t, &s.state, &mut s.motion);
-            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
-            let (debit, unpaid) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q);
+            rows.evaluate(
+                &mut s.shared,
+                model,
+                &params.singularity,
+                q,
+                qd,
+                task.frame(params, &s.motion),
+                levels.as_deref_mut(),
+            )?;
+            let levels = levels.as_deref();
+            let lv = (levels, level_gains.as_slice());
+            let (debit, unpaid) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q, lv);
             s.state.unpaid_energy += unpaid;
             let mut cand = Candidate {
                 primary: gains.clone(),
                 rotation: task.rotation.cloned(),
             };
             if goal.pending {
-                let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
-                transition(goal, &law, task.rotation, &mut s.state, params, &mut cand, &mut s.null_cand);
+                let law = task.law(rows, gains, null, &s.shared, params, &s.motion, level_law(lv.0, lv.1, params));
+                transition(
+                    goal,
+                    &law,
+                    task.rotation,
+                    &mut s.state,
+                    params,
+                    &mut cand,
+                    &mut s.null_cand,
+                    &mut s.level_cand,
+                );
             }
-            let (gains, null) = if goal.pending {
-                (&cand.primary, &s.null_cand)
+            let (gains, null, level_gains) = if goal.pending {
+                (&cand.primary, &s.null_cand, s.level_cand.as_slice())
             } else {
-                (gains, null)
+                (gains, null, level_gains.as_slice())
             };
             let task = TaskRefs {
                 rotation: cand.rotation.as_ref(),
                 ..task
             };
-            let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
+            let law = task.law(
+                rows,
+                gains,
+                null,
+                &s.shared,
+                params,
+                &s.motion,
+                level_law(levels, level_gains, params),
+            );
             law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
             apply_limits(actuation, &mut s.diag, &state.applied_torque, dt, qd);
             if let (Some(obs), Some(own)) = (s.observer.as_mut(), self.observer.as_ref()) {
@@ -710,7 +872,10 @@ impl Controller {
             }
             let storage = controller_storage(&law, null, &s.state, params, t);
             remember_sample(&mut s.memory, &s.shared, &s.diag, storage, &s.state, q, dt);
-            advance(&mut s.state, &s.diag, params, dt, task.general);
+            if let Some(h) = levels {
+                s.memory.levels.remember(h, &s.diag, &s.state);
+            }
+            advance(&mut s.state, &s.diag, params, dt, task.general, levels);
             s.state.applied_torque.copy_from(&s.diag.torque);
             if let Some(quantity) = s.diag.first_non_finite().or(s.state.first_non_finite()) {
                 return Err(ControlError::NonFinite { quantity });
@@ -721,6 +886,9 @@ impl Controller {
             }
             committed.1 = cand.rotation;
         });
+        if let Some(h) = self.levels.as_deref_mut() {
+            h.commit();
+        }
         if self.goal.pending {
             self.commit_stiffness(committed.0, committed.1);
         }
@@ -770,7 +938,7 @@ impl Controller {
     ) -> Result<&Diagnostics, ControlError> {
         check_time(t)?;
         check_state(&self.model, q, qd)?;
-        check_controller_state(&self.model, &self.params.tank, state, false)?;
+        check_controller_state(&self.model, &self.params.tank, state, false, self.levels.as_deref())?;
         check_scales(&scales)?;
         self.evaluated = false;
         let s = &mut self.scratch;
@@ -781,10 +949,27 @@ impl Controller {
             general: self.general,
         };
         let (actuation, window_dt) = (self.actuation.as_ref(), self.window_dt);
+        let (mut levels, level_gains) = (self.levels.as_deref_mut(), &self.level_gains);
         with_primary!(&mut self.primary, |rows, gains| {
             task.prepare(t, state, &mut s.motion);
-            rows.evaluate(&mut s.shared, model, &params.singularity, q, qd, task.frame(params, &s.motion))?;
-            let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
+            rows.evaluate(
+                &mut s.shared,
+                model,
+                &params.singularity,
+                q,
+                qd,
+                task.frame(params, &s.motion),
+                levels.as_deref_mut(),
+            )?;
+            let law = task.law(
+                rows,
+                gains,
+                null,
+                &s.shared,
+                params,
+                &s.motion,
+                level_law(levels.as_deref(), level_gains, params),
+            );
             law.evaluate(&mut s.law, t, q, qd, state, scales, &mut s.diag);
             apply_limits(actuation, &mut s.diag, &state.applied_torque, window_dt, qd);
             settle_saturation_flow(actuation, params, scales, &mut s.diag);
@@ -801,6 +986,9 @@ impl Controller {
                 rows.split = rows.candidate;
             }
         });
+        if let (true, Some(h)) = (commit_split, self.levels.as_deref_mut()) {
+            h.commit();
+        }
         std::mem::swap(&mut self.diag, &mut self.scratch.diag);
         self.evaluated = true;
         Ok(&self.diag)
@@ -909,7 +1097,14 @@ pub(crate) fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(
 
 /// A controller state given by a caller: x̂₂ of the model's length, everything finite, and with
 /// `in_range` every tank in `[S_min, S_max]`.
-fn check_controller_state(model: &RobotModel, tank: &TankParams, st: &ControllerState, in_range: bool) -> Result<(), ControlError> {
+fn check_controller_state(
+    model: &RobotModel,
+    tank: &TankParams,
+    st: &ControllerState,
+    in_range: bool,
+    levels: Option<&Hierarchy>,
+) -> Result<(), ControlError> {
+    check_level_state(levels, st, in_range)?;
     for (what, len) in [
         ("x̂₂", st.null_state.len()),
         ("the internal null-space target", st.null_target.len()),
@@ -933,6 +1128,41 @@ fn check_controller_state(model: &RobotModel, tank: &TankParams, st: &Controller
                 return Err(ControlError::State {
                     reason: format!("tank energy {e} J is outside [{}, {}] J", tank.s_min, tank.s_max),
                 });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The middle levels' internal states of a state given by a caller: the layout's length,
+/// positions within ±[`crate::limits::MAX_POSITION`] (twice that for a trial state), and
+/// orientations unit quaternions (a trial state's only non-zero).
+fn check_level_state(levels: Option<&Hierarchy>, st: &ControllerState, strict: bool) -> Result<(), ControlError> {
+    let expected = levels.map_or(0, |h| h.state_len());
+    let bad = |reason: String| Err(ControlError::State { reason });
+    if st.level_state.len() != expected {
+        return bad(format!(
+            "the middle levels' internal states have {} entries, the controller's levels need {expected}",
+            st.level_state.len()
+        ));
+    }
+    let reach = if strict {
+        crate::limits::MAX_POSITION
+    } else {
+        2.0 * crate::limits::MAX_POSITION
+    };
+    for (i, l) in levels.map_or(&[][..], |h| &h.levels).iter().enumerate() {
+        let x = st.level_state.rows(l.offset, l.mt);
+        if x.iter().any(|v| !(v.abs() <= reach)) {
+            return bad(format!("the internal state of levels[{i}] is beyond ±{reach} m"));
+        }
+        if l.rot {
+            let c = st.level_state.fixed_rows::<4>(l.offset + l.mt);
+            let norm = c.norm();
+            if !(norm.is_finite() && if strict { (norm - 1.0).abs() <= 1e-6 } else { norm > 1e-6 }) {
+                return bad(format!(
+                    "the internal orientation of levels[{i}] is not a unit quaternion (norm {norm:e})"
+                ));
             }
         }
     }
@@ -1053,6 +1283,7 @@ impl<'a> TaskRefs<'a> {
         sh: &'l Shared,
         params: &'l ControllerParams,
         motion: &'l TargetMotion,
+        levels: Option<LevelLaw<'l>>,
     ) -> LawInput<'l, R>
     where
         'a: 'l,
@@ -1070,6 +1301,7 @@ impl<'a> TaskRefs<'a> {
                 rotation: self.rotation,
                 tip: (tip.translation.vector, tip.rotation),
             }),
+            levels,
         }
     }
 }
@@ -1095,6 +1327,11 @@ fn controller_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &
             }
         }
     }
+    if let Some(ll) = &law.levels {
+        for (l, g) in ll.h.levels.iter().zip(ll.gains) {
+            v += level_storage(l, g, st);
+        }
+    }
     v + st.tank.total(&params.tank)
 }
 
@@ -1112,6 +1349,7 @@ fn settle_previous_sample<const R: usize>(
     task: &TaskRefs,
     t: f64,
     q: &[f64],
+    levels: (Option<&Hierarchy>, &[LevelGains]),
 ) -> (f64, f64) {
     if !memory.valid {
         return (0.0, 0.0);
@@ -1120,6 +1358,9 @@ fn settle_previous_sample<const R: usize>(
         s.dq[i] = q[i] - memory.q[i];
     }
     memory.rebase_null_state(&mut s.state, &s.dq, params.null_space.drift_gain);
+    if let Some(h) = levels.0 {
+        memory.levels.rebase(&h.levels, &mut s.state, &s.dq, memory.dt);
+    }
     let tank = &params.tank;
     let mut unpaid = 0.0;
     if let Some(a) = actuation {
@@ -1132,7 +1373,15 @@ fn settle_previous_sample<const R: usize>(
     if !tank.enabled || !tank.debit_sampling {
         return (0.0, unpaid);
     }
-    let law = task.law(rows, gains, null, &s.shared, params, &s.motion);
+    let law = task.law(
+        rows,
+        gains,
+        null,
+        &s.shared,
+        params,
+        &s.motion,
+        level_law(levels.0, levels.1, params),
+    );
     let storage = controller_storage(&law, null, &s.state, params, t);
     let (debit, owed) = memory.debit_delivered_energy(&mut s.state, params, storage, &s.dq);
     (debit, owed + unpaid)
@@ -1192,8 +1441,12 @@ fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage
 /// re-based on the measured displacement at the next sample; the internal orientation turns
 /// exactly, `R̂ ← exp(h ν_ω) R̂`). The step scales make the tank land in `[S_min, S_max]` up to
 /// rounding; the clamp only removes the rounding.
-fn advance(st: &mut ControllerState, d: &Diagnostics, params: &ControllerParams, dt: f64, general: bool) {
+fn advance(st: &mut ControllerState, d: &Diagnostics, params: &ControllerParams, dt: f64, general: bool, levels: Option<&Hierarchy>) {
     st.null_state.axpy(dt, &d.null_state_rate, 1.0);
+    if let Some(h) = levels {
+        st.level_state.axpy(dt, &d.level_state_rate, 1.0);
+        super::hierarchy::normalise_orientations(&h.levels, st);
+    }
     if general {
         st.primary_target += d.target_rate * dt;
         let r = UnitQuaternion::from_scaled_axis(d.target_angular_rate * dt) * UnitQuaternion::from_quaternion(st.primary_orientation);

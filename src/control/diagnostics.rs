@@ -102,10 +102,86 @@ pub struct Diagnostics {
     pub external_torque_estimate: DVector<f64>,
     /// The collision flag ‖r‖ > threshold.
     pub collision: bool,
+    /// Rates of the middle levels' internal states x̂_i (`hierarchy.md`; per level its
+    /// positions, then its orientation as a quaternion w, i, j, k; empty with two levels).
+    pub level_state_rate: DVector<f64>,
+    /// Spring storage of the middle levels, Σ ½x̃_iᵀK_ic x̃_i + 2εᵀK_oc ε \[J\] (part of
+    /// `total_energy`).
+    pub level_spring_energy: f64,
+    /// The record of each priority level k = 1 … r, highest first (empty with the paper's two
+    /// levels, whose record is the fields above).
+    pub levels: Vec<LevelRecord>,
+}
+
+/// What one priority level did at an evaluation (`hierarchy.md`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LevelRecord {
+    /// The level's projected torque τ_k = P_k J_kᵀ F_k [N m].
+    pub torque: DVector<f64>,
+    /// The level's error: the frame's distance to the target position \[m\] (a rotations-only
+    /// level: the angle to the target orientation \[rad\]; the joint posture: ‖q − q_d‖).
+    pub error: f64,
+    /// Applied and desired stiffness, first diagonal entry (K_c + σ K_d and K_c + K_d).
+    pub stiffness: f64,
+    /// The stiffness the level would have with its valve open.
+    pub stiffness_desired: f64,
+    /// Conditioning w ∈ [0, 1] of J^A_k M⁻¹ J^A_kᵀ, the levels above this one (1 is best;
+    /// level 1: of its own J₁M⁻¹J₁ᵀ).
+    pub conditioning: f64,
+    /// Tank flows of the variable stiffness and the projection, and the damper's dissipation
+    /// \[W\].
+    pub stiffness_power: f64,
+    /// Tank flow of the projection \[W\].
+    pub projection_power: f64,
+    /// The damper's dissipation v_kᵀD_k v_k \[W\].
+    pub dissipation: f64,
+    /// Valves σ_k (variable stiffness) and α_k (projection).
+    pub valves: [f64; 2],
+    /// Refill factor β_k.
+    pub refill: f64,
+}
+
+impl LevelRecord {
+    fn zeros(n: usize) -> Self {
+        Self {
+            torque: DVector::zeros(n),
+            error: 0.0,
+            stiffness: 0.0,
+            stiffness_desired: 0.0,
+            conditioning: 1.0,
+            stiffness_power: 0.0,
+            projection_power: 0.0,
+            dissipation: 0.0,
+            valves: [1.0; 2],
+            refill: 0.0,
+        }
+    }
+
+    fn copy_from(&mut self, other: &LevelRecord) {
+        self.torque.copy_from(&other.torque);
+        let torque = std::mem::replace(&mut self.torque, DVector::zeros(0));
+        *self = LevelRecord { torque, ..*other };
+    }
+
+    fn all_finite(&self) -> bool {
+        let xs = [
+            self.error,
+            self.stiffness,
+            self.stiffness_desired,
+            self.conditioning,
+            self.stiffness_power,
+            self.projection_power,
+            self.dissipation,
+            self.valves[0],
+            self.valves[1],
+            self.refill,
+        ];
+        finite(&xs) & finite(self.torque.as_slice())
+    }
 }
 
 /// The record's scalars and vectors by name.
-type Quantities<'a> = ([(&'static str, f64); 29], [(&'static str, &'a [f64]); 8]);
+type Quantities<'a> = ([(&'static str, f64); 30], [(&'static str, &'a [f64]); 9]);
 
 impl Diagnostics {
     /// An empty record for a robot with `n` joints.
@@ -157,7 +233,21 @@ impl Diagnostics {
             saturation_energy: 0.0,
             external_torque_estimate: DVector::zeros(n),
             collision: false,
+            level_state_rate: DVector::zeros(0),
+            level_spring_energy: 0.0,
+            levels: Vec::new(),
         }
+    }
+
+    /// An empty record for `r` priority levels (r > 2: with middle levels whose internal states
+    /// have `state_len` entries).
+    pub(crate) fn with_levels(n: usize, r: usize, state_len: usize) -> Self {
+        let mut d = Self::zeros(n);
+        if r > 2 {
+            d.level_state_rate = DVector::zeros(state_len);
+            d.levels = (0..r).map(|_| LevelRecord::zeros(n)).collect();
+        }
+        d
     }
 
     /// Copies another record without allocating.
@@ -167,6 +257,17 @@ impl Diagnostics {
         let mut target_rate = std::mem::replace(&mut self.null_target_rate, DVector::zeros(0));
         let mut law_torque = std::mem::replace(&mut self.law_torque, DVector::zeros(0));
         let mut estimate = std::mem::replace(&mut self.external_torque_estimate, DVector::zeros(0));
+        let mut level_rate = std::mem::replace(&mut self.level_state_rate, DVector::zeros(0));
+        let mut levels = std::mem::take(&mut self.levels);
+        // A record made for another number of levels takes the layout once (it allocates then).
+        if level_rate.len() != other.level_state_rate.len() || levels.len() != other.levels.len() {
+            level_rate = other.level_state_rate.clone();
+            levels = other.levels.clone();
+        }
+        level_rate.copy_from(&other.level_state_rate);
+        for (a, b) in levels.iter_mut().zip(&other.levels) {
+            a.copy_from(b);
+        }
         torque.copy_from(&other.torque);
         rate.copy_from(&other.null_state_rate);
         target_rate.copy_from(&other.null_target_rate);
@@ -178,6 +279,8 @@ impl Diagnostics {
             null_target_rate: target_rate,
             law_torque,
             external_torque_estimate: estimate,
+            level_state_rate: level_rate,
+            levels,
             ..*other
         };
     }
@@ -216,6 +319,7 @@ impl Diagnostics {
                 ("target_power", self.target_power[1]),
                 ("saturation_power", self.saturation_power),
                 ("saturation_energy", self.saturation_energy),
+                ("level_spring_energy", self.level_spring_energy),
             ],
             [
                 ("torque", self.torque.as_slice()),
@@ -226,6 +330,7 @@ impl Diagnostics {
                 ("target_quaternion_rate", self.target_quaternion_rate.coords.as_slice()),
                 ("law_torque", self.law_torque.as_slice()),
                 ("external_torque_estimate", self.external_torque_estimate.as_slice()),
+                ("level_state_rate", self.level_state_rate.as_slice()),
             ],
         )
     }
@@ -234,14 +339,17 @@ impl Diagnostics {
     pub fn all_finite(&self) -> bool {
         let (scalars, vectors) = self.quantities();
         let values = scalars.map(|(_, x)| x);
-        vectors.iter().fold(finite(&values), |ok, (_, v)| ok & finite(v))
+        let levels = self.levels.iter().fold(true, |ok, l| ok & l.all_finite());
+        vectors.iter().fold(finite(&values) & levels, |ok, (_, v)| ok & finite(v))
     }
 
     /// The first quantity of the record (its field's name) that is not a finite number, if any.
     pub fn first_non_finite(&self) -> Option<&'static str> {
         let (scalars, vectors) = self.quantities();
         let scalar = scalars.iter().find(|(_, x)| !x.is_finite()).map(|(name, _)| *name);
-        scalar.or_else(|| vectors.iter().find(|(_, v)| !finite(v)).map(|(name, _)| *name))
+        scalar
+            .or_else(|| vectors.iter().find(|(_, v)| !finite(v)).map(|(name, _)| *name))
+            .or_else(|| self.levels.iter().any(|l| !l.all_finite()).then_some("levels"))
     }
 }
 

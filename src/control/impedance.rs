@@ -10,6 +10,7 @@
 //! stiffness (`ΔV ≤ 0`) releases spring energy; it is applied at once and dissipated, adding
 //! nothing.
 
+use super::hierarchy::{LevelGains, storage_change};
 use super::law::{LawInput, NullGains, PrimaryGains, RotationalGains};
 use super::orientation;
 use super::params::ControllerParams;
@@ -19,13 +20,15 @@ use nalgebra::{DVector, Matrix3};
 /// A stiffness an application commands while the controller runs: the new constant part of
 /// one level's stiffness (the variable part of its profile stays). It takes effect from the
 /// next [`crate::Controller::step`], paid by the tank (see [`crate::Controller::set_stiffness`]).
+/// `Translational` and `Rotational` command a Cartesian level (the primary task, level 1, or a
+/// middle level), `Joint` the joint posture (the last level, r).
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum StiffnessCommand {
-    /// The primary task's translational stiffness, one entry per translational coordinate
+    /// A Cartesian level's translational stiffness, one entry per translational coordinate
     /// [N/m].
     Translational(Vec<f64>),
-    /// The primary task's rotational stiffness `K_o` (3 × 3, symmetric positive semi-definite,
+    /// A Cartesian level's rotational stiffness `K_o` (3 × 3, symmetric positive semi-definite,
     /// target frame) [N m/rad].
     Rotational(Matrix3<f64>),
     /// The null-space joint stiffness, one entry per joint [N m/rad or N/m].
@@ -39,13 +42,15 @@ pub(crate) struct StiffnessGoal {
     pub k1c: [f64; 6],
     pub k_oc: Matrix3<f64>,
     pub k2c: DVector<f64>,
+    /// The middle levels' constant stiffnesses.
+    pub levels: Vec<LevelGains>,
     /// True while the applied stiffness differs from the commanded one.
     pub pending: bool,
 }
 
 impl StiffnessGoal {
     /// The constant stiffnesses of validated parameters.
-    pub fn of(params: &ControllerParams, n: usize) -> Self {
+    pub fn of(params: &ControllerParams, n: usize, levels: &[LevelGains]) -> Self {
         let p = &params.primary;
         let mt = p.translations().count();
         let kc = p.stiffness.constant.diagonal(mt).unwrap_or_else(|_| vec![0.0; mt]);
@@ -67,13 +72,23 @@ impl StiffnessGoal {
             k1c,
             k_oc,
             k2c: DVector::from_vec(k2c),
+            levels: levels.to_vec(),
             pending: false,
         }
     }
 
     /// Whether the applied gains differ from these.
-    pub fn differs<const R: usize>(&self, primary: &PrimaryGains<R>, rotation: Option<&RotationalGains>, null: &NullGains) -> bool {
-        (0..R).any(|i| primary.k1c[i] != self.k1c[i]) || rotation.is_some_and(|r| r.k_c != self.k_oc) || null.k2c != self.k2c
+    pub fn differs<const R: usize>(
+        &self,
+        primary: &PrimaryGains<R>,
+        rotation: Option<&RotationalGains>,
+        null: &NullGains,
+        levels: &[LevelGains],
+    ) -> bool {
+        (0..R).any(|i| primary.k1c[i] != self.k1c[i])
+            || rotation.is_some_and(|r| r.k_c != self.k_oc)
+            || null.k2c != self.k2c
+            || levels != self.levels.as_slice()
     }
 }
 
@@ -95,6 +110,7 @@ pub(crate) fn transition<const R: usize>(
     params: &ControllerParams,
     cand: &mut Candidate<R>,
     null_cand: &mut NullGains,
+    level_cand: &mut [LevelGains],
 ) -> f64 {
     let (applied, null) = (law.primary, law.null);
     let x1err = law.primary_error();
@@ -110,6 +126,12 @@ pub(crate) fn transition<const R: usize>(
         let target = if law.general.is_some() { st.null_target[i] } else { null.x2d[i] };
         let e = st.null_state[i] - target;
         dv += 0.5 * (goal.k2c[i] - null.k2c[i]) * e * e;
+    }
+    let applied_levels = law.levels.as_ref().map_or(&[][..], |l| l.gains);
+    if let Some(ll) = &law.levels {
+        for ((l, a), g) in ll.h.levels.iter().zip(applied_levels).zip(&goal.levels) {
+            dv += storage_change(l, a, g, st);
+        }
     }
     let tank = &params.tank;
     let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
@@ -139,6 +161,16 @@ pub(crate) fn transition<const R: usize>(
     }
     for i in 0..null.k2c.len() {
         null_cand.k2c[i] = towards(null.k2c[i], goal.k2c[i]);
+    }
+    for ((c, a), g) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels) {
+        for i in 0..c.k_c.len() {
+            c.k_c[i] = towards(a.k_c[i], g.k_c[i]);
+        }
+        c.k_oc = if lambda >= 1.0 {
+            g.k_oc
+        } else {
+            a.k_oc + (g.k_oc - a.k_oc) * lambda
+        };
     }
     paid
 }

@@ -140,6 +140,8 @@ pub(crate) struct LawInput<'a, const R: usize> {
     pub params: &'a ControllerParams,
     /// `None`: a fixed position target in the world frame (the paper's task).
     pub general: Option<General<'a>>,
+    /// The middle levels (`None`: the paper's two levels).
+    pub levels: Option<super::hierarchy::LevelLaw<'a>>,
 }
 
 impl<const R: usize> LawInput<'_, R> {
@@ -161,6 +163,40 @@ impl<const R: usize> LawInput<'_, R> {
         let v = self.valves_and_flows(&p, st, scales, d);
         self.torque(ls, &p, &v, d);
         self.record(ls, &p, &v, t, q, qd, st, d);
+        if let Some(levels) = &self.levels {
+            levels.evaluate(t, st, scales, d);
+            self.record_ends(ls, &p, &v, d);
+        }
+    }
+
+    /// With middle levels: the records of level 1 (J₁ᵀF₁ as `torque` recomputes it) and of the
+    /// joint posture (NᵀZF₂), and their conditionings.
+    fn record_ends(&self, ls: &LawScratch, p: &UnitPowers<R>, v: &Valves, d: &mut Diagnostics) {
+        let (rows, g, sh) = (self.rows, self.primary, self.sh);
+        let last = d.levels.len() - 1;
+        let mut f1 = -(g.k1c + p.k1d * v.sigma).component_mul(&p.x1err) - g.d1 * rows.xd1;
+        if let Some(r) = &p.rotation {
+            f1 += r.constant + r.variable * v.sigma;
+        }
+        d.levels[0].torque.gemv_tr(1.0, &rows.j1, &f1, 0.0);
+        let (first, rest) = d.levels.split_at_mut(1);
+        let (e, prim) = (&mut rest[last - 1], &mut first[0]);
+        prim.error = d.primary_error;
+        prim.stiffness = d.primary_stiffness;
+        prim.stiffness_desired = d.primary_stiffness_desired;
+        prim.stiffness_power = d.stiffness_power[0];
+        prim.dissipation = d.dissipation[0];
+        prim.valves = [v.sigma, 1.0];
+        prim.refill = v.beta[0];
+        e.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 0.0);
+        e.error = d.null_error;
+        e.stiffness = d.null_stiffness;
+        e.stiffness_desired = d.null_stiffness_desired;
+        e.stiffness_power = d.stiffness_power[1];
+        e.projection_power = d.projection_power;
+        e.dissipation = d.dissipation[1];
+        e.valves = [v.gamma, v.alpha];
+        e.refill = v.beta[1];
     }
 
     /// x̃₁ per task row: against the fixed target, or against the internal one p̂ in the task
@@ -313,14 +349,7 @@ impl<const R: usize> LawInput<'_, R> {
             tank.valve(energy[t1]) * drain(p.target[0], t1),
             tank.valve(energy[t2]) * drain(p.target[1], t2),
         ];
-        let mut add = |i: usize, unit: f64, actual: f64| {
-            d.tank_rate[i] += if actual > 0.0 { actual * scales.fill[i] } else { actual };
-            if unit >= 0.0 {
-                d.tank_fill[i] += unit
-            } else {
-                d.tank_drain[i] += unit
-            }
-        };
+        let mut add = |i: usize, unit: f64, actual: f64| add_flow(d, i, unit, actual, scales);
         // Unit-scale flows (for the step scaling) and the actual ones.
         add(t1, beta[0] * p.diss1, beta[0] * p.diss1);
         add(t2, beta[1] * p.diss2, beta[1] * p.diss2);
@@ -449,6 +478,17 @@ impl<const R: usize> LawInput<'_, R> {
             lag2 += (mo.q_d[i] - st.null_target[i]).powi(2);
         }
         d.null_target_lag = lag2.sqrt();
+    }
+}
+
+/// Books a tank flow of tank `i`: `actual` into its rate (an inflow scaled by the fill scale),
+/// `unit` (the flow at unit scales) into its fill or drain sum, which the step scaling reads.
+pub(crate) fn add_flow(d: &mut Diagnostics, i: usize, unit: f64, actual: f64, scales: FlowScales) {
+    d.tank_rate[i] += if actual > 0.0 { actual * scales.fill[i] } else { actual };
+    if unit >= 0.0 {
+        d.tank_fill[i] += unit
+    } else {
+        d.tank_drain[i] += unit
     }
 }
 

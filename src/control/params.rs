@@ -273,6 +273,117 @@ impl Default for NullSpaceTask {
     }
 }
 
+/// A strictly prioritised Cartesian task between the primary task and the joint posture
+/// (`hierarchy.md`): coordinates of a frame of the chain, held by a spring-damper acting
+/// through the level's projector `P_i`, so that it never disturbs a level above it.
+///
+/// Translations are world coordinates of the frame's origin; rotations are all three of RX, RY,
+/// RZ (the quaternion spring `V = 2εᵀK_oε` of `R_dᵀR̂`, `extensions.md`) or none. Like the
+/// joint posture, the level's spring acts on an internal state `x̂_i` that follows the level's
+/// passive flow `v_i = J_i P_iᵀ q̇`; its coupling `ν_i` is paid by the tank.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskLevel {
+    /// The frame (a link of the URDF, or a merged fixed frame) whose pose the level controls
+    /// (default: the tip).
+    #[serde(default)]
+    pub frame: Option<String>,
+    /// The controlled coordinates of the frame (translations in order, then RX, RY, RZ).
+    pub coordinates: Vec<Coordinate>,
+    /// The target position \[m\]: one world value per translational coordinate.
+    #[serde(default)]
+    pub target: Vec<f64>,
+    /// The target orientation as roll, pitch, yaw \[rad\] (needed when the level has rotations).
+    #[serde(default)]
+    pub orientation: Option<[f64; 3]>,
+    /// Translational stiffness (diagonal) [N/m] (needed when the level has translations).
+    #[serde(default)]
+    pub stiffness: Option<Stiffness>,
+    /// Translational damping [N s/m] (world axes).
+    #[serde(default)]
+    pub damping: Option<Gain>,
+    /// Rotational stiffness K_o [N m/rad] (3 × 3, target frame).
+    #[serde(default)]
+    pub rotational_stiffness: Option<Stiffness>,
+    /// Rotational damping [N m s/rad] (3 × 3, world axes).
+    #[serde(default)]
+    pub rotational_damping: Option<Gain>,
+    /// ρ_i [1/s]: pulls the internal state x̂_i back to x_i while the valve α_i is open.
+    #[serde(default = "default_level_drift_gain")]
+    pub drift_gain: f64,
+}
+
+fn default_level_drift_gain() -> f64 {
+    5.0
+}
+
+impl TaskLevel {
+    /// Checks the level's own numbers (`at` names a field of it).
+    fn validate(&self, _n: usize, at: &dyn Fn(&str) -> String) -> Result<(), FieldError> {
+        let c = &self.coordinates;
+        if c.is_empty() || c.len() > 6 {
+            return Err(err(
+                at("coordinates"),
+                format!("{} coordinates: choose 1 to 6 of X, Y, Z, RX, RY, RZ", c.len()),
+            ));
+        }
+        for (i, x) in c.iter().enumerate() {
+            if c[..i].contains(x) {
+                return Err(err(at("coordinates"), format!("{x:?} is listed twice")));
+            }
+            if !x.is_rotation() && c[..i].iter().any(|y| y.is_rotation()) {
+                return Err(err(at("coordinates"), "list the translations first, then RX, RY, RZ"));
+            }
+        }
+        let rotations = c.iter().filter(|x| x.is_rotation()).count();
+        if rotations != 0 && rotations != 3 {
+            return Err(err(
+                at("coordinates"),
+                "a middle level's rotations are all three of RX, RY, RZ (the quaternion spring) or none",
+            ));
+        }
+        let mt = self.translations().count();
+        check_target(&at("target"), &self.target, mt, "the level has {} translational coordinates")?;
+        let pairs = [
+            ("stiffness", self.stiffness.is_some(), mt > 0),
+            ("damping", self.damping.is_some(), mt > 0),
+            ("orientation", self.orientation.is_some(), rotations > 0),
+            ("rotational_stiffness", self.rotational_stiffness.is_some(), rotations > 0),
+            ("rotational_damping", self.rotational_damping.is_some(), rotations > 0),
+        ];
+        for (f, given, needed) in pairs {
+            match (given, needed) {
+                (false, true) => return Err(err(at(f), format!("the level's coordinates need its {}", f.replace('_', " ")))),
+                (true, false) => return Err(err(at(f), "the level has no coordinate this applies to")),
+                _ => {}
+            }
+        }
+        if let (Some(k), Some(d)) = (&self.stiffness, &self.damping) {
+            check_stiffness(&at("stiffness"), k, mt)?;
+            let dm = d.to_matrix(mt).map_err(|e| e.within(&at("damping")))?;
+            check_spd(&dm).map_err(|r| err(at("damping"), r))?;
+        }
+        if let (Some(rpy), Some(k), Some(d)) = (self.orientation, &self.rotational_stiffness, &self.rotational_damping) {
+            for x in rpy {
+                crate::error::check_range(&at("orientation"), x, -crate::limits::MAX_ANGLE, crate::limits::MAX_ANGLE, " rad")?;
+            }
+            check_rotational_stiffness(&at("rotational_stiffness"), k)?;
+            let dm = d.to_matrix(3).map_err(|e| e.within(&at("rotational_damping")))?;
+            check_spd(&dm).map_err(|r| err(at("rotational_damping"), r))?;
+        }
+        check_rate(&at("drift_gain"), self.drift_gain)
+    }
+
+    /// The translational coordinates, in order.
+    pub fn translations(&self) -> impl Iterator<Item = Coordinate> + '_ {
+        self.coordinates.iter().copied().filter(|c| !c.is_rotation())
+    }
+    /// True if the level has rotations.
+    pub fn has_rotation(&self) -> bool {
+        self.coordinates.iter().any(|c| c.is_rotation())
+    }
+}
+
 /// How the controller behaves near kinematic singularities of the primary task.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -299,7 +410,11 @@ impl Default for SingularityParams {
 pub struct ControllerParams {
     /// The primary (task-space) impedance.
     pub primary: PrimaryTask,
-    /// The null-space (joint) impedance.
+    /// The strictly prioritised Cartesian levels between the primary task and the joint posture,
+    /// highest first (`hierarchy.md`; default: none, the paper's two levels).
+    #[serde(default)]
+    pub levels: Vec<TaskLevel>,
+    /// The null-space (joint) impedance: the last level, the joint posture.
     pub null_space: NullSpaceTask,
     /// The energy tank.
     pub tank: TankParams,
@@ -323,6 +438,7 @@ impl Default for ControllerParams {
     fn default() -> Self {
         Self {
             primary: PrimaryTask::default(),
+            levels: Vec::new(),
             null_space: NullSpaceTask::default(),
             tank: TankParams::default(),
             singularity: SingularityParams::default(),
@@ -464,6 +580,7 @@ impl ControllerParams {
     /// kinematics are [`super::Controller::new`]'s).
     pub fn validate(&self, n: usize) -> Result<(), FieldError> {
         self.validate_primary(n)?;
+        self.validate_levels(n)?;
         self.validate_null_space(n)?;
         self.tank.validate().map_err(|e| e.within("tank"))?;
         let s = &self.singularity;
@@ -540,6 +657,32 @@ impl ControllerParams {
                 .map_err(|e| e.within("primary.trajectory"))?;
         }
         check_rate("primary.target_gain", p.target_gain)
+    }
+
+    fn validate_levels(&self, n: usize) -> Result<(), FieldError> {
+        if self.levels.len() + 2 > crate::limits::MAX_LEVELS {
+            return Err(err(
+                "levels",
+                format!(
+                    "{} middle levels: at most {} priority levels in all",
+                    self.levels.len(),
+                    crate::limits::MAX_LEVELS
+                ),
+            ));
+        }
+        let mut rows = self.primary.coordinates.len();
+        for (i, level) in self.levels.iter().enumerate() {
+            let at = |f: &str| format!("levels[{i}].{f}");
+            level.validate(n, &at)?;
+            rows += level.coordinates.len();
+            if rows >= n {
+                return Err(err(
+                    at("coordinates"),
+                    format!("the levels above the joint posture have {rows} coordinates in all: a {n}-joint arm needs fewer than {n}"),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn validate_rotations(&self) -> Result<(), FieldError> {

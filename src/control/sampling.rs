@@ -26,6 +26,8 @@ pub(crate) struct SampleMemory {
     pub storage: f64,
     /// False before the first sample.
     pub valid: bool,
+    /// The middle levels' part (`hierarchy.md`).
+    pub levels: super::hierarchy::LevelMemory,
 }
 
 impl SampleMemory {
@@ -40,7 +42,15 @@ impl SampleMemory {
             dt: 0.0,
             storage: 0.0,
             valid: false,
+            levels: super::hierarchy::LevelMemory::new(0, n, 0, 0),
         }
+    }
+
+    /// With room for middle levels of `rows` rows in all, internal states of `state_len`
+    /// entries, and `levels` levels.
+    pub fn with_levels(mut self, rows: usize, state_len: usize, levels: usize) -> Self {
+        self.levels = super::hierarchy::LevelMemory::new(rows, self.q.len(), state_len, levels);
+        self
     }
 
     /// Re-bases x̂₂ of `st` on the displacement `dq = q − q⁻` measured now:

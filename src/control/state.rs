@@ -27,6 +27,9 @@ pub struct ControllerState {
     /// Σ of the energy the torque limits moved, `∫ q̇ᵀ(τ_a − τ_law) dt` \[J\] (settled through the
     /// tank when the limits' `settle` is on).
     pub saturation_energy: f64,
+    /// The middle levels' internal states x̂_i (`hierarchy.md`): per level its positions, then
+    /// its orientation R̂_i as a quaternion (w, i, j, k); empty with the paper's two levels.
+    pub level_state: DVector<f64>,
 }
 
 impl ControllerState {
@@ -40,6 +43,11 @@ impl ControllerState {
         self.null_target.copy_from(&other.null_target);
         self.applied_torque.copy_from(&other.applied_torque);
         self.saturation_energy = other.saturation_energy;
+        if self.level_state.len() == other.level_state.len() {
+            self.level_state.copy_from(&other.level_state);
+        } else {
+            self.level_state = other.level_state.clone();
+        }
     }
 
     pub(crate) fn first_non_finite(&self) -> Option<&'static str> {
@@ -53,6 +61,7 @@ impl ControllerState {
             & finite(self.null_target.as_slice())
             & finite(self.applied_torque.as_slice())
             & self.saturation_energy.is_finite()
+            & finite(self.level_state.as_slice())
             && self.primary_orientation.norm() > 1e-6
         {
             return None;
@@ -75,6 +84,8 @@ impl ControllerState {
             Some("internal null-space target")
         } else if !(self.applied_torque.iter().all(|x| x.is_finite()) && self.saturation_energy.is_finite()) {
             Some("applied torque")
+        } else if !self.level_state.iter().all(|x| x.is_finite()) {
+            Some("middle levels' internal states")
         } else {
             None
         }

@@ -9,6 +9,7 @@
 //! the identity), which leaves every result unchanged.
 
 use super::ControlError;
+use super::hierarchy::Hierarchy;
 use super::params::SingularityParams;
 use super::small::{damped_spd_inverse, gemm_by_columns};
 use crate::model::dynamics::compute_all_terms;
@@ -135,6 +136,7 @@ impl<const R: usize> TaskRows<R> {
         q: &[f64],
         qd: &[f64],
         frame: Option<(&UnitQuaternion<f64>, &Vector3<f64>)>,
+        levels: Option<&mut Hierarchy>,
     ) -> Result<(), ControlError> {
         compute_all_terms(model, &mut sh.data, q, qd);
         match frame {
@@ -146,6 +148,16 @@ impl<const R: usize> TaskRows<R> {
             pivot: e.pivot,
             value: e.value,
         })?;
+        if let Some(h) = levels {
+            // More than two levels: the primary's rows feed the r-level structure.
+            self.task_position(&sh.data);
+            let lambda_x = self.task_inertia(sh, sp);
+            let qdv = DVectorView::from_slice(qd, qd.len());
+            self.xd1 = SVector::zeros();
+            self.xd1.gemv(1.0, &self.j1, &qdv, 0.0);
+            let w = sh.task_conditioning;
+            return h.evaluate(sh, model, sp, qd, (&self.j1, &self.j1dot, &self.y, &lambda_x, self.m), w);
+        }
         self.choose_split(model.nq());
         self.task_position(&sh.data);
         let lambda_x = self.task_inertia(sh, sp);
@@ -317,7 +329,7 @@ impl<const R: usize> TaskRows<R> {
 }
 
 /// Λ_n = Z M Zᵀ (factorised) and N = Λ_n⁻¹ Z M.
-fn null_space_projection(sh: &mut Shared) -> Result<(), ControlError> {
+pub(crate) fn null_space_projection(sh: &mut Shared) -> Result<(), ControlError> {
     let r = sh.zt.ncols();
     sh.zm.gemm_tr(1.0, &sh.zt, &sh.data.mass_matrix, 0.0);
     gemm_by_columns(&mut sh.chol_ln, 1.0, &sh.zm, &sh.zt, 0.0);

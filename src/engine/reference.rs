@@ -41,6 +41,8 @@ pub struct ReferenceSimulator {
     kp: [Vector3<f64>; 4],
     kr: [Quaternion<f64>; 4],
     kn: [DVector<f64>; 4],
+    /// Rates of the middle levels' internal states.
+    kl: [DVector<f64>; 4],
     /// Stage torques applied to the plant, and the stage powers of the torque limits.
     kt: [DVector<f64>; 4],
     ksat: [f64; 4],
@@ -117,6 +119,7 @@ impl ReferenceSimulator {
             kp: [Vector3::zeros(); 4],
             kr: [Quaternion::new(0.0, 0.0, 0.0, 0.0); 4],
             kn: [z(), z(), z(), z()],
+            kl: std::array::from_fn(|_| DVector::zeros(controller.state().level_state.len())),
             kt: [z(), z(), z(), z()],
             ksat: [0.0; 4],
             held: controller.state().applied_torque.clone(),
@@ -206,6 +209,7 @@ impl ReferenceSimulator {
                 self.stage_state.primary_target += self.kp[s - 1] * h;
                 self.stage_state.primary_orientation += self.kr[s - 1] * h;
                 self.stage_state.null_target.axpy(h, &self.kn[s - 1], 1.0);
+                self.stage_state.level_state.axpy(h, &self.kl[s - 1], 1.0);
             }
             let t = self.t + C[s] * dt;
             let d = self
@@ -216,6 +220,7 @@ impl ReferenceSimulator {
             self.kp[s] = d.target_rate;
             self.kr[s] = d.target_quaternion_rate;
             self.kn[s].copy_from(&d.null_target_rate);
+            self.kl[s].copy_from(&d.level_state_rate);
             self.kt[s].copy_from(&d.torque);
             self.ksat[s] = d.saturation_power;
             if s == 0 {
@@ -416,11 +421,13 @@ impl ReferenceSimulator {
             st.primary_target += self.kp[s] * h;
             st.primary_orientation += self.kr[s] * h;
             st.null_target.axpy(h, &self.kn[s], 1.0);
+            st.level_state.axpy(h, &self.kl[s], 1.0);
             self.held.axpy(h, &self.kt[s], 1.0);
         }
         let st = self.controller.state_mut();
         st.primary_orientation = *UnitQuaternion::from_quaternion(st.primary_orientation).quaternion();
         st.saturation_energy += dt / 6.0 * rk4_sum(self.ksat);
+        self.controller.normalise_level_orientations();
         let settles = self.controller.settles_saturation();
         for i in 0..count {
             let e = self.tank_after(dt, i);

@@ -122,6 +122,41 @@ pub fn jacobian<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> Result
     finite("Jacobian", j, j.as_slice())
 }
 
+/// The geometric Jacobian `[v; ω] = J q̇` (6 × n, world axes at the frame's origin) of frame
+/// `frame` of the model (an index of [`RobotModel::frames`]), and into `jd` its time derivative
+/// along `qd`. Refused for a frame the model does not have or outputs of another width.
+pub fn frame_jacobian(
+    model: &RobotModel,
+    data: &mut Data,
+    frame: usize,
+    q: &[f64],
+    qd: &[f64],
+    j: &mut Matrix6xX<f64>,
+    jd: &mut Matrix6xX<f64>,
+) -> Result<(), StateError> {
+    check(model, data, &[("q", q), ("qd", qd)])?;
+    if frame >= model.frames().len() {
+        return Err(StateError::Length {
+            what: "frame",
+            expected: model.frames().len(),
+            got: frame,
+        });
+    }
+    for (what, m) in [("j", &*j), ("jd", &*jd)] {
+        if m.ncols() != model.nq() {
+            return Err(StateError::Length {
+                what,
+                expected: model.nq(),
+                got: m.ncols(),
+            });
+        }
+    }
+    k::forward_kinematics(model, data, q, Some(qd));
+    k::frame_jacobian_at(model, data, frame, j, Some(jd));
+    finite("frame Jacobian", j, j.as_slice())?;
+    finite("frame Jacobian derivative", jd, jd.as_slice()).map(|_| ())
+}
+
 /// `J̇(q, q̇)` of the tip Jacobian (also sets the Jacobian and `J̇ q̇`).
 pub fn jacobian_time_derivative<'d>(
     model: &RobotModel,

@@ -434,23 +434,43 @@ pub fn kinetic_energy(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f64]
 }
 
 fn tip_jacobian_from_kinematics(model: &RobotModel, data: &mut Data, with_derivative: bool, qd: Option<&[f64]>) {
-    let tip = model.tip();
     let p = data.tip_placement.translation.vector;
-    let last = tip.body.map(|b| b as isize).unwrap_or(-1);
+    // Moved out and back (a zero-column matrix does not allocate), so the kernel can read the
+    // rest of the workspace while it writes them.
+    let mut j = std::mem::replace(&mut data.jacobian, Matrix6xX::zeros(0));
+    let mut jd = std::mem::replace(&mut data.jacobian_dot, Matrix6xX::zeros(0));
+    frame_jacobian_kernel(data, model.tip().body, &p, &mut j, with_derivative.then_some(&mut jd));
+    data.jacobian = j;
+    data.jacobian_dot = jd;
+    if let (true, Some(qd)) = (with_derivative, qd) {
+        let mut acc = Vector6::zeros();
+        for k in 0..data.n {
+            acc += data.jacobian_dot.column(k) * qd[k];
+        }
+        data.jacobian_dot_qd = acc;
+    }
+}
+
+/// `J` (and `J̇`) of the world point `p` rigidly attached to `body` (`None`: the world), with
+/// world-aligned axes, `[ṗ; ω] = J q̇`, from the last forward kinematics (with velocities for
+/// `J̇`): column k is `[S_k,lin + S_k,ang × p; S_k,ang]` for the joints up to `body`.
+fn frame_jacobian_kernel(data: &Data, body: Option<usize>, p: &Vector3<f64>, j: &mut Matrix6xX<f64>, mut jd: Option<&mut Matrix6xX<f64>>) {
+    let last = body.map(|b| b as isize).unwrap_or(-1);
+    let with_derivative = jd.is_some();
     let p_dot = if with_derivative && last >= 0 {
-        data.twist[last as usize].point_velocity(&p)
+        data.twist[last as usize].point_velocity(p)
     } else {
         Vector3::zeros()
     };
     for k in 0..data.n {
         let (col, dcol) = if (k as isize) <= last {
             let s = &data.motion_subspace[k];
-            let lin = s.point_velocity(&p);
+            let lin = s.point_velocity(p);
             let col = Vector6::new(lin.x, lin.y, lin.z, s.ang.x, s.ang.y, s.ang.z);
             let dcol = if with_derivative {
                 // d/dt (S_lin + S_ang × p) = Ṡ_lin + Ṡ_ang × p + S_ang × ṗ
                 let sd = &data.motion_subspace_dot[k];
-                let dl = sd.point_velocity(&p) + s.ang.cross(&p_dot);
+                let dl = sd.point_velocity(p) + s.ang.cross(&p_dot);
                 Vector6::new(dl.x, dl.y, dl.z, sd.ang.x, sd.ang.y, sd.ang.z)
             } else {
                 Vector6::zeros()
@@ -459,18 +479,19 @@ fn tip_jacobian_from_kinematics(model: &RobotModel, data: &mut Data, with_deriva
         } else {
             (Vector6::zeros(), Vector6::zeros())
         };
-        data.jacobian.set_column(k, &col);
-        if with_derivative {
-            data.jacobian_dot.set_column(k, &dcol);
+        j.set_column(k, &col);
+        if let Some(jd) = jd.as_deref_mut() {
+            jd.set_column(k, &dcol);
         }
     }
-    if let (true, Some(qd)) = (with_derivative, qd) {
-        let mut acc = Vector6::zeros();
-        for k in 0..data.n {
-            acc += data.jacobian_dot.column(k) * qd[k];
-        }
-        data.jacobian_dot_qd = acc;
-    }
+}
+
+/// The Jacobian `J` (6 × n) of frame `frame` of the model, world-aligned axes at the frame's
+/// origin (`[ṗ; ω] = J q̇`), and with `jd` its time derivative `J̇` along q̇, from the last
+/// [`forward_kinematics`] (with velocities for `J̇`; [`compute_all_terms`] runs one).
+pub(crate) fn frame_jacobian_at(model: &RobotModel, data: &Data, frame: usize, j: &mut Matrix6xX<f64>, jd: Option<&mut Matrix6xX<f64>>) {
+    let p = data.frame_placement_at(model, frame).translation.vector;
+    frame_jacobian_kernel(data, model.frames()[frame].body, &p, j, jd);
 }
 
 /// The tip frame's Jacobian `J(q)` (6 × n), world-aligned axes at the tip point:
