@@ -40,8 +40,8 @@ pub use control::orientation::{error_quaternion, spring as orientation_spring};
 pub use control::{
     CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
     EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, LevelRecord, NullSpaceTask,
-    PoseCommand, PrimaryTask, Profile, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel,
-    TorqueLimits, Trajectory, Waypoint,
+    PoseCommand, PrimaryTask, Profile, ScheduledStiffness, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams,
+    TaskFrame, TaskLevel, TorqueLimits, Trajectory, Waypoint,
 };
 
 // The engines: the record of a period, the reference engine, the scenery and the rapier plant.
@@ -71,8 +71,8 @@ pub use scene::run::{
     run_to_folder_with_progress as run_scene_to_folder_with_progress, simulate,
 };
 pub use scene::{
-    AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind, TankOverride,
-    Variant, VariantSpec,
+    AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind,
+    StiffnessStep, TankOverride, Variant, VariantSpec,
 };
 pub use text::{Position, escape};
 
@@ -91,7 +91,7 @@ pub use bevy::{
     AcceptedInputs, AcceptedParams, Arm, ArmController, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog,
     ArmParamsComponent, ArmSample, ArmSpawnFailed, ArmWrench, HandForces, InitialJointState, JointState, JointTorques, LinkPose,
     ObstacleBody, ObstacleCollider, ObstacleFailed, ObstaclePose, PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin,
-    PassiveImpedanceSet, PluginError, Pushes, RapierMultibody, RapierWorld, SimClock, TargetCommand,
+    PassiveImpedanceSet, PluginError, Pushes, RapierMultibody, RapierWorld, SimClock, StiffnessCommands, StiffnessSchedule, TargetCommand,
 };
 #[cfg(feature = "bevy")]
 pub use scene::ecs::scene_world;
@@ -115,7 +115,7 @@ pub mod prelude {
         Arm, ArmController, ArmControllerParams, ArmFaultReaction, ArmFaulted, ArmLedger, ArmLink, ArmLog, ArmParamsComponent, ArmSample,
         ArmSpawnFailed, ArmWrench, HandForces, InitialJointState, JointState, JointTorques, LinkPose, ObstacleBody, ObstacleCollider,
         ObstacleFailed, ObstaclePose, PassiveImpedanceError, PassiveImpedanceParams, PassiveImpedancePlugin, PassiveImpedanceSet,
-        PluginError, Pushes, RapierMultibody, RapierWorld, SimClock, TargetCommand, scene_world,
+        PluginError, Pushes, RapierMultibody, RapierWorld, SimClock, StiffnessCommands, StiffnessSchedule, TargetCommand, scene_world,
     };
     #[cfg(feature = "rapier")]
     pub use crate::{ArmError, ArmSpec, RapierSim, SpawnError, Timing};
@@ -124,8 +124,8 @@ pub mod prelude {
         EffortLimits, EmptyTank, FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits,
         JointTrajectory, JointValues, JointWaypoint, LoadedScene, ModelError, NullSpaceTask, Obstacle, ObstacleShape, PoseCommand,
         PoseWaypoint, PrimaryTask, Profile, Push, PushProfile, ReferenceSimulator, RobotModel, Sample, Scene, SceneError,
-        SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel, TorqueLimits, Trajectory,
-        Waypoint, dynamics, max_rise, run_scene_to_folder, simulate,
+        ScheduledStiffness, SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel,
+        TorqueLimits, Trajectory, Waypoint, dynamics, max_rise, run_scene_to_folder, simulate,
     };
     pub use std::sync::Arc;
 }

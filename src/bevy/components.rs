@@ -231,6 +231,26 @@ pub struct TargetCommand {
     pub null: Option<(Vec<f64>, Vec<f64>)>,
 }
 
+/// Stiffnesses an app commands while the arm runs (online impedance): when the component
+/// changes, each `(level, command)` is handed to the controller in order
+/// ([`crate::Controller::set_stiffness`]; levels count from 1, the primary task, to r, the joint
+/// posture). The applied stiffness follows as far as the tank pays the spring energy a raise
+/// adds; `ArmSample` shows it against the desired one. A refused command is reported as a
+/// [`PassiveImpedanceError`] message and changes nothing.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct StiffnessCommands(pub Vec<(usize, crate::control::StiffnessCommand)>);
+
+/// A scripted sequence of stiffness commands (a rapier scene's `stiffness_commands`): each is
+/// handed to the controller before the first period starting at or after `t − dt/2`; `next`
+/// counts those handed over. A refused command is reported and skipped.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct StiffnessSchedule {
+    /// The commands, in time order.
+    pub commands: Vec<crate::control::ScheduledStiffness>,
+    /// How many have been handed to the controller.
+    pub next: usize,
+}
+
 /// The arm could not be built; the entity is left as it is.
 #[derive(Component, Clone, Debug)]
 pub struct ArmSpawnFailed(pub SpawnError);

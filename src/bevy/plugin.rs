@@ -70,7 +70,9 @@ impl PassiveImpedancePlugin {
                 .in_set(SyncBackend),
             ExternalForces => push_forces.in_set(ExternalForces),
             ReadState => (check_runtime, read_state).chain().in_set(ReadState),
-            Control => (stream_targets, control).chain().in_set(Control),
+            Control => (stream_targets, command_stiffness, scheduled_stiffness, control)
+                .chain()
+                .in_set(Control),
             ApplyTorques => apply_torques.in_set(ApplyTorques),
             StepSimulation => physics_step.in_set(StepSimulation),
             Ledger => ledger.in_set(Ledger),

@@ -626,6 +626,41 @@ pub fn stream_targets(
     }
 }
 
+/// Hands changed stiffness commands to the controllers; a refused command is reported.
+pub fn command_stiffness(
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut arms: Query<(Entity, &mut ArmController, Ref<StiffnessCommands>)>,
+) {
+    for (entity, mut c, cmd) in &mut arms {
+        if !cmd.is_changed() {
+            continue;
+        }
+        for (level, command) in &cmd.0 {
+            if let Err(error) = c.0.set_stiffness(*level, command.clone()) {
+                report(&mut messages, Some(entity), error);
+            }
+        }
+    }
+}
+
+/// Hands the scheduled stiffness commands that are due to the controllers.
+pub fn scheduled_stiffness(
+    clock: Res<SimClock>,
+    config: Res<AcceptedParams>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut arms: Query<(Entity, &mut ArmController, &mut StiffnessSchedule)>,
+) {
+    let half = 0.5 * config.get().control_period;
+    for (entity, mut c, mut schedule) in &mut arms {
+        while let Some(s) = schedule.commands.get(schedule.next).filter(|s| s.t <= clock.t + half) {
+            if let Err(error) = c.0.set_stiffness(s.level, s.command.clone()) {
+                report(&mut messages, Some(entity), error);
+            }
+            schedule.next += 1;
+        }
+    }
+}
+
 /// Runs every arm's controller for one period; a controller error records an [`ArmFaulted`]
 /// and switches the arm to its fault reaction (never silently to zero torque).
 pub fn control(

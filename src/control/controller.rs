@@ -869,6 +869,7 @@ impl Controller {
             if goal.pending {
                 s.diag.primary_stiffness_desired += goal.k1c[0] - gains.k1c[0];
                 s.diag.null_stiffness_desired += goal.k2c[0] - null.k2c[0];
+                record_commanded_levels(&mut s.diag, goal, level_gains, levels);
             }
             let storage = controller_storage(&law, null, &s.state, params, t);
             remember_sample(&mut s.memory, &s.shared, &s.diag, storage, &s.state, q, dt);
@@ -1435,6 +1436,22 @@ fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage
     mem.dt = dt;
     mem.storage = storage;
     mem.valid = true;
+}
+
+/// With more than two levels, each level's desired stiffness includes what was commanded but is
+/// not applied yet (the records of levels 1 and r copy the two-level fields).
+fn record_commanded_levels(d: &mut Diagnostics, goal: &StiffnessGoal, applied: &[LevelGains], levels: Option<&Hierarchy>) {
+    let Some(h) = levels else { return };
+    let last = d.levels.len() - 1;
+    d.levels[0].stiffness_desired = d.primary_stiffness_desired;
+    d.levels[last].stiffness_desired = d.null_stiffness_desired;
+    for (i, (l, (a, g))) in h.levels.iter().zip(applied.iter().zip(&goal.levels)).enumerate() {
+        d.levels[i + 1].stiffness_desired += if l.mt > 0 {
+            g.k_c[0] - a.k_c[0]
+        } else {
+            g.k_oc[(0, 0)] - a.k_oc[(0, 0)]
+        };
+    }
 }
 
 /// Advances x̂₂, the internal targets and the tanks with the flows of this step (x̂₂ is

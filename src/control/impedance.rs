@@ -35,6 +35,20 @@ pub enum StiffnessCommand {
     Joint(Vec<f64>),
 }
 
+/// A stiffness command at a time: a scripted sequence of these is an online impedance schedule
+/// (a rapier scene's `stiffness_commands`, the plugin's [`crate::StiffnessSchedule`]). The
+/// command is handed to the controller before the first control period that starts at or after
+/// `t − dt/2`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScheduledStiffness {
+    /// When \[s\].
+    pub t: f64,
+    /// The level, 1 (the primary task) … r (the joint posture).
+    pub level: usize,
+    /// The commanded constant stiffness.
+    pub command: StiffnessCommand,
+}
+
 /// The commanded constant stiffnesses (the parameters' constant parts), in task rows.
 #[derive(Clone, Debug)]
 pub(crate) struct StiffnessGoal {

@@ -32,7 +32,7 @@ pub use actuation::{EffortLimits, JointValues, TorqueLimits};
 pub(crate) use controller::check_state as check_measured_state;
 pub use controller::{ControlError, Controller};
 pub use diagnostics::{Diagnostics, LevelRecord};
-pub use impedance::StiffnessCommand;
+pub use impedance::{ScheduledStiffness, StiffnessCommand};
 pub use observer::CollisionDetection;
 pub use params::{ControllerParams, Coordinate, Gain, NullSpaceTask, PrimaryTask, SingularityParams, Stiffness, TaskFrame, TaskLevel};
 pub use profile::Profile;

@@ -11,6 +11,11 @@ pub enum Values {
     Scalar(fn(&Sample) -> f64),
     /// One value per joint; the CSV column is `<name>_<joint>`.
     PerJoint(fn(&Sample, usize) -> f64),
+    /// One value per priority level k = 1 … r (the accessor's index is k − 1); the name holds
+    /// `<k>`, which the CSV column replaces by k (`level<k>_error` → `level2_error`).
+    PerLevel(fn(&Sample, usize) -> f64),
+    /// One value per level and joint: `<name>_<joint>` with `<k>` replaced by k.
+    PerLevelJoint(fn(&Sample, usize, usize) -> f64),
 }
 
 /// Which runs a column appears in.
@@ -26,6 +31,8 @@ pub enum When {
     Limits,
     /// Runs with the momentum observer.
     Observer,
+    /// Runs with more than two priority levels.
+    Levels,
 }
 
 /// One output column.
@@ -54,6 +61,8 @@ pub struct RunFeatures {
     pub limits: bool,
     /// A variant has the momentum observer.
     pub observer: bool,
+    /// The most priority levels of a variant, when more than two (0 otherwise).
+    pub levels: usize,
 }
 
 impl When {
@@ -65,6 +74,7 @@ impl When {
             When::MovingTargets => f.moving_targets,
             When::Limits => f.limits,
             When::Observer => f.observer,
+            When::Levels => f.levels > 2,
         }
     }
 }
@@ -287,7 +297,75 @@ pub static COLUMNS: &[Column] = &[
         "the momentum observer's estimate r of the external joint torque (from the samples up to t)",
         |s, i| s.control.external_torque_estimate[i],
     ),
+    scalar_when(
+        When::Levels,
+        "level_spring_energy",
+        "J",
+        "Σ ½x̃_iᵀK_ic x̃_i + 2εᵀK_oc ε of the middle levels (part of S_o)",
+        |s| s.control.level_spring_energy,
+    ),
+    per_level(
+        "level<k>_error",
+        "m",
+        "level k's error (a rotations-only level: rad; the joint posture: ‖q − q_d‖ in rad)",
+        |s, k| level(s, k).map_or(0.0, |l| l.error),
+    ),
+    per_level(
+        "level<k>_stiffness",
+        "N/m",
+        "level k's applied stiffness, first diagonal entry",
+        |s, k| level(s, k).map_or(0.0, |l| l.stiffness),
+    ),
+    per_level(
+        "level<k>_stiffness_desired",
+        "N/m",
+        "level k's desired stiffness (profile and commands), first diagonal entry",
+        |s, k| level(s, k).map_or(0.0, |l| l.stiffness_desired),
+    ),
+    per_level(
+        "level<k>_conditioning",
+        "",
+        "conditioning w ∈ [0, 1] of J^A_k M⁻¹ J^A_kᵀ, the levels above k (level 1: its own J₁M⁻¹J₁ᵀ)",
+        |s, k| level(s, k).map_or(0.0, |l| l.conditioning),
+    ),
+    per_level("level<k>_sigma", "", "level k's valve on its variable stiffness", |s, k| {
+        level(s, k).map_or(0.0, |l| l.valves[0])
+    }),
+    per_level("level<k>_alpha", "", "level k's valve on its projection (level 1: 1)", |s, k| {
+        level(s, k).map_or(0.0, |l| l.valves[1])
+    }),
+    per_level(
+        "level<k>_stiffness_power",
+        "W",
+        "tank flow of level k's stiffness variation",
+        |s, k| level(s, k).map_or(0.0, |l| l.stiffness_power),
+    ),
+    per_level("level<k>_projection_power", "W", "tank flow of level k's projection", |s, k| {
+        level(s, k).map_or(0.0, |l| l.projection_power)
+    }),
+    Column {
+        name: "tau_level<k>",
+        unit: "N m",
+        meaning: "level k's projected torque τ_k = P_k J_kᵀ F_k",
+        values: Values::PerLevelJoint(|s, k, i| level(s, k).map_or(0.0, |l| l.torque[i])),
+        when: When::Levels,
+    },
 ];
+
+/// A level's record in a sample (`None` in a variant with fewer levels).
+fn level(s: &Sample, k: usize) -> Option<&crate::control::LevelRecord> {
+    s.control.levels.get(k)
+}
+
+const fn per_level(name: &'static str, unit: &'static str, meaning: &'static str, f: fn(&Sample, usize) -> f64) -> Column {
+    Column {
+        name,
+        unit,
+        meaning,
+        values: Values::PerLevel(f),
+        when: When::Levels,
+    }
+}
 
 /// The column called `name`.
 pub fn column(name: &str) -> Option<&'static Column> {
@@ -311,7 +389,8 @@ pub fn markdown_table() -> String {
     for c in COLUMNS {
         let name = match c.values {
             Values::Scalar(_) => c.name.to_string(),
-            Values::PerJoint(_) => format!("{}_<joint>", c.name),
+            Values::PerJoint(_) | Values::PerLevelJoint(_) => format!("{}_<joint>", c.name),
+            Values::PerLevel(_) => c.name.to_string(),
         };
         let when = match c.when {
             When::Always => "",
@@ -319,6 +398,7 @@ pub fn markdown_table() -> String {
             When::MovingTargets => " (moving targets)",
             When::Limits => " (torque limits)",
             When::Observer => " (momentum observer)",
+            When::Levels => " (more than two levels)",
         };
         out.push_str(&format!(
             "| `{name}` | {} | {}{when} |\n",

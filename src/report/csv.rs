@@ -18,6 +18,13 @@ pub fn header(features: &RunFeatures, joint_names: &[String]) -> String {
         match c.values {
             Values::Scalar(_) => names.push(c.name.to_string()),
             Values::PerJoint(_) => names.extend(joint_names.iter().map(|j| format!("{}_{j}", c.name))),
+            Values::PerLevel(_) => names.extend((1..=features.levels).map(|k| c.name.replace("<k>", &k.to_string()))),
+            Values::PerLevelJoint(_) => {
+                for k in 1..=features.levels {
+                    let name = c.name.replace("<k>", &k.to_string());
+                    names.extend(joint_names.iter().map(|j| format!("{name}_{j}")));
+                }
+            }
         }
     }
     names.join(",")
@@ -28,6 +35,7 @@ pub struct CsvWriter<W: Write> {
     out: W,
     columns: Vec<&'static Column>,
     joints: usize,
+    levels: usize,
 }
 
 impl<W: Write> CsvWriter<W> {
@@ -38,6 +46,7 @@ impl<W: Write> CsvWriter<W> {
             out,
             columns: columns_for(features),
             joints: joint_names.len(),
+            levels: features.levels,
         })
     }
 
@@ -52,6 +61,18 @@ impl<W: Write> CsvWriter<W> {
                 Values::PerJoint(f) => {
                     for j in 0..self.joints {
                         write_value(&mut self.out, &mut first, f(s, j))?;
+                    }
+                }
+                Values::PerLevel(f) => {
+                    for k in 0..self.levels {
+                        write_value(&mut self.out, &mut first, f(s, k))?;
+                    }
+                }
+                Values::PerLevelJoint(f) => {
+                    for k in 0..self.levels {
+                        for j in 0..self.joints {
+                            write_value(&mut self.out, &mut first, f(s, k, j))?;
+                        }
                     }
                 }
             }

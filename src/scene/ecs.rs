@@ -51,6 +51,10 @@ pub fn scene_world(
                 ..settings.arm.clone()
             }),
             Pushes(scene.pushes.clone()),
+            StiffnessSchedule {
+                commands: scene.stiffness_commands.clone(),
+                next: 0,
+            },
         ));
         if log {
             e.insert(ArmLog::default());

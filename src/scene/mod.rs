@@ -12,7 +12,7 @@ pub(crate) mod run;
 pub(crate) mod spans;
 mod validate;
 
-use crate::control::{ControllerParams, EmptyTank, FaultReaction, Profile, TankLayout};
+use crate::control::{ControllerParams, EmptyTank, FaultReaction, Gain, Profile, TankLayout};
 use crate::engine::push::{Push, PushTrain, ResolvedPush};
 use crate::engine::scenery::{ArmParams, Obstacle};
 use crate::model::RobotModel;
@@ -100,6 +100,26 @@ pub struct RapierParams {
     /// What the arm does if its controller fails (the run then ends with the fault).
     #[serde(default)]
     pub fault_reaction: FaultReaction,
+    /// Stiffnesses commanded while the scene runs (online impedance), in time order.
+    #[serde(default)]
+    pub stiffness_commands: Vec<StiffnessStep>,
+}
+
+/// A stiffness a rapier scene commands at a time (`Controller::set_stiffness`): the new
+/// constant stiffness of one level, paid by the tank when it is a raise.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessStep {
+    /// When \[s\] (applied from the first control period starting at or after it).
+    pub t: f64,
+    /// The level: 1 (the primary task), 2 … r − 1 (the middle `levels`), r (the joint posture).
+    pub level: usize,
+    /// The level's new constant stiffness: translational (one entry per translation), joint
+    /// (one per joint) or, with `rotational`, the 3 × 3 rotational one.
+    pub stiffness: Gain,
+    /// True to command a Cartesian level's rotational stiffness.
+    #[serde(default)]
+    pub rotational: bool,
 }
 
 fn one() -> usize {
@@ -284,6 +304,8 @@ pub struct LoadedScene {
     pub pushes: Vec<ResolvedPush>,
     /// Control periods of a run (duration / dt, at least 1).
     pub steps: usize,
+    /// The stiffness commands of a rapier scene, resolved and checked against its controller.
+    pub stiffness_commands: Vec<crate::control::ScheduledStiffness>,
 }
 
 impl LoadedScene {

@@ -81,6 +81,13 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
             moving_targets: scene.variants.iter().any(|v| v.params.has_moving_targets()),
             limits: scene.variants.iter().any(|v| v.params.limits.any()),
             observer: scene.variants.iter().any(|v| v.params.observer_gain.is_some()),
+            levels: scene
+                .variants
+                .iter()
+                .map(|v| 2 + v.params.levels.len())
+                .max()
+                .filter(|&r| r > 2)
+                .unwrap_or(0),
         },
         samples,
         replay: Some(crate::report::replay::ReplayScene {
@@ -250,7 +257,14 @@ fn run_rapier(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summ
         variant: v.name.clone(),
         source,
     })?;
+    let mut next = 0;
+    let dt = scene.scene.dt;
     for _ in 0..scene.steps {
+        while let Some(c) = scene.stiffness_commands.get(next).filter(|c| c.t <= sim.t() + 0.5 * dt) {
+            sim.set_stiffness(0, c.level, c.command.clone())
+                .map_err(|e| fault(scene, v, sim.t(), describe(&e)))?;
+            next += 1;
+        }
         sim.step();
         let arm = &sim.arms()[0];
         let s = &arm.sample;

@@ -60,6 +60,10 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
         Engine::Reference => Vec::new(),
         Engine::Rapier(r) => check_rapier(&loc, r, &model, steps, &q0)?,
     };
+    let stiffness_commands = match &scene.engine {
+        Engine::Reference => Vec::new(),
+        Engine::Rapier(r) => check_stiffness_commands(&loc, &r.stiffness_commands, &model, &variants, &q0)?,
+    };
     Ok(LoadedScene {
         path: path.to_path_buf(),
         scene,
@@ -69,7 +73,72 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
         variants,
         pushes,
         steps,
+        stiffness_commands,
     })
+}
+
+/// The scene's stiffness commands, in time order, each accepted by every variant's controller
+/// in sequence (the same checks as [`crate::Controller::set_stiffness`] from code).
+fn check_stiffness_commands(
+    loc: &Locator,
+    steps: &[super::StiffnessStep],
+    model: &RobotModel,
+    variants: &[super::VariantSpec],
+    q0: &[f64],
+) -> Result<Vec<crate::control::ScheduledStiffness>, SceneError> {
+    let field = |i: usize, f: &str| format!("engine.stiffness_commands[{i}]{f}");
+    if steps.len() > crate::limits::MAX_SAMPLES {
+        return Err(loc.invalid(
+            "engine.stiffness_commands",
+            format!("{} commands; at most {}", steps.len(), crate::limits::MAX_SAMPLES),
+        ));
+    }
+    let mut out = Vec::with_capacity(steps.len());
+    for (i, s) in steps.iter().enumerate() {
+        crate::error::check_range(&field(i, ".t"), s.t, 0.0, crate::limits::MAX_TIME, " s").map_err(|e| loc.invalid(&e.field, e.reason))?;
+        if i > 0 && s.t < steps[i - 1].t {
+            return Err(loc.invalid(
+                &field(i, ".t"),
+                format!("{} s is before the command above it: list the commands in time order", s.t),
+            ));
+        }
+        let base = &variants[0].params;
+        let command = stiffness_command(s, base, model.nq()).map_err(|e| loc.nested(&field(i, ".stiffness"), e))?;
+        out.push(crate::control::ScheduledStiffness {
+            t: s.t,
+            level: s.level,
+            command,
+        });
+    }
+    for v in variants.iter().filter(|_| !out.is_empty()) {
+        let mut c =
+            crate::control::Controller::new(Arc::new(model.clone()), v.params.clone(), q0).map_err(|e| loc.nested("controller", e))?;
+        for (i, s) in out.iter().enumerate() {
+            c.set_stiffness(s.level, s.command.clone())
+                .map_err(|e| loc.invalid(&field(i, ""), e.to_string()))?;
+        }
+    }
+    Ok(out)
+}
+
+/// The controller's command for a scene's stiffness step: joint stiffness for the joint
+/// posture, rotational with `rotational`, else translational (one entry per translation).
+fn stiffness_command(s: &super::StiffnessStep, p: &ControllerParams, n: usize) -> Result<crate::control::StiffnessCommand, FieldError> {
+    use crate::control::StiffnessCommand as C;
+    let r = 2 + p.levels.len();
+    if s.level == r && !s.rotational {
+        return Ok(C::Joint(s.stiffness.diagonal(n)?));
+    }
+    if s.rotational {
+        let k = s.stiffness.to_matrix(3)?;
+        return Ok(C::Rotational(nalgebra::Matrix3::from_fn(|i, j| k[(i, j)])));
+    }
+    let mt = match s.level {
+        1 => p.primary.translations().count(),
+        l if (2..r).contains(&l) => p.levels[l - 2].translations().count(),
+        l => return Err(FieldError::new("", format!("level {l}: the controller has levels 1 to {r}"))),
+    };
+    Ok(C::Translational(s.stiffness.diagonal(mt)?))
 }
 
 fn check_texts(loc: &Locator, scene: &Scene) -> Result<(), SceneError> {
@@ -212,6 +281,9 @@ fn controller_in_si(scene: &Scene, model: &RobotModel) -> ControllerParams {
     };
     let convert = |r: [f64; 3]| r.map(|x| x * scale);
     c.primary.orientation = c.primary.orientation.map(convert);
+    for l in &mut c.levels {
+        l.orientation = l.orientation.map(convert);
+    }
     if let Some(crate::control::Trajectory::Waypoints { points, .. }) = &mut c.primary.trajectory {
         for w in points {
             w.rpy = w.rpy.map(convert);

@@ -358,6 +358,17 @@ impl RapierSim {
         &self.obstacles
     }
 
+    /// Commands a level's constant stiffness of arm `arm` from the next period on
+    /// ([`Controller::set_stiffness`]); a refused command changes nothing.
+    pub fn set_stiffness(&mut self, arm: usize, level: usize, command: crate::control::StiffnessCommand) -> Result<(), ControlError> {
+        let count = self.arms.len();
+        let rig = self
+            .arms
+            .get_mut(arm)
+            .ok_or_else(|| FieldError::new("arm", format!("{arm}: the world has {count} arms")))?;
+        rig.controller.set_stiffness(level, command)
+    }
+
     /// Sets the forces held on arm `arm`'s links from the next period on (a drag), checked like
     /// the plugin's `HandForces`; a refused set changes nothing.
     pub fn set_hand_forces(&mut self, arm: usize, hands: Vec<HandForce>) -> Result<(), FieldError> {

@@ -1,0 +1,258 @@
+//! The three-level scenes (`scenes/panda_three_levels*.ron`, issue 17), checked from their CSV
+//! logs alone: strict priority (no level's torque accelerates a task above it, with M and the
+//! frame Jacobians recomputed from the logged q by the crate's dynamics, not the controller),
+//! passivity with the tank and energy made without it; and online stiffness on a middle level:
+//! a raise is paid by the tank to the joule, an empty tank does not let it through.
+
+mod common;
+use passive_impedance::dynamics::{frame_jacobian, mass_matrix};
+use passive_impedance::nalgebra::{DMatrix, Matrix6xX};
+use passive_impedance::prelude::*;
+use std::collections::HashMap;
+use std::path::Path;
+
+fn shipped(name: &str) -> LoadedScene {
+    Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
+}
+
+/// A CSV log: its columns by name.
+struct Log {
+    columns: HashMap<String, Vec<f64>>,
+    rows: usize,
+}
+
+impl Log {
+    fn read(path: &Path) -> Log {
+        let text = std::fs::read_to_string(path).unwrap();
+        let mut lines = text.lines();
+        let names: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+        let mut columns: HashMap<String, Vec<f64>> = names.iter().map(|n| (n.clone(), Vec::new())).collect();
+        let mut rows = 0;
+        for line in lines {
+            for (n, v) in names.iter().zip(line.split(',')) {
+                columns.get_mut(n).unwrap().push(v.parse().unwrap());
+            }
+            rows += 1;
+        }
+        Log { columns, rows }
+    }
+    fn col(&self, name: &str) -> &[f64] {
+        self.columns.get(name).unwrap_or_else(|| panic!("no column {name}"))
+    }
+    fn joints(&self, prefix: &str, joints: &[String], row: usize) -> DVector<f64> {
+        DVector::from_iterator(joints.len(), joints.iter().map(|j| self.col(&format!("{prefix}_{j}"))[row]))
+    }
+}
+
+/// Runs a shipped scene into a temporary folder and reads every variant's log.
+fn run_logs(name: &str) -> (LoadedScene, HashMap<String, Log>) {
+    let scene = shipped(name);
+    let out = tempfile::tempdir().unwrap();
+    let (folder, _) = run_scene_to_folder(&scene, out.path(), false).unwrap();
+    let logs = scene
+        .variants
+        .iter()
+        .map(|v| (v.name.clone(), Log::read(&folder.join(format!("{}.csv", v.name)))))
+        .collect();
+    (scene, logs)
+}
+
+/// The frames and rows of each level above the joint posture.
+fn tasks(model: &RobotModel, p: &ControllerParams) -> Vec<(usize, Vec<usize>)> {
+    let tip = model.tip_index();
+    let mut t = vec![(tip, p.primary.coordinates.iter().map(|c| c.index()).collect())];
+    for l in &p.levels {
+        let f = l.frame.as_deref().map_or(tip, |name| model.frame_index(name).unwrap());
+        t.push((f, l.coordinates.iter().map(|c| c.index()).collect()));
+    }
+    t
+}
+
+/// max over periods and levels k ≥ 2 of ‖J^A_k M⁻¹ τ_k‖ / (‖J^A_k‖ ‖M⁻¹‖ ‖τ_k‖).
+fn worst_priority_violation(scene: &LoadedScene, variant: &str, log: &Log) -> f64 {
+    let model = &scene.model;
+    let n = model.nq();
+    let p = &scene.variant(variant).unwrap().params;
+    let r = 2 + p.levels.len();
+    let joints: Vec<String> = model.joints().iter().map(|j| j.name.clone()).collect();
+    let tasks = tasks(model, p);
+    let mut data = Data::new(model);
+    let (mut j, mut jd) = (Matrix6xX::zeros(n), Matrix6xX::zeros(n));
+    let zeros = vec![0.0; n];
+    let mut worst: f64 = 0.0;
+    for row in 0..log.rows {
+        let q = log.joints("q", &joints, row);
+        let m_inv = mass_matrix(model, &mut data, q.as_slice()).unwrap().clone().try_inverse().unwrap();
+        let mut stacked: Vec<Vec<f64>> = Vec::new();
+        for k in 2..=r {
+            let (frame, sel) = &tasks[k - 2];
+            frame_jacobian(model, &mut data, *frame, q.as_slice(), &zeros, &mut j, &mut jd).unwrap();
+            stacked.extend(sel.iter().map(|&c| j.row(c).iter().copied().collect::<Vec<f64>>()));
+            let ja = DMatrix::from_fn(stacked.len(), n, |a, b| stacked[a][b]);
+            let tau = log.joints(&format!("tau_level{k}"), &joints, row);
+            let scale = ja.norm() * m_inv.norm() * tau.norm();
+            if scale > 0.0 {
+                worst = worst.max((&ja * &m_inv * &tau).norm() / scale);
+            }
+        }
+    }
+    worst
+}
+
+/// The largest rise of `x` over any interval, and the largest rise over one step.
+fn rises(x: &[f64]) -> (f64, f64) {
+    let step = x.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    (max_rise(x.iter().copied()), step)
+}
+
+#[test]
+fn the_three_level_scenes_are_strictly_prioritised_and_passive_with_the_tank() {
+    for (name, engine_tolerance) in [("panda_three_levels.ron", false), ("panda_three_levels_push.ron", true)] {
+        let (scene, logs) = run_logs(name);
+        for v in &scene.variants {
+            let log = &logs[&v.name];
+            let worst = worst_priority_violation(&scene, &v.name, log);
+            let cond = log.col("level3_conditioning").iter().copied().fold(f64::INFINITY, f64::min);
+            eprintln!(
+                "{name}/{}: worst ‖J^A M⁻¹ τ_k‖ relative {worst:.1e} over {} periods (level 3 conditioning ≥ {cond:.3})",
+                v.name, log.rows
+            );
+            assert!(
+                worst < 1e-12,
+                "{name}/{}: a lower level's torque reaches a higher task: {worst:e}",
+                v.name
+            );
+            let residual = log.col("energy_residual");
+            let engine = log.col("engine_residual");
+            let controller: Vec<f64> = residual.iter().zip(engine).map(|(a, b)| a - b).collect();
+            let (made, step) = rises(residual);
+            let (controller_made, _) = rises(&controller);
+            eprintln!(
+                "{name}/{}: S_o − W_ext rises by at most {made:.2e} J over any interval ({step:.1e} J per step), the controller's part {controller_made:.2e} J",
+                v.name
+            );
+            if v.params.tank.enabled {
+                if engine_tolerance {
+                    // rapier: the controller's part never rises; the rest is the engine's own.
+                    assert!(controller_made <= 1e-9, "{name}/{}: {controller_made:e} J", v.name);
+                    assert!(made <= rises(engine).0 + 1e-9, "{name}/{}", v.name);
+                } else {
+                    assert!(
+                        step <= 1e-9 && made <= 1e-9 * log.rows as f64,
+                        "{name}/{}: {made:e} J, {step:e} J per step",
+                        v.name
+                    );
+                }
+            } else {
+                assert!(
+                    controller_made > 0.5,
+                    "{name}/{}: the tank-off run made only {controller_made} J",
+                    v.name
+                );
+            }
+        }
+    }
+}
+
+/// Without refill the tank empties: the valves close, the variable stiffnesses fall back to
+/// their constant parts and the internal states lag (the posture's deviation grows), while the
+/// refilled tank keeps every valve open.
+#[test]
+fn without_refill_the_valves_close_and_the_stiffness_falls_back() {
+    let (_, logs) = run_logs("panda_three_levels.ron");
+    let min = |v: &str, c: &str| logs[v].col(c).iter().copied().fold(f64::INFINITY, f64::min);
+    for c in ["level1_sigma", "level2_sigma", "level2_alpha", "level3_alpha"] {
+        eprintln!("{c}: tank {:.3}, no_refill {:.2e}", min("tank", c), min("no_refill", c));
+        assert!(min("tank", c) > 0.99, "{c}");
+        assert!(min("no_refill", c) < 0.01, "{c}");
+    }
+    let nr = &logs["no_refill"];
+    let fallen = nr
+        .col("level2_stiffness")
+        .iter()
+        .zip(nr.col("level2_stiffness_desired"))
+        .map(|(a, d)| (d - a).abs())
+        .fold(0.0, f64::max);
+    eprintln!("no_refill: level 2's stiffness departs from the desired by up to {fallen:.2} N m/rad");
+    assert!(fallen > 1.0);
+}
+
+/// The Panda with the tip position, its orientation and the posture, held still at its start
+/// with the orientation target away from the hand's, so that the middle level's spring is
+/// stretched.
+fn three_levels(tank_initial: f64) -> (Arc<RobotModel>, ControllerParams, Vec<f64>) {
+    let s = shipped("panda_three_levels.ron");
+    let mut p = s.variants[0].params.clone();
+    p.primary.stiffness.variable = Profile::Zero;
+    p.levels[0].rotational_stiffness.as_mut().unwrap().variable = Profile::Zero;
+    p.null_space.stiffness.variable = Profile::Zero;
+    p.levels[0].orientation = Some([2.9, 0.2, 0.1]);
+    p.tank.initial = tank_initial;
+    (s.model.clone(), p, s.q0.clone())
+}
+
+fn tank(c: &Controller) -> f64 {
+    c.state().tank.total(c.tank_params())
+}
+
+/// 2εᵀΔKε of the middle level's internal orientation against its target, from the state alone.
+fn rotational_energy(c: &Controller, rpy: [f64; 3], dk: f64) -> f64 {
+    let s = &c.state().level_state;
+    let r_hat = UnitQuaternion::from_quaternion(passive_impedance::nalgebra::Quaternion::new(s[0], s[1], s[2], s[3]));
+    let target = UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]);
+    let e = target.inverse() * r_hat;
+    2.0 * dk * e.imag().norm_squared()
+}
+
+#[test]
+fn a_raise_of_a_middle_level_is_paid_by_the_tank_and_an_empty_tank_refuses_it() {
+    let (model, p, q0) = three_levels(20.0);
+    let n = q0.len();
+    let qd = vec![0.0; n];
+    let dt = 1e-3;
+    let mut commanded = Controller::new(model.clone(), p.clone(), &q0).unwrap();
+    let mut reference = Controller::new(model.clone(), p.clone(), &q0).unwrap();
+    assert_eq!(commanded.level_count(), 3);
+    for k in 0..3 {
+        commanded.step(k as f64 * dt, &q0, &qd, dt).unwrap();
+        reference.step(k as f64 * dt, &q0, &qd, dt).unwrap();
+    }
+    let rpy = p.levels[0].orientation.unwrap();
+    let added = rotational_energy(&commanded, rpy, 40.0);
+    assert!(added > 0.05, "the orientation spring is stretched: {added} J");
+    commanded
+        .set_stiffness(2, StiffnessCommand::Rotational(Matrix3::identity() * 60.0))
+        .unwrap();
+    let d_cmd = commanded.step(3.0 * dt, &q0, &qd, dt).unwrap().clone();
+    let d_ref = reference.step(3.0 * dt, &q0, &qd, dt).unwrap().clone();
+    let debit = tank(&reference) - tank(&commanded);
+    eprintln!("a raise of 40 N m/rad stores {added:.6} J; the tank paid {debit:.6} J");
+    assert!((debit - added).abs() < 1e-9, "debited {debit} J for {added} J");
+    assert!((d_cmd.total_energy - d_ref.total_energy).abs() < 1e-9);
+    assert_eq!(d_cmd.levels[1].stiffness, 60.0);
+    // Level numbers are checked: the posture takes joint stiffness only, levels count from 1.
+    assert!(
+        commanded
+            .set_stiffness(3, StiffnessCommand::Rotational(Matrix3::identity()))
+            .is_err()
+    );
+    assert!(commanded.set_stiffness(2, StiffnessCommand::Joint(vec![1.0; n])).is_err());
+    assert!(commanded.set_stiffness(0, StiffnessCommand::Translational(vec![1.0; 3])).is_err());
+    assert!(commanded.set_stiffness(4, StiffnessCommand::Joint(vec![1.0; n])).is_err());
+    assert!(commanded.set_stiffness(2, StiffnessCommand::Translational(vec![1.0; 3])).is_err());
+
+    // An empty tank: the applied stiffness stays, the log shows the command, S_o never rises.
+    let (model, mut p, q0) = three_levels(0.0);
+    p.tank.initial = p.tank.s_min;
+    let mut c = Controller::new(model, p, &q0).unwrap();
+    let mut last = c.step(0.0, &q0, &qd, dt).unwrap().total_energy;
+    c.set_stiffness(2, StiffnessCommand::Rotational(Matrix3::identity() * 200.0))
+        .unwrap();
+    for k in 1..50 {
+        let d = c.step(k as f64 * dt, &q0, &qd, dt).unwrap();
+        assert_eq!(d.levels[1].stiffness, 20.0, "followed without payment at step {k}");
+        assert_eq!(d.levels[1].stiffness_desired, 200.0);
+        assert!(d.total_energy <= last + 1e-12, "S_o rose at step {k}");
+        last = d.total_energy;
+    }
+}
