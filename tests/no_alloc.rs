@@ -264,3 +264,82 @@ fn refined_reference_steps_allocate_nothing() {
     assert!(sim.refined_steps > 0, "no step was refined");
     assert_eq!(count, 0, "{count} allocations in 100 refined RK4 steps");
 }
+
+/// r = 3 … 8 priority levels on the 12-joint chain (one to three coordinates per middle level,
+/// on frames along the chain; rotations as the quaternion spring), and the Panda's three
+/// levels: the steps allocate nothing, through the flow scaling of a nearly empty tank.
+#[test]
+fn steps_with_up_to_eight_levels_allocate_nothing() {
+    use Coordinate::*;
+    use passive_impedance::prelude::*;
+    let level = |frame: &str, coords: &[Coordinate], target: &[f64]| {
+        let rot = coords.iter().any(|c| c.is_rotation());
+        let mt = coords.len() - if rot { 3 } else { 0 };
+        TaskLevel {
+            frame: Some(frame.to_string()),
+            coordinates: coords.to_vec(),
+            target: target.to_vec(),
+            orientation: rot.then_some([0.1, 0.2, 0.3]),
+            stiffness: (mt > 0).then(|| {
+                Stiffness::varying(
+                    50.0,
+                    Profile::Sinusoid {
+                        amplitude: 20.0,
+                        omega: 3.0,
+                        phase: 0.0,
+                    },
+                )
+            }),
+            damping: (mt > 0).then_some(Gain::Isotropic(5.0)),
+            rotational_stiffness: rot.then(|| {
+                Stiffness::varying(
+                    5.0,
+                    Profile::Sinusoid {
+                        amplitude: 2.0,
+                        omega: 2.0,
+                        phase: 0.0,
+                    },
+                )
+            }),
+            rotational_damping: rot.then_some(Gain::Isotropic(0.5)),
+            drift_gain: 5.0,
+        }
+    };
+    let all = [
+        level("l8", &[RX, RY, RZ], &[]),
+        level("l6", &[X], &[0.3]),
+        level("l4", &[Z], &[0.1]),
+        level("l3", &[Y], &[0.1]),
+        level("l9", &[X], &[0.5]),
+        level("l2", &[X], &[0.1]),
+    ];
+    for r in 3..=8 {
+        let (mut c, q0) = controller_for(common::chain(12), 3, 0.12, 0.0);
+        let mut p = c.params().clone();
+        p.levels = all[..r - 2].to_vec();
+        c = Controller::new(c.model().clone(), p, &q0).unwrap();
+        assert_eq!(c.level_count(), r);
+        let qd = vec![0.3; q0.len()];
+        c.step(0.0, &q0, &qd, 1e-3).unwrap();
+        let count = allocations(|| {
+            for k in 1..30 {
+                std::hint::black_box(c.step(k as f64 * 1e-3, &q0, &qd, 1e-3).unwrap());
+            }
+        });
+        assert_eq!(count, 0, "r = {r}: {count} allocations in 29 steps");
+    }
+    let scene =
+        passive_impedance::Scene::load(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/panda_three_levels.ron")).unwrap();
+    let c = Controller::new(scene.model.clone(), scene.variants[0].params.clone(), &scene.q0).unwrap();
+    let mut sim = passive_impedance::ReferenceSimulator::new(c, &scene.q0, &scene.qd0).unwrap();
+    sim.step(1e-3).unwrap();
+    let count = allocations(|| {
+        for _ in 0..30 {
+            std::hint::black_box(sim.step(1e-3).unwrap());
+        }
+    });
+    assert_eq!(
+        count, 0,
+        "three levels on the reference engine: {count} allocations in 30 RK4 steps"
+    );
+}

@@ -586,6 +586,15 @@ impl Controller {
             ("primary.coordinates", old.primary.coordinates == params.primary.coordinates),
             ("primary.frame", old.primary.frame == params.primary.frame),
             ("tank.layout", old.tank.layout == params.tank.layout),
+            (
+                "levels",
+                old.levels.len() == params.levels.len()
+                    && old
+                        .levels
+                        .iter()
+                        .zip(&params.levels)
+                        .all(|(a, b)| a.frame == b.frame && a.coordinates == b.coordinates),
+            ),
         ] {
             if !same {
                 return Err(FieldError::new(field, "cannot change while the controller runs (build a new controller)").into());

@@ -22,6 +22,7 @@ use super::ControlError;
 use super::diagnostics::Diagnostics;
 use super::orientation;
 use super::params::{ControllerParams, SingularityParams};
+use super::small::gemm_by_columns;
 use super::state::{ControllerState, FlowScales};
 use super::structure::Shared;
 use super::targets::quaternion_rate;
@@ -344,7 +345,7 @@ impl Hierarchy {
         r.jbar_dot.copy_from(&r.jd);
         r.y.copy_from(&y1.view((0, 0), (n, m)));
         r.lambda.copy_from(&lambda.view((0, 0), (m, m)));
-        r.gram.gemm(1.0, &r.j, &r.y, 0.0);
+        gemm_by_columns(&mut r.gram, 1.0, &r.j, &r.y, 0.0);
         r.factor.copy_from(&r.gram);
         r.det = factor_det(&mut r.factor);
         r.trace = r.gram.trace();
@@ -368,26 +369,28 @@ impl Hierarchy {
         r.jbar_dot.copy_from(&r.jd);
         for (k, rk) in above.iter().enumerate() {
             // B = J Y_k Λ̄_k;  Ḃ = (J̇ Y_k + J Ẏ_k) Λ̄_k + J Y_k dΛ̄_k/dt
-            r.jy[k].gemm(1.0, &r.j, &rk.y, 0.0);
-            r.b[k].gemm(1.0, &r.jy[k], &rk.lambda, 0.0);
-            r.jy_dot[k].gemm(1.0, &r.jd, &rk.y, 0.0);
-            r.jy_dot[k].gemm(1.0, &r.j, &rk.yd, 1.0);
-            r.b_dot[k].gemm(1.0, &r.jy_dot[k], &rk.lambda, 0.0);
-            r.b_dot[k].gemm(1.0, &r.jy[k], &rk.lambda_dot, 1.0);
-            r.jbar.gemm(-1.0, &r.b[k], &rk.jbar, 1.0);
-            r.jbar_dot.gemm(-1.0, &r.b_dot[k], &rk.jbar, 1.0);
-            r.jbar_dot.gemm(-1.0, &r.b[k], &rk.jbar_dot, 1.0);
+            gemm_by_columns(&mut r.jy[k], 1.0, &r.j, &rk.y, 0.0);
+            gemm_by_columns(&mut r.b[k], 1.0, &r.jy[k], &rk.lambda, 0.0);
+            gemm_by_columns(&mut r.jy_dot[k], 1.0, &r.jd, &rk.y, 0.0);
+            gemm_by_columns(&mut r.jy_dot[k], 1.0, &r.j, &rk.yd, 1.0);
+            gemm_by_columns(&mut r.b_dot[k], 1.0, &r.jy_dot[k], &rk.lambda, 0.0);
+            gemm_by_columns(&mut r.b_dot[k], 1.0, &r.jy[k], &rk.lambda_dot, 1.0);
+            gemm_by_columns(&mut r.jbar, -1.0, &r.b[k], &rk.jbar, 1.0);
+            gemm_by_columns(&mut r.jbar_dot, -1.0, &r.b_dot[k], &rk.jbar, 1.0);
+            gemm_by_columns(&mut r.jbar_dot, -1.0, &r.b[k], &rk.jbar_dot, 1.0);
         }
         r.y.tr_copy_from(&r.jbar);
         cholesky_solve_matrix(&sh.chol_m, &mut r.y);
-        r.gram.gemm(1.0, &r.jbar, &r.y, 0.0);
+        gemm_by_columns(&mut r.gram, 1.0, &r.jbar, &r.y, 0.0);
         symmetrise(&mut r.gram);
         let (w, det) = damped_inverse(&r.gram, &mut r.factor, &mut r.lambda, sp);
         r.w = w;
         r.det = det;
         r.yj.tr_copy_from(&r.j);
         cholesky_solve_matrix(&sh.chol_m, &mut r.yj);
-        r.trace = (0..r.j.nrows()).map(|i| r.j.row(i).transpose().dot(&r.yj.column(i))).sum();
+        r.trace = (0..r.j.nrows())
+            .map(|i| r.j.row(i).iter().zip(r.yj.column(i).iter()).map(|(a, b)| a * b).sum::<f64>())
+            .sum();
         rates(r, &sh.chol_m, &sh.data.coriolis_matrix, qd);
         Ok(())
     }
@@ -441,7 +444,7 @@ impl Hierarchy {
         let (w, _) = damped_inverse(&self.gram, &mut self.factor, &mut self.gram_inv, sp);
         sh.split_conditioning = w;
         // J_a^#ᵀ = J_a (J_aᵀJ_a + λI)⁻¹ (the inverse is symmetric).
-        self.pinv.gemm(1.0, &self.ja, &self.gram_inv, 0.0);
+        gemm_by_columns(&mut self.pinv, 1.0, &self.ja, &self.gram_inv, 0.0);
         sh.zt.fill(0.0);
         for kk in 0..n - ma {
             let col = self.not_split[kk];
@@ -563,14 +566,14 @@ fn rates(r: &mut Rows, chol_m: &DMatrix<f64>, c: &DMatrix<f64>, qd: &[f64]) {
     r.v.gemv(1.0, &r.jbar, &qdv, 0.0);
     r.xd.gemv(1.0, &r.j, &qdv, 0.0);
     r.yd.tr_copy_from(&r.jbar_dot);
-    r.yd.gemm(-1.0, c, &r.y, 1.0);
+    gemm_by_columns(&mut r.yd, -1.0, c, &r.y, 1.0);
     r.yd.gemm_tr(-1.0, c, &r.y, 1.0);
     cholesky_solve_matrix(chol_m, &mut r.yd);
     // Ġ = J̄̇Y + J̄Ẏ into `factor` (free here), then −Λ̄ĠΛ̄.
-    r.factor.gemm(1.0, &r.jbar_dot, &r.y, 0.0);
-    r.factor.gemm(1.0, &r.jbar, &r.yd, 1.0);
-    r.gram.gemm(1.0, &r.lambda, &r.factor, 0.0);
-    r.lambda_dot.gemm(-1.0, &r.gram, &r.lambda, 0.0);
+    gemm_by_columns(&mut r.factor, 1.0, &r.jbar_dot, &r.y, 0.0);
+    gemm_by_columns(&mut r.factor, 1.0, &r.jbar, &r.yd, 1.0);
+    gemm_by_columns(&mut r.gram, 1.0, &r.lambda, &r.factor, 0.0);
+    gemm_by_columns(&mut r.lambda_dot, -1.0, &r.gram, &r.lambda, 0.0);
     r.a.gemm_tr(1.0, &r.y, c, 0.0);
     r.a -= &r.jbar_dot;
 }

@@ -759,7 +759,10 @@ impl ControllerParams {
             ("primary.target_gain", Some(self.primary.target_gain)),
             ("null_space.target_gain", Some(self.null_space.target_gain)),
             ("observer_gain", self.observer_gain),
-        ] {
+        ]
+        .into_iter()
+        .chain(self.levels.iter().map(|l| ("levels.drift_gain", Some(l.drift_gain))))
+        {
             if let Some(k) = gain.filter(|k| k * dt > MAX_GAIN_TIMES_DT) {
                 return Err(err(
                     field,
