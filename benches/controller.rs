@@ -96,6 +96,9 @@ fn controller(c: &mut Criterion) {
     // (issue 9: within 1.5x), and the 4R arm tracking a circle with a moving posture.
     bench_scene(c, "panda_full_pose", "panda_pose_push.ron");
     bench_scene(c, "planar_4r_moving_targets", "tracking_circle.ron");
+    // Issue 17: three levels (tip position, tip orientation, posture; varying stiffness on every
+    // level) against the full-pose two-level step above (within 1.5x).
+    bench_scene(c, "panda_three_levels", "panda_three_levels.ron");
     // Issue 10: the position-only Panda above with its URDF effort limits, the 1000 N m/s rate
     // limit and the momentum observer (within 1.3x).
     bench_scene_with(c, "panda_limits_observer", "panda_variable_stiffness.ron", |p| {

@@ -444,8 +444,8 @@ impl Controller {
                 .evaluate(&mut s.shared, model, &params.singularity, &q, &zeros, None, Some(&mut *h))
                 .is_ok());
             if ok {
-                for (f, w) in full_rank.iter_mut().zip(&h.conditioning) {
-                    *f |= *w > 1e-6;
+                for (k, f) in full_rank.iter_mut().enumerate() {
+                    *f |= h.rank_ratio(k) > 1e-10;
                 }
             }
         }

@@ -110,12 +110,14 @@ struct Rows {
     b: Vec<DMatrix<f64>>,
     jy_dot: Vec<DMatrix<f64>>,
     b_dot: Vec<DMatrix<f64>>,
-    /// M⁻¹Jᵀ (n × m), for tr(J M⁻¹ Jᵀ).
-    yj: DMatrix<f64>,
+    /// m × m scratch.
+    tmp: DMatrix<f64>,
     /// det of the undamped Gram matrix, tr(J M⁻¹Jᵀ), the damping measure w.
     det: f64,
     trace: f64,
     w: f64,
+    /// λ_min/λ_max of the Gram matrix, about (from the Cholesky pivots).
+    rank: f64,
     /// The frame's pose (middle levels).
     pose: Isometry3<f64>,
 }
@@ -143,10 +145,11 @@ impl Rows {
             b: above.iter().map(|&k| mm(m, k)).collect(),
             jy_dot: above.iter().map(|&k| mm(m, k)).collect(),
             b_dot: above.iter().map(|&k| mm(m, k)).collect(),
-            yj: mm(n, m),
+            tmp: mm(m, m),
             det: 1.0,
             trace: 1.0,
             w: 1.0,
+            rank: 1.0,
             pose: Isometry3::identity(),
         }
     }
@@ -278,6 +281,12 @@ impl Hierarchy {
         self.levels.iter().map(|l| l.state_len()).sum()
     }
 
+    /// About λ_min/λ_max of J̄ M⁻¹J̄ᵀ of level ℓ + 1 alone (ℓ = 0: the primary task): round-off
+    /// exactly where the level loses rank against the levels above it.
+    pub fn rank_ratio(&self, l: usize) -> f64 {
+        self.rows[l].rank
+    }
+
     /// J̄ of level ℓ + 1 (ℓ = 0: the primary task) at the last evaluation.
     pub fn projected_jacobian(&self, l: usize) -> &DMatrix<f64> {
         &self.rows[l].jbar
@@ -348,6 +357,7 @@ impl Hierarchy {
         gemm_by_columns(&mut r.gram, 1.0, &r.j, &r.y, 0.0);
         r.factor.copy_from(&r.gram);
         r.det = factor_det(&mut r.factor);
+        r.rank = if r.det > 0.0 { pivot_ratio(&r.factor) } else { 0.0 };
         r.trace = r.gram.trace();
         r.w = w;
         rates(r, &sh.chol_m, &sh.data.coriolis_matrix, qd);
@@ -357,13 +367,25 @@ impl Hierarchy {
     /// (damped like Λ_x), and the rates.
     fn level_rows(&mut self, l: usize, sh: &Shared, model: &RobotModel, sp: &SingularityParams, qd: &[f64]) -> Result<(), ControlError> {
         let level = &self.levels[l - 1];
-        frame_jacobian_at(model, &sh.data, level.frame, &mut self.jf, Some(&mut self.jf_dot));
+        let tip = level.frame == model.tip_index();
+        if !tip {
+            frame_jacobian_at(model, &sh.data, level.frame, &mut self.jf, Some(&mut self.jf_dot));
+        }
+        let (jf, jf_dot) = if tip {
+            (sh.data.jacobian(), sh.data.jacobian_dot())
+        } else {
+            (&self.jf, &self.jf_dot)
+        };
         let (above, rest) = self.rows.split_at_mut(l);
         let r = &mut rest[0];
-        r.pose = sh.data.frame_placement_at(model, level.frame);
+        r.pose = if tip {
+            *sh.data.tip_placement()
+        } else {
+            sh.data.frame_placement_at(model, level.frame)
+        };
         for (row, &c) in level.sel.iter().enumerate() {
-            r.j.row_mut(row).copy_from(&self.jf.row(c));
-            r.jd.row_mut(row).copy_from(&self.jf_dot.row(c));
+            r.j.row_mut(row).copy_from(&jf.row(c));
+            r.jd.row_mut(row).copy_from(&jf_dot.row(c));
         }
         r.jbar.copy_from(&r.j);
         r.jbar_dot.copy_from(&r.jd);
@@ -383,14 +405,14 @@ impl Hierarchy {
         cholesky_solve_matrix(&sh.chol_m, &mut r.y);
         gemm_by_columns(&mut r.gram, 1.0, &r.jbar, &r.y, 0.0);
         symmetrise(&mut r.gram);
-        let (w, det) = damped_inverse(&r.gram, &mut r.factor, &mut r.lambda, sp);
-        r.w = w;
-        r.det = det;
-        r.yj.tr_copy_from(&r.j);
-        cholesky_solve_matrix(&sh.chol_m, &mut r.yj);
-        r.trace = (0..r.j.nrows())
-            .map(|i| r.j.row(i).iter().zip(r.yj.column(i).iter()).map(|(a, b)| a * b).sum::<f64>())
-            .sum();
+        let (w, det, rank) = damped_inverse(&r.gram, &mut r.factor, &mut r.lambda, sp);
+        (r.w, r.det, r.rank) = (w, det, rank);
+        // tr(J M⁻¹Jᵀ) = tr(Ḡ) + Σ_k tr(B_k Ḡ_k B_kᵀ): J = J̄ + Σ_k B_k J̄_k, the J̄ M⁻¹-orthogonal.
+        r.trace = r.gram.trace();
+        for (k, rk) in above.iter().enumerate() {
+            gemm_by_columns(&mut r.jy_dot[k], 1.0, &r.b[k], &rk.gram, 0.0);
+            r.trace += r.jy_dot[k].iter().zip(r.b[k].iter()).map(|(a, b)| a * b).sum::<f64>();
+        }
         rates(r, &sh.chol_m, &sh.data.coriolis_matrix, qd);
         Ok(())
     }
@@ -441,7 +463,7 @@ impl Hierarchy {
             self.ja.column_mut(c).copy_from(&self.stacked.column(col));
         }
         self.gram.gemm_tr(1.0, &self.ja, &self.ja, 0.0);
-        let (w, _) = damped_inverse(&self.gram, &mut self.factor, &mut self.gram_inv, sp);
+        let (w, _, _) = damped_inverse(&self.gram, &mut self.factor, &mut self.gram_inv, sp);
         sh.split_conditioning = w;
         // J_a^#ᵀ = J_a (J_aᵀJ_a + λI)⁻¹ (the inverse is symmetric).
         gemm_by_columns(&mut self.pinv, 1.0, &self.ja, &self.gram_inv, 0.0);
@@ -484,6 +506,10 @@ impl Hierarchy {
                     self.elim[(r, cc)] -= f * self.elim[(i, cc)];
                 }
             }
+        }
+        if self.candidate.iter().all(|c| self.split.contains(c)) {
+            self.candidate.copy_from_slice(&self.split);
+            return;
         }
         let current = self.split_det();
         if det <= 2.0 * current {
@@ -572,8 +598,8 @@ fn rates(r: &mut Rows, chol_m: &DMatrix<f64>, c: &DMatrix<f64>, qd: &[f64]) {
     // Ġ = J̄̇Y + J̄Ẏ into `factor` (free here), then −Λ̄ĠΛ̄.
     gemm_by_columns(&mut r.factor, 1.0, &r.jbar_dot, &r.y, 0.0);
     gemm_by_columns(&mut r.factor, 1.0, &r.jbar, &r.yd, 1.0);
-    gemm_by_columns(&mut r.gram, 1.0, &r.lambda, &r.factor, 0.0);
-    gemm_by_columns(&mut r.lambda_dot, -1.0, &r.gram, &r.lambda, 0.0);
+    gemm_by_columns(&mut r.tmp, 1.0, &r.lambda, &r.factor, 0.0);
+    gemm_by_columns(&mut r.lambda_dot, -1.0, &r.tmp, &r.lambda, 0.0);
     r.a.gemm_tr(1.0, &r.y, c, 0.0);
     r.a -= &r.jbar_dot;
 }
@@ -599,16 +625,25 @@ fn factor_det(a: &mut DMatrix<f64>) -> f64 {
     }
 }
 
+/// The smallest over the largest squared pivot of a Cholesky factor (about λ_min/λ_max: round-off,
+/// ~1e-16, for a matrix that has lost rank).
+fn pivot_ratio(l: &DMatrix<f64>) -> f64 {
+    let d = (0..l.nrows()).map(|i| l[(i, i)] * l[(i, i)]);
+    let (lo, hi) = d.fold((f64::INFINITY, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    if hi > 0.0 { lo / hi } else { 0.0 }
+}
+
 /// `(g + λI)⁻¹` into `out` with the damping of [`SingularityParams`] (the measure w = det^{1/m}
-/// over the mean eigenvalue, as for Λ_x); returns w and det g.
-fn damped_inverse(g: &DMatrix<f64>, factor: &mut DMatrix<f64>, out: &mut DMatrix<f64>, sp: &SingularityParams) -> (f64, f64) {
+/// over the mean eigenvalue, as for Λ_x); returns w, det g and its pivot ratio.
+fn damped_inverse(g: &DMatrix<f64>, factor: &mut DMatrix<f64>, out: &mut DMatrix<f64>, sp: &SingularityParams) -> (f64, f64, f64) {
     let m = g.nrows();
     let tr = g.trace() / m as f64;
     factor.copy_from(g);
     let det = factor_det(factor);
+    let rank = if det > 0.0 { pivot_ratio(factor) } else { 0.0 };
     if !(tr > 0.0 && tr.is_finite()) {
         out.fill(0.0);
-        return (0.0, det);
+        return (0.0, det, rank);
     }
     let w = (det.max(0.0).powf(1.0 / m as f64) / tr).clamp(0.0, 1.0);
     let lam = if w < sp.threshold {
@@ -623,13 +658,13 @@ fn damped_inverse(g: &DMatrix<f64>, factor: &mut DMatrix<f64>, out: &mut DMatrix
         }
         if cholesky_in_place(factor, m).is_err() {
             out.fill(0.0);
-            return (w, det);
+            return (w, det, rank);
         }
     }
     out.fill(0.0);
     out.fill_diagonal(1.0);
     cholesky_solve_matrix(factor, out);
-    (w, det)
+    (w, det, rank)
 }
 
 /// What the middle levels add to one law evaluation.

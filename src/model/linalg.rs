@@ -42,19 +42,26 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> Result<(), NotPositi
 
 /// Solves `L Lᵀ x = b` in place for one right-hand side, with `L` from [`cholesky_in_place`].
 pub fn cholesky_solve_slice(l: &DMatrix<f64>, n: usize, b: &mut [f64]) {
+    // Column-major: L[(i, k)] = a[k·ld + i]. The sums run in the same order as the indexed
+    // form (k increasing), so the results are the same to the bit; only the bounds checks of
+    // the inner loops are gone (the slices are cut to length first).
+    let (a, ld) = (l.as_slice(), l.nrows());
+    assert!(n <= ld && n <= l.ncols() && n <= b.len(), "cholesky_solve_slice: sizes");
     for i in 0..n {
         let mut s = b[i];
-        for k in 0..i {
-            s -= l[(i, k)] * b[k];
+        let (done, _) = b.split_at(i);
+        for (k, bk) in done.iter().enumerate() {
+            s -= a[k * ld + i] * bk;
         }
-        b[i] = s / l[(i, i)];
+        b[i] = s / a[i * ld + i];
     }
     for i in (0..n).rev() {
         let mut s = b[i];
-        for k in i + 1..n {
-            s -= l[(k, i)] * b[k];
+        let col = &a[i * ld + i + 1..i * ld + n];
+        for (lk, bk) in col.iter().zip(&b[i + 1..n]) {
+            s -= lk * bk;
         }
-        b[i] = s / l[(i, i)];
+        b[i] = s / a[i * ld + i];
     }
 }
 

@@ -382,6 +382,16 @@ pub fn scalar_values(name: &str) -> fn(&Sample) -> f64 {
     }
 }
 
+/// The per-level accessor of the column called `name` (for figures); panics on a name that is
+/// not a per-level column (a programming error, caught by the figures' tests).
+#[cfg(feature = "plot")]
+pub fn level_values(name: &str) -> fn(&Sample, usize) -> f64 {
+    match column(name).map(|c| c.values) {
+        Some(Values::PerLevel(f)) => f,
+        _ => panic!("no per-level column '{name}'"),
+    }
+}
+
 /// The column table as `docs/columns.md` lists it (markdown): name, unit, meaning; per-joint
 /// columns as `name_<joint>`.
 pub fn markdown_table() -> String {

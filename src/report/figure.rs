@@ -35,11 +35,35 @@ const COLORS: [RGBColor; 6] = [
 /// Buckets of an envelope: more than the pixel columns of a panel.
 const BUCKETS: usize = 1024;
 
-/// One series of a panel: a label suffix, the column, dashed or not.
+/// One series of a panel: a label suffix, the column (with `level`, a per-level column's
+/// level k − 1), dashed or not.
 struct Series {
     suffix: &'static str,
     column: &'static str,
     dashed: bool,
+    level: Option<usize>,
+}
+
+/// How a series reads a sample.
+#[derive(Clone, Copy)]
+enum Accessor {
+    Scalar(fn(&Sample) -> f64),
+    Level(fn(&Sample, usize) -> f64, usize),
+}
+
+impl Accessor {
+    fn of(s: &Series) -> Self {
+        match s.level {
+            None => Accessor::Scalar(scalar_values(s.column)),
+            Some(k) => Accessor::Level(super::columns::level_values(s.column), k),
+        }
+    }
+    fn value(&self, s: &Sample) -> f64 {
+        match *self {
+            Accessor::Scalar(f) => f(s),
+            Accessor::Level(f, k) => f(s, k),
+        }
+    }
 }
 
 /// A panel: title, y label, and the series of each variant.
@@ -54,6 +78,7 @@ fn solid(suffix: &'static str, column: &'static str) -> Series {
         suffix,
         column,
         dashed: false,
+        level: None,
     }
 }
 fn dashed(suffix: &'static str, column: &'static str) -> Series {
@@ -61,7 +86,12 @@ fn dashed(suffix: &'static str, column: &'static str) -> Series {
         suffix,
         column,
         dashed: true,
+        level: None,
     }
+}
+/// A per-level column's series for level `k` (1-based).
+fn at_level(s: Series, k: usize) -> Series {
+    Series { level: Some(k - 1), ..s }
 }
 fn single(title: &'static str, y_label: &'static str, column: &'static str) -> Panel {
     Panel {
@@ -140,6 +170,34 @@ fn panels(kind: FigureKind) -> Vec<Panel> {
             single("primary error ‖x₁ − x₁d‖", "m", "primary_error"),
             single("null-space error ‖x₂ − x₂d‖", "rad", "null_error"),
         ],
+        FigureKind::Levels => vec![
+            pair(
+                "level 1 stiffness (dashed: desired)",
+                "N/m",
+                at_level(solid("", "level<k>_stiffness"), 1),
+                at_level(dashed("desired", "level<k>_stiffness_desired"), 1),
+            ),
+            pair(
+                "level 2 stiffness (dashed: desired)",
+                "N/m, N m/rad",
+                at_level(solid("", "level<k>_stiffness"), 2),
+                at_level(dashed("desired", "level<k>_stiffness_desired"), 2),
+            ),
+            pair(
+                "errors: level 1 (solid), level 2 (dashed)",
+                "m, rad",
+                at_level(solid("level 1", "level<k>_error"), 1),
+                at_level(dashed("level 2", "level<k>_error"), 2),
+            ),
+            pair(
+                "conditioning of J^A_k M⁻¹J^A_kᵀ: k = 3 (solid), 2 (dashed)",
+                "",
+                at_level(solid("k = 3", "level<k>_conditioning"), 3),
+                at_level(dashed("k = 2", "level<k>_conditioning"), 2),
+            ),
+            single("tank energy S_t", "J", "tank_energy"),
+            single("residual S_o − S_o(0) − W_ext", "J", "energy_residual"),
+        ],
     }
 }
 
@@ -167,7 +225,7 @@ struct Curves {
 /// What the figure keeps of a run: bounded, whatever the run's length.
 pub struct FigureData {
     panels: Vec<Panel>,
-    accessors: Vec<fn(&Sample) -> f64>,
+    accessors: Vec<Accessor>,
     expected: usize,
     variants: Vec<Curves>,
     t_end: f64,
@@ -176,10 +234,7 @@ pub struct FigureData {
 impl FigureData {
     pub fn new(info: &RunInfo) -> Self {
         let panels = panels(info.figure);
-        let accessors = panels
-            .iter()
-            .flat_map(|p| p.series.iter().map(|s| scalar_values(s.column)))
-            .collect();
+        let accessors = panels.iter().flat_map(|p| p.series.iter().map(Accessor::of)).collect();
         Self {
             panels,
             accessors,
@@ -206,7 +261,7 @@ impl FigureData {
         let t = s.control.t;
         self.t_end = self.t_end.max(t);
         for (series, f) in c.series.iter_mut().zip(&self.accessors) {
-            let v = f(s);
+            let v = f.value(s);
             if !v.is_finite() {
                 continue;
             }

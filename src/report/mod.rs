@@ -37,6 +37,9 @@ pub enum FigureKind {
     /// Torque limits: the energy they moved, the residual S_o − S_o(0) − W_ext, the tank, the
     /// primary error.
     Saturation,
+    /// More than two levels: levels 1 and 2's stiffness against the desired, their errors, the
+    /// conditioning of the levels above 2 and 3, the tank, the residual S_o − S_o(0) − W_ext.
+    Levels,
 }
 
 /// What every variant of a run shares.
