@@ -116,7 +116,7 @@ struct Rows {
     det: f64,
     trace: f64,
     w: f64,
-    /// λ_min/λ_max of the Gram matrix, about (from the Cholesky pivots).
+    /// λ_min of the Gram matrix over the mean eigenvalue of J M⁻¹Jᵀ, about.
     rank: f64,
     /// The frame's pose (middle levels).
     pose: Isometry3<f64>,
@@ -281,8 +281,9 @@ impl Hierarchy {
         self.levels.iter().map(|l| l.state_len()).sum()
     }
 
-    /// About λ_min/λ_max of J̄ M⁻¹J̄ᵀ of level ℓ + 1 alone (ℓ = 0: the primary task): round-off
-    /// exactly where the level loses rank against the levels above it.
+    /// About λ_min of J̄ M⁻¹J̄ᵀ of level ℓ + 1 over the mean eigenvalue of its unprojected
+    /// J M⁻¹Jᵀ (ℓ = 0: the primary task): round-off exactly where the level loses rank against
+    /// itself or the levels above it.
     pub fn rank_ratio(&self, l: usize) -> f64 {
         self.rows[l].rank
     }
@@ -357,8 +358,8 @@ impl Hierarchy {
         gemm_by_columns(&mut r.gram, 1.0, &r.j, &r.y, 0.0);
         r.factor.copy_from(&r.gram);
         r.det = factor_det(&mut r.factor);
-        r.rank = if r.det > 0.0 { pivot_ratio(&r.factor) } else { 0.0 };
         r.trace = r.gram.trace();
+        r.rank = if r.det > 0.0 { pivot_ratio(&r.factor) } else { 0.0 } / (r.trace / m as f64).max(f64::MIN_POSITIVE);
         r.w = w;
         rates(r, &sh.chol_m, &sh.data.coriolis_matrix, qd);
     }
@@ -413,6 +414,8 @@ impl Hierarchy {
             gemm_by_columns(&mut r.jy_dot[k], 1.0, &r.b[k], &rk.gram, 0.0);
             r.trace += r.jy_dot[k].iter().zip(r.b[k].iter()).map(|(a, b)| a * b).sum::<f64>();
         }
+        // λ_min of J̄M⁻¹J̄ᵀ against the mean eigenvalue of the unprojected JM⁻¹Jᵀ.
+        r.rank /= (r.trace / r.j.nrows() as f64).max(f64::MIN_POSITIVE);
         rates(r, &sh.chol_m, &sh.data.coriolis_matrix, qd);
         Ok(())
     }
@@ -625,12 +628,9 @@ fn factor_det(a: &mut DMatrix<f64>) -> f64 {
     }
 }
 
-/// The smallest over the largest squared pivot of a Cholesky factor (about λ_min/λ_max: round-off,
-/// ~1e-16, for a matrix that has lost rank).
+/// The smallest squared pivot of a Cholesky factor (about λ_min).
 fn pivot_ratio(l: &DMatrix<f64>) -> f64 {
-    let d = (0..l.nrows()).map(|i| l[(i, i)] * l[(i, i)]);
-    let (lo, hi) = d.fold((f64::INFINITY, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
-    if hi > 0.0 { lo / hi } else { 0.0 }
+    (0..l.nrows()).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::INFINITY, f64::min)
 }
 
 /// `(g + λI)⁻¹` into `out` with the damping of [`SingularityParams`] (the measure w = det^{1/m}
