@@ -62,7 +62,7 @@ pub use report::columns::{COLUMNS, Column, RunFeatures, Values, When, column, ma
 #[cfg(feature = "plot")]
 pub use report::figure::{FigureError, register_font};
 pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};
-pub use report::summary::{MaxRise, Summary, SummaryBuilder, max_rise};
+pub use report::summary::{LevelSummary, MaxRise, Summary, SummaryBuilder, max_rise};
 pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
 
 // Scenes and their runner.

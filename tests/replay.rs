@@ -92,7 +92,7 @@ fn the_replay_runs_in_a_real_browser() {
         eprintln!("skipped: no headless Chromium (apt-get install chromium-headless-shell)");
         return;
     };
-    for scene in ["contact_wall.ron", "panda_push.ron"] {
+    for scene in ["contact_wall.ron", "panda_push.ron", "panda_three_levels_push.ron"] {
         let (_tree, page) = replay_of(scene, 1.0);
         let report = self_test(&browser, &page);
         eprintln!("{scene}: {report}");

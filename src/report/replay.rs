@@ -65,6 +65,10 @@ struct Track {
     contact: Vec<[f64; 6]>,
     tank: Vec<f64>,
     residual: Vec<f64>,
+    /// With more than two levels: each level's applied and desired stiffness, per frame (one
+    /// flat vector, written as one array of 2r numbers per frame; empty otherwise).
+    #[serde(serialize_with = "frames_of")]
+    levels: Frames,
 }
 
 /// Equal-length frames kept in one vector.
@@ -173,6 +177,10 @@ impl ReplayData {
             contact: Vec::with_capacity(MAX_FRAMES),
             tank: Vec::with_capacity(MAX_FRAMES),
             residual: Vec::with_capacity(MAX_FRAMES),
+            levels: Frames {
+                values: Vec::new(),
+                width: 0,
+            },
         });
     }
 
@@ -203,6 +211,17 @@ impl ReplayData {
         track.contact.push(arrow(&l.contact_force, &l.contact_point));
         track.tank.push(r4(s.control.tank_energy));
         track.residual.push(r4(l.energy_residual));
+        let levels = &s.control.levels;
+        if track.levels.width == 0 && !levels.is_empty() && track.t.len() == 1 {
+            track.levels.width = 2 * levels.len();
+            track.levels.values.reserve_exact(MAX_FRAMES * track.levels.width);
+        }
+        if track.levels.width == 2 * levels.len() && !levels.is_empty() {
+            track
+                .levels
+                .values
+                .extend(levels.iter().flat_map(|l| [r4(l.stiffness), r4(l.stiffness_desired)]));
+        }
     }
 
     /// The obstacles at the frames of the longest track, a pose every `stride` frames for the

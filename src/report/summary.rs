@@ -115,6 +115,26 @@ pub struct Summary {
     /// The first time the collision flag fired \[s\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub collision_at: Option<f64>,
+    /// With more than two priority levels: each level's figures, level 1 first.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub levels: Vec<LevelSummary>,
+}
+
+/// One priority level's figures over a run (`summary.json`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct LevelSummary {
+    /// The level k, 1 (the primary task) … r (the joint posture).
+    pub level: usize,
+    /// The level's error at the end and its largest (`level<k>_error`).
+    pub final_error: f64,
+    /// The largest error over the run.
+    pub max_error: f64,
+    /// The smallest conditioning of J^A_k M⁻¹J^A_kᵀ over the run (`level<k>_conditioning`).
+    pub min_conditioning: f64,
+    /// The largest |applied − desired| stiffness (what the tank could not pay).
+    pub max_stiffness_departure: f64,
+    /// The smallest of the level's valves σ_k, α_k over the run.
+    pub min_valve: f64,
 }
 
 /// Builds a [`Summary`] from samples as they come.
@@ -168,6 +188,7 @@ impl SummaryBuilder {
                 observer_gain: None,
                 max_residual_estimate_window: None,
                 collision_at: None,
+                levels: Vec::new(),
             },
             empty_level,
             prev_total: None,
@@ -227,6 +248,25 @@ impl SummaryBuilder {
         self.engine.push(l.engine_residual);
         self.controller.push(l.energy_residual - l.engine_residual);
         s.unpaid_energy = d.unpaid_energy;
+        if s.levels.len() != d.levels.len() {
+            s.levels = (1..=d.levels.len())
+                .map(|level| LevelSummary {
+                    level,
+                    final_error: 0.0,
+                    max_error: 0.0,
+                    min_conditioning: f64::INFINITY,
+                    max_stiffness_departure: 0.0,
+                    min_valve: f64::INFINITY,
+                })
+                .collect();
+        }
+        for (ls, l) in s.levels.iter_mut().zip(&d.levels) {
+            ls.final_error = l.error;
+            ls.max_error = ls.max_error.max(l.error);
+            ls.min_conditioning = ls.min_conditioning.min(l.conditioning);
+            ls.max_stiffness_departure = ls.max_stiffness_departure.max((l.stiffness - l.stiffness_desired).abs());
+            ls.min_valve = ls.min_valve.min(l.valves[0].min(l.valves[1]));
+        }
         self.samples += 1;
         if s.saturation_energy.is_some() {
             s.saturation_energy = Some(d.saturation_energy);
