@@ -615,6 +615,8 @@ pub enum StateEdit {
     AppliedTorque(u8, Num),
     AppliedTorqueLength(u8),
     Saturation(Num),
+    LevelState(u8, Num),
+    LevelStateLength(u8),
 }
 
 fn set_entry(v: &mut DVector<f64>, i: u8, x: f64) {
@@ -643,6 +645,8 @@ pub fn edited_state(base: &ControllerState, edits: &[StateEdit]) -> ControllerSt
             StateEdit::AppliedTorque(i, x) => set_entry(&mut s.applied_torque, *i, x.get()),
             StateEdit::AppliedTorqueLength(l) => s.applied_torque = resized(&s.applied_torque, *l),
             StateEdit::Saturation(x) => s.saturation_energy = x.get(),
+            StateEdit::LevelState(i, x) => set_entry(&mut s.level_state, *i, x.get()),
+            StateEdit::LevelStateLength(l) => s.level_state = resized(&s.level_state, *l),
         }
     }
     s
@@ -689,10 +693,33 @@ pub fn planar_4r() -> Arc<RobotModel> {
     ARM.get_or_init(|| Arc::new(RobotModel::planar_4r())).clone()
 }
 
-/// The crate's documented examples: the 4R arm's position task (paper experiment 2c), and the
-/// Panda's position and full-pose tasks.
+/// The crate's documented examples: the 4R arm's position task (paper experiment 2c), the
+/// Panda's position and full-pose tasks, and the Panda's three levels (position, orientation,
+/// posture; `scenes/panda_three_levels.ron`).
 pub fn preset(k: u8) -> Preset {
     let deg = std::f64::consts::PI / 180.0;
+    if k % 5 == 4 {
+        let mut p = preset(2);
+        p.params.levels = vec![TaskLevel {
+            frame: None,
+            coordinates: vec![Coordinate::RX, Coordinate::RY, Coordinate::RZ],
+            target: vec![],
+            orientation: Some([180.0 * deg, 0.0, 0.0]),
+            stiffness: None,
+            damping: None,
+            rotational_stiffness: Some(Stiffness::varying(
+                20.0,
+                Profile::Sinusoid {
+                    amplitude: 10.0,
+                    omega: 3.0,
+                    phase: 0.0,
+                },
+            )),
+            rotational_damping: Some(Gain::Isotropic(0.8)),
+            drift_gain: 5.0,
+        }];
+        return p;
+    }
     match k % 4 {
         0 | 1 => {
             let q0: Vec<f64> = [135.0, -90.0, -45.0, -45.0].iter().map(|a| a * deg).collect();
