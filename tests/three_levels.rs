@@ -256,3 +256,65 @@ fn a_raise_of_a_middle_level_is_paid_by_the_tank_and_an_empty_tank_refuses_it() 
         last = d.total_energy;
     }
 }
+
+/// The hierarchy with the rest of the controller: torque limits settled in the tank, the
+/// momentum observer, and a primary target that moves (a scripted circle), on rapier under the
+/// push scene's pushes and commands. Strict priority still holds for the law's level torques,
+/// and the controller's part of S_o − W_ext still never rises.
+#[test]
+fn levels_with_limits_the_observer_and_a_moving_target_stay_prioritised_and_passive() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let src = std::fs::read_to_string(root.join("scenes/panda_three_levels_push.ron")).unwrap();
+    let anchor = "        tank: (s_min: 0.1, band: 0.4, s_max: 40.0, initial: 5.0, kappa: (0.8, 0.8)),";
+    assert!(src.contains(anchor));
+    let text = src
+        .replace(
+            anchor,
+            &format!("{anchor}\n        limits: (effort: Uniform(30.0), rate: Uniform(2000.0), settle: true),\n        observer_gain: 200.0,"),
+        )
+        .replace(
+            "            damping: Isotropic(40.0),\n        ),\n        levels:",
+            "            damping: Isotropic(40.0),\n            trajectory: Circle(center: (0.385447, 0.0, 0.520014), radius: 0.05, normal: (0.0, 0.0, 1.0), period: 2.0, ramp: 0.5),\n        ),\n        levels:",
+        );
+    assert!(text.contains("Circle(") && text.contains("observer_gain"), "the edits applied");
+    let scene = Scene::load_str(&text, &root.join("scenes/combined.ron")).unwrap();
+    let run = simulate(&scene).unwrap();
+    let on = run.variant("tank").unwrap();
+    let s = &on.summary;
+    eprintln!(
+        "limits, observer, circle: controller's part {:.2e} J, limited {:?}, levels {:?}",
+        s.max_controller_residual_window,
+        s.limited_fraction,
+        s.levels.iter().map(|l| l.min_conditioning).collect::<Vec<_>>()
+    );
+    assert!(s.max_controller_residual_window <= 1e-9 + s.unpaid_energy);
+    assert!(s.limited_fraction.unwrap() > 0.0, "the limits were active");
+    let model = &scene.model;
+    let n = model.nq();
+    let tasks = tasks(model, &scene.variants[0].params);
+    let mut data = Data::new(model);
+    let (mut j, mut jd) = (Matrix6xX::zeros(n), Matrix6xX::zeros(n));
+    let zeros = vec![0.0; n];
+    let mut worst: f64 = 0.0;
+    for x in on.samples.iter().step_by(10) {
+        let m_inv = mass_matrix(model, &mut data, x.q.as_slice())
+            .unwrap()
+            .clone()
+            .try_inverse()
+            .unwrap();
+        let mut stacked: Vec<Vec<f64>> = Vec::new();
+        for k in 2..=3 {
+            let (frame, sel) = &tasks[k - 2];
+            frame_jacobian(model, &mut data, *frame, x.q.as_slice(), &zeros, &mut j, &mut jd).unwrap();
+            stacked.extend(sel.iter().map(|&c| j.row(c).iter().copied().collect::<Vec<f64>>()));
+            let ja = DMatrix::from_fn(stacked.len(), n, |a, b| stacked[a][b]);
+            let tau = &x.control.levels[k - 1].torque;
+            let scale = ja.norm() * m_inv.norm() * tau.norm();
+            if scale > 0.0 {
+                worst = worst.max((&ja * &m_inv * tau).norm() / scale);
+            }
+        }
+    }
+    eprintln!("worst relative ‖J^A_k M⁻¹ τ_k‖ {worst:.1e}");
+    assert!(worst < 1e-12);
+}
