@@ -232,23 +232,13 @@ fn a_level_without_full_rank_anywhere_is_refused() {
     use Coordinate::*;
     let model = common::panda();
     let mut p = params(&model, 2);
-    p.primary.coordinates = vec![RZ, RX, RY];
-    p.primary.target = vec![];
-    p.primary.orientation = Some([3.1, 0.0, 0.0]);
-    p.primary.rotational_stiffness = Some(Stiffness::constant(10.0));
-    p.primary.rotational_damping = Some(Gain::Isotropic(1.0));
-    p.primary.coordinates = vec![X, Y, Z];
-    p.primary.target = vec![0.3, 0.1, 0.5];
-    p.primary.orientation = None;
-    p.primary.rotational_stiffness = None;
-    p.primary.rotational_damping = None;
     p.levels = vec![level(Some("panda_link3"), &[X, Y, Z], &[0.1, 0.0, 0.5])];
     let q0 = vec![0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8];
-    let e = Controller::new(Arc::new(model.clone()), p.clone(), &q0).err().expect("refused");
+    let e = Controller::new(Arc::new(model.clone()), p.clone(), &q0).expect_err("refused");
     assert!(e.to_string().contains("levels[0].coordinates"), "{e}");
     // An unknown frame names the frames there are.
     p.levels = vec![level(Some("elbow"), &[X], &[0.1])];
-    let e = Controller::new(Arc::new(model), p, &q0).err().expect("refused");
+    let e = Controller::new(Arc::new(model), p, &q0).expect_err("refused");
     assert!(
         e.to_string().contains("levels[0].frame") && e.to_string().contains("panda_link4"),
         "{e}"

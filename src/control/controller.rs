@@ -1163,7 +1163,7 @@ fn check_level_state(levels: Option<&Hierarchy>, st: &ControllerState, strict: b
     };
     for (i, l) in levels.map_or(&[][..], |h| &h.levels).iter().enumerate() {
         let x = st.level_state.rows(l.offset, l.mt);
-        if x.iter().any(|v| !(v.abs() <= reach)) {
+        if x.iter().any(|v| v.is_nan() || v.abs() > reach) {
             return bad(format!("the internal state of levels[{i}] is beyond ±{reach} m"));
         }
         if l.rot {
