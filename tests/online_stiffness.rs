@@ -6,6 +6,7 @@
 //! projection and no profile moves energy, so the only difference between two controllers, one
 //! commanded and one not, is the payment for the raise.
 
+use bevy_ecs::prelude::{Messages, World};
 use passive_impedance::prelude::*;
 use std::path::Path;
 
@@ -162,6 +163,53 @@ fn ecs_run(edit: Option<&ControllerParams>, at: usize, periods: usize) -> Vec<Sa
         schedule.run(&mut world);
     }
     world.entity(arms[0]).get::<ArmLog>().unwrap().0.clone()
+}
+
+/// The plugin's `StiffnessCommands`: a changed command reaches the controller (a middle level
+/// of the three-level scene), a refused one is a `PassiveImpedanceError` message and changes
+/// nothing.
+#[test]
+fn stiffness_commands_reach_the_controller_or_are_reported() {
+    use passive_impedance::nalgebra::Matrix3;
+    let mut scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/panda_three_levels_push.ron")).unwrap();
+    scene.stiffness_commands.clear();
+    let (mut world, mut schedule, arms) = scene_world(&scene, &scene.variants[0].params, &[], false).unwrap();
+    for _ in 0..50 {
+        schedule.run(&mut world);
+    }
+    world.entity_mut(arms[0]).insert(StiffnessCommands(vec![(
+        2,
+        StiffnessCommand::Rotational(Matrix3::identity() * 45.0),
+    )]));
+    schedule.run(&mut world);
+    let level = |w: &World| {
+        w.get::<ArmController>(arms[0]).unwrap().0.params().levels[0]
+            .rotational_stiffness
+            .clone()
+            .unwrap()
+    };
+    assert_eq!(
+        level(&world).constant,
+        Gain::Matrix(vec![vec![45.0, 0.0, 0.0], vec![0.0, 45.0, 0.0], vec![0.0, 0.0, 45.0]])
+    );
+    let d = &world.get::<ArmSample>(arms[0]).unwrap().0.control;
+    assert_eq!(
+        d.levels[1].stiffness_desired - d.levels[1].stiffness,
+        0.0,
+        "paid at once by a full tank"
+    );
+    let drain = |w: &mut World| w.resource_mut::<Messages<PassiveImpedanceError>>().drain().collect::<Vec<_>>();
+    drain(&mut world);
+    let before = level(&world);
+    world
+        .entity_mut(arms[0])
+        .insert(StiffnessCommands(vec![(9, StiffnessCommand::Joint(vec![1.0; 7]))]));
+    schedule.run(&mut world);
+    let messages = drain(&mut world);
+    assert_eq!(messages.len(), 1, "{messages:?}");
+    assert_eq!(messages[0].entity, Some(arms[0]));
+    assert!(format!("{}", messages[0].error).contains("level"), "{}", messages[0].error);
+    assert_eq!(level(&world), before);
 }
 
 #[test]

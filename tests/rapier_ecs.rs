@@ -332,11 +332,18 @@ fn two_arms_in_one_world_give_the_same_logs_as_each_alone() {
     );
 }
 
-/// The bevy systems are thin: the ECS world of push.ron gives exactly the samples of the plain
-/// driver that the scene runner uses, every period, every variant.
+/// The bevy systems are thin: the ECS worlds of push.ron and of the three-level push scene (its
+/// stiffness commands run by the plugin's `StiffnessSchedule`) give exactly the samples of the
+/// plain driver that the scene runner uses, every period, every variant.
 #[test]
 fn ecs_systems_equal_the_plain_driver() {
-    let loaded = scene("push.ron");
+    for name in ["push.ron", "panda_three_levels_push.ron"] {
+        ecs_equals_driver(name);
+    }
+}
+
+fn ecs_equals_driver(name: &str) {
+    let loaded = scene(name);
     let driver = simulate(&loaded).unwrap();
     for (v, log) in loaded.variants.iter().zip(&driver.logs) {
         let (mut world, mut schedule, arms) = scene_world(&loaded, &v.params, &[], true).unwrap();
