@@ -208,6 +208,9 @@ fn hostile_states_and_commands_change_nothing() {
     p.levels.clear();
     assert!(c.set_params(p).is_err());
     let mut p = c.params().clone();
+    p.levels[0].orientation = Some([3.0, 0.1, 0.0]);
+    assert!(c.set_params(p).is_err(), "a middle level's target cannot jump unpaid");
+    let mut p = c.params().clone();
     p.levels[0].drift_gain = 2.0;
     c.set_params(p).unwrap();
     let d = c.step(1e-3, &q0, &qd, 1e-3).unwrap();

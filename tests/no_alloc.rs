@@ -320,7 +320,7 @@ fn steps_with_up_to_eight_levels_allocate_nothing() {
         c = Controller::new(c.model().clone(), p, &q0).unwrap();
         assert_eq!(c.level_count(), r);
         let qd = vec![0.3; q0.len()];
-        c.step(0.0, &q0, &qd, 1e-3).unwrap();
+        c.step(0.0, &q0, &qd, 1e-3).unwrap_or_else(|e| panic!("r = {r}: {e}"));
         let count = allocations(|| {
             for k in 1..30 {
                 std::hint::black_box(c.step(k as f64 * 1e-3, &q0, &qd, 1e-3).unwrap());

@@ -318,3 +318,42 @@ fn levels_with_limits_the_observer_and_a_moving_target_stay_prioritised_and_pass
     eprintln!("worst relative ‖J^A_k M⁻¹ τ_k‖ {worst:.1e}");
     assert!(worst < 1e-12);
 }
+
+/// An algorithmic singularity (`hierarchy.md`): with the tip held, a one-row level asks the
+/// wrist (`panda_link6`) to rise 1 m above the tip, which only the tip's own motion could give.
+/// The wrist climbs to the top of what the tip leaves it, the level's projected Jacobian
+/// shrinks, and its Λ̄ is damped as it does (measured against the unprojected JM⁻¹Jᵀ, which a
+/// one-row level's own eigenvalue spread cannot show): the run stays finite, the torques
+/// bounded, the books closed.
+#[test]
+fn a_level_asking_for_what_only_a_higher_one_can_do_is_damped() {
+    let s = shipped("panda_three_levels.ron");
+    let mut p = s.variants[0].params.clone();
+    p.levels = vec![TaskLevel {
+        frame: Some("panda_link6".into()),
+        coordinates: vec![Coordinate::Z],
+        target: vec![1.5],
+        orientation: None,
+        stiffness: Some(Stiffness::constant(300.0)),
+        damping: Some(Gain::Isotropic(20.0)),
+        rotational_stiffness: None,
+        rotational_damping: None,
+        drift_gain: 5.0,
+    }];
+    let c = Controller::new(s.model.clone(), p, &s.q0).unwrap();
+    let mut sim = ReferenceSimulator::new(c, &s.q0, &s.qd0).unwrap();
+    let (mut min_cond, mut max_tau, mut residual) = (f64::INFINITY, 0.0f64, Vec::new());
+    for _ in 0..3000 {
+        let x = sim.step(1e-3).unwrap();
+        min_cond = min_cond.min(x.control.levels[2].conditioning);
+        max_tau = max_tau.max(x.control.law_torque.amax());
+        residual.push(x.ledger.energy_residual);
+    }
+    let (made, step) = rises(&residual);
+    eprintln!(
+        "conflicting wrist level: conditioning of J^A_3 down to {min_cond:.2e}, |τ| ≤ {max_tau:.1} N m, made {made:.1e} J ({step:.1e} J per step)"
+    );
+    assert!(min_cond < 0.05, "the conflict drove the stack towards rank loss: {min_cond}");
+    assert!(max_tau < 500.0, "{max_tau} N m");
+    assert!(step <= 1e-9 && made <= 1e-9 * 3000.0);
+}

@@ -577,7 +577,8 @@ impl Controller {
     /// Replaces the parameters while the controller runs, keeping its state (x̂₂, the tank, the
     /// internal targets, the memory of the last sample). Checked like [`Controller::new`]; the
     /// task's coordinates, frame and tank layout cannot change (respawn for that), and the
-    /// tank must hold an energy the new bounds accept. A changed constant stiffness is a
+    /// tank must hold an energy the new bounds accept; nor can the middle levels' frames,
+    /// coordinates and targets. A changed constant stiffness is a
     /// commanded one ([`Controller::set_stiffness`]): a raise is applied as far as the tank
     /// pays the spring energy it adds. A refused edit changes nothing.
     pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ControlError> {
@@ -593,7 +594,11 @@ impl Controller {
                         .levels
                         .iter()
                         .zip(&params.levels)
-                        .all(|(a, b)| a.frame == b.frame && a.coordinates == b.coordinates),
+                        // A middle level's target has no internal state the tank could move: a
+                        // new one would change the spring's energy unpaid.
+                        .all(|(a, b)| {
+                            a.frame == b.frame && a.coordinates == b.coordinates && a.target == b.target && a.orientation == b.orientation
+                        }),
             ),
         ] {
             if !same {

@@ -406,16 +406,19 @@ impl Hierarchy {
         cholesky_solve_matrix(&sh.chol_m, &mut r.y);
         gemm_by_columns(&mut r.gram, 1.0, &r.jbar, &r.y, 0.0);
         symmetrise(&mut r.gram);
-        let (w, det, rank) = damped_inverse(&r.gram, &mut r.factor, &mut r.lambda, sp);
-        (r.w, r.det, r.rank) = (w, det, rank);
         // tr(J M⁻¹Jᵀ) = tr(Ḡ) + Σ_k tr(B_k Ḡ_k B_kᵀ): J = J̄ + Σ_k B_k J̄_k, the J̄ M⁻¹-orthogonal.
         r.trace = r.gram.trace();
         for (k, rk) in above.iter().enumerate() {
             gemm_by_columns(&mut r.jy_dot[k], 1.0, &r.b[k], &rk.gram, 0.0);
             r.trace += r.jy_dot[k].iter().zip(r.b[k].iter()).map(|(a, b)| a * b).sum::<f64>();
         }
-        // λ_min of J̄M⁻¹J̄ᵀ against the mean eigenvalue of the unprojected JM⁻¹Jᵀ.
-        r.rank /= (r.trace / r.j.nrows() as f64).max(f64::MIN_POSITIVE);
+        // The projected Gram matrix Ḡ is measured against the unprojected JM⁻¹Jᵀ: it shrinks as
+        // the level runs into what only the levels above can do (an algorithmic singularity),
+        // which its own eigenvalue spread does not show (a one-row level's is always 1).
+        // (A level whose frame cannot move along its rows here has mean 0: Λ̄ = 0, inert.)
+        let mean = r.trace / r.j.nrows() as f64;
+        let (w, det, rank) = damped_inverse(&r.gram, &mut r.factor, &mut r.lambda, sp, Some(mean));
+        (r.w, r.det, r.rank) = (w, det, rank / mean);
         rates(r, &sh.chol_m, &sh.data.coriolis_matrix, qd);
         Ok(())
     }
@@ -466,7 +469,7 @@ impl Hierarchy {
             self.ja.column_mut(c).copy_from(&self.stacked.column(col));
         }
         self.gram.gemm_tr(1.0, &self.ja, &self.ja, 0.0);
-        let (w, _, _) = damped_inverse(&self.gram, &mut self.factor, &mut self.gram_inv, sp);
+        let (w, _, _) = damped_inverse(&self.gram, &mut self.factor, &mut self.gram_inv, sp, None);
         sh.split_conditioning = w;
         // J_a^#ᵀ = J_a (J_aᵀJ_a + λI)⁻¹ (the inverse is symmetric).
         gemm_by_columns(&mut self.pinv, 1.0, &self.ja, &self.gram_inv, 0.0);
@@ -634,10 +637,17 @@ fn pivot_ratio(l: &DMatrix<f64>) -> f64 {
 }
 
 /// `(g + λI)⁻¹` into `out` with the damping of [`SingularityParams`] (the measure w = det^{1/m}
-/// over the mean eigenvalue, as for Λ_x); returns w, det g and its pivot ratio.
-fn damped_inverse(g: &DMatrix<f64>, factor: &mut DMatrix<f64>, out: &mut DMatrix<f64>, sp: &SingularityParams) -> (f64, f64, f64) {
+/// over the mean eigenvalue, as for Λ_x, or over `reference`, and λ in its unit); returns w,
+/// det g and its smallest squared pivot.
+fn damped_inverse(
+    g: &DMatrix<f64>,
+    factor: &mut DMatrix<f64>,
+    out: &mut DMatrix<f64>,
+    sp: &SingularityParams,
+    reference: Option<f64>,
+) -> (f64, f64, f64) {
     let m = g.nrows();
-    let tr = g.trace() / m as f64;
+    let tr = reference.unwrap_or(g.trace() / m as f64);
     factor.copy_from(g);
     let det = factor_det(factor);
     let rank = if det > 0.0 { pivot_ratio(factor) } else { 0.0 };
