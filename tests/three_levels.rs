@@ -71,29 +71,38 @@ fn tasks(model: &RobotModel, p: &ControllerParams) -> Vec<(usize, Vec<usize>)> {
 /// max over periods and levels k ≥ 2 of ‖J^A_k M⁻¹ τ_k‖ / (‖J^A_k‖ ‖M⁻¹‖ ‖τ_k‖).
 fn worst_priority_violation(scene: &LoadedScene, variant: &str, log: &Log) -> f64 {
     let model = &scene.model;
-    let n = model.nq();
     let p = &scene.variant(variant).unwrap().params;
     let r = 2 + p.levels.len();
     let joints: Vec<String> = model.joints().iter().map(|j| j.name.clone()).collect();
     let tasks = tasks(model, p);
+    (0..log.rows)
+        .map(|row| {
+            let q = log.joints("q", &joints, row);
+            priority_violation(model, &tasks, r, q.as_slice(), |k| {
+                log.joints(&format!("tau_level{k}"), &joints, row)
+            })
+        })
+        .fold(0.0, f64::max)
+}
+
+/// max over k = 2 … r of ‖J^A_k M⁻¹ τ_k‖ / (‖J^A_k‖ ‖M⁻¹‖ ‖τ_k‖) at `q`, with M and the frames'
+/// Jacobians from the crate's dynamics and `tau(k)` the logged torque of level k.
+fn priority_violation(model: &RobotModel, tasks: &[(usize, Vec<usize>)], r: usize, q: &[f64], tau: impl Fn(usize) -> DVector<f64>) -> f64 {
+    let n = model.nq();
     let mut data = Data::new(model);
     let (mut j, mut jd) = (Matrix6xX::zeros(n), Matrix6xX::zeros(n));
-    let zeros = vec![0.0; n];
+    let m_inv = mass_matrix(model, &mut data, q).unwrap().clone().try_inverse().unwrap();
+    let mut stacked: Vec<Vec<f64>> = Vec::new();
     let mut worst: f64 = 0.0;
-    for row in 0..log.rows {
-        let q = log.joints("q", &joints, row);
-        let m_inv = mass_matrix(model, &mut data, q.as_slice()).unwrap().clone().try_inverse().unwrap();
-        let mut stacked: Vec<Vec<f64>> = Vec::new();
-        for k in 2..=r {
-            let (frame, sel) = &tasks[k - 2];
-            frame_jacobian(model, &mut data, *frame, q.as_slice(), &zeros, &mut j, &mut jd).unwrap();
-            stacked.extend(sel.iter().map(|&c| j.row(c).iter().copied().collect::<Vec<f64>>()));
-            let ja = DMatrix::from_fn(stacked.len(), n, |a, b| stacked[a][b]);
-            let tau = log.joints(&format!("tau_level{k}"), &joints, row);
-            let scale = ja.norm() * m_inv.norm() * tau.norm();
-            if scale > 0.0 {
-                worst = worst.max((&ja * &m_inv * &tau).norm() / scale);
-            }
+    for k in 2..=r {
+        let (frame, sel) = &tasks[k - 2];
+        frame_jacobian(model, &mut data, *frame, q, &vec![0.0; n], &mut j, &mut jd).unwrap();
+        stacked.extend(sel.iter().map(|&c| j.row(c).iter().copied().collect::<Vec<f64>>()));
+        let ja = DMatrix::from_fn(stacked.len(), n, |a, b| stacked[a][b]);
+        let tau = tau(k);
+        let scale = ja.norm() * m_inv.norm() * tau.norm();
+        if scale > 0.0 {
+            worst = worst.max((&ja * &m_inv * &tau).norm() / scale);
         }
     }
     worst
@@ -289,32 +298,13 @@ fn levels_with_limits_the_observer_and_a_moving_target_stay_prioritised_and_pass
     );
     assert!(s.max_controller_residual_window <= 1e-9 + s.unpaid_energy);
     assert!(s.limited_fraction.unwrap() > 0.0, "the limits were active");
-    let model = &scene.model;
-    let n = model.nq();
-    let tasks = tasks(model, &scene.variants[0].params);
-    let mut data = Data::new(model);
-    let (mut j, mut jd) = (Matrix6xX::zeros(n), Matrix6xX::zeros(n));
-    let zeros = vec![0.0; n];
-    let mut worst: f64 = 0.0;
-    for x in on.samples.iter().step_by(10) {
-        let m_inv = mass_matrix(model, &mut data, x.q.as_slice())
-            .unwrap()
-            .clone()
-            .try_inverse()
-            .unwrap();
-        let mut stacked: Vec<Vec<f64>> = Vec::new();
-        for k in 2..=3 {
-            let (frame, sel) = &tasks[k - 2];
-            frame_jacobian(model, &mut data, *frame, x.q.as_slice(), &zeros, &mut j, &mut jd).unwrap();
-            stacked.extend(sel.iter().map(|&c| j.row(c).iter().copied().collect::<Vec<f64>>()));
-            let ja = DMatrix::from_fn(stacked.len(), n, |a, b| stacked[a][b]);
-            let tau = &x.control.levels[k - 1].torque;
-            let scale = ja.norm() * m_inv.norm() * tau.norm();
-            if scale > 0.0 {
-                worst = worst.max((&ja * &m_inv * tau).norm() / scale);
-            }
-        }
-    }
+    let tasks = tasks(&scene.model, &scene.variants[0].params);
+    let worst = on
+        .samples
+        .iter()
+        .step_by(10)
+        .map(|x| priority_violation(&scene.model, &tasks, 3, x.q.as_slice(), |k| x.control.levels[k - 1].torque.clone()))
+        .fold(0.0, f64::max);
     eprintln!("worst relative ‖J^A_k M⁻¹ τ_k‖ {worst:.1e}");
     assert!(worst < 1e-12);
 }

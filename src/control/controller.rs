@@ -270,27 +270,32 @@ fn rotational_gains(params: &ControllerParams) -> Option<RotationalGains> {
     })
 }
 
+/// Configuration `k` of the load-time checks: `q0` for k = 0, else one spread over the joint
+/// ranges (±3 rad for a joint without limits) by a fixed low-discrepancy pattern.
+fn spread_configuration(model: &RobotModel, q0: &[f64], k: usize) -> Vec<f64> {
+    (0..model.nq())
+        .map(|i| {
+            let l = &model.joints()[i].limits;
+            let (lo, hi) = if l.lower.is_finite() { (l.lower, l.upper) } else { (-3.0, 3.0) };
+            if k == 0 {
+                q0[i]
+            } else {
+                lo + (hi - lo) * ((0.37 * (k * (i + 1)) as f64 + 0.11).fract())
+            }
+        })
+        .collect()
+}
+
 /// Refuses task coordinates along which the tip cannot move at all (the planar arm's Z, RX, RY)
 /// and, for rotations, a strict subset of RX, RY, RZ unless the arm cannot rotate about the
 /// others: the rotational spring is a potential only when every rotation it resists is a task
 /// row (checked on configurations spread over the joint ranges).
 fn check_reachable_coordinates(model: &RobotModel, params: &ControllerParams, q0: &[f64]) -> Result<(), FieldError> {
     let p = &params.primary;
-    let n = model.nq();
     let mut data = Data::new(model);
     let mut moves = [false; 6];
     for k in 0..8 {
-        let q: Vec<f64> = (0..n)
-            .map(|i| {
-                let l = &model.joints()[i].limits;
-                let (lo, hi) = if l.lower.is_finite() { (l.lower, l.upper) } else { (-3.0, 3.0) };
-                if k == 0 {
-                    q0[i]
-                } else {
-                    lo + (hi - lo) * ((0.37 * (k * (i + 1)) as f64 + 0.11).fract())
-                }
-            })
-            .collect();
+        let q = spread_configuration(model, q0, k);
         let j = crate::model::dynamics::jacobian(model, &mut data, &q);
         for (row, m) in moves.iter_mut().enumerate() {
             *m |= j.row(row).iter().any(|x| x.abs() > 1e-9);
@@ -429,17 +434,7 @@ impl Controller {
         let zeros = vec![0.0; n];
         let mut full_rank = vec![false; h.levels.len() + 1];
         for k in 0..8 {
-            let q: Vec<f64> = (0..n)
-                .map(|i| {
-                    let l = &model.joints()[i].limits;
-                    let (lo, hi) = if l.lower.is_finite() { (l.lower, l.upper) } else { (-3.0, 3.0) };
-                    if k == 0 {
-                        q0[i]
-                    } else {
-                        lo + (hi - lo) * ((0.37 * (k * (i + 1)) as f64 + 0.11).fract())
-                    }
-                })
-                .collect();
+            let q = spread_configuration(model, q0, k);
             let ok = with_primary!(&mut self.primary, |rows, _gains| rows
                 .evaluate(&mut s.shared, model, &params.singularity, &q, &zeros, None, Some(&mut *h))
                 .is_ok());

@@ -100,11 +100,12 @@ struct Rows {
     factor: DMatrix<f64>,
     /// A = J̄ M⁻¹ C − J̄̇ (m × n).
     a: DMatrix<f64>,
-    /// v = J̄ q̇, ẋ = J q̇, the force F and the coupling w = ξ + ρ (x − x̂) (m).
+    /// v = J̄ q̇ and ẋ = J q̇ (m).
     v: DVector<f64>,
     xd: DVector<f64>,
-    force: DVector<f64>,
-    coupling: DVector<f64>,
+    /// m-sized scratch of the decoupling (Λ̄ times a task vector; A s).
+    lambda_x: DVector<f64>,
+    a_s: DVector<f64>,
     /// Per level k above: J Y_k, B = J Y_k Λ̄_k, and J̇ Y_k + J Ẏ_k, Ḃ (m × m_k).
     jy: Vec<DMatrix<f64>>,
     b: Vec<DMatrix<f64>>,
@@ -139,8 +140,8 @@ impl Rows {
             a: mm(m, n),
             v: DVector::zeros(m),
             xd: DVector::zeros(m),
-            force: DVector::zeros(m),
-            coupling: DVector::zeros(m),
+            lambda_x: DVector::zeros(m),
+            a_s: DVector::zeros(m),
             jy: above.iter().map(|&k| mm(m, k)).collect(),
             b: above.iter().map(|&k| mm(m, k)).collect(),
             jy_dot: above.iter().map(|&k| mm(m, k)).collect(),
@@ -308,9 +309,7 @@ impl Hierarchy {
                 out[l.offset + r] = pose.translation.vector[c];
             }
             if l.rot {
-                let q = pose.rotation.quaternion();
-                out.fixed_rows_mut::<4>(l.offset + l.mt)
-                    .copy_from(&nalgebra::Vector4::new(q.w, q.i, q.j, q.k));
+                store_quaternion(out, l.offset + l.mt, pose.rotation.quaternion());
             }
         }
     }
@@ -561,13 +560,13 @@ impl Hierarchy {
         for l in (0..nl).rev() {
             if l + 1 < nl {
                 let r = &mut self.rows[l + 1];
-                r.force.gemv(1.0, &r.lambda, &r.v, 0.0);
-                self.s.gemv(1.0, &r.y, &r.force, 1.0);
+                r.lambda_x.gemv(1.0, &r.lambda, &r.v, 0.0);
+                self.s.gemv(1.0, &r.y, &r.lambda_x, 1.0);
             }
             let r = &mut self.rows[l];
-            r.coupling.gemv(1.0, &r.a, &self.s, 0.0);
-            r.force.gemv(1.0, &r.lambda, &r.coupling, 0.0);
-            sh.tau_d.gemv_tr(1.0, &r.jbar, &r.force, 1.0);
+            r.a_s.gemv(1.0, &r.a, &self.s, 0.0);
+            r.lambda_x.gemv(1.0, &r.lambda, &r.a_s, 0.0);
+            sh.tau_d.gemv_tr(1.0, &r.jbar, &r.lambda_x, 1.0);
         }
         // u from the top: u_j = Σ_{i<j} A_iᵀ Λ̄_i v_i.
         self.u.fill(0.0);
@@ -575,20 +574,16 @@ impl Hierarchy {
             let r = &mut self.rows[l];
             if l > 0 {
                 // J̄_ℓᵀ Λ̄_ℓ Y_ℓᵀ u
-                r.coupling.gemv_tr(1.0, &r.y, &self.u, 0.0);
-                r.force.gemv(1.0, &r.lambda, &r.coupling, 0.0);
-                sh.tau_d.gemv_tr(-1.0, &r.jbar, &r.force, 1.0);
+                r.a_s.gemv_tr(1.0, &r.y, &self.u, 0.0);
+                r.lambda_x.gemv(1.0, &r.lambda, &r.a_s, 0.0);
+                sh.tau_d.gemv_tr(-1.0, &r.jbar, &r.lambda_x, 1.0);
             }
-            r.force.gemv(1.0, &r.lambda, &r.v, 0.0);
-            self.u.gemv_tr(1.0, &r.a, &r.force, 1.0);
+            r.lambda_x.gemv(1.0, &r.lambda, &r.v, 0.0);
+            self.u.gemv_tr(1.0, &r.a, &r.lambda_x, 1.0);
         }
         // The joint posture: N_rᵀ Z_r u_r.
         sh.mu_t_xd1.gemv_tr(1.0, &sh.zt, &self.u, 0.0);
         sh.tau_d.gemv_tr(-1.0, &sh.nmat, &sh.mu_t_xd1, 1.0);
-        for r in &mut self.rows {
-            r.force.fill(0.0);
-            r.coupling.fill(0.0);
-        }
     }
 }
 
@@ -688,40 +683,46 @@ pub(crate) struct LevelLaw<'a> {
 fn internal<'s>(l: &Level, st: &'s ControllerState) -> (nalgebra::DVectorView<'s, f64>, UnitQuaternion<f64>) {
     let x = st.level_state.rows(l.offset, l.mt);
     let r = if l.rot {
-        let c = st.level_state.fixed_rows::<4>(l.offset + l.mt);
-        UnitQuaternion::from_quaternion(Quaternion::new(c[0], c[1], c[2], c[3]))
+        UnitQuaternion::from_quaternion(quaternion_at(&st.level_state, l.offset + l.mt))
     } else {
         UnitQuaternion::identity()
     };
     (x, r)
 }
 
-/// A level's spring storage `½x̃ᵀK_c x̃ + 2εᵀK_oc ε` at the state `st`.
-pub(crate) fn level_storage(l: &Level, g: &LevelGains, st: &ControllerState) -> f64 {
+/// `½x̃ᵀK x̃ + 2εᵀK_o ε` of a level's internal state in `st`, with K = diag(k(i)).
+fn spring_energy(l: &Level, st: &ControllerState, k: impl Fn(usize) -> f64, k_o: &Matrix3<f64>) -> f64 {
     let (x, r) = internal(l, st);
     let mut v = 0.0;
     for i in 0..l.mt {
-        v += 0.5 * g.k_c[i] * (x[i] - l.x_d[i]).powi(2);
+        v += 0.5 * k(i) * (x[i] - l.x_d[i]).powi(2);
     }
     if l.rot {
         let (eta, eps) = orientation::error_quaternion(&l.r_d, &r);
-        v += orientation::spring(eta, &eps, &g.k_oc).0;
+        v += orientation::spring(eta, &eps, k_o).0;
     }
     v
 }
 
+/// A level's spring storage `½x̃ᵀK_c x̃ + 2εᵀK_oc ε` at the state `st`.
+pub(crate) fn level_storage(l: &Level, g: &LevelGains, st: &ControllerState) -> f64 {
+    spring_energy(l, st, |i| g.k_c[i], &g.k_oc)
+}
+
 /// The change of storage if the constant stiffnesses went from `from` to `to` at `st`.
 pub(crate) fn storage_change(l: &Level, from: &LevelGains, to: &LevelGains, st: &ControllerState) -> f64 {
-    let (x, r) = internal(l, st);
-    let mut v = 0.0;
-    for i in 0..l.mt {
-        v += 0.5 * (to.k_c[i] - from.k_c[i]) * (x[i] - l.x_d[i]).powi(2);
-    }
-    if l.rot {
-        let (eta, eps) = orientation::error_quaternion(&l.r_d, &r);
-        v += orientation::spring(eta, &eps, &(to.k_oc - from.k_oc)).0;
-    }
-    v
+    spring_energy(l, st, |i| to.k_c[i] - from.k_c[i], &(to.k_oc - from.k_oc))
+}
+
+/// The quaternion stored as (w, i, j, k) at `at` of a state vector.
+fn quaternion_at(v: &DVector<f64>, at: usize) -> Quaternion<f64> {
+    let c = v.fixed_rows::<4>(at);
+    Quaternion::new(c[0], c[1], c[2], c[3])
+}
+
+/// Stores `q` as (w, i, j, k) at `at` of a state vector (nalgebra's own order is i, j, k, w).
+fn store_quaternion(v: &mut DVector<f64>, at: usize, q: &Quaternion<f64>) {
+    v.fixed_rows_mut::<4>(at).copy_from(&nalgebra::Vector4::new(q.w, q.i, q.j, q.k));
 }
 
 impl LevelLaw<'_> {
@@ -825,9 +826,8 @@ impl LevelLaw<'_> {
             }
             if l.rot {
                 let w = Vector3::from_fn(|a, _| r.v[l.mt + a] + alpha * coupling[l.mt + a]);
-                let c = st.level_state.fixed_rows::<4>(l.offset + l.mt);
-                let qd = quaternion_rate(&Quaternion::new(c[0], c[1], c[2], c[3]), &w);
-                d.level_state_rate.fixed_rows_mut::<4>(l.offset + l.mt).copy_from(&qd.coords_wxyz());
+                let qd = quaternion_rate(&quaternion_at(&st.level_state, l.offset + l.mt), &w);
+                store_quaternion(&mut d.level_state_rate, l.offset + l.mt, &qd);
             }
             storage += spring;
         }
@@ -836,15 +836,6 @@ impl LevelLaw<'_> {
         d.levels[last].conditioning = self.h.conditioning[last - 1];
         d.level_spring_energy = storage;
         d.total_energy += storage;
-    }
-}
-
-trait Wxyz {
-    fn coords_wxyz(&self) -> nalgebra::Vector4<f64>;
-}
-impl Wxyz for Quaternion<f64> {
-    fn coords_wxyz(&self) -> nalgebra::Vector4<f64> {
-        nalgebra::Vector4::new(self.w, self.i, self.j, self.k)
     }
 }
 
@@ -890,10 +881,7 @@ impl LevelMemory {
                 self.x[l.offset + k] = r.pose.translation.vector[c];
             }
             if l.rot {
-                let q = r.pose.rotation.quaternion();
-                self.x
-                    .fixed_rows_mut::<4>(l.offset + l.mt)
-                    .copy_from(&nalgebra::Vector4::new(q.w, q.i, q.j, q.k));
+                store_quaternion(&mut self.x, l.offset + l.mt, r.pose.rotation.quaternion());
             }
         }
     }
@@ -910,18 +898,12 @@ impl LevelMemory {
                 st.level_state[j] = self.state[j] + moved(k) + h_rho * (self.x[j] - self.state[j]);
             }
             if l.rot {
-                let quat = |v: &DVector<f64>| {
-                    let c = v.fixed_rows::<4>(l.offset + l.mt);
-                    UnitQuaternion::from_quaternion(Quaternion::new(c[0], c[1], c[2], c[3]))
-                };
+                let quat = |v: &DVector<f64>| UnitQuaternion::from_quaternion(quaternion_at(v, l.offset + l.mt));
                 let (r_prev, r_hat) = (quat(&self.x), quat(&self.state));
                 let drift = (r_prev * r_hat.inverse()).scaled_axis();
                 let w = Vector3::from_fn(|k, _| moved(l.mt + k) + h_rho * drift[k]);
                 let q = UnitQuaternion::from_scaled_axis(w) * r_hat;
-                let q = q.quaternion();
-                st.level_state
-                    .fixed_rows_mut::<4>(l.offset + l.mt)
-                    .copy_from(&nalgebra::Vector4::new(q.w, q.i, q.j, q.k));
+                store_quaternion(&mut st.level_state, l.offset + l.mt, q.quaternion());
             }
             row += l.m();
         }

@@ -165,38 +165,8 @@ impl<const R: usize> LawInput<'_, R> {
         self.record(ls, &p, &v, t, q, qd, st, d);
         if let Some(levels) = &self.levels {
             levels.evaluate(t, st, scales, d);
-            self.record_ends(ls, &p, &v, d);
+            record_ends(&v, d);
         }
-    }
-
-    /// With middle levels: the records of level 1 (J₁ᵀF₁ as `torque` recomputes it) and of the
-    /// joint posture (NᵀZF₂), and their conditionings.
-    fn record_ends(&self, ls: &LawScratch, p: &UnitPowers<R>, v: &Valves, d: &mut Diagnostics) {
-        let (rows, g, sh) = (self.rows, self.primary, self.sh);
-        let last = d.levels.len() - 1;
-        let mut f1 = -(g.k1c + p.k1d * v.sigma).component_mul(&p.x1err) - g.d1 * rows.xd1;
-        if let Some(r) = &p.rotation {
-            f1 += r.constant + r.variable * v.sigma;
-        }
-        d.levels[0].torque.gemv_tr(1.0, &rows.j1, &f1, 0.0);
-        let (first, rest) = d.levels.split_at_mut(1);
-        let (e, prim) = (&mut rest[last - 1], &mut first[0]);
-        prim.error = d.primary_error;
-        prim.stiffness = d.primary_stiffness;
-        prim.stiffness_desired = d.primary_stiffness_desired;
-        prim.stiffness_power = d.stiffness_power[0];
-        prim.dissipation = d.dissipation[0];
-        prim.valves = [v.sigma, 1.0];
-        prim.refill = v.beta[0];
-        e.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 0.0);
-        e.error = d.null_error;
-        e.stiffness = d.null_stiffness;
-        e.stiffness_desired = d.null_stiffness_desired;
-        e.stiffness_power = d.stiffness_power[1];
-        e.projection_power = d.projection_power;
-        e.dissipation = d.dissipation[1];
-        e.valves = [v.gamma, v.alpha];
-        e.refill = v.beta[1];
     }
 
     /// x̃₁ per task row: against the fixed target, or against the internal one p̂ in the task
@@ -379,11 +349,17 @@ impl<const R: usize> LawInput<'_, R> {
             f1 += r.constant + r.variable * v.sigma;
         }
         d.torque.gemv_tr(1.0, &rows.j1, &f1, 1.0);
+        if let Some(level1) = d.levels.first_mut() {
+            level1.torque.gemv_tr(1.0, &rows.j1, &f1, 0.0);
+        }
         for i in 0..ls.force2.len() {
             ls.force2[i] = -(ng.k2c[i] + v.gamma * p.k2 * ng.k2w[i]) * ls.x2err[i] - ls.damper2[i];
         }
         ls.zf2.gemv_tr(1.0, &sh.zt, &ls.force2, 0.0);
         d.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 1.0);
+        if let Some(posture) = d.levels.last_mut() {
+            posture.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 0.0);
+        }
         d.torque += &sh.data.gravity_torque;
         d.null_state_rate.copy_from(&sh.v2);
         d.null_state_rate.axpy(v.alpha, &ls.coupling, 1.0);
@@ -479,6 +455,29 @@ impl<const R: usize> LawInput<'_, R> {
         }
         d.null_target_lag = lag2.sqrt();
     }
+}
+
+/// With middle levels: the scalar records of level 1 and of the joint posture, from the
+/// two-level fields (their torques are written by `torque`).
+fn record_ends(v: &Valves, d: &mut Diagnostics) {
+    let last = d.levels.len() - 1;
+    let (first, rest) = d.levels.split_at_mut(1);
+    let (e, prim) = (&mut rest[last - 1], &mut first[0]);
+    prim.error = d.primary_error;
+    prim.stiffness = d.primary_stiffness;
+    prim.stiffness_desired = d.primary_stiffness_desired;
+    prim.stiffness_power = d.stiffness_power[0];
+    prim.dissipation = d.dissipation[0];
+    prim.valves = [v.sigma, 1.0];
+    prim.refill = v.beta[0];
+    e.error = d.null_error;
+    e.stiffness = d.null_stiffness;
+    e.stiffness_desired = d.null_stiffness_desired;
+    e.stiffness_power = d.stiffness_power[1];
+    e.projection_power = d.projection_power;
+    e.dissipation = d.dissipation[1];
+    e.valves = [v.gamma, v.alpha];
+    e.refill = v.beta[1];
 }
 
 /// Books a tank flow of tank `i`: `actual` into its rate (an inflow scaled by the fill scale),
