@@ -46,6 +46,9 @@ pub use control::{
 
 // The engines: the record of a period, the reference engine, the scenery and the rapier plant.
 pub use engine::ledger::{EnergyLedger, PeriodWork};
+pub use engine::mjcf::{MjcfWorld, MujocoIntegrator, arm_mjcf};
+#[cfg(feature = "mujoco")]
+pub use engine::mujoco::{MujocoError, MujocoSim, MujocoSpec, mujoco_mass_matrix};
 pub use engine::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
 #[cfg(feature = "rapier")]
 pub use engine::rapier::{
@@ -55,6 +58,9 @@ pub use engine::rapier::{
 pub use engine::reference::{PASSIVITY_TOLERANCE, PASSIVITY_TOLERANCE_RELATIVE, ReferenceSimulator};
 pub use engine::scenery::{ArmParams, Obstacle, ObstacleShape, PoseWaypoint};
 pub use engine::{LedgerEntry, Sample};
+/// The mujoco-rs crate this build binds (MuJoCo 3.17.0).
+#[cfg(feature = "mujoco")]
+pub use mujoco_rs;
 
 // Reports: columns, CSV, summaries, figures, outputs, the paper's claims.
 pub use report::claims::{Claim, ENERGY_STEP_TOLERANCE, MissingVariant, PRIMARY_SAME_FRACTION, SAME_ERROR, max_difference, paper_claims};
@@ -71,8 +77,8 @@ pub use scene::run::{
     run_to_folder_with_progress as run_scene_to_folder_with_progress, simulate,
 };
 pub use scene::{
-    AngleUnit, Engine, InitialState, LimitsOverride, LoadedScene, RapierParams, RobotSpec, Scene, SceneError, SceneErrorKind,
-    StiffnessStep, TankOverride, Variant, VariantSpec,
+    AngleUnit, Engine, EngineKind, InitialState, LimitsOverride, LoadedScene, MujocoParams, RapierParams, RobotSpec, Scene, SceneError,
+    SceneErrorKind, StiffnessStep, TankOverride, Variant, VariantSpec,
 };
 pub use text::{Position, escape};
 
@@ -127,6 +133,9 @@ pub mod prelude {
         ScheduledStiffness, SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel,
         TorqueLimits, Trajectory, Waypoint, dynamics, max_rise, run_scene_to_folder, simulate,
     };
+    pub use crate::{Engine, EngineKind, MujocoIntegrator};
+    #[cfg(feature = "mujoco")]
+    pub use crate::{MujocoSim, MujocoSpec};
     pub use std::sync::Arc;
 }
 

@@ -764,7 +764,17 @@ pub fn ledger(
         let sample = &mut sample.0;
         sample.q.copy_from(&s.q);
         sample.qd.copy_from(&s.qd);
-        book_period(&mut l.0, &c.0, faulted.is_some(), &mut scratch.0, &tau.0, &w.0, clock.t, sample);
+        book_period(
+            &mut l.0,
+            &c.0,
+            faulted.is_some(),
+            &mut scratch.0,
+            &tau.0,
+            &w.0.period_work(),
+            [&w.0.tau_push, &w.0.tau_contact],
+            clock.t,
+            sample,
+        );
         if let Some(mut log) = log {
             log.0.push(sample.clone());
         }

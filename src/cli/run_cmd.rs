@@ -18,6 +18,15 @@ pub struct RunArgs {
     /// If the run fails part-way, still write the logs up to the fault (marked PARTIAL).
     #[arg(long)]
     pub keep_partial: bool,
+    /// Run on another engine than the scene names: reference, rapier or mujoco (the outputs go
+    /// to OUT/<scene>_<engine>/).
+    #[arg(long, value_parser = parse_engine)]
+    pub engine: Option<passive_impedance::EngineKind>,
+}
+
+/// An engine's name on the command line.
+pub fn parse_engine(s: &str) -> Result<passive_impedance::EngineKind, String> {
+    passive_impedance::EngineKind::from_name(s).ok_or_else(|| format!("'{s}' is not an engine: reference, rapier or mujoco"))
 }
 
 /// The one-line summary of each variant.
@@ -44,7 +53,10 @@ fn print_summaries(loaded: &LoadedScene, dir: &Path, summaries: &[Summary]) {
 }
 
 pub fn run(args: &RunArgs) -> Result<Vec<Summary>, String> {
-    let loaded = Scene::load(&args.scene).map_err(|e| e.to_string())?;
+    let mut loaded = Scene::load(&args.scene).map_err(|e| e.to_string())?;
+    if let Some(kind) = args.engine {
+        loaded = loaded.on_engine(kind).map_err(|e| e.to_string())?;
+    }
     let total = (run_info(&loaded).samples * loaded.variants.len()) as u64;
     let mut progress = RunProgress::new(total);
     let result = run_scene_to_folder_with_progress(&loaded, &args.out, args.keep_partial, &mut |done| progress.update(done));
@@ -174,6 +186,7 @@ pub fn default_job() -> Result<(), String> {
         scene: shipped("scenes/push.ron"),
         out: out.clone(),
         keep_partial: false,
+        engine: None,
     })?;
     println("\nHuman-like pushes on the rapier plant (scenes/push.ron), energy made over any interval:");
     for s in &push {

@@ -8,6 +8,9 @@
 //!   data that every build can read and check.
 
 pub(crate) mod ledger;
+pub(crate) mod mjcf;
+#[cfg(feature = "mujoco")]
+pub(crate) mod mujoco;
 pub(crate) mod push;
 #[cfg(feature = "rapier")]
 pub(crate) mod rapier;

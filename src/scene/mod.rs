@@ -73,6 +73,194 @@ pub enum Engine {
     Reference,
     /// The rapier (f64) multibody (feature `rapier`).
     Rapier(Box<RapierParams>),
+    /// MuJoCo 3.17 (feature `mujoco`): the same world as a rapier scene's, with MuJoCo's
+    /// integrator and its solver iterations (default 100, MuJoCo's own).
+    Mujoco(Box<MujocoParams>),
+}
+
+/// The engines a scene can run on (`run SCENE --engine ...`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum EngineKind {
+    /// The crate's RK4 reference engine.
+    Reference,
+    /// The rapier multibody.
+    Rapier,
+    /// MuJoCo.
+    Mujoco,
+}
+
+impl EngineKind {
+    /// Every engine, in the order `compare` lists them.
+    pub const ALL: [EngineKind; 3] = [EngineKind::Reference, EngineKind::Rapier, EngineKind::Mujoco];
+
+    /// The engine's name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Reference => "reference",
+            EngineKind::Rapier => "rapier",
+            EngineKind::Mujoco => "mujoco",
+        }
+    }
+
+    /// The engine called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+impl Engine {
+    /// Which engine this is.
+    pub fn kind(&self) -> EngineKind {
+        match self {
+            Engine::Reference => EngineKind::Reference,
+            Engine::Rapier(_) => EngineKind::Rapier,
+            Engine::Mujoco(_) => EngineKind::Mujoco,
+        }
+    }
+
+    /// The world of a sampled plant (rapier or MuJoCo): arm, obstacles, pushes, stiffness
+    /// commands; none for the reference engine.
+    pub fn world(&self) -> Option<&RapierParams> {
+        match self {
+            Engine::Reference => None,
+            Engine::Rapier(r) => Some(r),
+            Engine::Mujoco(m) => Some(&m.world),
+        }
+    }
+
+    /// [`Engine::world`], to change.
+    pub fn world_mut(&mut self) -> Option<&mut RapierParams> {
+        match self {
+            Engine::Reference => None,
+            Engine::Rapier(r) => Some(r),
+            Engine::Mujoco(m) => Some(&mut m.world),
+        }
+    }
+
+    /// The same world on the engine `kind`: a sampled plant's world carries over (with the
+    /// other engine's default solver iterations), the reference engine has none, so a world with
+    /// obstacles, pushes or stiffness commands cannot move there.
+    pub fn on(&self, kind: EngineKind) -> Result<Engine, String> {
+        if kind == self.kind() {
+            return Ok(self.clone());
+        }
+        let world = self.world().cloned();
+        Ok(match kind {
+            EngineKind::Reference => {
+                if let Some(w) = &world {
+                    let what = [
+                        (!w.obstacles.is_empty(), "obstacles"),
+                        (!w.pushes.is_empty() || w.random_pushes.is_some(), "pushes"),
+                        (!w.stiffness_commands.is_empty(), "stiffness commands"),
+                    ];
+                    if let Some((_, what)) = what.iter().find(|(has, _)| *has) {
+                        return Err(format!(
+                            "the reference engine cannot model the scene's {what} (it has no world: run it on rapier or mujoco)"
+                        ));
+                    }
+                }
+                Engine::Reference
+            }
+            EngineKind::Rapier => Engine::Rapier(Box::new(RapierParams {
+                solver_iterations: four(),
+                ..world.unwrap_or_default()
+            })),
+            EngineKind::Mujoco => Engine::Mujoco(Box::new(MujocoParams {
+                integrator: crate::engine::mjcf::MujocoIntegrator::default(),
+                world: RapierParams {
+                    solver_iterations: hundred(),
+                    ..world.unwrap_or_default()
+                },
+            })),
+        })
+    }
+}
+
+/// The MuJoCo plant of a scene: MuJoCo's integrator and the world, written flat in the file
+/// like a rapier scene's (`Mujoco((integrator: RK4, substeps: 4, obstacles: [...]))`), with
+/// `solver_iterations` MuJoCo's constraint-solver iterations.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "MujocoFile", into = "MujocoFile")]
+pub struct MujocoParams {
+    /// MuJoCo's integrator (default Euler, MuJoCo's own default).
+    pub integrator: crate::engine::mjcf::MujocoIntegrator,
+    /// The world (arm, obstacles, pushes, substeps, solver iterations, stiffness commands).
+    pub world: RapierParams,
+}
+
+/// [`MujocoParams`] as a file writes it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MujocoFile {
+    #[serde(default)]
+    integrator: crate::engine::mjcf::MujocoIntegrator,
+    #[serde(default = "one")]
+    substeps: usize,
+    #[serde(default = "hundred")]
+    solver_iterations: usize,
+    #[serde(default)]
+    arm: ArmParams,
+    #[serde(default)]
+    obstacles: Vec<Obstacle>,
+    #[serde(default)]
+    pushes: Vec<Push>,
+    #[serde(default)]
+    random_pushes: Option<PushTrain>,
+    #[serde(default)]
+    fault_reaction: FaultReaction,
+    #[serde(default)]
+    stiffness_commands: Vec<StiffnessStep>,
+}
+
+impl From<MujocoFile> for MujocoParams {
+    fn from(f: MujocoFile) -> Self {
+        MujocoParams {
+            integrator: f.integrator,
+            world: RapierParams {
+                substeps: f.substeps,
+                solver_iterations: f.solver_iterations,
+                arm: f.arm,
+                obstacles: f.obstacles,
+                pushes: f.pushes,
+                random_pushes: f.random_pushes,
+                fault_reaction: f.fault_reaction,
+                stiffness_commands: f.stiffness_commands,
+            },
+        }
+    }
+}
+
+impl From<MujocoParams> for MujocoFile {
+    fn from(m: MujocoParams) -> Self {
+        let w = m.world;
+        MujocoFile {
+            integrator: m.integrator,
+            substeps: w.substeps,
+            solver_iterations: w.solver_iterations,
+            arm: w.arm,
+            obstacles: w.obstacles,
+            pushes: w.pushes,
+            random_pushes: w.random_pushes,
+            fault_reaction: w.fault_reaction,
+            stiffness_commands: w.stiffness_commands,
+        }
+    }
+}
+
+impl Default for RapierParams {
+    fn default() -> Self {
+        RapierParams {
+            substeps: one(),
+            solver_iterations: four(),
+            arm: ArmParams::default(),
+            obstacles: Vec::new(),
+            pushes: Vec::new(),
+            random_pushes: None,
+            fault_reaction: FaultReaction::default(),
+            stiffness_commands: Vec::new(),
+        }
+    }
 }
 
 /// The rapier plant of a scene.
@@ -127,6 +315,9 @@ fn one() -> usize {
 }
 fn four() -> usize {
     4
+}
+fn hundred() -> usize {
+    100
 }
 
 /// Changes a variant makes to the scene's tank.
@@ -309,6 +500,26 @@ pub struct LoadedScene {
 }
 
 impl LoadedScene {
+    /// The scene on the engine `kind` (`run SCENE --engine ...`): the same robot, controller,
+    /// variants and world (see [`Engine::on`]), named `<scene>_<engine>` when the engine changes
+    /// so that its outputs do not take the place of the scene's own.
+    pub fn on_engine(mut self, kind: EngineKind) -> Result<LoadedScene, SceneError> {
+        if kind == self.scene.engine.kind() {
+            return Ok(self);
+        }
+        let engine = self.scene.engine.on(kind).map_err(|reason| SceneError {
+            file: self.path.clone(),
+            at: Position::START,
+            field: "engine".into(),
+            reason,
+            kind: SceneErrorKind::Invalid,
+            robot: None,
+        })?;
+        self.scene.engine = engine;
+        self.scene.name = format!("{}_{}", self.scene.name, kind.name());
+        Ok(self)
+    }
+
     /// The variant called `name`.
     pub fn variant(&self, name: &str) -> Option<&VariantSpec> {
         self.variants.iter().find(|v| v.name == name)

@@ -70,7 +70,7 @@ pub enum RunError {
 pub fn run_info(scene: &LoadedScene) -> RunInfo {
     let samples = match scene.scene.engine {
         Engine::Reference => scene.steps + 1,
-        Engine::Rapier(_) => scene.steps,
+        Engine::Rapier(_) | Engine::Mujoco(_) => scene.steps,
     };
     RunInfo {
         scene: scene.scene.name.clone(),
@@ -92,14 +92,8 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
         samples,
         replay: Some(crate::report::replay::ReplayScene {
             model: scene.model.clone(),
-            base: match &scene.scene.engine {
-                Engine::Rapier(r) => r.arm.base,
-                Engine::Reference => [0.0; 3],
-            },
-            obstacles: match &scene.scene.engine {
-                Engine::Rapier(r) => r.obstacles.clone(),
-                Engine::Reference => Vec::new(),
-            },
+            base: scene.scene.engine.world().map_or([0.0; 3], |r| r.arm.base),
+            obstacles: scene.scene.engine.world().map_or_else(Vec::new, |r| r.obstacles.clone()),
             duration: scene.steps as f64 * scene.scene.dt,
         }),
     }
@@ -122,6 +116,7 @@ pub fn run(scene: &LoadedScene, sink: &mut dyn RunSink) -> Result<Vec<Summary>, 
         let limited = match scene.scene.engine {
             Engine::Reference => run_reference(scene, v, sink, &mut summary)?,
             Engine::Rapier(_) => run_rapier(scene, v, sink, &mut summary)?,
+            Engine::Mujoco(_) => run_mujoco(scene, v, sink, &mut summary)?,
         };
         let s = summary.finish(scene.steps, started.elapsed().as_secs_f64(), limited);
         sink.end_variant(&s).map_err(|e| output_error(scene, e))?;
@@ -294,6 +289,71 @@ fn run_rapier(scene: &LoadedScene, v: &VariantSpec, _sink: &mut dyn RunSink, _su
     })
 }
 
+#[cfg(feature = "mujoco")]
+fn run_mujoco(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summary: &mut SummaryBuilder) -> Result<usize, RunError> {
+    let mut sim = mujoco_sim(scene, &v.params).map_err(|e| RunError::Engine {
+        file: scene.path.clone(),
+        variant: v.name.clone(),
+        reason: e.to_string(),
+    })?;
+    let mut next = 0;
+    let dt = scene.scene.dt;
+    for _ in 0..scene.steps {
+        while let Some(c) = scene.stiffness_commands.get(next).filter(|c| c.t <= sim.t() + 0.5 * dt) {
+            sim.set_stiffness(c.level, c.command.clone())
+                .map_err(|e| fault(scene, v, sim.t(), describe(&e)))?;
+            next += 1;
+        }
+        sim.step();
+        if let Some(what) = sim.diverged() {
+            return Err(fault(scene, v, sim.sample().t(), format!("diverged: {what}")));
+        }
+        if let Some(f) = sim.fault().filter(|f| !matches!(f.error, ControlError::Collision { .. })) {
+            return Err(fault(scene, v, f.t, describe(&f.error)));
+        }
+        feed(scene, v, sink, summary, sim.sample())?;
+    }
+    Ok(0)
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn run_mujoco(scene: &LoadedScene, v: &VariantSpec, _sink: &mut dyn RunSink, _summary: &mut SummaryBuilder) -> Result<usize, RunError> {
+    Err(RunError::Engine {
+        file: scene.path.clone(),
+        variant: v.name.clone(),
+        reason: "this build has no MuJoCo engine: run `bash scripts/install-mujoco.sh`, then build with `--features mujoco`".into(),
+    })
+}
+
+/// The MuJoCo world of a scene: its obstacles and its arm with `params` and the scene's pushes.
+#[cfg(feature = "mujoco")]
+pub fn mujoco_sim(
+    scene: &LoadedScene,
+    params: &crate::control::ControllerParams,
+) -> Result<crate::engine::mujoco::MujocoSim, crate::engine::mujoco::MujocoError> {
+    use crate::engine::mujoco::*;
+    let Engine::Mujoco(settings) = &scene.scene.engine else {
+        return Err(crate::error::FieldError::new("engine", "not a MuJoCo scene").into());
+    };
+    let w = &settings.world;
+    MujocoSim::new(MujocoSpec {
+        model: scene.model.clone(),
+        params: params.clone(),
+        q0: scene.q0.clone(),
+        qd0: scene.qd0.clone(),
+        options: w.arm.clone(),
+        obstacles: w.obstacles.clone(),
+        pushes: scene.pushes.clone(),
+        reaction: w.fault_reaction,
+        timing: crate::engine::rapier::Timing {
+            dt: scene.scene.dt,
+            substeps: w.substeps,
+        },
+        integrator: settings.integrator,
+        solver_iterations: w.solver_iterations,
+    })
+}
+
 /// The rapier world of a scene: its obstacles and its arm with `params` and the scene's pushes.
 #[cfg(feature = "rapier")]
 pub fn rapier_sim(
@@ -301,8 +361,11 @@ pub fn rapier_sim(
     params: &crate::control::ControllerParams,
 ) -> Result<crate::engine::rapier::RapierSim, crate::engine::rapier::SpawnError> {
     use crate::engine::rapier::*;
-    let Engine::Rapier(settings) = &scene.scene.engine else {
-        return Err(SpawnError::Params(crate::error::FieldError::new("engine", "not a rapier scene")));
+    let Some(settings) = scene.scene.engine.world() else {
+        return Err(SpawnError::Params(crate::error::FieldError::new(
+            "engine",
+            "the reference engine has no world",
+        )));
     };
     let timing = Timing {
         dt: scene.scene.dt,

@@ -2,7 +2,7 @@
 //! is allocated for the run; every error is located at the span of its field.
 
 use super::spans::Spans;
-use super::{AngleUnit, Engine, LoadedScene, RobotSpec, Scene, SceneError, SceneErrorKind, Variant, VariantSpec};
+use super::{AngleUnit, LoadedScene, RobotSpec, Scene, SceneError, SceneErrorKind, Variant, VariantSpec};
 use crate::control::{Controller, ControllerParams, FlowScales};
 use crate::error::FieldError;
 use crate::limits::*;
@@ -56,13 +56,13 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
     check_gains_against_dt(&loc, &base, scene.dt)?;
     let variants = resolve_variants(&loc, &scene, &base, n)?;
     check_controller_at_start(&loc, &scene.robot, path, &model, &variants, &q0, &qd0)?;
-    let pushes = match &scene.engine {
-        Engine::Reference => Vec::new(),
-        Engine::Rapier(r) => check_rapier(&loc, r, &model, steps, &q0)?,
+    let pushes = match scene.engine.world() {
+        None => Vec::new(),
+        Some(r) => check_rapier(&loc, r, &model, steps, &q0)?,
     };
-    let stiffness_commands = match &scene.engine {
-        Engine::Reference => Vec::new(),
-        Engine::Rapier(r) => check_stiffness_commands(&loc, &r.stiffness_commands, &model, &variants, &q0)?,
+    let stiffness_commands = match scene.engine.world() {
+        None => Vec::new(),
+        Some(r) => check_stiffness_commands(&loc, &r.stiffness_commands, &model, &variants, &q0)?,
     };
     Ok(LoadedScene {
         path: path.to_path_buf(),

@@ -6,7 +6,7 @@ use crate::control::{Gain, Profile};
 use crate::error::FieldError;
 use crate::report::{RunSink, Summary, VariantInfo};
 use crate::rng::SplitMix64;
-use crate::scene::{Engine, LoadedScene, Scene};
+use crate::scene::{LoadedScene, Scene};
 use serde::{Deserialize, Serialize};
 
 /// One case: its index, seed, the values it varies (column, value as written in `cases.csv`)
@@ -142,10 +142,7 @@ pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
 /// Checks what the sweep varies against a base scene (obstacles and push trains it has,
 /// variants it names).
 pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), FieldError> {
-    let rapier = match &scene.scene.engine {
-        Engine::Rapier(r) => Some(r),
-        Engine::Reference => None,
-    };
+    let rapier = scene.scene.engine.world();
     for (i, v) in s.vary.iter().enumerate() {
         match v {
             Vary::PushSeed if rapier.and_then(|r| r.random_pushes.as_ref()).is_none() => {
@@ -227,7 +224,7 @@ impl Campaign {
             match v {
                 Vary::PushSeed => {
                     let s = rng.next_u64();
-                    if let Engine::Rapier(r) = &mut scene.engine
+                    if let Some(r) = scene.engine.world_mut()
                         && let Some(t) = &mut r.random_pushes
                     {
                         t.seed = s;
@@ -247,7 +244,7 @@ impl Campaign {
                 Vary::ObstaclePose { obstacle, position, rpy } => {
                     let p = position.map(|r| rng.range(r));
                     let a = rpy.map(|r| rng.range(r));
-                    if let Engine::Rapier(r) = &mut scene.engine {
+                    if let Some(r) = scene.engine.world_mut() {
                         r.obstacles[*obstacle].position = p;
                         r.obstacles[*obstacle].rpy = a;
                     }

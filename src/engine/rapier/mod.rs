@@ -179,7 +179,8 @@ pub fn book_period(
     faulted: bool,
     data: &mut Data,
     torque: &DVector<f64>,
-    wrench: &ExternalWrench,
+    work: &super::ledger::PeriodWork,
+    [tau_push, tau_contact]: [&DVector<f64>; 2],
     t: f64,
     sample: &mut Sample,
 ) {
@@ -201,9 +202,9 @@ pub fn book_period(
     } else {
         &controller.dynamics().gravity_torque
     };
-    sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, &wrench.period_work());
-    sample.tau_ext.copy_from(&wrench.tau_push);
-    sample.tau_ext += &wrench.tau_contact;
+    sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, work);
+    sample.tau_ext.copy_from(tau_push);
+    sample.tau_ext += tau_contact;
     sample.fault = faulted;
 }
 
@@ -467,7 +468,8 @@ impl RapierSim {
                 faulted,
                 &mut a.reaction_data,
                 &a.torque,
-                &a.wrench,
+                &a.wrench.period_work(),
+                [&a.wrench.tau_push, &a.wrench.tau_contact],
                 t,
                 &mut a.sample,
             );

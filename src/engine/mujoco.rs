@@ -1,0 +1,449 @@
+//! The MuJoCo 3.17 plant (feature `mujoco`): the arm written as MJCF from the crate's own model
+//! ([`super::mjcf`]), stepped through mujoco-rs in the same control period as the rapier plant —
+//!
+//! `forces → read state → control (or the fault reaction) → apply → physics substeps → ledger`
+//!
+//! — and booked in the same [`Sample`]: held torques through `qfrc_applied`, pushes through
+//! `xfrc_applied` (a force at a point is a force and a torque about the body's centre of mass),
+//! the contact torque of every physics step from `qfrc_constraint` (the joints have no limits,
+//! so that is the contacts alone), and the port work `τᵀΔq` of every step. MuJoCo's contacts
+//! are soft (`solref`, `solimp`), so a contact does work a rigid solver would not: the ledger
+//! shows it as the engine's part of the residual. Scripted obstacles are mocap bodies, moved
+//! to their next pose before every physics step (MuJoCo gives them no velocity in a contact).
+
+use super::Sample;
+use super::ledger::{EnergyLedger, PeriodWork};
+use super::mjcf::{MjcfWorld, MujocoIntegrator, arm_mjcf};
+use super::push::{HandForce, ResolvedPush};
+use super::rapier::{ArmFault, ControlPhase, Timing, book_period};
+use super::scenery::{ArmParams, Obstacle};
+use crate::control::{ControlError, Controller, ControllerParams, FaultReaction};
+use crate::error::FieldError;
+use crate::model::{Data, RobotModel};
+use mujoco_rs::prelude::{MjData, MjModel};
+use nalgebra::{DVector, Matrix3xX, Vector3};
+use std::sync::Arc;
+
+/// Why a MuJoCo world could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MujocoError {
+    /// A parameter, the arm's inputs or the state do not fit.
+    #[error("{0}")]
+    Field(#[from] FieldError),
+    /// MuJoCo refused the MJCF written from the model.
+    #[error("MuJoCo refused the arm's model: {reason}")]
+    Load {
+        /// MuJoCo's message.
+        reason: String,
+    },
+}
+
+/// What [`MujocoSim::new`] needs.
+#[derive(Clone, Debug)]
+pub struct MujocoSpec {
+    /// The arm's robot model.
+    pub model: Arc<RobotModel>,
+    /// The controller's parameters.
+    pub params: ControllerParams,
+    /// Initial joint positions and velocities.
+    pub q0: Vec<f64>,
+    /// Initial joint velocities.
+    pub qd0: Vec<f64>,
+    /// Base position, link radius, armature.
+    pub options: ArmParams,
+    /// The world's obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Pushes on the arm's links.
+    pub pushes: Vec<ResolvedPush>,
+    /// What the arm does once its controller has failed.
+    pub reaction: FaultReaction,
+    /// The control period and the physics steps in it.
+    pub timing: Timing,
+    /// MuJoCo's integrator.
+    pub integrator: MujocoIntegrator,
+    /// MuJoCo's constraint-solver iterations.
+    pub solver_iterations: usize,
+}
+
+/// External joint torques and forces on the arm over one period.
+#[derive(Clone, Debug)]
+struct Wrench {
+    tau_push: DVector<f64>,
+    tau_contact: DVector<f64>,
+    step_tau: DVector<f64>,
+    work: PeriodWork,
+    contact_weight: f64,
+    /// Point forces of the period: body, point in the body frame, force (world).
+    forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
+    jp: Matrix3xX<f64>,
+    q: Vec<f64>,
+}
+
+/// The arm in a MuJoCo world, its controller and its books, stepped one control period at a
+/// time.
+pub struct MujocoSim {
+    mj: MjData<Box<MjModel>>,
+    model: Arc<RobotModel>,
+    base: Vector3<f64>,
+    timing: Timing,
+    t: f64,
+    ticks: u64,
+    controller: Controller,
+    fault: Option<ArmFault>,
+    reaction: FaultReaction,
+    reaction_data: Data,
+    pushes: Vec<ResolvedPush>,
+    hands: Vec<HandForce>,
+    /// The scripted obstacles, in mocap order.
+    scripted: Vec<Obstacle>,
+    /// MuJoCo's geoms that belong to the arm: geom id → the model's body (or none).
+    geom_body: Vec<Option<usize>>,
+    wrench: Wrench,
+    ledger: EnergyLedger,
+    sample: Sample,
+    torque: DVector<f64>,
+    /// MuJoCo's count of unstable accelerations (it then resets the state by itself).
+    bad_qacc: i32,
+    diverged: Option<String>,
+}
+
+impl std::fmt::Debug for MujocoSim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MujocoSim")
+            .field("t", &self.t)
+            .field("ticks", &self.ticks)
+            .finish_non_exhaustive()
+    }
+}
+
+/// MuJoCo's warnings that it gives before resetting a state it cannot integrate.
+const BAD_STATE: [usize; 3] = [
+    mujoco_rs::mujoco_c::mjtWarning::mjWARN_BADQPOS as usize,
+    mujoco_rs::mujoco_c::mjtWarning::mjWARN_BADQVEL as usize,
+    mujoco_rs::mujoco_c::mjtWarning::mjWARN_BADQACC as usize,
+];
+
+impl MujocoSim {
+    /// Writes the MJCF of the arm and its world, loads it into MuJoCo, sets (q0, q̇0) and builds
+    /// the controller.
+    pub fn new(spec: MujocoSpec) -> Result<Self, MujocoError> {
+        let MujocoSpec {
+            model,
+            params,
+            q0,
+            qd0,
+            options,
+            obstacles,
+            pushes,
+            reaction,
+            timing,
+            integrator,
+            solver_iterations,
+        } = spec;
+        check_timing(&timing, solver_iterations)?;
+        options.validate()?;
+        reaction.validate().map_err(|e| e.within("reaction"))?;
+        for (i, o) in obstacles.iter().enumerate() {
+            o.validate().map_err(|e| e.within(&format!("obstacles[{i}]")))?;
+        }
+        for (i, p) in pushes.iter().enumerate() {
+            p.validate(model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
+        }
+        model.check_vector("qd0", &qd0).map_err(|e| FieldError::new("qd0", e.to_string()))?;
+        let controller = Controller::new(model.clone(), params, &q0)?;
+        let world = MjcfWorld {
+            arm: &options,
+            obstacles: &obstacles,
+            timestep: timing.dt / timing.substeps as f64,
+            integrator,
+            iterations: solver_iterations,
+        };
+        let xml = arm_mjcf(&model, &world);
+        let mj_model = MjModel::from_xml_string(&xml).map_err(|e| MujocoError::Load { reason: e.to_string() })?;
+        let n = model.nq();
+        if mj_model.ffi().nv as usize != n || mj_model.ffi().nq as usize != n {
+            return Err(MujocoError::Load {
+                reason: format!("MuJoCo built {} degrees of freedom instead of {n}", mj_model.ffi().nv),
+            });
+        }
+        let geom_body = mj_model
+            .geom_bodyid()
+            .iter()
+            .map(|&b| (b >= 1 && (b as usize) <= n).then(|| b as usize - 1))
+            .collect();
+        let mut mj = MjData::new(Box::new(mj_model));
+        mj.qpos_mut().copy_from_slice(&q0);
+        mj.qvel_mut().copy_from_slice(&qd0);
+        let scripted: Vec<Obstacle> = obstacles.into_iter().filter(|o| !o.script.is_empty()).collect();
+        let mut sim = Self {
+            wrench: Wrench {
+                tau_push: DVector::zeros(n),
+                tau_contact: DVector::zeros(n),
+                step_tau: DVector::zeros(n),
+                work: PeriodWork::default(),
+                contact_weight: 0.0,
+                forces: Vec::with_capacity(pushes.len() + 4),
+                jp: Matrix3xX::zeros(n),
+                q: vec![0.0; n],
+            },
+            ledger: EnergyLedger::new(n),
+            sample: Sample::zeros(n),
+            torque: DVector::zeros(n),
+            reaction_data: Data::new(&model),
+            base: Vector3::from(options.base),
+            model,
+            mj,
+            timing,
+            t: 0.0,
+            ticks: 0,
+            controller,
+            fault: None,
+            reaction,
+            pushes,
+            hands: Vec::new(),
+            scripted,
+            geom_body,
+            bad_qacc: 0,
+            diverged: None,
+        };
+        sim.move_mocap(0.0);
+        sim.mj.forward();
+        Ok(sim)
+    }
+
+    /// Simulated time at the start of the next period \[s\].
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+    /// The record of the last period: state at its start, the controller's record, the ledger.
+    pub fn sample(&self) -> &Sample {
+        &self.sample
+    }
+    /// The arm's controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+    /// The controller's fault, if it failed (the arm is then under its fault reaction).
+    pub fn fault(&self) -> Option<&ArmFault> {
+        self.fault.as_ref()
+    }
+    /// Why the physics diverged, if it did (MuJoCo reported an unstable acceleration or the
+    /// state is no longer finite).
+    pub fn diverged(&self) -> Option<&str> {
+        self.diverged.as_deref()
+    }
+    /// MuJoCo's model and data of the world.
+    pub fn mujoco(&self) -> &MjData<Box<MjModel>> {
+        &self.mj
+    }
+
+    /// Commands a level's constant stiffness from the next period on
+    /// ([`Controller::set_stiffness`]).
+    pub fn set_stiffness(&mut self, level: usize, command: crate::control::StiffnessCommand) -> Result<(), ControlError> {
+        self.controller.set_stiffness(level, command)
+    }
+
+    /// One control period: forces, state, control, apply, physics steps, ledger.
+    pub fn step(&mut self) {
+        let (dt, subs) = (self.timing.dt, self.timing.substeps.max(1));
+        let t = self.t;
+        self.collect_forces(t);
+        let n = self.model.nq();
+        self.sample.q.as_mut_slice().copy_from_slice(&self.mj.qpos()[..n]);
+        self.sample.qd.as_mut_slice().copy_from_slice(&self.mj.qvel()[..n]);
+        let mut phase = ControlPhase {
+            controller: &mut self.controller,
+            fault: &mut self.fault,
+            reaction: self.reaction,
+            reaction_data: &mut self.reaction_data,
+        };
+        let faulted = phase.run(t, self.sample.q.as_slice(), self.sample.qd.as_slice(), dt, &mut self.torque);
+        let kinematics = if faulted { &self.reaction_data } else { self.controller.dynamics() };
+        apply(
+            &mut self.mj,
+            &mut self.wrench,
+            &self.model,
+            kinematics,
+            &self.base,
+            self.torque.as_slice(),
+        );
+        self.physics(t, dt, subs);
+        book_period(
+            &mut self.ledger,
+            &self.controller,
+            faulted,
+            &mut self.reaction_data,
+            &self.torque,
+            &self.wrench.work,
+            [&self.wrench.tau_push, &self.wrench.tau_contact],
+            t,
+            &mut self.sample,
+        );
+        self.ticks += 1;
+        self.t = self.ticks as f64 * dt;
+    }
+
+    fn collect_forces(&mut self, t: f64) {
+        let w = &mut self.wrench;
+        w.forces.clear();
+        w.work.push_force = Vector3::zeros();
+        for p in &self.pushes {
+            let f = p.force(t);
+            if f != Vector3::zeros() {
+                w.forces.push((p.body, p.point, f));
+                w.work.push_force += f;
+            }
+        }
+        for h in &self.hands {
+            w.forces.push((h.body, h.point, h.force));
+            w.work.push_force += h.force;
+        }
+    }
+
+    /// Sets the scripted obstacles' mocap poses to their poses at `t`.
+    fn move_mocap(&mut self, t: f64) {
+        for (k, o) in self.scripted.iter().enumerate() {
+            let p = o.pose_at(t);
+            let v = p.translation.vector;
+            let q = p.rotation.quaternion();
+            self.mj.mocap_pos_mut()[k] = [v.x, v.y, v.z];
+            self.mj.mocap_quat_mut()[k] = [q.w, q.i, q.j, q.k];
+        }
+    }
+
+    /// The physics steps of one period, each followed by its contact torque and port work.
+    fn physics(&mut self, t: f64, dt: f64, subs: usize) {
+        let n = self.model.nq();
+        let h = dt / subs as f64;
+        let w = &mut self.wrench;
+        w.work.push = 0.0;
+        w.work.contact = 0.0;
+        w.work.contact_force = Vector3::zeros();
+        w.work.contact_point = Vector3::zeros();
+        w.contact_weight = 0.0;
+        w.tau_contact.fill(0.0);
+        w.q.copy_from_slice(&self.mj.qpos()[..n]);
+        for k in 0..subs {
+            self.move_mocap(t + (k + 1) as f64 * h);
+            self.mj.step();
+            let bad = BAD_STATE.iter().map(|&k| self.mj.warning()[k].number).sum::<i32>();
+            if bad != self.bad_qacc {
+                self.bad_qacc = bad;
+                self.diverged
+                    .get_or_insert_with(|| format!("MuJoCo found the state unstable at t = {} s and reset the state", self.mj.time()));
+            }
+            self.after_step(subs);
+        }
+        let w = &mut self.wrench;
+        if w.contact_weight > 0.0 {
+            w.work.contact_point /= w.contact_weight;
+        }
+    }
+
+    /// After one physics step: its contact torque `qfrc_constraint`, the contact forces on the
+    /// links, and the port work `τᵀΔq` of pushes and contacts.
+    fn after_step(&mut self, subs: usize) {
+        let n = self.model.nq();
+        let w = &mut self.wrench;
+        w.step_tau.as_mut_slice().copy_from_slice(&self.mj.qfrc_constraint()[..n]);
+        let (mut push, mut contact) = (0.0, 0.0);
+        for (i, (&q, q0)) in self.mj.qpos()[..n].iter().zip(w.q.iter_mut()).enumerate() {
+            let dq = q - *q0;
+            push += w.tau_push[i] * dq;
+            contact += w.step_tau[i] * dq;
+            *q0 = q;
+        }
+        w.work.push += push;
+        w.work.contact += contact;
+        w.tau_contact.axpy(1.0 / subs as f64, &w.step_tau, 1.0);
+        for (i, c) in self.mj.contact().iter().enumerate() {
+            let (b1, b2) = (self.geom_body[c.geom1 as usize], self.geom_body[c.geom2 as usize]);
+            // The force of contact i acts on geom2 along the frame and on geom1 against it.
+            let sign = match (b1, b2) {
+                (None, Some(_)) => 1.0,
+                (Some(_), None) => -1.0,
+                _ => continue,
+            };
+            let local = self.mj.contact_force(i);
+            let fr = &c.frame;
+            let f = sign
+                * (Vector3::new(fr[0], fr[1], fr[2]) * local[0]
+                    + Vector3::new(fr[3], fr[4], fr[5]) * local[1]
+                    + Vector3::new(fr[6], fr[7], fr[8]) * local[2]);
+            w.work.contact_force += f / subs as f64;
+            w.work.contact_point += Vector3::from(c.pos) * f.norm();
+            w.contact_weight += f.norm();
+        }
+        if self.diverged.is_none() && self.mj.qpos().iter().chain(self.mj.qvel()).any(|x| !x.is_finite()) {
+            self.diverged = Some("MuJoCo's state became non-finite".into());
+        }
+    }
+}
+
+/// Apply phase: the held torque as `qfrc_applied`, each point force as the force and its
+/// moment about the body's centre of mass in `xfrc_applied` (at the period's start, like the
+/// rapier plant's), and the period's push torque `Σ J_pᵀ f`.
+fn apply(mj: &mut MjData<Box<MjModel>>, w: &mut Wrench, model: &RobotModel, data: &Data, base: &Vector3<f64>, tau: &[f64]) {
+    let n = tau.len();
+    mj.qfrc_applied_mut()[..n].copy_from_slice(tau);
+    for x in mj.xfrc_applied_mut().iter_mut() {
+        *x = [0.0; 6];
+    }
+    w.tau_push.fill(0.0);
+    let (mut at, mut weight) = (Vector3::zeros(), 0.0);
+    for (body, point, f) in &w.forces {
+        let r = data.body_rotation[*body];
+        let p = data.body_position[*body] + r * point;
+        let com = data.body_position[*body] + r * model.bodies()[*body].com;
+        let m = (p - com).cross(f);
+        let x = &mut mj.xfrc_applied_mut()[*body + 1];
+        for k in 0..3 {
+            x[k] += f[k];
+            x[k + 3] += m[k];
+        }
+        at += (p + base) * f.norm();
+        weight += f.norm();
+        data.point_jacobian_at(*body, &p, &mut w.jp);
+        w.tau_push.gemv_tr(1.0, &w.jp, f, 1.0);
+    }
+    w.work.push_point = if weight > 0.0 { at / weight } else { Vector3::zeros() };
+}
+
+fn check_timing(timing: &Timing, iterations: usize) -> Result<(), FieldError> {
+    use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+    crate::error::check_range("timing.dt", timing.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
+    if !(1..=MAX_SUBSTEPS).contains(&timing.substeps) {
+        return Err(FieldError::new(
+            "timing.substeps",
+            format!("{} is not in 1..={MAX_SUBSTEPS}", timing.substeps),
+        ));
+    }
+    let (lo, hi) = SOLVER_ITERATIONS_RANGE;
+    if !(lo..=hi).contains(&iterations) {
+        return Err(FieldError::new("solver_iterations", format!("{iterations} is not in {lo}..={hi}")));
+    }
+    Ok(())
+}
+
+/// MuJoCo's joint-space inertia `M(q)` (`mj_fullM` after `mj_forward`) of the MJCF written from
+/// `model`, row-major: the check that every engine runs the same chain.
+pub fn mujoco_mass_matrix(model: &RobotModel, q: &[f64]) -> Result<Vec<f64>, MujocoError> {
+    let options = ArmParams::default();
+    let world = MjcfWorld {
+        arm: &options,
+        obstacles: &[],
+        timestep: 1e-3,
+        integrator: MujocoIntegrator::RK4,
+        iterations: 100,
+    };
+    let m = MjModel::from_xml_string(&arm_mjcf(model, &world)).map_err(|e| MujocoError::Load { reason: e.to_string() })?;
+    let mut d = MjData::new(Box::new(m));
+    model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
+    d.qpos_mut().copy_from_slice(q);
+    d.forward();
+    let n = model.nq();
+    let mut out = vec![0.0; n * n];
+    d.full_m(&mut out).map_err(|e| MujocoError::Load { reason: e.to_string() })?;
+    Ok(out)
+}

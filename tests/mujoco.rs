@@ -1,0 +1,190 @@
+//! MuJoCo 3.17 as a second plant (feature `mujoco`, after `bash scripts/install-mujoco.sh`):
+//! the MJCF written from the crate's model is the same chain (MuJoCo's `mj_fullM` against the
+//! crate's mass matrix), and the MuJoCo scenes keep the books.
+
+mod common;
+use passive_impedance::prelude::*;
+use passive_impedance::{dynamics, mujoco_mass_matrix};
+
+/// A reproducible uniform number in [lo, hi) (splitmix64).
+fn uniform(state: &mut u64, lo: f64, hi: f64) -> f64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    lo + (hi - lo) * (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn models() -> Vec<RobotModel> {
+    let dir = common::fixtures_dir();
+    vec![
+        RobotModel::planar_4r(),
+        RobotModel::from_urdf_file(dir.join("panda_arm.urdf"), "panda_link8").unwrap(),
+        RobotModel::from_urdf_file(dir.join("planar_4r.urdf"), "tip").unwrap_or_else(|_| RobotModel::planar_4r()),
+    ]
+}
+
+#[test]
+fn mujoco_mass_matrix_is_the_crates_at_random_states() {
+    let mut seed = 7u64;
+    for model in models() {
+        let mut data = Data::new(&model);
+        let mut worst = 0.0f64;
+        for _ in 0..50 {
+            let q: Vec<f64> = (0..model.nq()).map(|_| uniform(&mut seed, -3.0, 3.0)).collect();
+            let mine = dynamics::mass_matrix(&model, &mut data, &q).unwrap().clone();
+            let theirs = mujoco_mass_matrix(&model, &q).unwrap();
+            let theirs = DMatrix::from_row_slice(model.nq(), model.nq(), &theirs);
+            worst = worst.max((&theirs - &mine).norm() / mine.norm());
+        }
+        println!("{}: worst relative difference of M {worst:.3e}", model.name());
+        assert!(worst < 1e-12, "{}: M differs by {worst:e} relative", model.name());
+    }
+}
+
+fn load(name: &str) -> LoadedScene {
+    Scene::load(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)).unwrap()
+}
+
+/// Every tank-on variant of the MuJoCo scenes makes no energy beyond MuJoCo's own part of the
+/// residual, the controller's part stays at round-off, and every tank-off variant makes energy.
+#[test]
+fn mujoco_scenes_are_passive_with_the_tank_and_not_without() {
+    for name in [
+        "paper_experiment_1_mujoco.ron",
+        "paper_experiment_2_mujoco.ron",
+        "push_mujoco.ron",
+        "contact_wall_mujoco.ron",
+    ] {
+        let scene = load(name);
+        assert!(matches!(scene.scene.engine, Engine::Mujoco(_)), "{name}");
+        let run = simulate(&scene).unwrap();
+        for log in &run.logs {
+            let s = &log.summary;
+            println!(
+                "{name} {}: made {:.3e} J, engine part {:.3e} J, controller part {:.3e} J, contact work {:.4} J",
+                log.name,
+                s.max_residual_window,
+                s.max_engine_residual_window,
+                s.max_controller_residual_window,
+                log.samples.last().unwrap().ledger.external_work_contact
+            );
+            if s.tank_enabled {
+                assert!(s.max_residual_window <= s.max_engine_residual_window + 1e-9, "{name} {}", log.name);
+                assert!(s.max_controller_residual_window <= 1e-9, "{name} {}", log.name);
+            } else {
+                assert!(
+                    s.max_controller_residual_window > 0.05,
+                    "{name} {}: tank off made only {:e} J",
+                    log.name,
+                    s.max_controller_residual_window
+                );
+            }
+        }
+    }
+}
+
+/// The paper's claims on MuJoCo (RK4, one physics step per 1 ms period).
+#[test]
+fn the_papers_claims_hold_on_mujoco() {
+    let s1 = load("paper_experiment_1_mujoco.ron");
+    let exp1 = simulate(&s1).unwrap();
+    let exp2 = simulate(&load("paper_experiment_2_mujoco.ron")).unwrap();
+    let tank = &s1.variants[0].params.tank;
+    for c in passive_impedance::paper_claims(&exp1, &exp2, tank.s_min, tank.s_max).unwrap() {
+        println!("{}: {} — {}", c.id, c.measured, if c.holds { "holds" } else { "FAILS" });
+        assert!(c.holds, "{}: {}", c.id, c.measured);
+    }
+}
+
+/// The first experiment's primary-error curve on MuJoCo stays within 5 mm of the reference
+/// engine's at every logged time (rapier: within 1.9 mm).
+#[test]
+fn mujoco_primary_error_follows_the_reference_engine() {
+    let reference = simulate(&load("paper_experiment_1.ron")).unwrap();
+    let mujoco = simulate(&load("paper_experiment_1_mujoco.ron")).unwrap();
+    for log in &mujoco.logs {
+        let r = reference.variant(&log.name).unwrap();
+        let mut worst = 0.0f64;
+        for s in &log.samples {
+            // The reference engine logs every period and the final state: the same times.
+            let k = (s.t() / 0.001).round() as usize;
+            let other = &r.samples[k];
+            assert!((other.t() - s.t()).abs() < 1e-9);
+            worst = worst.max((other.control.primary_error - s.control.primary_error).abs());
+        }
+        println!("{}: primary error within {worst:.3e} m of the reference engine's", log.name);
+        assert!(worst < 5e-3, "{}: {worst} m", log.name);
+    }
+}
+
+/// The logged kinetic energy is ½ q̇ᵀ M q̇ of the logged state (MuJoCo's state, the crate's M).
+#[test]
+fn logged_kinetic_energy_is_that_of_the_logged_state() {
+    let scene = load("push_mujoco.ron");
+    let run = simulate(&scene).unwrap();
+    let mut data = Data::new(&scene.model);
+    for log in &run.logs {
+        let mut worst = 0.0f64;
+        for s in log.samples.iter().step_by(7) {
+            let m = dynamics::mass_matrix(&scene.model, &mut data, s.q.as_slice()).unwrap();
+            let ke = 0.5 * s.qd.dot(&(m * &s.qd));
+            worst = worst.max((ke - s.control.kinetic_energy).abs() / ke.max(1e-3));
+        }
+        assert!(worst < 1e-12, "{}: {worst:e}", log.name);
+    }
+}
+
+/// The contact torque booked from MuJoCo's `qfrc_constraint` is the crate's `J_pᵀ f` of the
+/// contact force MuJoCo reports at its point (a frictionless wall: every force along one normal,
+/// so the force-weighted point is exact), on the link the wall touches.
+#[test]
+fn contact_torque_is_the_jacobian_transpose_of_the_contact_force() {
+    let scene = load("contact_wall_mujoco.ron");
+    let run = simulate(&scene).unwrap();
+    let log = run.variant("tank_on").unwrap();
+    let mut data = Data::new(&scene.model);
+    let n = scene.model.nq();
+    let mut jp = nalgebra::Matrix3xX::zeros(n);
+    let (mut checked, mut worst) = (0, 0.0f64);
+    for s in &log.samples {
+        let f = s.ledger.contact_force;
+        if f.norm() < 1.0 {
+            continue;
+        }
+        // The wall's face x = 1.0 pushes along −x.
+        assert!(f.x < 0.0 && f.y.abs() < 1e-9 * f.norm(), "t = {}: contact force {f:?}", s.t());
+        dynamics::forward_kinematics(&scene.model, &mut data, s.q.as_slice(), None).unwrap();
+        let best = (0..n)
+            .map(|b| {
+                data.point_jacobian(b, &s.ledger.contact_point, &mut jp).unwrap();
+                (jp.transpose() * f - &s.tau_ext).norm() / s.tau_ext.norm()
+            })
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(best);
+        checked += 1;
+    }
+    println!("{checked} periods in contact: J_pᵀf within {worst:.2e} relative of qfrc_constraint");
+    assert!(checked > 100, "only {checked} periods in contact");
+    assert!(worst < 1e-9, "{worst}");
+}
+
+/// `--engine`: a rapier scene moved to MuJoCo is the MuJoCo scene (same world, MuJoCo's
+/// defaults), and the reference engine refuses a world with pushes.
+#[test]
+fn a_scene_runs_on_another_engine() {
+    let moved = load("push.ron").on_engine(EngineKind::Mujoco).unwrap();
+    assert_eq!(moved.scene.name, "push_mujoco");
+    let own = load("push_mujoco.ron");
+    let (a, b) = (simulate(&moved).unwrap(), simulate(&own).unwrap());
+    for (x, y) in a.logs.iter().zip(&b.logs) {
+        assert_eq!(x.samples, y.samples, "{}", x.name);
+    }
+    let e = load("push.ron").on_engine(EngineKind::Reference).unwrap_err();
+    assert!(e.to_string().contains("cannot model the scene's pushes"), "{e}");
+    let r = load("paper_experiment_1_mujoco.ron").on_engine(EngineKind::Reference).unwrap();
+    let reference = simulate(&r).unwrap();
+    let own = simulate(&load("paper_experiment_1.ron")).unwrap();
+    assert_eq!(reference.logs[0].samples, own.logs[0].samples);
+}
