@@ -25,6 +25,9 @@ enum Command {
     Model(cli::model_cmd::ModelArgs),
     /// Run a scene: a CSV log per variant, summary.json and a figure in OUT/<scene name>/.
     Run(cli::run_cmd::RunArgs),
+    /// Run a scene on several engines and compare them: OUT/<scene>_compare/ (a table and an
+    /// overlay figure).
+    Compare(cli::compare_cmd::CompareArgs),
     /// Run a campaign of randomized cases (cases.csv, summary.json, a figure), or merge shards.
     Sweep(cli::sweep_cmd::SweepArgs),
 }
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         Some(Command::Model(args)) => cli::model_cmd::run(&args),
         Some(Command::Run(args)) => cli::run_cmd::run(&args).map(|_| ()),
         Some(Command::Sweep(args)) => cli::sweep_cmd::run_sweep(&args),
+        Some(Command::Compare(args)) => cli::compare_cmd::run(&args),
         None => cli::run_cmd::default_job(),
     };
     match result {

@@ -188,3 +188,53 @@ fn a_scene_runs_on_another_engine() {
     let own = simulate(&load("paper_experiment_1.ron")).unwrap();
     assert_eq!(reference.logs[0].samples, own.logs[0].samples);
 }
+
+/// `compare`: every variant on rapier and MuJoCo, the differences against rapier, the books'
+/// split, and the three outputs written.
+#[test]
+fn compare_writes_the_table_and_the_overlay() {
+    let scene = load("contact_wall.ron");
+    let c = passive_impedance::compare_engines(&scene, &[EngineKind::Rapier, EngineKind::Mujoco]).unwrap();
+    assert_eq!(c.rows.len(), 2 * scene.variants.len());
+    for pair in c.rows.chunks(2) {
+        let (r, m) = (&pair[0], &pair[1]);
+        assert_eq!((r.engine, m.engine), (EngineKind::Rapier, EngineKind::Mujoco));
+        assert_eq!(r.primary_difference, 0.0);
+        // The same arm against the same wall: the errors agree to a centimetre, both engines
+        // feel the wall, and the split adds up to what was made (within the split's own slack).
+        assert!(m.primary_difference > 0.0 && m.primary_difference < 0.01, "{m:?}");
+        assert!(r.peak_contact_force > 10.0 && m.peak_contact_force > 10.0);
+        assert!(m.energy_made <= m.engine_part + m.controller_part + 1e-9);
+    }
+    assert!(passive_impedance::compare_engines(&scene, &[EngineKind::Rapier]).is_err());
+    let e = passive_impedance::compare_engines(&scene, &[EngineKind::Rapier, EngineKind::Reference]).unwrap_err();
+    assert!(e.to_string().contains("cannot model the scene's obstacles"), "{e}");
+    let out = tempfile::tempdir().unwrap();
+    let dir = c.write(&scene, out.path()).unwrap();
+    for f in ["compare.csv", "compare.md", "compare.png"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("compare.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + c.rows.len());
+}
+
+/// A campaign moved to MuJoCo by `engine: Some(Mujoco)`: its cases run on MuJoCo, passive
+/// with the tank.
+#[test]
+fn the_push_campaign_runs_on_mujoco() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/push_campaign_mujoco.ron");
+    let campaign = passive_impedance::Campaign::load(path).unwrap();
+    assert!(matches!(campaign.scenes[0].scene.engine, Engine::Mujoco(_)));
+    for k in 0..3 {
+        let case = campaign.case(k);
+        let result = campaign.run_case(&case);
+        assert_eq!(result.scene, "push_train_mujoco");
+        for row in &result.rows {
+            assert!(row.fault.is_empty(), "{}", row.fault);
+            if row.variant != "tank_off" {
+                assert!(row.made_controller.unwrap() <= 1e-9, "case {k} {}: {:?}", row.variant, row.made_controller);
+                assert!(row.made.unwrap() <= row.made_engine.unwrap() + 1e-9);
+            }
+        }
+    }
+}

@@ -1,5 +1,6 @@
 //! The subcommands of the binary, and printing that survives a closed pipe.
 
+pub mod compare_cmd;
 pub mod model_cmd;
 pub mod run_cmd;
 pub mod sweep_cmd;

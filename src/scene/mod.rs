@@ -8,6 +8,7 @@
 
 #[cfg(feature = "bevy")]
 pub(crate) mod ecs;
+pub(crate) mod compare;
 pub(crate) mod run;
 pub(crate) mod spans;
 mod validate;

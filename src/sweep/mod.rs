@@ -127,6 +127,11 @@ pub struct Sweep {
     /// Replaces the base scenes' duration \[s\].
     #[serde(default)]
     pub duration: Option<f64>,
+    /// Runs every base scene on this engine instead of its own (`Reference`, `Rapier`,
+    /// `Mujoco`; see [`LoadedScene::on_engine`]): the push campaign on MuJoCo is the push sweep
+    /// with `engine: Some(Mujoco)`.
+    #[serde(default)]
+    pub engine: Option<crate::scene::EngineKind>,
 }
 
 /// Why a sweep could not be loaded: the file, where, which field, why.
@@ -205,7 +210,10 @@ impl Campaign {
             let file = path.parent().unwrap_or(Path::new(".")).join(rel);
             let field = format!("scenes[{i}]");
             let scene_src = Scene::read_source(&file).map_err(|e| located(&field, scene_error(&e)))?;
-            let scene = Scene::load_str(&scene_src, &file).map_err(|e| located(&field, scene_error(&e)))?;
+            let mut scene = Scene::load_str(&scene_src, &file).map_err(|e| located(&field, scene_error(&e)))?;
+            if let Some(kind) = sweep.engine {
+                scene = scene.on_engine(kind).map_err(|e| located("engine", e.field_and_reason()))?;
+            }
             cases::check_against_scene(&sweep, &scene).map_err(|e| located(&e.field, e.reason))?;
             fingerprint.write(scene_src.as_bytes());
             fingerprint.write(format!("{:?}", scene.model).as_bytes());
