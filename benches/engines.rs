@@ -29,7 +29,9 @@ fn engines(c: &mut Criterion) {
         let controller = Controller::new(r.model.clone(), params.clone(), &r.q0).unwrap();
         let mut reference = ReferenceSimulator::new(controller, &r.q0, &r.qd0).unwrap();
         let dt = r.scene.dt;
-        c.bench_function(&format!("{label}/reference RK4 step"), |b| b.iter(|| reference.step(dt).map(|_| ()).unwrap()));
+        c.bench_function(&format!("{label}/reference RK4 step"), |b| {
+            b.iter(|| reference.step(dt).map(|_| ()).unwrap())
+        });
         let s = scene(file, EngineKind::Rapier);
         let mut rapier = rapier_sim(&s, &params).unwrap();
         c.bench_function(&format!("{label}/rapier step"), |b| b.iter(|| rapier.step()));

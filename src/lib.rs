@@ -72,11 +72,11 @@ pub use report::summary::{LevelSummary, MaxRise, Summary, SummaryBuilder, max_ri
 pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
 
 // Scenes and their runner.
+pub use scene::compare::{CompareError, Comparison, EngineRow, compare as compare_engines};
 #[cfg(feature = "mujoco")]
 pub use scene::run::mujoco_sim;
 #[cfg(feature = "rapier")]
 pub use scene::run::rapier_sim;
-pub use scene::compare::{CompareError, Comparison, EngineRow, compare as compare_engines};
 pub use scene::run::{
     RunError, run as run_scene, run_info, run_to_folder as run_scene_to_folder,
     run_to_folder_with_progress as run_scene_to_folder_with_progress, simulate,

@@ -232,9 +232,194 @@ fn the_push_campaign_runs_on_mujoco() {
         for row in &result.rows {
             assert!(row.fault.is_empty(), "{}", row.fault);
             if row.variant != "tank_off" {
-                assert!(row.made_controller.unwrap() <= 1e-9, "case {k} {}: {:?}", row.variant, row.made_controller);
+                assert!(
+                    row.made_controller.unwrap() <= 1e-9,
+                    "case {k} {}: {:?}",
+                    row.variant,
+                    row.made_controller
+                );
                 assert!(row.made.unwrap() <= row.made_engine.unwrap() + 1e-9);
             }
         }
     }
+}
+
+/// The program runs the MuJoCo scenes with no environment variable set (the build script's
+/// rpath finds the library) and writes every column the rapier scene writes.
+#[test]
+fn the_program_runs_mujoco_scenes_with_the_columns_of_rapier() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = tempfile::tempdir().unwrap();
+    let header = |scene: &str, engine: Option<&str>, folder: &str, variant: &str| {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_passive-impedance"));
+        cmd.arg("run").arg(root.join("scenes").join(scene)).arg("--out").arg(out.path());
+        if let Some(e) = engine {
+            cmd.args(["--engine", e]);
+        }
+        let o = cmd.env_remove("LD_LIBRARY_PATH").output().unwrap();
+        assert!(o.status.success(), "{scene}: {}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(out.path().join(folder).join(format!("{variant}.csv"))).unwrap();
+        text.lines().next().unwrap().to_string()
+    };
+    for (scene, variant) in [("push", "refill"), ("contact_wall", "tank_on")] {
+        let rapier = header(&format!("{scene}.ron"), None, scene, variant);
+        let mujoco = header(&format!("{scene}_mujoco.ron"), None, &format!("{scene}_mujoco"), variant);
+        let moved = header(&format!("{scene}.ron"), Some("mujoco"), &format!("{scene}_mujoco"), variant);
+        assert_eq!(rapier, mujoco, "{scene}");
+        assert_eq!(rapier, moved, "{scene}");
+    }
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_passive-impedance"))
+        .args(["run", "--engine", "reference"])
+        .arg(root.join("scenes/contact_wall.ron"))
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.lines().count() == 1 && err.contains("reference engine cannot model"),
+        "{err}"
+    );
+}
+
+fn spec_of(scene: &LoadedScene) -> MujocoSpec {
+    let Engine::Mujoco(m) = &scene.scene.engine else {
+        panic!("not a MuJoCo scene")
+    };
+    MujocoSpec {
+        model: scene.model.clone(),
+        params: scene.variants[0].params.clone(),
+        q0: scene.q0.clone(),
+        qd0: scene.qd0.clone(),
+        options: m.world.arm.clone(),
+        obstacles: m.world.obstacles.clone(),
+        pushes: scene.pushes.clone(),
+        reaction: m.world.fault_reaction,
+        timing: Timing {
+            dt: scene.scene.dt,
+            substeps: 1,
+        },
+        integrator: m.integrator,
+        solver_iterations: m.world.solver_iterations,
+    }
+}
+
+/// Hostile values through the API are refused with a one-line error, never a panic or a NaN
+/// arm; a refused hand force changes nothing.
+#[test]
+fn hostile_mujoco_specs_are_refused() {
+    let scene = load("contact_wall_mujoco.ron");
+    let base = spec_of(&scene);
+    let nan = f64::NAN;
+    type Change = Box<dyn Fn(&mut MujocoSpec)>;
+    let cases: Vec<(&str, Change)> = vec![
+        ("q0 too short", Box::new(|s| s.q0.pop().map(|_| ()).unwrap())),
+        ("q0 NaN", Box::new(move |s| s.q0[0] = nan)),
+        ("qd0 infinite", Box::new(|s| s.qd0[1] = f64::INFINITY)),
+        ("qd0 too long", Box::new(|s| s.qd0.push(0.0))),
+        ("dt NaN", Box::new(move |s| s.timing.dt = nan)),
+        ("dt negative", Box::new(|s| s.timing.dt = -1e-3)),
+        ("no substeps", Box::new(|s| s.timing.substeps = 0)),
+        ("usize::MAX substeps", Box::new(|s| s.timing.substeps = usize::MAX)),
+        ("no solver iterations", Box::new(|s| s.solver_iterations = 0)),
+        ("a million solver iterations", Box::new(|s| s.solver_iterations = 1_000_000)),
+        ("link radius NaN", Box::new(move |s| s.options.link_radius = nan)),
+        ("base infinite", Box::new(|s| s.options.base[2] = f64::INFINITY)),
+        ("armature negative", Box::new(|s| s.options.armature = -1.0)),
+        (
+            "obstacle of radius NaN",
+            Box::new(move |s| {
+                s.obstacles
+                    .push(Obstacle::fixed(ObstacleShape::Ball { radius: nan }, [3.0, 3.0, 0.0]))
+            }),
+        ),
+        (
+            "half-space of normal zero",
+            Box::new(|s| {
+                s.obstacles
+                    .push(Obstacle::fixed(ObstacleShape::HalfSpace { normal: [0.0; 3] }, [0.0, -3.0, 0.0]))
+            }),
+        ),
+        (
+            "push on body 99",
+            Box::new(|s| {
+                s.pushes.push(passive_impedance::ResolvedPush {
+                    body: 99,
+                    point: Vector3::zeros(),
+                    direction: Vector3::x(),
+                    peak: 1.0,
+                    onset: 0.0,
+                    duration: 0.1,
+                    profile: passive_impedance::PushProfile::default(),
+                })
+            }),
+        ),
+    ];
+    for (what, change) in &cases {
+        let mut s = base.clone();
+        change(&mut s);
+        let e = MujocoSim::new(s).expect_err(what);
+        println!("{what}: {e}");
+        assert!(!e.to_string().is_empty() && !e.to_string().contains('\n'), "{what}");
+    }
+    // A valid world runs; a refused hand force changes nothing.
+    let mut sim = MujocoSim::new(base.clone()).unwrap();
+    for _ in 0..10 {
+        sim.step();
+    }
+    let bad = HandForce {
+        body: 0,
+        point: Vector3::zeros(),
+        force: Vector3::new(nan, 0.0, 0.0),
+    };
+    assert!(sim.set_hand_forces(vec![bad]).is_err());
+    let mut twin = MujocoSim::new(base.clone()).unwrap();
+    for _ in 0..10 {
+        twin.step();
+    }
+    for _ in 0..50 {
+        sim.step();
+        twin.step();
+        assert_eq!(sim.sample(), twin.sample());
+    }
+    // The MJCF of the world names the model.
+    let xml = passive_impedance::arm_mjcf(
+        &base.model,
+        &passive_impedance::MjcfWorld {
+            arm: &base.options,
+            obstacles: &base.obstacles,
+            timestep: 1e-3,
+            integrator: MujocoIntegrator::Euler,
+            iterations: 100,
+        },
+    );
+    assert!(xml.starts_with("<mujoco model="));
+}
+
+/// A half-space on MuJoCo is the side opposite its normal, as on rapier: the wall of
+/// contact_wall as a half-space gives the same contact as the box's face.
+#[test]
+fn a_half_space_is_the_side_opposite_its_normal() {
+    let scene = load("contact_wall_mujoco.ron");
+    let mut spec = spec_of(&scene);
+    let run = |spec: MujocoSpec| {
+        let mut sim = MujocoSim::new(spec).unwrap();
+        let mut peak = 0.0f64;
+        for _ in 0..3000 {
+            sim.step();
+            peak = peak.max(sim.sample().ledger.contact_force.norm());
+        }
+        (peak, sim.sample().control.primary_error)
+    };
+    let (peak_box, error_box) = run(spec.clone());
+    // The box's face is the plane x = 1.0 with the wall behind it.
+    spec.obstacles = vec![Obstacle::fixed(
+        ObstacleShape::HalfSpace { normal: [-1.0, 0.0, 0.0] },
+        [1.0, 0.5, 0.0],
+    )];
+    let (peak_plane, error_plane) = run(spec);
+    println!("box: peak {peak_box:.2} N, error {error_box:.5} m; half-space: peak {peak_plane:.2} N, error {error_plane:.5} m");
+    assert!(peak_box > 10.0);
+    assert!((peak_box - peak_plane).abs() < 0.05 * peak_box);
+    assert!((error_box - error_plane).abs() < 1e-3);
 }

@@ -343,3 +343,28 @@ fn steps_with_up_to_eight_levels_allocate_nothing() {
         "three levels on the reference engine: {count} allocations in 30 RK4 steps"
     );
 }
+
+/// The MuJoCo plant's period (forces, control, apply, MuJoCo's step in its own arena, contacts,
+/// ledger) allocates nothing: the 4R arm pushed and pressed into the wall, and the Panda pushed.
+#[cfg(feature = "mujoco")]
+#[test]
+fn mujoco_period_allocates_nothing() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    for scene in ["push_mujoco.ron", "contact_wall_mujoco.ron", "panda_push.ron"] {
+        let loaded = passive_impedance::Scene::load(dir.join(scene))
+            .unwrap()
+            .on_engine(passive_impedance::EngineKind::Mujoco)
+            .unwrap();
+        let mut sim = passive_impedance::mujoco_sim(&loaded, &loaded.variants[0].params).unwrap();
+        for _ in 0..1100 {
+            sim.step(); // warm up, into the first push and the wall
+        }
+        let n = allocations(|| {
+            for _ in 0..500 {
+                sim.step();
+            }
+        });
+        eprintln!("{scene}: {n} allocations in 500 MuJoCo periods");
+        assert_eq!(n, 0, "{scene}");
+    }
+}

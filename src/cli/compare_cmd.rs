@@ -21,7 +21,12 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
     let loaded = Scene::load(&args.scene).map_err(|e| e.to_string())?;
     let comparison = compare_engines(&loaded, &args.engines).map_err(|e| e.to_string())?;
     let dir = comparison.write(&loaded, &args.out).map_err(|e| e.to_string())?;
-    println(&format!("{} on {} engines → {}", comparison.scene, args.engines.len(), dir.display()));
+    println(&format!(
+        "{} on {} engines → {}",
+        comparison.scene,
+        args.engines.len(),
+        dir.display()
+    ));
     for line in comparison.markdown().lines() {
         println(line);
     }

@@ -244,6 +244,19 @@ impl MujocoSim {
         self.controller.set_stiffness(level, command)
     }
 
+    /// Sets the forces held on the arm's links from the next period on (a drag), checked like
+    /// [`crate::RapierSim::set_hand_forces`]; a refused set changes nothing.
+    pub fn set_hand_forces(&mut self, hands: Vec<HandForce>) -> Result<(), FieldError> {
+        for (i, h) in hands.iter().enumerate() {
+            h.validate(self.model.nq()).map_err(|e| e.within(&format!("hands[{i}]")))?;
+        }
+        if hands.len() + self.pushes.len() > self.wrench.forces.capacity() {
+            self.wrench.forces.reserve(hands.len() + self.pushes.len());
+        }
+        self.hands = hands;
+        Ok(())
+    }
+
     /// One control period: forces, state, control, apply, physics steps, ledger.
     pub fn step(&mut self) {
         let (dt, subs) = (self.timing.dt, self.timing.substeps.max(1));

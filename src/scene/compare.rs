@@ -160,7 +160,11 @@ impl EngineRow {
             f(self.contact_work),
             f(self.push_work),
             f(self.peak_contact_force),
-            if round { format!("{:.2}", self.wall_us_per_step) } else { self.wall_us_per_step.to_string() },
+            if round {
+                format!("{:.2}", self.wall_us_per_step)
+            } else {
+                self.wall_us_per_step.to_string()
+            },
         ]
     }
 }
@@ -179,11 +183,7 @@ impl Comparison {
 
     /// `compare.md`: the same as a Markdown table (differences against the first engine).
     pub fn markdown(&self) -> String {
-        let mut out = format!(
-            "| {} |\n|{}\n",
-            HEADER.join(" | "),
-            "---|".repeat(HEADER.len())
-        );
+        let mut out = format!("| {} |\n|{}\n", HEADER.join(" | "), "---|".repeat(HEADER.len()));
         for r in &self.rows {
             let _ = writeln!(out, "| {} |", r.cells(true).join(" | "));
         }
@@ -211,8 +211,17 @@ impl Comparison {
     #[cfg(feature = "plot")]
     fn figure(&self, scene: &LoadedScene, path: &Path) -> Result<(), CompareError> {
         let mut info: RunInfo = super::run::run_info(scene);
-        info.scene = format!("{}: {}", self.scene, self.runs.iter().map(|r| r.0.name()).collect::<Vec<_>>().join(" vs "));
-        info.samples = self.runs.iter().flat_map(|r| r.1.logs.iter().map(|l| l.samples.len())).max().unwrap_or(1);
+        info.scene = format!(
+            "{}: {}",
+            self.scene,
+            self.runs.iter().map(|r| r.0.name()).collect::<Vec<_>>().join(" vs ")
+        );
+        info.samples = self
+            .runs
+            .iter()
+            .flat_map(|r| r.1.logs.iter().map(|l| l.samples.len()))
+            .max()
+            .unwrap_or(1);
         let mut fig = crate::report::figure::FigureData::new(&info);
         for (kind, run) in &self.runs {
             for log in &run.logs {

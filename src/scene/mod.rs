@@ -6,9 +6,9 @@
 //! ([`spans`]) and the column counted in characters; echoed strings are escaped. Relative URDF
 //! paths are resolved against the scene file's folder.
 
+pub(crate) mod compare;
 #[cfg(feature = "bevy")]
 pub(crate) mod ecs;
-pub(crate) mod compare;
 pub(crate) mod run;
 pub(crate) mod spans;
 mod validate;
