@@ -423,3 +423,36 @@ fn a_half_space_is_the_side_opposite_its_normal() {
     assert!((peak_box - peak_plane).abs() < 0.05 * peak_box);
     assert!((error_box - error_plane).abs() < 1e-3);
 }
+
+/// Every shipped rapier scene runs on MuJoCo (`--engine mujoco`): obstacles, pushes, torque
+/// limits, the observer, full pose, three levels and their stiffness commands; with the tank the
+/// controller makes nothing beyond what it could not pay (the `unsettled` variant clips its
+/// limits without settling them in the tank, by design).
+#[test]
+fn every_rapier_scene_runs_passively_on_mujoco() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    names.sort();
+    let mut ran = 0;
+    for path in names {
+        let scene = Scene::load(&path).unwrap();
+        if !matches!(scene.scene.engine, Engine::Rapier(_)) {
+            continue;
+        }
+        let moved = scene.on_engine(EngineKind::Mujoco).unwrap();
+        let run = simulate(&moved).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        for log in run.logs.iter().filter(|l| l.summary.tank_enabled && l.name != "unsettled") {
+            let s = &log.summary;
+            assert!(
+                s.max_controller_residual_window <= s.unpaid_energy + 1e-9,
+                "{} {}: the controller made {:e} J",
+                moved.scene.name,
+                log.name,
+                s.max_controller_residual_window
+            );
+            assert!(s.max_residual_window <= s.max_engine_residual_window + s.unpaid_energy + 1e-9);
+        }
+        ran += 1;
+    }
+    assert!(ran >= 8, "only {ran} rapier scenes");
+}
