@@ -65,6 +65,7 @@ pub use mujoco_rs;
 // Reports: columns, CSV, summaries, figures, outputs, the paper's claims.
 pub use report::claims::{Claim, ENERGY_STEP_TOLERANCE, MissingVariant, PRIMARY_SAME_FRACTION, SAME_ERROR, max_difference, paper_claims};
 pub use report::columns::{COLUMNS, Column, RunFeatures, Values, When, column, markdown_table as columns_markdown_table};
+pub use report::csv::{CsvWriter, csv_row_values, write_f64};
 #[cfg(feature = "plot")]
 pub use report::figure::{FigureError, register_font};
 pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};

@@ -19,7 +19,7 @@
 
 use super::linalg::{NotPositiveDefinite, cholesky_in_place, cholesky_solve};
 use super::spatial::{Force, Motion, SpatialInertia};
-use super::{RobotModel, StateError};
+use super::{JointConstants, RobotModel, StateError};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
 
 /// The workspace of the dynamics algorithms for one [`RobotModel`]: every intermediate and
@@ -225,12 +225,11 @@ fn check(model: &RobotModel, data: &Data, v: &[f64], what: &str) {
     assert_eq!(data.n, model.nq(), "Data was made for another model");
 }
 
-/// `R = I + sin θ [a]× + (1 − cos θ) [a]×²` (Rodrigues).
+/// `R = I + sin θ [a]× + (1 − cos θ) [a]×²` (Rodrigues), from the joint's `[a]×` and `[a]×²`.
 #[inline]
-fn axis_angle(a: &Vector3<f64>, theta: f64) -> Matrix3<f64> {
+fn axis_angle(k: &JointConstants, theta: f64) -> Matrix3<f64> {
     let (s, c) = theta.sin_cos();
-    let k = a.cross_matrix();
-    Matrix3::identity() + k * s + k * k * (1.0 - c)
+    Matrix3::identity() + k.axis_cross * s + k.axis_cross_sq * (1.0 - c)
 }
 
 /// Forward kinematics: body placements, motion subspaces and world inertias; with `qd`, also
@@ -243,14 +242,15 @@ pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Op
     let mut rot = Matrix3::identity();
     let mut pos = Vector3::zeros();
     let mut v_parent = Motion::ZERO;
+    let constants = model.joint_constants();
     for (i, (joint, body)) in model.joints().iter().zip(model.bodies()).enumerate() {
-        let o_rot = joint.origin.rotation.to_rotation_matrix();
+        let k = &constants[i];
         pos += rot * joint.origin.translation.vector;
-        rot *= o_rot.matrix();
+        rot *= k.origin_rotation;
         let axis_w = rot * joint.axis.into_inner();
         let s = if joint.is_rotational() {
             // The joint frame rotates about its own axis: origin unchanged.
-            rot *= axis_angle(&joint.axis, q[i]);
+            rot *= axis_angle(k, q[i]);
             Motion::new(pos.cross(&axis_w), axis_w)
         } else {
             pos += axis_w * q[i];
@@ -301,6 +301,12 @@ pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d
 }
 
 fn coriolis_from_kinematics(data: &mut Data) {
+    coriolis_and_mass(data, false);
+}
+
+/// The Coriolis matrix and, with `with_mass`, M in the same pass: `M_ij = S_iᵀ I^c_j S_j` is the
+/// `S_iᵀ f₂` of the Coriolis loop.
+fn coriolis_and_mass(data: &mut Data, with_mass: bool) {
     // Composite sums over the subtree b ⪰ j of I_b, İ_b and the momenta I_b v_b.
     let n = data.n;
     let mut ic = SpatialInertia::ZERO;
@@ -332,6 +338,11 @@ fn coriolis_from_kinematics(data: &mut Data) {
             data.coriolis_matrix[(i, j)] = si.dot(&f1);
             if i < j {
                 data.coriolis_matrix[(j, i)] = data.motion_subspace_dot[i].dot(&f2) + si.dot(&f3);
+            }
+            if with_mass {
+                let mij = si.dot(&f2);
+                data.mass_matrix[(i, j)] = mij;
+                data.mass_matrix[(j, i)] = mij;
             }
         }
     }
@@ -514,15 +525,7 @@ pub fn jacobian_time_derivative<'d>(model: &RobotModel, data: &'d mut Data, q: &
 /// equals RNEA's), the tip placement, Jacobian, `J̇` and `J̇ q̇`.
 pub fn compute_all_terms(model: &RobotModel, data: &mut Data, q: &[f64], qd: &[f64]) {
     forward_kinematics(model, data, q, Some(qd));
-    coriolis_from_kinematics(data); // also fills the composite inertias
-    for j in 0..data.n {
-        let f = data.composite[j].mul(&data.motion_subspace[j]);
-        for i in 0..=j {
-            let mij = data.motion_subspace[i].dot(&f);
-            data.mass_matrix[(i, j)] = mij;
-            data.mass_matrix[(j, i)] = mij;
-        }
-    }
+    coriolis_and_mass(data, true);
     gravity_from_kinematics(model, data);
     for i in 0..data.n {
         let mut s = data.gravity_torque[i];

@@ -312,7 +312,7 @@ pub struct Frame {
 
 /// An immutable model of a serial chain with a fixed base: joints, body inertias, named frames,
 /// the tip frame that tasks refer to, and gravity.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct RobotModel {
     name: String,
     joints: Vec<Joint>,
@@ -321,6 +321,44 @@ pub struct RobotModel {
     tip: usize,
     gravity: Vector3<f64>,
     excluded_joints: Vec<String>,
+    /// What the forward kinematics needs of each joint that does not depend on q.
+    kinematics: Vec<JointConstants>,
+}
+
+impl std::fmt::Debug for RobotModel {
+    // The model's own parts (the derived constants are the joints' again).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RobotModel")
+            .field("name", &self.name)
+            .field("joints", &self.joints)
+            .field("bodies", &self.bodies)
+            .field("frames", &self.frames)
+            .field("tip", &self.tip)
+            .field("gravity", &self.gravity)
+            .field("excluded_joints", &self.excluded_joints)
+            .finish()
+    }
+}
+
+/// A joint's constants in the forward kinematics: its origin's rotation matrix and, for
+/// Rodrigues' `R = I + sin θ [a]× + (1 − cos θ) [a]×²`, `[a]×` and `[a]×²` — computed once with
+/// the very operations the kinematics did at every call, so every result keeps its bits.
+#[derive(Clone, Debug)]
+pub(crate) struct JointConstants {
+    pub origin_rotation: Matrix3<f64>,
+    pub axis_cross: Matrix3<f64>,
+    pub axis_cross_sq: Matrix3<f64>,
+}
+
+impl JointConstants {
+    fn of(j: &Joint) -> Self {
+        let k = j.axis.cross_matrix();
+        Self {
+            origin_rotation: *j.origin.rotation.to_rotation_matrix().matrix(),
+            axis_cross: k,
+            axis_cross_sq: k * k,
+        }
+    }
 }
 
 /// Gravity used by URDF models unless overridden: −9.81 m/s² along world z.
@@ -419,6 +457,7 @@ impl RobotModel {
         }
         Ok(Self {
             name,
+            kinematics: joints.iter().map(JointConstants::of).collect(),
             joints,
             bodies,
             frames,
@@ -535,6 +574,11 @@ impl RobotModel {
     pub fn nq(&self) -> usize {
         self.joints.len()
     }
+    /// The kinematics' constants of each joint.
+    pub(crate) fn joint_constants(&self) -> &[JointConstants] {
+        &self.kinematics
+    }
+
     /// The moving joints, from the base to the tip.
     pub fn joints(&self) -> &[Joint] {
         &self.joints

@@ -1,6 +1,8 @@
 //! The CSV log of one variant, written row by row as the run produces samples (buffered), with
 //! the header and values from the column table. Numbers are written in Rust's shortest
-//! round-trip form, so a CSV value reads back as exactly the f64 that was computed.
+//! round-trip form, so a CSV value reads back as exactly the f64 that was computed: the text of
+//! `format!("{x}")` (positional, no exponent), byte for byte, but from ryu's shortest digits laid
+//! out in a stack buffer ([`write_f64`]) — no formatting machinery, no allocation per row.
 
 use super::columns::{COLUMNS, Column, RunFeatures, Values};
 use crate::engine::Sample;
@@ -80,6 +82,16 @@ impl<W: Write> CsvWriter<W> {
         self.out.write_all(b"\n")
     }
 
+    /// The writer rows go to.
+    pub fn get_ref(&self) -> &W {
+        &self.out
+    }
+
+    /// The writer rows go to, to change (e.g. to clear a buffer).
+    pub fn get_mut(&mut self) -> &mut W {
+        &mut self.out
+    }
+
     /// Flushes and returns the writer.
     pub fn finish(mut self) -> io::Result<W> {
         self.out.flush()?;
@@ -87,10 +99,216 @@ impl<W: Write> CsvWriter<W> {
     }
 }
 
+/// The numbers of one row, in the order [`CsvWriter::write`] writes them.
+pub fn csv_row_values(features: &RunFeatures, joints: usize, s: &Sample) -> Vec<f64> {
+    let mut v = Vec::new();
+    for c in columns_for(features) {
+        match c.values {
+            Values::Scalar(f) => v.push(f(s)),
+            Values::PerJoint(f) => v.extend((0..joints).map(|j| f(s, j))),
+            Values::PerLevel(f) => v.extend((0..features.levels).map(|k| f(s, k))),
+            Values::PerLevelJoint(f) => {
+                for k in 0..features.levels {
+                    v.extend((0..joints).map(|j| f(s, k, j)));
+                }
+            }
+        }
+    }
+    v
+}
+
 fn write_value(out: &mut impl Write, first: &mut bool, x: f64) -> io::Result<()> {
     if !*first {
         out.write_all(b",")?;
     }
     *first = false;
-    write!(out, "{x}")
+    write_f64(out, x)
+}
+
+/// True if `x`'s exact decimal expansion has at most 18 significant digits — the only case in
+/// which it can lie exactly halfway between two shortest candidates of 16 or 17 digits. ryu then
+/// picks the even digit and `Display` may not (89539950982745.125: ryu `…745.12`, `Display`
+/// `…745.13`), so these go through `Display`. `x = n·2^e` with n odd: an integer (e ≥ 0), or
+/// `n·5^k / 10^k` with k = −e, whose digits are those of `n·5^k` (more than 18 once k > 27).
+fn may_tie(x: f64) -> bool {
+    let bits = x.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    if biased == 0 {
+        // Zero (ryu writes it) or subnormal (k ≥ 1074).
+        return false;
+    }
+    let mut n = (bits & ((1 << 52) - 1)) | (1 << 52);
+    let zeros = n.trailing_zeros();
+    n >>= zeros;
+    let e = biased - 1075 + zeros as i32;
+    if e >= 0 {
+        return true;
+    }
+    let k = (-e) as u32;
+    k <= 27 && u128::from(n) * 5u128.pow(k) < 10u128.pow(18)
+}
+
+/// Writes `x` as `format!("{x}")` does (the shortest digits that read back as `x`, positional:
+/// `0.0000001`, `1000000000000000000000`, `-0`, `NaN`, `inf`).
+pub fn write_f64(out: &mut impl Write, x: f64) -> io::Result<()> {
+    if x.is_finite() && may_tie(x) {
+        write!(out, "{x}")
+    } else {
+        out.write_all(F64Text::new().format(x))
+    }
+}
+
+/// The longest positional f64: `-0.` and 323 zeros before the digits of 5e-324, or 309 digits
+/// of 1.8e308.
+const F64_TEXT: usize = 400;
+
+/// A stack buffer for one number's text.
+struct F64Text {
+    ryu: ryu::Buffer,
+    out: [u8; F64_TEXT],
+}
+
+impl F64Text {
+    fn new() -> Self {
+        Self {
+            ryu: ryu::Buffer::new(),
+            out: [0; F64_TEXT],
+        }
+    }
+
+    /// ryu's shortest digits `d₁…d_m` and decimal exponent (value `0.d₁…d_m × 10^k`), laid
+    /// out positionally as `Display` lays them out.
+    fn format(&mut self, x: f64) -> &[u8] {
+        if x.is_nan() {
+            return b"NaN";
+        }
+        if x.is_infinite() {
+            return if x > 0.0 { b"inf" } else { b"-inf" };
+        }
+        let text = self.ryu.format_finite(x).as_bytes();
+        let (negative, text) = match text.split_first() {
+            Some((b'-', rest)) => (true, rest),
+            _ => (false, text),
+        };
+        let (mantissa, exponent) = match text.iter().position(|&c| c == b'e') {
+            Some(e) => (&text[..e], parse_exponent(&text[e + 1..])),
+            None => (text, 0),
+        };
+        // The digits without the point, and where the point sat.
+        let mut digits = [0u8; 32];
+        let (mut len, mut point) = (0, None);
+        for &c in mantissa {
+            if c == b'.' {
+                point = Some(len);
+            } else {
+                digits[len] = c;
+                len += 1;
+            }
+        }
+        let mut k = point.unwrap_or(len) as i32 + exponent;
+        let mut digits = &digits[..len];
+        while let [b'0', rest @ ..] = digits {
+            digits = rest;
+            k -= 1;
+        }
+        while let [rest @ .., b'0'] = digits {
+            digits = rest;
+        }
+        let mut at = 0;
+        let mut push = |out: &mut [u8; F64_TEXT], bytes: &[u8]| {
+            out[at..at + bytes.len()].copy_from_slice(bytes);
+            at += bytes.len();
+        };
+        if negative {
+            push(&mut self.out, b"-");
+        }
+        if digits.is_empty() {
+            push(&mut self.out, b"0");
+        } else if k <= 0 {
+            push(&mut self.out, b"0.");
+            for _ in 0..-k {
+                push(&mut self.out, b"0");
+            }
+            push(&mut self.out, digits);
+        } else if k as usize >= digits.len() {
+            push(&mut self.out, digits);
+            for _ in digits.len()..k as usize {
+                push(&mut self.out, b"0");
+            }
+        } else {
+            let (int, frac) = digits.split_at(k as usize);
+            push(&mut self.out, int);
+            push(&mut self.out, b".");
+            push(&mut self.out, frac);
+        }
+        &self.out[..at]
+    }
+}
+
+fn parse_exponent(text: &[u8]) -> i32 {
+    let (sign, digits) = match text.split_first() {
+        Some((b'-', rest)) => (-1, rest),
+        _ => (1, text),
+    };
+    sign * digits.iter().fold(0i32, |e, &d| 10 * e + i32::from(d - b'0'))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::F64Text;
+
+    fn same(x: f64) {
+        let mut t = Vec::new();
+        super::write_f64(&mut t, x).unwrap();
+        assert_eq!(std::str::from_utf8(&t).unwrap(), format!("{x}"), "{x:e} ({:#x})", x.to_bits());
+        if !super::may_tie(x) {
+            // The fast path itself, not the fallback.
+            assert_eq!(F64Text::new().format(x), t.as_slice());
+        }
+    }
+
+    #[test]
+    fn numbers_read_as_display_writes_them() {
+        for x in [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.1,
+            1e-7,
+            1.2803840832020796e-7,
+            123456.789,
+            1e15,
+            1e16,
+            1e21,
+            1e22,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            5e-324,
+            -5e-324,
+            f64::EPSILON,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.3,
+            2.0f64.powi(53),
+            9007199254740993.0,
+        ] {
+            same(x);
+        }
+        // Random bit patterns (every exponent), and random numbers of the sizes a log holds.
+        let mut s = 0x2545F4914F6CDD1Du64;
+        for _ in 0..1_000_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            same(f64::from_bits(s));
+            same((s >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((s % 40) as i32 - 20));
+            // Few fractional bits: the numbers where ties live, on both sides of the test.
+            same((s >> (11 + s % 40)) as f64 / (1u64 << (s % 12)) as f64);
+        }
+        // How rare the fallback is among numbers of the sizes a log holds.
+        let slow = (0..100_000).filter(|i| super::may_tie((*i as f64 + 0.37) * 1.234567e-3)).count();
+        assert!(slow < 10, "{slow}");
+    }
 }

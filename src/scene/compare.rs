@@ -6,7 +6,9 @@
 use super::run::{RunError, simulate};
 use super::{EngineKind, LoadedScene, SceneError};
 use crate::report::output::{OutputError, Staging};
-use crate::report::{RunInfo, SceneRun, VariantInfo, VariantLog};
+#[cfg(feature = "plot")]
+use crate::report::{RunInfo, VariantInfo};
+use crate::report::{SceneRun, VariantLog};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 

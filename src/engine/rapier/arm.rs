@@ -380,6 +380,21 @@ impl RapierArm {
     /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
     /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
     /// `jp` is a 3 × n scratch matrix.
+    /// True if a contact of the last step pushed a link of this arm (an obstacle's solver
+    /// impulse on it is non-zero): only then does the contact torque need the kinematics.
+    pub(crate) fn touched(&self, world: &PhysicsWorld) -> bool {
+        self.colliders.iter().any(|&(ch, _)| {
+            world.narrow_phase.contact_pairs_with(ch).any(|pair| {
+                let other = if pair.collider1 == ch { pair.collider2 } else { pair.collider1 };
+                !self.colliders.iter().any(|(c, _)| *c == other)
+                    && pair
+                        .solver_manifolds()
+                        .iter()
+                        .any(|m| m.points.iter().any(|p| p.data.impulse != 0.0))
+            })
+        })
+    }
+
     pub(crate) fn add_contact_torque_unchecked(
         &self,
         world: &PhysicsWorld,

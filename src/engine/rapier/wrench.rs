@@ -112,11 +112,17 @@ impl ExternalWrench {
     }
 
     /// After each of the `substeps` physics steps of length `h`: the contact torque of the
-    /// substep (Jacobian at its start) and the port work `h τᵀ q̇⁺` of pushes and contacts.
+    /// substep (Jacobian at its start, computed only when a contact acted) and the port work
+    /// `h τᵀ q̇⁺` of pushes and contacts.
     pub fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
-        forward_kinematics(&arm.model, &mut self.data, &self.q, None);
         self.substep_tau.fill(0.0);
-        let c = arm.add_contact_torque_unchecked(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp);
+        // The kinematics at the substep's start only when a contact acted (a free arm needs none).
+        let c = if arm.touched(world) {
+            forward_kinematics(&arm.model, &mut self.data, &self.q, None);
+            arm.add_contact_torque_unchecked(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp)
+        } else {
+            super::arm::ContactSum::default()
+        };
         arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
         let qd = nalgebra::DVectorView::from_slice(&self.qd, self.qd.len());
         self.work_push += h * self.tau_push.dot(&qd);
