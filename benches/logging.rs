@@ -21,7 +21,7 @@ fn logging(c: &mut Criterion) {
     let columns = passive_impedance::csv_row_values(&info.features, info.joint_names.len(), &sample);
     println!("a row of paper_experiment_1 has {} numbers", columns.len());
     let mut g = c.benchmark_group("logging");
-    g.bench_function("CSV row (ryu, positional)", |b| {
+    g.bench_function("CSV row (CsvWriter: the columns' values and their text)", |b| {
         b.iter(|| {
             writer.write(black_box(&sample)).unwrap();
             if writer.get_ref().len() > 1 << 25 {
@@ -30,7 +30,21 @@ fn logging(c: &mut Criterion) {
         })
     });
     let mut out = Vec::with_capacity(1 << 26);
-    g.bench_function("CSV row (write!(\"{x}\"))", |b| {
+    g.bench_function("the row's numbers (ryu, positional)", |b| {
+        b.iter(|| {
+            for (i, x) in columns.iter().enumerate() {
+                if i > 0 {
+                    out.push(b',');
+                }
+                write_f64(&mut out, black_box(*x)).unwrap();
+            }
+            out.push(b'\n');
+            if out.len() > 1 << 25 {
+                out.clear();
+            }
+        })
+    });
+    g.bench_function("the row's numbers (write!(\"{x}\"))", |b| {
         b.iter(|| {
             for (i, x) in columns.iter().enumerate() {
                 if i > 0 {

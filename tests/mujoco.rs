@@ -456,3 +456,49 @@ fn every_rapier_scene_runs_passively_on_mujoco() {
     }
     assert!(ran >= 8, "only {ran} rapier scenes");
 }
+
+/// A chain with a massless link (allowed by the model: a frame-only link, its inertia folded
+/// into the next) and names that are XML: MuJoCo gets an MJCF it loads, with the same M.
+#[test]
+fn massless_links_and_xml_names_load_into_mujoco() {
+    use nalgebra::{Isometry3, Matrix3, Vector3};
+    let joints = vec![
+        Joint::revolute("a\"<&>", Isometry3::identity(), Vector3::z()),
+        Joint::revolute("b", Isometry3::translation(0.3, 0.0, 0.0), Vector3::y()),
+        Joint::prismatic("c", Isometry3::translation(0.3, 0.0, 0.0), Vector3::x()),
+    ];
+    let bodies = vec![
+        passive_impedance::Inertia::point_mass(1.0, Vector3::new(0.15, 0.0, 0.0)),
+        passive_impedance::Inertia {
+            mass: 0.0,
+            com: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+        },
+        passive_impedance::Inertia {
+            mass: 0.7,
+            com: Vector3::new(0.1, 0.0, 0.0),
+            inertia: Matrix3::from_diagonal(&Vector3::new(1e-3, 2e-3, 2e-3)),
+        },
+    ];
+    let frames = vec![passive_impedance::Frame {
+        name: "tip<\"".into(),
+        body: Some(2),
+        placement: Isometry3::translation(0.2, 0.0, 0.0),
+    }];
+    let model = RobotModel::new(
+        "weird \"<model>\" & co",
+        joints,
+        bodies,
+        frames,
+        "tip<\"",
+        Vector3::new(0.0, 0.0, -9.81),
+    )
+    .unwrap();
+    let q = [0.3, -0.7, 0.05];
+    let mut data = Data::new(&model);
+    let mine = dynamics::mass_matrix(&model, &mut data, &q).unwrap().clone();
+    let theirs = DMatrix::from_row_slice(3, 3, &mujoco_mass_matrix(&model, &q).unwrap());
+    let e = (&theirs - &mine).norm() / mine.norm();
+    println!("massless link: M within {e:.2e}");
+    assert!(e < 1e-12, "{e}");
+}

@@ -130,7 +130,7 @@ fn write_chain(x: &mut String, model: &RobotModel, arm: &ArmParams) {
             num(c.x),
             num(c.y),
             num(c.z),
-            num(body.mass),
+            num(body.mass.max(MIN_MASS)),
             num(j[(0, 0)]),
             num(j[(1, 1)]),
             num(j[(2, 2)]),
@@ -164,6 +164,10 @@ fn write_chain(x: &mut String, model: &RobotModel, arm: &ArmParams) {
         let _ = writeln!(x, "{}</body>", "  ".repeat(i + 2));
     }
 }
+
+/// The smallest mass MuJoCo is given \[kg\]: it refuses a moving body without mass, so a
+/// massless link (a frame the model allows) gets this much, which moves M by about 1e-15.
+pub const MIN_MASS: f64 = 1e-14;
 
 /// The smallest principal inertia MuJoCo is given \[kg m²\]: it refuses a body whose inertia is
 /// not positive definite, so a point mass (the paper's 4R arm) gets this much about every axis,

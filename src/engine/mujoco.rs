@@ -160,7 +160,7 @@ impl MujocoSim {
             iterations: solver_iterations,
         };
         let xml = arm_mjcf(&model, &world);
-        let mj_model = MjModel::from_xml_string(&xml).map_err(|e| MujocoError::Load { reason: e.to_string() })?;
+        let mj_model = MjModel::from_xml_string(&xml).map_err(load_error)?;
         let n = model.nq();
         if mj_model.ffi().nv as usize != n || mj_model.ffi().nq as usize != n {
             return Err(MujocoError::Load {
@@ -423,6 +423,12 @@ fn apply(mj: &mut MjData<Box<MjModel>>, w: &mut Wrench, model: &RobotModel, data
     w.work.push_point = if weight > 0.0 { at / weight } else { Vector3::zeros() };
 }
 
+/// MuJoCo's refusal, on one line.
+fn load_error(e: impl std::fmt::Display) -> MujocoError {
+    let reason = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
+    MujocoError::Load { reason }
+}
+
 fn check_timing(timing: &Timing, iterations: usize) -> Result<(), FieldError> {
     use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
     crate::error::check_range("timing.dt", timing.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
@@ -450,7 +456,7 @@ pub fn mujoco_mass_matrix(model: &RobotModel, q: &[f64]) -> Result<Vec<f64>, Muj
         integrator: MujocoIntegrator::RK4,
         iterations: 100,
     };
-    let m = MjModel::from_xml_string(&arm_mjcf(model, &world)).map_err(|e| MujocoError::Load { reason: e.to_string() })?;
+    let m = MjModel::from_xml_string(&arm_mjcf(model, &world)).map_err(load_error)?;
     let mut d = MjData::new(Box::new(m));
     model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
     d.qpos_mut().copy_from_slice(q);

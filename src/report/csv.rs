@@ -38,6 +38,7 @@ pub struct CsvWriter<W: Write> {
     columns: Vec<&'static Column>,
     joints: usize,
     levels: usize,
+    text: F64Text,
 }
 
 impl<W: Write> CsvWriter<W> {
@@ -49,31 +50,38 @@ impl<W: Write> CsvWriter<W> {
             columns: columns_for(features),
             joints: joint_names.len(),
             levels: features.levels,
+            text: F64Text::new(),
         })
     }
 
     /// Writes one row.
     pub fn write(&mut self, s: &Sample) -> io::Result<()> {
         let mut first = true;
+        let (out, text) = (&mut self.out, &mut self.text);
+        let mut value = |x: f64| {
+            if !first {
+                out.write_all(b",")?;
+            }
+            first = false;
+            text.write(out, x)
+        };
         for c in &self.columns {
             match c.values {
-                Values::Scalar(f) => {
-                    write_value(&mut self.out, &mut first, f(s))?;
-                }
+                Values::Scalar(f) => value(f(s))?,
                 Values::PerJoint(f) => {
                     for j in 0..self.joints {
-                        write_value(&mut self.out, &mut first, f(s, j))?;
+                        value(f(s, j))?;
                     }
                 }
                 Values::PerLevel(f) => {
                     for k in 0..self.levels {
-                        write_value(&mut self.out, &mut first, f(s, k))?;
+                        value(f(s, k))?;
                     }
                 }
                 Values::PerLevelJoint(f) => {
                     for k in 0..self.levels {
                         for j in 0..self.joints {
-                            write_value(&mut self.out, &mut first, f(s, k, j))?;
+                            value(f(s, k, j))?;
                         }
                     }
                 }
@@ -117,14 +125,6 @@ pub fn csv_row_values(features: &RunFeatures, joints: usize, s: &Sample) -> Vec<
     v
 }
 
-fn write_value(out: &mut impl Write, first: &mut bool, x: f64) -> io::Result<()> {
-    if !*first {
-        out.write_all(b",")?;
-    }
-    *first = false;
-    write_f64(out, x)
-}
-
 /// True if `x`'s exact decimal expansion has at most 18 significant digits — the only case in
 /// which it can lie exactly halfway between two shortest candidates of 16 or 17 digits. ryu then
 /// picks the even digit and `Display` may not (89539950982745.125: ryu `…745.12`, `Display`
@@ -151,18 +151,15 @@ fn may_tie(x: f64) -> bool {
 /// Writes `x` as `format!("{x}")` does (the shortest digits that read back as `x`, positional:
 /// `0.0000001`, `1000000000000000000000`, `-0`, `NaN`, `inf`).
 pub fn write_f64(out: &mut impl Write, x: f64) -> io::Result<()> {
-    if x.is_finite() && may_tie(x) {
-        write!(out, "{x}")
-    } else {
-        out.write_all(F64Text::new().format(x))
-    }
+    F64Text::new().write(out, x)
 }
 
 /// The longest positional f64: `-0.` and 323 zeros before the digits of 5e-324, or 309 digits
 /// of 1.8e308.
 const F64_TEXT: usize = 400;
 
-/// A stack buffer for one number's text.
+/// The buffer one number's text is laid out in (a writer keeps one).
+#[derive(Clone)]
 struct F64Text {
     ryu: ryu::Buffer,
     out: [u8; F64_TEXT],
@@ -173,6 +170,14 @@ impl F64Text {
         Self {
             ryu: ryu::Buffer::new(),
             out: [0; F64_TEXT],
+        }
+    }
+
+    fn write(&mut self, out: &mut impl Write, x: f64) -> io::Result<()> {
+        if x.is_finite() && may_tie(x) {
+            write!(out, "{x}")
+        } else {
+            out.write_all(self.format(x))
         }
     }
 
