@@ -502,3 +502,48 @@ fn massless_links_and_xml_names_load_into_mujoco() {
     println!("massless link: M within {e:.2e}");
     assert!(e < 1e-12, "{e}");
 }
+
+/// Scripted obstacles (mocap bodies) do not shift the arm's bodies: push_mujoco with two
+/// scripted obstacles far from the arm is push_mujoco, sample for sample, and a push on a link
+/// moves that link (its port work is the one booked for it).
+#[test]
+fn scripted_obstacles_leave_the_arms_bodies_in_place() {
+    let scene = load("push_mujoco.ron");
+    let mut spec = spec_of(&scene);
+    let far = |x: f64| Obstacle {
+        script: vec![
+            passive_impedance::PoseWaypoint {
+                t: 0.0,
+                position: [x, 5.0, 0.0],
+                rpy: [0.0; 3],
+            },
+            passive_impedance::PoseWaypoint {
+                t: 6.0,
+                position: [x, 6.0, 0.0],
+                rpy: [0.0, 0.0, 1.0],
+            },
+        ],
+        ..Obstacle::fixed(ObstacleShape::Ball { radius: 0.1 }, [0.0; 3])
+    };
+    let mut plain = MujocoSim::new(spec.clone()).unwrap();
+    spec.obstacles = vec![far(5.0), far(-5.0)];
+    let mut scripted = MujocoSim::new(spec).unwrap();
+    let mut pushed = 0.0f64;
+    for _ in 0..3000 {
+        plain.step();
+        scripted.step();
+        assert_eq!(plain.sample(), scripted.sample(), "t = {}", plain.t());
+        pushed = pushed.max(plain.sample().ledger.external_work_push.abs());
+    }
+    assert!(pushed > 1.0, "the pushes did {pushed} J");
+}
+
+/// A MuJoCo scene is not a rapier scene: `rapier_sim` refuses it rather than guess.
+#[test]
+fn rapier_sim_refuses_a_mujoco_scene() {
+    let scene = load("push_mujoco.ron");
+    let Err(e) = passive_impedance::rapier_sim(&scene, &scene.variants[0].params) else {
+        panic!("a MuJoCo scene ran on rapier");
+    };
+    assert!(e.to_string().contains("not a rapier scene"), "{e}");
+}

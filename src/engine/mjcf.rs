@@ -59,8 +59,8 @@ const LINK_BITS: &str = r#"contype="2" conaffinity="1""#;
 const OBSTACLE_BITS: &str = r#"contype="1" conaffinity="2""#;
 
 /// The MJCF of `model`'s arm in `world`: body `i + 1` is the model's body `i` (body 0 is
-/// MuJoCo's world), joint `i` the model's joint `i`, and mocap body `k` the `k`-th scripted
-/// obstacle.
+/// MuJoCo's world), joint `i` the model's joint `i`, and mocap body `k` (body `n + 1 + k`) the
+/// `k`-th scripted obstacle.
 pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> String {
     let g = model.gravity();
     let mut x = String::with_capacity(4096);
@@ -81,6 +81,9 @@ pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> String {
         num(g.z)
     );
     x.push_str("  <worldbody>\n");
+    // The chain first: MuJoCo numbers bodies in the order they are written, so that link i is
+    // body i + 1 whatever obstacles follow.
+    write_chain(&mut x, model, world.arm);
     for o in world.obstacles.iter().filter(|o| o.script.is_empty()) {
         let pose = o.pose_at(0.0);
         let _ = writeln!(x, "    {}", obstacle_geom(o, &pose));
@@ -91,7 +94,6 @@ pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> String {
         let _ = writeln!(x, "      {}", obstacle_geom(o, &Isometry3::identity()));
         x.push_str("    </body>\n");
     }
-    write_chain(&mut x, model, world.arm);
     x.push_str("  </worldbody>\n</mujoco>\n");
     x
 }
@@ -174,21 +176,32 @@ pub const MIN_MASS: f64 = 1e-14;
 /// which moves M by about 1e-13 relative (the 4R arm: 3e-13).
 pub const MIN_INERTIA: f64 = 1e-14;
 
+/// The inertia MuJoCo is given: the model's, shifted by `δ I` where MuJoCo would refuse it —
+/// a principal moment below [`MIN_INERTIA`] (the model accepts round-off negatives) or moments
+/// `A + B < C` (the model accepts a 1e-6 relative violation); `δ` is the least that satisfies
+/// both, so M moves by about δ.
 fn mujoco_inertia(i: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
-    let smallest = i.symmetric_eigenvalues().min();
-    if smallest.is_finite() && smallest >= MIN_INERTIA {
-        *i
+    let mut e: Vec<f64> = i.symmetric_eigenvalues().iter().copied().collect();
+    e.sort_by(f64::total_cmp);
+    let (a, b, c) = (e[0], e[1], e[2]);
+    let positive = MIN_INERTIA - a;
+    let triangle = c - a - b + MIN_INERTIA;
+    let delta = positive.max(triangle).max(0.0);
+    if delta > 0.0 {
+        i + nalgebra::Matrix3::identity() * delta
     } else {
-        i + nalgebra::Matrix3::identity() * MIN_INERTIA
+        *i
     }
 }
 
 /// An obstacle's geom at `pose` (relative to its body): frictionless ones with normal contact
-/// only, the others with sliding friction (MuJoCo takes the larger friction of the pair, and the
-/// links have none).
+/// only, the others with sliding friction.
 fn obstacle_geom(o: &Obstacle, pose: &Isometry3<f64>) -> String {
+    // rapier averages the two colliders' coefficients and the links have none: a contact with
+    // an obstacle of friction μ slides with μ/2 there, so MuJoCo (which takes the larger of the
+    // pair) is given μ/2.
     let contact = if o.friction > 0.0 {
-        format!(r#"condim="3" friction="{} 0 0""#, num(o.friction))
+        format!(r#"condim="3" friction="{} 0 0""#, num(0.5 * o.friction))
     } else {
         r#"condim="1" friction="0 0 0""#.to_string()
     };

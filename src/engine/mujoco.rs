@@ -117,12 +117,27 @@ impl std::fmt::Debug for MujocoSim {
     }
 }
 
-/// MuJoCo's warnings that it gives before resetting a state it cannot integrate.
-const BAD_STATE: [usize; 3] = [
+/// MuJoCo's warnings that end a run: it resets a state it cannot integrate (bad q, q̇, q̈), or
+/// it ran out of room for contacts or constraints and dropped some (the arm would pass through
+/// an obstacle with clean books).
+const BAD_STATE: [usize; 5] = [
     mujoco_rs::mujoco_c::mjtWarning::mjWARN_BADQPOS as usize,
     mujoco_rs::mujoco_c::mjtWarning::mjWARN_BADQVEL as usize,
     mujoco_rs::mujoco_c::mjtWarning::mjWARN_BADQACC as usize,
+    mujoco_rs::mujoco_c::mjtWarning::mjWARN_CONTACTFULL as usize,
+    mujoco_rs::mujoco_c::mjtWarning::mjWARN_CNSTRFULL as usize,
 ];
+
+/// MuJoCo's messages go to the `log` crate instead of standard output and a `MUJOCO_LOG.TXT`
+/// in the current folder (a run writes nothing outside `--out`); what matters of them — the
+/// warnings above — is read from MuJoCo's counters. Done once, before this crate's first MuJoCo
+/// call on any thread (every one goes through here).
+fn quiet_mujoco() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    // SAFETY: `call_once` blocks every other caller until it returns, and this crate touches
+    // MuJoCo only after it.
+    ONCE.call_once(|| unsafe { mujoco_rs::logging::install_logging_hook() });
+}
 
 impl MujocoSim {
     /// Writes the MJCF of the arm and its world, loads it into MuJoCo, sets (q0, q̇0) and builds
@@ -141,6 +156,7 @@ impl MujocoSim {
             integrator,
             solver_iterations,
         } = spec;
+        quiet_mujoco();
         check_timing(&timing, solver_iterations)?;
         options.validate()?;
         reaction.validate().map_err(|e| e.within("reaction"))?;
@@ -343,8 +359,12 @@ impl MujocoSim {
             let bad = BAD_STATE.iter().map(|&k| self.mj.warning()[k].number).sum::<i32>();
             if bad != self.bad_qacc {
                 self.bad_qacc = bad;
-                self.diverged
-                    .get_or_insert_with(|| format!("MuJoCo found the state unstable at t = {} s and reset the state", self.mj.time()));
+                self.diverged.get_or_insert_with(|| {
+                    format!(
+                        "MuJoCo found the state unstable or ran out of room for its contacts at t = {} s",
+                        self.mj.time()
+                    )
+                });
             }
             self.after_step(subs);
         }
@@ -426,7 +446,9 @@ fn apply(mj: &mut MjData<Box<MjModel>>, w: &mut Wrench, model: &RobotModel, data
 /// MuJoCo's refusal, on one line.
 fn load_error(e: impl std::fmt::Display) -> MujocoError {
     let reason = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
-    MujocoError::Load { reason }
+    MujocoError::Load {
+        reason: crate::text::escape(&reason),
+    }
 }
 
 fn check_timing(timing: &Timing, iterations: usize) -> Result<(), FieldError> {
@@ -448,6 +470,7 @@ fn check_timing(timing: &Timing, iterations: usize) -> Result<(), FieldError> {
 /// MuJoCo's joint-space inertia `M(q)` (`mj_fullM` after `mj_forward`) of the MJCF written from
 /// `model`, row-major: the check that every engine runs the same chain.
 pub fn mujoco_mass_matrix(model: &RobotModel, q: &[f64]) -> Result<Vec<f64>, MujocoError> {
+    quiet_mujoco();
     let options = ArmParams::default();
     let world = MjcfWorld {
         arm: &options,

@@ -140,7 +140,7 @@ impl Data {
         &self.jacobian_dot
     }
     /// World placement of the tip frame, from the last forward kinematics that computed it
-    /// (every pass but [`mass_matrix`]'s, which needs the bodies alone).
+    /// (every pass but [`crate::dynamics::mass_matrix`]'s, which needs the bodies alone).
     pub fn tip_placement(&self) -> &Isometry3<f64> {
         &self.tip_placement
     }

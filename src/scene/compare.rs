@@ -42,7 +42,7 @@ pub struct EngineRow {
     pub engine: EngineKind,
     /// Control periods run.
     pub steps: usize,
-    /// Primary error at the end \[m\].
+    /// Primary error at the last time every engine logged \[m\].
     pub final_primary_error: f64,
     /// max_t |e₁ − e₁ of the first engine| \[m\] (0 for the first engine).
     pub primary_difference: f64,
@@ -113,11 +113,13 @@ fn row(variant: &str, engine: EngineKind, first: &VariantLog, log: &VariantLog) 
         e1 = e1.max((a.control.primary_error - b.control.primary_error).abs());
         e2 = e2.max((a.control.null_error - b.control.null_error).abs());
     }
+    // The last time every engine logged (the reference engine adds the final state).
+    let last = first.samples.len().min(log.samples.len());
     EngineRow {
         variant: variant.to_string(),
         engine,
         steps: s.steps,
-        final_primary_error: s.final_primary_error,
+        final_primary_error: last.checked_sub(1).map_or(0.0, |k| log.samples[k].control.primary_error),
         primary_difference: e1,
         null_difference: e2,
         energy_made: s.max_residual_window,

@@ -140,8 +140,11 @@ impl Engine {
     }
 
     /// The same world on the engine `kind`: a sampled plant's world carries over (with the
-    /// other engine's default solver iterations), the reference engine has none, so a world with
-    /// obstacles, pushes or stiffness commands cannot move there.
+    /// other engine's default solver iterations, and MuJoCo's default integrator), the reference
+    /// engine has none, so a world with obstacles, pushes, stiffness commands or an armature
+    /// cannot move there (its substeps, base and fault reaction do not apply there: the
+    /// reference engine integrates the controller inside every RK4 stage and ends a run at a
+    /// fault).
     pub fn on(&self, kind: EngineKind) -> Result<Engine, String> {
         if kind == self.kind() {
             return Ok(self.clone());
@@ -154,6 +157,8 @@ impl Engine {
                         (!w.obstacles.is_empty(), "obstacles"),
                         (!w.pushes.is_empty() || w.random_pushes.is_some(), "pushes"),
                         (!w.stiffness_commands.is_empty(), "stiffness commands"),
+                        // The armature is part of the plant's M, which the reference engine's is not.
+                        (w.arm.armature != 0.0, "armature"),
                     ];
                     if let Some((_, what)) = what.iter().find(|(has, _)| *has) {
                         return Err(format!(

@@ -361,10 +361,10 @@ pub fn rapier_sim(
     params: &crate::control::ControllerParams,
 ) -> Result<crate::engine::rapier::RapierSim, crate::engine::rapier::SpawnError> {
     use crate::engine::rapier::*;
-    let Some(settings) = scene.scene.engine.world() else {
+    let Engine::Rapier(settings) = &scene.scene.engine else {
         return Err(SpawnError::Params(crate::error::FieldError::new(
             "engine",
-            "the reference engine has no world",
+            "not a rapier scene (move it with LoadedScene::on_engine first)",
         )));
     };
     let timing = Timing {

@@ -376,10 +376,6 @@ impl RapierArm {
             .add_force_at_point(to_glam(force), to_glam(point), true);
     }
 
-    /// The generalized force of the contacts of the last step, `Σ J_pᵀ f` over the contact
-    /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
-    /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
-    /// `jp` is a 3 × n scratch matrix.
     /// True if a contact of the last step pushed a link of this arm (an obstacle's solver
     /// impulse on it is non-zero): only then does the contact torque need the kinematics.
     pub(crate) fn touched(&self, world: &PhysicsWorld) -> bool {
@@ -395,6 +391,10 @@ impl RapierArm {
         })
     }
 
+    /// The generalized force of the contacts of the last step, `Σ J_pᵀ f` over the contact
+    /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
+    /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
+    /// `jp` is a 3 × n scratch matrix.
     pub(crate) fn add_contact_torque_unchecked(
         &self,
         world: &PhysicsWorld,
