@@ -287,14 +287,16 @@ fn spec_of(scene: &LoadedScene) -> MujocoSpec {
         panic!("not a MuJoCo scene")
     };
     MujocoSpec {
-        model: scene.model.clone(),
-        params: scene.variants[0].params.clone(),
-        q0: scene.q0.clone(),
-        qd0: scene.qd0.clone(),
-        options: m.world.arm.clone(),
+        arm: ArmSpec {
+            model: scene.model.clone(),
+            params: scene.variants[0].params.clone(),
+            q0: scene.q0.clone(),
+            qd0: scene.qd0.clone(),
+            options: m.world.arm.clone(),
+            pushes: scene.pushes.clone(),
+            reaction: m.world.fault_reaction,
+        },
         obstacles: m.world.obstacles.clone(),
-        pushes: scene.pushes.clone(),
-        reaction: m.world.fault_reaction,
         timing: Timing {
             dt: scene.scene.dt,
             substeps: 1,
@@ -313,19 +315,19 @@ fn hostile_mujoco_specs_are_refused() {
     let nan = f64::NAN;
     type Change = Box<dyn Fn(&mut MujocoSpec)>;
     let cases: Vec<(&str, Change)> = vec![
-        ("q0 too short", Box::new(|s| s.q0.pop().map(|_| ()).unwrap())),
-        ("q0 NaN", Box::new(move |s| s.q0[0] = nan)),
-        ("qd0 infinite", Box::new(|s| s.qd0[1] = f64::INFINITY)),
-        ("qd0 too long", Box::new(|s| s.qd0.push(0.0))),
+        ("q0 too short", Box::new(|s| s.arm.q0.pop().map(|_| ()).unwrap())),
+        ("q0 NaN", Box::new(move |s| s.arm.q0[0] = nan)),
+        ("qd0 infinite", Box::new(|s| s.arm.qd0[1] = f64::INFINITY)),
+        ("qd0 too long", Box::new(|s| s.arm.qd0.push(0.0))),
         ("dt NaN", Box::new(move |s| s.timing.dt = nan)),
         ("dt negative", Box::new(|s| s.timing.dt = -1e-3)),
         ("no substeps", Box::new(|s| s.timing.substeps = 0)),
         ("usize::MAX substeps", Box::new(|s| s.timing.substeps = usize::MAX)),
         ("no solver iterations", Box::new(|s| s.solver_iterations = 0)),
         ("a million solver iterations", Box::new(|s| s.solver_iterations = 1_000_000)),
-        ("link radius NaN", Box::new(move |s| s.options.link_radius = nan)),
-        ("base infinite", Box::new(|s| s.options.base[2] = f64::INFINITY)),
-        ("armature negative", Box::new(|s| s.options.armature = -1.0)),
+        ("link radius NaN", Box::new(move |s| s.arm.options.link_radius = nan)),
+        ("base infinite", Box::new(|s| s.arm.options.base[2] = f64::INFINITY)),
+        ("armature negative", Box::new(|s| s.arm.options.armature = -1.0)),
         (
             "obstacle of radius NaN",
             Box::new(move |s| {
@@ -343,7 +345,7 @@ fn hostile_mujoco_specs_are_refused() {
         (
             "push on body 99",
             Box::new(|s| {
-                s.pushes.push(passive_impedance::ResolvedPush {
+                s.arm.pushes.push(passive_impedance::ResolvedPush {
                     body: 99,
                     point: Vector3::zeros(),
                     direction: Vector3::x(),
@@ -384,9 +386,9 @@ fn hostile_mujoco_specs_are_refused() {
     }
     // The MJCF of the world names the model.
     let xml = passive_impedance::arm_mjcf(
-        &base.model,
+        &base.arm.model,
         &passive_impedance::MjcfWorld {
-            arm: &base.options,
+            arm: &base.arm.options,
             obstacles: &base.obstacles,
             timestep: 1e-3,
             integrator: MujocoIntegrator::Euler,

@@ -652,11 +652,11 @@ pub fn scheduled_stiffness(
 ) {
     let half = 0.5 * config.get().control_period;
     for (entity, mut c, mut schedule) in &mut arms {
-        while let Some(s) = schedule.commands.get(schedule.next).filter(|s| s.t <= clock.t + half) {
+        let StiffnessSchedule { commands, next } = &mut *schedule;
+        while let Some(s) = crate::control::ScheduledStiffness::next_due(commands, next, clock.t, half) {
             if let Err(error) = c.0.set_stiffness(s.level, s.command.clone()) {
                 report(&mut messages, Some(entity), error);
             }
-            schedule.next += 1;
         }
     }
 }
@@ -764,17 +764,7 @@ pub fn ledger(
         let sample = &mut sample.0;
         sample.q.copy_from(&s.q);
         sample.qd.copy_from(&s.qd);
-        book_period(
-            &mut l.0,
-            &c.0,
-            faulted.is_some(),
-            &mut scratch.0,
-            &tau.0,
-            &w.0.period_work(),
-            [&w.0.tau_push, &w.0.tau_contact],
-            clock.t,
-            sample,
-        );
+        book_period(&mut l.0, &c.0, faulted.is_some(), &mut scratch.0, &tau.0, &w.0, clock.t, sample);
         if let Some(mut log) = log {
             log.0.push(sample.clone());
         }

@@ -49,6 +49,22 @@ pub struct ScheduledStiffness {
     pub command: StiffnessCommand,
 }
 
+impl ScheduledStiffness {
+    /// The command of `schedule` (in time order) that is due by `now + half_period` — the
+    /// first control period starting at or after its time — from `*next` on, advancing `*next`
+    /// past it; none once the next command is later.
+    pub fn next_due<'a>(
+        schedule: &'a [ScheduledStiffness],
+        next: &mut usize,
+        now: f64,
+        half_period: f64,
+    ) -> Option<&'a ScheduledStiffness> {
+        let due = schedule.get(*next).filter(|c| c.t <= now + half_period)?;
+        *next += 1;
+        Some(due)
+    }
+}
+
 /// The commanded constant stiffnesses (the parameters' constant parts), in task rows.
 #[derive(Clone, Debug)]
 pub(crate) struct StiffnessGoal {

@@ -12,16 +12,16 @@
 //! to their next pose before every physics step (MuJoCo gives them no velocity in a contact).
 
 use super::Sample;
-use super::ledger::{EnergyLedger, PeriodWork};
+use super::ledger::EnergyLedger;
 use super::mjcf::{MjcfWorld, MujocoIntegrator, arm_mjcf};
 use super::push::{HandForce, ResolvedPush};
-use super::rapier::{ArmFault, ControlPhase, Timing, book_period};
+use super::rapier::{ArmFault, ArmSpec, ControlPhase, ExternalWrench, Timing, book_period};
 use super::scenery::{ArmParams, Obstacle};
-use crate::control::{ControlError, Controller, ControllerParams, FaultReaction};
+use crate::control::{ControlError, Controller, FaultReaction};
 use crate::error::FieldError;
 use crate::model::{Data, RobotModel};
 use mujoco_rs::prelude::{MjData, MjModel};
-use nalgebra::{DVector, Matrix3xX, Vector3};
+use nalgebra::{DVector, Vector3};
 use std::sync::Arc;
 
 /// Why a MuJoCo world could not be built.
@@ -32,52 +32,26 @@ pub enum MujocoError {
     #[error("{0}")]
     Field(#[from] FieldError),
     /// MuJoCo refused the MJCF written from the model.
-    #[error("MuJoCo refused the arm's model: {reason}")]
+    #[error("MuJoCo refused the arm's model: {}", crate::text::Escaped(reason))]
     Load {
         /// MuJoCo's message.
         reason: String,
     },
 }
 
-/// What [`MujocoSim::new`] needs.
+/// What [`MujocoSim::new`] needs: the arm (as for a rapier world) and MuJoCo's world.
 #[derive(Clone, Debug)]
 pub struct MujocoSpec {
-    /// The arm's robot model.
-    pub model: Arc<RobotModel>,
-    /// The controller's parameters.
-    pub params: ControllerParams,
-    /// Initial joint positions and velocities.
-    pub q0: Vec<f64>,
-    /// Initial joint velocities.
-    pub qd0: Vec<f64>,
-    /// Base position, link radius, armature.
-    pub options: ArmParams,
+    /// The arm: model, controller parameters, initial state, options, pushes, fault reaction.
+    pub arm: ArmSpec,
     /// The world's obstacles.
     pub obstacles: Vec<Obstacle>,
-    /// Pushes on the arm's links.
-    pub pushes: Vec<ResolvedPush>,
-    /// What the arm does once its controller has failed.
-    pub reaction: FaultReaction,
     /// The control period and the physics steps in it.
     pub timing: Timing,
     /// MuJoCo's integrator.
     pub integrator: MujocoIntegrator,
     /// MuJoCo's constraint-solver iterations.
     pub solver_iterations: usize,
-}
-
-/// External joint torques and forces on the arm over one period.
-#[derive(Clone, Debug)]
-struct Wrench {
-    tau_push: DVector<f64>,
-    tau_contact: DVector<f64>,
-    step_tau: DVector<f64>,
-    work: PeriodWork,
-    contact_weight: f64,
-    /// Point forces of the period: body, point in the body frame, force (world).
-    forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
-    jp: Matrix3xX<f64>,
-    q: Vec<f64>,
 }
 
 /// The arm in a MuJoCo world, its controller and its books, stepped one control period at a
@@ -99,12 +73,12 @@ pub struct MujocoSim {
     scripted: Vec<Obstacle>,
     /// MuJoCo's geoms that belong to the arm: geom id → the model's body (or none).
     geom_body: Vec<Option<usize>>,
-    wrench: Wrench,
+    wrench: ExternalWrench,
     ledger: EnergyLedger,
     sample: Sample,
     torque: DVector<f64>,
-    /// MuJoCo's count of unstable accelerations (it then resets the state by itself).
-    bad_qacc: i32,
+    /// The sum of MuJoCo's counts of the [`BAD_STATE`] warnings seen so far.
+    warnings_seen: i32,
     diverged: Option<String>,
 }
 
@@ -144,28 +118,28 @@ impl MujocoSim {
     /// the controller.
     pub fn new(spec: MujocoSpec) -> Result<Self, MujocoError> {
         let MujocoSpec {
-            model,
-            params,
-            q0,
-            qd0,
-            options,
+            arm,
             obstacles,
-            pushes,
-            reaction,
             timing,
             integrator,
             solver_iterations,
         } = spec;
         quiet_mujoco();
-        check_timing(&timing, solver_iterations)?;
-        options.validate()?;
-        reaction.validate().map_err(|e| e.within("reaction"))?;
+        timing.validate(solver_iterations)?;
+        arm.validate_inputs()?;
+        arm.options.validate()?;
         for (i, o) in obstacles.iter().enumerate() {
             o.validate().map_err(|e| e.within(&format!("obstacles[{i}]")))?;
         }
-        for (i, p) in pushes.iter().enumerate() {
-            p.validate(model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
-        }
+        let ArmSpec {
+            model,
+            params,
+            q0,
+            qd0,
+            options,
+            pushes,
+            reaction,
+        } = arm;
         model.check_vector("qd0", &qd0).map_err(|e| FieldError::new("qd0", e.to_string()))?;
         let controller = Controller::new(model.clone(), params, &q0)?;
         let world = MjcfWorld {
@@ -193,16 +167,7 @@ impl MujocoSim {
         mj.qvel_mut().copy_from_slice(&qd0);
         let scripted: Vec<Obstacle> = obstacles.into_iter().filter(|o| !o.script.is_empty()).collect();
         let mut sim = Self {
-            wrench: Wrench {
-                tau_push: DVector::zeros(n),
-                tau_contact: DVector::zeros(n),
-                step_tau: DVector::zeros(n),
-                work: PeriodWork::default(),
-                contact_weight: 0.0,
-                forces: Vec::with_capacity(pushes.len() + 4),
-                jp: Matrix3xX::zeros(n),
-                q: vec![0.0; n],
-            },
+            wrench: ExternalWrench::new(&model, pushes.len()),
             ledger: EnergyLedger::new(n),
             sample: Sample::zeros(n),
             torque: DVector::zeros(n),
@@ -220,10 +185,10 @@ impl MujocoSim {
             hands: Vec::new(),
             scripted,
             geom_body,
-            bad_qacc: 0,
+            warnings_seen: 0,
             diverged: None,
         };
-        sim.move_mocap(0.0);
+        // The MJCF placed the mocap bodies at their poses at t = 0.
         sim.mj.forward();
         Ok(sim)
     }
@@ -266,9 +231,9 @@ impl MujocoSim {
         for (i, h) in hands.iter().enumerate() {
             h.validate(self.model.nq()).map_err(|e| e.within(&format!("hands[{i}]")))?;
         }
-        if hands.len() + self.pushes.len() > self.wrench.forces.capacity() {
-            self.wrench.forces.reserve(hands.len() + self.pushes.len());
-        }
+        // Room for every point force now, not during a period.
+        let forces = &mut self.wrench.forces;
+        forces.reserve((hands.len() + self.pushes.len()).saturating_sub(forces.len()));
         self.hands = hands;
         Ok(())
     }
@@ -277,7 +242,7 @@ impl MujocoSim {
     pub fn step(&mut self) {
         let (dt, subs) = (self.timing.dt, self.timing.substeps.max(1));
         let t = self.t;
-        self.collect_forces(t);
+        self.wrench.collect_forces(t, &self.pushes, &self.hands);
         let n = self.model.nq();
         self.sample.q.as_mut_slice().copy_from_slice(&self.mj.qpos()[..n]);
         self.sample.qd.as_mut_slice().copy_from_slice(&self.mj.qvel()[..n]);
@@ -288,12 +253,11 @@ impl MujocoSim {
             reaction_data: &mut self.reaction_data,
         };
         let faulted = phase.run(t, self.sample.q.as_slice(), self.sample.qd.as_slice(), dt, &mut self.torque);
-        let kinematics = if faulted { &self.reaction_data } else { self.controller.dynamics() };
         apply(
             &mut self.mj,
             &mut self.wrench,
             &self.model,
-            kinematics,
+            phase.kinematics(faulted),
             &self.base,
             self.torque.as_slice(),
         );
@@ -304,30 +268,12 @@ impl MujocoSim {
             faulted,
             &mut self.reaction_data,
             &self.torque,
-            &self.wrench.work,
-            [&self.wrench.tau_push, &self.wrench.tau_contact],
+            &self.wrench,
             t,
             &mut self.sample,
         );
         self.ticks += 1;
         self.t = self.ticks as f64 * dt;
-    }
-
-    fn collect_forces(&mut self, t: f64) {
-        let w = &mut self.wrench;
-        w.forces.clear();
-        w.work.push_force = Vector3::zeros();
-        for p in &self.pushes {
-            let f = p.force(t);
-            if f != Vector3::zeros() {
-                w.forces.push((p.body, p.point, f));
-                w.work.push_force += f;
-            }
-        }
-        for h in &self.hands {
-            w.forces.push((h.body, h.point, h.force));
-            w.work.push_force += h.force;
-        }
     }
 
     /// Sets the scripted obstacles' mocap poses to their poses at `t`.
@@ -345,20 +291,14 @@ impl MujocoSim {
     fn physics(&mut self, t: f64, dt: f64, subs: usize) {
         let n = self.model.nq();
         let h = dt / subs as f64;
-        let w = &mut self.wrench;
-        w.work.push = 0.0;
-        w.work.contact = 0.0;
-        w.work.contact_force = Vector3::zeros();
-        w.work.contact_point = Vector3::zeros();
-        w.contact_weight = 0.0;
-        w.tau_contact.fill(0.0);
-        w.q.copy_from_slice(&self.mj.qpos()[..n]);
+        self.wrench.reset_sums();
+        self.wrench.q.copy_from_slice(&self.mj.qpos()[..n]);
         for k in 0..subs {
             self.move_mocap(t + (k + 1) as f64 * h);
             self.mj.step();
-            let bad = BAD_STATE.iter().map(|&k| self.mj.warning()[k].number).sum::<i32>();
-            if bad != self.bad_qacc {
-                self.bad_qacc = bad;
+            let seen = BAD_STATE.iter().map(|&k| self.mj.warning()[k].number).sum::<i32>();
+            if seen != self.warnings_seen {
+                self.warnings_seen = seen;
                 self.diverged.get_or_insert_with(|| {
                     format!(
                         "MuJoCo found the state unstable or ran out of room for its contacts at t = {} s",
@@ -368,10 +308,6 @@ impl MujocoSim {
             }
             self.after_step(subs);
         }
-        let w = &mut self.wrench;
-        if w.contact_weight > 0.0 {
-            w.work.contact_point /= w.contact_weight;
-        }
     }
 
     /// After one physics step: its contact torque `qfrc_constraint`, the contact forces on the
@@ -379,17 +315,17 @@ impl MujocoSim {
     fn after_step(&mut self, subs: usize) {
         let n = self.model.nq();
         let w = &mut self.wrench;
-        w.step_tau.as_mut_slice().copy_from_slice(&self.mj.qfrc_constraint()[..n]);
+        w.substep_tau.as_mut_slice().copy_from_slice(&self.mj.qfrc_constraint()[..n]);
         let (mut push, mut contact) = (0.0, 0.0);
         for (i, (&q, q0)) in self.mj.qpos()[..n].iter().zip(w.q.iter_mut()).enumerate() {
             let dq = q - *q0;
             push += w.tau_push[i] * dq;
-            contact += w.step_tau[i] * dq;
+            contact += w.substep_tau[i] * dq;
             *q0 = q;
         }
-        w.work.push += push;
-        w.work.contact += contact;
-        w.tau_contact.axpy(1.0 / subs as f64, &w.step_tau, 1.0);
+        w.work_push += push;
+        w.work_contact += contact;
+        w.tau_contact.axpy(1.0 / subs as f64, &w.substep_tau, 1.0);
         for (i, c) in self.mj.contact().iter().enumerate() {
             let (b1, b2) = (self.geom_body[c.geom1 as usize], self.geom_body[c.geom2 as usize]);
             // The force of contact i acts on geom2 along the frame and on geom1 against it.
@@ -404,8 +340,8 @@ impl MujocoSim {
                 * (Vector3::new(fr[0], fr[1], fr[2]) * local[0]
                     + Vector3::new(fr[3], fr[4], fr[5]) * local[1]
                     + Vector3::new(fr[6], fr[7], fr[8]) * local[2]);
-            w.work.contact_force += f / subs as f64;
-            w.work.contact_point += Vector3::from(c.pos) * f.norm();
+            w.contact_force += f / subs as f64;
+            w.contact_point += Vector3::from(c.pos) * f.norm();
             w.contact_weight += f.norm();
         }
         if self.diverged.is_none() && self.mj.qpos().iter().chain(self.mj.qvel()).any(|x| !x.is_finite()) {
@@ -417,54 +353,27 @@ impl MujocoSim {
 /// Apply phase: the held torque as `qfrc_applied`, each point force as the force and its
 /// moment about the body's centre of mass in `xfrc_applied` (at the period's start, like the
 /// rapier plant's), and the period's push torque `Σ J_pᵀ f`.
-fn apply(mj: &mut MjData<Box<MjModel>>, w: &mut Wrench, model: &RobotModel, data: &Data, base: &Vector3<f64>, tau: &[f64]) {
+fn apply(mj: &mut MjData<Box<MjModel>>, w: &mut ExternalWrench, model: &RobotModel, data: &Data, base: &Vector3<f64>, tau: &[f64]) {
     let n = tau.len();
     mj.qfrc_applied_mut()[..n].copy_from_slice(tau);
     for x in mj.xfrc_applied_mut().iter_mut() {
         *x = [0.0; 6];
     }
-    w.tau_push.fill(0.0);
-    let (mut at, mut weight) = (Vector3::zeros(), 0.0);
-    for (body, point, f) in &w.forces {
-        let r = data.body_rotation[*body];
-        let p = data.body_position[*body] + r * point;
-        let com = data.body_position[*body] + r * model.bodies()[*body].com;
+    w.push_torque(data, base, |body, p, f| {
+        let com = data.body_position[body] + data.body_rotation[body] * model.bodies()[body].com;
         let m = (p - com).cross(f);
-        let x = &mut mj.xfrc_applied_mut()[*body + 1];
+        let x = &mut mj.xfrc_applied_mut()[body + 1];
         for k in 0..3 {
             x[k] += f[k];
             x[k + 3] += m[k];
         }
-        at += (p + base) * f.norm();
-        weight += f.norm();
-        data.point_jacobian_at(*body, &p, &mut w.jp);
-        w.tau_push.gemv_tr(1.0, &w.jp, f, 1.0);
-    }
-    w.work.push_point = if weight > 0.0 { at / weight } else { Vector3::zeros() };
+    });
 }
 
 /// MuJoCo's refusal, on one line.
 fn load_error(e: impl std::fmt::Display) -> MujocoError {
     let reason = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
-    MujocoError::Load {
-        reason: crate::text::escape(&reason),
-    }
-}
-
-fn check_timing(timing: &Timing, iterations: usize) -> Result<(), FieldError> {
-    use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
-    crate::error::check_range("timing.dt", timing.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
-    if !(1..=MAX_SUBSTEPS).contains(&timing.substeps) {
-        return Err(FieldError::new(
-            "timing.substeps",
-            format!("{} is not in 1..={MAX_SUBSTEPS}", timing.substeps),
-        ));
-    }
-    let (lo, hi) = SOLVER_ITERATIONS_RANGE;
-    if !(lo..=hi).contains(&iterations) {
-        return Err(FieldError::new("solver_iterations", format!("{iterations} is not in {lo}..={hi}")));
-    }
-    Ok(())
+    MujocoError::Load { reason }
 }
 
 /// MuJoCo's joint-space inertia `M(q)` (`mj_fullM` after `mj_forward`) of the MJCF written from

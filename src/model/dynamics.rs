@@ -139,8 +139,7 @@ impl Data {
     pub fn jacobian_dot(&self) -> &Matrix6xX<f64> {
         &self.jacobian_dot
     }
-    /// World placement of the tip frame, from the last forward kinematics that computed it
-    /// (every pass but [`crate::dynamics::mass_matrix`]'s, which needs the bodies alone).
+    /// World placement of the tip frame, from the last forward kinematics.
     pub fn tip_placement(&self) -> &Isometry3<f64> {
         &self.tip_placement
     }
@@ -236,12 +235,6 @@ fn axis_angle(k: &JointConstants, theta: f64) -> Matrix3<f64> {
 /// Forward kinematics: body placements, motion subspaces and world inertias; with `qd`, also
 /// twists and `Ṡ`.
 pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) {
-    body_kinematics(model, data, q, qd);
-    data.tip_placement = data.frame_placement_at(model, model.tip_index());
-}
-
-/// [`forward_kinematics`] without the tip's placement (what M needs: the bodies alone).
-fn body_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) {
     check(model, data, q, "q");
     if let Some(qd) = qd {
         check(model, data, qd, "qd");
@@ -275,6 +268,7 @@ fn body_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[
             data.twist[i] = v_parent;
         }
     }
+    data.tip_placement = data.frame_placement_at(model, model.tip_index());
 }
 
 fn composite_inertias(data: &mut Data) {
@@ -301,13 +295,9 @@ fn crba_from_kinematics(data: &mut Data) {
 
 /// Mass matrix `M(q)` by the composite rigid body algorithm.
 pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d DMatrix<f64> {
-    body_kinematics(model, data, q, None);
+    forward_kinematics(model, data, q, None);
     crba_from_kinematics(data);
     &data.mass_matrix
-}
-
-fn coriolis_from_kinematics(data: &mut Data) {
-    coriolis_and_mass(data, false);
 }
 
 /// The Coriolis matrix and, with `with_mass`, M in the same pass: `M_ij = S_iᵀ I^c_j S_j` is the
@@ -358,7 +348,7 @@ fn coriolis_and_mass(data: &mut Data, with_mass: bool) {
 /// `Ṁ = C + Cᵀ` (Echeandia & Wensing 2021; equals Pinocchio's `computeCoriolisMatrix`).
 pub fn coriolis_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64], qd: &[f64]) -> &'d DMatrix<f64> {
     forward_kinematics(model, data, q, Some(qd));
-    coriolis_from_kinematics(data);
+    coriolis_and_mass(data, false);
     &data.coriolis_matrix
 }
 

@@ -58,35 +58,13 @@ impl<W: Write> CsvWriter<W> {
     pub fn write(&mut self, s: &Sample) -> io::Result<()> {
         let mut first = true;
         let (out, text) = (&mut self.out, &mut self.text);
-        let mut value = |x: f64| {
+        each_value(&self.columns, self.joints, self.levels, s, |x| {
             if !first {
                 out.write_all(b",")?;
             }
             first = false;
             text.write(out, x)
-        };
-        for c in &self.columns {
-            match c.values {
-                Values::Scalar(f) => value(f(s))?,
-                Values::PerJoint(f) => {
-                    for j in 0..self.joints {
-                        value(f(s, j))?;
-                    }
-                }
-                Values::PerLevel(f) => {
-                    for k in 0..self.levels {
-                        value(f(s, k))?;
-                    }
-                }
-                Values::PerLevelJoint(f) => {
-                    for k in 0..self.levels {
-                        for j in 0..self.joints {
-                            value(f(s, k, j))?;
-                        }
-                    }
-                }
-            }
-        }
+        })?;
         self.out.write_all(b"\n")
     }
 
@@ -107,21 +85,26 @@ impl<W: Write> CsvWriter<W> {
     }
 }
 
+/// Calls `f` with every number of the row of `s`, in column order.
+fn each_value<E>(columns: &[&Column], joints: usize, levels: usize, s: &Sample, mut f: impl FnMut(f64) -> Result<(), E>) -> Result<(), E> {
+    for c in columns {
+        match c.values {
+            Values::Scalar(g) => f(g(s))?,
+            Values::PerJoint(g) => (0..joints).try_for_each(|j| f(g(s, j)))?,
+            Values::PerLevel(g) => (0..levels).try_for_each(|k| f(g(s, k)))?,
+            Values::PerLevelJoint(g) => (0..levels).try_for_each(|k| (0..joints).try_for_each(|j| f(g(s, k, j))))?,
+        }
+    }
+    Ok(())
+}
+
 /// The numbers of one row, in the order [`CsvWriter::write`] writes them.
 pub fn csv_row_values(features: &RunFeatures, joints: usize, s: &Sample) -> Vec<f64> {
     let mut v = Vec::new();
-    for c in columns_for(features) {
-        match c.values {
-            Values::Scalar(f) => v.push(f(s)),
-            Values::PerJoint(f) => v.extend((0..joints).map(|j| f(s, j))),
-            Values::PerLevel(f) => v.extend((0..features.levels).map(|k| f(s, k))),
-            Values::PerLevelJoint(f) => {
-                for k in 0..features.levels {
-                    v.extend((0..joints).map(|j| f(s, k, j)));
-                }
-            }
-        }
-    }
+    let _ = each_value::<()>(&columns_for(features), joints, features.levels, s, |x| {
+        v.push(x);
+        Ok(())
+    });
     v
 }
 

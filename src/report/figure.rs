@@ -93,6 +93,18 @@ fn dashed(suffix: &'static str, column: &'static str) -> Series {
 fn at_level(s: Series, k: usize) -> Series {
     Series { level: Some(k - 1), ..s }
 }
+/// Level k's applied stiffness (solid) against its desired one (dashed).
+fn level_stiffness(title: &'static str, y_label: &'static str, k: usize) -> Panel {
+    Panel {
+        title,
+        y_label,
+        series: vec![
+            at_level(solid("", "level<k>_stiffness"), k),
+            at_level(dashed("desired", "level<k>_stiffness_desired"), k),
+        ],
+    }
+}
+
 fn single(title: &'static str, y_label: &'static str, column: &'static str) -> Panel {
     Panel {
         title,
@@ -171,18 +183,8 @@ fn panels(kind: FigureKind) -> Vec<Panel> {
             single("null-space error ‖x₂ − x₂d‖", "rad", "null_error"),
         ],
         FigureKind::Levels => vec![
-            pair(
-                "level 1 stiffness (dashed: desired)",
-                "N/m",
-                at_level(solid("", "level<k>_stiffness"), 1),
-                at_level(dashed("desired", "level<k>_stiffness_desired"), 1),
-            ),
-            pair(
-                "level 2 stiffness (dashed: desired)",
-                "N/m, N m/rad",
-                at_level(solid("", "level<k>_stiffness"), 2),
-                at_level(dashed("desired", "level<k>_stiffness_desired"), 2),
-            ),
+            level_stiffness("level 1 stiffness (dashed: desired)", "N/m", 1),
+            level_stiffness("level 2 stiffness (dashed: desired)", "N/m, N m/rad", 2),
             pair(
                 "errors: level 1 (solid), level 2 (dashed)",
                 "m, rad",

@@ -22,9 +22,6 @@ pub enum CompareError {
     /// A run failed.
     #[error("{0}")]
     Run(#[from] RunError),
-    /// The outputs could not be written.
-    #[error("{0}")]
-    Output(#[from] OutputError),
     /// Fewer than two engines, or one twice.
     #[error("compare: {reason}")]
     Engines {
@@ -126,7 +123,7 @@ fn row(variant: &str, engine: EngineKind, first: &VariantLog, log: &VariantLog) 
         engine_part: s.max_engine_residual_window,
         controller_part: s.max_controller_residual_window,
         contact_work: s.final_external_work_contact,
-        push_work: log.samples.last().map_or(0.0, |x| x.ledger.external_work_push),
+        push_work: s.final_external_work_push,
         peak_contact_force: s.max_contact_force,
         wall_us_per_step: 1e6 * s.wall_seconds / s.steps.max(1) as f64,
     }
@@ -197,19 +194,23 @@ impl Comparison {
     /// Writes `OUT/<scene>_compare/` (`compare.csv`, `compare.md` and, with the `plot` feature,
     /// `compare.png`: every variant on every engine overlaid in the scene's figure).
     pub fn write(&self, scene: &LoadedScene, out: &Path) -> Result<PathBuf, CompareError> {
-        let staging = Staging::new(out, &format!("{}_compare", self.scene))?;
+        let staging = Staging::new(out, &format!("{}_compare", self.scene)).map_err(RunError::from)?;
         let dir = staging.path().to_path_buf();
         let io = |e: std::io::Error| OutputError {
             path: dir.clone(),
             reason: e.to_string(),
         };
-        std::fs::write(dir.join("compare.csv"), self.csv()).map_err(io)?;
-        std::fs::write(dir.join("compare.md"), self.markdown()).map_err(io)?;
+        std::fs::write(dir.join("compare.csv"), self.csv())
+            .map_err(io)
+            .map_err(RunError::from)?;
+        std::fs::write(dir.join("compare.md"), self.markdown())
+            .map_err(io)
+            .map_err(RunError::from)?;
         #[cfg(feature = "plot")]
         self.figure(scene, &dir.join("compare.png"))?;
         #[cfg(not(feature = "plot"))]
         let _ = scene;
-        Ok(staging.commit()?)
+        Ok(staging.commit().map_err(RunError::from)?)
     }
 
     #[cfg(feature = "plot")]
@@ -239,10 +240,11 @@ impl Comparison {
             }
         }
         fig.draw(&info, path).map_err(|e| {
-            CompareError::Output(OutputError {
+            RunError::Output(OutputError {
                 path: path.to_path_buf(),
                 reason: e.to_string(),
             })
+            .into()
         })
     }
 }

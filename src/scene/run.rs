@@ -3,7 +3,7 @@
 //! ends with a [`RunError::Fault`] naming the scene, the variant, the time and what failed.
 
 use super::{Engine, LoadedScene, VariantSpec};
-use crate::control::{ControlError, Controller};
+use crate::control::{ControlError, Controller, ScheduledStiffness};
 use crate::engine::Sample;
 use crate::engine::reference::ReferenceSimulator;
 use crate::report::{OutputError, OutputWriter, Recorder, RunFeatures, RunInfo, RunSink, SceneRun, Summary, SummaryBuilder, VariantInfo};
@@ -255,10 +255,9 @@ fn run_rapier(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summ
     let mut next = 0;
     let dt = scene.scene.dt;
     for _ in 0..scene.steps {
-        while let Some(c) = scene.stiffness_commands.get(next).filter(|c| c.t <= sim.t() + 0.5 * dt) {
+        while let Some(c) = ScheduledStiffness::next_due(&scene.stiffness_commands, &mut next, sim.t(), 0.5 * dt) {
             sim.set_stiffness(0, c.level, c.command.clone())
                 .map_err(|e| fault(scene, v, sim.t(), describe(&e)))?;
-            next += 1;
         }
         sim.step();
         let arm = &sim.arms()[0];
@@ -299,10 +298,9 @@ fn run_mujoco(scene: &LoadedScene, v: &VariantSpec, sink: &mut dyn RunSink, summ
     let mut next = 0;
     let dt = scene.scene.dt;
     for _ in 0..scene.steps {
-        while let Some(c) = scene.stiffness_commands.get(next).filter(|c| c.t <= sim.t() + 0.5 * dt) {
+        while let Some(c) = ScheduledStiffness::next_due(&scene.stiffness_commands, &mut next, sim.t(), 0.5 * dt) {
             sim.set_stiffness(c.level, c.command.clone())
                 .map_err(|e| fault(scene, v, sim.t(), describe(&e)))?;
-            next += 1;
         }
         sim.step();
         if let Some(what) = sim.diverged() {
@@ -337,18 +335,9 @@ pub fn mujoco_sim(
     };
     let w = &settings.world;
     MujocoSim::new(MujocoSpec {
-        model: scene.model.clone(),
-        params: params.clone(),
-        q0: scene.q0.clone(),
-        qd0: scene.qd0.clone(),
-        options: w.arm.clone(),
+        arm: arm_spec(scene, w, params),
         obstacles: w.obstacles.clone(),
-        pushes: scene.pushes.clone(),
-        reaction: w.fault_reaction,
-        timing: crate::engine::rapier::Timing {
-            dt: scene.scene.dt,
-            substeps: w.substeps,
-        },
+        timing: timing(scene, w),
         integrator: settings.integrator,
         solver_iterations: w.solver_iterations,
     })
@@ -367,22 +356,34 @@ pub fn rapier_sim(
             "not a rapier scene (move it with LoadedScene::on_engine first)",
         )));
     };
-    let timing = Timing {
-        dt: scene.scene.dt,
-        substeps: settings.substeps,
-    };
-    let mut sim = RapierSim::new(scene.model.gravity(), timing, settings.solver_iterations)?;
+    let mut sim = RapierSim::new(scene.model.gravity(), timing(scene, settings), settings.solver_iterations)?;
     for o in &settings.obstacles {
         sim.add_obstacle(o.clone())?;
     }
-    sim.add_arm(ArmSpec {
+    sim.add_arm(arm_spec(scene, settings, params))?;
+    Ok(sim)
+}
+
+/// The arm of a sampled plant's scene with `params`: the scene's model, initial state and
+/// resolved pushes, the world's arm options and fault reaction.
+#[cfg(feature = "rapier")]
+fn arm_spec(scene: &LoadedScene, world: &super::RapierParams, params: &crate::control::ControllerParams) -> crate::engine::rapier::ArmSpec {
+    crate::engine::rapier::ArmSpec {
         model: scene.model.clone(),
         params: params.clone(),
         q0: scene.q0.clone(),
         qd0: scene.qd0.clone(),
-        options: settings.arm.clone(),
+        options: world.arm.clone(),
         pushes: scene.pushes.clone(),
-        reaction: settings.fault_reaction,
-    })?;
-    Ok(sim)
+        reaction: world.fault_reaction,
+    }
+}
+
+/// The control period of a scene and the world's physics substeps.
+#[cfg(feature = "rapier")]
+fn timing(scene: &LoadedScene, world: &super::RapierParams) -> crate::engine::rapier::Timing {
+    crate::engine::rapier::Timing {
+        dt: scene.scene.dt,
+        substeps: world.substeps,
+    }
 }

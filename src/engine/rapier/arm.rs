@@ -327,7 +327,7 @@ impl RapierArm {
         jp: &mut Matrix3xX<f64>,
     ) -> Result<ContactSum, ArmError> {
         self.fits(world, &[("data", data.nq()), ("tau", tau.len()), ("jp", jp.ncols())])?;
-        Ok(self.add_contact_torque_unchecked(world, data, dt, tau, jp))
+        Ok(self.add_contact_torque_unchecked(world, Kinematics::Ready(data), dt, tau, jp))
     }
 
     /// Resets the user forces on the arm's links (they persist across steps otherwise).
@@ -376,21 +376,6 @@ impl RapierArm {
             .add_force_at_point(to_glam(force), to_glam(point), true);
     }
 
-    /// True if a contact of the last step pushed a link of this arm (an obstacle's solver
-    /// impulse on it is non-zero): only then does the contact torque need the kinematics.
-    pub(crate) fn touched(&self, world: &PhysicsWorld) -> bool {
-        self.colliders.iter().any(|&(ch, _)| {
-            world.narrow_phase.contact_pairs_with(ch).any(|pair| {
-                let other = if pair.collider1 == ch { pair.collider2 } else { pair.collider1 };
-                !self.colliders.iter().any(|(c, _)| *c == other)
-                    && pair
-                        .solver_manifolds()
-                        .iter()
-                        .any(|m| m.points.iter().any(|p| p.data.impulse != 0.0))
-            })
-        })
-    }
-
     /// The generalized force of the contacts of the last step, `Σ J_pᵀ f` over the contact
     /// points on the arm's links (f = normal impulse / dt), added into `tau`; also returns the
     /// total contact force on the arm (world, N). `data` must be at the q of the step's start;
@@ -398,7 +383,7 @@ impl RapierArm {
     pub(crate) fn add_contact_torque_unchecked(
         &self,
         world: &PhysicsWorld,
-        data: &Data,
+        mut data: Kinematics,
         dt: f64,
         tau: &mut [f64],
         jp: &mut Matrix3xX<f64>,
@@ -434,7 +419,7 @@ impl RapierArm {
                         let w1 = to_na(c1.position() * p.local_p1);
                         let w2 = to_na(c2.position() * p.local_p2);
                         let point = 0.5 * (w1 + w2) - self.base;
-                        data.point_jacobian_at(body, &point, jp);
+                        data.get(&self.model).point_jacobian_at(body, &point, jp);
                         for k in 0..tau.len() {
                             tau[k] += jp.column(k).dot(&f);
                         }
@@ -446,6 +431,30 @@ impl RapierArm {
             }
         }
         sum
+    }
+}
+
+/// The kinematics a contact torque needs: given, or computed at `q` when the first contact
+/// point asks for it (a free arm needs none).
+pub(crate) enum Kinematics<'a> {
+    /// Already at the step's start.
+    Ready(&'a Data),
+    /// To compute at `q` into `data` (`done` once computed).
+    Lazy { data: &'a mut Data, q: &'a [f64], done: bool },
+}
+
+impl Kinematics<'_> {
+    fn get(&mut self, model: &RobotModel) -> &Data {
+        match self {
+            Kinematics::Ready(d) => d,
+            Kinematics::Lazy { data, q, done } => {
+                if !*done {
+                    crate::model::dynamics::forward_kinematics(model, data, q, None);
+                    *done = true;
+                }
+                data
+            }
+        }
     }
 }
 

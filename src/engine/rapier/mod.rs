@@ -179,8 +179,7 @@ pub fn book_period(
     faulted: bool,
     data: &mut Data,
     torque: &DVector<f64>,
-    work: &super::ledger::PeriodWork,
-    [tau_push, tau_contact]: [&DVector<f64>; 2],
+    wrench: &ExternalWrench,
     t: f64,
     sample: &mut Sample,
 ) {
@@ -202,9 +201,9 @@ pub fn book_period(
     } else {
         &controller.dynamics().gravity_torque
     };
-    sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, work);
-    sample.tau_ext.copy_from(tau_push);
-    sample.tau_ext += tau_contact;
+    sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, &wrench.period_work());
+    sample.tau_ext.copy_from(&wrench.tau_push);
+    sample.tau_ext += &wrench.tau_contact;
     sample.fault = faulted;
 }
 
@@ -225,6 +224,24 @@ pub struct ArmSpec {
     pub pushes: Vec<ResolvedPush>,
     /// What the arm does once its controller has failed.
     pub reaction: FaultReaction,
+}
+
+impl ArmSpec {
+    /// Checks what every plant checks of the arm's inputs before building anything: the fault
+    /// reaction and the pushes (at most [`crate::limits::MAX_PUSHES`], each on a link).
+    pub fn validate_inputs(&self) -> Result<(), FieldError> {
+        self.reaction.validate().map_err(|e| e.within("reaction"))?;
+        if self.pushes.len() > crate::limits::MAX_PUSHES {
+            return Err(FieldError::new(
+                "pushes",
+                format!("{} pushes; at most {}", self.pushes.len(), crate::limits::MAX_PUSHES),
+            ));
+        }
+        for (i, p) in self.pushes.iter().enumerate() {
+            p.validate(self.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
+        }
+        Ok(())
+    }
 }
 
 /// One arm in a [`RapierSim`]: its plant, controller, external wrench, ledger and the sample of
@@ -290,6 +307,29 @@ pub struct Timing {
     pub substeps: usize,
 }
 
+impl Timing {
+    /// Checks the period, the substeps and the constraint solver's iterations against
+    /// [`crate::limits`] (every sampled plant: rapier and MuJoCo).
+    pub fn validate(&self, solver_iterations: usize) -> Result<(), FieldError> {
+        use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+        crate::error::check_range("timing.dt", self.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
+        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
+            return Err(FieldError::new(
+                "timing.substeps",
+                format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps),
+            ));
+        }
+        let (lo, hi) = SOLVER_ITERATIONS_RANGE;
+        if !(lo..=hi).contains(&solver_iterations) {
+            return Err(FieldError::new(
+                "solver_iterations",
+                format!("{solver_iterations} is not in {lo}..={hi}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// A rapier world with arms and obstacles, stepped one control period at a time by plain
 /// function calls (the bevy plugin runs the same phases as systems).
 pub struct RapierSim {
@@ -305,24 +345,10 @@ pub struct RapierSim {
 impl RapierSim {
     /// An empty world with `gravity`.
     pub fn new(gravity: Vector3<f64>, timing: Timing, solver_iterations: usize) -> Result<Self, FieldError> {
-        use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
         for &g in gravity.iter() {
             crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
         }
-        crate::error::check_range("timing.dt", timing.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
-        if !(1..=MAX_SUBSTEPS).contains(&timing.substeps) {
-            return Err(FieldError::new(
-                "timing.substeps",
-                format!("{} is not in 1..={MAX_SUBSTEPS}", timing.substeps),
-            ));
-        }
-        let (lo, hi) = SOLVER_ITERATIONS_RANGE;
-        if !(lo..=hi).contains(&solver_iterations) {
-            return Err(FieldError::new(
-                "solver_iterations",
-                format!("{solver_iterations} is not in {lo}..={hi}"),
-            ));
-        }
+        timing.validate(solver_iterations)?;
         let h = timing.dt / timing.substeps as f64;
         Ok(Self {
             world: new_world(gravity, h, solver_iterations),
@@ -410,17 +436,7 @@ impl RapierSim {
     /// Builds an arm in the world with its controller; returns its index.
     pub fn add_arm(&mut self, spec: ArmSpec) -> Result<usize, SpawnError> {
         check_gravity(&self.world, &spec.model)?;
-        spec.reaction.validate().map_err(|e| e.within("reaction"))?;
-        if spec.pushes.len() > crate::limits::MAX_PUSHES {
-            return Err(FieldError::new(
-                "pushes",
-                format!("{} pushes; at most {}", spec.pushes.len(), crate::limits::MAX_PUSHES),
-            )
-            .into());
-        }
-        for (i, p) in spec.pushes.iter().enumerate() {
-            p.validate(spec.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
-        }
+        spec.validate_inputs()?;
         let controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
         let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
         let n = spec.model.nq();
@@ -468,8 +484,7 @@ impl RapierSim {
                 faulted,
                 &mut a.reaction_data,
                 &a.torque,
-                &a.wrench.period_work(),
-                [&a.wrench.tau_push, &a.wrench.tau_contact],
+                &a.wrench,
                 t,
                 &mut a.sample,
             );

@@ -7,7 +7,6 @@
 use super::arm::RapierArm;
 use crate::engine::ledger::PeriodWork;
 use crate::engine::push::{HandForce, ResolvedPush};
-use crate::model::dynamics::forward_kinematics;
 use crate::model::{Data, RobotModel};
 use nalgebra::{DVector, Matrix3xX, Vector3};
 use rapier3d_f64::prelude::PhysicsWorld;
@@ -28,17 +27,17 @@ pub struct ExternalWrench {
     pub push_point: Vector3<f64>,
     /// Where the contacts act: force-weighted mean of their points, world \[m\].
     pub contact_point: Vector3<f64>,
-    contact_weight: f64,
+    pub(crate) contact_weight: f64,
     /// Port work of the pushes and hand forces this period \[J\].
     pub work_push: f64,
     /// Port work of the contacts this period \[J\].
     pub work_contact: f64,
     /// The point forces of this period: body, point in the body frame, force (world).
-    forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
-    substep_tau: DVector<f64>,
+    pub(crate) forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
+    pub(crate) substep_tau: DVector<f64>,
     data: Data,
-    jp: Matrix3xX<f64>,
-    q: Vec<f64>,
+    pub(crate) jp: Matrix3xX<f64>,
+    pub(crate) q: Vec<f64>,
     qd: Vec<f64>,
 }
 
@@ -87,12 +86,21 @@ impl ExternalWrench {
     pub fn apply(&mut self, world: &mut PhysicsWorld, arm: &RapierArm, data: &Data, tau: &[f64]) {
         arm.reset_forces(world);
         arm.add_joint_torques_unchecked(world, data, tau);
+        self.push_torque(data, &arm.base, |body, p_model, f| {
+            arm.add_force_at_point_unchecked(world, body, &(p_model + arm.base), f)
+        });
+    }
+
+    /// The period's push torque `Σ J_pᵀ f` and force-weighted push point from the point forces
+    /// at the kinematics `data` (base at `base`); `engine(body, p, f)` applies each force at its
+    /// point `p` (model frame) in the engine.
+    pub(crate) fn push_torque(&mut self, data: &Data, base: &Vector3<f64>, mut engine: impl FnMut(usize, &Vector3<f64>, &Vector3<f64>)) {
         self.tau_push.fill(0.0);
         let (mut at, mut weight) = (Vector3::zeros(), 0.0);
         for (body, point, f) in &self.forces {
             let p_model = data.body_position[*body] + data.body_rotation[*body] * point;
-            arm.add_force_at_point_unchecked(world, *body, &(p_model + arm.base), f);
-            at += (p_model + arm.base) * f.norm();
+            engine(*body, &p_model, f);
+            at += (p_model + base) * f.norm();
             weight += f.norm();
             data.point_jacobian_at(*body, &p_model, &mut self.jp);
             self.tau_push.gemv_tr(1.0, &self.jp, f, 1.0);
@@ -102,13 +110,18 @@ impl ExternalWrench {
 
     /// Before the first substep: zeroes the period's sums and reads the state at its start.
     pub fn begin_substeps(&mut self, world: &PhysicsWorld, arm: &RapierArm) {
+        self.reset_sums();
+        arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
+    }
+
+    /// Zeroes the period's work, contact torque and contact forces.
+    pub(crate) fn reset_sums(&mut self) {
         self.work_push = 0.0;
         self.work_contact = 0.0;
         self.tau_contact.fill(0.0);
         self.contact_force = Vector3::zeros();
         self.contact_point = Vector3::zeros();
         self.contact_weight = 0.0;
-        arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
     }
 
     /// After each of the `substeps` physics steps of length `h`: the contact torque of the
@@ -116,13 +129,14 @@ impl ExternalWrench {
     /// `h τᵀ q̇⁺` of pushes and contacts.
     pub fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
         self.substep_tau.fill(0.0);
-        // The kinematics at the substep's start only when a contact acted (a free arm needs none).
-        let c = if arm.touched(world) {
-            forward_kinematics(&arm.model, &mut self.data, &self.q, None);
-            arm.add_contact_torque_unchecked(world, &self.data, h, self.substep_tau.as_mut_slice(), &mut self.jp)
-        } else {
-            super::arm::ContactSum::default()
+        // The kinematics at the substep's start, computed at the first contact point (a free
+        // arm needs none).
+        let kinematics = super::arm::Kinematics::Lazy {
+            data: &mut self.data,
+            q: &self.q,
+            done: false,
         };
+        let c = arm.add_contact_torque_unchecked(world, kinematics, h, self.substep_tau.as_mut_slice(), &mut self.jp);
         arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
         let qd = nalgebra::DVectorView::from_slice(&self.qd, self.qd.len());
         self.work_push += h * self.tau_push.dot(&qd);
