@@ -38,9 +38,9 @@ pub use model::{
 // The controller.
 pub use control::orientation::{error_quaternion, spring as orientation_spring};
 pub use control::{
-    CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
+    BodyRegion, CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
     EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, LevelRecord, NullSpaceTask,
-    PoseCommand, PrimaryTask, Profile, ScheduledStiffness, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams,
+    PersonRecord, PoseCommand, PrimaryTask, Profile, SafetyParams, ScheduledStiffness, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams,
     TaskFrame, TaskLevel, TorqueLimits, Trajectory, Waypoint,
 };
 
@@ -52,12 +52,12 @@ pub use engine::mujoco::{MujocoError, MujocoSim, MujocoSpec, mujoco_mass_matrix}
 pub use engine::push::{HandForce, Push, PushProfile, PushTrain, ResolvedPush};
 #[cfg(feature = "rapier")]
 pub use engine::rapier::{
-    ArmError, ArmFault, ArmSpec, ContactSum, ExternalWrench, ObstacleHandle, RapierArm, RapierSim, SpawnError, Timing,
-    new_world as new_rapier_world,
+    ArmError, ArmFault, ArmSpec, ContactBooks, ContactSum, ExternalWrench, HumanRig, ObstacleHandle, RapierArm, RapierSim, SpawnError,
+    Timing, new_world as new_rapier_world,
 };
 pub use engine::reference::{PASSIVITY_TOLERANCE, PASSIVITY_TOLERANCE_RELATIVE, ReferenceSimulator};
-pub use engine::scenery::{ArmParams, Obstacle, ObstacleShape, PoseWaypoint};
-pub use engine::{LedgerEntry, Sample};
+pub use engine::scenery::{ArmParams, Human, Obstacle, ObstacleShape, PoseWaypoint, Tether};
+pub use engine::{LedgerEntry, PersonSample, Sample};
 /// The mujoco-rs crate this build binds (MuJoCo 3.17.0).
 #[cfg(feature = "mujoco")]
 pub use mujoco_rs;
@@ -69,7 +69,7 @@ pub use report::csv::{CsvWriter, csv_row_values, write_f64};
 #[cfg(feature = "plot")]
 pub use report::figure::{FigureError, register_font};
 pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};
-pub use report::summary::{LevelSummary, MaxRise, Summary, SummaryBuilder, max_rise};
+pub use report::summary::{HumanContact, LevelSummary, MAX_CONTACT_RECORDS, MaxRise, Summary, SummaryBuilder, max_rise};
 pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
 
 // Scenes and their runner.
@@ -131,6 +131,7 @@ pub mod prelude {
     };
     #[cfg(feature = "rapier")]
     pub use crate::{ArmError, ArmSpec, RapierSim, SpawnError, Timing};
+    pub use crate::{BodyRegion, Human, PersonRecord, PersonSample, SafetyParams, Tether};
     pub use crate::{
         ArmParams, CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Data, Diagnostics,
         EffortLimits, EmptyTank, FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits,

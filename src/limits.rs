@@ -40,6 +40,8 @@ pub const MAX_VARIANTS: usize = 16;
 pub const MAX_PUSHES: usize = 10_000;
 /// Most obstacles of a scene.
 pub const MAX_OBSTACLES: usize = 256;
+/// People (body regions) in a world.
+pub const MAX_PEOPLE: usize = 16;
 /// Most samples of a piecewise-linear profile, waypoints of a trajectory, or entries of a
 /// gain vector.
 pub const MAX_SAMPLES: usize = 10_000;

@@ -196,6 +196,8 @@ pub struct Controller {
     /// two pointers rather than two records).
     diag: Box<Diagnostics>,
     scratch: Scratch,
+    /// The people the arm watches (none: no engine has given any).
+    safety: Option<Box<super::safety::SafetyLayer>>,
 }
 
 /// Everything a step writes before it commits.
@@ -417,6 +419,7 @@ impl Controller {
             diag: Box::new(Diagnostics::with_levels(n, r, state_len)),
             state,
             scratch,
+            safety: None,
             params,
             model,
         };
@@ -772,6 +775,31 @@ impl Controller {
         }
     }
 
+    /// Watches `people` (a body region and a shape each) with the arm's link capsules of
+    /// `link_radius` (the engine's, [`crate::ArmParams::link_radius`]): from the next step on,
+    /// each one's distance, effective mass and predicted contact energy are recorded
+    /// ([`Controller::people`]) and, with [`ControllerParams::safety`], kept within its budget.
+    /// Replaces the people watched before; a refused list changes nothing.
+    pub fn watch_people(&mut self, link_radius: f64, people: &[(super::BodyRegion, crate::model::ObstacleShape)]) -> Result<(), FieldError> {
+        let layer = super::safety::SafetyLayer::new(&self.model, link_radius, people)?;
+        self.safety = (!people.is_empty()).then(|| Box::new(layer));
+        Ok(())
+    }
+
+    /// Sets where person `i` (of [`Controller::watch_people`]) is at the next step: its pose
+    /// and velocity in the arm's base frame. A refused motion changes nothing.
+    pub fn set_person_motion(&mut self, i: usize, pose: &nalgebra::Isometry3<f64>, velocity: &nalgebra::Vector3<f64>) -> Result<(), FieldError> {
+        match self.safety.as_deref_mut() {
+            Some(layer) => layer.set_motion(i, pose, velocity),
+            None => Err(FieldError::new("person", format!("{i}: the controller watches no people"))),
+        }
+    }
+
+    /// The last step's record of every watched person (empty without people).
+    pub fn people(&self) -> &[super::PersonRecord] {
+        self.safety.as_deref().map_or(&[], |l| l.records())
+    }
+
     /// The state, for the reference engine, which integrates it with the plant.
     pub(crate) fn state_mut(&mut self) -> &mut ControllerState {
         &mut self.state
@@ -814,6 +842,7 @@ impl Controller {
         };
         let mut committed = ([0.0; 6], self.rotation.clone());
         let (mut levels, level_gains) = (self.levels.as_deref_mut(), &self.level_gains);
+        let mut safety = self.safety.as_deref_mut();
         with_primary!(&mut self.primary, |rows, gains| {
             s.state.copy_from(state);
             task.prepare(t, &s.state, &mut s.motion);
@@ -866,6 +895,9 @@ impl Controller {
                 level_law(levels, level_gains, params),
             );
             law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
+            if let Some(layer) = safety.as_deref_mut() {
+                layer.evaluate(&s.shared.data, &s.shared.chol_m, qd, dt, params, &mut s.diag.torque);
+            }
             apply_limits(actuation, &mut s.diag, &state.applied_torque, dt, qd);
             if let (Some(obs), Some(own)) = (s.observer.as_mut(), self.observer.as_ref()) {
                 obs.copy_from(own);
@@ -898,6 +930,9 @@ impl Controller {
         });
         if let Some(h) = self.levels.as_deref_mut() {
             h.commit();
+        }
+        if let Some(layer) = self.safety.as_deref_mut() {
+            layer.commit();
         }
         if self.goal.pending {
             self.commit_stiffness(committed.0, committed.1);

@@ -430,6 +430,10 @@ pub struct ControllerParams {
     /// Collision detection on the observer's residual (needs `observer_gain`).
     #[serde(default)]
     pub collision: Option<CollisionDetection>,
+    /// The energy budget for contacts with people (default: none; the people are still watched
+    /// and logged when the engine has any).
+    #[serde(default)]
+    pub safety: Option<super::safety::SafetyParams>,
 }
 
 impl Default for ControllerParams {
@@ -445,6 +449,7 @@ impl Default for ControllerParams {
             limits: TorqueLimits::default(),
             observer_gain: None,
             collision: None,
+            safety: None,
         }
     }
 }
@@ -595,6 +600,9 @@ impl ControllerParams {
             "",
         )?;
         self.limits.validate(n)?;
+        if let Some(s) = &self.safety {
+            s.validate().map_err(|e| e.within("safety"))?;
+        }
         self.validate_observer()
     }
 

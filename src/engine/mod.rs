@@ -88,6 +88,25 @@ pub struct Sample {
     pub tau_ext: DVector<f64>,
     /// The controller had failed and the arm was under its safe reaction.
     pub fault: bool,
+    /// Each person in the world (rapier scenes with `humans`; empty otherwise).
+    pub people: Vec<PersonSample>,
+}
+
+/// One person in a sample: what the controller computed at the period's start and what the
+/// arm's contacts did to the person over the period.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PersonSample {
+    /// The controller's record: distance, effective and reduced mass, predicted energy, budget.
+    pub control: crate::control::PersonRecord,
+    /// The largest contact force on the person in a physics step of the period \[N\].
+    pub contact_force: f64,
+    /// Work of the contact forces on the person over the current contact \[J\] (zero outside
+    /// contacts).
+    pub energy_transferred: f64,
+    /// A contact acted in the period.
+    pub in_contact: bool,
+    /// The person's position at the period's end, world \[m\].
+    pub position: Vector3<f64>,
 }
 
 impl Sample {
@@ -100,6 +119,7 @@ impl Sample {
             ledger: LedgerEntry::ZERO,
             tau_ext: DVector::zeros(n),
             fault: false,
+            people: Vec::new(),
         }
     }
 
@@ -134,6 +154,13 @@ impl Sample {
             .all(|x| x.is_finite())
         {
             return Some("the energy ledger became non-finite (contact forces diverged)".into());
+        }
+        for (i, p) in self.people.iter().enumerate() {
+            let c = &p.control;
+            let numbers = [c.distance, c.approach_speed, c.reduced_mass, c.energy_predicted, c.damping, c.yield_force, p.contact_force, p.energy_transferred];
+            if !numbers.iter().chain(p.position.iter()).all(|x| x.is_finite()) {
+                return Some(format!("person {i}'s motion or contact diverged"));
+            }
         }
         None
     }

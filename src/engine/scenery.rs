@@ -3,8 +3,9 @@
 //! (`crate::engine::rapier`); without it they can still be read and checked.
 
 use crate::error::{FieldError, check_range};
-use crate::limits::{MAX_ANGLE, MAX_POSITION, OBSTACLE_SIZE_RANGE};
-use nalgebra::Isometry3;
+pub use crate::model::geometry::ObstacleShape;
+use crate::limits::{MAX_ANGLE, MAX_POSITION};
+use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Options of the rapier arm.
@@ -49,34 +50,6 @@ impl Default for ArmParams {
     }
 }
 
-/// An obstacle shape.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub enum ObstacleShape {
-    /// A box, centred on the obstacle's position.
-    Cuboid {
-        /// Half of its size along local x, y, z \[m\].
-        half_extents: [f64; 3],
-    },
-    /// A sphere.
-    Ball {
-        /// Its radius \[m\].
-        radius: f64,
-    },
-    /// Along local z, between `-half_height` and `+half_height`.
-    Capsule {
-        /// Half the length of its axis segment \[m\].
-        half_height: f64,
-        /// Its radius \[m\].
-        radius: f64,
-    },
-    /// The half-space below the plane through `position` with the outward normal `normal`.
-    HalfSpace {
-        /// The outward normal (finite, non-zero; need not be unit).
-        normal: [f64; 3],
-    },
-}
-
 /// One waypoint of a kinematic obstacle's script: its pose at time `t`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -112,10 +85,6 @@ pub struct Obstacle {
     pub script: Vec<PoseWaypoint>,
 }
 
-fn check_size(field: &str, x: f64) -> Result<(), FieldError> {
-    check_range(field, x, OBSTACLE_SIZE_RANGE.0, OBSTACLE_SIZE_RANGE.1, " m")
-}
-
 fn check_pose(field: &str, position: &[f64; 3], rpy: &[f64; 3]) -> Result<(), FieldError> {
     for &x in position {
         check_range(&format!("{field}position"), x, -MAX_POSITION, MAX_POSITION, " m")?;
@@ -124,21 +93,6 @@ fn check_pose(field: &str, position: &[f64; 3], rpy: &[f64; 3]) -> Result<(), Fi
         check_range(&format!("{field}rpy"), x, -MAX_ANGLE, MAX_ANGLE, " rad")?;
     }
     Ok(())
-}
-
-impl ObstacleShape {
-    /// Checks the dimensions against [`crate::limits::OBSTACLE_SIZE_RANGE`].
-    pub fn validate(&self) -> Result<(), FieldError> {
-        match self {
-            ObstacleShape::Cuboid { half_extents } => half_extents.iter().try_for_each(|x| check_size("half_extents", *x)),
-            ObstacleShape::Ball { radius } => check_size("radius", *radius),
-            ObstacleShape::Capsule { half_height, radius } => {
-                check_size("half_height", *half_height)?;
-                check_size("radius", *radius)
-            }
-            ObstacleShape::HalfSpace { normal } => crate::error::check_direction("normal", normal).map(|_| ()),
-        }
-    }
 }
 
 impl Obstacle {
@@ -158,39 +112,156 @@ impl Obstacle {
         self.shape.validate().map_err(|e| e.within("shape"))?;
         check_pose("", &self.position, &self.rpy)?;
         check_range("friction", self.friction, 0.0, 1e3, "")?;
-        if self.script.len() > crate::limits::MAX_SAMPLES {
-            return Err(FieldError::new(
-                "script",
-                format!("{} waypoints; at most {}", self.script.len(), crate::limits::MAX_SAMPLES),
-            ));
-        }
-        for (i, w) in self.script.iter().enumerate() {
-            let field = format!("script[{i}]");
-            check_range(&format!("{field}.t"), w.t, -crate::limits::MAX_TIME, crate::limits::MAX_TIME, " s")?;
-            check_pose(&format!("{field}."), &w.position, &w.rpy)?;
-            if i > 0 && w.t <= self.script[i - 1].t {
-                return Err(FieldError::new(format!("{field}.t"), "waypoint times must increase"));
-            }
-        }
+        check_script("script", &self.script)?;
         Ok(())
     }
 
     /// The pose at time `t`: the fixed pose, or the script's.
     pub fn pose_at(&self, t: f64) -> Isometry3<f64> {
-        let (position, rpy) = match self.script.as_slice() {
-            [] => (self.position, self.rpy),
-            // A time that is not a number holds the first pose.
-            [first, ..] if t.is_nan() || t <= first.t => (first.position, first.rpy),
-            [.., last] if t >= last.t => (last.position, last.rpy),
-            points => {
-                let k = points.partition_point(|w| w.t <= t).clamp(1, points.len() - 1);
-                let (a, b) = (&points[k - 1], &points[k]);
-                let s = (t - a.t) / (b.t - a.t);
-                let mix = |x: &[f64; 3], y: &[f64; 3]| [0, 1, 2].map(|i| x[i] + s * (y[i] - x[i]));
-                (mix(&a.position, &b.position), mix(&a.rpy, &b.rpy))
-            }
-        };
+        let (position, rpy) = script_at(&self.script, t).unwrap_or((self.position, self.rpy));
         crate::model::pose_from_xyz_rpy(position, rpy)
+    }
+}
+
+/// A script's position and roll/pitch/yaw at time `t`: linear between waypoints, held before
+/// the first and after the last (a time that is not a number holds the first); `None` for an
+/// empty script.
+fn script_at(script: &[PoseWaypoint], t: f64) -> Option<([f64; 3], [f64; 3])> {
+    Some(match script {
+        [] => return None,
+        [first, ..] if t.is_nan() || t <= first.t => (first.position, first.rpy),
+        [.., last] if t >= last.t => (last.position, last.rpy),
+        points => {
+            let k = points.partition_point(|w| w.t <= t).clamp(1, points.len() - 1);
+            let (a, b) = (&points[k - 1], &points[k]);
+            let s = (t - a.t) / (b.t - a.t);
+            let mix = |x: &[f64; 3], y: &[f64; 3]| [0, 1, 2].map(|i| x[i] + s * (y[i] - x[i]));
+            (mix(&a.position, &b.position), mix(&a.rpy, &b.rpy))
+        }
+    })
+}
+
+/// Checks a script's waypoints: at most [`crate::limits::MAX_SAMPLES`], times increasing, poses
+/// in range.
+fn check_script(field: &str, script: &[PoseWaypoint]) -> Result<(), FieldError> {
+    if script.len() > crate::limits::MAX_SAMPLES {
+        return Err(FieldError::new(
+            field,
+            format!("{} waypoints; at most {}", script.len(), crate::limits::MAX_SAMPLES),
+        ));
+    }
+    for (i, w) in script.iter().enumerate() {
+        let at = format!("{field}[{i}]");
+        check_range(&format!("{at}.t"), w.t, -crate::limits::MAX_TIME, crate::limits::MAX_TIME, " s")?;
+        check_pose(&format!("{at}."), &w.position, &w.rpy)?;
+        if i > 0 && w.t <= script[i - 1].t {
+            return Err(FieldError::new(format!("{at}.t"), "waypoint times must increase"));
+        }
+    }
+    Ok(())
+}
+
+/// The spring-damper that holds a person's body region to its anchor (the person's own arm).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tether {
+    /// Its stiffness \[N/m\] (default 500).
+    #[serde(default = "default_tether_stiffness")]
+    pub stiffness: f64,
+    /// Its damping \[N s/m\] (default: critical, `2 √(k m_H)`).
+    #[serde(default)]
+    pub damping: Option<f64>,
+}
+
+fn default_tether_stiffness() -> f64 {
+    500.0
+}
+
+impl Default for Tether {
+    fn default() -> Self {
+        Self {
+            stiffness: default_tether_stiffness(),
+            damping: None,
+        }
+    }
+}
+
+/// A person's body region in the world (`human_contact.md`): a dynamic body of the region's
+/// effective mass, translating only, without gravity, tethered by a spring-damper to an anchor
+/// that follows `path` (a hand reaching into the workspace, a forearm resting on the table).
+/// Contacts with it are booked apart from other obstacles'.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Human {
+    /// Its name (1 to [`crate::limits::MAX_NAME_CHARS`] ASCII letters, digits, `_` or `-`).
+    pub name: String,
+    /// The body region: effective mass, stiffness, force and energy limits.
+    pub region: crate::control::BodyRegion,
+    /// Its shape (a ball, a capsule or a box), rotated by the first waypoint's roll/pitch/yaw.
+    pub shape: ObstacleShape,
+    /// The anchor's waypoints (at least one), linear between them.
+    pub path: Vec<PoseWaypoint>,
+    /// The tether to the anchor.
+    #[serde(default)]
+    pub tether: Tether,
+}
+
+impl Human {
+    /// Checks every number; the error names the field.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        if !crate::report::output::is_identifier(&self.name) {
+            return Err(FieldError::new(
+                "name",
+                format!(
+                    "'{}' must be 1 to {} ASCII letters, digits, '_' or '-'",
+                    crate::text::escape(&self.name),
+                    crate::limits::MAX_NAME_CHARS
+                ),
+            ));
+        }
+        self.region.validate().map_err(|e| e.within("region"))?;
+        self.shape.validate().map_err(|e| e.within("shape"))?;
+        if matches!(self.shape, ObstacleShape::HalfSpace { .. }) {
+            return Err(FieldError::new("shape", "a person is a ball, a capsule or a box, not a half-space"));
+        }
+        if self.path.is_empty() {
+            return Err(FieldError::new("path", "give at least one waypoint"));
+        }
+        check_script("path", &self.path)?;
+        check_range("tether.stiffness", self.tether.stiffness, 0.0, crate::limits::MAX_GAIN, " N/m")?;
+        if let Some(d) = self.tether.damping {
+            check_range("tether.damping", d, 0.0, crate::limits::MAX_GAIN, " N s/m")?;
+        }
+        Ok(())
+    }
+
+    /// The tether's damping: the given one, or critical.
+    pub fn tether_damping(&self) -> f64 {
+        self.tether
+            .damping
+            .unwrap_or(2.0 * (self.tether.stiffness * self.region.mass).sqrt())
+    }
+
+    /// The anchor's position at `t` \[m\].
+    pub fn anchor(&self, t: f64) -> Vector3<f64> {
+        Vector3::from(script_at(&self.path, t).map_or([0.0; 3], |(p, _)| p))
+    }
+
+    /// The anchor's velocity at `t`: the slope of the path's segment (zero outside it) \[m/s\].
+    pub fn anchor_velocity(&self, t: f64) -> Vector3<f64> {
+        let p = &self.path;
+        if p.len() < 2 || t.is_nan() || t < p[0].t || t >= p[p.len() - 1].t {
+            return Vector3::zeros();
+        }
+        let k = p.partition_point(|w| w.t <= t).clamp(1, p.len() - 1);
+        (Vector3::from(p[k].position) - Vector3::from(p[k - 1].position)) / (p[k].t - p[k - 1].t)
+    }
+
+    /// The body's pose at t = 0: the anchor's, rotated by the first waypoint's roll/pitch/yaw.
+    pub fn initial_pose(&self) -> Isometry3<f64> {
+        let rpy = self.path.first().map_or([0.0; 3], |w| w.rpy);
+        let p = self.anchor(0.0);
+        crate::model::pose_from_xyz_rpy([p.x, p.y, p.z], rpy)
     }
 }
 

@@ -8,6 +8,8 @@
 
 pub(crate) mod checked;
 pub(crate) mod dynamics;
+pub(crate) mod geometry;
+pub(crate) use geometry::ObstacleShape;
 pub(crate) mod linalg;
 pub(crate) mod spatial;
 mod urdf;

@@ -33,6 +33,8 @@ pub enum When {
     Observer,
     /// Runs with more than two priority levels.
     Levels,
+    /// Runs with people in the world.
+    Humans,
 }
 
 /// One output column.
@@ -63,6 +65,8 @@ pub struct RunFeatures {
     pub observer: bool,
     /// The most priority levels of a variant, when more than two (0 otherwise).
     pub levels: usize,
+    /// The world has people.
+    pub humans: bool,
 }
 
 impl When {
@@ -75,6 +79,7 @@ impl When {
             When::Limits => f.limits,
             When::Observer => f.observer,
             When::Levels => f.levels > 2,
+            When::Humans => f.humans,
         }
     }
 }
@@ -350,7 +355,70 @@ pub static COLUMNS: &[Column] = &[
         values: Values::PerLevelJoint(|s, k, i| level(s, k).map_or(0.0, |l| l.torque[i])),
         when: When::Levels,
     },
+    scalar_when(
+        When::Humans,
+        "human_distance",
+        "m",
+        "distance from the arm to the nearest person (negative: penetration); the human_* columns are that person's",
+        |s| person(s).map_or(0.0, |p| p.control.distance),
+    ),
+    scalar_when(
+        When::Humans,
+        "human_approach_speed",
+        "m/s",
+        "v_rel = uᵀ(J_p q̇ − v_H) at the closest point, along the normal u towards the person",
+        |s| person(s).map_or(0.0, |p| p.control.approach_speed),
+    ),
+    scalar_when(
+        When::Humans,
+        "human_reduced_mass",
+        "kg",
+        "μ = (1/m_H + 1/m_R)⁻¹, with m_R = (uᵀJ_p M⁻¹J_pᵀu)⁻¹ the arm's effective mass",
+        |s| person(s).map_or(0.0, |p| p.control.reduced_mass),
+    ),
+    scalar_when(
+        When::Humans,
+        "human_energy_predicted",
+        "J",
+        "½ μ max(v_rel, 0)²: the energy a contact now would transfer",
+        |s| person(s).map_or(0.0, |p| p.control.energy_predicted),
+    ),
+    scalar_when(
+        When::Humans,
+        "human_energy_limit",
+        "J",
+        "the body region's energy limit (max_energy, default F_max²/(2k))",
+        |s| person(s).map_or(0.0, |p| p.control.energy_limit),
+    ),
+    scalar_when(
+        When::Humans,
+        "human_contact_force",
+        "N",
+        "largest contact force of the arm on the person in a physics step of the period",
+        |s| person(s).map_or(0.0, |p| p.contact_force),
+    ),
+    scalar_when(
+        When::Humans,
+        "human_energy_transferred",
+        "J",
+        "work of the contact force on the person's body over the current contact (0 outside contacts)",
+        |s| person(s).map_or(0.0, |p| p.energy_transferred),
+    ),
+    scalar_when(
+        When::Humans,
+        "safety_damping",
+        "N s/m",
+        "Σ of the approach dampers' gains d over the people (0: off)",
+        |s| s.people.iter().map(|p| p.control.damping).sum(),
+    ),
 ];
+
+/// The nearest person in a sample (the first of equals), whose record the `human_*` columns show.
+fn person(s: &Sample) -> Option<&crate::engine::PersonSample> {
+    s.people
+        .iter()
+        .reduce(|a, b| if b.control.distance < a.control.distance { b } else { a })
+}
 
 /// A level's record in a sample (`None` in a variant with fewer levels).
 fn level(s: &Sample, k: usize) -> Option<&crate::control::LevelRecord> {
@@ -409,6 +477,7 @@ pub fn markdown_table() -> String {
             When::Limits => " (torque limits)",
             When::Observer => " (momentum observer)",
             When::Levels => " (more than two levels)",
+            When::Humans => " (people in the world)",
         };
         out.push_str(&format!(
             "| `{name}` | {} | {}{when} |\n",

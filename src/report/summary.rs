@@ -118,6 +118,38 @@ pub struct Summary {
     /// With more than two priority levels: each level's figures, level 1 first.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub levels: Vec<LevelSummary>,
+    /// With people in the world: every contact of the arm with one of them, in time order (at
+    /// most [`MAX_CONTACT_RECORDS`]; `human_contact_count` counts them all).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub human_contacts: Vec<HumanContact>,
+    /// With people in the world: how many contacts there were.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub human_contact_count: Option<usize>,
+}
+
+/// Most contact records a summary keeps.
+pub const MAX_CONTACT_RECORDS: usize = 1000;
+
+/// One contact of the arm with a person (`summary.json`): from the first period in which a
+/// contact force acted to the first period without one.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct HumanContact {
+    /// The person's name.
+    pub person: String,
+    /// The start of the first period with contact \[s\].
+    pub onset: f64,
+    /// The arm's link closest to the person at the onset.
+    pub link: String,
+    /// `½ μ v_rel²` predicted at the onset's period start \[J\].
+    pub energy_onset: f64,
+    /// The largest work of the contact force on the person over the contact \[J\].
+    pub energy_transferred: f64,
+    /// The largest contact force on the person over the contact \[N\].
+    pub peak_force: f64,
+    /// The region's energy limit \[J\].
+    pub max_energy: f64,
+    /// The region's force limit \[N\].
+    pub max_force: f64,
 }
 
 /// One priority level's figures over a run (`summary.json`).
@@ -150,6 +182,9 @@ pub struct SummaryBuilder {
     estimate: MaxRise,
     samples: usize,
     limited_samples: usize,
+    people: Vec<(String, crate::control::BodyRegion)>,
+    links: Vec<String>,
+    open: Vec<Option<HumanContact>>,
 }
 
 impl SummaryBuilder {
@@ -189,6 +224,8 @@ impl SummaryBuilder {
                 max_residual_estimate_window: None,
                 collision_at: None,
                 levels: Vec::new(),
+                human_contacts: Vec::new(),
+                human_contact_count: None,
             },
             empty_level,
             prev_total: None,
@@ -199,6 +236,62 @@ impl SummaryBuilder {
             estimate: MaxRise::default(),
             samples: 0,
             limited_samples: 0,
+            people: Vec::new(),
+            links: Vec::new(),
+            open: Vec::new(),
+        }
+    }
+
+    /// A run with `people` (name and body region, in the world's order) near an arm whose
+    /// bodies are called `links`: its contacts with them are recorded.
+    pub fn with_people(mut self, people: Vec<(String, crate::control::BodyRegion)>, links: Vec<String>) -> Self {
+        if !people.is_empty() {
+            self.s.human_contact_count = Some(0);
+        }
+        self.open = vec![None; people.len()];
+        self.people = people;
+        self.links = links;
+        self
+    }
+
+    /// A person's contact: opened at its first period, followed, closed at the first period
+    /// without contact.
+    fn push_people(&mut self, x: &Sample) {
+        for (i, p) in x.people.iter().enumerate().take(self.open.len()) {
+            match (&mut self.open[i], p.in_contact) {
+                (Some(c), true) => {
+                    c.energy_transferred = c.energy_transferred.max(p.energy_transferred);
+                    c.peak_force = c.peak_force.max(p.contact_force);
+                }
+                (slot @ None, true) => {
+                    let (name, region) = &self.people[i];
+                    *slot = Some(HumanContact {
+                        person: name.clone(),
+                        onset: x.t(),
+                        link: self.links.get(p.control.link).cloned().unwrap_or_default(),
+                        energy_onset: p.control.energy_predicted,
+                        energy_transferred: p.energy_transferred,
+                        peak_force: p.contact_force,
+                        max_energy: region.energy_limit(),
+                        max_force: region.max_force,
+                    });
+                }
+                (slot @ Some(_), false) => {
+                    let c = slot.take();
+                    self.close(c);
+                }
+                (None, false) => {}
+            }
+        }
+    }
+
+    fn close(&mut self, contact: Option<HumanContact>) {
+        let Some(c) = contact else { return };
+        if let Some(n) = self.s.human_contact_count.as_mut() {
+            *n += 1;
+        }
+        if self.s.human_contacts.len() < MAX_CONTACT_RECORDS {
+            self.s.human_contacts.push(c);
         }
     }
 
@@ -268,6 +361,10 @@ impl SummaryBuilder {
             ls.min_valve = ls.min_valve.min(l.valves[0].min(l.valves[1]));
         }
         self.samples += 1;
+        if !x.people.is_empty() {
+            self.push_people(x);
+        }
+        let s = &mut self.s;
         if s.saturation_energy.is_some() {
             s.saturation_energy = Some(d.saturation_energy);
             self.limited_samples += (d.torque != d.law_torque) as usize;
@@ -282,6 +379,10 @@ impl SummaryBuilder {
 
     /// The summary of a run of `steps` periods in `wall_seconds`.
     pub fn finish(mut self, steps: usize, wall_seconds: f64, limited_steps: usize) -> Summary {
+        for i in 0..self.open.len() {
+            let c = self.open[i].take();
+            self.close(c);
+        }
         let s = &mut self.s;
         s.steps = steps;
         s.wall_seconds = wall_seconds;

@@ -159,6 +159,7 @@ impl Engine {
                         (!w.stiffness_commands.is_empty(), "stiffness commands"),
                         // The armature is part of the plant's M, which the reference engine's is not.
                         (w.arm.armature != 0.0, "armature"),
+                        (!w.humans.is_empty(), "humans"),
                     ];
                     if let Some((_, what)) = what.iter().find(|(has, _)| *has) {
                         return Err(format!(
@@ -172,6 +173,9 @@ impl Engine {
                 solver_iterations: four(),
                 ..world.unwrap_or_default()
             })),
+            EngineKind::Mujoco if world.as_ref().is_some_and(|w| !w.humans.is_empty()) => {
+                return Err("MuJoCo cannot hold the scene's humans yet (people are modelled on rapier only)".into());
+            }
             EngineKind::Mujoco => Engine::Mujoco(Box::new(MujocoParams {
                 integrator: crate::engine::mjcf::MujocoIntegrator::default(),
                 world: RapierParams {
@@ -232,6 +236,7 @@ impl From<MujocoFile> for MujocoParams {
                 random_pushes: f.random_pushes,
                 fault_reaction: f.fault_reaction,
                 stiffness_commands: f.stiffness_commands,
+                humans: Vec::new(),
             },
         }
     }
@@ -265,6 +270,7 @@ impl Default for RapierParams {
             random_pushes: None,
             fault_reaction: FaultReaction::default(),
             stiffness_commands: Vec::new(),
+            humans: Vec::new(),
         }
     }
 }
@@ -297,6 +303,9 @@ pub struct RapierParams {
     /// Stiffnesses commanded while the scene runs (online impedance), in time order.
     #[serde(default)]
     pub stiffness_commands: Vec<StiffnessStep>,
+    /// People's body regions in the world (rapier only), each tethered to an anchor on its path.
+    #[serde(default)]
+    pub humans: Vec<crate::engine::scenery::Human>,
 }
 
 /// A stiffness a rapier scene commands at a time (`Controller::set_stiffness`): the new
@@ -384,6 +393,10 @@ pub struct Variant {
     /// Changes to the torque limits.
     #[serde(default)]
     pub limits: LimitsOverride,
+    /// `false` removes the energy budget for people ([`crate::SafetyParams`]); `true` adds the
+    /// default one where the controller has none.
+    #[serde(default)]
+    pub safety: Option<bool>,
 }
 
 /// A scene as written in its RON file.

@@ -81,6 +81,7 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
             moving_targets: scene.variants.iter().any(|v| v.params.has_moving_targets()),
             limits: scene.variants.iter().any(|v| v.params.limits.any()),
             observer: scene.variants.iter().any(|v| v.params.observer_gain.is_some()),
+            humans: scene.scene.engine.world().is_some_and(|w| !w.humans.is_empty()),
             levels: scene
                 .variants
                 .iter()
@@ -111,7 +112,8 @@ pub fn run(scene: &LoadedScene, sink: &mut dyn RunSink) -> Result<Vec<Summary>, 
         sink.begin_variant(&info).map_err(|e| output_error(scene, e))?;
         let tank = &v.params.tank;
         let mut summary = SummaryBuilder::new(&v.name, &v.label, tank.enabled, tank.s_min + tank.band)
-            .with_features(v.params.limits.any(), v.params.observer_gain);
+            .with_features(v.params.limits.any(), v.params.observer_gain)
+            .with_people(people_of(scene), link_names(&scene.model));
         let started = std::time::Instant::now();
         let limited = match scene.scene.engine {
             Engine::Reference => run_reference(scene, v, sink, &mut summary)?,
@@ -123,6 +125,22 @@ pub fn run(scene: &LoadedScene, sink: &mut dyn RunSink) -> Result<Vec<Summary>, 
         summaries.push(s);
     }
     Ok(summaries)
+}
+
+/// Each body's name: its first frame's (the URDF link's).
+fn link_names(model: &crate::model::RobotModel) -> Vec<String> {
+    (0..model.nq())
+        .map(|b| model.frames().iter().find(|f| f.body == Some(b)).map_or_else(|| format!("body {b}"), |f| f.name.clone()))
+        .collect()
+}
+
+/// The scene's people: name and body region.
+fn people_of(scene: &LoadedScene) -> Vec<(String, crate::control::BodyRegion)> {
+    scene
+        .scene
+        .engine
+        .world()
+        .map_or_else(Vec::new, |w| w.humans.iter().map(|h| (h.name.clone(), h.region.clone())).collect())
 }
 
 /// Runs every variant in memory (tests, claims, short runs).
@@ -359,6 +377,9 @@ pub fn rapier_sim(
     let mut sim = RapierSim::new(scene.model.gravity(), timing(scene, settings), settings.solver_iterations)?;
     for o in &settings.obstacles {
         sim.add_obstacle(o.clone())?;
+    }
+    for h in &settings.humans {
+        sim.add_human(h.clone())?;
     }
     sim.add_arm(arm_spec(scene, settings, params))?;
     Ok(sim)

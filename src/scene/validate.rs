@@ -324,6 +324,11 @@ fn apply_override(p: &mut ControllerParams, v: &Variant) {
     if let Some(prof) = &v.null_variable {
         p.null_space.stiffness.variable = prof.clone();
     }
+    match (v.safety, &p.safety) {
+        (Some(false), _) => p.safety = None,
+        (Some(true), None) => p.safety = Some(Default::default()),
+        _ => {}
+    }
 }
 
 /// Where a variant's parameter error is: in the variant if it overrides the field, else in
@@ -351,6 +356,7 @@ fn resolve_variants(loc: &Locator, scene: &Scene, base: &ControllerParams, n: us
             primary_variable: None,
             null_variable: None,
             limits: Default::default(),
+            safety: None,
         }]
     } else {
         scene.variants.clone()
@@ -459,6 +465,15 @@ fn check_rapier(
     for (i, o) in r.obstacles.iter().enumerate() {
         o.validate().map_err(|e| loc.nested(&format!("engine.obstacles[{i}]"), e))?;
     }
+    if r.humans.len() > crate::limits::MAX_PEOPLE {
+        return Err(loc.invalid(
+            "engine.humans",
+            format!("{} people; at most {}", r.humans.len(), crate::limits::MAX_PEOPLE),
+        ));
+    }
+    for (i, h) in r.humans.iter().enumerate() {
+        h.validate().map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
+    }
     let pushes = resolve_pushes(loc, r, model)?;
     check_initial_contact(loc, r, model, q0)?;
     Ok(pushes)
@@ -498,12 +513,31 @@ fn resolve_pushes(
 #[cfg(feature = "rapier")]
 fn check_initial_contact(loc: &Locator, r: &super::RapierParams, model: &RobotModel, q0: &[f64]) -> Result<(), SceneError> {
     let model = Arc::new(model.clone());
-    match crate::engine::rapier::initial_contact(&model, &r.arm, q0, &r.obstacles) {
+    // The people at their initial poses, as obstacles there.
+    let people: Vec<_> = r
+        .humans
+        .iter()
+        .map(|h| {
+            let p = h.anchor(0.0);
+            crate::engine::scenery::Obstacle {
+                rpy: h.path[0].rpy,
+                ..crate::engine::scenery::Obstacle::fixed(h.shape.clone(), [p.x, p.y, p.z])
+            }
+        })
+        .collect();
+    let all: Vec<_> = r.obstacles.iter().chain(&people).cloned().collect();
+    match crate::engine::rapier::initial_contact(&model, &r.arm, q0, &all) {
         Ok(None) => Ok(()),
-        Ok(Some((i, link))) => Err(loc.invalid(
-            &format!("engine.obstacles[{i}]"),
-            format!("intersects the link '{link}' at the initial state (move it, or start the arm elsewhere)"),
-        )),
+        Ok(Some((i, link))) => {
+            let field = match i.checked_sub(r.obstacles.len()) {
+                None => format!("engine.obstacles[{i}]"),
+                Some(k) => format!("engine.humans[{k}]"),
+            };
+            Err(loc.invalid(
+                &field,
+                format!("intersects the link '{link}' at the initial state (move it, or start the arm elsewhere)"),
+            ))
+        }
         Err(e) => Err(loc.invalid("engine.arm", e.to_string())),
     }
 }

@@ -133,16 +133,7 @@ impl RapierArm {
                 .ok_or_else(|| ArmError::Joint { joint: joint.name.clone() })?;
             coord.push(if joint.is_rotational() { 3 } else { 0 });
             // A capsule from this joint to the next one (or to the tip) in the body frame.
-            let end = if i + 1 < n {
-                model.joints()[i + 1].origin.translation.vector
-            } else {
-                model.tip().placement.translation.vector
-            };
-            let shape = if end.norm() > 1e-6 {
-                SharedShape::capsule(Vector::ZERO, to_glam(&end), options.link_radius)
-            } else {
-                SharedShape::ball(options.link_radius)
-            };
+            let shape = crate::model::geometry::link_shape(&model, i, options.link_radius);
             // Arms collide with obstacles, not with each other.
             let c = ColliderBuilder::new(shape)
                 .density(0.0)

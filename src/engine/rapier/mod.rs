@@ -12,12 +12,14 @@
 //! multibody self-contacts are on by default and are switched off.
 
 pub(crate) mod arm;
+pub(crate) mod human;
 pub(crate) mod obstacle;
 pub(crate) mod wrench;
 
 pub use super::push::{HandForce, ResolvedPush};
-pub use super::scenery::{ArmParams, Obstacle};
+pub use super::scenery::{ArmParams, Human, Obstacle};
 pub use arm::{ArmError, ContactSum, RapierArm};
+pub use human::{ContactBooks, HumanRig};
 pub use obstacle::ObstacleHandle;
 pub use wrench::ExternalWrench;
 
@@ -261,6 +263,7 @@ pub struct ArmRig {
     pub(crate) fault: Option<ArmFault>,
     pub(crate) reaction: FaultReaction,
     reaction_data: Data,
+    pub(crate) options: ArmParams,
 }
 
 impl ArmRig {
@@ -340,6 +343,9 @@ pub struct RapierSim {
     ticks: u64,
     arms: Vec<ArmRig>,
     obstacles: Vec<(Obstacle, ObstacleHandle)>,
+    humans: Vec<HumanRig>,
+    /// Every arm's link colliders (what a person's contacts are booked against).
+    arm_colliders: Vec<ColliderHandle>,
 }
 
 impl RapierSim {
@@ -357,6 +363,8 @@ impl RapierSim {
             ticks: 0,
             arms: Vec::new(),
             obstacles: Vec::new(),
+            humans: Vec::new(),
+            arm_colliders: Vec::new(),
         })
     }
 
@@ -383,6 +391,29 @@ impl RapierSim {
     /// The obstacles, in the order they were added.
     pub fn obstacles(&self) -> &[(Obstacle, ObstacleHandle)] {
         &self.obstacles
+    }
+    /// The people, in the order they were added.
+    pub fn humans(&self) -> &[HumanRig] {
+        &self.humans
+    }
+
+    /// Adds a person (validated, at most [`crate::limits::MAX_PEOPLE`]); every arm's controller
+    /// watches it from the next period on. Returns its index; a refused person changes nothing.
+    pub fn add_human(&mut self, human: Human) -> Result<usize, FieldError> {
+        human.validate()?;
+        if self.humans.len() >= crate::limits::MAX_PEOPLE {
+            return Err(FieldError::new("humans", format!("at most {} people", crate::limits::MAX_PEOPLE)));
+        }
+        let mut people: Vec<_> = self.humans.iter().map(|h| (h.human.region.clone(), h.human.shape.clone())).collect();
+        people.push((human.region.clone(), human.shape.clone()));
+        for a in &mut self.arms {
+            a.controller.watch_people(a.options.link_radius, &people)?;
+        }
+        self.humans.push(HumanRig::insert(&mut self.world, human));
+        for a in &mut self.arms {
+            a.sample.people.resize(self.humans.len(), Default::default());
+        }
+        Ok(self.humans.len() - 1)
     }
 
     /// Commands a level's constant stiffness of arm `arm` from the next period on
@@ -437,13 +468,19 @@ impl RapierSim {
     pub fn add_arm(&mut self, spec: ArmSpec) -> Result<usize, SpawnError> {
         check_gravity(&self.world, &spec.model)?;
         spec.validate_inputs()?;
-        let controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
+        let mut controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
+        let people: Vec<_> = self.humans.iter().map(|h| (h.human.region.clone(), h.human.shape.clone())).collect();
+        controller.watch_people(spec.options.link_radius, &people)?;
         let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
+        self.arm_colliders.extend(plant.colliders.iter().map(|(c, _)| *c));
         let n = spec.model.nq();
+        let mut sample = Sample::zeros(n);
+        sample.people.resize(self.humans.len(), Default::default());
         self.arms.push(ArmRig {
+            options: spec.options,
             wrench: ExternalWrench::new(&spec.model, spec.pushes.len()),
             ledger: EnergyLedger::new(n),
-            sample: Sample::zeros(n),
+            sample,
             torque: DVector::zeros(n),
             fault: None,
             reaction: spec.reaction,
@@ -464,6 +501,13 @@ impl RapierSim {
             a.wrench.collect_forces(t, &a.pushes, &a.hands);
             a.plant
                 .read_state_unchecked(&self.world, a.sample.q.as_mut_slice(), a.sample.qd.as_mut_slice());
+            for (i, h) in self.humans.iter().enumerate() {
+                let (p, v) = h.motion(&self.world);
+                let pose = nalgebra::Isometry3::from_parts((p - a.plant.base).into(), h.human.initial_pose().rotation);
+                // A person's motion that is not finite is the engine's divergence: the sample's
+                // check reports it; the controller keeps the last motion.
+                let _ = a.controller.set_person_motion(i, &pose, &v);
+            }
             let mut phase = ControlPhase {
                 controller: &mut a.controller,
                 fault: &mut a.fault,
@@ -488,6 +532,17 @@ impl RapierSim {
                 t,
                 &mut a.sample,
             );
+            let records = a.controller.people();
+            for (i, (p, h)) in a.sample.people.iter_mut().zip(&self.humans).enumerate() {
+                let b = h.books();
+                *p = crate::engine::PersonSample {
+                    control: records.get(i).copied().unwrap_or_default(),
+                    contact_force: b.force,
+                    energy_transferred: b.transferred,
+                    in_contact: b.in_contact,
+                    position: h.motion(&self.world).0,
+                };
+            }
         }
         self.ticks += 1;
         self.t = self.ticks as f64 * dt;
@@ -497,10 +552,18 @@ impl RapierSim {
     /// scripts and each arm's contact torque and port work accumulated.
     fn physics(&mut self, t: f64, dt: f64, subs: usize) {
         let Self {
-            world, obstacles, arms, ..
+            world,
+            obstacles,
+            arms,
+            humans,
+            arm_colliders,
+            ..
         } = self;
         for a in arms.iter_mut() {
             a.wrench.begin_substeps(world, &a.plant);
+        }
+        for p in humans.iter_mut() {
+            p.begin_period();
         }
         substeps(
             world,
@@ -512,6 +575,13 @@ impl RapierSim {
                         handle.set_next_pose(world, &o.pose_at(t + (k + 1) as f64 * h));
                     }
                 }
+                // The people's books of the substep before, then their tethers for this one.
+                for p in humans.iter_mut() {
+                    if k > 0 {
+                        p.after_substep(world, arm_colliders, h);
+                    }
+                    p.pull(world, t + k as f64 * h);
+                }
             },
             |world, h| {
                 for a in arms.iter_mut() {
@@ -519,6 +589,10 @@ impl RapierSim {
                 }
             },
         );
+        for p in humans.iter_mut() {
+            p.after_substep(world, arm_colliders, dt / subs as f64);
+            p.end_period();
+        }
     }
 }
 

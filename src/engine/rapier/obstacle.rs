@@ -3,22 +3,10 @@
 //! ([`Obstacle::validate`]), and an obstacle that intersects the arm at the start is refused.
 
 use super::arm::RapierArm;
-use super::{pose_of, to_glam};
-use crate::engine::scenery::{Obstacle, ObstacleShape};
-use nalgebra::{Isometry3, Vector3};
+use super::pose_of;
+use crate::engine::scenery::Obstacle;
+use nalgebra::Isometry3;
 use rapier3d_f64::prelude::*;
-
-impl ObstacleShape {
-    /// The parry shape.
-    pub(crate) fn shape(&self) -> SharedShape {
-        match self {
-            ObstacleShape::Cuboid { half_extents: h } => SharedShape::cuboid(h[0], h[1], h[2]),
-            ObstacleShape::Ball { radius } => SharedShape::ball(*radius),
-            ObstacleShape::Capsule { half_height, radius } => SharedShape::capsule_z(*half_height, *radius),
-            ObstacleShape::HalfSpace { normal } => SharedShape::halfspace(to_glam(&Vector3::from(*normal).normalize())),
-        }
-    }
-}
 
 impl Obstacle {
     /// Inserts the obstacle into the world at its pose at t = 0: a collider without a body

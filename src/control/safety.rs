@@ -1,0 +1,347 @@
+//! Contact with people (`human_contact.md`): for each person near the arm, the closest point on
+//! the arm and the normal u towards the person (parry's queries on the link capsules), the
+//! robot's effective mass there along u, `m_R = (uᵀ J_p M⁻¹ J_pᵀ u)⁻¹` (Khatib 1995; Haddadin et
+//! al. 2012), the reduced mass with the body region `μ = (1/m_H + 1/m_R)⁻¹`, the approach speed
+//! and the energy a contact would transfer, `E = ½ μ v_rel²` (ISO/TS 15066 Annex A).
+//!
+//! The budget ([`SafetyParams`]) keeps E within the region's limit with two mechanisms, neither
+//! of which can make energy unnoticed:
+//! - **the approach damper** `τ_s = −d J_pᵀ u uᵀ J_p q̇`, on only while the point closes in on the
+//!   person faster than the braking profile allows, `v_allow(δ) = √(v_safe² + 2 a δ)` with
+//!   `v_safe = margin · √(2 E_max / μ)`; `d = (m_R/h)(1 − v_allow/v_R)` brings the closing speed
+//!   to v_allow in one period and stays below the held damper's stability bound `2 m_R / h`.
+//!   It only dissipates, and its dissipation is not returned to the tank (that energy could be
+//!   released towards the person again);
+//! - **the yield in contact**: within `contact_distance` the controller's force into the person
+//!   at the contact point, `F_u = m_R uᵀ J_p M⁻¹ (τ − g)`, is removed, `τ ← τ − F_u J_pᵀ u`, so the
+//!   arm does not press on a person with its springs. This changes the torque the law's
+//!   storage would have delivered; whatever it makes is the sampled controller's
+//!   `δ = ΔS_c + τ_cᵀΔq` and is debited from the tank like any other period's.
+
+use super::params::ControllerParams;
+use crate::error::{FieldError, check_range};
+use crate::model::geometry::{link_shape, na, parry_pose};
+use crate::model::linalg::cholesky_solve_slice;
+use crate::model::{Data, ObstacleShape, RobotModel};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Vector3};
+use parry3d_f64::shape::SharedShape;
+use serde::{Deserialize, Serialize};
+
+/// A body region of a person in ISO/TS 15066 Annex A's transient-contact model. The numbers are
+/// the user's (the standard's tables or a risk assessment): give their source in the scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyRegion {
+    /// The region's effective mass m_H \[kg\].
+    pub mass: f64,
+    /// Its effective spring constant k \[N/m\].
+    pub stiffness: f64,
+    /// Its transient contact force limit F_max \[N\].
+    pub max_force: f64,
+    /// The energy it tolerates \[J\] (default `F_max² / (2 k)`).
+    #[serde(default)]
+    pub max_energy: Option<f64>,
+}
+
+impl BodyRegion {
+    /// The energy limit: `max_energy`, or `F_max² / (2 k)`.
+    pub fn energy_limit(&self) -> f64 {
+        self.max_energy
+            .unwrap_or(self.max_force * self.max_force / (2.0 * self.stiffness))
+    }
+
+    /// Checks every number: mass in \[1e-3, 1e3\] kg, stiffness in \[1, 1e9\] N/m, the force and
+    /// the energy positive and finite.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check_range("mass", self.mass, 1e-3, 1e3, " kg")?;
+        check_range("stiffness", self.stiffness, 1.0, crate::limits::MAX_GAIN, " N/m")?;
+        check_range("max_force", self.max_force, 1e-3, crate::limits::MAX_FORCE, " N")?;
+        if let Some(e) = self.max_energy {
+            check_range("max_energy", e, 1e-9, crate::limits::MAX_ENERGY, " J")?;
+        }
+        Ok(())
+    }
+}
+
+/// The energy budget for contacts with people: the approach damper's band and braking profile,
+/// and where the yield starts (see the module's documentation).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyParams {
+    /// Distance from a person within which the approach damper acts \[m\] (default 0.3).
+    #[serde(default = "default_band")]
+    pub band: f64,
+    /// The braking profile's deceleration a \[m/s²\] (default 2).
+    #[serde(default = "default_braking")]
+    pub braking: f64,
+    /// The fraction of the region's limit speed allowed at contact (default 0.8: 64 % of the
+    /// energy limit).
+    #[serde(default = "default_margin")]
+    pub margin: f64,
+    /// Distance below which the arm yields (stops pressing on the person) \[m\] (default 0.005).
+    #[serde(default = "default_contact_distance")]
+    pub contact_distance: f64,
+}
+
+fn default_band() -> f64 {
+    0.3
+}
+fn default_braking() -> f64 {
+    2.0
+}
+fn default_margin() -> f64 {
+    0.8
+}
+fn default_contact_distance() -> f64 {
+    0.005
+}
+
+impl Default for SafetyParams {
+    fn default() -> Self {
+        Self {
+            band: default_band(),
+            braking: default_braking(),
+            margin: default_margin(),
+            contact_distance: default_contact_distance(),
+        }
+    }
+}
+
+impl SafetyParams {
+    /// Checks every number: band and contact distance in \[0, 10\] m (the contact distance within
+    /// the band), braking in \[0, 1e3\] m/s², margin in (0, 1].
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check_range("band", self.band, 0.0, 10.0, " m")?;
+        check_range("braking", self.braking, 0.0, 1e3, " m/s²")?;
+        check_range("margin", self.margin, 1e-6, 1.0, "")?;
+        check_range("contact_distance", self.contact_distance, 0.0, self.band, " m")
+    }
+}
+
+/// A person near the arm, as the controller sees it at a period's start: the body region, its
+/// shape, its pose and velocity in the arm's base frame.
+#[derive(Clone, Debug)]
+pub(crate) struct PersonSlot {
+    region: BodyRegion,
+    shape: SharedShape,
+    pose: Isometry3<f64>,
+    velocity: Vector3<f64>,
+}
+
+/// What the controller computed for one person at a period's start.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PersonRecord {
+    /// Distance between the arm and the person \[m\] (negative: penetration).
+    pub distance: f64,
+    /// The link (body index) with the closest point.
+    pub link: usize,
+    /// The closest point on the arm, base frame \[m\].
+    pub point: Vector3<f64>,
+    /// u: the unit normal from the arm towards the person, base frame.
+    pub normal: Vector3<f64>,
+    /// `uᵀ J_p q̇`: how fast the arm's point closes in \[m/s\].
+    pub robot_speed: f64,
+    /// `v_rel = uᵀ (J_p q̇ − v_H)`: how fast the two close in \[m/s\].
+    pub approach_speed: f64,
+    /// `m_R = (uᵀ J_p M⁻¹ J_pᵀ u)⁻¹` \[kg\] (infinite where the point cannot move along u).
+    pub effective_mass: f64,
+    /// `μ = (1/m_H + 1/m_R)⁻¹` \[kg\].
+    pub reduced_mass: f64,
+    /// `½ μ max(v_rel, 0)²`: the energy a contact now would transfer \[J\].
+    pub energy_predicted: f64,
+    /// The region's energy limit \[J\].
+    pub energy_limit: f64,
+    /// The arm's allowed closing speed `max(v_allow(δ) − max(−uᵀv_H, 0), 0)` \[m/s\].
+    pub allowed_speed: f64,
+    /// The approach damper's gain d \[N s/m\] (0: off).
+    pub damping: f64,
+    /// The controller force into the person removed by the yield \[N\] (0: none).
+    pub yield_force: f64,
+}
+
+/// The people the controller watches, their last records and the scratch of the queries.
+#[derive(Clone, Debug)]
+pub(crate) struct SafetyLayer {
+    links: Vec<SharedShape>,
+    people: Vec<PersonSlot>,
+    records: Vec<PersonRecord>,
+    scratch: Vec<PersonRecord>,
+    w: DVector<f64>,
+    y: DVector<f64>,
+    jp: Matrix3xX<f64>,
+}
+
+/// How far the queries look \[m\]: a person farther away is logged at this distance.
+const HORIZON: f64 = 1e4;
+
+impl SafetyLayer {
+    /// For an arm of `model` with link capsules of `radius`, watching `people` (each at rest at
+    /// the base until its first motion).
+    pub fn new(model: &RobotModel, radius: f64, people: &[(BodyRegion, ObstacleShape)]) -> Result<Self, FieldError> {
+        check_range("link_radius", radius, crate::limits::LINK_RADIUS_RANGE.0, crate::limits::LINK_RADIUS_RANGE.1, " m")?;
+        if people.len() > crate::limits::MAX_PEOPLE {
+            return Err(FieldError::new(
+                "people",
+                format!("{} people; at most {}", people.len(), crate::limits::MAX_PEOPLE),
+            ));
+        }
+        let mut slots = Vec::with_capacity(people.len());
+        for (i, (region, shape)) in people.iter().enumerate() {
+            region.validate().map_err(|e| e.within(&format!("people[{i}].region")))?;
+            shape.validate().map_err(|e| e.within(&format!("people[{i}].shape")))?;
+            if matches!(shape, ObstacleShape::HalfSpace { .. }) {
+                return Err(FieldError::new(format!("people[{i}].shape"), "a person is a ball, a capsule or a box, not a half-space"));
+            }
+            slots.push(PersonSlot {
+                region: region.clone(),
+                shape: shape.shape(),
+                pose: Isometry3::identity(),
+                velocity: Vector3::zeros(),
+            });
+        }
+        let n = model.nq();
+        Ok(Self {
+            links: (0..n).map(|i| link_shape(model, i, radius)).collect(),
+            records: vec![PersonRecord::default(); slots.len()],
+            scratch: vec![PersonRecord::default(); slots.len()],
+            people: slots,
+            w: DVector::zeros(n),
+            y: DVector::zeros(n),
+            jp: Matrix3xX::zeros(n),
+        })
+    }
+
+    /// Sets person `i`'s pose and velocity (base frame), checked: finite, within the position
+    /// bound, a unit rotation, a speed below 1e3 m/s.
+    pub fn set_motion(&mut self, i: usize, pose: &Isometry3<f64>, velocity: &Vector3<f64>) -> Result<(), FieldError> {
+        let count = self.people.len();
+        let slot = self
+            .people
+            .get_mut(i)
+            .ok_or_else(|| FieldError::new("person", format!("{i}: the controller watches {count} people")))?;
+        for &x in pose.translation.vector.iter() {
+            check_range("pose", x, -crate::limits::MAX_POSITION, crate::limits::MAX_POSITION, " m")?;
+        }
+        super::check_unit_quaternion("pose", pose.rotation.quaternion())?;
+        for &v in velocity.iter() {
+            check_range("velocity", v, -crate::limits::MAX_TARGET_SPEED, crate::limits::MAX_TARGET_SPEED, " m/s")?;
+        }
+        slot.pose = *pose;
+        slot.velocity = *velocity;
+        Ok(())
+    }
+
+    /// The records of the last successful step, one per person.
+    pub fn records(&self) -> &[PersonRecord] {
+        &self.records
+    }
+
+    /// The records as the step being evaluated writes them (committed by [`Self::commit`]).
+    pub fn commit(&mut self) {
+        std::mem::swap(&mut self.records, &mut self.scratch);
+    }
+
+    /// Every person's record at the evaluated dynamics `data` (kinematics, M's Cholesky factor
+    /// `chol_m`, g) and q̇; with a budget, the damper and the yield added into `torque`, held
+    /// over the period `h`. Allocates nothing.
+    pub fn evaluate(
+        &mut self,
+        data: &Data,
+        chol_m: &DMatrix<f64>,
+        qd: &[f64],
+        h: f64,
+        params: &ControllerParams,
+        torque: &mut DVector<f64>,
+    ) {
+        for i in 0..self.people.len() {
+            let mut r = self.closest(data, i);
+            self.effective_mass(data, chol_m, qd, &mut r);
+            self.predict(i, &mut r);
+            if let Some(budget) = &params.safety {
+                self.keep_budget(budget, data, h, &mut r, torque);
+            }
+            self.scratch[i] = r;
+        }
+    }
+
+    /// The closest point between the link capsules and person `i`, and the normal u from the
+    /// arm towards the person (parry's `contact` query, which also gives penetrations).
+    fn closest(&self, data: &Data, i: usize) -> PersonRecord {
+        let p = &self.people[i];
+        let person = parry_pose(&p.pose);
+        let mut best = PersonRecord {
+            distance: HORIZON,
+            normal: Vector3::x(),
+            ..PersonRecord::default()
+        };
+        for (b, link) in self.links.iter().enumerate() {
+            let pose = parry_pose(&data.body_placement_at(b));
+            let Ok(Some(c)) = parry3d_f64::query::contact(&pose, link.as_ref(), &person, p.shape.as_ref(), HORIZON) else {
+                continue;
+            };
+            if c.dist < best.distance {
+                best.distance = c.dist;
+                best.link = b;
+                best.point = na(c.point1);
+                best.normal = na(c.normal1);
+            }
+        }
+        best
+    }
+
+    /// `w = J_pᵀ u`, `y = M⁻¹ w`, `m_R = 1 / (wᵀ y)` and the arm's closing speed `wᵀ q̇`.
+    fn effective_mass(&mut self, data: &Data, chol_m: &DMatrix<f64>, qd: &[f64], r: &mut PersonRecord) {
+        let n = self.w.len();
+        data.point_jacobian_at(r.link, &r.point, &mut self.jp);
+        self.w.gemv_tr(1.0, &self.jp, &r.normal, 0.0);
+        self.y.copy_from(&self.w);
+        cholesky_solve_slice(chol_m, n, self.y.as_mut_slice());
+        let inverse = self.w.dot(&self.y);
+        r.effective_mass = if inverse > 0.0 { 1.0 / inverse } else { f64::INFINITY };
+        r.robot_speed = self.w.iter().zip(qd).map(|(w, v)| w * v).sum();
+    }
+
+    /// μ, the approach speed and `E = ½ μ max(v_rel, 0)²` of person `i`.
+    fn predict(&self, i: usize, r: &mut PersonRecord) {
+        let p = &self.people[i];
+        let m_h = p.region.mass;
+        r.reduced_mass = if r.effective_mass.is_finite() {
+            m_h * r.effective_mass / (m_h + r.effective_mass)
+        } else {
+            m_h
+        };
+        r.approach_speed = r.robot_speed - r.normal.dot(&p.velocity);
+        let v = r.approach_speed.max(0.0);
+        r.energy_predicted = 0.5 * r.reduced_mass * v * v;
+        r.energy_limit = p.region.energy_limit();
+    }
+
+    /// The approach damper and the yield (module documentation) into `torque`.
+    fn keep_budget(&self, budget: &SafetyParams, data: &Data, h: f64, r: &mut PersonRecord, torque: &mut DVector<f64>) {
+        let v_safe = budget.margin * (2.0 * r.energy_limit / r.reduced_mass).sqrt();
+        let v_allow = (v_safe * v_safe + 2.0 * budget.braking * r.distance.max(0.0)).sqrt();
+        let person_closing = (r.approach_speed - r.robot_speed).max(0.0);
+        r.allowed_speed = (v_allow - person_closing).max(0.0);
+        if !r.effective_mass.is_finite() {
+            return;
+        }
+        if r.distance <= budget.band && r.robot_speed > r.allowed_speed {
+            r.damping = (r.effective_mass / h) * (1.0 - r.allowed_speed / r.robot_speed);
+            torque.axpy(-r.damping * r.robot_speed, &self.w, 1.0);
+        }
+        if r.distance <= budget.contact_distance {
+            // F_u = m_R yᵀ(τ − g): the controller's force into the person at the point.
+            let push: f64 = self
+                .y
+                .iter()
+                .zip(torque.iter().zip(data.gravity_torque.iter()))
+                .map(|(y, (t, g))| y * (t - g))
+                .sum::<f64>()
+                * r.effective_mass;
+            if push > 0.0 {
+                r.yield_force = push;
+                torque.axpy(-push, &self.w, 1.0);
+            }
+        }
+    }
+}
