@@ -12,11 +12,13 @@
 //!   to v_allow in one period and stays below the held damper's stability bound `2 m_R / h`.
 //!   It only dissipates, and its dissipation is not returned to the tank (that energy could be
 //!   released towards the person again);
-//! - **the yield in contact**: within `contact_distance` the controller's force into the person
-//!   at the contact point, `F_u = m_R uᵀ J_p M⁻¹ (τ − g)`, is removed, `τ ← τ − F_u J_pᵀ u`, so the
-//!   arm does not press on a person with its springs. This changes the torque the law's
-//!   storage would have delivered; whatever it makes is the sampled controller's
-//!   `δ = ΔS_c + τ_cᵀΔq` and is debited from the tank like any other period's.
+//! - **the hold in contact**: within `contact_distance` the allowed closing speed is zero, so
+//!   the same damper holds the point against pressing on: what remains is the creep
+//!   `h F_u / m_R` that a period's push `F_u` builds before the next sample brakes it.
+//!
+//! A yield that removes the controller's push into the person (`τ ← τ − F_u J_pᵀ u`) was tried
+//! first: it is not dissipative, and on the hand scene it made 0.78 J that an emptied tank could
+//! not pay (1.4 J unpaid), so the budget uses the damper alone.
 
 use super::params::ControllerParams;
 use crate::error::{FieldError, check_range};
@@ -64,7 +66,7 @@ impl BodyRegion {
 }
 
 /// The energy budget for contacts with people: the approach damper's band and braking profile,
-/// and where the yield starts (see the module's documentation).
+/// and where the hold in contact starts (see the module's documentation).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyParams {
@@ -78,7 +80,7 @@ pub struct SafetyParams {
     /// energy limit).
     #[serde(default = "default_margin")]
     pub margin: f64,
-    /// Distance below which the arm yields (stops pressing on the person) \[m\] (default 0.005).
+    /// Distance below which the arm may not close in at all (the hold in contact) \[m\] (default 0.005).
     #[serde(default = "default_contact_distance")]
     pub contact_distance: f64,
 }
@@ -155,8 +157,6 @@ pub struct PersonRecord {
     pub allowed_speed: f64,
     /// The approach damper's gain d \[N s/m\] (0: off).
     pub damping: f64,
-    /// The controller force into the person removed by the yield \[N\] (0: none).
-    pub yield_force: f64,
 }
 
 /// The people the controller watches, their last records and the scratch of the queries.
@@ -242,7 +242,7 @@ impl SafetyLayer {
     }
 
     /// Every person's record at the evaluated dynamics `data` (kinematics, M's Cholesky factor
-    /// `chol_m`, g) and q̇; with a budget, the damper and the yield added into `torque`, held
+    /// `chol_m`, g) and q̇; with a budget, the approach damper added into `torque`, held
     /// over the period `h`. Allocates nothing.
     pub fn evaluate(
         &mut self,
@@ -258,7 +258,7 @@ impl SafetyLayer {
             self.effective_mass(data, chol_m, qd, &mut r);
             self.predict(i, &mut r);
             if let Some(budget) = &params.safety {
-                self.keep_budget(budget, data, h, &mut r, torque);
+                self.keep_budget(budget, h, &mut r, torque);
             }
             self.scratch[i] = r;
         }
@@ -316,10 +316,15 @@ impl SafetyLayer {
         r.energy_limit = p.region.energy_limit();
     }
 
-    /// The approach damper and the yield (module documentation) into `torque`.
-    fn keep_budget(&self, budget: &SafetyParams, data: &Data, h: f64, r: &mut PersonRecord, torque: &mut DVector<f64>) {
+    /// The approach damper (module documentation) into `torque`.
+    fn keep_budget(&self, budget: &SafetyParams, h: f64, r: &mut PersonRecord, torque: &mut DVector<f64>) {
         let v_safe = budget.margin * (2.0 * r.energy_limit / r.reduced_mass).sqrt();
-        let v_allow = (v_safe * v_safe + 2.0 * budget.braking * r.distance.max(0.0)).sqrt();
+        // In contact the arm may not close in at all: the damper holds it (it cannot press on).
+        let v_allow = if r.distance <= budget.contact_distance {
+            0.0
+        } else {
+            (v_safe * v_safe + 2.0 * budget.braking * r.distance.max(0.0)).sqrt()
+        };
         let person_closing = (r.approach_speed - r.robot_speed).max(0.0);
         r.allowed_speed = (v_allow - person_closing).max(0.0);
         if !r.effective_mass.is_finite() {
@@ -328,20 +333,6 @@ impl SafetyLayer {
         if r.distance <= budget.band && r.robot_speed > r.allowed_speed {
             r.damping = (r.effective_mass / h) * (1.0 - r.allowed_speed / r.robot_speed);
             torque.axpy(-r.damping * r.robot_speed, &self.w, 1.0);
-        }
-        if r.distance <= budget.contact_distance {
-            // F_u = m_R yᵀ(τ − g): the controller's force into the person at the point.
-            let push: f64 = self
-                .y
-                .iter()
-                .zip(torque.iter().zip(data.gravity_torque.iter()))
-                .map(|(y, (t, g))| y * (t - g))
-                .sum::<f64>()
-                * r.effective_mass;
-            if push > 0.0 {
-                r.yield_force = push;
-                torque.axpy(-push, &self.w, 1.0);
-            }
         }
     }
 }
