@@ -9,7 +9,8 @@
 //! - **the approach damper** `τ_s = −d J_pᵀ u uᵀ J_p q̇`, on only while the point closes in on the
 //!   person faster than the braking profile allows, `v_allow(δ) = √(v_safe² + 2 a δ)` with
 //!   `v_safe = margin · √(2 E_max / μ)`; `d = (m_R/h)(1 − v_allow/v_R)` brings the closing speed
-//!   to v_allow in one period and stays below the held damper's stability bound `2 m_R / h`.
+//!   to v_allow in one period and stays below the held damper's stability bound `2 m_R / h`
+//!   (δ is the distance beyond `contact_distance`).
 //!   It only dissipates, and its dissipation is not returned to the tank (that energy could be
 //!   released towards the person again);
 //! - **the hold in contact**: within `contact_distance` the allowed closing speed is zero, so
@@ -80,7 +81,9 @@ pub struct SafetyParams {
     /// energy limit).
     #[serde(default = "default_margin")]
     pub margin: f64,
-    /// Distance below which the arm may not close in at all (the hold in contact) \[m\] (default 0.005).
+    /// Distance below which the arm may not close in at all (the hold in contact) \[m\] (default
+    /// 0.015: rapier's contact manifolds were seen pushing across gaps of up to 1.1 cm, so a
+    /// contact can act before the shapes touch).
     #[serde(default = "default_contact_distance")]
     pub contact_distance: f64,
 }
@@ -95,7 +98,7 @@ fn default_margin() -> f64 {
     0.8
 }
 fn default_contact_distance() -> f64 {
-    0.005
+    0.015
 }
 
 impl Default for SafetyParams {
@@ -323,7 +326,7 @@ impl SafetyLayer {
         let v_allow = if r.distance <= budget.contact_distance {
             0.0
         } else {
-            (v_safe * v_safe + 2.0 * budget.braking * r.distance.max(0.0)).sqrt()
+            (v_safe * v_safe + 2.0 * budget.braking * (r.distance - budget.contact_distance)).sqrt()
         };
         let person_closing = (r.approach_speed - r.robot_speed).max(0.0);
         r.allowed_speed = (v_allow - person_closing).max(0.0);

@@ -125,6 +125,12 @@ pub struct Summary {
     /// With people in the world: how many contacts there were.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub human_contact_count: Option<usize>,
+    /// With people in the world: the smallest of their energy limits \[J\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub human_energy_limit: Option<f64>,
+    /// With people in the world: the smallest of their force limits \[N\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub human_force_limit: Option<f64>,
 }
 
 /// Most contact records a summary keeps.
@@ -226,6 +232,8 @@ impl SummaryBuilder {
                 levels: Vec::new(),
                 human_contacts: Vec::new(),
                 human_contact_count: None,
+                human_energy_limit: None,
+                human_force_limit: None,
             },
             empty_level,
             prev_total: None,
@@ -247,6 +255,8 @@ impl SummaryBuilder {
     pub fn with_people(mut self, people: Vec<(String, crate::control::BodyRegion)>, links: Vec<String>) -> Self {
         if !people.is_empty() {
             self.s.human_contact_count = Some(0);
+            self.s.human_energy_limit = people.iter().map(|(_, r)| r.energy_limit()).reduce(f64::min);
+            self.s.human_force_limit = people.iter().map(|(_, r)| r.max_force).reduce(f64::min);
         }
         self.open = vec![None; people.len()];
         self.people = people;

@@ -48,6 +48,26 @@ pub struct CaseRow {
     pub fault: String,
     /// Wall-clock time of the run \[s\].
     pub wall_seconds: f64,
+    /// With people in the world: their contacts' figures.
+    #[serde(default)]
+    pub human: Option<HumanFigures>,
+}
+
+/// A run's contacts with people, for `cases.csv`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HumanFigures {
+    /// The largest `½ μ v_rel²` at a contact's onset \[J\] (0 without contacts).
+    pub energy_onset_max: f64,
+    /// The largest energy a contact transferred \[J\] (0 without contacts).
+    pub energy_transferred_max: f64,
+    /// The smallest energy limit of the people \[J\].
+    pub energy_limit: f64,
+    /// The largest contact force on a person \[N\] (0 without contacts).
+    pub force_max: f64,
+    /// The smallest force limit of the people \[N\].
+    pub force_limit: f64,
+    /// How many contacts there were.
+    pub contacts: usize,
 }
 
 /// What a case's file holds.
@@ -117,6 +137,14 @@ pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
                 count *= values.len() as f64;
                 grids.push((*param, values.clone()));
             }
+            Vary::HumanWaypoint { t, position, .. } => {
+                crate::error::check_range(&f(".t"), t.0, -crate::limits::MAX_TIME, crate::limits::MAX_TIME, "")?;
+                crate::error::check_range(&f(".t"), t.1, t.0, crate::limits::MAX_TIME, "")?;
+                for (lo, hi) in position {
+                    crate::error::check_range(&f(".position"), *lo, -crate::limits::MAX_POSITION, crate::limits::MAX_POSITION, "")?;
+                    crate::error::check_range(&f(".position"), *hi, *lo, crate::limits::MAX_POSITION, "")?;
+                }
+            }
             Vary::ObstaclePose { position, rpy, .. } => {
                 for (name, ranges, bound) in [
                     ("position", position, crate::limits::MAX_POSITION),
@@ -163,6 +191,24 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
                     format!("obstacle {obstacle} of the base scene moves by its script; only a fixed obstacle's pose can be varied"),
                 ));
             }
+            Vary::HumanWaypoint { human, waypoint, .. } => {
+                let path = rapier.and_then(|r| r.humans.get(*human)).map(|h| h.path.len());
+                match path {
+                    None => return Err(FieldError::new(format!("vary[{i}].human"), format!("the base scene has no person {human}"))),
+                    Some(len) if *waypoint >= len => {
+                        return Err(FieldError::new(
+                            format!("vary[{i}].waypoint"),
+                            format!("person {human}'s path has {len} waypoints"),
+                        ));
+                    }
+                    _ => {}
+                }
+            }
+            Vary::Uniform { param: Param::TargetSpeed, .. } | Vary::Grid { param: Param::TargetSpeed, .. }
+                if !matches!(scene.scene.controller.primary.trajectory, Some(crate::control::Trajectory::Waypoints { .. })) =>
+            {
+                return Err(FieldError::new(format!("vary[{i}]"), "target_speed needs a primary waypoint trajectory in the base scene"));
+            }
             _ => {}
         }
     }
@@ -192,6 +238,11 @@ impl Campaign {
                 Vary::ObstaclePose { obstacle, .. } => {
                     for axis in ["x", "y", "z", "roll", "pitch", "yaw"] {
                         names.push(format!("obstacle{obstacle}_{axis}"));
+                    }
+                }
+                Vary::HumanWaypoint { human, waypoint, .. } => {
+                    for axis in ["t", "x", "y", "z"] {
+                        names.push(format!("human{human}_waypoint{waypoint}_{axis}"));
                     }
                 }
             }
@@ -249,6 +300,15 @@ impl Campaign {
                         r.obstacles[*obstacle].rpy = a;
                     }
                     values.extend(p.iter().chain(&a).map(|x| x.to_string()));
+                }
+                Vary::HumanWaypoint { human, waypoint, t, position } => {
+                    let at = rng.range(*t);
+                    let p = position.map(|r| rng.range(r));
+                    if let Some(w) = scene.engine.world_mut().and_then(|r| r.humans[*human].path.get_mut(*waypoint)) {
+                        w.t = at;
+                        w.position = p;
+                    }
+                    values.extend(std::iter::once(&at).chain(&p).map(|x| x.to_string()));
                 }
             }
         }
@@ -310,6 +370,15 @@ fn apply(scene: &mut Scene, param: Param, x: f64) {
         Param::SMax => c.tank.s_max = x,
         Param::TankInitial => c.tank.initial = x,
         Param::Dt => scene.dt = x,
+        Param::TargetSpeed => {
+            if let Some(crate::control::Trajectory::Waypoints { points, .. }) = &mut c.primary.trajectory
+                && let Some(t0) = points.first().map(|w| w.t)
+            {
+                for w in points.iter_mut() {
+                    w.t = t0 + (w.t - t0) / x;
+                }
+            }
+        }
     }
 }
 
@@ -325,6 +394,7 @@ fn refused_row(variant: &str, reason: &str) -> CaseRow {
         final_null_error: None,
         fault: reason.to_string(),
         wall_seconds: 0.0,
+        human: None,
     }
 }
 
@@ -374,6 +444,17 @@ fn row_of(s: &Summary) -> CaseRow {
         final_null_error: Some(s.final_null_error),
         fault: String::new(),
         wall_seconds: s.wall_seconds,
+        human: s.human_contact_count.map(|contacts| {
+            let max = |f: fn(&crate::report::summary::HumanContact) -> f64| s.human_contacts.iter().map(f).fold(0.0, f64::max);
+            HumanFigures {
+                energy_onset_max: max(|c| c.energy_onset),
+                energy_transferred_max: max(|c| c.energy_transferred),
+                energy_limit: s.human_energy_limit.unwrap_or(0.0),
+                force_max: max(|c| c.peak_force),
+                force_limit: s.human_force_limit.unwrap_or(0.0),
+                contacts,
+            }
+        }),
     }
 }
 

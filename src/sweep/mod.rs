@@ -46,6 +46,9 @@ pub enum Param {
     TankInitial,
     /// The control period \[s\] (the duration is kept).
     Dt,
+    /// The speed of the primary task's waypoint trajectory, as a factor on its time axis: the
+    /// waypoints after the first come at `t₀ + (t − t₀) / x` (x > 0).
+    TargetSpeed,
 }
 
 impl Param {
@@ -62,6 +65,7 @@ impl Param {
             Param::SMax => "s_max",
             Param::TankInitial => "tank_initial",
             Param::Dt => "dt",
+            Param::TargetSpeed => "target_speed",
         }
     }
 }
@@ -98,6 +102,18 @@ pub enum Vary {
         /// `(low, high)` of roll, pitch and yaw \[rad\] (default: all zero).
         #[serde(default)]
         rpy: [(f64, f64); 3],
+    },
+    /// Waypoint `waypoint` of person `human`'s path: its time uniform in `t` and each coordinate
+    /// of its position uniform in its `(low, high)` range \[s, m\].
+    HumanWaypoint {
+        /// Index of the person in the base scene's `humans`.
+        human: usize,
+        /// Index of the waypoint in its path.
+        waypoint: usize,
+        /// `(low, high)` of its time \[s\].
+        t: (f64, f64),
+        /// `(low, high)` of each coordinate of its position \[m\].
+        position: [(f64, f64); 3],
     },
 }
 

@@ -387,8 +387,13 @@ pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
     for n in columns {
         out += &format!(",{}", value_cell(n));
     }
-    out +=
-        ",variant,made_total,made_engine,made_controller,tank_min,unpaid_energy,final_primary_error,final_null_error,fault,wall_seconds\n";
+    out += ",variant,made_total,made_engine,made_controller,tank_min,unpaid_energy,final_primary_error,final_null_error,fault,wall_seconds";
+    // Campaigns with people: their contacts' figures (`HumanFigures`).
+    let humans = all.iter().flat_map(|c| &c.rows).any(|r| r.human.is_some());
+    if humans {
+        out += ",human_energy_onset_max,human_energy_transferred_max,human_energy_limit,human_force_max,human_force_limit,human_contacts";
+    }
+    out += "\n";
     for c in all {
         for r in &c.rows {
             out += &format!("{},{}", c.index, c.seed);
@@ -396,7 +401,7 @@ pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
                 out += &format!(",{}", value_cell(v));
             }
             out += &format!(
-                ",{},{},{},{},{},{},{},{},{},{}\n",
+                ",{},{},{},{},{},{},{},{},{},{}",
                 value_cell(&r.variant),
                 cell(r.made),
                 cell(r.made_engine),
@@ -408,6 +413,18 @@ pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
                 text_cell(&r.fault),
                 r.wall_seconds
             );
+            if humans {
+                match &r.human {
+                    Some(h) => {
+                        out += &format!(
+                            ",{},{},{},{},{},{}",
+                            h.energy_onset_max, h.energy_transferred_max, h.energy_limit, h.force_max, h.force_limit, h.contacts
+                        )
+                    }
+                    None => out += ",,,,,,",
+                }
+            }
+            out += "\n";
         }
     }
     out
@@ -470,7 +487,19 @@ pub(super) fn summary_json(all: &[CaseResult], cases: usize, id: &str, sweep: &P
         .map(|v| {
             let rows: Vec<&CaseRow> = all.iter().flat_map(|c| &c.rows).filter(|r| &r.variant == v).collect();
             let of = |f: fn(&CaseRow) -> Option<f64>| rows.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
+            let people: Vec<&super::cases::HumanFigures> = rows.iter().filter_map(|r| r.human.as_ref()).collect();
+            let humans = (!people.is_empty()).then(|| {
+                serde_json::json!({
+                    "cases_over_energy_limit": people.iter().filter(|h| h.energy_onset_max.max(h.energy_transferred_max) > h.energy_limit).count(),
+                    "cases_over_force_limit": people.iter().filter(|h| h.force_max > h.force_limit).count(),
+                    "cases_with_contact": people.iter().filter(|h| h.contacts > 0).count(),
+                    "energy_onset_max": stats(people.iter().map(|h| h.energy_onset_max).collect()),
+                    "energy_transferred_max": stats(people.iter().map(|h| h.energy_transferred_max).collect()),
+                    "force_max": stats(people.iter().map(|h| h.force_max).collect()),
+                })
+            });
             serde_json::json!({
+                "humans": humans,
                 "variant": v,
                 "cases": rows.len(),
                 "faults": rows.iter().filter(|r| !r.fault.is_empty()).count(),
