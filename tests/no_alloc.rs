@@ -368,3 +368,25 @@ fn mujoco_period_allocates_nothing() {
         assert_eq!(n, 0, "{scene}");
     }
 }
+
+/// The rapier period with a person in the world (the tether, the contact books, the safety
+/// layer's distance queries, effective mass and approach damper) allocates nothing: the hand
+/// scene through its first contacts.
+#[cfg(feature = "rapier")]
+#[test]
+fn rapier_period_with_a_person_allocates_nothing() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let loaded = passive_impedance::Scene::load(dir.join("panda_human_hand.ron")).unwrap();
+    let mut sim = passive_impedance::rapier_sim(&loaded, &loaded.variants[0].params).unwrap();
+    for _ in 0..900 {
+        sim.step();
+    }
+    let n = allocations(|| {
+        for _ in 0..600 {
+            sim.step();
+        }
+    });
+    let people = &sim.arms()[0].sample().people;
+    assert!(sim.humans()[0].books().in_contact || people[0].control.damping > 0.0 || people[0].control.distance < 0.3);
+    assert_eq!(n, 0, "{n} allocations in 600 periods with a person");
+}
