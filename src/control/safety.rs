@@ -14,12 +14,15 @@
 //!   It only dissipates, and its dissipation is not returned to the tank (that energy could be
 //!   released towards the person again);
 //! - **the hold in contact**: within `contact_distance` the allowed closing speed is zero, so
-//!   the same damper holds the point against pressing on: what remains is the creep
-//!   `h F_u / m_R` that a period's push `F_u` builds before the next sample brakes it.
-//!
-//! A yield that removes the controller's push into the person (`τ ← τ − F_u J_pᵀ u`) was tried
-//! first: it is not dissipative, and on the hand scene it made 0.78 J that an emptied tank could
-//! not pay (1.4 J unpaid), so the budget uses the damper alone.
+//!   the same damper brakes the point's closing motion; and while the point is not moving away
+//!   from the person (`uᵀJ_p q̇ ≥ 0`), the one-sided yield removes what the controller still
+//!   pushes into the person, `F_u = m_R uᵀ J_p M⁻¹ (τ − g)`: `τ ← τ − F_u J_pᵀ u`. Without it the
+//!   held damper leaves a creep `h F_u / m_R` per period, and a resting hand pressed with 38 N
+//!   took 1.6 J in half a second. The yield is removed force, not a damper: it can only hold
+//!   back work the springs would have done on a point that closes in, and whatever a period
+//!   still makes is the sampled controller's `δ = ΔS_c + τ_cᵀΔq`, debited from the tank. (A
+//!   two-sided yield, also while the person pushes the arm away, made 0.78 J on the hand scene
+//!   that an emptied tank could not pay.)
 
 use super::params::ControllerParams;
 use crate::error::{FieldError, check_range};
@@ -160,6 +163,8 @@ pub struct PersonRecord {
     pub allowed_speed: f64,
     /// The approach damper's gain d \[N s/m\] (0: off).
     pub damping: f64,
+    /// The push into the person removed by the one-sided yield \[N\] (0: none).
+    pub yield_force: f64,
 }
 
 /// The people the controller watches, their last records and the scratch of the queries.
@@ -257,19 +262,55 @@ impl SafetyLayer {
         torque: &mut DVector<f64>,
     ) {
         for i in 0..self.people.len() {
-            let mut r = self.closest(data, i);
+            let mut r = self.closest(data, i, None);
             self.effective_mass(data, chol_m, qd, &mut r);
             self.predict(i, &mut r);
             if let Some(budget) = &params.safety {
-                self.keep_budget(budget, h, &mut r, torque);
+                self.keep_budget_on_every_link(budget, data, chol_m, qd, h, i, &mut r, torque);
             }
             self.scratch[i] = r;
         }
     }
 
-    /// The closest point between the link capsules and person `i`, and the normal u from the
-    /// arm towards the person (parry's `contact` query, which also gives penetrations).
-    fn closest(&self, data: &Data, i: usize) -> PersonRecord {
+    /// The budget at every link within the band of person `i` (a hand can touch two links at
+    /// once): each link's closest point gets its damper and yield, each damper at `1/k` of its
+    /// one-period gain when `k` links are near (so that together they stay below the held
+    /// dampers' stability bound). Their gains and yields add up in `logged`.
+    #[allow(clippy::too_many_arguments)]
+    fn keep_budget_on_every_link(
+        &mut self,
+        budget: &SafetyParams,
+        data: &Data,
+        chol_m: &DMatrix<f64>,
+        qd: &[f64],
+        h: f64,
+        i: usize,
+        logged: &mut PersonRecord,
+        torque: &mut DVector<f64>,
+    ) {
+        let near = (0..self.links.len())
+            .filter(|&b| self.closest(data, i, Some(b)).distance <= budget.band)
+            .count();
+        for b in 0..self.links.len() {
+            let mut r = self.closest(data, i, Some(b));
+            if r.distance > budget.band {
+                continue;
+            }
+            self.effective_mass(data, chol_m, qd, &mut r);
+            self.predict(i, &mut r);
+            self.keep_budget(budget, &data.gravity_torque, h * near as f64, &mut r, torque);
+            logged.damping += r.damping;
+            logged.yield_force += r.yield_force;
+            if b == logged.link {
+                logged.allowed_speed = r.allowed_speed;
+            }
+        }
+    }
+
+    /// The closest point between the link capsules (or link `only`'s) and person `i`, and the
+    /// normal u from the arm towards the person (parry's `contact` query, which also gives
+    /// penetrations).
+    fn closest(&self, data: &Data, i: usize, only: Option<usize>) -> PersonRecord {
         let p = &self.people[i];
         let person = parry_pose(&p.pose);
         let mut best = PersonRecord {
@@ -278,6 +319,9 @@ impl SafetyLayer {
             ..PersonRecord::default()
         };
         for (b, link) in self.links.iter().enumerate() {
+            if only.is_some_and(|o| o != b) {
+                continue;
+            }
             let pose = parry_pose(&data.body_placement_at(b));
             let Ok(Some(c)) = parry3d_f64::query::contact(&pose, link.as_ref(), &person, p.shape.as_ref(), HORIZON) else {
                 continue;
@@ -320,7 +364,7 @@ impl SafetyLayer {
     }
 
     /// The approach damper (module documentation) into `torque`.
-    fn keep_budget(&self, budget: &SafetyParams, h: f64, r: &mut PersonRecord, torque: &mut DVector<f64>) {
+    fn keep_budget(&self, budget: &SafetyParams, gravity: &DVector<f64>, h: f64, r: &mut PersonRecord, torque: &mut DVector<f64>) {
         let v_safe = budget.margin * (2.0 * r.energy_limit / r.reduced_mass).sqrt();
         // In contact the arm may not close in at all: the damper holds it (it cannot press on).
         let v_allow = if r.distance <= budget.contact_distance {
@@ -336,6 +380,15 @@ impl SafetyLayer {
         if r.distance <= budget.band && r.robot_speed > r.allowed_speed {
             r.damping = (r.effective_mass / h) * (1.0 - r.allowed_speed / r.robot_speed);
             torque.axpy(-r.damping * r.robot_speed, &self.w, 1.0);
+        }
+        if r.distance <= budget.contact_distance && r.robot_speed >= 0.0 {
+            // F_u = m_R yᵀ(τ − g): what the controller (with the damper) still pushes into the
+            // person at the point; removed while the point is not moving away.
+            let push = r.effective_mass * self.y.iter().zip(torque.iter().zip(gravity.iter())).map(|(y, (t, g))| y * (t - g)).sum::<f64>();
+            if push > 0.0 {
+                r.yield_force = push;
+                torque.axpy(-push, &self.w, 1.0);
+            }
         }
     }
 }
