@@ -38,10 +38,10 @@ pub use model::{
 // The controller.
 pub use control::orientation::{error_quaternion, spring as orientation_spring};
 pub use control::{
-    BodyRegion, CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits, EmptyTank,
-    EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, LevelRecord, NullSpaceTask,
-    PersonRecord, PoseCommand, PrimaryTask, Profile, SafetyParams, ScheduledStiffness, SingularityParams, Stiffness, StiffnessCommand, TankLayout, TankParams,
-    TaskFrame, TaskLevel, TorqueLimits, Trajectory, Waypoint,
+    BodyRegion, CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Diagnostics, EffortLimits,
+    EmptyTank, EnergyTank, FaultReaction, FlowScales, Gain, Interpolation, JointTrajectory, JointValues, JointWaypoint, LevelRecord,
+    NullSpaceTask, PersonRecord, PoseCommand, PrimaryTask, Profile, SafetyParams, ScheduledStiffness, SingularityParams, Stiffness,
+    StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel, TorqueLimits, Trajectory, Waypoint,
 };
 
 // The engines: the record of a period, the reference engine, the scenery and the rapier plant.
@@ -131,7 +131,6 @@ pub mod prelude {
     };
     #[cfg(feature = "rapier")]
     pub use crate::{ArmError, ArmSpec, RapierSim, SpawnError, Timing};
-    pub use crate::{BodyRegion, Human, PersonRecord, PersonSample, SafetyParams, Tether};
     pub use crate::{
         ArmParams, CollisionDetection, ControlError, Controller, ControllerParams, ControllerState, Coordinate, Data, Diagnostics,
         EffortLimits, EmptyTank, FaultReaction, FieldError, FlowScales, Gain, HandForce, Interpolation, Joint, JointKind, JointLimits,
@@ -140,6 +139,7 @@ pub mod prelude {
         ScheduledStiffness, SingularityParams, StateError, Stiffness, StiffnessCommand, TankLayout, TankParams, TaskFrame, TaskLevel,
         TorqueLimits, Trajectory, Waypoint, dynamics, max_rise, run_scene_to_folder, simulate,
     };
+    pub use crate::{BodyRegion, Human, PersonRecord, PersonSample, SafetyParams, Tether};
     pub use crate::{Engine, EngineKind, MujocoIntegrator};
     #[cfg(feature = "mujoco")]
     pub use crate::{MujocoSim, MujocoSpec};

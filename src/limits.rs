@@ -42,6 +42,8 @@ pub const MAX_PUSHES: usize = 10_000;
 pub const MAX_OBSTACLES: usize = 256;
 /// People (body regions) in a world.
 pub const MAX_PEOPLE: usize = 16;
+/// A body region's effective mass \[kg\].
+pub const BODY_MASS_RANGE: (f64, f64) = (1e-3, 1e3);
 /// Most samples of a piecewise-linear profile, waypoints of a trajectory, or entries of a
 /// gain vector.
 pub const MAX_SAMPLES: usize = 10_000;
@@ -139,6 +141,8 @@ pub fn table() -> Vec<Bound> {
         b("variants of a scene", format!("1 to {MAX_VARIANTS}")),
         b("pushes of a scene (listed plus random)", MAX_PUSHES.to_string()),
         b("obstacles of a scene", MAX_OBSTACLES.to_string()),
+        b("people (body regions) of a scene", MAX_PEOPLE.to_string()),
+        b("a body region's effective mass", range(BODY_MASS_RANGE, "kg")),
         b("profile samples, waypoints, gain entries", MAX_SAMPLES.to_string()),
         b("obstacle half extents, radii, half heights", range(OBSTACLE_SIZE_RANGE, "m")),
         b(

@@ -101,16 +101,31 @@ fn the_budget_keeps_the_hand_within_its_limits_and_its_absence_does_not() {
     let limit = 280.0f64.powi(2) / (2.0 * 75_000.0);
     let budget = &run.variant("budget").unwrap().summary;
     let none = &run.variant("no_budget").unwrap().summary;
-    assert!(!budget.human_contacts.is_empty(), "the hand is never touched: the scene shows nothing");
+    assert!(
+        !budget.human_contacts.is_empty(),
+        "the hand is never touched: the scene shows nothing"
+    );
     for c in &budget.human_contacts {
         assert!((c.max_energy - limit).abs() < 1e-12);
         assert!(c.energy_onset <= limit && c.energy_transferred <= limit, "budget: {c:?}");
     }
-    let worst = none.human_contacts.iter().map(|c| c.energy_transferred.max(c.energy_onset)).fold(0.0, f64::max);
-    assert!(worst > limit, "without the budget the hand gets at most {worst} J: the scene is too gentle");
+    let worst = none
+        .human_contacts
+        .iter()
+        .map(|c| c.energy_transferred.max(c.energy_onset))
+        .fold(0.0, f64::max);
+    assert!(
+        worst > limit,
+        "without the budget the hand gets at most {worst} J: the scene is too gentle"
+    );
     // Passivity is not weakened: the controller's part stays round-off in the tank-on variants.
     for s in [budget, none] {
-        assert!(s.max_controller_residual_window <= 1e-9, "{}: {}", s.variant, s.max_controller_residual_window);
+        assert!(
+            s.max_controller_residual_window <= 1e-9,
+            "{}: {}",
+            s.variant,
+            s.max_controller_residual_window
+        );
         assert_eq!(s.unpaid_energy, 0.0, "{}", s.variant);
     }
     // The damper acted, and only where it may: within the band, while closing in.
@@ -120,7 +135,10 @@ fn the_budget_keeps_the_hand_within_its_limits_and_its_absence_does_not() {
     for s in damped {
         let p = &s.people[0].control;
         assert!(p.distance <= 0.3 && p.robot_speed > p.allowed_speed, "{p:?}");
-        assert!(p.damping <= p.effective_mass / 1e-3 * (1.0 + 1e-12), "above the deadbeat gain: {p:?}");
+        assert!(
+            p.damping <= p.effective_mass / 1e-3 * (1.0 + 1e-12),
+            "above the deadbeat gain: {p:?}"
+        );
     }
 }
 
@@ -143,17 +161,30 @@ fn the_log_away_from_people_is_the_log_without_them() {
     let runs = [loaded.clone(), without.check(&path).unwrap(), far.check(&path).unwrap()].map(|s| simulate(&s).unwrap());
     let [with, without, far] = &runs;
     let same = |a: &Sample, b: &Sample| {
-        let d = (&a.q - &b.q).amax().max((&a.qd - &b.qd).amax()).max((&a.control.torque - &b.control.torque).amax());
+        let d = (&a.q - &b.q)
+            .amax()
+            .max((&a.qd - &b.qd).amax())
+            .max((&a.control.torque - &b.control.torque).amax());
         d.max((a.control.total_energy - b.control.total_energy).abs())
     };
     for v in ["budget", "no_budget", "tank_off"] {
-        let (a, b, c) = (&with.variant(v).unwrap().samples, &without.variant(v).unwrap().samples, &far.variant(v).unwrap().samples);
+        let (a, b, c) = (
+            &with.variant(v).unwrap().samples,
+            &without.variant(v).unwrap().samples,
+            &far.variant(v).unwrap().samples,
+        );
         let far_worst = b.iter().zip(c).map(|(x, y)| same(x, y)).fold(0.0, f64::max);
         assert!(far_worst <= 1e-12, "{v}: a person 3 m away changes the log by {far_worst:e}");
-        assert!(c.iter().all(|s| s.people[0].control.distance > 0.3 && s.people[0].control.damping == 0.0));
+        assert!(
+            c.iter()
+                .all(|s| s.people[0].control.distance > 0.3 && s.people[0].control.damping == 0.0)
+        );
         let until = a.iter().position(|s| s.people[0].control.distance <= 0.3).unwrap();
         let near_worst = a[..until].iter().zip(b).map(|(x, y)| same(x, y)).fold(0.0, f64::max);
-        assert!(until > 100 && near_worst <= 1e-12, "{v}: before the band ({until} periods) the log differs by {near_worst:e}");
+        assert!(
+            until > 100 && near_worst <= 1e-12,
+            "{v}: before the band ({until} periods) the log differs by {near_worst:e}"
+        );
     }
 }
 
@@ -165,16 +196,34 @@ fn hostile_people_are_refused() {
     let mut c = Controller::new(model.clone(), params.clone(), &loaded.q0).unwrap();
     let (region, ball) = hand();
     let bad_regions = [
-        BodyRegion { mass: f64::NAN, ..region.clone() },
-        BodyRegion { mass: 0.0, ..region.clone() },
-        BodyRegion { stiffness: -1.0, ..region.clone() },
-        BodyRegion { max_force: f64::INFINITY, ..region.clone() },
-        BodyRegion { max_energy: Some(-1.0), ..region.clone() },
+        BodyRegion {
+            mass: f64::NAN,
+            ..region.clone()
+        },
+        BodyRegion {
+            mass: 0.0,
+            ..region.clone()
+        },
+        BodyRegion {
+            stiffness: -1.0,
+            ..region.clone()
+        },
+        BodyRegion {
+            max_force: f64::INFINITY,
+            ..region.clone()
+        },
+        BodyRegion {
+            max_energy: Some(-1.0),
+            ..region.clone()
+        },
     ];
     for r in bad_regions {
         assert!(c.watch_people(0.03, &[(r.clone(), ball.clone())]).is_err(), "{r:?}");
     }
-    assert!(c.watch_people(0.03, &[(region.clone(), ObstacleShape::HalfSpace { normal: [0.0, 0.0, 1.0] })]).is_err());
+    assert!(
+        c.watch_people(0.03, &[(region.clone(), ObstacleShape::HalfSpace { normal: [0.0, 0.0, 1.0] })])
+            .is_err()
+    );
     assert!(c.watch_people(f64::NAN, &[hand()]).is_err());
     assert!(c.watch_people(0.03, &vec![hand(); 17]).is_err());
     assert!(c.people().is_empty(), "a refused list changed the people watched");
@@ -189,23 +238,53 @@ fn hostile_people_are_refused() {
     }
     assert!(c.set_person_motion(1, &Isometry3::identity(), &Vector3::zeros()).is_err());
     let mut bad = params.clone();
-    bad.safety = Some(SafetyParams { margin: 2.0, ..Default::default() });
+    bad.safety = Some(SafetyParams {
+        margin: 2.0,
+        ..Default::default()
+    });
     assert!(Controller::new(model.clone(), bad.clone(), &loaded.q0).is_err());
-    bad.safety = Some(SafetyParams { band: 0.01, contact_distance: 0.02, ..Default::default() });
+    bad.safety = Some(SafetyParams {
+        band: 0.01,
+        contact_distance: 0.02,
+        ..Default::default()
+    });
     assert!(Controller::new(model.clone(), bad, &loaded.q0).is_err());
     // The world refuses them too, and a refused person changes nothing.
     let mut sim = passive_impedance::rapier_sim(&loaded, &params).unwrap();
     let Engine::Rapier(world) = &loaded.scene.engine else { panic!() };
     let good = world.humans[0].clone();
     for h in [
-        Human { path: vec![], ..good.clone() },
-        Human { name: "a b".into(), ..good.clone() },
-        Human { shape: ObstacleShape::Ball { radius: -1.0 }, ..good.clone() },
-        Human { tether: Tether { stiffness: f64::NAN, damping: None }, ..good.clone() },
+        Human {
+            path: vec![],
+            ..good.clone()
+        },
+        Human {
+            name: "a b".into(),
+            ..good.clone()
+        },
+        Human {
+            shape: ObstacleShape::Ball { radius: -1.0 },
+            ..good.clone()
+        },
+        Human {
+            tether: Tether {
+                stiffness: f64::NAN,
+                damping: None,
+            },
+            ..good.clone()
+        },
         Human {
             path: vec![
-                PoseWaypoint { t: 1.0, position: [0.8, 0.0, 0.5], rpy: [0.0; 3] },
-                PoseWaypoint { t: 0.5, position: [0.8, 0.0, 0.5], rpy: [0.0; 3] },
+                PoseWaypoint {
+                    t: 1.0,
+                    position: [0.8, 0.0, 0.5],
+                    rpy: [0.0; 3],
+                },
+                PoseWaypoint {
+                    t: 0.5,
+                    position: [0.8, 0.0, 0.5],
+                    rpy: [0.0; 3],
+                },
             ],
             ..good.clone()
         },
@@ -218,8 +297,16 @@ fn hostile_people_are_refused() {
     for (from, to, field) in [
         ("mass: 0.6", "mass: -0.6", "engine.humans[0].region.mass"),
         ("Ball(radius: 0.04)", "HalfSpace(normal: (0.0, 0.0, 1.0))", "engine.humans[0].shape"),
-        ("(t: 1.0, position: (0.45", "(t: -1.0, position: (0.45", "engine.humans[0].path[1].t"),
-        ("(t: 1.0, position: (0.45, 0.0, 0.48))", "(t: 1.0, position: (0.45, 0.0, 0.48)), (t: 1.0, position: (0.0, 0.0, 0.3))", "engine.humans[0].path[2].t"),
+        (
+            "(t: 1.0, position: (0.45",
+            "(t: -1.0, position: (0.45",
+            "engine.humans[0].path[1].t",
+        ),
+        (
+            "(t: 1.0, position: (0.45, 0.0, 0.48))",
+            "(t: 1.0, position: (0.45, 0.0, 0.48)), (t: 1.0, position: (0.0, 0.0, 0.3))",
+            "engine.humans[0].path[2].t",
+        ),
         ("margin: 0.8", "margin: 1.5", "controller.safety.margin"),
     ] {
         assert!(src.contains(from), "{from}");

@@ -780,7 +780,11 @@ impl Controller {
     /// each one's distance, effective mass and predicted contact energy are recorded
     /// ([`Controller::people`]) and, with [`ControllerParams::safety`], kept within its budget.
     /// Replaces the people watched before; a refused list changes nothing.
-    pub fn watch_people(&mut self, link_radius: f64, people: &[(super::BodyRegion, crate::model::ObstacleShape)]) -> Result<(), FieldError> {
+    pub fn watch_people(
+        &mut self,
+        link_radius: f64,
+        people: &[(super::BodyRegion, crate::model::ObstacleShape)],
+    ) -> Result<(), FieldError> {
         let layer = super::safety::SafetyLayer::new(&self.model, link_radius, people)?;
         self.safety = (!people.is_empty()).then(|| Box::new(layer));
         Ok(())
@@ -788,7 +792,12 @@ impl Controller {
 
     /// Sets where person `i` (of [`Controller::watch_people`]) is at the next step: its pose
     /// and velocity in the arm's base frame. A refused motion changes nothing.
-    pub fn set_person_motion(&mut self, i: usize, pose: &nalgebra::Isometry3<f64>, velocity: &nalgebra::Vector3<f64>) -> Result<(), FieldError> {
+    pub fn set_person_motion(
+        &mut self,
+        i: usize,
+        pose: &nalgebra::Isometry3<f64>,
+        velocity: &nalgebra::Vector3<f64>,
+    ) -> Result<(), FieldError> {
         match self.safety.as_deref_mut() {
             Some(layer) => layer.set_motion(i, pose, velocity),
             None => Err(FieldError::new("person", format!("{i}: the controller watches no people"))),

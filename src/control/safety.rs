@@ -52,14 +52,14 @@ pub struct BodyRegion {
 impl BodyRegion {
     /// The energy limit: `max_energy`, or `F_max² / (2 k)`.
     pub fn energy_limit(&self) -> f64 {
-        self.max_energy
-            .unwrap_or(self.max_force * self.max_force / (2.0 * self.stiffness))
+        self.max_energy.unwrap_or(self.max_force * self.max_force / (2.0 * self.stiffness))
     }
 
-    /// Checks every number: mass in \[1e-3, 1e3\] kg, stiffness in \[1, 1e9\] N/m, the force and
-    /// the energy positive and finite.
+    /// Checks every number: the mass in [`crate::limits::BODY_MASS_RANGE`], the stiffness in
+    /// \[1, [`crate::limits::MAX_GAIN`]\] N/m, the force and the energy positive and finite.
     pub fn validate(&self) -> Result<(), FieldError> {
-        check_range("mass", self.mass, 1e-3, 1e3, " kg")?;
+        let (lo, hi) = crate::limits::BODY_MASS_RANGE;
+        check_range("mass", self.mass, lo, hi, " kg")?;
         check_range("stiffness", self.stiffness, 1.0, crate::limits::MAX_GAIN, " N/m")?;
         check_range("max_force", self.max_force, 1e-3, crate::limits::MAX_FORCE, " N")?;
         if let Some(e) = self.max_energy {
@@ -186,7 +186,13 @@ impl SafetyLayer {
     /// For an arm of `model` with link capsules of `radius`, watching `people` (each at rest at
     /// the base until its first motion).
     pub fn new(model: &RobotModel, radius: f64, people: &[(BodyRegion, ObstacleShape)]) -> Result<Self, FieldError> {
-        check_range("link_radius", radius, crate::limits::LINK_RADIUS_RANGE.0, crate::limits::LINK_RADIUS_RANGE.1, " m")?;
+        check_range(
+            "link_radius",
+            radius,
+            crate::limits::LINK_RADIUS_RANGE.0,
+            crate::limits::LINK_RADIUS_RANGE.1,
+            " m",
+        )?;
         if people.len() > crate::limits::MAX_PEOPLE {
             return Err(FieldError::new(
                 "people",
@@ -198,7 +204,10 @@ impl SafetyLayer {
             region.validate().map_err(|e| e.within(&format!("people[{i}].region")))?;
             shape.validate().map_err(|e| e.within(&format!("people[{i}].shape")))?;
             if matches!(shape, ObstacleShape::HalfSpace { .. }) {
-                return Err(FieldError::new(format!("people[{i}].shape"), "a person is a ball, a capsule or a box, not a half-space"));
+                return Err(FieldError::new(
+                    format!("people[{i}].shape"),
+                    "a person is a ball, a capsule or a box, not a half-space",
+                ));
             }
             slots.push(PersonSlot {
                 region: region.clone(),
@@ -232,7 +241,13 @@ impl SafetyLayer {
         }
         super::check_unit_quaternion("pose", pose.rotation.quaternion())?;
         for &v in velocity.iter() {
-            check_range("velocity", v, -crate::limits::MAX_TARGET_SPEED, crate::limits::MAX_TARGET_SPEED, " m/s")?;
+            check_range(
+                "velocity",
+                v,
+                -crate::limits::MAX_TARGET_SPEED,
+                crate::limits::MAX_TARGET_SPEED,
+                " m/s",
+            )?;
         }
         slot.pose = *pose;
         slot.velocity = *velocity;
@@ -384,7 +399,13 @@ impl SafetyLayer {
         if r.distance <= budget.contact_distance && r.robot_speed >= 0.0 {
             // F_u = m_R yᵀ(τ − g): what the controller (with the damper) still pushes into the
             // person at the point; removed while the point is not moving away.
-            let push = r.effective_mass * self.y.iter().zip(torque.iter().zip(gravity.iter())).map(|(y, (t, g))| y * (t - g)).sum::<f64>();
+            let push = r.effective_mass
+                * self
+                    .y
+                    .iter()
+                    .zip(torque.iter().zip(gravity.iter()))
+                    .map(|(y, (t, g))| y * (t - g))
+                    .sum::<f64>();
             if push > 0.0 {
                 r.yield_force = push;
                 torque.axpy(-push, &self.w, 1.0);

@@ -157,7 +157,16 @@ impl Sample {
         }
         for (i, p) in self.people.iter().enumerate() {
             let c = &p.control;
-            let numbers = [c.distance, c.approach_speed, c.reduced_mass, c.energy_predicted, c.damping, c.yield_force, p.contact_force, p.energy_transferred];
+            let numbers = [
+                c.distance,
+                c.approach_speed,
+                c.reduced_mass,
+                c.energy_predicted,
+                c.damping,
+                c.yield_force,
+                p.contact_force,
+                p.energy_transferred,
+            ];
             if !numbers.iter().chain(p.position.iter()).all(|x| x.is_finite()) {
                 return Some(format!("person {i}'s motion or contact diverged"));
             }

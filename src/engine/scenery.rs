@@ -3,8 +3,8 @@
 //! (`crate::engine::rapier`); without it they can still be read and checked.
 
 use crate::error::{FieldError, check_range};
-pub use crate::model::geometry::ObstacleShape;
 use crate::limits::{MAX_ANGLE, MAX_POSITION};
+pub use crate::model::geometry::ObstacleShape;
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 

@@ -54,6 +54,17 @@ impl ObstacleShape {
         }
     }
 
+    /// The radius of the smallest sphere about the shape's centre that holds it \[m\] (infinite
+    /// for a half-space).
+    pub fn bounding_radius(&self) -> f64 {
+        match self {
+            ObstacleShape::Cuboid { half_extents: h } => (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt(),
+            ObstacleShape::Ball { radius } => *radius,
+            ObstacleShape::Capsule { half_height, radius } => half_height + radius,
+            ObstacleShape::HalfSpace { .. } => f64::INFINITY,
+        }
+    }
+
     /// The parry shape.
     pub(crate) fn shape(&self) -> SharedShape {
         match self {

@@ -30,11 +30,17 @@ pub struct ReplayScene {
     pub base: [f64; 3],
     pub obstacles: Vec<Obstacle>,
     pub duration: f64,
+    /// Each person's drawn radius (its shape's bounding sphere) \[m\].
+    pub people: Vec<f64>,
 }
 
 impl PartialEq for ReplayScene {
     fn eq(&self, o: &Self) -> bool {
-        Arc::ptr_eq(&self.model, &o.model) && self.base == o.base && self.obstacles == o.obstacles && self.duration == o.duration
+        Arc::ptr_eq(&self.model, &o.model)
+            && self.base == o.base
+            && self.obstacles == o.obstacles
+            && self.duration == o.duration
+            && self.people == o.people
     }
 }
 
@@ -69,6 +75,10 @@ struct Track {
     /// flat vector, written as one array of 2r numbers per frame; empty otherwise).
     #[serde(serialize_with = "frames_of")]
     levels: Frames,
+    /// With people: x, y, z, drawn radius and the share of the energy limit used (the larger of
+    /// the predicted and the transferred energy over the limit) of each person, per frame.
+    #[serde(serialize_with = "frames_of")]
+    people: Frames,
 }
 
 /// Equal-length frames kept in one vector.
@@ -181,6 +191,10 @@ impl ReplayData {
                 values: Vec::new(),
                 width: 0,
             },
+            people: Frames {
+                values: Vec::with_capacity(MAX_FRAMES * 5 * self.scene.people.len()),
+                width: 5 * self.scene.people.len(),
+            },
         });
     }
 
@@ -211,6 +225,15 @@ impl ReplayData {
         track.contact.push(arrow(&l.contact_force, &l.contact_point));
         track.tank.push(r4(s.control.tank_energy));
         track.residual.push(r4(l.energy_residual));
+        if s.people.len() == self.scene.people.len() {
+            for (p, r) in s.people.iter().zip(&self.scene.people) {
+                let used = p.energy_transferred.max(p.control.energy_predicted) / p.control.energy_limit.max(1e-300);
+                track
+                    .people
+                    .values
+                    .extend([p.position.x, p.position.y, p.position.z, *r, used].map(r4));
+            }
+        }
         let levels = &s.control.levels;
         if track.levels.width == 0 && !levels.is_empty() && track.t.len() == 1 {
             track.levels.width = 2 * levels.len();

@@ -22,6 +22,12 @@ pub fn scene_world(
     let Engine::Rapier(settings) = &scene.scene.engine else {
         return Err(SpawnError::Params(FieldError::new("engine", "not a rapier scene")));
     };
+    if !settings.humans.is_empty() {
+        return Err(SpawnError::Params(FieldError::new(
+            "engine.humans",
+            "the bevy plugin does not model people yet: run the scene with `run` or `RapierSim`",
+        )));
+    }
     let mut world = World::new();
     PassiveImpedancePlugin::init_world(
         &mut world,

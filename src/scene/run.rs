@@ -96,6 +96,11 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
             base: scene.scene.engine.world().map_or([0.0; 3], |r| r.arm.base),
             obstacles: scene.scene.engine.world().map_or_else(Vec::new, |r| r.obstacles.clone()),
             duration: scene.steps as f64 * scene.scene.dt,
+            people: scene
+                .scene
+                .engine
+                .world()
+                .map_or_else(Vec::new, |w| w.humans.iter().map(|h| h.shape.bounding_radius()).collect()),
         }),
     }
 }
@@ -130,7 +135,13 @@ pub fn run(scene: &LoadedScene, sink: &mut dyn RunSink) -> Result<Vec<Summary>, 
 /// Each body's name: its first frame's (the URDF link's).
 fn link_names(model: &crate::model::RobotModel) -> Vec<String> {
     (0..model.nq())
-        .map(|b| model.frames().iter().find(|f| f.body == Some(b)).map_or_else(|| format!("body {b}"), |f| f.name.clone()))
+        .map(|b| {
+            model
+                .frames()
+                .iter()
+                .find(|f| f.body == Some(b))
+                .map_or_else(|| format!("body {b}"), |f| f.name.clone())
+        })
         .collect()
 }
 

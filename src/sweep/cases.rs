@@ -194,7 +194,12 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
             Vary::HumanWaypoint { human, waypoint, .. } => {
                 let path = rapier.and_then(|r| r.humans.get(*human)).map(|h| h.path.len());
                 match path {
-                    None => return Err(FieldError::new(format!("vary[{i}].human"), format!("the base scene has no person {human}"))),
+                    None => {
+                        return Err(FieldError::new(
+                            format!("vary[{i}].human"),
+                            format!("the base scene has no person {human}"),
+                        ));
+                    }
                     Some(len) if *waypoint >= len => {
                         return Err(FieldError::new(
                             format!("vary[{i}].waypoint"),
@@ -204,10 +209,20 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
                     _ => {}
                 }
             }
-            Vary::Uniform { param: Param::TargetSpeed, .. } | Vary::Grid { param: Param::TargetSpeed, .. }
-                if !matches!(scene.scene.controller.primary.trajectory, Some(crate::control::Trajectory::Waypoints { .. })) =>
+            Vary::Uniform {
+                param: Param::TargetSpeed, ..
+            }
+            | Vary::Grid {
+                param: Param::TargetSpeed, ..
+            } if !matches!(
+                scene.scene.controller.primary.trajectory,
+                Some(crate::control::Trajectory::Waypoints { .. })
+            ) =>
             {
-                return Err(FieldError::new(format!("vary[{i}]"), "target_speed needs a primary waypoint trajectory in the base scene"));
+                return Err(FieldError::new(
+                    format!("vary[{i}]"),
+                    "target_speed needs a primary waypoint trajectory in the base scene",
+                ));
             }
             _ => {}
         }
@@ -301,7 +316,12 @@ impl Campaign {
                     }
                     values.extend(p.iter().chain(&a).map(|x| x.to_string()));
                 }
-                Vary::HumanWaypoint { human, waypoint, t, position } => {
+                Vary::HumanWaypoint {
+                    human,
+                    waypoint,
+                    t,
+                    position,
+                } => {
                     let at = rng.range(*t);
                     let p = position.map(|r| rng.range(r));
                     if let Some(w) = scene.engine.world_mut().and_then(|r| r.humans[*human].path.get_mut(*waypoint)) {

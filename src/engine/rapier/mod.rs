@@ -404,7 +404,11 @@ impl RapierSim {
         if self.humans.len() >= crate::limits::MAX_PEOPLE {
             return Err(FieldError::new("humans", format!("at most {} people", crate::limits::MAX_PEOPLE)));
         }
-        let mut people: Vec<_> = self.humans.iter().map(|h| (h.human.region.clone(), h.human.shape.clone())).collect();
+        let mut people: Vec<_> = self
+            .humans
+            .iter()
+            .map(|h| (h.human.region.clone(), h.human.shape.clone()))
+            .collect();
         people.push((human.region.clone(), human.shape.clone()));
         for a in &mut self.arms {
             a.controller.watch_people(a.options.link_radius, &people)?;
@@ -469,7 +473,11 @@ impl RapierSim {
         check_gravity(&self.world, &spec.model)?;
         spec.validate_inputs()?;
         let mut controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
-        let people: Vec<_> = self.humans.iter().map(|h| (h.human.region.clone(), h.human.shape.clone())).collect();
+        let people: Vec<_> = self
+            .humans
+            .iter()
+            .map(|h| (h.human.region.clone(), h.human.shape.clone()))
+            .collect();
         controller.watch_people(spec.options.link_radius, &people)?;
         let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
         self.arm_colliders.extend(plant.colliders.iter().map(|(c, _)| *c));
