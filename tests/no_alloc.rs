@@ -369,24 +369,36 @@ fn mujoco_period_allocates_nothing() {
     }
 }
 
-/// The rapier period with a person in the world (the tether, the contact books, the safety
-/// layer's distance queries, effective mass and approach damper) allocates nothing: the hand
-/// scene through its first contacts.
+/// The controller step with a person near the arm (the safety layer's distance queries, the
+/// effective mass, the approach dampers and the yield at every near link) allocates nothing
+/// (rapier's own step allocates, so the controller is stepped alone at the hand scene's states).
 #[cfg(feature = "rapier")]
 #[test]
-fn rapier_period_with_a_person_allocates_nothing() {
+fn controller_step_with_a_person_allocates_nothing() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
     let loaded = passive_impedance::Scene::load(dir.join("panda_human_hand.ron")).unwrap();
     let mut sim = passive_impedance::rapier_sim(&loaded, &loaded.variants[0].params).unwrap();
-    for _ in 0..900 {
+    let mut near = 0;
+    let mut count = 0;
+    for _ in 0..3000 {
         sim.step();
-    }
-    let n = allocations(|| {
-        for _ in 0..600 {
-            sim.step();
+        let s = sim.arms()[0].sample().clone();
+        if s.people[0].control.distance > 0.3 {
+            continue;
         }
-    });
-    let people = &sim.arms()[0].sample().people;
-    assert!(sim.humans()[0].books().in_contact || people[0].control.damping > 0.0 || people[0].control.distance < 0.3);
-    assert_eq!(n, 0, "{n} allocations in 600 periods with a person");
+        near += 1;
+        let mut ctrl = sim.arms()[0].controller().clone();
+        let (p, v) = sim.humans()[0].motion(sim.world());
+        let pose = passive_impedance::nalgebra::Isometry3::translation(p.x, p.y, p.z);
+        ctrl.set_person_motion(0, &pose, &v).unwrap();
+        let state = ctrl.state().clone();
+        ctrl.step(s.t(), s.q.as_slice(), s.qd.as_slice(), 1e-3).unwrap();
+        count += allocations(|| {
+            ctrl.set_person_motion(0, &pose, &v).unwrap();
+            std::hint::black_box(ctrl.step(s.t() + 1e-3, s.q.as_slice(), s.qd.as_slice(), 1e-3).unwrap());
+        });
+        ctrl.set_state(&state).unwrap();
+    }
+    assert!(near > 100, "the hand came within the band in {near} periods only");
+    assert_eq!(count, 0, "{count} allocations in {near} controller steps near a person");
 }
