@@ -904,7 +904,7 @@ impl Controller {
                 level_law(levels, level_gains, params),
             );
             law_with_step_scales(&law, &mut s.law, &mut s.diag, &s.state, t, q, qd, dt);
-            if let Some(layer) = safety.as_deref_mut() {
+            if let Some(layer) = safety.as_mut() {
                 layer.evaluate(&s.shared.data, &s.shared.chol_m, qd, dt, params, &mut s.diag.torque);
             }
             apply_limits(actuation, &mut s.diag, &state.applied_torque, dt, qd);

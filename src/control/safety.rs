@@ -171,6 +171,8 @@ pub struct PersonRecord {
 #[derive(Clone, Debug)]
 pub(crate) struct SafetyLayer {
     links: Vec<SharedShape>,
+    /// The last query's closest point of each link to the person: distance, point, normal.
+    near: Vec<(f64, Vector3<f64>, Vector3<f64>)>,
     people: Vec<PersonSlot>,
     records: Vec<PersonRecord>,
     scratch: Vec<PersonRecord>,
@@ -219,6 +221,7 @@ impl SafetyLayer {
         let n = model.nq();
         Ok(Self {
             links: (0..n).map(|i| link_shape(model, i, radius)).collect(),
+            near: vec![(HORIZON, Vector3::zeros(), Vector3::x()); n],
             records: vec![PersonRecord::default(); slots.len()],
             scratch: vec![PersonRecord::default(); slots.len()],
             people: slots,
@@ -277,7 +280,7 @@ impl SafetyLayer {
         torque: &mut DVector<f64>,
     ) {
         for i in 0..self.people.len() {
-            let mut r = self.closest(data, i, None);
+            let mut r = self.closest(data, i);
             self.effective_mass(data, chol_m, qd, &mut r);
             self.predict(i, &mut r);
             if let Some(budget) = &params.safety {
@@ -303,14 +306,19 @@ impl SafetyLayer {
         logged: &mut PersonRecord,
         torque: &mut DVector<f64>,
     ) {
-        let near = (0..self.links.len())
-            .filter(|&b| self.closest(data, i, Some(b)).distance <= budget.band)
-            .count();
+        let near = self.near.iter().filter(|(d, _, _)| *d <= budget.band).count();
         for b in 0..self.links.len() {
-            let mut r = self.closest(data, i, Some(b));
-            if r.distance > budget.band {
+            let (distance, point, normal) = self.near[b];
+            if distance > budget.band {
                 continue;
             }
+            let mut r = PersonRecord {
+                distance,
+                link: b,
+                point,
+                normal,
+                ..PersonRecord::default()
+            };
             self.effective_mass(data, chol_m, qd, &mut r);
             self.predict(i, &mut r);
             self.keep_budget(budget, &data.gravity_torque, h * near as f64, &mut r, torque);
@@ -322,10 +330,10 @@ impl SafetyLayer {
         }
     }
 
-    /// The closest point between the link capsules (or link `only`'s) and person `i`, and the
-    /// normal u from the arm towards the person (parry's `contact` query, which also gives
-    /// penetrations).
-    fn closest(&self, data: &Data, i: usize, only: Option<usize>) -> PersonRecord {
+    /// The closest point between the link capsules and person `i`, and the normal u from the
+    /// arm towards the person (parry's `contact` query, which also gives penetrations); each
+    /// link's own closest point is kept in `near`.
+    fn closest(&mut self, data: &Data, i: usize) -> PersonRecord {
         let p = &self.people[i];
         let person = parry_pose(&p.pose);
         let mut best = PersonRecord {
@@ -334,13 +342,12 @@ impl SafetyLayer {
             ..PersonRecord::default()
         };
         for (b, link) in self.links.iter().enumerate() {
-            if only.is_some_and(|o| o != b) {
-                continue;
-            }
             let pose = parry_pose(&data.body_placement_at(b));
+            self.near[b].0 = HORIZON;
             let Ok(Some(c)) = parry3d_f64::query::contact(&pose, link.as_ref(), &person, p.shape.as_ref(), HORIZON) else {
                 continue;
             };
+            self.near[b] = (c.dist, na(c.point1), na(c.normal1));
             if c.dist < best.distance {
                 best.distance = c.dist;
                 best.link = b;
