@@ -318,3 +318,87 @@ fn hostile_people_are_refused() {
     let e = Scene::load_str(&inside, &scenes().join("x.ron")).unwrap_err();
     assert!(e.to_string().contains("engine.humans[0]"), "{e}");
 }
+
+/// The outputs of a run with people: the columns, one record per contact in `summary.json`, and
+/// the people in the replay's frames.
+#[test]
+fn the_outputs_carry_the_people() {
+    let dir = tempfile::tempdir().unwrap();
+    let (folder, summaries) = run_scene_to_folder(&hand_scene(), dir.path(), false).unwrap();
+    let csv = std::fs::read_to_string(folder.join("budget.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    for c in [
+        "human_distance",
+        "human_approach_speed",
+        "human_reduced_mass",
+        "human_energy_predicted",
+        "human_energy_limit",
+        "human_contact_force",
+        "human_energy_transferred",
+        "safety_damping",
+    ] {
+        assert!(header.contains(&c), "no column {c}");
+    }
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(folder.join("summary.json")).unwrap()).unwrap();
+    let contacts = summary["variants"][0]["human_contacts"].as_array().unwrap();
+    assert_eq!(contacts.len(), summaries[0].human_contacts.len());
+    assert_eq!(contacts[0]["person"], "right_hand");
+    for key in [
+        "onset",
+        "link",
+        "energy_onset",
+        "energy_transferred",
+        "peak_force",
+        "max_energy",
+        "max_force",
+    ] {
+        assert!(contacts[0].get(key).is_some(), "no {key} in a contact record");
+    }
+    let replay = std::fs::read_to_string(folder.join("replay.html")).unwrap();
+    assert!(replay.contains("\"people\":[["), "the replay has no people");
+}
+
+/// A part of the campaign (every 25th case, 20 cases) through the program: with the budget no
+/// case exceeds the hand's limits on energy, without it some do; the controller makes nothing
+/// in either. The whole campaign: `sweep sweeps/human_contact_campaign.ron` (docs/human_contact.md).
+#[cfg(feature = "cli")]
+#[test]
+fn a_part_of_the_campaign_holds_the_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/human_contact_campaign.ron");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_passive-impedance"))
+        .args(["sweep", sweep.to_str().unwrap(), "--shard", "0/25", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cases = std::fs::read_to_string(dir.path().join("human_contact_campaign/cases.csv")).unwrap();
+    let mut lines = cases.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap_or_else(|| panic!("no column {name}"));
+    let (variant, onset, transferred, limit, made) = (
+        col("variant"),
+        col("human_energy_onset_max"),
+        col("human_energy_transferred_max"),
+        col("human_energy_limit"),
+        col("made_controller"),
+    );
+    let _ = (col("human_force_max"), col("human_force_limit"), col("human_contacts"));
+    let (mut rows, mut over_without) = (0, 0);
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let x = |i: usize| f[i].parse::<f64>().unwrap();
+        rows += 1;
+        assert!(x(made) <= 1e-9, "{line}");
+        let worst = x(onset).max(x(transferred));
+        match f[variant] {
+            "budget" => assert!(worst <= x(limit), "the budget is exceeded: {line}"),
+            _ => over_without += (worst > x(limit)) as usize,
+        }
+    }
+    assert_eq!(rows, 40);
+    assert!(
+        over_without > 0,
+        "no case exceeds the limit without the budget: the part is too gentle"
+    );
+}

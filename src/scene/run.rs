@@ -3,7 +3,9 @@
 //! ends with a [`RunError::Fault`] naming the scene, the variant, the time and what failed.
 
 use super::{Engine, LoadedScene, VariantSpec};
-use crate::control::{ControlError, Controller, ScheduledStiffness};
+#[cfg(feature = "rapier")]
+use crate::control::ScheduledStiffness;
+use crate::control::{ControlError, Controller};
 use crate::engine::Sample;
 use crate::engine::reference::ReferenceSimulator;
 use crate::report::{OutputError, OutputWriter, Recorder, RunFeatures, RunInfo, RunSink, SceneRun, Summary, SummaryBuilder, VariantInfo};
