@@ -128,6 +128,18 @@ fn check_state(model: &RobotModel, r: usize, q: &[f64], qd: &[f64], t: f64) -> R
     let mut data = Data::new(model);
     let m_inv = mass_matrix(model, &mut data, q).unwrap().clone().try_inverse().unwrap();
     let je: Vec<DMatrix<f64>> = (1..=r).map(|k| c.level_jacobian(k).unwrap()).collect();
+    // A middle level is damped where its own block's measure, det(Ḡ_k)^(1/m) over the mean of
+    // tr(J_k M⁻¹J_kᵀ), falls below the threshold (hierarchy.rs): a measure apart from the
+    // stacked one the record logs, so it is filtered on too.
+    for k in 2..r {
+        let above = augmented(model, &p, q, k).nrows();
+        let all = augmented(model, &p, q, k + 1);
+        let jk = all.rows(above, all.nrows() - above).into_owned();
+        let g = &je[k - 1] * &m_inv * je[k - 1].transpose();
+        let m = g.nrows() as f64;
+        let mean = (&jk * &m_inv * jk.transpose()).trace() / m;
+        prop_assume!(g.determinant().max(0.0).powf(1.0 / m) / mean > 0.06);
+    }
     // J̄_i M⁻¹ J̄_jᵀ = 0 and J̄_i M⁻¹ N_rᵀ = 0.
     for i in 0..r {
         for j in i + 1..r {
