@@ -441,6 +441,12 @@ fn every_rapier_scene_runs_passively_on_mujoco() {
         if !matches!(scene.scene.engine, Engine::Rapier(_)) {
             continue;
         }
+        // MuJoCo does not hold people yet: such a scene is refused in one line.
+        if scene.scene.engine.world().is_some_and(|w| !w.humans.is_empty()) {
+            let e = scene.on_engine(EngineKind::Mujoco).unwrap_err().to_string();
+            assert!(e.contains("humans") && !e.contains('\n'), "{e}");
+            continue;
+        }
         let moved = scene.on_engine(EngineKind::Mujoco).unwrap();
         let run = simulate(&moved).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         for log in run.logs.iter().filter(|l| l.summary.tank_enabled && l.name != "unsettled") {
