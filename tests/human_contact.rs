@@ -291,6 +291,26 @@ fn hostile_people_are_refused() {
     ] {
         assert!(sim.add_human(h).is_err());
     }
+    // Too stiff a tether for the physics step, waypoints closer than the gap, and a person
+    // where the arm is.
+    assert!(
+        sim.add_human(Human {
+            tether: Tether {
+                stiffness: 1e9,
+                damping: None
+            },
+            ..good.clone()
+        })
+        .is_err()
+    );
+    let mut close = good.clone();
+    close.path[1].t = close.path[0].t + 1e-9;
+    assert!(sim.add_human(close).is_err());
+    let mut inside = good.clone();
+    for w in &mut inside.path {
+        w.position = [0.385, 0.0, 0.55];
+    }
+    assert!(sim.add_human(inside).is_err());
     assert_eq!(sim.humans().len(), 1);
     // In a file: one line naming the field.
     let src = std::fs::read_to_string(scenes().join("panda_human_hand.ron")).unwrap();
@@ -308,6 +328,14 @@ fn hostile_people_are_refused() {
             "engine.humans[0].path[2].t",
         ),
         ("margin: 0.8", "margin: 1.5", "controller.safety.margin"),
+    ] {
+        assert!(src.contains(from), "{from}");
+        let e = Scene::load_str(&src.replace(from, to), &scenes().join("x.ron")).unwrap_err();
+        assert!(e.to_string().contains(field), "{field}: {e}");
+    }
+    for (from, to, field) in [
+        ("tether: (stiffness: 500.0)", "tether: (stiffness: 1e9)", "engine.humans[0].tether"),
+        ("substeps: 2,", "substeps: 2, arm: (armature: 0.1),", "engine.arm.armature"),
     ] {
         assert!(src.contains(from), "{from}");
         let e = Scene::load_str(&src.replace(from, to), &scenes().join("x.ron")).unwrap_err();
@@ -401,4 +429,40 @@ fn a_part_of_the_campaign_holds_the_budget() {
         over_without > 0,
         "no case exceeds the limit without the budget: the part is too gentle"
     );
+}
+
+/// A person watched but not yet placed acts on nothing; live parameter changes keep the people;
+/// a capsule person (GJK closest points, no penetration depth) gets the budget too, also while
+/// it intersects a link, without allocating anything new.
+#[test]
+fn people_survive_set_params_and_capsules_are_watched() {
+    let model = Arc::new(panda());
+    let loaded = hand_scene();
+    let params = loaded.variants[0].params.clone();
+    let q = loaded.q0.clone();
+    let qd = vec![0.3; 7];
+    let mut c = Controller::new(model.clone(), params.clone(), &q).unwrap();
+    let forearm = ObstacleShape::Capsule {
+        half_height: 0.1,
+        radius: 0.04,
+    };
+    c.watch_people(0.03, &[(hand().0, forearm)]).unwrap();
+    c.step(0.0, &q, &qd, 1e-3).unwrap();
+    let r = c.people()[0];
+    assert!(r.distance > 1e3 && r.damping == 0.0, "an unplaced person acts: {r:?}");
+    c.set_params(params.clone()).unwrap();
+    assert_eq!(c.people().len(), 1, "set_params dropped the people");
+    // Placed across the TCP's capsule: intersecting, so at distance 0 and held.
+    let mut data = Data::new(&model);
+    dynamics::forward_kinematics(&model, &mut data, &q, None).unwrap();
+    let tip = data.frame_placement(&model, model.tip_index()).unwrap().translation.vector;
+    let free = c.step(1e-3, &q, &qd, 1e-3).unwrap().torque.clone();
+    c.set_person_motion(0, &Isometry3::translation(tip.x, tip.y, tip.z + 0.05), &Vector3::zeros())
+        .unwrap();
+    let held = c.step(2e-3, &q, &qd, 1e-3).unwrap().torque.clone();
+    let r = c.people()[0];
+    assert_eq!(r.distance, 0.0, "{r:?}");
+    assert!((r.normal.norm() - 1.0).abs() < 1e-12 && r.effective_mass.is_finite());
+    assert!(r.damping > 0.0 || r.yield_force > 0.0 || r.robot_speed <= 0.0, "{r:?}");
+    assert!((&held - &free).norm() > 0.0 || r.robot_speed <= 0.0);
 }

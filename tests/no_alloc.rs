@@ -401,4 +401,44 @@ fn controller_step_with_a_person_allocates_nothing() {
     }
     assert!(near > 100, "the hand came within the band in {near} periods only");
     assert_eq!(count, 0, "{count} allocations in {near} controller steps near a person");
+    // A capsule person (GJK closest points, never parry's allocating penetration depth), from
+    // 0.3 m away to across the TCP's capsule.
+    let model = loaded.model.clone();
+    let mut ctrl = passive_impedance::Controller::new(model.clone(), loaded.variants[0].params.clone(), &loaded.q0).unwrap();
+    let region = passive_impedance::BodyRegion {
+        mass: 2.0,
+        stiffness: 40_000.0,
+        max_force: 300.0,
+        max_energy: None,
+    };
+    ctrl.watch_people(
+        0.03,
+        &[(
+            region,
+            passive_impedance::ObstacleShape::Capsule {
+                half_height: 0.1,
+                radius: 0.04,
+            },
+        )],
+    )
+    .unwrap();
+    let mut data = Data::new(&model);
+    forward_kinematics(&model, &mut data, &loaded.q0, None).unwrap();
+    let tip = data.frame_placement(&model, model.tip_index()).unwrap().translation.vector;
+    let qd = vec![0.2; model.nq()];
+    let v = passive_impedance::nalgebra::Vector3::new(-0.1, 0.0, 0.0);
+    ctrl.step(0.0, &loaded.q0, &qd, 1e-3).unwrap();
+    let state = ctrl.state().clone();
+    let mut steps = 0;
+    let capsule = allocations(|| {
+        for k in 0..60 {
+            let x = 0.3 - 0.3 * k as f64 / 50.0;
+            let pose = passive_impedance::nalgebra::Isometry3::translation(tip.x + x, tip.y, tip.z + 0.05);
+            ctrl.set_state(&state).unwrap();
+            ctrl.set_person_motion(0, &pose, &v).unwrap();
+            std::hint::black_box(ctrl.step(1e-3, &loaded.q0, &qd, 1e-3).unwrap());
+            steps += 1;
+        }
+    });
+    assert_eq!(capsule, 0, "{capsule} allocations in {steps} steps with a capsule person");
 }

@@ -640,6 +640,8 @@ impl Controller {
             _ => {}
         }
         fresh.load_goal();
+        // The people watched stay watched (the engine's, not the parameters').
+        fresh.safety = self.safety.take();
         *self = fresh;
         Ok(())
     }
@@ -779,7 +781,10 @@ impl Controller {
     /// `link_radius` (the engine's, [`crate::ArmParams::link_radius`]): from the next step on,
     /// each one's distance, effective mass and predicted contact energy are recorded
     /// ([`Controller::people`]) and, with [`ControllerParams::safety`], kept within its budget.
-    /// Replaces the people watched before; a refused list changes nothing.
+    /// Each person acts on nothing (and is logged at 10 km) until its first
+    /// [`Controller::set_person_motion`]. Replaces the people watched before; a refused list
+    /// changes nothing; [`Controller::set_params`] keeps them. Only [`Controller::step`] watches
+    /// them, not [`Controller::evaluate`].
     pub fn watch_people(
         &mut self,
         link_radius: f64,

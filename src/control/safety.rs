@@ -5,14 +5,16 @@
 //! and the energy a contact would transfer, `E = ½ μ v_rel²` (ISO/TS 15066 Annex A).
 //!
 //! The budget ([`SafetyParams`]) keeps E within the region's limit with two mechanisms, neither
-//! of which can make energy unnoticed:
+//! of which can make energy unnoticed while the tank debits the sampled periods
+//! (`debit_sampling`, on by default):
 //! - **the approach damper** `τ_s = −d J_pᵀ u uᵀ J_p q̇`, on only while the point closes in on the
 //!   person faster than the braking profile allows, `v_allow(δ) = √(v_safe² + 2 a δ)` with
 //!   `v_safe = margin · √(2 E_max / μ)`; `d = (m_R/h)(1 − v_allow/v_R)` brings the closing speed
 //!   to v_allow in one period and stays below the held damper's stability bound `2 m_R / h`
 //!   (δ is the distance beyond `contact_distance`).
-//!   It only dissipates, and its dissipation is not returned to the tank (that energy could be
-//!   released towards the person again);
+//!   It only dissipates. Its dissipation is not added to the tank's flows (that energy could be
+//!   released towards the person again); being part of the held torque (and of the logged
+//!   `τ_law`), it is part of τ_c in the sampled books, where it can offset a period's debit;
 //! - **the hold in contact**: within `contact_distance` the allowed closing speed is zero, so
 //!   the same damper brakes the point's closing motion; and while the point is not moving away
 //!   from the person (`uᵀJ_p q̇ ≥ 0`), the one-sided yield removes what the controller still
@@ -23,6 +25,12 @@
 //!   still makes is the sampled controller's `δ = ΔS_c + τ_cᵀΔq`, debited from the tank. (A
 //!   two-sided yield, also while the person pushes the arm away, made 0.78 J on the hand scene
 //!   that an emptied tank could not pay.)
+//!
+//! Every link within the band of a person gets its own damper and yield; with k (link, person)
+//! pairs near, each damper takes 1/k of its one-period gain, so that together they stay within
+//! the held dampers' stability bound. The layer acts in [`super::Controller::step`] only: the
+//! continuous-time [`super::Controller::evaluate`] (the reference engine, which has no people)
+//! neither records nor keeps it.
 
 use super::params::ControllerParams;
 use crate::error::{FieldError, check_range};
@@ -131,7 +139,12 @@ impl SafetyParams {
 #[derive(Clone, Debug)]
 pub(crate) struct PersonSlot {
     region: BodyRegion,
+    /// A ball (parry's ball–convex query), or not (its GJK closest points).
+    ball: bool,
     shape: SharedShape,
+    /// False until the first motion: an unplaced person is logged at the horizon, and acts on
+    /// nothing.
+    placed: bool,
     pose: Isometry3<f64>,
     velocity: Vector3<f64>,
 }
@@ -159,7 +172,8 @@ pub struct PersonRecord {
     pub energy_predicted: f64,
     /// The region's energy limit \[J\].
     pub energy_limit: f64,
-    /// The arm's allowed closing speed `max(v_allow(δ) − max(−uᵀv_H, 0), 0)` \[m/s\].
+    /// The arm's allowed closing speed at the nearest link, `max(v_allow(δ) − max(−uᵀv_H, 0), 0)`
+    /// \[m/s\] (0 without a budget, or with the person beyond the band).
     pub allowed_speed: f64,
     /// The approach damper's gain d \[N s/m\] (0: off).
     pub damping: f64,
@@ -171,7 +185,10 @@ pub struct PersonRecord {
 #[derive(Clone, Debug)]
 pub(crate) struct SafetyLayer {
     links: Vec<SharedShape>,
-    /// The last query's closest point of each link to the person: distance, point, normal.
+    /// Each link capsule's segment end in its body frame (it starts at the body origin).
+    ends: Vec<Vector3<f64>>,
+    /// The last query's closest point of each link to each person (person-major): distance,
+    /// point, normal.
     near: Vec<(f64, Vector3<f64>, Vector3<f64>)>,
     people: Vec<PersonSlot>,
     records: Vec<PersonRecord>,
@@ -185,8 +202,8 @@ pub(crate) struct SafetyLayer {
 const HORIZON: f64 = 1e4;
 
 impl SafetyLayer {
-    /// For an arm of `model` with link capsules of `radius`, watching `people` (each at rest at
-    /// the base until its first motion).
+    /// For an arm of `model` with link capsules of `radius`, watching `people` (each unplaced,
+    /// so logged at the horizon and acting on nothing, until its first motion).
     pub fn new(model: &RobotModel, radius: f64, people: &[(BodyRegion, ObstacleShape)]) -> Result<Self, FieldError> {
         check_range(
             "link_radius",
@@ -213,7 +230,9 @@ impl SafetyLayer {
             }
             slots.push(PersonSlot {
                 region: region.clone(),
+                ball: matches!(shape, ObstacleShape::Ball { .. }),
                 shape: shape.shape(),
+                placed: false,
                 pose: Isometry3::identity(),
                 velocity: Vector3::zeros(),
             });
@@ -221,7 +240,8 @@ impl SafetyLayer {
         let n = model.nq();
         Ok(Self {
             links: (0..n).map(|i| link_shape(model, i, radius)).collect(),
-            near: vec![(HORIZON, Vector3::zeros(), Vector3::x()); n],
+            ends: (0..n).map(|i| crate::model::geometry::link_end(model, i)).collect(),
+            near: vec![(HORIZON, Vector3::zeros(), Vector3::x()); n * slots.len()],
             records: vec![PersonRecord::default(); slots.len()],
             scratch: vec![PersonRecord::default(); slots.len()],
             people: slots,
@@ -231,8 +251,9 @@ impl SafetyLayer {
         })
     }
 
-    /// Sets person `i`'s pose and velocity (base frame), checked: finite, within the position
-    /// bound, a unit rotation, a speed below 1e3 m/s.
+    /// Sets person `i`'s pose and velocity (base frame), checked: finite, within twice the
+    /// position bound (a world point within it, seen from a base within it), a unit rotation, a
+    /// speed below 1e3 m/s.
     pub fn set_motion(&mut self, i: usize, pose: &Isometry3<f64>, velocity: &Vector3<f64>) -> Result<(), FieldError> {
         let count = self.people.len();
         let slot = self
@@ -240,7 +261,13 @@ impl SafetyLayer {
             .get_mut(i)
             .ok_or_else(|| FieldError::new("person", format!("{i}: the controller watches {count} people")))?;
         for &x in pose.translation.vector.iter() {
-            check_range("pose", x, -crate::limits::MAX_POSITION, crate::limits::MAX_POSITION, " m")?;
+            check_range(
+                "pose",
+                x,
+                -2.0 * crate::limits::MAX_POSITION,
+                2.0 * crate::limits::MAX_POSITION,
+                " m",
+            )?;
         }
         super::check_unit_quaternion("pose", pose.rotation.quaternion())?;
         for &v in velocity.iter() {
@@ -254,6 +281,7 @@ impl SafetyLayer {
         }
         slot.pose = *pose;
         slot.velocity = *velocity;
+        slot.placed = true;
         Ok(())
     }
 
@@ -281,19 +309,29 @@ impl SafetyLayer {
     ) {
         for i in 0..self.people.len() {
             let mut r = self.closest(data, i);
-            self.effective_mass(data, chol_m, qd, &mut r);
-            self.predict(i, &mut r);
-            if let Some(budget) = &params.safety {
-                self.keep_budget_on_every_link(budget, data, chol_m, qd, h, i, &mut r, torque);
+            if self.people[i].placed {
+                self.effective_mass(data, chol_m, qd, &mut r);
+                self.predict(i, &mut r);
             }
             self.scratch[i] = r;
+        }
+        let Some(budget) = &params.safety else { return };
+        // Every link within the band of any person gets its damper, each at 1/k of its
+        // one-period gain when k (link, person) pairs are near, so that together they stay
+        // below the held dampers' stability bound `2 m_R / h`.
+        let near = self.near.iter().filter(|(d, _, _)| *d <= budget.band).count();
+        for i in 0..self.people.len() {
+            let mut logged = self.scratch[i];
+            self.keep_budget_on_every_link(budget, data, chol_m, qd, h * near as f64, i, &mut logged, torque);
+            self.scratch[i] = logged;
         }
     }
 
     /// The budget at every link within the band of person `i` (a hand can touch two links at
-    /// once): each link's closest point gets its damper and yield, each damper at `1/k` of its
-    /// one-period gain when `k` links are near (so that together they stay below the held
-    /// dampers' stability bound). Their gains and yields add up in `logged`.
+    /// once): each link's closest point gets its damper and yield, over a period `h` (scaled
+    /// by the caller). The yields are applied link after link, so a later link's may put back a
+    /// little push at an earlier link's point (the `J_pᵀu` are not M⁻¹-orthogonal). Their gains
+    /// and yields add up in `logged`.
     #[allow(clippy::too_many_arguments)]
     fn keep_budget_on_every_link(
         &mut self,
@@ -306,9 +344,9 @@ impl SafetyLayer {
         logged: &mut PersonRecord,
         torque: &mut DVector<f64>,
     ) {
-        let near = self.near.iter().filter(|(d, _, _)| *d <= budget.band).count();
-        for b in 0..self.links.len() {
-            let (distance, point, normal) = self.near[b];
+        let n = self.links.len();
+        for b in 0..n {
+            let (distance, point, normal) = self.near[i * n + b];
             if distance > budget.band {
                 continue;
             }
@@ -321,7 +359,7 @@ impl SafetyLayer {
             };
             self.effective_mass(data, chol_m, qd, &mut r);
             self.predict(i, &mut r);
-            self.keep_budget(budget, &data.gravity_torque, h * near as f64, &mut r, torque);
+            self.keep_budget(budget, &data.gravity_torque, h, &mut r, torque);
             logged.damping += r.damping;
             logged.yield_force += r.yield_force;
             if b == logged.link {
@@ -331,31 +369,68 @@ impl SafetyLayer {
     }
 
     /// The closest point between the link capsules and person `i`, and the normal u from the
-    /// arm towards the person (parry's `contact` query, which also gives penetrations); each
-    /// link's own closest point is kept in `near`.
+    /// arm towards the person; each link's own closest point is kept in `near`. A ball person
+    /// takes parry's `contact` query (ball against convex: it also gives penetrations); any
+    /// other shape takes the GJK closest points, since parry's penetration depth for two convex
+    /// shapes (EPA) allocates and can fail: an intersecting link is then at distance 0, its
+    /// normal from its segment's point nearest the person's centre towards that centre.
     fn closest(&mut self, data: &Data, i: usize) -> PersonRecord {
-        let p = &self.people[i];
-        let person = parry_pose(&p.pose);
+        let n = self.links.len();
         let mut best = PersonRecord {
             distance: HORIZON,
             normal: Vector3::x(),
             ..PersonRecord::default()
         };
-        for (b, link) in self.links.iter().enumerate() {
-            let pose = parry_pose(&data.body_placement_at(b));
-            self.near[b].0 = HORIZON;
-            let Ok(Some(c)) = parry3d_f64::query::contact(&pose, link.as_ref(), &person, p.shape.as_ref(), HORIZON) else {
+        for b in 0..n {
+            self.near[i * n + b].0 = HORIZON;
+            if !self.people[i].placed {
+                continue;
+            }
+            let Some(c) = self.link_to_person(data, b, i) else {
                 continue;
             };
-            self.near[b] = (c.dist, na(c.point1), na(c.normal1));
-            if c.dist < best.distance {
-                best.distance = c.dist;
-                best.link = b;
-                best.point = na(c.point1);
-                best.normal = na(c.normal1);
+            self.near[i * n + b] = c;
+            if c.0 < best.distance {
+                (best.distance, best.link, best.point, best.normal) = (c.0, b, c.1, c.2);
             }
         }
         best
+    }
+
+    /// Link `b`'s closest point to person `i`: distance, point, normal (see [`Self::closest`]).
+    fn link_to_person(&self, data: &Data, b: usize, i: usize) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
+        use parry3d_f64::query::{ClosestPoints, closest_points, contact};
+        let p = &self.people[i];
+        let (link, person) = (data.body_placement_at(b), parry_pose(&p.pose));
+        let pose = parry_pose(&link);
+        let (shape, other) = (self.links[b].as_ref(), p.shape.as_ref());
+        if p.ball {
+            let c = contact(&pose, shape, &person, other, HORIZON).ok()??;
+            return Some((c.dist, na(c.point1), na(c.normal1)));
+        }
+        match closest_points(&pose, shape, &person, other, HORIZON).ok()? {
+            ClosestPoints::WithinMargin(a, o) => {
+                let (a, o) = (na(a), na(o));
+                let d = (o - a).norm();
+                (d > 0.0).then(|| (d, a, (o - a) / d))
+            }
+            ClosestPoints::Intersecting => {
+                // The segment's point nearest the person's centre, and the way to that centre.
+                let (start, end) = (link.translation.vector, link * nalgebra::Point3::from(self.ends[b]));
+                let centre = p.pose.translation.vector;
+                let axis = end.coords - start;
+                let s = if axis.norm_squared() > 0.0 {
+                    ((centre - start).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let at = start + s * axis;
+                let u = centre - at;
+                let u = if u.norm() > 0.0 { u.normalize() } else { Vector3::x() };
+                Some((0.0, at, u))
+            }
+            ClosestPoints::Disjoint => None,
+        }
     }
 
     /// `w = J_pᵀ u`, `y = M⁻¹ w`, `m_R = 1 / (wᵀ y)` and the arm's closing speed `wᵀ q̇`.

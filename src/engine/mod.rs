@@ -98,7 +98,8 @@ pub struct Sample {
 pub struct PersonSample {
     /// The controller's record: distance, effective and reduced mass, predicted energy, budget.
     pub control: crate::control::PersonRecord,
-    /// The largest contact force on the person in a physics step of the period \[N\].
+    /// The largest force of one link's contact on the person in a physics step of the period
+    /// \[N\].
     pub contact_force: f64,
     /// Work of the contact forces on the person over the current contact \[J\] (zero outside
     /// contacts).
@@ -107,6 +108,9 @@ pub struct PersonSample {
     pub in_contact: bool,
     /// The person's position at the period's end, world \[m\].
     pub position: Vector3<f64>,
+    /// The controller refused the person's motion at the period's start (out of range: the
+    /// engine's person diverged); the run ends with it.
+    pub motion_refused: bool,
 }
 
 impl Sample {
@@ -167,7 +171,7 @@ impl Sample {
                 p.contact_force,
                 p.energy_transferred,
             ];
-            if !numbers.iter().chain(p.position.iter()).all(|x| x.is_finite()) {
+            if p.motion_refused || !numbers.iter().chain(p.position.iter()).all(|x| x.is_finite()) {
                 return Some(format!("person {i}'s motion or contact diverged"));
             }
         }

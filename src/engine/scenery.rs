@@ -235,6 +235,31 @@ impl Human {
         Ok(())
     }
 
+    /// Checks the tether against the physics step `h`: it is applied explicitly, so it needs
+    /// `h √(k / m_H) < 1` and `h c / m_H < 1`; and the path's waypoints at least
+    /// [`crate::limits::MIN_WAYPOINT_GAP`] apart (its slope is the anchor's velocity).
+    pub fn validate_for_step(&self, h: f64) -> Result<(), FieldError> {
+        let m = self.region.mass;
+        let (k, c) = (self.tether.stiffness, self.tether_damping());
+        if !(h * (k / m).sqrt() < 1.0 && h * c / m < 1.0) {
+            return Err(FieldError::new(
+                "tether",
+                format!(
+                    "stiffness {k} N/m and damping {c} N s/m on {m} kg are too stiff for physics steps of {h} s (needs h √(k/m) < 1 and h c / m < 1)"
+                ),
+            ));
+        }
+        for (i, w) in self.path.windows(2).enumerate() {
+            if w[1].t - w[0].t < crate::limits::MIN_WAYPOINT_GAP {
+                return Err(FieldError::new(
+                    format!("path[{}].t", i + 1),
+                    format!("within {} s of the waypoint before", crate::limits::MIN_WAYPOINT_GAP),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The tether's damping: the given one, or critical.
     pub fn tether_damping(&self) -> f64 {
         self.tether

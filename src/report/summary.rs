@@ -125,12 +125,30 @@ pub struct Summary {
     /// With people in the world: how many contacts there were.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub human_contact_count: Option<usize>,
+    /// With people in the world: the figures over every contact (recorded or not).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub human_totals: Option<HumanTotals>,
     /// With people in the world: the smallest of their energy limits \[J\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub human_energy_limit: Option<f64>,
     /// With people in the world: the smallest of their force limits \[N\].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub human_force_limit: Option<f64>,
+}
+
+/// The figures of a run's contacts with people, over all of them.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct HumanTotals {
+    /// Contacts whose energy at onset or transferred exceeds their person's energy limit.
+    pub over_energy_limit: usize,
+    /// Contacts whose peak force exceeds their person's force limit.
+    pub over_force_limit: usize,
+    /// The largest energy at a contact's onset \[J\].
+    pub energy_onset_max: f64,
+    /// The largest energy a contact transferred \[J\].
+    pub energy_transferred_max: f64,
+    /// The largest peak force of a contact \[N\].
+    pub force_max: f64,
 }
 
 /// Most contact records a summary keeps.
@@ -232,6 +250,7 @@ impl SummaryBuilder {
                 levels: Vec::new(),
                 human_contacts: Vec::new(),
                 human_contact_count: None,
+                human_totals: None,
                 human_energy_limit: None,
                 human_force_limit: None,
             },
@@ -255,6 +274,7 @@ impl SummaryBuilder {
     pub fn with_people(mut self, people: Vec<(String, crate::control::BodyRegion)>, links: Vec<String>) -> Self {
         if !people.is_empty() {
             self.s.human_contact_count = Some(0);
+            self.s.human_totals = Some(HumanTotals::default());
             self.s.human_energy_limit = people.iter().map(|(_, r)| r.energy_limit()).reduce(f64::min);
             self.s.human_force_limit = people.iter().map(|(_, r)| r.max_force).reduce(f64::min);
         }
@@ -299,6 +319,13 @@ impl SummaryBuilder {
         let Some(c) = contact else { return };
         if let Some(n) = self.s.human_contact_count.as_mut() {
             *n += 1;
+        }
+        if let Some(t) = self.s.human_totals.as_mut() {
+            t.over_energy_limit += (c.energy_onset.max(c.energy_transferred) > c.max_energy) as usize;
+            t.over_force_limit += (c.peak_force > c.max_force) as usize;
+            t.energy_onset_max = t.energy_onset_max.max(c.energy_onset);
+            t.energy_transferred_max = t.energy_transferred_max.max(c.energy_transferred);
+            t.force_max = t.force_max.max(c.peak_force);
         }
         if self.s.human_contacts.len() < MAX_CONTACT_RECORDS {
             self.s.human_contacts.push(c);

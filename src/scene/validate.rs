@@ -58,7 +58,7 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
     check_controller_at_start(&loc, &scene.robot, path, &model, &variants, &q0, &qd0)?;
     let pushes = match scene.engine.world() {
         None => Vec::new(),
-        Some(r) => check_rapier(&loc, r, &model, steps, &q0)?,
+        Some(r) => check_rapier(&loc, r, &model, (steps, scene.dt), &q0)?,
     };
     let stiffness_commands = match scene.engine.world() {
         None => Vec::new(),
@@ -435,7 +435,7 @@ fn check_rapier(
     loc: &Locator,
     r: &super::RapierParams,
     model: &RobotModel,
-    steps: usize,
+    (steps, dt): (usize, f64),
     q0: &[f64],
 ) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
     if !(1..=MAX_SUBSTEPS).contains(&r.substeps) {
@@ -471,8 +471,17 @@ fn check_rapier(
             format!("{} people; at most {}", r.humans.len(), crate::limits::MAX_PEOPLE),
         ));
     }
+    let step = dt / r.substeps as f64;
     for (i, h) in r.humans.iter().enumerate() {
         h.validate().map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
+        h.validate_for_step(step)
+            .map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
+    }
+    if !r.humans.is_empty() && r.arm.armature != 0.0 {
+        return Err(loc.invalid(
+            "engine.arm.armature",
+            "must be 0 with humans (the controller's M has no armature: it would under-estimate the effective mass)",
+        ));
     }
     let pushes = resolve_pushes(loc, r, model)?;
     check_initial_contact(loc, r, model, q0)?;

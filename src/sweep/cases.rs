@@ -60,7 +60,8 @@ pub struct HumanFigures {
     pub energy_onset_max: f64,
     /// The largest energy a contact transferred \[J\] (0 without contacts).
     pub energy_transferred_max: f64,
-    /// The smallest energy limit of the people \[J\].
+    /// The smallest energy limit of the people \[J\] (each contact is held against its own
+    /// person's in `over_energy_limit`).
     pub energy_limit: f64,
     /// The largest contact force on a person \[N\] (0 without contacts).
     pub force_max: f64,
@@ -68,6 +69,12 @@ pub struct HumanFigures {
     pub force_limit: f64,
     /// How many contacts there were.
     pub contacts: usize,
+    /// How many contacts exceeded their own person's energy limit.
+    #[serde(default)]
+    pub over_energy_limit: usize,
+    /// How many contacts exceeded their own person's force limit.
+    #[serde(default)]
+    pub over_force_limit: usize,
 }
 
 /// What a case's file holds.
@@ -464,17 +471,19 @@ fn row_of(s: &Summary) -> CaseRow {
         final_null_error: Some(s.final_null_error),
         fault: String::new(),
         wall_seconds: s.wall_seconds,
-        human: s.human_contact_count.map(|contacts| {
-            let max = |f: fn(&crate::report::summary::HumanContact) -> f64| s.human_contacts.iter().map(f).fold(0.0, f64::max);
-            HumanFigures {
-                energy_onset_max: max(|c| c.energy_onset),
-                energy_transferred_max: max(|c| c.energy_transferred),
+        human: s
+            .human_contact_count
+            .zip(s.human_totals.as_ref())
+            .map(|(contacts, t)| HumanFigures {
+                energy_onset_max: t.energy_onset_max,
+                energy_transferred_max: t.energy_transferred_max,
                 energy_limit: s.human_energy_limit.unwrap_or(0.0),
-                force_max: max(|c| c.peak_force),
+                force_max: t.force_max,
                 force_limit: s.human_force_limit.unwrap_or(0.0),
                 contacts,
-            }
-        }),
+                over_energy_limit: t.over_energy_limit,
+                over_force_limit: t.over_force_limit,
+            }),
     }
 }
 

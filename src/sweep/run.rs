@@ -490,8 +490,8 @@ pub(super) fn summary_json(all: &[CaseResult], cases: usize, id: &str, sweep: &P
             let people: Vec<&super::cases::HumanFigures> = rows.iter().filter_map(|r| r.human.as_ref()).collect();
             let humans = (!people.is_empty()).then(|| {
                 serde_json::json!({
-                    "cases_over_energy_limit": people.iter().filter(|h| h.energy_onset_max.max(h.energy_transferred_max) > h.energy_limit).count(),
-                    "cases_over_force_limit": people.iter().filter(|h| h.force_max > h.force_limit).count(),
+                    "cases_over_energy_limit": people.iter().filter(|h| h.over_energy_limit > 0).count(),
+                    "cases_over_force_limit": people.iter().filter(|h| h.over_force_limit > 0).count(),
                     "cases_with_contact": people.iter().filter(|h| h.contacts > 0).count(),
                     "energy_onset_max": stats(people.iter().map(|h| h.energy_onset_max).collect()),
                     "energy_transferred_max": stats(people.iter().map(|h| h.energy_transferred_max).collect()),

@@ -21,7 +21,8 @@ pub struct HumanRig {
 /// What the arms' contacts did to one person over the current period and contact.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ContactBooks {
-    /// The largest contact force on the person in a substep of the period \[N\].
+    /// The largest force of one link's contact on the person in a substep of the period \[N\]
+    /// (a hand pinched between two links shows the larger of the two, not their vector sum).
     pub force: f64,
     /// Work of the contact forces on the person's body over the current contact \[J\] (zero
     /// outside contacts).
@@ -92,35 +93,35 @@ impl HumanRig {
         rb.add_force(to_glam(&f), true);
     }
 
-    /// After a substep of length `h`: the force of the arms' contacts on the person (the
-    /// negative of theirs on the arms) and its work `h F · v⁺` (rapier's integrator moves the
-    /// body by `h v⁺`), added to the current contact's.
+    /// After a substep of length `h`: the forces of the arms' contacts on the person (the
+    /// negative of theirs on the arms), the largest one link's contact exerts, and the work of
+    /// their sum `h F · v⁺` (rapier's integrator moves the body by `h v⁺`), added to the current
+    /// contact's. With several arms in the world, these are all the arms' contacts together.
     pub(crate) fn after_substep(&mut self, world: &PhysicsWorld, arm_colliders: &[ColliderHandle], h: f64) {
-        let mut f = Vector3::zeros();
-        let mut touching = false;
+        let (mut net, mut largest, mut touching) = (Vector3::zeros(), 0.0f64, false);
         for pair in world.narrow_phase.contact_pairs_with(self.collider) {
             let person_is_1 = pair.collider1 == self.collider;
             let other = if person_is_1 { pair.collider2 } else { pair.collider1 };
             if !arm_colliders.contains(&other) {
                 continue;
             }
+            // The solver pushes collider 1 along −n and collider 2 along +n.
+            let sign = if person_is_1 { -1.0 } else { 1.0 };
+            let mut f = Vector3::zeros();
             for m in pair.solver_manifolds() {
                 let n = to_na(m.data.normal);
-                for p in &m.points {
-                    if p.data.impulse == 0.0 {
-                        continue;
-                    }
-                    touching = true;
-                    // The solver pushes collider 1 along −n and collider 2 along +n.
-                    let sign = if person_is_1 { -1.0 } else { 1.0 };
+                for p in m.points.iter().filter(|p| p.data.impulse != 0.0) {
                     f += n * (sign * p.data.impulse / h);
+                    touching = true;
                 }
             }
+            net += f;
+            largest = largest.max(f.norm());
         }
         if touching {
             let v = world.bodies.get(self.body).map_or(Vector3::zeros(), |rb| to_na(rb.linvel()));
-            self.books.transferred += h * f.dot(&v);
-            self.books.force = self.books.force.max(f.norm());
+            self.books.transferred += h * net.dot(&v);
+            self.books.force = self.books.force.max(largest);
             self.books.in_contact = true;
         }
     }

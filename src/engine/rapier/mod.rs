@@ -401,8 +401,23 @@ impl RapierSim {
     /// watches it from the next period on. Returns its index; a refused person changes nothing.
     pub fn add_human(&mut self, human: Human) -> Result<usize, FieldError> {
         human.validate()?;
+        human.validate_for_step(self.timing.dt / self.timing.substeps.max(1) as f64)?;
         if self.humans.len() >= crate::limits::MAX_PEOPLE {
             return Err(FieldError::new("humans", format!("at most {} people", crate::limits::MAX_PEOPLE)));
+        }
+        let at = human.initial_pose();
+        let as_obstacle = Obstacle {
+            rpy: human.path[0].rpy,
+            ..Obstacle::fixed(human.shape.clone(), [at.translation.x, at.translation.y, at.translation.z])
+        };
+        for a in &self.arms {
+            check_people_on(&a.options)?;
+            if let Some(link) = as_obstacle.intersecting_link(&self.world, &a.plant) {
+                return Err(FieldError::new(
+                    "human",
+                    format!("intersects link {link} of an arm where it starts"),
+                ));
+            }
         }
         let mut people: Vec<_> = self
             .humans
@@ -473,6 +488,9 @@ impl RapierSim {
         check_gravity(&self.world, &spec.model)?;
         spec.validate_inputs()?;
         let mut controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
+        if !self.humans.is_empty() {
+            check_people_on(&spec.options)?;
+        }
         let people: Vec<_> = self
             .humans
             .iter()
@@ -512,9 +530,12 @@ impl RapierSim {
             for (i, h) in self.humans.iter().enumerate() {
                 let (p, v) = h.motion(&self.world);
                 let pose = nalgebra::Isometry3::from_parts((p - a.plant.base).into(), h.human.initial_pose().rotation);
-                // A person's motion that is not finite is the engine's divergence: the sample's
-                // check reports it; the controller keeps the last motion.
-                let _ = a.controller.set_person_motion(i, &pose, &v);
+                // A motion the controller refuses (not finite, out of range) is the engine's
+                // divergence: the sample reports it and the run ends.
+                let refused = a.controller.set_person_motion(i, &pose, &v).is_err();
+                if let Some(s) = a.sample.people.get_mut(i) {
+                    s.motion_refused = refused;
+                }
             }
             let mut phase = ControlPhase {
                 controller: &mut a.controller,
@@ -544,11 +565,17 @@ impl RapierSim {
             for (i, (p, h)) in a.sample.people.iter_mut().zip(&self.humans).enumerate() {
                 let b = h.books();
                 *p = crate::engine::PersonSample {
-                    control: records.get(i).copied().unwrap_or_default(),
+                    // A faulted arm's controller no longer steps: its people are not watched.
+                    control: if faulted {
+                        crate::control::PersonRecord::default()
+                    } else {
+                        records.get(i).copied().unwrap_or_default()
+                    },
                     contact_force: b.force,
                     energy_transferred: b.transferred,
                     in_contact: b.in_contact,
                     position: h.motion(&self.world).0,
+                    motion_refused: p.motion_refused,
                 };
             }
         }
@@ -602,6 +629,18 @@ impl RapierSim {
             p.end_period();
         }
     }
+}
+
+/// People need an arm without armature: the controller's M has none, so with it the effective
+/// mass, and the energy a contact would transfer, would be under-estimated.
+pub(crate) fn check_people_on(options: &ArmParams) -> Result<(), FieldError> {
+    if options.armature != 0.0 {
+        return Err(FieldError::new(
+            "arm.armature",
+            "must be 0 with people in the world (the controller's M has no armature: it would under-estimate the effective mass)",
+        ));
+    }
+    Ok(())
 }
 
 /// The physics phase of one period, as both drivers run it: `subs` steps of `h = dt / subs`,
