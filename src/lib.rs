@@ -69,7 +69,7 @@ pub use report::csv::{CsvWriter, csv_row_values, write_f64};
 #[cfg(feature = "plot")]
 pub use report::figure::{FigureError, register_font};
 pub use report::output::{CAMPAIGN_MARKER, MARKER, OutputError, Staging, remove_unfinished};
-pub use report::summary::{HumanContact, LevelSummary, MAX_CONTACT_RECORDS, MaxRise, Summary, SummaryBuilder, max_rise};
+pub use report::summary::{HumanContact, HumanTotals, LevelSummary, MAX_CONTACT_RECORDS, MaxRise, Summary, SummaryBuilder, max_rise};
 pub use report::{FigureKind, OutputWriter, Recorder, RunInfo, RunSink, SceneRun, VariantInfo, VariantLog};
 
 // Scenes and their runner.

@@ -77,6 +77,16 @@ impl BodyRegion {
     }
 }
 
+/// Checks a person's shape: its dimensions, and a ball, a capsule or a box (a half-space is no
+/// body region). The one check of scenes, worlds and controllers.
+pub fn check_person_shape(shape: &ObstacleShape) -> Result<(), FieldError> {
+    shape.validate().map_err(|e| e.within("shape"))?;
+    if matches!(shape, ObstacleShape::HalfSpace { .. }) {
+        return Err(FieldError::new("shape", "a person is a ball, a capsule or a box, not a half-space"));
+    }
+    Ok(())
+}
+
 /// The energy budget for contacts with people: the approach damper's band and braking profile,
 /// and where the hold in contact starts (see the module's documentation).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -139,8 +149,6 @@ impl SafetyParams {
 #[derive(Clone, Debug)]
 pub(crate) struct PersonSlot {
     region: BodyRegion,
-    /// A ball (parry's ball–convex query), or not (its GJK closest points).
-    ball: bool,
     shape: SharedShape,
     /// False until the first motion: an unplaced person is logged at the horizon, and acts on
     /// nothing.
@@ -221,16 +229,9 @@ impl SafetyLayer {
         let mut slots = Vec::with_capacity(people.len());
         for (i, (region, shape)) in people.iter().enumerate() {
             region.validate().map_err(|e| e.within(&format!("people[{i}].region")))?;
-            shape.validate().map_err(|e| e.within(&format!("people[{i}].shape")))?;
-            if matches!(shape, ObstacleShape::HalfSpace { .. }) {
-                return Err(FieldError::new(
-                    format!("people[{i}].shape"),
-                    "a person is a ball, a capsule or a box, not a half-space",
-                ));
-            }
+            check_person_shape(shape).map_err(|e| e.within(&format!("people[{i}]")))?;
             slots.push(PersonSlot {
                 region: region.clone(),
-                ball: matches!(shape, ObstacleShape::Ball { .. }),
                 shape: shape.shape(),
                 placed: false,
                 pose: Isometry3::identity(),
@@ -404,7 +405,7 @@ impl SafetyLayer {
         let (link, person) = (data.body_placement_at(b), parry_pose(&p.pose));
         let pose = parry_pose(&link);
         let (shape, other) = (self.links[b].as_ref(), p.shape.as_ref());
-        if p.ball {
+        if p.shape.as_ball().is_some() {
             let c = contact(&pose, shape, &person, other, HORIZON).ok()??;
             return Some((c.dist, na(c.point1), na(c.normal1)));
         }

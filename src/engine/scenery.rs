@@ -40,6 +40,20 @@ impl ArmParams {
     }
 }
 
+impl ArmParams {
+    /// People need an arm without armature: the controller's M has none, so with it the
+    /// effective mass, and the energy a contact would transfer, would be under-estimated.
+    pub fn check_for_people(&self) -> Result<(), FieldError> {
+        if self.armature != 0.0 {
+            return Err(FieldError::new(
+                "arm.armature",
+                "must be 0 with people in the world (the controller's M has no armature: it would under-estimate the effective mass)",
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for ArmParams {
     fn default() -> Self {
         Self {
@@ -220,10 +234,7 @@ impl Human {
             ));
         }
         self.region.validate().map_err(|e| e.within("region"))?;
-        self.shape.validate().map_err(|e| e.within("shape"))?;
-        if matches!(self.shape, ObstacleShape::HalfSpace { .. }) {
-            return Err(FieldError::new("shape", "a person is a ball, a capsule or a box, not a half-space"));
-        }
+        crate::control::safety::check_person_shape(&self.shape)?;
         if self.path.is_empty() {
             return Err(FieldError::new("path", "give at least one waypoint"));
         }
@@ -280,6 +291,16 @@ impl Human {
         }
         let k = p.partition_point(|w| w.t <= t).clamp(1, p.len() - 1);
         (Vector3::from(p[k].position) - Vector3::from(p[k - 1].position)) / (p[k].t - p[k - 1].t)
+    }
+
+    /// The person at t = 0 as a fixed obstacle (for the checks that nothing starts inside the
+    /// arm).
+    pub fn as_obstacle(&self) -> Obstacle {
+        let p = self.anchor(0.0);
+        Obstacle {
+            rpy: self.path.first().map_or([0.0; 3], |w| w.rpy),
+            ..Obstacle::fixed(self.shape.clone(), [p.x, p.y, p.z])
+        }
     }
 
     /// The body's pose at t = 0: the anchor's, rotated by the first waypoint's roll/pitch/yaw.

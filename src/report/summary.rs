@@ -119,26 +119,26 @@ pub struct Summary {
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub levels: Vec<LevelSummary>,
     /// With people in the world: every contact of the arm with one of them, in time order (at
-    /// most [`MAX_CONTACT_RECORDS`]; `human_contact_count` counts them all).
+    /// most [`MAX_CONTACT_RECORDS`]; `human_totals` counts them all).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub human_contacts: Vec<HumanContact>,
-    /// With people in the world: how many contacts there were.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub human_contact_count: Option<usize>,
-    /// With people in the world: the figures over every contact (recorded or not).
+    /// With people in the world: the figures over every contact (recorded or not) and the
+    /// people's limits (also a campaign's `cases.csv` figures).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub human_totals: Option<HumanTotals>,
-    /// With people in the world: the smallest of their energy limits \[J\].
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub human_energy_limit: Option<f64>,
-    /// With people in the world: the smallest of their force limits \[N\].
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub human_force_limit: Option<f64>,
 }
 
-/// The figures of a run's contacts with people, over all of them.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+/// The figures of a run's contacts with people, over all of them (`summary.json`, and a
+/// campaign's `cases.csv`).
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize, PartialEq)]
 pub struct HumanTotals {
+    /// How many contacts there were.
+    pub contacts: usize,
+    /// The smallest energy limit of the people \[J\] (each contact is held against its own
+    /// person's in `over_energy_limit`).
+    pub energy_limit: f64,
+    /// The smallest force limit of the people \[N\].
+    pub force_limit: f64,
     /// Contacts whose energy at onset or transferred exceeds their person's energy limit.
     pub over_energy_limit: usize,
     /// Contacts whose peak force exceeds their person's force limit.
@@ -249,10 +249,7 @@ impl SummaryBuilder {
                 collision_at: None,
                 levels: Vec::new(),
                 human_contacts: Vec::new(),
-                human_contact_count: None,
                 human_totals: None,
-                human_energy_limit: None,
-                human_force_limit: None,
             },
             empty_level,
             prev_total: None,
@@ -273,10 +270,11 @@ impl SummaryBuilder {
     /// bodies are called `links`: its contacts with them are recorded.
     pub fn with_people(mut self, people: Vec<(String, crate::control::BodyRegion)>, links: Vec<String>) -> Self {
         if !people.is_empty() {
-            self.s.human_contact_count = Some(0);
-            self.s.human_totals = Some(HumanTotals::default());
-            self.s.human_energy_limit = people.iter().map(|(_, r)| r.energy_limit()).reduce(f64::min);
-            self.s.human_force_limit = people.iter().map(|(_, r)| r.max_force).reduce(f64::min);
+            self.s.human_totals = Some(HumanTotals {
+                energy_limit: people.iter().map(|(_, r)| r.energy_limit()).fold(f64::INFINITY, f64::min),
+                force_limit: people.iter().map(|(_, r)| r.max_force).fold(f64::INFINITY, f64::min),
+                ..HumanTotals::default()
+            });
         }
         self.open = vec![None; people.len()];
         self.people = people;
@@ -317,10 +315,8 @@ impl SummaryBuilder {
 
     fn close(&mut self, contact: Option<HumanContact>) {
         let Some(c) = contact else { return };
-        if let Some(n) = self.s.human_contact_count.as_mut() {
-            *n += 1;
-        }
         if let Some(t) = self.s.human_totals.as_mut() {
+            t.contacts += 1;
             t.over_energy_limit += (c.energy_onset.max(c.energy_transferred) > c.max_energy) as usize;
             t.over_force_limit += (c.peak_force > c.max_force) as usize;
             t.energy_onset_max = t.energy_onset_max.max(c.energy_onset);

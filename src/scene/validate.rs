@@ -477,11 +477,8 @@ fn check_rapier(
         h.validate_for_step(step)
             .map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
     }
-    if !r.humans.is_empty() && r.arm.armature != 0.0 {
-        return Err(loc.invalid(
-            "engine.arm.armature",
-            "must be 0 with humans (the controller's M has no armature: it would under-estimate the effective mass)",
-        ));
+    if !r.humans.is_empty() {
+        r.arm.check_for_people().map_err(|e| loc.nested("engine", e))?;
     }
     let pushes = resolve_pushes(loc, r, model)?;
     check_initial_contact(loc, r, model, q0)?;
@@ -523,17 +520,7 @@ fn resolve_pushes(
 fn check_initial_contact(loc: &Locator, r: &super::RapierParams, model: &RobotModel, q0: &[f64]) -> Result<(), SceneError> {
     let model = Arc::new(model.clone());
     // The people at their initial poses, as obstacles there.
-    let people: Vec<_> = r
-        .humans
-        .iter()
-        .map(|h| {
-            let p = h.anchor(0.0);
-            crate::engine::scenery::Obstacle {
-                rpy: h.path[0].rpy,
-                ..crate::engine::scenery::Obstacle::fixed(h.shape.clone(), [p.x, p.y, p.z])
-            }
-        })
-        .collect();
+    let people: Vec<_> = r.humans.iter().map(|h| h.as_obstacle()).collect();
     let all: Vec<_> = r.obstacles.iter().chain(&people).cloned().collect();
     match crate::engine::rapier::initial_contact(&model, &r.arm, q0, &all) {
         Ok(None) => Ok(()),

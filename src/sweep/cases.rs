@@ -50,31 +50,7 @@ pub struct CaseRow {
     pub wall_seconds: f64,
     /// With people in the world: their contacts' figures.
     #[serde(default)]
-    pub human: Option<HumanFigures>,
-}
-
-/// A run's contacts with people, for `cases.csv`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct HumanFigures {
-    /// The largest `½ μ v_rel²` at a contact's onset \[J\] (0 without contacts).
-    pub energy_onset_max: f64,
-    /// The largest energy a contact transferred \[J\] (0 without contacts).
-    pub energy_transferred_max: f64,
-    /// The smallest energy limit of the people \[J\] (each contact is held against its own
-    /// person's in `over_energy_limit`).
-    pub energy_limit: f64,
-    /// The largest contact force on a person \[N\] (0 without contacts).
-    pub force_max: f64,
-    /// The smallest force limit of the people \[N\].
-    pub force_limit: f64,
-    /// How many contacts there were.
-    pub contacts: usize,
-    /// How many contacts exceeded their own person's energy limit.
-    #[serde(default)]
-    pub over_energy_limit: usize,
-    /// How many contacts exceeded their own person's force limit.
-    #[serde(default)]
-    pub over_force_limit: usize,
+    pub human: Option<crate::report::summary::HumanTotals>,
 }
 
 /// What a case's file holds.
@@ -471,19 +447,7 @@ fn row_of(s: &Summary) -> CaseRow {
         final_null_error: Some(s.final_null_error),
         fault: String::new(),
         wall_seconds: s.wall_seconds,
-        human: s
-            .human_contact_count
-            .zip(s.human_totals.as_ref())
-            .map(|(contacts, t)| HumanFigures {
-                energy_onset_max: t.energy_onset_max,
-                energy_transferred_max: t.energy_transferred_max,
-                energy_limit: s.human_energy_limit.unwrap_or(0.0),
-                force_max: t.force_max,
-                force_limit: s.human_force_limit.unwrap_or(0.0),
-                contacts,
-                over_energy_limit: t.over_energy_limit,
-                over_force_limit: t.over_force_limit,
-            }),
+        human: s.human_totals.clone(),
     }
 }
 

@@ -388,7 +388,7 @@ pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
         out += &format!(",{}", value_cell(n));
     }
     out += ",variant,made_total,made_engine,made_controller,tank_min,unpaid_energy,final_primary_error,final_null_error,fault,wall_seconds";
-    // Campaigns with people: their contacts' figures (`HumanFigures`).
+    // Campaigns with people: their contacts' figures (`HumanTotals`).
     let humans = all.iter().flat_map(|c| &c.rows).any(|r| r.human.is_some());
     if humans {
         out += ",human_energy_onset_max,human_energy_transferred_max,human_energy_limit,human_force_max,human_force_limit,human_contacts";
@@ -487,7 +487,7 @@ pub(super) fn summary_json(all: &[CaseResult], cases: usize, id: &str, sweep: &P
         .map(|v| {
             let rows: Vec<&CaseRow> = all.iter().flat_map(|c| &c.rows).filter(|r| &r.variant == v).collect();
             let of = |f: fn(&CaseRow) -> Option<f64>| rows.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
-            let people: Vec<&super::cases::HumanFigures> = rows.iter().filter_map(|r| r.human.as_ref()).collect();
+            let people: Vec<&crate::report::summary::HumanTotals> = rows.iter().filter_map(|r| r.human.as_ref()).collect();
             let humans = (!people.is_empty()).then(|| {
                 serde_json::json!({
                     "cases_over_energy_limit": people.iter().filter(|h| h.over_energy_limit > 0).count(),

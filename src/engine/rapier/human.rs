@@ -15,6 +15,8 @@ pub struct HumanRig {
     pub(crate) human: Human,
     pub(crate) body: RigidBodyHandle,
     pub(crate) collider: ColliderHandle,
+    /// Its rotation, held (the body does not rotate).
+    pub(crate) rotation: nalgebra::UnitQuaternion<f64>,
     pub(crate) books: ContactBooks,
 }
 
@@ -34,8 +36,9 @@ pub struct ContactBooks {
 impl HumanRig {
     /// Inserts `human` into `world` at its initial pose, at rest.
     pub(crate) fn insert(world: &mut PhysicsWorld, human: Human) -> Self {
+        let start = human.initial_pose();
         let body = RigidBodyBuilder::dynamic()
-            .pose(pose_of(&human.initial_pose()))
+            .pose(pose_of(&start))
             .additional_mass(human.region.mass)
             .lock_rotations()
             .gravity_scale(0.0)
@@ -52,6 +55,7 @@ impl HumanRig {
             human,
             body,
             collider,
+            rotation: start.rotation,
             books: ContactBooks::default(),
         }
     }

@@ -405,13 +405,9 @@ impl RapierSim {
         if self.humans.len() >= crate::limits::MAX_PEOPLE {
             return Err(FieldError::new("humans", format!("at most {} people", crate::limits::MAX_PEOPLE)));
         }
-        let at = human.initial_pose();
-        let as_obstacle = Obstacle {
-            rpy: human.path[0].rpy,
-            ..Obstacle::fixed(human.shape.clone(), [at.translation.x, at.translation.y, at.translation.z])
-        };
+        let as_obstacle = human.as_obstacle();
         for a in &self.arms {
-            check_people_on(&a.options)?;
+            a.options.check_for_people()?;
             if let Some(link) = as_obstacle.intersecting_link(&self.world, &a.plant) {
                 return Err(FieldError::new(
                     "human",
@@ -419,11 +415,7 @@ impl RapierSim {
                 ));
             }
         }
-        let mut people: Vec<_> = self
-            .humans
-            .iter()
-            .map(|h| (h.human.region.clone(), h.human.shape.clone()))
-            .collect();
+        let mut people = watched(&self.humans);
         people.push((human.region.clone(), human.shape.clone()));
         for a in &mut self.arms {
             a.controller.watch_people(a.options.link_radius, &people)?;
@@ -489,14 +481,9 @@ impl RapierSim {
         spec.validate_inputs()?;
         let mut controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
         if !self.humans.is_empty() {
-            check_people_on(&spec.options)?;
+            spec.options.check_for_people()?;
         }
-        let people: Vec<_> = self
-            .humans
-            .iter()
-            .map(|h| (h.human.region.clone(), h.human.shape.clone()))
-            .collect();
-        controller.watch_people(spec.options.link_radius, &people)?;
+        controller.watch_people(spec.options.link_radius, &watched(&self.humans))?;
         let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
         self.arm_colliders.extend(plant.colliders.iter().map(|(c, _)| *c));
         let n = spec.model.nq();
@@ -529,7 +516,7 @@ impl RapierSim {
                 .read_state_unchecked(&self.world, a.sample.q.as_mut_slice(), a.sample.qd.as_mut_slice());
             for (i, h) in self.humans.iter().enumerate() {
                 let (p, v) = h.motion(&self.world);
-                let pose = nalgebra::Isometry3::from_parts((p - a.plant.base).into(), h.human.initial_pose().rotation);
+                let pose = nalgebra::Isometry3::from_parts((p - a.plant.base).into(), h.rotation);
                 // A motion the controller refuses (not finite, out of range) is the engine's
                 // divergence: the sample reports it and the run ends.
                 let refused = a.controller.set_person_motion(i, &pose, &v).is_err();
@@ -631,16 +618,9 @@ impl RapierSim {
     }
 }
 
-/// People need an arm without armature: the controller's M has none, so with it the effective
-/// mass, and the energy a contact would transfer, would be under-estimated.
-pub(crate) fn check_people_on(options: &ArmParams) -> Result<(), FieldError> {
-    if options.armature != 0.0 {
-        return Err(FieldError::new(
-            "arm.armature",
-            "must be 0 with people in the world (the controller's M has no armature: it would under-estimate the effective mass)",
-        ));
-    }
-    Ok(())
+/// What a controller watches of the world's people: each one's body region and shape.
+fn watched(humans: &[HumanRig]) -> Vec<(crate::control::BodyRegion, crate::engine::scenery::ObstacleShape)> {
+    humans.iter().map(|h| (h.human.region.clone(), h.human.shape.clone())).collect()
 }
 
 /// The physics phase of one period, as both drivers run it: `subs` steps of `h = dt / subs`,
