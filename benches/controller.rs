@@ -49,19 +49,35 @@ fn bench_scene_with(c: &mut Criterion, label: &str, scene: &str, change: impl Fn
             black_box(data.jacobian()[(0, 0)]);
         })
     });
-    // The controller step at the scene's state after 0.5 s. The state is restored before each
-    // step: stepping again and again at a frozen (q, q̇) would drain the tank, and every step
-    // would then take the limited path (two evaluations), benchmarked separately below.
+    // The controller step at the scene's state after 0.5 s. The state is restored every 64
+    // steps (its checked restore is not part of a step): stepping again and again at a frozen
+    // (q, q̇) would drain the tank, and every step would then take the limited path (two
+    // evaluations), benchmarked separately below.
     let mut ctrl = sim.controller().clone();
     let mut saved = ctrl.state().clone();
     saved.tank.energy = [0.5 * (params.tank.s_min + params.tank.s_max); 2];
     let t = sim.t();
     g.bench_function("controller step", |b| {
-        b.iter(|| {
-            ctrl.set_state(&saved).unwrap();
-            black_box(ctrl.step(t, &q, &qd, 1e-3).unwrap().torque[0]);
+        b.iter_custom(|iters| {
+            let start = std::time::Instant::now();
+            for i in 0..iters {
+                if i % 64 == 0 {
+                    ctrl.set_state(&saved).unwrap();
+                }
+                black_box(ctrl.step(t, &q, &qd, 1e-3).unwrap().torque[0]);
+            }
+            start.elapsed()
         })
     });
+    // 64 steps from the restored state stay on the normal path (the tank far from its bounds).
+    ctrl.set_state(&saved).unwrap();
+    for _ in 0..64 {
+        ctrl.step(t, &q, &qd, 1e-3).unwrap();
+    }
+    assert!(
+        (ctrl.state().tank.energy[0] - saved.tank.energy[0]).abs() < 0.25 * (params.tank.s_max - params.tank.s_min),
+        "64 steps at the frozen state should stay away from the tank's bounds"
+    );
     // Worst case: a nearly full tank with refill, so the step must cap the refill at S_max and
     // evaluates twice.
     let mut limited = ctrl.clone();

@@ -18,6 +18,13 @@ fn state(n: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>, Vec<f64>)> {
 fn check_properties(model: &RobotModel, q: &[f64], qd: &[f64], x: &[f64]) -> Result<(), TestCaseError> {
     let mut data = Data::new(model);
     let m = mass_matrix(model, &mut data, q).unwrap().clone();
+    // The mass matrix's lean kinematics (coordinate-axis turns, symmetric inertia products)
+    // against the controller's pass, which keeps the recorded arithmetic: equal to rounding.
+    let j = jacobian(model, &mut data, q).unwrap().clone();
+    compute_all_terms(model, &mut data, q, qd).unwrap();
+    prop_assert!((&m - data.mass_matrix()).abs().max() <= 1e-13 * m.abs().max(), "lean M differs");
+    // The Jacobian's pass skips the inertias only: the same bits.
+    prop_assert_eq!(&j, data.jacobian());
     // M symmetric positive definite.
     prop_assert!((&m - m.transpose()).abs().max() <= 1e-14 * m.abs().max());
     let eig = m.clone().symmetric_eigenvalues();

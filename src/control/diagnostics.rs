@@ -1,6 +1,7 @@
 //! What one evaluation of the controller computed: the torque, the errors, every energy and power
 //! flow, the valves and the stiffnesses. Preallocated; overwritten by every evaluation.
 
+use crate::model::linalg::finite;
 use nalgebra::{DVector, Quaternion, Vector3};
 
 /// The controller's record of one evaluation (see `controller.md` for every symbol).
@@ -345,18 +346,13 @@ impl Diagnostics {
 
     /// The first quantity of the record (its field's name) that is not a finite number, if any.
     pub fn first_non_finite(&self) -> Option<&'static str> {
+        if self.all_finite() {
+            return None;
+        }
         let (scalars, vectors) = self.quantities();
         let scalar = scalars.iter().find(|(_, x)| !x.is_finite()).map(|(name, _)| *name);
         scalar
             .or_else(|| vectors.iter().find(|(_, v)| !finite(v)).map(|(name, _)| *name))
             .or_else(|| self.levels.iter().any(|l| !l.all_finite()).then_some("levels"))
     }
-}
-
-/// True if no entry of `xs` is infinite or NaN: an OR over the exponent bits (all ones exactly
-/// for those), without branches, so that it vectorises.
-#[inline]
-pub(crate) fn finite(xs: &[f64]) -> bool {
-    const EXP: u64 = 0x7ff0_0000_0000_0000;
-    !xs.iter().fold(false, |bad, x| bad | (x.to_bits() & EXP == EXP))
 }

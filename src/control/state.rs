@@ -51,7 +51,7 @@ impl ControllerState {
     }
 
     pub(crate) fn first_non_finite(&self) -> Option<&'static str> {
-        use super::diagnostics::finite;
+        use crate::model::linalg::finite;
         let target = self.primary_target.as_slice();
         if finite(self.null_state.as_slice())
             & finite(&self.tank.energy)

@@ -97,6 +97,9 @@ pub(crate) struct TaskRows<const R: usize> {
     /// one this evaluation made (committed with its result).
     pub split: [usize; R],
     pub candidate: [usize; R],
+    /// For a three-row task, the 2 × 2 minors `P(b, c) = J₁[1,b]J₁[2,c] − J₁[2,b]J₁[1,c]` of
+    /// rows 1, 2 (n × n, entry `b + n·c`, filled for b < c), shared by the C(n, 3) candidates.
+    minors: Vec<f64>,
 }
 
 impl<const R: usize> TaskRows<R> {
@@ -122,6 +125,7 @@ impl<const R: usize> TaskRows<R> {
             xd1: SVector::zeros(),
             split,
             candidate: split,
+            minors: if R == 3 && sel.len() == 3 { vec![0.0; n * n] } else { Vec::new() },
         }
     }
 
@@ -234,6 +238,9 @@ impl<const R: usize> TaskRows<R> {
     /// conditioned split, switching from the committed one only when another is better by a
     /// factor 2 (so the base stays smooth within a configuration region).
     fn choose_split(&mut self, n: usize) {
+        if R == 3 && self.m == 3 {
+            return self.choose_split_by_minors(n);
+        }
         let current = self.split_determinant(&self.split);
         let mut best = (current, self.split);
         let mut cand = [0usize; R];
@@ -242,6 +249,35 @@ impl<const R: usize> TaskRows<R> {
             let d = self.split_determinant(&cand);
             if d > best.0 {
                 best = (d, cand);
+            }
+        }
+        self.candidate = if best.0 > 2.0 * current { best.1 } else { self.split };
+    }
+
+    /// [`Self::choose_split`] for three rows: `|det J_a|` of the columns a < b < c by the
+    /// cofactors of row 0, `J₁[0,a]P(b,c) − J₁[0,b]P(a,c) + J₁[0,c]P(a,b)` — operation for
+    /// operation [`super::small::det3`], so the same bits and the same choice — with each 2 × 2
+    /// minor of rows 1, 2 computed once instead of once per candidate.
+    fn choose_split_by_minors(&mut self, n: usize) {
+        let current = self.split_determinant(&self.split);
+        let j = self.j1.as_slice();
+        let at = |r: usize, c: usize| j[c * R + r];
+        for c in 1..n {
+            for b in 0..c {
+                self.minors[b + n * c] = at(1, b) * at(2, c) - at(2, b) * at(1, c);
+            }
+        }
+        let p = |x: usize, y: usize| self.minors[x + n * y];
+        let mut best = (current, self.split);
+        for a in 0..n {
+            for b in a + 1..n {
+                for c in b + 1..n {
+                    let d = (at(0, a) * p(b, c) - at(0, b) * p(a, c) + at(0, c) * p(a, b)).abs();
+                    if d > best.0 {
+                        best.0 = d;
+                        best.1[..3].copy_from_slice(&[a, b, c]);
+                    }
+                }
             }
         }
         self.candidate = if best.0 > 2.0 * current { best.1 } else { self.split };

@@ -24,7 +24,7 @@ fn check(model: &RobotModel, data: &Data, vectors: &[(&'static str, &[f64])]) ->
 
 /// `Ok(x)` if every entry of `x` is finite.
 fn finite<'a, T>(what: &'static str, x: &'a T, entries: &[f64]) -> Result<&'a T, StateError> {
-    if entries.iter().all(|v| v.is_finite()) {
+    if super::linalg::finite(entries) {
         Ok(x)
     } else {
         Err(StateError::NonFiniteResult { what })

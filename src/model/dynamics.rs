@@ -232,9 +232,55 @@ fn axis_angle(k: &JointConstants, theta: f64) -> Matrix3<f64> {
     Matrix3::identity() + k.axis_cross * s + k.axis_cross_sq * (1.0 - c)
 }
 
-/// Forward kinematics: body placements, motion subspaces and world inertias; with `qd`, also
-/// twists and `Ṡ`.
+/// Forward kinematics: body placements, motion subspaces and world inertias, the tip frame's
+/// placement; with `qd`, also twists and `Ṡ`.
 pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) {
+    body_kinematics(model, data, q, qd);
+    data.tip_placement = data.frame_placement_at(model, model.tip_index());
+}
+
+/// What a kinematics pass computes besides placements and motion subspaces, and in which
+/// arithmetic.
+#[derive(Clone, Copy, PartialEq)]
+enum Pass {
+    /// World inertias too, operation for operation as the shipped scenes were recorded (the
+    /// controller's and the engines' pass: their logs stay the same to the bit).
+    Stable,
+    /// Placements and motion subspaces only (the Jacobian's pass; the same bits as `Stable`).
+    NoInertias,
+    /// World inertias in fewer operations, equal to `Stable` up to rounding: a joint about a
+    /// coordinate axis turns two columns (no Rodrigues matrix, no matrix product), the world
+    /// inertia is a symmetric product (the mass matrix's pass).
+    Lean,
+}
+
+/// [`forward_kinematics`] without the tip frame, for the algorithms that do not read it (M and
+/// g: its quaternion is a tenth of the mass matrix's time).
+fn body_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) {
+    kinematics_pass(model, data, q, qd, Pass::Stable);
+}
+
+/// `rot ← rot · R(σ e_k, θ)` for a joint about the coordinate axis `σ e_k`: with (u, v) the
+/// other two axes in cyclic order, `c_u ← cos φ c_u + sin φ c_v`, `c_v ← cos φ c_v − sin φ c_u`,
+/// φ = σθ.
+#[inline]
+fn turn_about_coordinate_axis(rot: &mut Matrix3<f64>, k: usize, sigma: f64, theta: f64) {
+    let (s, c) = theta.sin_cos();
+    let s = sigma * s;
+    turn_columns(rot, k, [c, s, -s, c]);
+}
+
+/// `rot ← rot · B` for a rotation `B` about `e_k`, given by its block `[B_uu, B_vu, B_uv, B_vv]`
+/// on the other two axes (u, v) in cyclic order: only columns u and v change.
+#[inline]
+fn turn_columns(rot: &mut Matrix3<f64>, k: usize, b: [f64; 4]) {
+    let (u, v) = ((k + 1) % 3, (k + 2) % 3);
+    let (cu, cv) = (rot.column(u).into_owned(), rot.column(v).into_owned());
+    rot.set_column(u, &(cu * b[0] + cv * b[1]));
+    rot.set_column(v, &(cu * b[2] + cv * b[3]));
+}
+
+fn kinematics_pass(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>, pass: Pass) {
     check(model, data, q, "q");
     if let Some(qd) = qd {
         check(model, data, qd, "qd");
@@ -246,11 +292,21 @@ pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Op
     for (i, (joint, body)) in model.joints().iter().zip(model.bodies()).enumerate() {
         let k = &constants[i];
         pos += rot * joint.origin.translation.vector;
-        rot *= k.origin_rotation;
-        let axis_w = rot * joint.axis.into_inner();
+        match k.origin_turn.filter(|_| pass == Pass::Lean) {
+            Some((a, block)) => turn_columns(&mut rot, a, block),
+            None => rot *= k.origin_rotation,
+        }
+        let lean_axis = k.coordinate_axis.filter(|_| pass == Pass::Lean);
+        let axis_w = match lean_axis {
+            Some((a, sigma)) => rot.column(a) * sigma,
+            None => rot * joint.axis.into_inner(),
+        };
         let s = if joint.is_rotational() {
             // The joint frame rotates about its own axis: origin unchanged.
-            rot *= axis_angle(k, q[i]);
+            match lean_axis {
+                Some((a, sigma)) => turn_about_coordinate_axis(&mut rot, a, sigma, q[i]),
+                None => rot *= axis_angle(k, q[i]),
+            }
             Motion::new(pos.cross(&axis_w), axis_w)
         } else {
             pos += axis_w * q[i];
@@ -259,16 +315,20 @@ pub fn forward_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Op
         data.body_rotation[i] = rot;
         data.body_position[i] = pos;
         data.motion_subspace[i] = s;
-        let com_w = pos + rot * body.com;
-        let inertia_w = rot * body.inertia * rot.transpose();
-        data.inertia[i] = SpatialInertia::from_com(body.mass, &com_w, &inertia_w);
+        if pass != Pass::NoInertias {
+            let com_w = pos + rot * body.com;
+            data.inertia[i] = if pass == Pass::Lean {
+                SpatialInertia::from_body(body.mass, &com_w, &rot, &body.inertia)
+            } else {
+                SpatialInertia::from_com(body.mass, &com_w, &(rot * body.inertia * rot.transpose()))
+            };
+        }
         if let Some(qd) = qd {
             data.motion_subspace_dot[i] = v_parent.cross(&s);
             v_parent += s.scale(qd[i]);
             data.twist[i] = v_parent;
         }
     }
-    data.tip_placement = data.frame_placement_at(model, model.tip_index());
 }
 
 fn composite_inertias(data: &mut Data) {
@@ -281,21 +341,34 @@ fn composite_inertias(data: &mut Data) {
 }
 
 fn crba_from_kinematics(data: &mut Data) {
-    composite_inertias(data);
+    // Backward pass: I^c_j = I_j + I^c_{j+1}, and M_ij = S_iᵀ (I^c_j S_j) for i ≤ j (column j's
+    // upper part, then mirrored).
     let n = data.n;
+    let (s, m) = (&data.motion_subspace[..n], data.mass_matrix.as_mut_slice());
+    let mut acc = SpatialInertia::ZERO;
+    for j in (0..n).rev() {
+        acc += data.inertia[j];
+        data.composite[j] = acc;
+        let f = acc.mul(&s[j]);
+        for (i, si) in s[..=j].iter().enumerate() {
+            m[j * n + i] = si.dot(&f);
+        }
+    }
+    mirror_upper(m, n);
+}
+
+/// `A_ji = A_ij` for i < j, in a column-major `n × n` slice.
+fn mirror_upper(m: &mut [f64], n: usize) {
     for j in 0..n {
-        let f = data.composite[j].mul(&data.motion_subspace[j]);
-        for i in 0..=j {
-            let mij = data.motion_subspace[i].dot(&f);
-            data.mass_matrix[(i, j)] = mij;
-            data.mass_matrix[(j, i)] = mij;
+        for i in 0..j {
+            m[i * n + j] = m[j * n + i];
         }
     }
 }
 
 /// Mass matrix `M(q)` by the composite rigid body algorithm.
 pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d DMatrix<f64> {
-    forward_kinematics(model, data, q, None);
+    kinematics_pass(model, data, q, None, Pass::Lean);
     crba_from_kinematics(data);
     &data.mass_matrix
 }
@@ -362,7 +435,7 @@ fn gravity_from_kinematics(model: &RobotModel, data: &mut Data) {
 
 /// Gravity torque `g(q) = ∂V/∂q`: the torque that holds the arm still against gravity.
 pub fn gravity_torque<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d DVector<f64> {
-    forward_kinematics(model, data, q, None);
+    body_kinematics(model, data, q, None);
     composite_inertias(data);
     gravity_from_kinematics(model, data);
     &data.gravity_torque
@@ -504,7 +577,8 @@ pub(crate) fn frame_jacobian_at(model: &RobotModel, data: &Data, frame: usize, j
 /// The tip frame's Jacobian `J(q)` (6 × n), world-aligned axes at the tip point:
 /// `[ṗ; ω] = J q̇`.
 pub fn jacobian<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d Matrix6xX<f64> {
-    forward_kinematics(model, data, q, None);
+    kinematics_pass(model, data, q, None, Pass::NoInertias);
+    data.tip_placement = data.frame_placement_at(model, model.tip_index());
     tip_jacobian_from_kinematics(model, data, false, None);
     &data.jacobian
 }

@@ -3,6 +3,14 @@
 
 use nalgebra::{DMatrix, DVector, Dim, Dyn, OMatrix};
 
+/// True if no entry of `xs` is infinite or NaN: an OR over the exponent bits (all ones exactly
+/// for those), without branches, so that it vectorises.
+#[inline]
+pub(crate) fn finite(xs: &[f64]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    !xs.iter().fold(false, |bad, x| bad | (x.to_bits() & EXP == EXP))
+}
+
 /// A matrix that should have been symmetric positive definite was not.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("matrix is not positive definite (pivot {pivot} is {value:.3e})")]
@@ -16,26 +24,30 @@ pub struct NotPositiveDefinite {
 /// Cholesky factorisation `A = L Lᵀ` in place: reads the lower triangle of the `n × n` leading
 /// block of `a`, writes `L` there and zeros the strict upper triangle.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> Result<(), NotPositiveDefinite> {
+    // Column-major, `A[(i, k)] = s[k·ld + i]`; the sums run in the order of the indexed form
+    // `d −= A_jk²`, `s −= A_ik A_jk` (k increasing), so the factor is the same to the bit.
+    let ld = a.nrows();
+    assert!(n <= ld && n <= a.ncols(), "cholesky_in_place: sizes");
+    let s = a.as_mut_slice();
     for j in 0..n {
-        let mut d = a[(j, j)];
+        let mut d = s[j * ld + j];
         for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
+            let v = s[k * ld + j];
+            d -= v * v;
         }
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
             return Err(NotPositiveDefinite { pivot: j, value: d });
         }
         let d = d.sqrt();
-        a[(j, j)] = d;
+        s[j * ld + j] = d;
         for i in j + 1..n {
-            let mut s = a[(i, j)];
+            let mut t = s[j * ld + i];
             for k in 0..j {
-                s -= a[(i, k)] * a[(j, k)];
+                t -= s[k * ld + i] * s[k * ld + j];
             }
-            a[(i, j)] = s / d;
+            s[j * ld + i] = t / d;
         }
-        for i in 0..j {
-            a[(i, j)] = 0.0;
-        }
+        s[j * ld..j * ld + j].fill(0.0);
     }
     Ok(())
 }
@@ -71,7 +83,9 @@ pub fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     cholesky_solve_slice(l, n, b.as_mut_slice());
 }
 
-/// Solves `L Lᵀ X = B` in place, column by column (`B` is `n × k`, any column count type).
+/// Solves `L Lᵀ X = B` in place (`B` is `n × k`, any column count type). Each column goes
+/// through exactly the operations of [`cholesky_solve_slice`] (the same bits); the columns are
+/// interleaved row by row, so that their divisions, which chain within a column, overlap.
 pub fn cholesky_solve_matrix<C: Dim>(l: &DMatrix<f64>, b: &mut OMatrix<f64, Dyn, C>)
 where
     nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<Dyn, C>,
@@ -80,8 +94,32 @@ where
     if n == 0 {
         return;
     }
-    for col in b.as_mut_slice().chunks_mut(n) {
-        cholesky_solve_slice(l, n, col);
+    let (a, ld) = (l.as_slice(), l.nrows());
+    assert!(n <= ld && n <= l.ncols(), "cholesky_solve_matrix: sizes");
+    let x = b.as_mut_slice();
+    // Forward substitution L y = b.
+    for i in 0..n {
+        let row = |k: usize| a[k * ld + i];
+        let d = a[i * ld + i];
+        for col in x.chunks_exact_mut(n) {
+            let mut s = col[i];
+            for (k, bk) in col[..i].iter().enumerate() {
+                s -= row(k) * bk;
+            }
+            col[i] = s / d;
+        }
+    }
+    // Back substitution Lᵀ x = y.
+    for i in (0..n).rev() {
+        let lcol = &a[i * ld + i + 1..i * ld + n];
+        let d = a[i * ld + i];
+        for col in x.chunks_exact_mut(n) {
+            let mut s = col[i];
+            for (lk, bk) in lcol.iter().zip(&col[i + 1..n]) {
+                s -= lk * bk;
+            }
+            col[i] = s / d;
+        }
     }
 }
 

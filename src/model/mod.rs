@@ -350,15 +350,34 @@ pub(crate) struct JointConstants {
     pub origin_rotation: Matrix3<f64>,
     pub axis_cross: Matrix3<f64>,
     pub axis_cross_sq: Matrix3<f64>,
+    /// For a rotational joint about a coordinate axis `σ e_k` of its frame: `(k, σ)`, so that
+    /// the lean kinematics turns two columns instead of multiplying by Rodrigues' matrix.
+    pub coordinate_axis: Option<(usize, f64)>,
+    /// For an origin rotation about a coordinate axis `e_k` (exact zeros off its 2 × 2 block,
+    /// as a URDF `rpy` with one non-zero angle gives): `(k, [O_uu, O_vu, O_uv, O_vv])`.
+    pub origin_turn: Option<(usize, [f64; 4])>,
 }
 
 impl JointConstants {
     fn of(j: &Joint) -> Self {
         let k = j.axis.cross_matrix();
+        let a = j.axis.into_inner();
+        let coordinate_axis = (0..3).find_map(|i| {
+            let others_zero = (0..3).all(|o| o == i || a[o] == 0.0);
+            (j.is_rotational() && others_zero && a[i].abs() == 1.0).then_some((i, a[i]))
+        });
+        let o = *j.origin.rotation.to_rotation_matrix().matrix();
+        let origin_turn = (0..3).find_map(|k| {
+            let fixed = (0..3).all(|i| o[(i, k)] == if i == k { 1.0 } else { 0.0 } && o[(k, i)] == o[(i, k)]);
+            let (u, v) = ((k + 1) % 3, (k + 2) % 3);
+            fixed.then_some((k, [o[(u, u)], o[(v, u)], o[(u, v)], o[(v, v)]]))
+        });
         Self {
-            origin_rotation: *j.origin.rotation.to_rotation_matrix().matrix(),
+            origin_rotation: o,
             axis_cross: k,
             axis_cross_sq: k * k,
+            coordinate_axis,
+            origin_turn,
         }
     }
 }

@@ -188,6 +188,23 @@ impl SpatialInertia {
         }
     }
 
+    /// [`Self::from_com`] with the rotational inertia given in body axes, `Ī_w = R Ī Rᵀ`
+    /// formed as a symmetric product (the upper triangle of `(R Ī) Rᵀ`, mirrored): the lean
+    /// kinematics' form, equal to `from_com` up to rounding.
+    #[inline]
+    pub fn from_body(mass: f64, com: &Vector3<f64>, rot: &Matrix3<f64>, inertia_body: &Matrix3<f64>) -> Self {
+        let a = rot * inertia_body;
+        let mut iw = Matrix3::zeros();
+        for c in 0..3 {
+            for r in 0..=c {
+                let v = a[(r, 0)] * rot[(c, 0)] + a[(r, 1)] * rot[(c, 1)] + a[(r, 2)] * rot[(c, 2)];
+                iw[(r, c)] = v;
+                iw[(c, r)] = v;
+            }
+        }
+        Self::from_com(mass, com, &iw)
+    }
+
     /// Momentum (or force) `I v`.
     #[inline]
     pub fn mul(&self, v: &Motion) -> Force {
