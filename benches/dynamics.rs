@@ -1,4 +1,5 @@
-//! Dynamics kernels (M, C, g, J and all four) for the 4R arm and the Panda, the same set that
+//! Dynamics kernels (M, C, g, J and all four) for the 4R arm, the Panda, a UR5-sized arm and a
+//! 12-joint chain, the same set that
 //! `../shared/bench/pinocchio-bench` times for Pinocchio: 64 random states cycled, as there.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -70,8 +71,12 @@ fn bench_robot(c: &mut Criterion, label: &str, model: &RobotModel) {
 
 fn dynamics(c: &mut Criterion) {
     bench_robot(c, "planar_4r", &RobotModel::planar_4r());
-    let panda = RobotModel::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda_arm.urdf"), "panda_hand_tcp").unwrap();
-    bench_robot(c, "panda", &panda);
+    let robot = |file: &str, tip: &str| RobotModel::from_urdf_file(format!("{}/robots/{file}", env!("CARGO_MANIFEST_DIR")), tip).unwrap();
+    bench_robot(c, "panda", &robot("panda_arm.urdf", "panda_hand_tcp"));
+    // The sizes of issue 20: a UR5-sized arm and a 12-joint chain (with an oblique axis), against
+    // `pinocchio-bench robots/ur5_sized.urdf tool0` and `pinocchio-bench robots/chain_12.urdf tip`.
+    bench_robot(c, "ur5_sized", &robot("ur5_sized.urdf", "tool0"));
+    bench_robot(c, "chain_12", &robot("chain_12.urdf", "tip"));
 }
 
 criterion_group! {

@@ -1,5 +1,7 @@
 //! The dynamics against Pinocchio 4.1 (an independent implementation): every quantity at 24
-//! random states of the planar 4R arm and the Panda, within 1e-9 relative.
+//! random states of the planar 4R arm, the Panda, a UR5-sized arm and a 12-joint chain (axes
+//! about x, y, z and one oblique axis; origins turned about one axis), within 1e-9 relative.
+//! The last two fixtures are written by `scripts/pinocchio_fixture.py`.
 
 mod common;
 use common::*;
@@ -95,6 +97,18 @@ fn planar_4r_urdf_matches_pinocchio() {
 #[test]
 fn panda_matches_pinocchio() {
     check_against(&panda(), &load_fixture("panda_arm"));
+}
+
+#[test]
+fn ur5_sized_matches_pinocchio() {
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/ur5_sized.urdf");
+    check_against(&RobotModel::from_urdf_file(urdf, "tool0").unwrap(), &load_fixture("ur5_sized"));
+}
+
+#[test]
+fn chain_12_matches_pinocchio() {
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/chain_12.urdf");
+    check_against(&RobotModel::from_urdf_file(urdf, "tip").unwrap(), &load_fixture("chain_12"));
 }
 
 /// Ṁ = C + Cᵀ against a central finite difference of M along q̇ (independent of Pinocchio).

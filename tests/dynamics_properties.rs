@@ -1,4 +1,5 @@
-//! Structural properties of the dynamics at random states of both robots (proptest).
+//! Structural properties of the dynamics at random states of the 4R arm, the Panda, a UR5-sized
+//! arm and a 12-joint chain (proptest).
 
 mod common;
 use common::*;
@@ -85,4 +86,18 @@ proptest! {
     fn panda_properties((q, qd, x) in state(7)) {
         check_properties(&panda(), &q, &qd, &x)?;
     }
+    #[test]
+    fn ur5_sized_properties((q, qd, x) in state(6)) {
+        check_properties(&robot("ur5_sized.urdf", "tool0"), &q, &qd, &x)?;
+    }
+    /// Joints about x, y, z and one oblique axis, origins turned about one axis: every branch of
+    /// the mass matrix's lean kinematics.
+    #[test]
+    fn chain_12_properties((q, qd, x) in state(12)) {
+        check_properties(&robot("chain_12.urdf", "tip"), &q, &qd, &x)?;
+    }
+}
+
+fn robot(file: &str, tip: &str) -> RobotModel {
+    RobotModel::from_urdf_file(format!("{}/robots/{file}", env!("CARGO_MANIFEST_DIR")), tip).unwrap()
 }

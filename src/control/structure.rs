@@ -97,8 +97,9 @@ pub(crate) struct TaskRows<const R: usize> {
     /// one this evaluation made (committed with its result).
     pub split: [usize; R],
     pub candidate: [usize; R],
-    /// For a three-row task, the 2 × 2 minors `P(b, c) = J₁[1,b]J₁[2,c] − J₁[2,b]J₁[1,c]` of
-    /// rows 1, 2 (n × n, entry `b + n·c`, filled for b < c), shared by the C(n, 3) candidates.
+    /// For a three-row task: row 0 of J₁ (n), then the 2 × 2 minors
+    /// `P(b, c) = J₁[1,b]J₁[2,c] − J₁[2,b]J₁[1,c]` of rows 1, 2 (n × n, entry `n·b + c`, filled
+    /// for b < c), shared by the C(n, 3) split candidates.
     minors: Vec<f64>,
 }
 
@@ -125,7 +126,11 @@ impl<const R: usize> TaskRows<R> {
             xd1: SVector::zeros(),
             split,
             candidate: split,
-            minors: if R == 3 && sel.len() == 3 { vec![0.0; n * n] } else { Vec::new() },
+            minors: if R == 3 && sel.len() == 3 {
+                vec![0.0; n + n * n]
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -260,22 +265,30 @@ impl<const R: usize> TaskRows<R> {
     /// minor of rows 1, 2 computed once instead of once per candidate.
     fn choose_split_by_minors(&mut self, n: usize) {
         let current = self.split_determinant(&self.split);
-        let j = self.j1.as_slice();
-        let at = |r: usize, c: usize| j[c * R + r];
-        for c in 1..n {
-            for b in 0..c {
-                self.minors[b + n * c] = at(1, b) * at(2, c) - at(2, b) * at(1, c);
+        let cols = self.j1.as_slice();
+        let (row0, minors) = self.minors.split_at_mut(n);
+        for (x, col) in row0.iter_mut().zip(cols.chunks_exact(R)) {
+            *x = col[0];
+        }
+        for (b, row) in minors.chunks_exact_mut(n).enumerate() {
+            let (r1b, r2b) = (cols[b * R + 1], cols[b * R + 2]);
+            for (p, col) in row.iter_mut().zip(cols.chunks_exact(R)).skip(b + 1) {
+                *p = r1b * col[2] - r2b * col[1];
             }
         }
-        let p = |x: usize, y: usize| self.minors[x + n * y];
+        let (row0, minors) = (&*row0, &*minors);
         let mut best = (current, self.split);
         for a in 0..n {
+            let pa = &minors[a * n..a * n + n];
             for b in a + 1..n {
-                for c in b + 1..n {
-                    let d = (at(0, a) * p(b, c) - at(0, b) * p(a, c) + at(0, c) * p(a, b)).abs();
+                let pb = &minors[b * n..b * n + n];
+                let (ja, jb, pab) = (row0[a], row0[b], pa[b]);
+                let tail = pb[b + 1..].iter().zip(&pa[b + 1..]).zip(&row0[b + 1..]);
+                for (c, ((pbc, pac), jc)) in tail.enumerate() {
+                    let d = (ja * pbc - jb * pac + jc * pab).abs();
                     if d > best.0 {
-                        best.0 = d;
-                        best.1[..3].copy_from_slice(&[a, b, c]);
+                        best = (d, best.1);
+                        best.1[..3].copy_from_slice(&[a, b, b + 1 + c]);
                     }
                 }
             }

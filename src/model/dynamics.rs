@@ -280,6 +280,7 @@ fn turn_columns(rot: &mut Matrix3<f64>, k: usize, b: [f64; 4]) {
     rot.set_column(v, &(cu * b[2] + cv * b[3]));
 }
 
+#[inline(always)]
 fn kinematics_pass(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>, pass: Pass) {
     check(model, data, q, "q");
     if let Some(qd) = qd {
@@ -348,7 +349,6 @@ fn crba_from_kinematics(data: &mut Data) {
     let mut acc = SpatialInertia::ZERO;
     for j in (0..n).rev() {
         acc += data.inertia[j];
-        data.composite[j] = acc;
         let f = acc.mul(&s[j]);
         for (i, si) in s[..=j].iter().enumerate() {
             m[j * n + i] = si.dot(&f);
