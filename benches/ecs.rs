@@ -32,12 +32,33 @@ fn ecs(c: &mut Criterion) {
         for _ in 0..1000 {
             schedule.run(&mut world); // into the pushes
         }
-        c.bench_function(&format!("{label}/ECS tick (control + physics)"), |b| {
-            b.iter(|| schedule.run(&mut world))
-        });
-        c.bench_function(&format!("{label}/rapier world step alone"), |b| {
-            b.iter(|| world.resource_mut::<RapierWorld>().0.step())
-        });
+        // The two are timed in the same loop, one ECS tick then one bare rapier step on the same
+        // world, so both see the same states. The bare step first re-applies the forces the tick
+        // left on every body (the joint torques and pushes: rapier keeps them), as the tick does,
+        // so that it does the physics' whole job: a body whose forces changed is updated in the
+        // step. Timed apart, the bare step would run on whatever state the ticks left.
+        for (name, time_tick) in [("ECS tick (control + physics)", true), ("rapier world step alone", false)] {
+            c.bench_function(&format!("{label}/{name}"), |b| {
+                b.iter_custom(|iters| {
+                    let mut spent = std::time::Duration::ZERO;
+                    for _ in 0..iters {
+                        let t0 = std::time::Instant::now();
+                        let physics = &mut world.resource_mut::<RapierWorld>().0;
+                        for (_, body) in physics.bodies.iter_mut() {
+                            let (f, t) = (body.user_force(), body.user_torque());
+                            body.reset_forces(false);
+                            body.add_force(f, true);
+                            body.add_torque(t, true);
+                        }
+                        physics.step();
+                        let t1 = std::time::Instant::now();
+                        schedule.run(&mut world);
+                        spent += if time_tick { t1.elapsed() } else { t1 - t0 };
+                    }
+                    spent
+                })
+            });
+        }
         // A whole run from the start, for simulated seconds per wall second.
         let (mut world, mut schedule, _) = world_for(scene, observer);
         let ticks = 4000;

@@ -25,7 +25,7 @@ use super::actuation::Actuation;
 use super::diagnostics::Diagnostics;
 use super::hierarchy::{Hierarchy, LevelGains, LevelLaw, level_law, level_storage, levels_of};
 use super::impedance::{Candidate, StiffnessCommand, StiffnessGoal, transition};
-use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains};
+use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, RotationalGains, StoredEnergy, fixed_target_error};
 use super::observer::MomentumObserver;
 use super::params::{ControllerParams, TaskFrame};
 use super::sampling::SampleMemory;
@@ -1051,6 +1051,35 @@ impl Controller {
         std::mem::swap(&mut self.diag, &mut self.scratch.diag);
         self.evaluated = true;
         Ok(&self.diag)
+    }
+
+    /// S_o = ½q̇ᵀMq̇ + S_c at (q, q̇) and `state`, without the law (the reference engine's
+    /// end-of-step energy): M and the tip from the kinematics an evaluation runs, then the
+    /// law's own [`StoredEnergy`], so the same bits as [`Controller::evaluate`]'s
+    /// `total_energy`. `None` where the storage needs more (moving targets, orientation, more
+    /// than two levels) or is not finite: evaluate then. Overwrites the dynamics workspace.
+    pub(crate) fn stored_energy_at(&mut self, q: &[f64], qd: &[f64], state: &ControllerState) -> Option<f64> {
+        // A state an evaluation would refuse goes to the evaluation, which says why.
+        if self.general || self.levels.is_some() || check_state(&self.model, q, qd).is_err() {
+            return None;
+        }
+        let Primary::Three(b) = &self.primary else { return None };
+        let (rows, gains) = &**b;
+        self.evaluated = false;
+        let s = &mut self.scratch;
+        crate::model::dynamics::mass_matrix_and_tip(&self.model, &mut s.shared.data, q);
+        let x1err = fixed_target_error(&rows.coordinates(&s.shared.data), &gains.x1d, rows.m);
+        s.law.x2err.copy_from(&state.null_state);
+        s.law.x2err -= &self.null.x2d;
+        let e = StoredEnergy::at(
+            &s.shared.data.mass_matrix,
+            nalgebra::DVectorView::from_slice(qd, qd.len()),
+            &mut s.law.momentum,
+            (&x1err, &gains.k1c, None),
+            (&self.null.k2c, &s.law.x2err),
+            state.tank.total(&self.params.tank),
+        );
+        Some(e.total()).filter(|e| e.is_finite())
     }
 
     /// Plant acceleration at the last evaluated state under the controller's torque plus

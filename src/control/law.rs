@@ -53,6 +53,52 @@ pub(crate) struct NullGains {
     pub d2: DMatrix<f64>,
 }
 
+/// x̃₁ = x₁ − x₁d on the task's first `m` rows (a fixed target).
+pub(crate) fn fixed_target_error<const R: usize>(x1: &SVector<f64, R>, x1d: &SVector<f64, R>, m: usize) -> SVector<f64, R> {
+    (x1 - x1d).map_with_location(|i, _, e| if i < m { e } else { 0.0 })
+}
+
+/// The energy the robot and the controller store, `S_o = ½q̇ᵀMq̇ + S_c`: the law's record, and the
+/// reference engine's end-of-step energy (one definition, so the two agree to the bit).
+pub(crate) struct StoredEnergy {
+    pub kinetic: f64,
+    /// `½x̃₁ᵀK₁c x̃₁ + 2εᵀK_oc ε`.
+    pub primary_spring: f64,
+    /// `½x̃₂ᵀK₂c x̃₂`.
+    pub null_spring: f64,
+    pub tank: f64,
+}
+
+impl StoredEnergy {
+    /// From M and q̇ (`momentum` is scratch for M q̇), the primary error with K₁c and the
+    /// rotational spring's storage, x̃₂ with K₂c, and the tanks' energy.
+    pub fn at<const R: usize>(
+        m: &DMatrix<f64>,
+        qd: DVectorView<f64>,
+        momentum: &mut DVector<f64>,
+        (x1err, k1c, rotation): (&SVector<f64, R>, &SVector<f64, R>, Option<f64>),
+        (k2c, x2err): (&DVector<f64>, &DVector<f64>),
+        tank: f64,
+    ) -> Self {
+        momentum.gemv(1.0, m, &qd, 0.0);
+        let mut null_spring = 0.0;
+        for i in 0..x2err.len() {
+            null_spring += 0.5 * k2c[i] * x2err[i].powi(2);
+        }
+        Self {
+            kinetic: 0.5 * qd.dot(momentum),
+            primary_spring: 0.5 * x1err.dot(&k1c.component_mul(x1err)) + rotation.unwrap_or(0.0),
+            null_spring,
+            tank,
+        }
+    }
+
+    /// S_o.
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.primary_spring + self.null_spring + self.tank
+    }
+}
+
 /// The law's n-sized scratch; every field holds one quantity.
 #[derive(Clone, Debug)]
 pub(crate) struct LawScratch {
@@ -175,7 +221,7 @@ impl<const R: usize> LawInput<'_, R> {
         let (rows, g) = (self.rows, self.primary);
         let m = rows.m;
         match &self.general {
-            None => (rows.x1 - g.x1d).map_with_location(|i, _, e| if i < m { e } else { 0.0 }),
+            None => fixed_target_error(&rows.x1, &g.x1d, m),
             Some(gp) => {
                 let e = gp.motion.frame_vector(gp.frame, &(gp.tip.0 - gp.motion.position));
                 SVector::from_fn(|i, _| if i < m && rows.sel[i] < 3 { e[rows.sel[i]] } else { 0.0 })
@@ -391,20 +437,26 @@ impl<const R: usize> LawInput<'_, R> {
         d.t = t;
         d.primary_position = nalgebra::Vector3::from_fn(|i, _| if i < R { rows.x1[i] } else { 0.0 });
         d.primary_error = p.x1err.norm();
-        let (mut null_err2, mut dev2, mut null_spring) = (0.0, 0.0, 0.0);
+        let (mut null_err2, mut dev2) = (0.0, 0.0);
         for i in 0..q.len() {
             null_err2 += (q[i] - q_d[i]).powi(2);
             dev2 += (q[i] - st.null_state[i]).powi(2);
-            null_spring += 0.5 * ng.k2c[i] * ls.x2err[i].powi(2);
         }
         d.null_error = null_err2.sqrt();
         d.deviation = dev2.sqrt();
-        ls.momentum.gemv(1.0, &sh.data.mass_matrix, &qdv, 0.0);
-        d.kinetic_energy = 0.5 * qdv.dot(&ls.momentum);
-        d.primary_spring_energy = 0.5 * p.x1err.dot(&g.k1c.component_mul(&p.x1err)) + p.rotation.as_ref().map_or(0.0, |r| r.storage);
-        d.null_spring_energy = null_spring;
-        d.tank_energy = st.tank.total(&self.params.tank);
-        d.total_energy = d.kinetic_energy + d.primary_spring_energy + d.null_spring_energy + d.tank_energy;
+        let e = StoredEnergy::at(
+            &sh.data.mass_matrix,
+            qdv,
+            &mut ls.momentum,
+            (&p.x1err, &g.k1c, p.rotation.as_ref().map(|r| r.storage)),
+            (&ng.k2c, &ls.x2err),
+            st.tank.total(&self.params.tank),
+        );
+        d.kinetic_energy = e.kinetic;
+        d.primary_spring_energy = e.primary_spring;
+        d.null_spring_energy = e.null_spring;
+        d.tank_energy = e.tank;
+        d.total_energy = e.total();
         d.sigma = v.sigma;
         d.gamma = v.gamma;
         d.alpha = v.alpha;

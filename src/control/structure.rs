@@ -206,13 +206,19 @@ impl<const R: usize> TaskRows<R> {
 
     /// The task coordinates of the tip (translation rows; rotation rows have none).
     fn task_position(&mut self, data: &Data) {
+        self.x1 = self.coordinates(data);
+    }
+
+    /// x₁ of the tip placement in `data` (translation rows; rotation rows have none).
+    pub fn coordinates(&self, data: &Data) -> SVector<f64, R> {
         let p_tip = data.tip_placement.translation.vector;
-        self.x1 = SVector::zeros();
+        let mut x1 = SVector::zeros();
         for i in 0..self.m {
             if self.sel[i] < 3 {
-                self.x1[i] = p_tip[self.sel[i]];
+                x1[i] = p_tip[self.sel[i]];
             }
         }
+        x1
     }
 
     /// `|det J_a|` of the split `cols`.

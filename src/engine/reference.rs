@@ -364,9 +364,15 @@ impl ReferenceSimulator {
         self.checked_step(0.5 * h, depth + 1)
     }
 
-    /// S_o at the current (end) state.
+    /// S_o at the current (end) state: the storage alone where the controller can give it
+    /// (the same bits as a whole evaluation, a fifth of the RK4 step's time saved), else an
+    /// evaluation.
     fn end_energy(&mut self) -> Result<f64, ControlError> {
         self.stage_state.copy_from(self.controller.state());
+        let (q, qd) = (self.q.as_slice(), self.qd.as_slice());
+        if let Some(e) = self.controller.stored_energy_at(q, qd, &self.stage_state) {
+            return Ok(e);
+        }
         let d = self
             .controller
             .evaluate(self.t, self.q.as_slice(), self.qd.as_slice(), &self.stage_state, FlowScales::ONE)?;
@@ -448,4 +454,40 @@ const RK4_WEIGHTS: [f64; 4] = [1.0, 2.0, 2.0, 1.0];
 /// `k₁ + 2k₂ + 2k₃ + k₄` of scalar stage rates (in this order, so that the sum rounds as written).
 fn rk4_sum(k: [f64; 4]) -> f64 {
     k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3]
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Scene;
+    use crate::control::FlowScales;
+
+    /// The end-of-step storage without the law is the evaluation's S_o to the bit, along the
+    /// runs of a 4R and a Panda scene (the controller's own state and a perturbed one).
+    #[test]
+    fn stored_energy_is_the_evaluations_to_the_bit() {
+        for scene in ["paper_experiment_2.ron", "panda_variable_stiffness.ron", "paper_experiment_1.ron"] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene);
+            let loaded = Scene::load(path).unwrap();
+            for v in &loaded.variants {
+                let c = crate::Controller::new(loaded.model.clone(), v.params.clone(), &loaded.q0).unwrap();
+                let mut sim = super::ReferenceSimulator::new(c, &loaded.q0, &loaded.qd0).unwrap();
+                let mut checked = 0;
+                for k in 0..400 {
+                    sim.step(1e-3).unwrap();
+                    if k % 40 != 0 {
+                        continue;
+                    }
+                    let (q, qd) = (sim.q().as_slice().to_vec(), sim.qd().as_slice().to_vec());
+                    let mut st = sim.controller().state().clone();
+                    st.null_state.iter_mut().for_each(|x| *x += 0.01);
+                    let mut c = sim.controller().clone();
+                    let Some(fast) = c.stored_energy_at(&q, &qd, &st) else { continue };
+                    let full = c.evaluate(sim.t(), &q, &qd, &st, FlowScales::ONE).unwrap().total_energy;
+                    assert_eq!(fast.to_bits(), full.to_bits(), "{scene}/{}: {fast} against {full}", v.name);
+                    checked += 1;
+                }
+                assert!(checked > 0, "{scene}/{}: the storage path never applied", v.name);
+            }
+        }
+    }
 }

@@ -373,6 +373,14 @@ pub fn mass_matrix<'d>(model: &RobotModel, data: &'d mut Data, q: &[f64]) -> &'d
     &data.mass_matrix
 }
 
+/// M(q) and the tip placement, each to the bit as [`compute_all_terms`] gives them (the same
+/// kinematics, and the CRBA's `S_iᵀ I^c_j S_j` is the Coriolis pass's): the reference engine's
+/// end-of-step energy, which needs no more.
+pub(crate) fn mass_matrix_and_tip(model: &RobotModel, data: &mut Data, q: &[f64]) {
+    forward_kinematics(model, data, q, None);
+    crba_from_kinematics(data);
+}
+
 /// The Coriolis matrix and, with `with_mass`, M in the same pass: `M_ij = S_iᵀ I^c_j S_j` is the
 /// `S_iᵀ f₂` of the Coriolis loop.
 fn coriolis_and_mass(data: &mut Data, with_mass: bool) {
