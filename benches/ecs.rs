@@ -1,6 +1,7 @@
 //! One ECS tick (pushes, read state, control, apply torques, one rapier step, ledger) for the
-//! 4R arm (scenes/push.ron) and the Panda (scenes/panda_push.ron), and the simulated seconds
-//! per wall-clock second of a whole run.
+//! 4R arm (scenes/push.ron) and the Panda (scenes/panda_push.ron), next to the bare rapier step
+//! on the same world and the same period through the engine without the ECS (`RapierSim`), and
+//! the simulated seconds per wall-clock second of a whole run.
 
 use bevy_ecs::schedule::Schedule;
 use bevy_ecs::world::World;
@@ -59,6 +60,21 @@ fn ecs(c: &mut Criterion) {
                 })
             });
         }
+        // The same periods through the engine without the ECS (RapierSim: read state, control,
+        // apply, physics, ledger), from the same start: what the ECS layer adds is the tick
+        // over this, what control adds to physics is this over the bare step.
+        let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
+        let mut params = loaded.variants[0].params.clone();
+        if !observer {
+            params.observer_gain = None;
+        }
+        let mut sim = passive_impedance::rapier_sim(&loaded, &params).unwrap();
+        for _ in 0..1000 {
+            sim.step();
+        }
+        c.bench_function(&format!("{label}/RapierSim period (control + physics, no ECS)"), |b| {
+            b.iter(|| sim.step())
+        });
         // A whole run from the start, for simulated seconds per wall second.
         let (mut world, mut schedule, _) = world_for(scene, observer);
         let ticks = 4000;
