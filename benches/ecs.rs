@@ -37,7 +37,11 @@ fn ecs(c: &mut Criterion) {
         // world, so both see the same states. The bare step first re-applies the forces the tick
         // left on every body (the joint torques and pushes: rapier keeps them), as the tick does,
         // so that it does the physics' whole job: a body whose forces changed is updated in the
-        // step. Timed apart, the bare step would run on whatever state the ticks left.
+        // step. Timed apart, the bare step would run on whatever state the ticks left. The cost:
+        // the world advances two physics steps per tick (the tick's forces held over the second),
+        // so the states are those of a run at half the control rate, not of the scene's run. (A
+        // twin world stepped with the tick's copied forces does not follow the ticked one: it
+        // drifts by 0.3 m within 50 periods, so it cannot give the scene's states either.)
         for (name, time_tick) in [("ECS tick (control + physics)", true), ("rapier world step alone", false)] {
             c.bench_function(&format!("{label}/{name}"), |b| {
                 b.iter_custom(|iters| {

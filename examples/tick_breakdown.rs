@@ -1,13 +1,12 @@
 //! Where one ECS tick's time goes, set by set: marker systems between the plugin's ordered sets
-//! time each set over 20 000 ticks of a scene (default `scenes/panda_push.ron`), next to a bare
-//! rapier step on the same world.
+//! time each set over 20 000 ticks of a scene (default `scenes/panda_push.ron`).
 //!
 //! ```text
 //! cargo run --release --features bevy --example tick_breakdown [-- scenes/push.ron]
 //! ```
 
 use bevy_ecs::prelude::*;
-use passive_impedance::{PassiveImpedanceSet as S, RapierWorld, Scene, scene_world};
+use passive_impedance::{PassiveImpedanceSet as S, Scene, scene_world};
 use std::time::{Duration, Instant};
 
 /// The time of the last marker and the time spent in each set.
@@ -56,22 +55,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     world.resource_mut::<Spans>().spent = Default::default();
     let ticks = 20_000;
-    let (mut tick, mut bare) = (Duration::ZERO, Duration::ZERO);
+    let t0 = Instant::now();
     for _ in 0..ticks {
         world.resource_mut::<Spans>().last = None;
-        let t0 = Instant::now();
         schedule.run(&mut world);
-        let t1 = Instant::now();
-        world.resource_mut::<RapierWorld>().0.step();
-        bare += t1.elapsed();
-        tick += t1 - t0;
     }
+    let tick = t0.elapsed();
     let us = |d: Duration| d.as_secs_f64() / ticks as f64 * 1e6;
-    println!(
-        "{file}: ECS tick {:.2} µs, bare rapier step {:.2} µs on the same world",
-        us(tick),
-        us(bare)
-    );
+    println!("{file}: ECS tick {:.2} µs (with the markers)", us(tick));
     let spans = &world.resource::<Spans>().spent;
     for (k, set) in SETS.iter().enumerate() {
         println!("  {:<16} {:6.2} µs", format!("{set:?}"), us(spans[k + 1]));

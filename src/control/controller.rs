@@ -217,6 +217,17 @@ struct Scratch {
     null_cand: NullGains,
     /// The middle levels' gains of a stiffness transition.
     level_cand: Vec<LevelGains>,
+    /// The workspace of [`Controller::stored_energy_at`].
+    energy: EnergyScratch,
+}
+
+/// M, the tip, M's factor (its check), x̃₂ and M q̇ of a storage-only evaluation.
+#[derive(Clone, Debug)]
+struct EnergyScratch {
+    data: Data,
+    factor: nalgebra::DMatrix<f64>,
+    x2err: DVector<f64>,
+    momentum: DVector<f64>,
 }
 
 /// The primary gains in task rows: the translational stiffness, weights, target and damping on
@@ -400,6 +411,12 @@ impl Controller {
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
             null_cand: null.clone(),
             level_cand: level_gains.clone(),
+            energy: EnergyScratch {
+                data: Data::new(&model),
+                factor: nalgebra::DMatrix::zeros(n, n),
+                x2err: DVector::zeros(n),
+                momentum: DVector::zeros(n),
+            },
         };
         let general = p.has_rotation() || p.frame == TaskFrame::Target || params.has_moving_targets();
         let mut controller = Self {
@@ -1056,27 +1073,34 @@ impl Controller {
     /// S_o = ½q̇ᵀMq̇ + S_c at (q, q̇) and `state`, without the law (the reference engine's
     /// end-of-step energy): M and the tip from the kinematics an evaluation runs, then the
     /// law's own [`StoredEnergy`], so the same bits as [`Controller::evaluate`]'s
-    /// `total_energy`. `None` where the storage needs more (moving targets, orientation, more
-    /// than two levels) or is not finite: evaluate then. Overwrites the dynamics workspace.
+    /// `total_energy`. In its own workspace: the last evaluation's record and dynamics stay.
+    /// `None` where the storage needs more (moving targets, orientation, more than two levels)
+    /// and where an evaluation would refuse the state (its checks, M not positive definite, a
+    /// storage that is not finite): evaluate then, which says why. An evaluation can still
+    /// refuse what these checks pass (Λ_n not positive definite while M is, a torque that
+    /// overflows while the energy is finite); the engine's next stage reports it.
     pub(crate) fn stored_energy_at(&mut self, q: &[f64], qd: &[f64], state: &ControllerState) -> Option<f64> {
-        // A state an evaluation would refuse goes to the evaluation, which says why.
-        if self.general || self.levels.is_some() || check_state(&self.model, q, qd).is_err() {
+        let levels = self.levels.as_deref();
+        let refused = check_state(&self.model, q, qd).is_err()
+            || check_controller_state(&self.model, &self.params.tank, state, false, levels).is_err();
+        if self.general || levels.is_some() || refused {
             return None;
         }
         let Primary::Three(b) = &self.primary else { return None };
         let (rows, gains) = &**b;
-        self.evaluated = false;
-        let s = &mut self.scratch;
-        crate::model::dynamics::mass_matrix_and_tip(&self.model, &mut s.shared.data, q);
-        let x1err = fixed_target_error(&rows.coordinates(&s.shared.data), &gains.x1d, rows.m);
-        s.law.x2err.copy_from(&state.null_state);
-        s.law.x2err -= &self.null.x2d;
+        let w = &mut self.scratch.energy;
+        crate::model::dynamics::mass_matrix_and_tip(&self.model, &mut w.data, q);
+        w.factor.copy_from(&w.data.mass_matrix);
+        crate::model::linalg::cholesky_in_place(&mut w.factor, q.len()).ok()?;
+        let x1err = fixed_target_error(&rows.coordinates(&w.data), &gains.x1d, rows.m);
+        w.x2err.copy_from(&state.null_state);
+        w.x2err -= &self.null.x2d;
         let e = StoredEnergy::at(
-            &s.shared.data.mass_matrix,
+            &w.data.mass_matrix,
             nalgebra::DVectorView::from_slice(qd, qd.len()),
-            &mut s.law.momentum,
+            &mut w.momentum,
             (&x1err, &gains.k1c, None),
-            (&self.null.k2c, &s.law.x2err),
+            (&self.null.k2c, &w.x2err),
             state.tank.total(&self.params.tank),
         );
         Some(e.total()).filter(|e| e.is_finite())

@@ -99,7 +99,8 @@ impl Data {
 
     // Read access to the results; the fields are private so that a workspace always has the
     // sizes of the model it was made for.
-    /// World rotation of each body, from the last forward kinematics.
+    /// World rotation of each body, from the last forward kinematics (after
+    /// [`mass_matrix`](crate::dynamics::mass_matrix), its lean pass's: equal to rounding).
     pub fn body_rotation(&self) -> &[Matrix3<f64>] {
         &self.body_rotation
     }
@@ -139,7 +140,10 @@ impl Data {
     pub fn jacobian_dot(&self) -> &Matrix6xX<f64> {
         &self.jacobian_dot
     }
-    /// World placement of the tip frame, from the last forward kinematics.
+    /// World placement of the tip frame, from the last [`forward_kinematics`](crate::dynamics::forward_kinematics),
+    /// [`jacobian`](crate::dynamics::jacobian), [`jacobian_time_derivative`](crate::dynamics::jacobian_time_derivative)
+    /// or [`compute_all_terms`](crate::dynamics::compute_all_terms) (the mass matrix and the
+    /// gravity torque do not place the tip).
     pub fn tip_placement(&self) -> &Isometry3<f64> {
         &self.tip_placement
     }

@@ -353,8 +353,8 @@ pub(crate) struct JointConstants {
     /// For a rotational joint about a coordinate axis `σ e_k` of its frame: `(k, σ)`, so that
     /// the lean kinematics turns two columns instead of multiplying by Rodrigues' matrix.
     pub coordinate_axis: Option<(usize, f64)>,
-    /// For an origin rotation about a coordinate axis `e_k` (exact zeros off its 2 × 2 block,
-    /// as a URDF `rpy` with one non-zero angle gives): `(k, [O_uu, O_vu, O_uv, O_vv])`.
+    /// For an origin rotation about a coordinate axis `e_k` (zeros off its 2 × 2 block to
+    /// rounding, as a URDF `rpy` with one non-zero angle gives): `(k, [O_uu, O_vu, O_uv, O_vv])`.
     pub origin_turn: Option<(usize, [f64; 4])>,
 }
 
@@ -367,8 +367,11 @@ impl JointConstants {
             (j.is_rotational() && others_zero && a[i].abs() == 1.0).then_some((i, a[i]))
         });
         let o = *j.origin.rotation.to_rotation_matrix().matrix();
+        // To rounding: a quaternion's matrix gives w² + x² for the 1, not always 1.0 exactly
+        // (the lean pass may differ from the recorded one by rounding).
+        let near = |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON;
         let origin_turn = (0..3).find_map(|k| {
-            let fixed = (0..3).all(|i| o[(i, k)] == if i == k { 1.0 } else { 0.0 } && o[(k, i)] == o[(i, k)]);
+            let fixed = (0..3).all(|i| near(o[(i, k)], if i == k { 1.0 } else { 0.0 }) && near(o[(k, i)], o[(i, k)]));
             let (u, v) = ((k + 1) % 3, (k + 2) % 3);
             fixed.then_some((k, [o[(u, u)], o[(v, u)], o[(u, v)], o[(v, v)]]))
         });
@@ -811,4 +814,19 @@ pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
         Translation3::new(xyz[0], xyz[1], xyz[2]),
         UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    /// The Panda's joints all turn about their z axis, and every origin is a rotation about one
+    /// coordinate axis: the mass matrix's lean pass takes its two-column turns everywhere.
+    #[test]
+    fn the_pandas_joints_and_origins_are_coordinate_turns() {
+        let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/panda_arm.urdf");
+        let model = super::RobotModel::from_urdf_file(urdf, "panda_hand_tcp").unwrap();
+        for (j, k) in model.joints().iter().zip(model.joint_constants()) {
+            assert_eq!(k.coordinate_axis, Some((2, 1.0)), "{}", j.name);
+            assert!(k.origin_turn.is_some(), "{}: origin {:?}", j.name, k.origin_rotation);
+        }
+    }
 }
