@@ -252,9 +252,10 @@ enum Pass {
     Stable,
     /// Placements and motion subspaces only (the Jacobian's pass; the same bits as `Stable`).
     NoInertias,
-    /// World inertias in fewer operations, equal to `Stable` up to rounding: a joint about a
-    /// coordinate axis turns two columns (no Rodrigues matrix, no matrix product), the world
-    /// inertia is a symmetric product (the mass matrix's pass).
+    /// World inertias in fewer operations, equal to `Stable` up to rounding: a joint or an
+    /// origin about a coordinate axis turns two columns (no Rodrigues matrix, no matrix
+    /// product), the world inertia is `(R L)(R L)ᵀ` with the body's Cholesky factor L (the
+    /// mass matrix's pass).
     Lean,
 }
 
@@ -262,6 +263,17 @@ enum Pass {
 /// g: its quaternion is a tenth of the mass matrix's time).
 fn body_kinematics(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[f64]>) {
     kinematics_pass(model, data, q, qd, Pass::Stable);
+}
+
+/// `R L` for a lower triangular `L`: 18 products.
+#[inline]
+fn times_lower(r: &Matrix3<f64>, l: &Matrix3<f64>) -> Matrix3<f64> {
+    let (c0, c1, c2) = (r.column(0), r.column(1), r.column(2));
+    Matrix3::from_columns(&[
+        c0 * l[(0, 0)] + c1 * l[(1, 0)] + c2 * l[(2, 0)],
+        c1 * l[(1, 1)] + c2 * l[(2, 1)],
+        c2 * l[(2, 2)],
+    ])
 }
 
 /// `rot ← rot · R(σ e_k, θ)` for a joint about the coordinate axis `σ e_k`: with (u, v) the
@@ -323,7 +335,10 @@ fn kinematics_pass(model: &RobotModel, data: &mut Data, q: &[f64], qd: Option<&[
         if pass != Pass::NoInertias {
             let com_w = pos + rot * body.com;
             data.inertia[i] = if pass == Pass::Lean {
-                SpatialInertia::from_body(body.mass, &com_w, &rot, &body.inertia)
+                match &k.inertia_factor {
+                    Some(l) => SpatialInertia::from_factor(body.mass, &com_w, &times_lower(&rot, l)),
+                    None => SpatialInertia::from_body(body.mass, &com_w, &rot, &body.inertia),
+                }
             } else {
                 SpatialInertia::from_com(body.mass, &com_w, &(rot * body.inertia * rot.transpose()))
             };

@@ -356,10 +356,13 @@ pub(crate) struct JointConstants {
     /// For an origin rotation about a coordinate axis `e_k` (zeros off its 2 × 2 block to
     /// rounding, as a URDF `rpy` with one non-zero angle gives): `(k, [O_uu, O_vu, O_uv, O_vv])`.
     pub origin_turn: Option<(usize, [f64; 4])>,
+    /// The lower Cholesky factor L of the body's rotational inertia, `Ī = L Lᵀ`, when Ī is
+    /// positive definite: the lean pass forms `R Ī Rᵀ` as `(R L)(R L)ᵀ`.
+    pub inertia_factor: Option<Matrix3<f64>>,
 }
 
 impl JointConstants {
-    fn of(j: &Joint) -> Self {
+    fn of(j: &Joint, body: &Inertia) -> Self {
         let k = j.axis.cross_matrix();
         let a = j.axis.into_inner();
         let coordinate_axis = (0..3).find_map(|i| {
@@ -381,6 +384,7 @@ impl JointConstants {
             axis_cross_sq: k * k,
             coordinate_axis,
             origin_turn,
+            inertia_factor: nalgebra::Cholesky::new(body.inertia).map(|c| c.l()),
         }
     }
 }
@@ -481,7 +485,7 @@ impl RobotModel {
         }
         Ok(Self {
             name,
-            kinematics: joints.iter().map(JointConstants::of).collect(),
+            kinematics: joints.iter().zip(&bodies).map(|(j, b)| JointConstants::of(j, b)).collect(),
             joints,
             bodies,
             frames,

@@ -205,6 +205,21 @@ impl SpatialInertia {
         Self::from_com(mass, com, &iw)
     }
 
+    /// [`Self::from_com`] with `Ī_w = B Bᵀ` for `B = R L`, `Ī = L Lᵀ` the body's factor (the
+    /// lean kinematics' form for a positive definite Ī: 36 products instead of 45).
+    #[inline]
+    pub fn from_factor(mass: f64, com: &Vector3<f64>, b: &Matrix3<f64>) -> Self {
+        let mut iw = Matrix3::zeros();
+        for c in 0..3 {
+            for r in 0..=c {
+                let v = b[(r, 0)] * b[(c, 0)] + b[(r, 1)] * b[(c, 1)] + b[(r, 2)] * b[(c, 2)];
+                iw[(r, c)] = v;
+                iw[(c, r)] = v;
+            }
+        }
+        Self::from_com(mass, com, &iw)
+    }
+
     /// Momentum (or force) `I v`.
     #[inline]
     pub fn mul(&self, v: &Motion) -> Force {
