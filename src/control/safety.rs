@@ -34,7 +34,7 @@
 
 use super::params::ControllerParams;
 use crate::error::{FieldError, check_range};
-use crate::model::geometry::{link_shape, na, parry_pose};
+use crate::model::geometry::{glam, link_shape, na, parry_pose};
 use crate::model::linalg::cholesky_solve_slice;
 use crate::model::{Data, ObstacleShape, RobotModel};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3xX, Vector3};
@@ -193,8 +193,6 @@ pub struct PersonRecord {
 #[derive(Clone, Debug)]
 pub(crate) struct SafetyLayer {
     links: Vec<SharedShape>,
-    /// Each link capsule's segment end in its body frame (it starts at the body origin).
-    ends: Vec<Vector3<f64>>,
     /// The last query's closest point of each link to each person (person-major): distance,
     /// point, normal.
     near: Vec<(f64, Vector3<f64>, Vector3<f64>)>,
@@ -241,7 +239,6 @@ impl SafetyLayer {
         let n = model.nq();
         Ok(Self {
             links: (0..n).map(|i| link_shape(model, i, radius)).collect(),
-            ends: (0..n).map(|i| crate::model::geometry::link_end(model, i)).collect(),
             near: vec![(HORIZON, Vector3::zeros(), Vector3::x()); n * slots.len()],
             records: vec![PersonRecord::default(); slots.len()],
             scratch: vec![PersonRecord::default(); slots.len()],
@@ -400,7 +397,7 @@ impl SafetyLayer {
 
     /// Link `b`'s closest point to person `i`: distance, point, normal (see [`Self::closest`]).
     fn link_to_person(&self, data: &Data, b: usize, i: usize) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
-        use parry3d_f64::query::{ClosestPoints, closest_points, contact};
+        use parry3d_f64::query::{ClosestPoints, PointQuery, closest_points, contact};
         let p = &self.people[i];
         let (link, person) = (data.body_placement_at(b), parry_pose(&p.pose));
         let pose = parry_pose(&link);
@@ -416,17 +413,15 @@ impl SafetyLayer {
                 (d > 0.0).then(|| (d, a, (o - a) / d))
             }
             ClosestPoints::Intersecting => {
-                // The segment's point nearest the person's centre, and the way to that centre.
-                let (start, end) = (link.translation.vector, link * nalgebra::Point3::from(self.ends[b]));
-                let centre = p.pose.translation.vector;
-                let axis = end.coords - start;
-                let s = if axis.norm_squared() > 0.0 {
-                    ((centre - start).dot(&axis) / axis.norm_squared()).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let at = start + s * axis;
-                let u = centre - at;
+                // The point of the link's segment nearest the person's centre (a ball link's:
+                // its centre), and the way to that centre.
+                let centre = nalgebra::Point3::from(p.pose.translation.vector);
+                let local = link.inverse_transform_point(&centre).coords;
+                let on_segment = self.links[b]
+                    .as_capsule()
+                    .map_or(Vector3::zeros(), |c| na(c.segment.project_local_point(glam(&local), true).point));
+                let at = (link * nalgebra::Point3::from(on_segment)).coords;
+                let u = centre.coords - at;
                 let u = if u.norm() > 0.0 { u.normalize() } else { Vector3::x() };
                 Some((0.0, at, u))
             }

@@ -293,7 +293,7 @@ impl<const R: usize> TaskRows<R> {
                 for (c, ((pbc, pac), jc)) in tail.enumerate() {
                     let d = (ja * pbc - jb * pac + jc * pab).abs();
                     if d > best.0 {
-                        best = (d, best.1);
+                        best.0 = d;
                         best.1[..3].copy_from_slice(&[a, b, b + 1 + c]);
                     }
                 }

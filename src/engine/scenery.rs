@@ -38,9 +38,7 @@ impl ArmParams {
         check_range("link_radius", self.link_radius, LINK_RADIUS_RANGE.0, LINK_RADIUS_RANGE.1, " m")?;
         check_range("armature", self.armature, 0.0, MAX_GAIN, " kg m²")
     }
-}
 
-impl ArmParams {
     /// People need an arm without armature: the controller's M has none, so with it the
     /// effective mass, and the energy a contact would transfer, would be under-estimated.
     pub fn check_for_people(&self) -> Result<(), FieldError> {

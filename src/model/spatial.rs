@@ -170,6 +170,20 @@ fn skew_sq_scaled(c: &Vector3<f64>, m: f64) -> Matrix3<f64> {
     )
 }
 
+/// `A Bᵀ` for a product known to be symmetric: its upper triangle, mirrored.
+#[inline]
+fn symmetric_product(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let mut out = Matrix3::zeros();
+    for c in 0..3 {
+        for r in 0..=c {
+            let v = a[(r, 0)] * b[(c, 0)] + a[(r, 1)] * b[(c, 1)] + a[(r, 2)] * b[(c, 2)];
+            out[(r, c)] = v;
+            out[(c, r)] = v;
+        }
+    }
+    out
+}
+
 impl SpatialInertia {
     pub const ZERO: SpatialInertia = SpatialInertia {
         mass: 0.0,
@@ -188,36 +202,19 @@ impl SpatialInertia {
         }
     }
 
-    /// [`Self::from_com`] with the rotational inertia given in body axes, `Ī_w = R Ī Rᵀ`
-    /// formed as a symmetric product (the upper triangle of `(R Ī) Rᵀ`, mirrored): the lean
-    /// kinematics' form, equal to `from_com` up to rounding.
+    /// [`Self::from_com`] with the rotational inertia given in body axes, `Ī_w = (R Ī) Rᵀ`
+    /// formed as a symmetric product: the lean kinematics' form for an Ī without a Cholesky
+    /// factor, equal to `from_com` up to rounding.
     #[inline]
     pub fn from_body(mass: f64, com: &Vector3<f64>, rot: &Matrix3<f64>, inertia_body: &Matrix3<f64>) -> Self {
-        let a = rot * inertia_body;
-        let mut iw = Matrix3::zeros();
-        for c in 0..3 {
-            for r in 0..=c {
-                let v = a[(r, 0)] * rot[(c, 0)] + a[(r, 1)] * rot[(c, 1)] + a[(r, 2)] * rot[(c, 2)];
-                iw[(r, c)] = v;
-                iw[(c, r)] = v;
-            }
-        }
-        Self::from_com(mass, com, &iw)
+        Self::from_com(mass, com, &symmetric_product(&(rot * inertia_body), rot))
     }
 
     /// [`Self::from_com`] with `Ī_w = B Bᵀ` for `B = R L`, `Ī = L Lᵀ` the body's factor (the
     /// lean kinematics' form for a positive definite Ī: 36 products instead of 45).
     #[inline]
     pub fn from_factor(mass: f64, com: &Vector3<f64>, b: &Matrix3<f64>) -> Self {
-        let mut iw = Matrix3::zeros();
-        for c in 0..3 {
-            for r in 0..=c {
-                let v = b[(r, 0)] * b[(c, 0)] + b[(r, 1)] * b[(c, 1)] + b[(r, 2)] * b[(c, 2)];
-                iw[(r, c)] = v;
-                iw[(c, r)] = v;
-            }
-        }
-        Self::from_com(mass, com, &iw)
+        Self::from_com(mass, com, &symmetric_product(b, b))
     }
 
     /// Momentum (or force) `I v`.
