@@ -1,7 +1,8 @@
 //! One ECS tick (pushes, read state, control, apply torques, one rapier step, ledger) for the
 //! 4R arm (scenes/push.ron) and the Panda (scenes/panda_push.ron), next to the bare rapier step
-//! on the same world and the same period through the engine without the ECS (`RapierSim`), and
-//! the simulated seconds per wall-clock second of a whole run.
+//! on the same world, and in lockstep with the same period through the engine without the ECS
+//! (`RapierSim`) on the same states, and the simulated seconds per wall-clock second of a whole
+//! run.
 
 use bevy_ecs::schedule::Schedule;
 use bevy_ecs::world::World;
@@ -65,20 +66,48 @@ fn ecs(c: &mut Criterion) {
             });
         }
         // The same periods through the engine without the ECS (RapierSim: read state, control,
-        // apply, physics, ledger), from the same start: what the ECS layer adds is the tick
-        // over this, what control adds to physics is this over the bare step.
+        // apply, physics, ledger) in lockstep with a second ECS world from the same start: the
+        // plugin's systems equal the plain driver period for period (tests/rapier_ecs.rs), so
+        // each iteration advances both by one period on the same state and times one of them.
+        // What the ECS layer adds is the tick over this; what control adds to physics is this
+        // over the bare step above.
         let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
         let mut params = loaded.variants[0].params.clone();
         if !observer {
             params.observer_gain = None;
         }
         let mut sim = passive_impedance::rapier_sim(&loaded, &params).unwrap();
+        let (mut world, mut schedule, _) = world_for(scene, observer);
         for _ in 0..1000 {
             sim.step();
+            schedule.run(&mut world);
         }
-        c.bench_function(&format!("{label}/RapierSim period (control + physics, no ECS)"), |b| {
-            b.iter(|| sim.step())
-        });
+        let same_state = |world: &mut World, sim: &passive_impedance::RapierSim| {
+            let mut q = world.query::<&passive_impedance::JointState>();
+            let js = q.single(world).unwrap();
+            assert_eq!(
+                js.q,
+                sim.arms()[0].sample().q,
+                "{label}: the ECS world left the driver's trajectory"
+            );
+        };
+        same_state(&mut world, &sim);
+        for (name, time_tick) in [("ECS tick, lockstep", true), ("RapierSim period, lockstep (no ECS)", false)] {
+            c.bench_function(&format!("{label}/{name}"), |b| {
+                b.iter_custom(|iters| {
+                    let mut spent = std::time::Duration::ZERO;
+                    for _ in 0..iters {
+                        let t0 = std::time::Instant::now();
+                        sim.step();
+                        let t1 = std::time::Instant::now();
+                        schedule.run(&mut world);
+                        spent += if time_tick { t1.elapsed() } else { t1 - t0 };
+                    }
+                    spent
+                })
+            });
+        }
+        same_state(&mut world, &sim);
         // A whole run from the start, for simulated seconds per wall second.
         let (mut world, mut schedule, _) = world_for(scene, observer);
         let ticks = 4000;
