@@ -1,12 +1,12 @@
 //! One ECS tick (pushes, read state, control, apply torques, one rapier step, ledger) for the
 //! 4R arm (scenes/push.ron) and the Panda (scenes/panda_push.ron), next to the bare rapier step
-//! on the same world, and in lockstep with the same period through the engine without the ECS
-//! (`RapierSim`) on the same states, and the simulated seconds per wall-clock second of a whole
-//! run.
+//! on the same world, the scene's first second through the ECS against the same run through the
+//! engine without the ECS (`RapierSim`), and the simulated seconds per wall-clock second of a
+//! whole run.
 
 use bevy_ecs::schedule::Schedule;
 use bevy_ecs::world::World;
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use passive_impedance::Scene;
 use passive_impedance::{RapierWorld, scene_world};
 use std::path::Path;
@@ -14,6 +14,9 @@ use std::path::Path;
 /// The scene's first variant in an ECS world; `observer`: keep the scene's momentum observer
 /// (push.ron has one since the observer was added; without it the tick is the workload the
 /// 1.15× budget against the bare rapier step was set for).
+/// The periods of the whole-run comparison.
+const PERIODS: usize = 1000;
+
 fn world_for(scene: &str, observer: bool) -> (World, Schedule, f64) {
     let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
     let mut params = loaded.variants[0].params.clone();
@@ -65,49 +68,68 @@ fn ecs(c: &mut Criterion) {
                 })
             });
         }
-        // The same periods through the engine without the ECS (RapierSim: read state, control,
-        // apply, physics, ledger) in lockstep with a second ECS world from the same start: the
-        // plugin's systems equal the plain driver period for period (tests/rapier_ecs.rs), so
-        // each iteration advances both by one period on the same state and times one of them.
-        // What the ECS layer adds is the tick over this; what control adds to physics is this
-        // over the bare step above.
+        // The same run through the engine without the ECS (RapierSim: read state, control,
+        // apply, physics, ledger): periods 2 to PERIODS of the scene from its start, each
+        // iteration on a fresh world (built, and the first period run, outside the timing: the
+        // ECS builds the arm in its first tick). The plugin's systems equal the
+        // plain driver period for period (tests/rapier_ecs.rs; asserted below on the end
+        // state), so both run through the same states, each alone in the caches. What the ECS
+        // layer adds is the tick over this; what control adds to physics is this over the bare
+        // step above.
         let loaded = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(scene)).unwrap();
         let mut params = loaded.variants[0].params.clone();
         if !observer {
             params.observer_gain = None;
         }
-        let mut sim = passive_impedance::rapier_sim(&loaded, &params).unwrap();
+        let fresh_sim = || passive_impedance::rapier_sim(&loaded, &params).unwrap();
         let (mut world, mut schedule, _) = world_for(scene, observer);
-        for _ in 0..1000 {
+        let mut sim = fresh_sim();
+        for _ in 0..PERIODS {
             sim.step();
             schedule.run(&mut world);
         }
-        let same_state = |world: &mut World, sim: &passive_impedance::RapierSim| {
-            let mut q = world.query::<&passive_impedance::JointState>();
-            let js = q.single(world).unwrap();
-            assert_eq!(
-                js.q,
-                sim.arms()[0].sample().q,
-                "{label}: the ECS world left the driver's trajectory"
-            );
-        };
-        same_state(&mut world, &sim);
-        for (name, time_tick) in [("ECS tick, lockstep", true), ("RapierSim period, lockstep (no ECS)", false)] {
-            c.bench_function(&format!("{label}/{name}"), |b| {
-                b.iter_custom(|iters| {
-                    let mut spent = std::time::Duration::ZERO;
-                    for _ in 0..iters {
-                        let t0 = std::time::Instant::now();
-                        sim.step();
-                        let t1 = std::time::Instant::now();
+        let mut q = world.query::<&passive_impedance::JointState>();
+        let js = q.single(&world).unwrap();
+        assert_eq!(
+            js.q,
+            sim.arms()[0].sample().q,
+            "{label}: the ECS world left the driver's trajectory"
+        );
+        let mut g = c.benchmark_group(format!("{label}/{} periods from the start", PERIODS - 1));
+        g.sample_size(20).measurement_time(std::time::Duration::from_secs(6));
+        g.bench_function("ECS ticks", |b| {
+            b.iter_batched(
+                || {
+                    let (mut world, mut schedule, _) = world_for(scene, observer);
+                    schedule.run(&mut world); // the first tick builds the arm in the world
+                    (world, schedule)
+                },
+                |(mut world, mut schedule)| {
+                    for _ in 1..PERIODS {
                         schedule.run(&mut world);
-                        spent += if time_tick { t1.elapsed() } else { t1 - t0 };
                     }
-                    spent
-                })
-            });
-        }
-        same_state(&mut world, &sim);
+                    world
+                },
+                BatchSize::PerIteration,
+            )
+        });
+        g.bench_function("RapierSim periods (no ECS)", |b| {
+            b.iter_batched(
+                || {
+                    let mut sim = fresh_sim();
+                    sim.step();
+                    sim
+                },
+                |mut sim| {
+                    for _ in 1..PERIODS {
+                        sim.step();
+                    }
+                    sim
+                },
+                BatchSize::PerIteration,
+            )
+        });
+        g.finish();
         // A whole run from the start, for simulated seconds per wall second.
         let (mut world, mut schedule, _) = world_for(scene, observer);
         let ticks = 4000;
