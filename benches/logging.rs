@@ -18,7 +18,7 @@ fn logging(c: &mut Criterion) {
     }
     let sample = sim.step(1e-3).unwrap().clone();
     let mut writer = CsvWriter::new(Vec::with_capacity(1 << 26), &info.features, &info.joint_names).unwrap();
-    let columns = passive_impedance::csv_row_values(&info.features, info.joint_names.len(), &sample);
+    let columns = passive_impedance::csv_row_values(&info.features, info.joint_names.len(), &sample).unwrap();
     println!("a row of paper_experiment_1 has {} numbers", columns.len());
     let mut g = c.benchmark_group("logging");
     g.bench_function("CSV row (CsvWriter: the columns' values and their text)", |b| {

@@ -57,6 +57,9 @@ pub const LINK_RADIUS_RANGE: (f64, f64) = (1e-4, 1.0);
 pub const MAX_GAIN: f64 = 1e9;
 /// Largest push force \[N\].
 pub const MAX_FORCE: f64 = 1e5;
+/// Largest joint torque the rapier plant takes from code ([`crate::RapierArm::add_joint_torques`]):
+/// the largest push force at the largest distance \[N m\].
+pub const MAX_JOINT_TORQUE: f64 = MAX_FORCE * MAX_POSITION;
 /// Largest tank energy (S_min, S_max, initial) \[J\].
 pub const MAX_ENERGY: f64 = 1e9;
 /// Largest time in a scene (onsets, durations, profile times) \[s\].
@@ -152,6 +155,10 @@ pub fn table() -> Vec<Bound> {
         b("link capsule radius", range(LINK_RADIUS_RANGE, "m")),
         b("stiffness and damping entries, profile values", format!("|x| ≤ {MAX_GAIN:e}")),
         b("push force", format!("0 to {MAX_FORCE:e} N")),
+        b(
+            "joint torque given to `RapierArm::add_joint_torques`",
+            format!("|τ| ≤ {MAX_JOINT_TORQUE:e} N m"),
+        ),
         b("tank energies (S_min, band, S_max, initial)", format!("0 to {MAX_ENERGY:e} J")),
         b("times (onsets, durations, profile times)", format!("|t| ≤ {MAX_TIME:e} s")),
         b(

@@ -250,7 +250,7 @@ fn uncontrolled_engine_residual(
     dt: f64,
     steps: usize,
 ) -> f64 {
-    let model = arm.model.clone();
+    let model = arm.model().clone();
     let n = model.nq();
     let (mut data, mut cdata) = (Data::new(&model), Data::new(&model));
     let mut jp = nalgebra::Matrix3xX::zeros(n);
@@ -268,7 +268,7 @@ fn uncontrolled_engine_residual(
         for p in pushes {
             let f = p.force(t);
             let point = data.body_position()[p.body] + data.body_rotation()[p.body] * p.point;
-            arm.add_force_at_point(w, p.body, &(point + arm.base), &f).unwrap();
+            arm.add_force_at_point(w, p.body, &(point + arm.base()), &f).unwrap();
             data.point_jacobian(p.body, &point, &mut jp).unwrap();
             tau_p += jp.transpose() * f;
         }

@@ -87,13 +87,13 @@ pub enum ControlError {
         upper: f64,
     },
     /// The time is not finite or is beyond ±[`crate::limits::MAX_CONTROL_TIME`].
-    #[error("time {t} s is not a finite number within ±{MAX_CONTROL_TIME:e} s")]
+    #[error("time {} s is not a finite number within ±{MAX_CONTROL_TIME:e} s", crate::text::num(*t))]
     Time {
         /// The time given (s).
         t: f64,
     },
     /// The time step is not in (0, [`crate::limits::MAX_CONTROL_DT`]].
-    #[error("time step {dt} s is not in (0, {MAX_CONTROL_DT}] s")]
+    #[error("time step {} s is not in (0, {MAX_CONTROL_DT}] s", crate::text::num(*dt))]
     TimeStep {
         /// The step given (s).
         dt: f64,

@@ -70,8 +70,41 @@ impl EnergyLedger {
     }
 
     /// Books the start of period k: the controller's record `d` at `q`, the torque `held` over
-    /// the period and the gravity torque `gravity` at `q`, and what the period did from outside.
-    pub fn book(&mut self, d: &Diagnostics, q: &[f64], held: &DVector<f64>, gravity: &DVector<f64>, period: &PeriodWork) -> LedgerEntry {
+    /// the period and the gravity torque `gravity` at `q`, and what the period did from outside;
+    /// refused (the books unchanged) when a vector is not of the books' length.
+    pub fn book(
+        &mut self,
+        d: &Diagnostics,
+        q: &[f64],
+        held: &DVector<f64>,
+        gravity: &DVector<f64>,
+        period: &PeriodWork,
+    ) -> Result<LedgerEntry, crate::error::FieldError> {
+        let n = self.nq();
+        let lengths = [
+            ("q", q.len()),
+            ("held", held.len()),
+            ("gravity", gravity.len()),
+            ("d.external_torque_estimate", d.external_torque_estimate.len()),
+        ];
+        if let Some((field, len)) = lengths.into_iter().find(|(_, len)| *len != n) {
+            return Err(crate::error::FieldError::new(
+                field,
+                format!("has {len} entries; the books are for {n} joints"),
+            ));
+        }
+        Ok(self.book_unchecked(d, q, held, gravity, period))
+    }
+
+    /// [`Self::book`] for vectors known to be of the books' length.
+    pub(crate) fn book_unchecked(
+        &mut self,
+        d: &Diagnostics,
+        q: &[f64],
+        held: &DVector<f64>,
+        gravity: &DVector<f64>,
+        period: &PeriodWork,
+    ) -> LedgerEntry {
         let s0 = *self.initial_total_energy.get_or_insert(d.total_energy);
         if self.has_prev {
             let (mut work, mut estimate) = (0.0, 0.0);

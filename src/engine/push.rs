@@ -222,6 +222,19 @@ impl PushTrain {
         if self.duration.0 <= 0.0 {
             return Err(FieldError::new("duration", "must be > 0"));
         }
+        // The latest the last push can end: every duration and gap at its largest.
+        let pushes = self.count as f64;
+        let end = self.start + pushes * self.duration.1 + (pushes - 1.0).max(0.0) * self.gap.1;
+        if end > MAX_TIME {
+            return Err(FieldError::new(
+                "count",
+                format!(
+                    "{} pushes with these durations and gaps can end at {} s, after the largest time {MAX_TIME:e} s",
+                    self.count,
+                    crate::text::num(end)
+                ),
+            ));
+        }
         let u = check_direction("plane", &self.plane[0])?;
         let v = check_direction("plane", &self.plane[1])?;
         if u.normalize().cross(&v.normalize()).norm() < 1e-9 {

@@ -6,6 +6,7 @@
 
 use super::columns::{COLUMNS, Column, RunFeatures, Values};
 use crate::engine::Sample;
+use crate::error::FieldError;
 use std::io::{self, Write};
 
 /// The columns a run writes, in order.
@@ -54,8 +55,10 @@ impl<W: Write> CsvWriter<W> {
         })
     }
 
-    /// Writes one row.
+    /// Writes one row; a sample of another arm's size (its joint vectors not of the header's
+    /// length) is refused with `InvalidInput`.
     pub fn write(&mut self, s: &Sample) -> io::Result<()> {
+        check_sample(s, self.joints).map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
         let mut first = true;
         let (out, text) = (&mut self.out, &mut self.text);
         each_value(&self.columns, self.joints, self.levels, s, |x| {
@@ -98,14 +101,37 @@ fn each_value<E>(columns: &[&Column], joints: usize, levels: usize, s: &Sample, 
     Ok(())
 }
 
-/// The numbers of one row, in the order [`CsvWriter::write`] writes them.
-pub fn csv_row_values(features: &RunFeatures, joints: usize, s: &Sample) -> Vec<f64> {
+/// The numbers of one row, in the order [`CsvWriter::write`] writes them; refused for a sample
+/// whose joint vectors are not of length `joints`.
+pub fn csv_row_values(features: &RunFeatures, joints: usize, s: &Sample) -> Result<Vec<f64>, FieldError> {
+    check_sample(s, joints)?;
     let mut v = Vec::new();
     let _ = each_value::<()>(&columns_for(features), joints, features.levels, s, |x| {
         v.push(x);
         Ok(())
     });
-    v
+    Ok(v)
+}
+
+/// The joint vectors the per-joint columns read have `joints` entries.
+fn check_sample(s: &Sample, joints: usize) -> Result<(), FieldError> {
+    let c = &s.control;
+    let levels = c.levels.iter().map(|l| ("control.levels.torque", l.torque.len()));
+    let vectors = [
+        ("q", s.q.len()),
+        ("qd", s.qd.len()),
+        ("tau_ext", s.tau_ext.len()),
+        ("control.torque", c.torque.len()),
+        ("control.law_torque", c.law_torque.len()),
+        ("control.external_torque_estimate", c.external_torque_estimate.len()),
+    ];
+    match vectors.into_iter().chain(levels).find(|(_, len)| *len != joints) {
+        Some((field, len)) => Err(FieldError::new(
+            format!("sample.{field}"),
+            format!("has {len} entries; the rows have {joints} joints"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// True if `x`'s exact decimal expansion has at most 18 significant digits — the only case in

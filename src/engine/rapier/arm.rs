@@ -49,23 +49,60 @@ pub enum ArmError {
 }
 
 /// The arm in a rapier world: its bodies, joints and colliders, and the model it was built
-/// from.
+/// from. Read through its getters: the handles and the model belong together (an arm whose
+/// lists did not fit its model would index past them), so they are set once, by
+/// [`RapierArm::spawn`].
 #[derive(Clone, Debug)]
 pub struct RapierArm {
-    /// The model the arm was built from (and its controller uses).
-    pub model: Arc<RobotModel>,
-    /// Position of the fixed base in the world \[m\].
-    pub base: Vector3<f64>,
-    /// The fixed root body.
-    pub root: RigidBodyHandle,
-    /// One rigid body per model body.
-    pub links: Vec<RigidBodyHandle>,
-    /// One multibody joint per model joint.
-    pub joints: Vec<MultibodyJointHandle>,
-    /// Each link collider and the model body it belongs to.
-    pub colliders: Vec<(ColliderHandle, usize)>,
+    pub(crate) model: Arc<RobotModel>,
+    pub(crate) base: Vector3<f64>,
+    pub(crate) root: RigidBodyHandle,
+    pub(crate) links: Vec<RigidBodyHandle>,
+    pub(crate) joints: Vec<MultibodyJointHandle>,
+    pub(crate) colliders: Vec<(ColliderHandle, usize)>,
     /// Index of the joint coordinate in `coords()` (3 revolute, 0 prismatic).
     coord: Vec<usize>,
+}
+
+impl RapierArm {
+    /// The model the arm was built from (and its controller uses).
+    pub fn model(&self) -> &Arc<RobotModel> {
+        &self.model
+    }
+
+    /// Position of the fixed base in the world \[m\].
+    pub fn base(&self) -> &Vector3<f64> {
+        &self.base
+    }
+
+    /// The fixed root body.
+    pub fn root(&self) -> RigidBodyHandle {
+        self.root
+    }
+
+    /// One rigid body per model body.
+    pub fn links(&self) -> &[RigidBodyHandle] {
+        &self.links
+    }
+
+    /// One multibody joint per model joint.
+    pub fn joints(&self) -> &[MultibodyJointHandle] {
+        &self.joints
+    }
+
+    /// Each link collider and the model body it belongs to.
+    pub fn colliders(&self) -> &[(ColliderHandle, usize)] {
+        &self.colliders
+    }
+
+    /// Whether `other` is this same arm (the same bodies, joints, model and base).
+    pub(crate) fn is(&self, other: &RapierArm) -> bool {
+        self.root == other.root
+            && Arc::ptr_eq(&self.model, &other.model)
+            && self.links == other.links
+            && self.joints == other.joints
+            && self.base == other.base
+    }
 }
 
 impl RapierArm {
@@ -279,9 +316,13 @@ impl RapierArm {
     }
 
     /// Adds the joint torques τ as generalized forces (world axes from the model kinematics in
-    /// `data`, at the current q); refused for another world or other sizes.
+    /// `data`, at the current q); refused for another world, other sizes or a torque that is
+    /// not finite within ±[`crate::limits::MAX_JOINT_TORQUE`].
     pub fn add_joint_torques(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) -> Result<(), ArmError> {
         self.fits(world, &[("data", data.nq()), ("tau", tau.len())])?;
+        for (i, &x) in tau.iter().enumerate() {
+            crate::error::check_within(&format!("tau[{i}]"), x, crate::limits::MAX_JOINT_TORQUE).map_err(ArmError::Field)?;
+        }
         self.add_joint_torques_unchecked(world, data, tau);
         Ok(())
     }

@@ -203,7 +203,7 @@ pub fn book_period(
     } else {
         &controller.dynamics().gravity_torque
     };
-    sample.ledger = ledger.book(&sample.control, sample.q.as_slice(), torque, gravity, &wrench.period_work());
+    sample.ledger = ledger.book_unchecked(&sample.control, sample.q.as_slice(), torque, gravity, &wrench.period_work());
     sample.tau_ext.copy_from(&wrench.tau_push);
     sample.tau_ext += &wrench.tau_contact;
     sample.fault = faulted;

@@ -12,26 +12,27 @@ use nalgebra::{DVector, Matrix3xX, Vector3};
 use rapier3d_f64::prelude::PhysicsWorld;
 
 /// External joint torques and forces on an arm over the current period, and the scratch to
-/// compute them.
+/// compute them: the engine's own (its phases run inside [`crate::RapierSim`] and the plugin),
+/// read through its getters and [`ExternalWrench::period_work`].
 #[derive(Clone, Debug)]
 pub struct ExternalWrench {
     /// `Σ J_pᵀ f` of the pushes and hand forces [N m].
-    pub tau_push: DVector<f64>,
+    pub(crate) tau_push: DVector<f64>,
     /// `Σ J_pᵀ f` of the contacts (average over the substeps) [N m].
-    pub tau_contact: DVector<f64>,
+    pub(crate) tau_contact: DVector<f64>,
     /// Total push force on the arm, world frame \[N\].
-    pub push_force: Vector3<f64>,
+    pub(crate) push_force: Vector3<f64>,
     /// Total contact force on the arm, world frame \[N\].
-    pub contact_force: Vector3<f64>,
+    pub(crate) contact_force: Vector3<f64>,
     /// Where the pushes act: force-weighted mean of their points, world \[m\].
-    pub push_point: Vector3<f64>,
+    pub(crate) push_point: Vector3<f64>,
     /// Where the contacts act: force-weighted mean of their points, world \[m\].
-    pub contact_point: Vector3<f64>,
+    pub(crate) contact_point: Vector3<f64>,
     pub(crate) contact_weight: f64,
     /// Port work of the pushes and hand forces this period \[J\].
-    pub work_push: f64,
+    pub(crate) work_push: f64,
     /// Port work of the contacts this period \[J\].
-    pub work_contact: f64,
+    pub(crate) work_contact: f64,
     /// The point forces of this period: body, point in the body frame, force (world).
     pub(crate) forces: Vec<(usize, Vector3<f64>, Vector3<f64>)>,
     pub(crate) substep_tau: DVector<f64>,
@@ -65,7 +66,7 @@ impl ExternalWrench {
     }
 
     /// The forces of every push and hand force at time `t`.
-    pub fn collect_forces(&mut self, t: f64, pushes: &[ResolvedPush], hands: &[HandForce]) {
+    pub(crate) fn collect_forces(&mut self, t: f64, pushes: &[ResolvedPush], hands: &[HandForce]) {
         self.forces.clear();
         self.push_force = Vector3::zeros();
         for p in pushes {
@@ -83,7 +84,7 @@ impl ExternalWrench {
 
     /// Resets the user forces on the arm, applies the joint torques `tau` and the point forces;
     /// `data` holds the model's kinematics at the period's q.
-    pub fn apply(&mut self, world: &mut PhysicsWorld, arm: &RapierArm, data: &Data, tau: &[f64]) {
+    pub(crate) fn apply(&mut self, world: &mut PhysicsWorld, arm: &RapierArm, data: &Data, tau: &[f64]) {
         arm.reset_forces(world);
         arm.add_joint_torques_unchecked(world, data, tau);
         self.push_torque(data, &arm.base, |body, p_model, f| {
@@ -109,7 +110,7 @@ impl ExternalWrench {
     }
 
     /// Before the first substep: zeroes the period's sums and reads the state at its start.
-    pub fn begin_substeps(&mut self, world: &PhysicsWorld, arm: &RapierArm) {
+    pub(crate) fn begin_substeps(&mut self, world: &PhysicsWorld, arm: &RapierArm) {
         self.reset_sums();
         arm.read_state_unchecked(world, &mut self.q, &mut self.qd);
     }
@@ -127,7 +128,7 @@ impl ExternalWrench {
     /// After each of the `substeps` physics steps of length `h`: the contact torque of the
     /// substep (Jacobian at its start, computed only when a contact acted) and the port work
     /// `h τᵀ q̇⁺` of pushes and contacts.
-    pub fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
+    pub(crate) fn after_substep(&mut self, world: &PhysicsWorld, arm: &RapierArm, h: f64, substeps: usize) {
         self.substep_tau.fill(0.0);
         // The kinematics at the substep's start, computed at the first contact point (a free
         // arm needs none).
@@ -145,6 +146,26 @@ impl ExternalWrench {
         self.contact_force += c.force / substeps as f64;
         self.contact_point += c.weighted_point;
         self.contact_weight += c.weight;
+    }
+
+    /// `Σ J_pᵀ f` of the pushes and hand forces of this period [N m].
+    pub fn tau_push(&self) -> &DVector<f64> {
+        &self.tau_push
+    }
+
+    /// `Σ J_pᵀ f` of the contacts (average over the substeps) [N m].
+    pub fn tau_contact(&self) -> &DVector<f64> {
+        &self.tau_contact
+    }
+
+    /// Total push force on the arm, world frame \[N\].
+    pub fn push_force(&self) -> &Vector3<f64> {
+        &self.push_force
+    }
+
+    /// Total contact force on the arm, world frame \[N\].
+    pub fn contact_force(&self) -> &Vector3<f64> {
+        &self.contact_force
     }
 
     /// The period's work and forces, for the ledger.
