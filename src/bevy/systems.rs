@@ -218,11 +218,25 @@ pub fn check_inputs(
         Option<Ref<ArmFaultReaction>>,
         Option<Ref<Pushes>>,
         Option<Ref<HandForces>>,
-        &RapierMultibody,
+        Ref<RapierMultibody>,
+        Option<Ref<ArmParamsComponent>>,
+        Option<Ref<InitialJointState>>,
     )>,
 ) {
     let (no_pushes, no_hands) = (Pushes::default(), HandForces::default());
-    for (entity, _arm, mut accepted, mut controller, params, reaction, pushes, hands, plant) in &mut arms {
+    for (entity, _arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial) in &mut arms {
+        // Read once, when the arm is built: a later change is reported, not applied.
+        let spawn_only = [
+            ("ArmParamsComponent", options.is_some_and(|o| o.is_changed())),
+            ("InitialJointState", initial.is_some_and(|i| i.is_changed())),
+        ];
+        for (what, _) in spawn_only.iter().filter(|(_, changed)| *changed && !plant.is_added()) {
+            let e = FieldError::new(
+                *what,
+                "is read when the arm is built; this change is not applied (despawn the arm and spawn it again to use it)",
+            );
+            report(&mut messages, Some(entity), e);
+        }
         // Checked against the arm that was built (an `Arm` replaced later does not change it).
         let n = plant.0.model.nq();
         // A removed input is no input: no pushes, no hand forces.
@@ -478,7 +492,7 @@ pub fn push_forces(clock: Res<SimClock>, mut arms: Query<(&AcceptedInputs, &mut 
 #[allow(clippy::type_complexity)]
 type RuntimeQuery<'a> = (
     Entity,
-    &'a RapierMultibody,
+    &'a mut RapierMultibody,
     &'a mut JointState,
     &'a mut JointTorques,
     &'a mut ArmSample,
@@ -499,7 +513,21 @@ pub fn check_runtime(
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<RuntimeQuery>,
 ) {
-    for (entity, arm, mut s, mut tau, mut sample, mut wrench, mut ledger, mut controller, params) in &mut arms {
+    for (entity, mut arm, mut s, mut tau, mut sample, mut wrench, mut ledger, mut controller, params) in &mut arms {
+        if let Some(built) = registry.arms.get(&entity)
+            && !built.is(&arm.0)
+        {
+            // Another arm's plant (a swapped or copied component): the arm's own is put back.
+            report(
+                &mut messages,
+                Some(entity),
+                FieldError::new(
+                    "RapierMultibody",
+                    "is not the plant the plugin built for this arm; its own is put back",
+                ),
+            );
+            arm.0 = built.clone();
+        }
         let model = &arm.0.model;
         let n = model.nq();
         let mut replaced = Vec::new();
@@ -643,7 +671,9 @@ pub fn command_stiffness(
     }
 }
 
-/// Hands the scheduled stiffness commands that are due to the controllers.
+/// Hands the scheduled stiffness commands that are due to the controllers. A schedule whose
+/// times are not in [0, MAX_TIME] s and in order is reported when it is added or changed, and
+/// none of it is handed over (its `next` set past its end) until it is changed again.
 pub fn scheduled_stiffness(
     clock: Res<SimClock>,
     config: Res<AcceptedParams>,
@@ -652,7 +682,21 @@ pub fn scheduled_stiffness(
 ) {
     let half = 0.5 * config.get().control_period;
     for (entity, mut c, mut schedule) in &mut arms {
-        let StiffnessSchedule { commands, next } = &mut *schedule;
+        if schedule.is_changed() {
+            let times = schedule.commands.iter().map(|s| s.t);
+            let previous = std::iter::once(None).chain(times.clone().map(Some));
+            let refused = times.zip(previous).enumerate().find_map(|(i, (t, p))| {
+                crate::control::ScheduledStiffness::check_time(&format!("StiffnessSchedule.commands[{i}].t"), t, p).err()
+            });
+            if let Some(e) = refused {
+                report(&mut messages, Some(entity), e);
+                let schedule = schedule.bypass_change_detection();
+                schedule.next = schedule.commands.len();
+                continue;
+            }
+        }
+        // Advancing `next` is the plugin's own bookkeeping, not a change of the schedule.
+        let StiffnessSchedule { commands, next } = schedule.bypass_change_detection();
         while let Some(s) = crate::control::ScheduledStiffness::next_due(commands, next, clock.t, half) {
             if let Err(error) = c.0.set_stiffness(s.level, s.command.clone()) {
                 report(&mut messages, Some(entity), error);
@@ -773,15 +817,27 @@ pub fn ledger(
 
 /// Writes every link's pose (the model's forward kinematics at the period's joint state, as the
 /// controller — or the fault reaction — computed it) into its [`LinkPose`] and, relative to the
-/// arm at its base, its `Transform`.
+/// arm at its base, its `Transform`. A link whose [`ArmLink::body`] is not a body of its arm is
+/// reported (when it is added or changed) and left as it is.
 pub fn write_link_poses(
+    mut messages: MessageWriter<PassiveImpedanceError>,
     arms: Query<(&RapierMultibody, &ArmController, &ArmScratch, &Children, Option<&ArmFaulted>)>,
-    mut links: Query<(&ArmLink, &mut LinkPose, &mut Transform)>,
+    mut links: Query<(Ref<ArmLink>, &mut LinkPose, &mut Transform)>,
 ) {
     for (arm, c, scratch, children, faulted) in &arms {
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         for child in children.iter() {
             if let Ok((link, mut pose, mut transform)) = links.get_mut(child) {
+                if link.body >= data.nq() {
+                    if link.is_changed() {
+                        let e = FieldError::new(
+                            "ArmLink.body",
+                            format!("{} is not a body of the arm (it has {})", link.body, data.nq()),
+                        );
+                        report(&mut messages, Some(child), e);
+                    }
+                    continue;
+                }
                 let local = data.body_placement_at(link.body);
                 *transform = transform_of(&local);
                 pose.0 = arm.0.world_pose(local);

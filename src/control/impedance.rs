@@ -50,6 +50,23 @@ pub struct ScheduledStiffness {
 }
 
 impl ScheduledStiffness {
+    /// The time `t` of a command (`field`) of a schedule after one at `previous`: in
+    /// [0, [`crate::limits::MAX_TIME`]] s and not before it (the schedule's order). The one
+    /// check of a scene's `stiffness_commands` and of the plugin's [`crate::StiffnessSchedule`].
+    pub(crate) fn check_time(field: &str, t: f64, previous: Option<f64>) -> Result<(), crate::error::FieldError> {
+        crate::error::check_range(field, t, 0.0, crate::limits::MAX_TIME, " s")?;
+        if previous.is_some_and(|p| t < p) {
+            return Err(crate::error::FieldError::new(
+                field,
+                format!(
+                    "{} s is before the command above it: list the commands in time order",
+                    crate::text::num(t)
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The command of `schedule` (in time order) that is due by `now + half_period` — the
     /// first control period starting at or after its time — from `*next` on, advancing `*next`
     /// past it; none once the next command is later.

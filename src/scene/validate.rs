@@ -95,13 +95,8 @@ fn check_stiffness_commands(
     }
     let mut out = Vec::with_capacity(steps.len());
     for (i, s) in steps.iter().enumerate() {
-        crate::error::check_range(&field(i, ".t"), s.t, 0.0, crate::limits::MAX_TIME, " s").map_err(|e| loc.invalid(&e.field, e.reason))?;
-        if i > 0 && s.t < steps[i - 1].t {
-            return Err(loc.invalid(
-                &field(i, ".t"),
-                format!("{} s is before the command above it: list the commands in time order", s.t),
-            ));
-        }
+        let previous = i.checked_sub(1).map(|k| steps[k].t);
+        crate::control::ScheduledStiffness::check_time(&field(i, ".t"), s.t, previous).map_err(|e| loc.invalid(&e.field, e.reason))?;
         let base = &variants[0].params;
         let command = stiffness_command(s, base, model.nq()).map_err(|e| loc.nested(&field(i, ".stiffness"), e))?;
         out.push(crate::control::ScheduledStiffness {
