@@ -177,7 +177,7 @@ fn spawn_only_components_changed_later_are_reported() {
 }
 
 fn arm_in_world() -> (rapier3d_f64::prelude::PhysicsWorld, RapierArm, Data) {
-    let mut world = passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4);
+    let mut world = passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4).unwrap();
     let arm = RapierArm::spawn(&mut world, model4(), &ArmParams::default(), &q0(), &[0.0; 4]).unwrap();
     let model = model4();
     let mut data = Data::new(&model);
@@ -267,4 +267,135 @@ fn huge_times_are_not_echoed_digit_by_digit() {
     assert!(e.len() < 120 && e.contains("-1e300"), "{e}");
     let e = c.step(0.0, &q0(), &[0.0; 4], 1e300).unwrap_err().to_string();
     assert!(e.len() < 120 && e.contains("1e300"), "{e}");
+}
+
+/// `scene` from the shipped scenes, shortened to `duration`.
+fn short(scene: &str, duration: f64) -> LoadedScene {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let loaded = Scene::load(root.join("scenes").join(scene)).unwrap();
+    let mut s = loaded.scene.clone();
+    s.duration = duration;
+    s.check(&loaded.path).unwrap()
+}
+
+fn refused_field(r: Result<impl std::fmt::Debug, passive_impedance::RunError>) -> String {
+    match r.unwrap_err() {
+        passive_impedance::RunError::Scene { source, .. } => source.field,
+        e => panic!("not a scene refusal: {e}"),
+    }
+}
+
+#[test]
+fn a_scene_changed_in_code_is_checked_before_it_runs_and_writes_nothing() {
+    let out = std::env::temp_dir().join(format!("pi_hostile_scene_{}", std::process::id()));
+    let escaped = std::env::temp_dir().join(format!("pi_escaped_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let base = short("saturation.ron", 0.01);
+    type Change<'a> = Box<dyn Fn(&mut LoadedScene) + 'a>;
+    let cases: Vec<(Change, &str)> = vec![
+        (
+            Box::new(|l| l.variants[0].name = format!("../../{}", escaped.file_name().unwrap().to_str().unwrap())),
+            "variants[0].name",
+        ),
+        (
+            Box::new(|l| l.variants[0].name = escaped.join("evil").display().to_string()),
+            "variants[0].name",
+        ),
+        (Box::new(|l| l.variants[1].name = l.variants[0].name.clone()), "variants[1].name"),
+        (Box::new(|l| l.variants.clear()), "variants"),
+        (Box::new(|l| l.steps = 0), "steps"),
+        (Box::new(|l| l.steps = usize::MAX / 4), "steps"),
+        (Box::new(|l| l.steps = usize::MAX), "steps"),
+    ];
+    for (change, field) in cases {
+        let mut l = base.clone();
+        change(&mut l);
+        assert_eq!(refused_field(passive_impedance::run_scene_to_folder(&l, &out, false)), field);
+        assert_eq!(refused_field(simulate(&l)), field);
+    }
+    assert!(
+        !out.exists() || std::fs::read_dir(&out).unwrap().next().is_none(),
+        "nothing is written"
+    );
+    assert!(!escaped.exists() && !escaped.with_extension("csv").exists());
+    // A sink used directly refuses a path as a variant name too.
+    use passive_impedance::{OutputWriter, RunSink, VariantInfo};
+    let mut w = OutputWriter::new(passive_impedance::run_info(&base), &out).unwrap();
+    let e = w
+        .begin_variant(&VariantInfo {
+            name: "../x".into(),
+            label: String::new(),
+        })
+        .unwrap_err();
+    assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput);
+    assert!(w.sample(&Sample::zeros(4)).is_err(), "a sample before begin_variant is an error");
+    w.begin_variant(&VariantInfo {
+        name: "ok".into(),
+        label: String::new(),
+    })
+    .unwrap();
+    assert!(w.sample(&Sample::zeros(7)).is_err(), "a sample of another size is an error");
+    drop(w);
+    let mut rec = passive_impedance::Recorder::new(passive_impedance::run_info(&base));
+    assert!(rec.sample(&Sample::zeros(4)).is_err());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn contacts_that_would_start_in_penetration_are_refused_from_code() {
+    let spec = || arm_spec([0.0; 3]);
+    let sim = || passive_impedance::RapierSim::new(model4().gravity(), passive_impedance::Timing { dt: 1e-3, substeps: 1 }, 4).unwrap();
+    // A ball on the arm's second link where it starts.
+    let model = model4();
+    let mut data = Data::new(&model);
+    dynamics::forward_kinematics(&model, &mut data, &q0(), None).unwrap();
+    // The middle of the second link.
+    let p = 0.5 * (data.body_position()[1] + data.body_position()[2]);
+    let ball = || Obstacle::fixed(ObstacleShape::Ball { radius: 0.1 }, [p.x, p.y, p.z]);
+    let mut s = sim();
+    s.add_arm(spec()).unwrap();
+    assert_eq!(s.add_obstacle(ball()).unwrap_err().field, "obstacle");
+    assert!(s.obstacles().is_empty());
+    let mut s = sim();
+    s.add_obstacle(ball()).unwrap();
+    let e = s.add_arm(spec()).unwrap_err().to_string();
+    assert!(e.contains("intersects obstacle 0"), "{e}");
+    assert!(s.arms().is_empty());
+    let bodies = s.world().bodies.len();
+    assert_eq!(bodies, 0, "the refused arm's bodies are gone");
+    // Away from the arm, both are accepted.
+    let mut s = sim();
+    s.add_obstacle(Obstacle::fixed(ObstacleShape::Ball { radius: 0.1 }, [5.0, 5.0, 0.0]))
+        .unwrap();
+    s.add_arm(spec()).unwrap();
+}
+
+#[test]
+fn a_world_is_checked_and_an_arm_only_removes_itself() {
+    let g = model4().gravity();
+    for (g, dt, iterations, field) in [
+        (g, f64::NAN, 4, "dt"),
+        (g, -1.0, 4, "dt"),
+        (g, 1e-3, 0, "solver_iterations"),
+        (Vector3::new(0.0, -1e300, 0.0), 1e-3, 4, "gravity"),
+        (Vector3::new(f64::NAN, 0.0, 0.0), 1e-3, 4, "gravity"),
+    ] {
+        let Err(e) = passive_impedance::new_rapier_world(g, dt, iterations) else {
+            panic!("{field}: accepted")
+        };
+        assert_eq!(e.field, field);
+    }
+    let mut w1 = passive_impedance::new_rapier_world(g, 1e-3, 4).unwrap();
+    let mut w2 = passive_impedance::new_rapier_world(g, 1e-3, 4).unwrap();
+    let a = RapierArm::spawn(&mut w1, model4(), &ArmParams::default(), &q0(), &[0.0; 4]).unwrap();
+    let b = RapierArm::spawn(&mut w2, model4(), &ArmParams::default(), &q0(), &[0.0; 4]).unwrap();
+    assert_eq!(a.root(), b.root(), "the same handles in two worlds");
+    let bodies = w2.bodies.len();
+    assert!(a.remove(&mut w2).is_err());
+    assert_eq!(w2.bodies.len(), bodies, "b's bodies stay");
+    let (mut q, mut qd) = (vec![0.0; 4], vec![0.0; 4]);
+    assert!(a.read_state(&w2, &mut q, &mut qd).is_err());
+    b.read_state(&w2, &mut q, &mut qd).unwrap();
+    a.remove(&mut w1).unwrap();
+    assert_eq!(w1.bodies.len(), 0);
 }

@@ -62,6 +62,6 @@ fn running_twice_gives_bit_identical_logs() {
     let (a, _) = run("paper_experiment_2.ron");
     let (b, _) = run("paper_experiment_2.ron");
     for (x, y) in a.logs.iter().zip(&b.logs) {
-        assert_eq!(a.csv(x), b.csv(y));
+        assert_eq!(a.csv(x).unwrap(), b.csv(y).unwrap());
     }
 }

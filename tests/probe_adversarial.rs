@@ -1905,11 +1905,9 @@ fn cases() -> Vec<(&'static str, fn())> {
         let mut h = Harness::new(plugin_config());
         let e = h.spawn_arm(BASES[0]);
         h.run(5);
-        h.world_mut().insert_resource(RapierWorld(passive_impedance::new_rapier_world(
-            Vector3::new(0.0, -9.81, 0.0),
-            1e-3,
-            4,
-        )));
+        h.world_mut().insert_resource(RapierWorld(
+            passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4).unwrap(),
+        ));
         h.run(5);
         eprintln!("after replacing RapierWorld: messages {:?}", h.msgs);
         let _ = e;

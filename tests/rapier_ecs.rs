@@ -46,7 +46,7 @@ fn one_rapier_step_gives_the_models_acceleration() {
             let mut data = Data::new(&model);
             let qdd = forward_dynamics(&model, &mut data, &q, &qd, &tau).unwrap().clone();
             for (k, dt) in [1e-3, 1e-4].into_iter().enumerate() {
-                let mut w = new_world(model.gravity(), dt, 4);
+                let mut w = new_world(model.gravity(), dt, 4).unwrap();
                 let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &q, &qd).unwrap();
                 forward_kinematics(&model, &mut data, &q, None).unwrap();
                 arm.reset_forces(&mut w);
@@ -77,7 +77,7 @@ fn uncontrolled_energy_drift_over_ten_seconds() {
         let n = model.nq();
         let q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64).collect();
         let qd: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 0.5 } else { -0.5 }).collect();
-        let mut w = new_world(Vector3::zeros(), 1e-3, 4);
+        let mut w = new_world(Vector3::zeros(), 1e-3, 4).unwrap();
         let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &q, &qd).unwrap();
         let mut data = Data::new(&model);
         let ke0 = kinetic_energy(&model, &mut data, &q, &qd).unwrap();
@@ -101,7 +101,7 @@ fn uncontrolled_energy_drift_over_ten_seconds() {
 #[test]
 fn contact_torque_balances_gravity_at_rest() {
     let model = Arc::new(RobotModel::planar_4r());
-    let mut w = new_world(model.gravity(), 1e-3, 8);
+    let mut w = new_world(model.gravity(), 1e-3, 8).unwrap();
     // Floor just below the stretched arm (capsule radius 0.03).
     Obstacle::fixed(ObstacleShape::HalfSpace { normal: [0.0, 1.0, 0.0] }, [0.0, -0.031, 0.0]).insert(&mut w);
     let arm = RapierArm::spawn(&mut w, model.clone(), &ArmParams::default(), &[0.0; 4], &[0.0; 4]).unwrap();
@@ -202,7 +202,7 @@ fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
     let passive_impedance::Engine::Rapier(settings) = &loaded.scene.engine else {
         panic!("rapier scene")
     };
-    let mut w = new_world(model.gravity(), loaded.scene.dt, settings.solver_iterations);
+    let mut w = new_world(model.gravity(), loaded.scene.dt, settings.solver_iterations).unwrap();
     for o in &settings.obstacles {
         o.insert(&mut w);
     }
@@ -228,7 +228,7 @@ fn the_engine_residual_of_the_uncontrolled_arm_bounds_the_controlled_one() {
     let passive_impedance::Engine::Rapier(settings) = &loaded.scene.engine else {
         panic!("rapier scene")
     };
-    let mut w = new_world(loaded.model.gravity(), loaded.scene.dt, settings.solver_iterations);
+    let mut w = new_world(loaded.model.gravity(), loaded.scene.dt, settings.solver_iterations).unwrap();
     let arm = RapierArm::spawn(&mut w, loaded.model.clone(), &settings.arm, &loaded.q0, &loaded.qd0).unwrap();
     let steps = (loaded.scene.duration / loaded.scene.dt).round() as usize;
     let residual = uncontrolled_engine_residual(&mut w, &arm, &loaded.pushes, loaded.scene.dt, steps);
@@ -289,7 +289,7 @@ fn uncontrolled_engine_residual(
 fn running_a_rapier_scene_twice_gives_bit_identical_logs() {
     let (a, b) = (run("push.ron"), run("push.ron"));
     for (x, y) in a.logs.iter().zip(&b.logs) {
-        assert_eq!(a.csv(x), b.csv(y), "{}", x.name);
+        assert_eq!(a.csv(x).unwrap(), b.csv(y).unwrap(), "{}", x.name);
     }
 }
 

@@ -6,7 +6,7 @@ use crate::control::{Controller, FaultReaction};
 use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
 use crate::engine::push::{HandForce, ResolvedPush};
-use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, SpawnError, book_period, check_gravity, new_world, substeps};
+use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, SpawnError, book_period, check_gravity, substeps, world_unchecked};
 use crate::engine::scenery::check_isometry;
 use crate::error::FieldError;
 use crate::model::Data;
@@ -151,7 +151,7 @@ pub fn check_params(
 pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, accepted: Res<AcceptedParams>) {
     if let (None, Some(config)) = (world, accepted.0.as_ref()) {
         let h = config.control_period / config.substeps.max(1) as f64;
-        commands.insert_resource(RapierWorld(new_world(config.gravity, h, config.solver_iterations)));
+        commands.insert_resource(RapierWorld(world_unchecked(config.gravity, h, config.solver_iterations)));
     }
 }
 
@@ -307,6 +307,20 @@ pub fn spawn_arms(
             let plant = RapierArm::spawn(&mut rw.0, arm.model.clone(), &options, &initial.q, &initial.qd)?;
             Ok((controller, plant, inputs))
         });
+        // A contact that would start in penetration (the scene loader's check).
+        let built = built.and_then(|(controller, plant, inputs)| {
+            let hit = registry.obstacles.values().find_map(|h| plant.touching(&rw.0, h.collider));
+            match hit {
+                Some(body) => {
+                    plant.remove(&mut rw.0)?;
+                    Err(SpawnError::Params(FieldError::new(
+                        "InitialJointState",
+                        format!("body {body} of the arm intersects an obstacle where the arm starts"),
+                    )))
+                }
+                None => Ok((controller, plant, inputs)),
+            }
+        });
         let (controller, plant, inputs) = match built {
             Ok(b) => b,
             Err(e) => {
@@ -372,6 +386,21 @@ pub fn spawn_obstacles(
             Some(p) => (o.0.insert_kinematic(&mut rw.0, &p.0), p.0),
             None => (o.0.insert(&mut rw.0), o.0.pose_at(0.0)),
         };
+        // A contact that would start in penetration (the scene loader's check, for arms built).
+        if let Some((arm, body)) = registry
+            .arms
+            .iter()
+            .find_map(|(e, a)| a.touching(&rw.0, handle.collider).map(|b| (*e, b)))
+        {
+            handle.remove(&mut rw.0);
+            let e = FieldError::new(
+                "ObstacleCollider",
+                format!("intersects body {body} of the arm {arm} where it is (a contact that starts in penetration)"),
+            );
+            report(&mut messages, Some(entity), e.clone());
+            commands.entity(entity).insert(ObstacleFailed(e));
+            continue;
+        }
         registry.obstacles.insert(entity, handle);
         commands.entity(entity).insert((ObstacleBody { handle, pose }, transform_of(&pose)));
     }
@@ -450,7 +479,8 @@ pub fn remove_despawned(
 ) {
     for e in arm_descriptions.read() {
         if let Some(arm) = registry.arms.remove(&e) {
-            arm.remove(&mut rw.0);
+            // An arm whose bodies are not in this world (it was replaced) has nothing here.
+            let _not_in_this_world = arm.remove(&mut rw.0);
         }
         if let Ok(mut entity) = commands.get_entity(e) {
             entity.remove::<ArmRuntime>();
@@ -471,7 +501,8 @@ pub fn remove_despawned(
     }
     for e in arms.read() {
         if let Some(arm) = registry.arms.remove(&e) {
-            arm.remove(&mut rw.0);
+            // An arm whose bodies are not in this world (it was replaced) has nothing here.
+            let _not_in_this_world = arm.remove(&mut rw.0);
         }
     }
     for e in obstacles.read() {
@@ -594,7 +625,7 @@ pub fn check_runtime(
                 Err(e) => {
                     report(&mut messages, Some(entity), e.clone());
                     if let Some(plant) = registry.arms.remove(&entity) {
-                        plant.remove(&mut rw.0);
+                        let _not_in_this_world = plant.remove(&mut rw.0);
                     }
                     commands
                         .entity(entity)

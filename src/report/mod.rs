@@ -106,14 +106,20 @@ impl SceneRun {
         self.logs.iter().find(|l| l.name == name)
     }
 
-    /// The CSV text of a variant, exactly as the run writes it.
-    pub fn csv(&self, log: &VariantLog) -> String {
-        let mut w = csv::CsvWriter::new(Vec::new(), &self.info.features, &self.info.joint_names).expect("in memory");
+    /// The CSV text of a variant, exactly as the run writes it; refused (`InvalidInput`) for a
+    /// log whose samples do not fit the run's joints.
+    pub fn csv(&self, log: &VariantLog) -> io::Result<String> {
+        let mut w = csv::CsvWriter::new(Vec::new(), &self.info.features, &self.info.joint_names)?;
         for s in &log.samples {
-            w.write(s).expect("in memory");
+            w.write(s)?;
         }
-        String::from_utf8(w.finish().expect("in memory")).expect("CSV is UTF-8")
+        String::from_utf8(w.finish()?).map_err(io::Error::other)
     }
+}
+
+/// A sample or the end of a variant before its `begin_variant`.
+fn not_begun() -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidInput, "a sample or a variant's end before begin_variant")
 }
 
 /// Keeps every sample (memory grows with the run: for tests and short runs).
@@ -133,20 +139,22 @@ impl Recorder {
 
 impl RunSink for Recorder {
     fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
+        // Room for the run's samples, up to the most a run may have.
+        let room = self.run.info.samples.min(crate::limits::MAX_STEPS as usize + 1);
         self.run.logs.push(VariantLog {
             name: v.name.clone(),
             label: v.label.clone(),
-            samples: Vec::with_capacity(self.run.info.samples),
+            samples: Vec::with_capacity(room),
             summary: SummaryBuilder::new("", "", false, 0.0).finish(0, 0.0, 0),
         });
         Ok(())
     }
     fn sample(&mut self, s: &Sample) -> io::Result<()> {
-        self.run.logs.last_mut().expect("begun").samples.push(s.clone());
+        self.run.logs.last_mut().ok_or_else(not_begun)?.samples.push(s.clone());
         Ok(())
     }
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
-        self.run.logs.last_mut().expect("begun").summary = summary.clone();
+        self.run.logs.last_mut().ok_or_else(not_begun)?.summary = summary.clone();
         Ok(())
     }
 }
@@ -158,6 +166,8 @@ pub struct OutputWriter {
     staging: Staging,
     csv: Option<csv::CsvWriter<BufWriter<std::fs::File>>>,
     summaries: Vec<Summary>,
+    /// The variants begun (their CSV files).
+    begun: Vec<String>,
     #[cfg(feature = "plot")]
     figure: figure::FigureData,
     replay: Option<replay::ReplayData>,
@@ -174,6 +184,7 @@ impl OutputWriter {
             staging,
             csv: None,
             summaries: Vec::new(),
+            begun: Vec::new(),
             info,
         })
     }
@@ -219,6 +230,16 @@ impl OutputWriter {
 
 impl RunSink for OutputWriter {
     fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
+        // The name is a file name in the staging folder: nothing else (no path, no second use).
+        if !output::is_identifier(&v.name) || self.begun.contains(&v.name) {
+            let reason = format!(
+                "variant name '{}': not a name of 1 to {} letters, digits, '_' or '-', or used twice",
+                crate::text::escape(&v.name),
+                crate::limits::MAX_NAME_CHARS
+            );
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
+        }
+        self.begun.push(v.name.clone());
         if let Some(w) = self.csv.take() {
             w.finish()?;
         }
@@ -236,12 +257,14 @@ impl RunSink for OutputWriter {
         Ok(())
     }
     fn sample(&mut self, s: &Sample) -> io::Result<()> {
+        // The row first: it refuses a sample of another size before the figure and replay read it.
+        self.csv.as_mut().ok_or_else(not_begun)?.write(s)?;
         #[cfg(feature = "plot")]
         self.figure.sample(s);
         if let Some(r) = &mut self.replay {
             r.sample(s);
         }
-        self.csv.as_mut().expect("begun").write(s)
+        Ok(())
     }
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
         self.summaries.push(summary.clone());

@@ -63,15 +63,65 @@ pub enum RunError {
         #[source]
         source: crate::engine::rapier::SpawnError,
     },
+    /// The scene (a [`LoadedScene`] changed in code) is not one its checks would pass: no
+    /// variant, a variant name that is not a file name or is used twice, periods out of range.
+    #[error("{}: {}", shown(file), Escaped(&source.to_string()))]
+    Scene {
+        /// The scene file.
+        file: PathBuf,
+        /// The field and why.
+        #[source]
+        source: crate::error::FieldError,
+    },
     /// The outputs could not be written.
     #[error("{0}")]
     Output(#[from] OutputError),
 }
 
+/// What a run relies on of a [`LoadedScene`] that its public fields could have changed since
+/// its checks: 1 to [`crate::limits::MAX_VARIANTS`] variants with distinct names that are file
+/// names, and 1 to [`crate::limits::MAX_STEPS`] periods.
+fn check_runnable(scene: &LoadedScene) -> Result<(), RunError> {
+    use crate::error::FieldError;
+    use crate::limits::{MAX_STEPS, MAX_VARIANTS};
+    let refuse = |source: FieldError| RunError::Scene {
+        file: scene.path.clone(),
+        source,
+    };
+    let n = scene.variants.len();
+    if !(1..=MAX_VARIANTS).contains(&n) {
+        return Err(refuse(FieldError::new(
+            "variants",
+            format!("{n} variants; give 1 to {MAX_VARIANTS}"),
+        )));
+    }
+    for (i, v) in scene.variants.iter().enumerate() {
+        if !crate::report::output::is_identifier(&v.name) {
+            let reason = format!(
+                "'{}' is not a name of 1 to {} letters, digits, '_' or '-' (it names the variant's CSV file)",
+                Escaped(&v.name),
+                crate::limits::MAX_NAME_CHARS
+            );
+            return Err(refuse(FieldError::new(format!("variants[{i}].name"), reason)));
+        }
+        if scene.variants[..i].iter().any(|w| w.name == v.name) {
+            let reason = format!("'{}' is the name of an earlier variant", v.name);
+            return Err(refuse(FieldError::new(format!("variants[{i}].name"), reason)));
+        }
+    }
+    if !(1..=MAX_STEPS as usize).contains(&scene.steps) {
+        return Err(refuse(FieldError::new(
+            "steps",
+            format!("{} periods; give 1 to {MAX_STEPS}", scene.steps),
+        )));
+    }
+    Ok(())
+}
+
 /// What every variant of this scene's run shares.
 pub fn run_info(scene: &LoadedScene) -> RunInfo {
     let samples = match scene.scene.engine {
-        Engine::Reference => scene.steps + 1,
+        Engine::Reference => scene.steps.saturating_add(1),
         Engine::Rapier(_) | Engine::Mujoco(_) => scene.steps,
     };
     RunInfo {
@@ -110,6 +160,7 @@ pub fn run_info(scene: &LoadedScene) -> RunInfo {
 /// Runs every variant into `sink`; returns the summaries. On a fault the sink has the samples
 /// up to it.
 pub fn run(scene: &LoadedScene, sink: &mut dyn RunSink) -> Result<Vec<Summary>, RunError> {
+    check_runnable(scene)?;
     let mut summaries = Vec::with_capacity(scene.variants.len());
     for v in &scene.variants {
         let info = VariantInfo {
@@ -201,6 +252,7 @@ pub fn run_to_folder_with_progress(
     keep_partial: bool,
     progress: &mut dyn FnMut(u64),
 ) -> Result<(PathBuf, Vec<Summary>), RunError> {
+    check_runnable(scene)?;
     let mut writer = OutputWriter::new(run_info(scene), out)?;
     let result = run(
         scene,

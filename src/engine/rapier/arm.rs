@@ -62,7 +62,13 @@ pub struct RapierArm {
     pub(crate) colliders: Vec<(ColliderHandle, usize)>,
     /// Index of the joint coordinate in `coords()` (3 revolute, 0 prismatic).
     coord: Vec<usize>,
+    /// This arm's mark, also in its root body's `user_data`: another world's bodies under the
+    /// same handles are not this arm's.
+    mark: u128,
 }
+
+/// Marks of the arms spawned in this process (one each).
+static ARMS_SPAWNED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl RapierArm {
     /// The model the arm was built from (and its controller uses).
@@ -96,8 +102,10 @@ impl RapierArm {
     }
 
     /// Whether `other` is this same arm (the same bodies, joints, model and base).
+    #[cfg(feature = "bevy")]
     pub(crate) fn is(&self, other: &RapierArm) -> bool {
-        self.root == other.root
+        self.mark == other.mark
+            && self.root == other.root
             && Arc::ptr_eq(&self.model, &other.model)
             && self.links == other.links
             && self.joints == other.joints
@@ -120,7 +128,8 @@ impl RapierArm {
             .map_err(|source| ArmError::State { field: "qd0", source })?;
         let n = model.nq();
         let base = Vector3::from(options.base);
-        let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).build());
+        let mark = u128::from(ARMS_SPAWNED.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
+        let root = world.insert_body(RigidBodyBuilder::fixed().translation(to_glam(&base)).user_data(mark).build());
         // Bodies (and so their colliders) start at the poses of q0.
         let mut data = Data::new(&model);
         crate::model::dynamics::forward_kinematics(&model, &mut data, q0, None);
@@ -191,6 +200,7 @@ impl RapierArm {
             joints,
             colliders,
             coord,
+            mark,
         };
         // Self-contacts are enabled by default in rapier 0.36: the capsules overlap at the joints.
         if let Some((mb, _)) = world.multibody_joints.get_mut(arm.joints[0]) {
@@ -264,12 +274,26 @@ impl RapierArm {
         Ok(())
     }
 
-    /// Removes the arm's bodies, joints and colliders from the world.
-    pub fn remove(&self, world: &mut PhysicsWorld) {
+    /// Removes the arm's bodies, joints and colliders from the world; refused for a world that
+    /// does not hold them (its handles could name another arm's bodies there).
+    pub fn remove(&self, world: &mut PhysicsWorld) -> Result<(), ArmError> {
+        self.fits(world, &[])?;
         for &h in self.links.iter().rev() {
             world.remove_body(h);
         }
         world.remove_body(self.root);
+        Ok(())
+    }
+
+    /// Whether any of the arm's link colliders intersects the collider `other` where both are
+    /// now: the first such link's body.
+    pub(crate) fn touching(&self, world: &PhysicsWorld, other: ColliderHandle) -> Option<usize> {
+        let o = world.colliders.get(other)?;
+        self.colliders.iter().find_map(|&(ch, body)| {
+            let c = world.colliders.get(ch)?;
+            let hit = rapier3d_f64::parry::query::intersection_test(o.position(), o.shape(), c.position(), c.shape()).ok()?;
+            hit.intersecting.then_some(body)
+        })
     }
 
     /// The world pose of a placement in the arm's base frame (a body's, from the model's
@@ -300,7 +324,8 @@ impl RapierArm {
             });
         }
         let joints = self.joints.iter().all(|&j| world.multibody_joints.get(j).is_some());
-        if !joints || !self.links.iter().all(|&l| world.bodies.get(l).is_some()) {
+        let own = world.bodies.get(self.root).is_some_and(|r| r.user_data == self.mark);
+        if !own || !joints || !self.links.iter().all(|&l| world.bodies.get(l).is_some()) {
             return Err(ArmError::Joint {
                 joint: "a joint or link of the arm is not in this world".into(),
             });

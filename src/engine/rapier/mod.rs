@@ -53,7 +53,24 @@ pub fn pose_of(iso: &nalgebra::Isometry3<f64>) -> Pose {
 }
 
 /// A new physics world for arms: gravity along `gravity`, steps of `dt`.
-pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> PhysicsWorld {
+pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> Result<PhysicsWorld, FieldError> {
+    use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+    for &g in gravity.iter() {
+        crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
+    }
+    crate::error::check_range("dt", dt, DT_RANGE.0 / MAX_SUBSTEPS as f64, DT_RANGE.1, " s")?;
+    let (lo, hi) = SOLVER_ITERATIONS_RANGE;
+    if !(lo..=hi).contains(&solver_iterations) {
+        return Err(FieldError::new(
+            "solver_iterations",
+            format!("{solver_iterations} is not in {lo}..={hi}"),
+        ));
+    }
+    Ok(world_unchecked(gravity, dt, solver_iterations))
+}
+
+/// [`new_world`] for values already checked (a [`Timing`] and gravity that passed their checks).
+pub(crate) fn world_unchecked(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> PhysicsWorld {
     let mut w = PhysicsWorld::new();
     w.gravity = to_glam(&gravity);
     w.integration_parameters.dt = dt;
@@ -357,7 +374,7 @@ impl RapierSim {
         timing.validate(solver_iterations)?;
         let h = timing.dt / timing.substeps as f64;
         Ok(Self {
-            world: new_world(gravity, h, solver_iterations),
+            world: world_unchecked(gravity, h, solver_iterations),
             timing,
             t: 0.0,
             ticks: 0,
@@ -471,6 +488,15 @@ impl RapierSim {
     pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
         obstacle.validate()?;
         let handle = obstacle.insert(&mut self.world);
+        for (i, a) in self.arms.iter().enumerate() {
+            if let Some(body) = a.plant.touching(&self.world, handle.collider) {
+                handle.remove(&mut self.world);
+                return Err(FieldError::new(
+                    "obstacle",
+                    format!("intersects body {body} of arm {i} where it is (a contact that starts in penetration)"),
+                ));
+            }
+        }
         self.obstacles.push((obstacle, handle));
         Ok(self.obstacles.len() - 1)
     }
@@ -485,6 +511,18 @@ impl RapierSim {
         }
         controller.watch_people(spec.options.link_radius, &watched(&self.humans))?;
         let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
+        let obstacles = self.obstacles.iter().map(|(_, h)| ("obstacle", h.collider));
+        let people = self.humans.iter().map(|h| ("person", h.collider));
+        for (i, (what, collider)) in obstacles.chain(people).enumerate() {
+            if let Some(body) = plant.touching(&self.world, collider) {
+                plant.remove(&mut self.world)?;
+                let k = if what == "person" { i - self.obstacles.len() } else { i };
+                return Err(SpawnError::Params(FieldError::new(
+                    "q0",
+                    format!("body {body} of the arm intersects {what} {k} where the arm starts"),
+                )));
+            }
+        }
         self.arm_colliders.extend(plant.colliders.iter().map(|(c, _)| *c));
         let n = spec.model.nq();
         let mut sample = Sample::zeros(n);
@@ -651,7 +689,7 @@ pub fn initial_contact(
     q0: &[f64],
     obstacles: &[Obstacle],
 ) -> Result<Option<(usize, String)>, SpawnError> {
-    let mut world = new_world(model.gravity(), 1e-3, 1);
+    let mut world = world_unchecked(model.gravity(), 1e-3, 1);
     let arm = RapierArm::spawn(&mut world, model.clone(), options, q0, &vec![0.0; model.nq()])?;
     for (i, o) in obstacles.iter().enumerate() {
         if let Some(body) = o.intersecting_link(&world, &arm) {
