@@ -399,3 +399,52 @@ fn a_world_is_checked_and_an_arm_only_removes_itself() {
     a.remove(&mut w1).unwrap();
     assert_eq!(w1.bodies.len(), 0);
 }
+
+#[test]
+fn a_refused_schedule_mended_in_place_runs_from_its_first_command() {
+    let mut h = Harness::new();
+    let e = h.spawn_arm([0.0; 3]);
+    let command = |t| ScheduledStiffness {
+        t,
+        level: 2,
+        command: k2(5.0),
+    };
+    h.w().entity_mut(e).insert(StiffnessSchedule {
+        commands: vec![command(10.0), command(0.0)],
+        next: 0,
+    });
+    h.run(5);
+    assert_eq!(h.about(e, "StiffnessSchedule.commands[1].t"), 1, "{:?}", h.msgs);
+    h.w().get_mut::<StiffnessSchedule>(e).unwrap().commands[0].t = 0.0;
+    h.run(5);
+    assert_eq!(h.w().get::<StiffnessSchedule>(e).unwrap().next, 2);
+    assert_eq!(h.about(e, "StiffnessSchedule"), 1, "{:?}", h.msgs);
+}
+
+#[test]
+fn the_plugin_refuses_a_new_obstacle_in_an_arm_and_keeps_one_built_again() {
+    let mut h = Harness::new();
+    let e = h.spawn_arm([0.0; 3]);
+    h.run(3);
+    let model = model4();
+    let mut data = Data::new(&model);
+    dynamics::forward_kinematics(&model, &mut data, &q0(), None).unwrap();
+    let p = 0.5 * (data.body_position()[1] + data.body_position()[2]);
+    let ball = |at: [f64; 3]| ObstacleCollider(Obstacle::fixed(ObstacleShape::Ball { radius: 0.05 }, at));
+    let inside = h.w().spawn(ball([p.x, p.y, p.z])).id();
+    h.run(2);
+    assert!(h.w().get::<ObstacleFailed>(inside).is_some());
+    assert_eq!(h.about(inside, "ObstacleCollider"), 1, "{:?}", h.msgs);
+    // Built away from the arm, moved onto it by the app, then edited: built again, kept.
+    let away = Isometry3::translation(0.0, 3.0, 0.0);
+    let b = h.w().spawn((ball([0.0, 3.0, 0.0]), ObstaclePose(away))).id();
+    h.run(2);
+    assert!(h.w().get::<ObstacleBody>(b).is_some());
+    h.w().get_mut::<ObstaclePose>(b).unwrap().0 = Isometry3::translation(p.x, p.y, p.z);
+    h.run(3);
+    h.w().get_mut::<ObstacleCollider>(b).unwrap().0.friction = 0.3;
+    h.run(3);
+    assert!(h.w().get::<ObstacleFailed>(b).is_none(), "{:?}", h.msgs);
+    assert!(h.w().get::<ObstacleBody>(b).is_some());
+    assert!(h.finite(e));
+}

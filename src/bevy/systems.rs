@@ -208,6 +208,7 @@ fn check_initial(n: usize, initial: &InitialJointState) -> Result<(), FieldError
 /// [`crate::Controller::set_params`].
 #[allow(clippy::type_complexity)]
 pub fn check_inputs(
+    registry: Res<BackendRegistry>,
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<(
         Entity,
@@ -237,8 +238,9 @@ pub fn check_inputs(
             );
             report(&mut messages, Some(entity), e);
         }
-        // Checked against the arm that was built (an `Arm` replaced later does not change it).
-        let n = plant.0.model.nq();
+        // Checked against the arm that was built (an `Arm` replaced later does not change it;
+        // a plant swapped in is put back in ReadState, so the registry's is the one).
+        let n = registry.arms.get(&entity).map_or(plant.0.model.nq(), |a| a.model().nq());
         // A removed input is no input: no pushes, no hand forces.
         let pushes_changed = pushes.as_ref().is_none_or(|r| r.is_changed());
         let hands_changed = hands.as_ref().is_none_or(|r| r.is_changed());
@@ -281,7 +283,7 @@ pub fn spawn_arms(
     arms: Query<
         (
             Entity,
-            &Arm,
+            Ref<Arm>,
             &ArmControllerParams,
             Option<&InitialJointState>,
             Option<&ArmParamsComponent>,
@@ -307,9 +309,14 @@ pub fn spawn_arms(
             let plant = RapierArm::spawn(&mut rw.0, arm.model.clone(), &options, &initial.q, &initial.qd)?;
             Ok((controller, plant, inputs))
         });
-        // A contact that would start in penetration (the scene loader's check).
+        // A contact that would start in penetration (the scene loader's check): refused for a
+        // new arm; one built again in a replaced world is kept.
+        let first = arm.is_added();
         let built = built.and_then(|(controller, plant, inputs)| {
-            let hit = registry.obstacles.values().find_map(|h| plant.touching(&rw.0, h.collider));
+            let hit = registry
+                .obstacles
+                .values()
+                .find_map(|h| plant.touching(&rw.0, h.collider).filter(|_| first));
             match hit {
                 Some(body) => {
                     plant.remove(&mut rw.0)?;
@@ -366,7 +373,7 @@ pub fn spawn_obstacles(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
     mut registry: ResMut<BackendRegistry>,
-    obstacles: Query<(Entity, &ObstacleCollider, Option<&ObstaclePose>), (Without<ObstacleBody>, Without<ObstacleFailed>)>,
+    obstacles: Query<(Entity, Ref<ObstacleCollider>, Option<&ObstaclePose>), (Without<ObstacleBody>, Without<ObstacleFailed>)>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
     for (entity, o, user_pose) in &obstacles {
@@ -386,12 +393,13 @@ pub fn spawn_obstacles(
             Some(p) => (o.0.insert_kinematic(&mut rw.0, &p.0), p.0),
             None => (o.0.insert(&mut rw.0), o.0.pose_at(0.0)),
         };
-        // A contact that would start in penetration (the scene loader's check, for arms built).
-        if let Some((arm, body)) = registry
-            .arms
-            .iter()
-            .find_map(|(e, a)| a.touching(&rw.0, handle.collider).map(|b| (*e, b)))
-        {
+        // A contact that would start in penetration (the scene loader's check, for arms built):
+        // refused for a new obstacle; one built again (edited, or in a replaced world) is kept.
+        let touching = || {
+            let mut arms = registry.arms.iter();
+            arms.find_map(|(e, a)| a.touching(&rw.0, handle.collider).map(|b| (*e, b)))
+        };
+        if let Some((arm, body)) = o.is_added().then(touching).flatten() {
             handle.remove(&mut rw.0);
             let e = FieldError::new(
                 "ObstacleCollider",
@@ -702,28 +710,40 @@ pub fn command_stiffness(
     }
 }
 
+/// The `next` of a refused [`StiffnessSchedule`]: nothing is due.
+const REFUSED_SCHEDULE: usize = usize::MAX;
+
 /// Hands the scheduled stiffness commands that are due to the controllers. A schedule whose
-/// times are not in [0, MAX_TIME] s and in order is reported when it is added or changed, and
-/// none of it is handed over (its `next` set past its end) until it is changed again.
+/// times are not in [0, MAX_TIME] s and in order is reported when it is added or changed (or
+/// its arm is built), and none of it is handed over (its `next` is set to `usize::MAX`) until
+/// it is changed into one that passes, which then starts from its first command.
 pub fn scheduled_stiffness(
     clock: Res<SimClock>,
     config: Res<AcceptedParams>,
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<(Entity, &mut ArmController, &mut StiffnessSchedule)>,
 ) {
+    use crate::control::ScheduledStiffness;
     let half = 0.5 * config.get().control_period;
     for (entity, mut c, mut schedule) in &mut arms {
-        if schedule.is_changed() {
-            let times = schedule.commands.iter().map(|s| s.t);
-            let previous = std::iter::once(None).chain(times.clone().map(Some));
-            let refused = times.zip(previous).enumerate().find_map(|(i, (t, p))| {
-                crate::control::ScheduledStiffness::check_time(&format!("StiffnessSchedule.commands[{i}].t"), t, p).err()
-            });
-            if let Some(e) = refused {
-                report(&mut messages, Some(entity), e);
-                let schedule = schedule.bypass_change_detection();
-                schedule.next = schedule.commands.len();
+        // Checked when it changes, and when its arm is built (it may be older than the arm).
+        if schedule.is_changed() || c.is_added() {
+            let schedule = schedule.bypass_change_detection();
+            let times = || schedule.commands.iter().map(|s| s.t);
+            let previous = std::iter::once(None).chain(times().map(Some));
+            let bad = times()
+                .zip(previous)
+                .position(|(t, p)| ScheduledStiffness::check_time("", t, p).is_err());
+            if let Some(i) = bad {
+                let (t, p) = (schedule.commands[i].t, i.checked_sub(1).map(|k| schedule.commands[k].t));
+                if let Err(e) = ScheduledStiffness::check_time(&format!("StiffnessSchedule.commands[{i}].t"), t, p) {
+                    report(&mut messages, Some(entity), e);
+                }
+                schedule.next = REFUSED_SCHEDULE;
                 continue;
+            }
+            if schedule.next == REFUSED_SCHEDULE {
+                schedule.next = 0; // refused before, mended in place
             }
         }
         // Advancing `next` is the plugin's own bookkeeping, not a change of the schedule.

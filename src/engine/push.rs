@@ -222,16 +222,16 @@ impl PushTrain {
         if self.duration.0 <= 0.0 {
             return Err(FieldError::new("duration", "must be > 0"));
         }
-        // The latest the last push can end: every duration and gap at its largest.
-        let pushes = self.count as f64;
-        let end = self.start + pushes * self.duration.1 + (pushes - 1.0).max(0.0) * self.gap.1;
-        if end > MAX_TIME {
+        // The latest onset of the last push (every duration and gap at its largest): each push's
+        // onset must be within MAX_TIME, as a listed push's.
+        let onset = self.start + (self.count as f64 - 1.0).max(0.0) * (self.duration.1 + self.gap.1);
+        if onset > MAX_TIME {
             return Err(FieldError::new(
                 "count",
                 format!(
-                    "{} pushes with these durations and gaps can end at {} s, after the largest time {MAX_TIME:e} s",
+                    "{} pushes with these durations and gaps can start as late as {} s, after the largest time {MAX_TIME:e} s",
                     self.count,
-                    crate::text::num(end)
+                    crate::text::num(onset)
                 ),
             ));
         }

@@ -51,7 +51,8 @@ pub enum ArmError {
 /// The arm in a rapier world: its bodies, joints and colliders, and the model it was built
 /// from. Read through its getters: the handles and the model belong together (an arm whose
 /// lists did not fit its model would index past them), so they are set once, by
-/// [`RapierArm::spawn`].
+/// [`RapierArm::spawn`]. The root body's `user_data` holds the arm's mark, which every method
+/// checks (another world's bodies under the same handles are not this arm's): leave it as it is.
 #[derive(Clone, Debug)]
 pub struct RapierArm {
     pub(crate) model: Arc<RobotModel>,
@@ -288,6 +289,9 @@ impl RapierArm {
     /// Whether any of the arm's link colliders intersects the collider `other` where both are
     /// now: the first such link's body.
     pub(crate) fn touching(&self, world: &PhysicsWorld, other: ColliderHandle) -> Option<usize> {
+        if world.bodies.get(self.root).is_none_or(|r| r.user_data != self.mark) {
+            return None; // not in this world
+        }
         let o = world.colliders.get(other)?;
         self.colliders.iter().find_map(|&(ch, body)| {
             let c = world.colliders.get(ch)?;
@@ -345,8 +349,9 @@ impl RapierArm {
     /// not finite within ±[`crate::limits::MAX_JOINT_TORQUE`].
     pub fn add_joint_torques(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) -> Result<(), ArmError> {
         self.fits(world, &[("data", data.nq()), ("tau", tau.len())])?;
-        for (i, &x) in tau.iter().enumerate() {
-            crate::error::check_within(&format!("tau[{i}]"), x, crate::limits::MAX_JOINT_TORQUE).map_err(ArmError::Field)?;
+        let bound = crate::limits::MAX_JOINT_TORQUE;
+        if let Some(i) = tau.iter().position(|x| !(x.is_finite() && x.abs() <= bound)) {
+            crate::error::check_within(&format!("tau[{i}]"), tau[i], bound).map_err(ArmError::Field)?;
         }
         self.add_joint_torques_unchecked(world, data, tau);
         Ok(())

@@ -52,7 +52,10 @@ pub fn pose_of(iso: &nalgebra::Isometry3<f64>) -> Pose {
     Pose::from_parts(Vector::new(t.x, t.y, t.z), Rotation::from_xyzw(q.x, q.y, q.z, q.w))
 }
 
-/// A new physics world for arms: gravity along `gravity`, steps of `dt`.
+/// A new physics world for arms: gravity along `gravity`, steps of `dt`; refused for gravity
+/// components outside ±1e3 m/s², a step outside [`crate::limits::DT_RANGE`] (down to its
+/// lower end over [`crate::limits::MAX_SUBSTEPS`], a substep) and solver iterations outside
+/// [`crate::limits::SOLVER_ITERATIONS_RANGE`].
 pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> Result<PhysicsWorld, FieldError> {
     use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
     for &g in gravity.iter() {
@@ -484,7 +487,9 @@ impl RapierSim {
         Ok(())
     }
 
-    /// Adds an obstacle (validated); returns its index.
+    /// Adds an obstacle (validated); returns its index. Refused where it would intersect an
+    /// arm's link (a contact that starts in penetration, which the solver resolves with an
+    /// arbitrary impulse: the scene loader's check).
     pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
         obstacle.validate()?;
         let handle = obstacle.insert(&mut self.world);
@@ -501,7 +506,9 @@ impl RapierSim {
         Ok(self.obstacles.len() - 1)
     }
 
-    /// Builds an arm in the world with its controller; returns its index.
+    /// Builds an arm in the world with its controller; returns its index. Refused where a link
+    /// would intersect an obstacle or a person at `q0` (the scene loader's check); a refused
+    /// arm's bodies are removed again.
     pub fn add_arm(&mut self, spec: ArmSpec) -> Result<usize, SpawnError> {
         check_gravity(&self.world, &spec.model)?;
         spec.validate_inputs()?;
