@@ -302,31 +302,24 @@ pub fn spawn_arms(
         let reaction = reaction.map_or(config.get().fault_reaction, |r| r.0);
         let no_pushes: &[ResolvedPush] = &[];
         let no_hands: &[HandForce] = &[];
+        // A contact that would start in penetration (the scene loader's check): refused for a
+        // new arm, before it is built; one built again in a replaced world is kept.
+        let first = arm.is_added();
+        let obstacles = registry.obstacles.values().map(|h| h.collider);
         let built = check_gravity(&rw.0, &arm.model).and_then(|_| {
             let inputs = check_arm_inputs(n, reaction, pushes.map_or(no_pushes, |p| &p.0), hands.map_or(no_hands, |h| &h.0))?;
             check_initial(n, &initial)?;
             let controller = Controller::new(arm.model.clone(), params.0.clone(), &initial.q)?;
+            if first
+                && let Some((_, body)) = RapierArm::would_touch(&rw.0, obstacles, arm.model.clone(), &options, &initial.q, &initial.qd)?
+            {
+                return Err(SpawnError::Params(FieldError::new(
+                    "InitialJointState",
+                    format!("body {body} of the arm intersects an obstacle where the arm starts"),
+                )));
+            }
             let plant = RapierArm::spawn(&mut rw.0, arm.model.clone(), &options, &initial.q, &initial.qd)?;
             Ok((controller, plant, inputs))
-        });
-        // A contact that would start in penetration (the scene loader's check): refused for a
-        // new arm; one built again in a replaced world is kept.
-        let first = arm.is_added();
-        let built = built.and_then(|(controller, plant, inputs)| {
-            let hit = registry
-                .obstacles
-                .values()
-                .find_map(|h| plant.touching(&rw.0, h.collider).filter(|_| first));
-            match hit {
-                Some(body) => {
-                    plant.remove(&mut rw.0)?;
-                    Err(SpawnError::Params(FieldError::new(
-                        "InitialJointState",
-                        format!("body {body} of the arm intersects an obstacle where the arm starts"),
-                    )))
-                }
-                None => Ok((controller, plant, inputs)),
-            }
         });
         let (controller, plant, inputs) = match built {
             Ok(b) => b,
@@ -389,26 +382,26 @@ pub fn spawn_obstacles(
             commands.entity(entity).insert(ObstacleFailed(e));
             continue;
         }
-        let (handle, pose) = match user_pose {
-            Some(p) => (o.0.insert_kinematic(&mut rw.0, &p.0), p.0),
-            None => (o.0.insert(&mut rw.0), o.0.pose_at(0.0)),
-        };
         // A contact that would start in penetration (the scene loader's check, for arms built):
         // refused for a new obstacle; one built again (edited, or in a replaced world) is kept.
-        let touching = || {
+        let pose = user_pose.map_or_else(|| o.0.pose_at(0.0), |p| p.0);
+        if o.is_added() {
+            let (at, shape) = (crate::engine::rapier::pose_of(&pose), o.0.shape.shape());
             let mut arms = registry.arms.iter();
-            arms.find_map(|(e, a)| a.touching(&rw.0, handle.collider).map(|b| (*e, b)))
-        };
-        if let Some((arm, body)) = o.is_added().then(touching).flatten() {
-            handle.remove(&mut rw.0);
-            let e = FieldError::new(
-                "ObstacleCollider",
-                format!("intersects body {body} of the arm {arm} where it is (a contact that starts in penetration)"),
-            );
-            report(&mut messages, Some(entity), e.clone());
-            commands.entity(entity).insert(ObstacleFailed(e));
-            continue;
+            if let Some((arm, body)) = arms.find_map(|(e, a)| a.touching(&rw.0, &at, shape.as_ref()).map(|b| (*e, b))) {
+                let e = FieldError::new(
+                    "ObstacleCollider",
+                    format!("intersects body {body} of the arm {arm} where it is (a contact that starts in penetration)"),
+                );
+                report(&mut messages, Some(entity), e.clone());
+                commands.entity(entity).insert(ObstacleFailed(e));
+                continue;
+            }
         }
+        let handle = match user_pose {
+            Some(p) => o.0.insert_kinematic(&mut rw.0, &p.0),
+            None => o.0.insert(&mut rw.0),
+        };
         registry.obstacles.insert(entity, handle);
         commands.entity(entity).insert((ObstacleBody { handle, pose }, transform_of(&pose)));
     }

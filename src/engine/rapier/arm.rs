@@ -286,18 +286,37 @@ impl RapierArm {
         Ok(())
     }
 
-    /// Whether any of the arm's link colliders intersects the collider `other` where both are
-    /// now: the first such link's body.
-    pub(crate) fn touching(&self, world: &PhysicsWorld, other: ColliderHandle) -> Option<usize> {
+    /// The first of the arm's links (its body) whose collider intersects `shape` at `pose`, in
+    /// `world` (none if the arm is not in it).
+    pub(crate) fn touching(&self, world: &PhysicsWorld, pose: &Pose, shape: &dyn rapier3d_f64::parry::shape::Shape) -> Option<usize> {
         if world.bodies.get(self.root).is_none_or(|r| r.user_data != self.mark) {
             return None; // not in this world
         }
-        let o = world.colliders.get(other)?;
         self.colliders.iter().find_map(|&(ch, body)| {
             let c = world.colliders.get(ch)?;
-            let hit = rapier3d_f64::parry::query::intersection_test(o.position(), o.shape(), c.position(), c.shape()).ok()?;
+            let hit = rapier3d_f64::parry::query::intersection_test(pose, shape, c.position(), c.shape()).ok()?;
             hit.intersecting.then_some(body)
         })
+    }
+
+    /// The first collider of `others` in `world` that a link of this arm would intersect
+    /// at (q0, q̇0), and the link's body — tested on a copy of the arm in a scratch world, so
+    /// that `world` is not touched (a body inserted and removed again before a step upsets
+    /// rapier's islands).
+    pub(crate) fn would_touch(
+        world: &PhysicsWorld,
+        others: impl IntoIterator<Item = ColliderHandle>,
+        model: Arc<RobotModel>,
+        options: &ArmParams,
+        q0: &[f64],
+        qd0: &[f64],
+    ) -> Result<Option<(ColliderHandle, usize)>, ArmError> {
+        let mut scratch = super::world_unchecked(super::to_na(world.gravity), 1e-3, 1);
+        let probe = Self::spawn(&mut scratch, model, options, q0, qd0)?;
+        Ok(others.into_iter().find_map(|h| {
+            let c = world.colliders.get(h)?;
+            probe.touching(&scratch, c.position(), c.shape()).map(|body| (h, body))
+        }))
     }
 
     /// The world pose of a placement in the arm's base frame (a body's, from the model's

@@ -492,16 +492,16 @@ impl RapierSim {
     /// arbitrary impulse: the scene loader's check).
     pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
         obstacle.validate()?;
-        let handle = obstacle.insert(&mut self.world);
+        let (pose, shape) = (pose_of(&obstacle.pose_at(0.0)), obstacle.shape.shape());
         for (i, a) in self.arms.iter().enumerate() {
-            if let Some(body) = a.plant.touching(&self.world, handle.collider) {
-                handle.remove(&mut self.world);
+            if let Some(body) = a.plant.touching(&self.world, &pose, shape.as_ref()) {
                 return Err(FieldError::new(
                     "obstacle",
                     format!("intersects body {body} of arm {i} where it is (a contact that starts in penetration)"),
                 ));
             }
         }
+        let handle = obstacle.insert(&mut self.world);
         self.obstacles.push((obstacle, handle));
         Ok(self.obstacles.len() - 1)
     }
@@ -517,19 +517,20 @@ impl RapierSim {
             spec.options.check_for_people()?;
         }
         controller.watch_people(spec.options.link_radius, &watched(&self.humans))?;
-        let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
-        let obstacles = self.obstacles.iter().map(|(_, h)| ("obstacle", h.collider));
-        let people = self.humans.iter().map(|h| ("person", h.collider));
-        for (i, (what, collider)) in obstacles.chain(people).enumerate() {
-            if let Some(body) = plant.touching(&self.world, collider) {
-                plant.remove(&mut self.world)?;
-                let k = if what == "person" { i - self.obstacles.len() } else { i };
-                return Err(SpawnError::Params(FieldError::new(
-                    "q0",
-                    format!("body {body} of the arm intersects {what} {k} where the arm starts"),
-                )));
-            }
+        let obstacles: Vec<ColliderHandle> = self.obstacles.iter().map(|(_, h)| h.collider).collect();
+        let people = self.humans.iter().map(|h| h.collider);
+        let others = obstacles.iter().copied().chain(people);
+        if let Some((hit, body)) = RapierArm::would_touch(&self.world, others, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)? {
+            let what = match obstacles.iter().position(|&c| c == hit) {
+                Some(i) => format!("obstacle {i}"),
+                None => format!("person {}", self.humans.iter().position(|h| h.collider == hit).unwrap_or(0)),
+            };
+            return Err(SpawnError::Params(FieldError::new(
+                "q0",
+                format!("body {body} of the arm intersects {what} where the arm starts"),
+            )));
         }
+        let plant = RapierArm::spawn(&mut self.world, spec.model.clone(), &spec.options, &spec.q0, &spec.qd0)?;
         self.arm_colliders.extend(plant.colliders.iter().map(|(c, _)| *c));
         let n = spec.model.nq();
         let mut sample = Sample::zeros(n);
