@@ -722,16 +722,8 @@ pub fn scheduled_stiffness(
         // Checked when it changes, and when its arm is built (it may be older than the arm).
         if schedule.is_changed() || c.is_added() {
             let schedule = schedule.bypass_change_detection();
-            let times = || schedule.commands.iter().map(|s| s.t);
-            let previous = std::iter::once(None).chain(times().map(Some));
-            let bad = times()
-                .zip(previous)
-                .position(|(t, p)| ScheduledStiffness::check_time("", t, p).is_err());
-            if let Some(i) = bad {
-                let (t, p) = (schedule.commands[i].t, i.checked_sub(1).map(|k| schedule.commands[k].t));
-                if let Err(e) = ScheduledStiffness::check_time(&format!("StiffnessSchedule.commands[{i}].t"), t, p) {
-                    report(&mut messages, Some(entity), e);
-                }
+            if let Err(e) = ScheduledStiffness::check_order(&schedule.commands) {
+                report(&mut messages, Some(entity), e.within("StiffnessSchedule"));
                 schedule.next = REFUSED_SCHEDULE;
                 continue;
             }

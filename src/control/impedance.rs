@@ -67,6 +67,19 @@ impl ScheduledStiffness {
         Ok(())
     }
 
+    /// [`Self::check_time`] for every command of `schedule` (fields `commands[i].t`).
+    #[cfg(feature = "bevy")]
+    pub(crate) fn check_order(schedule: &[ScheduledStiffness]) -> Result<(), crate::error::FieldError> {
+        let mut previous = None;
+        for (i, s) in schedule.iter().enumerate() {
+            if let Err(e) = Self::check_time("t", s.t, previous) {
+                return Err(e.within(&format!("commands[{i}]")));
+            }
+            previous = Some(s.t);
+        }
+        Ok(())
+    }
+
     /// The command of `schedule` (in time order) that is due by `now + half_period` — the
     /// first control period starting at or after its time — from `*next` on, advancing `*next`
     /// past it; none once the next command is later.

@@ -492,9 +492,8 @@ impl RapierSim {
     /// arbitrary impulse: the scene loader's check).
     pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
         obstacle.validate()?;
-        let (pose, shape) = (pose_of(&obstacle.pose_at(0.0)), obstacle.shape.shape());
         for (i, a) in self.arms.iter().enumerate() {
-            if let Some(body) = a.plant.touching(&self.world, &pose, shape.as_ref()) {
+            if let Some(body) = obstacle.intersecting_link(&self.world, &a.plant) {
                 return Err(FieldError::new(
                     "obstacle",
                     format!("intersects body {body} of arm {i} where it is (a contact that starts in penetration)"),

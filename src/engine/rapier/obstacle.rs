@@ -34,13 +34,7 @@ impl Obstacle {
 
     /// The first link of `arm` that the obstacle intersects at the arm's current pose.
     pub fn intersecting_link(&self, world: &PhysicsWorld, arm: &RapierArm) -> Option<usize> {
-        let pose = pose_of(&self.pose_at(0.0));
-        let shape = self.shape.shape();
-        arm.colliders.iter().find_map(|&(ch, body)| {
-            let c = world.colliders.get(ch)?;
-            let hit = rapier3d_f64::parry::query::intersection_test(&pose, shape.as_ref(), c.position(), c.shape()).ok()?;
-            hit.intersecting.then_some(body)
-        })
+        arm.touching(world, &pose_of(&self.pose_at(0.0)), self.shape.shape().as_ref())
     }
 }
 
