@@ -60,6 +60,25 @@ pub(crate) fn check_within(field: &str, x: f64, bound: f64) -> Result<(), FieldE
     }
 }
 
+/// `Ok` if `n` constraint-solver iterations (rapier's or MuJoCo's) are within
+/// [`crate::limits::SOLVER_ITERATIONS_RANGE`], else the reason.
+pub(crate) fn check_solver_iterations(field: &str, n: usize) -> Result<(), FieldError> {
+    let (lo, hi) = crate::limits::SOLVER_ITERATIONS_RANGE;
+    if (lo..=hi).contains(&n) {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("{n} is not in {lo}..={hi}")))
+    }
+}
+
+/// `Ok` if `h` is a physics step a plant may take: finite, from the shortest control period
+/// over the most substeps, `DT_RANGE.0 / MAX_SUBSTEPS`, up to the longest period `DT_RANGE.1`
+/// ([`crate::limits`]).
+pub(crate) fn check_physics_step(field: &str, h: f64) -> Result<(), FieldError> {
+    use crate::limits::{DT_RANGE, MAX_SUBSTEPS};
+    check_range(field, h, DT_RANGE.0 / MAX_SUBSTEPS as f64, DT_RANGE.1, " s")
+}
+
 /// A direction given as three numbers: finite, each within ±10⁶, not zero (norm > 10⁻⁹).
 pub(crate) fn check_direction(field: &str, d: &[f64; 3]) -> Result<nalgebra::Vector3<f64>, FieldError> {
     let v = nalgebra::Vector3::from(*d);

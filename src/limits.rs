@@ -94,7 +94,8 @@ pub const MAX_SWEEP_SCENES: usize = 64;
 pub const MAX_SWEEP_COLUMNS: usize = 4096;
 /// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) \[bytes\].
 pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
-/// Largest speed of a commanded target, streamed or on a circle [m/s, rad/s].
+/// Largest speed of a commanded target, streamed or on a circle, and of a person's anchor along its
+/// path [m/s, rad/s].
 pub const MAX_TARGET_SPEED: f64 = 1e3;
 /// Largest damping added at a singularity, relative to the mean eigenvalue of the task's Gram
 /// matrix (`singularity.max_damping`; the default is 0.01).
@@ -194,7 +195,7 @@ pub fn table() -> Vec<Bound> {
         b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
         b("singularity damping (relative)", format!("0 to {MAX_SINGULARITY_DAMPING}")),
         b(
-            "commanded target speed (streamed, circle)",
+            "commanded target speed (streamed, circle), a person's anchor",
             format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)"),
         ),
         b(

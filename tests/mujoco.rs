@@ -224,9 +224,9 @@ fn compare_writes_the_table_and_the_overlay() {
 fn the_push_campaign_runs_on_mujoco() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/push_campaign_mujoco.ron");
     let campaign = passive_impedance::Campaign::load(path).unwrap();
-    assert!(matches!(campaign.scenes[0].scene.engine, Engine::Mujoco(_)));
+    assert!(matches!(campaign.scenes()[0].scene.engine, Engine::Mujoco(_)));
     for k in 0..3 {
-        let case = campaign.case(k);
+        let case = campaign.case(k).unwrap();
         let result = campaign.run_case(&case);
         assert_eq!(result.scene, "push_train_mujoco");
         for row in &result.rows {
@@ -394,7 +394,8 @@ fn hostile_mujoco_specs_are_refused() {
             integrator: MujocoIntegrator::Euler,
             iterations: 100,
         },
-    );
+    )
+    .unwrap();
     assert!(xml.starts_with("<mujoco model="));
 }
 
@@ -466,12 +467,13 @@ fn every_rapier_scene_runs_passively_on_mujoco() {
 }
 
 /// A chain with a massless link (allowed by the model: a frame-only link, its inertia folded
-/// into the next) and names that are XML: MuJoCo gets an MJCF it loads, with the same M.
+/// into the next) and names that are XML: MuJoCo gets an MJCF it loads, with the same M (a
+/// joint's name has no quote: it names a CSV column; the model's and the frame's may).
 #[test]
 fn massless_links_and_xml_names_load_into_mujoco() {
     use nalgebra::{Isometry3, Matrix3, Vector3};
     let joints = vec![
-        Joint::revolute("a\"<&>", Isometry3::identity(), Vector3::z()),
+        Joint::revolute("a'<&>", Isometry3::identity(), Vector3::z()),
         Joint::revolute("b", Isometry3::translation(0.3, 0.0, 0.0), Vector3::y()),
         Joint::prismatic("c", Isometry3::translation(0.3, 0.0, 0.0), Vector3::x()),
     ];

@@ -86,7 +86,7 @@ fn rerunning_one_case_reproduces_its_row_and_writes_its_logs() {
     let all = run(&campaign, &tmp.path().join("out"), 2, (0, 1), &|_| {}).unwrap();
     let reference = rows(&all.dir);
     let (result, dir) = passive_impedance::run_sweep_case(&campaign, 3, &tmp.path().join("case")).unwrap();
-    let csv = passive_impedance::cases_csv(&campaign.columns(), std::slice::from_ref(&result));
+    let csv = passive_impedance::cases_csv(&campaign.columns(), std::slice::from_ref(&result)).unwrap();
     let mine: Vec<String> = csv.lines().skip(1).map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
     let theirs: Vec<String> = reference.iter().filter(|r| r.starts_with("3,")).cloned().collect();
     assert_eq!(mine, theirs);
@@ -194,7 +194,7 @@ fn campaign_check(file: &str, cases: std::ops::Range<usize>) {
     let mut off_making = 0;
     let n = cases.len();
     for k in cases {
-        let result = campaign.run_case(&campaign.case(k));
+        let result = campaign.run_case(&campaign.case(k).unwrap());
         for r in &result.rows {
             assert!(r.fault.is_empty(), "{file} case {k} {}: {}", r.variant, r.fault);
             let made = r.made_controller.unwrap();
@@ -315,11 +315,11 @@ fn foreign_and_forged_folders_and_bad_arguments_are_refused() {
         "Sweep(name: \"panda\", scenes: [\"panda_push.ron\"], samples: 2, seed: 1, vary: [Uniform(param: Kappa, low: 0.1, high: 0.9)])",
     )
     .unwrap();
-    let before = Campaign::load(&panda).unwrap().id;
+    let before = Campaign::load(&panda).unwrap().id().to_string();
     let link3 = urdf.find("<link name=\"panda_link3\"").unwrap();
     let at = link3 + urdf[link3..].find("<mass value=\"").unwrap() + 13;
     std::fs::write(t.join("robots/panda_arm.urdf"), format!("{}9{}", &urdf[..at], &urdf[at..])).unwrap();
-    assert_ne!(Campaign::load(&panda).unwrap().id, before, "the mass of a moving link changed");
+    assert_ne!(Campaign::load(&panda).unwrap().id(), before, "the mass of a moving link changed");
     // Bad arguments: one line, exit 1.
     let file = sweep_file(t, 1);
     for args in [

@@ -108,11 +108,11 @@ fn sweep_file(t: &Tree, data: &[u8]) {
             );
         }
         Ok(c) => {
-            assert!(!c.scenes.is_empty(), "a campaign without a base scene");
+            assert!(!c.scenes().is_empty(), "a campaign without a base scene");
             let n = c.len();
             for k in [0, n.saturating_sub(1)] {
                 if k < n {
-                    let case = c.case(k);
+                    let case = c.case(k).expect("k < len");
                     assert_eq!(case.index, k);
                     if let Err(reason) = &case.scene {
                         assert_one_line("case refusal", reason);

@@ -48,7 +48,7 @@ impl PassiveImpedanceParams {
     /// Checks every number against [`crate::limits`] (the same bounds as a scene's `dt`,
     /// `substeps`, `solver_iterations`, gravity and fault reaction).
     pub fn validate(&self) -> Result<(), FieldError> {
-        use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+        use crate::limits::{DT_RANGE, MAX_SUBSTEPS};
         for &g in self.gravity.iter() {
             crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
         }
@@ -59,13 +59,7 @@ impl PassiveImpedanceParams {
                 format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps),
             ));
         }
-        let (lo, hi) = SOLVER_ITERATIONS_RANGE;
-        if !(lo..=hi).contains(&self.solver_iterations) {
-            return Err(FieldError::new(
-                "solver_iterations",
-                format!("{} is not in {lo}..={hi}", self.solver_iterations),
-            ));
-        }
+        crate::error::check_solver_iterations("solver_iterations", self.solver_iterations)?;
         self.fault_reaction.validate().map_err(|e| e.within("fault_reaction"))
     }
 

@@ -74,7 +74,7 @@ pub fn run_sweep(args: &SweepArgs) -> Result<(), String> {
         let (result, dir) = run_case_to_folder(&campaign, k, &args.out)?;
         println(&format!(
             "{}: case {k} (seed {}): {}",
-            campaign.sweep.name,
+            campaign.sweep().name,
             result.seed,
             values(&result.values)
         ));
@@ -105,7 +105,7 @@ pub fn run_sweep(args: &SweepArgs) -> Result<(), String> {
             .min(passive_impedance::limits::MAX_JOBS)
     });
     let shard = args.shard.unwrap_or((0, 1));
-    let bar = Reporter::new(&campaign.sweep.name);
+    let bar = Reporter::new(&campaign.sweep().name);
     let report = run(&campaign, &args.out, jobs, shard, &|p| bar.update(p)).map_err(|e| e.to_string())?;
     bar.finish();
     print_report(&format!("{jobs} thread(s)"), &report);

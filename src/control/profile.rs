@@ -30,7 +30,8 @@ pub enum Profile {
     },
     /// Linear interpolation of `(t, k)` samples, held constant outside them.
     PiecewiseLinear {
-        /// `(t [s], k)` samples in increasing time.
+        /// `(t [s], k)` samples in increasing time, at least one (refused when empty: `Zero` is the
+        /// profile without a variation).
         samples: Vec<(f64, f64)>,
     },
 }
@@ -116,6 +117,12 @@ impl Profile {
                 }
             }
             Profile::PiecewiseLinear { samples } => {
+                if samples.is_empty() {
+                    return Err(FieldError::new(
+                        "samples",
+                        "no (t, k) samples: a piecewise-linear profile needs at least one (use Zero for none)",
+                    ));
+                }
                 if samples.len() > MAX_SAMPLES {
                     return Err(FieldError::new(
                         "samples",

@@ -7,6 +7,7 @@
 //! geoms — the scripted ones as mocap bodies. Plain text: every build can write it.
 
 use super::scenery::{ArmParams, Obstacle, ObstacleShape};
+use crate::error::{FieldError, check_physics_step, check_solver_iterations};
 use crate::model::{JointKind, RobotModel};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -52,6 +53,22 @@ pub struct MjcfWorld<'a> {
     pub iterations: usize,
 }
 
+impl MjcfWorld<'_> {
+    /// Checks the world with the checks of the plants that take it: the arm's options
+    /// ([`ArmParams::validate`]), every obstacle ([`Obstacle::validate`]), the physics step (as
+    /// a rapier world's) and the solver iterations against [`crate::limits`]; the error names
+    /// the field (`timestep`, `iterations`, `arm.<field>`, `obstacles[i].<field>`).
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check_physics_step("timestep", self.timestep)?;
+        check_solver_iterations("iterations", self.iterations)?;
+        self.arm.validate().map_err(|e| e.within("arm"))?;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            o.validate().map_err(|e| e.within(&format!("obstacles[{i}]")))?;
+        }
+        Ok(())
+    }
+}
+
 /// The collision bits: links (`contype` 2, `conaffinity` 1) touch obstacles (`contype` 1,
 /// `conaffinity` 2) and nothing else (MuJoCo pairs two geoms when either's `contype` meets the
 /// other's `conaffinity`).
@@ -60,8 +77,10 @@ const OBSTACLE_BITS: &str = r#"contype="1" conaffinity="2""#;
 
 /// The MJCF of `model`'s arm in `world`: body `i + 1` is the model's body `i` (body 0 is
 /// MuJoCo's world), joint `i` the model's joint `i`, and mocap body `k` (body `n + 1 + k`) the
-/// `k`-th scripted obstacle.
-pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> String {
+/// `k`-th scripted obstacle. Refused, before any text is written, for a world that fails
+/// [`MjcfWorld::validate`] (the model checked its own numbers when it was built).
+pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> Result<String, FieldError> {
+    world.validate()?;
     let g = model.gravity();
     let mut x = String::with_capacity(4096);
     let _ = writeln!(x, r#"<mujoco model="{}">"#, escape(model.name()));
@@ -95,7 +114,7 @@ pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> String {
         x.push_str("    </body>\n");
     }
     x.push_str("  </worldbody>\n</mujoco>\n");
-    x
+    Ok(x)
 }
 
 /// The chain: one nested body per joint, placed at the joint's origin (the first one offset by

@@ -149,7 +149,7 @@ impl MujocoSim {
             integrator,
             iterations: solver_iterations,
         };
-        let xml = arm_mjcf(&model, &world);
+        let xml = arm_mjcf(&model, &world)?;
         let mj_model = MjModel::from_xml_string(&xml).map_err(load_error)?;
         let n = model.nq();
         if mj_model.ffi().nv as usize != n || mj_model.ffi().nq as usize != n {
@@ -388,7 +388,7 @@ pub fn mujoco_mass_matrix(model: &RobotModel, q: &[f64]) -> Result<Vec<f64>, Muj
         integrator: MujocoIntegrator::RK4,
         iterations: 100,
     };
-    let m = MjModel::from_xml_string(&arm_mjcf(model, &world)).map_err(load_error)?;
+    let m = MjModel::from_xml_string(&arm_mjcf(model, &world)?).map_err(load_error)?;
     let mut d = MjData::new(Box::new(m));
     model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
     d.qpos_mut().copy_from_slice(q);

@@ -136,6 +136,9 @@ impl Push {
     }
 }
 
+/// The shortest push accepted \[s\], listed or drawn by a random train.
+const MIN_PUSH_DURATION: f64 = 1e-6;
+
 /// A point within ±[`MAX_POSITION`] on every axis.
 fn check_point(field: &str, p: &Vector3<f64>) -> Result<(), FieldError> {
     for &x in p.iter() {
@@ -172,7 +175,7 @@ impl ResolvedPush {
         }
         check_range("peak", self.peak, 0.0, MAX_FORCE, " N")?;
         check_range("onset", self.onset, 0.0, MAX_TIME, " s")?;
-        check_range("duration", self.duration, 1e-6, MAX_TIME, " s")
+        check_range("duration", self.duration, MIN_PUSH_DURATION, MAX_TIME, " s")
     }
 }
 
@@ -219,8 +222,9 @@ impl PushTrain {
                 return Err(FieldError::new(f, format!("({a}, {b}) must be finite with 0 ≤ min ≤ max ≤ {hi:e}")));
             }
         }
-        if self.duration.0 <= 0.0 {
-            return Err(FieldError::new("duration", "must be > 0"));
+        if self.duration.0 < MIN_PUSH_DURATION {
+            // Each push it draws is checked against the same shortest duration.
+            return Err(FieldError::new("duration", format!("must be at least {MIN_PUSH_DURATION:e} s")));
         }
         // The latest onset of the last push (every duration and gap at its largest): each push's
         // onset must be within MAX_TIME, as a listed push's.

@@ -219,6 +219,18 @@ pub struct Human {
 }
 
 impl Human {
+    /// Checks that no person of `others` (those already in the world) has this one's name: the
+    /// name is how the records, the summary and the figures tell people apart.
+    pub(crate) fn check_name_distinct<'a>(&self, mut others: impl Iterator<Item = &'a Human>) -> Result<(), FieldError> {
+        if others.any(|o| o.name == self.name) {
+            return Err(FieldError::new(
+                "name",
+                format!("'{}' is the name of another person in the world", crate::text::escape(&self.name)),
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks every number; the error names the field.
     pub fn validate(&self) -> Result<(), FieldError> {
         if !crate::report::output::is_identifier(&self.name) {
@@ -237,6 +249,21 @@ impl Human {
             return Err(FieldError::new("path", "give at least one waypoint"));
         }
         check_script("path", &self.path)?;
+        // The anchor moves at the path's slope: no faster than a streamed or moving target.
+        for (i, w) in self.path.windows(2).enumerate() {
+            let d = (Vector3::from(w[1].position) - Vector3::from(w[0].position)).norm();
+            let speed = d / (w[1].t - w[0].t);
+            if speed > crate::limits::MAX_TARGET_SPEED {
+                return Err(FieldError::new(
+                    format!("path[{}]", i + 1),
+                    format!(
+                        "the anchor would move at {} m/s from the waypoint before; at most {} m/s",
+                        crate::text::num(speed),
+                        crate::limits::MAX_TARGET_SPEED
+                    ),
+                ));
+            }
+        }
         check_range("tether.stiffness", self.tether.stiffness, 0.0, crate::limits::MAX_GAIN, " N/m")?;
         if let Some(d) = self.tether.damping {
             check_range("tether.damping", d, 0.0, crate::limits::MAX_GAIN, " N s/m")?;

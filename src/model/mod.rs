@@ -122,7 +122,7 @@ pub enum ModelError {
         file: String,
         /// Position of the element (of `<robot>` for code-built models).
         at: Position,
-        /// The kind of element: `robot`, `joint` or `link`.
+        /// The kind of element: `robot`, `joint`, `link` or `frame`.
         element: &'static str,
         /// The element's name.
         name: String,
@@ -393,10 +393,13 @@ impl JointConstants {
 pub const STANDARD_GRAVITY: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
 
 impl RobotModel {
-    /// Builds a model from its parts, checking every number.
+    /// Builds a model from its parts, checking every number and name.
     ///
     /// `frames` must contain a frame named `tip`; `bodies[i]` is the inertia of the body moved by
-    /// `joints[i]`, in that joint's frame.
+    /// `joints[i]`, in that joint's frame. Joint names follow the URDF loader's rule (1 to
+    /// [`crate::limits::MAX_JOINT_NAME_CHARS`] characters without white space, commas, quotes
+    /// or control characters: they name CSV columns) and frame names are not empty and have no
+    /// control characters; no two joints, and no two frames, share a name.
     pub fn new(
         name: impl Into<String>,
         joints: Vec<Joint>,
@@ -462,8 +465,24 @@ impl RobotModel {
                 format!("{} bodies for {} joints", bodies.len(), joints.len()),
             ));
         }
+        let mut names = std::collections::HashSet::with_capacity(joints.len());
         for j in &joints {
+            if !joint_name_is_plain(&j.name) {
+                return Err(bad("joint", &j.name, "name", JOINT_NAME_RULE.into()));
+            }
+            if !names.insert(j.name.as_str()) {
+                return Err(bad("joint", &j.name, "name", "this name is used by another joint".into()));
+            }
             check_joint(j).map_err(|(field, reason)| bad("joint", &j.name, field, reason))?;
+        }
+        let mut names = std::collections::HashSet::with_capacity(frames.len());
+        for f in &frames {
+            if !frame_name_is_plain(&f.name) {
+                return Err(bad("frame", &f.name, "name", FRAME_NAME_RULE.into()));
+            }
+            if !names.insert(f.name.as_str()) {
+                return Err(bad("frame", &f.name, "name", "this name is used by another frame".into()));
+            }
         }
         for (j, b) in joints.iter().zip(&bodies) {
             check_inertia(b).map_err(|(field, reason)| bad("link", &j.name, field, reason))?;
@@ -694,6 +713,28 @@ pub enum StateError {
         /// The quantity.
         what: &'static str,
     },
+}
+
+/// The rule for a moving joint's name, in words (it names CSV columns and MJCF joints).
+pub(crate) const JOINT_NAME_RULE: &str =
+    "a moving joint's name must be 1 to 128 characters without spaces, commas, quotes or control characters (it names CSV columns)";
+
+/// A moving joint's name: 1 to [`crate::limits::MAX_JOINT_NAME_CHARS`] characters, none of them
+/// a control character, white space, `,` or `"` (the CSV header's separators and quotes). The
+/// one rule of models built in code and loaded from URDF.
+pub(crate) fn joint_name_is_plain(name: &str) -> bool {
+    let n = name.chars().count();
+    (1..=crate::limits::MAX_JOINT_NAME_CHARS).contains(&n)
+        && !name.chars().any(|c| c.is_control() || c.is_whitespace() || c == ',' || c == '"')
+}
+
+/// The rule for a frame's name, in words.
+const FRAME_NAME_RULE: &str = "a frame's name must have at least one character and no control characters";
+
+/// A frame's name (a URDF link's): not empty, no control characters (it is looked up by
+/// name and shown in messages and reports, one line each).
+fn frame_name_is_plain(name: &str) -> bool {
+    !name.is_empty() && !name.chars().any(char::is_control)
 }
 
 /// Checks a joint's numbers; returns the field and the reason.

@@ -4,7 +4,10 @@
 //! everywhere), keeping every element's position for the error messages; then `urdf-rs` for the
 //! content; then the chain from the root link to the tip, built without recursion.
 
-use super::{Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, pose_from_xyz_rpy};
+use super::{
+    Frame, Inertia, JOINT_NAME_RULE, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, joint_name_is_plain,
+    pose_from_xyz_rpy,
+};
 use crate::limits::{MAX_DOF, MAX_URDF_BYTES, MAX_XML_DEPTH, MAX_XML_ELEMENTS};
 use crate::text::Position;
 use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
@@ -268,21 +271,13 @@ fn check_joints(robot: &urdf_rs::Robot, index: &XmlIndex, file: &str) -> Result<
                 return Err(bad("axis", format!("{:?} is not a direction", j.axis.xyz.0)));
             }
         }
+        // Every moving joint of the file (on the chain or not) follows the model's rule, so a
+        // file is refused at the joint's own line.
         if !matches!(j.joint_type, T::Fixed) && !joint_name_is_plain(&j.name) {
-            return Err(bad(
-                "name",
-                "a moving joint's name must be 1 to 128 characters without spaces, commas, quotes or control characters (it names CSV columns)"
-                    .into(),
-            ));
+            return Err(bad("name", JOINT_NAME_RULE.into()));
         }
     }
     Ok(())
-}
-
-fn joint_name_is_plain(name: &str) -> bool {
-    let n = name.chars().count();
-    (1..=crate::limits::MAX_JOINT_NAME_CHARS).contains(&n)
-        && !name.chars().any(|c| c.is_control() || c.is_whitespace() || c == ',' || c == '"')
 }
 
 fn type_name(t: &urdf_rs::JointType) -> String {

@@ -69,6 +69,22 @@ pub struct RunFeatures {
     pub humans: bool,
 }
 
+impl RunFeatures {
+    /// Checks the level count: 0 (two levels) or 3 to [`MAX_LEVELS`](crate::limits::MAX_LEVELS),
+    /// as a controller has them (each level adds its columns).
+    pub fn check(&self) -> Result<(), crate::FieldError> {
+        let max = crate::limits::MAX_LEVELS;
+        if self.levels == 0 || (3..=max).contains(&self.levels) {
+            Ok(())
+        } else {
+            Err(crate::FieldError::new(
+                "levels",
+                format!("{} levels: 0 (two levels) or 3 to {max}", self.levels),
+            ))
+        }
+    }
+}
+
 impl When {
     /// True if a run with features `f` writes a column of this kind.
     pub fn applies(&self, f: &RunFeatures) -> bool {

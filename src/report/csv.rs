@@ -43,8 +43,17 @@ pub struct CsvWriter<W: Write> {
 }
 
 impl<W: Write> CsvWriter<W> {
-    /// Writes the header.
+    /// Writes the header; refused with `InvalidInput` for a level count no controller has
+    /// ([`RunFeatures::check`]) and for a joint name a model would refuse ([`RobotModel::new`]:
+    /// a comma, quote or line break would break the header).
+    ///
+    /// [`RobotModel::new`]: crate::RobotModel::new
     pub fn new(mut out: W, features: &RunFeatures, joint_names: &[String]) -> io::Result<Self> {
+        features.check().map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
+        if let Some(bad) = joint_names.iter().find(|n| !crate::model::joint_name_is_plain(n)) {
+            let reason = format!("joint name '{}': {}", crate::text::escape(bad), crate::model::JOINT_NAME_RULE);
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
+        }
         writeln!(out, "{}", header(features, joint_names))?;
         Ok(Self {
             out,
@@ -102,8 +111,9 @@ fn each_value<E>(columns: &[&Column], joints: usize, levels: usize, s: &Sample, 
 }
 
 /// The numbers of one row, in the order [`CsvWriter::write`] writes them; refused for a sample
-/// whose joint vectors are not of length `joints`.
+/// whose joint vectors are not of length `joints`, and for features [`RunFeatures::check`] refuses.
 pub fn csv_row_values(features: &RunFeatures, joints: usize, s: &Sample) -> Result<Vec<f64>, FieldError> {
+    features.check()?;
     check_sample(s, joints)?;
     let mut v = Vec::new();
     let _ = each_value::<()>(&columns_for(features), joints, features.levels, s, |x| {

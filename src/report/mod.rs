@@ -119,7 +119,10 @@ impl SceneRun {
 
 /// A sample or the end of a variant before its `begin_variant`.
 fn not_begun() -> io::Error {
-    io::Error::new(io::ErrorKind::InvalidInput, "a sample or a variant's end before begin_variant")
+    io::Error::new(
+        io::ErrorKind::InvalidInput,
+        "a sample or a variant's end without a variant begun (begin_variant)",
+    )
 }
 
 /// Keeps every sample (memory grows with the run: for tests and short runs).
@@ -267,10 +270,9 @@ impl RunSink for OutputWriter {
         Ok(())
     }
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
+        // The end of the variant begun last, once: a summary without its CSV is refused.
+        let w = self.csv.take().ok_or_else(not_begun)?;
         self.summaries.push(summary.clone());
-        match self.csv.take() {
-            Some(w) => w.finish().map(|_| ()),
-            None => Ok(()),
-        }
+        w.finish().map(|_| ())
     }
 }

@@ -4,9 +4,22 @@
 use crate::engine::Sample;
 use serde::Serialize;
 
+/// The larger of `a` and `b`, NaN if either is NaN: a maximum over a series with a NaN in it is
+/// NaN, so a diverged series fails every check on it (`f64::max` would return the other
+/// operand and hide the NaN). Equal to `a.max(b)` whenever neither is NaN.
+pub(crate) fn max_or_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() { f64::NAN } else { a.max(b) }
+}
+
+/// The smaller of `a` and `b`, NaN if either is NaN (as [`max_or_nan`]).
+pub(crate) fn min_or_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() { f64::NAN } else { a.min(b) }
+}
+
 /// max over s ≤ t of x(t) − x(s), computed online: how far a series climbs back above its
 /// running minimum. Passivity holds from any start time, so for the residual
-/// `S_o − S_o(0) − W_ext` this is the energy made over any interval.
+/// `S_o − S_o(0) − W_ext` this is the energy made over any interval. It is 0 for an empty
+/// series and NaN from the first NaN on (a diverged series has no bound on what it made).
 #[derive(Clone, Copy, Debug)]
 pub struct MaxRise {
     lo: f64,
@@ -25,16 +38,17 @@ impl Default for MaxRise {
 impl MaxRise {
     /// Takes the next value of the series.
     pub fn push(&mut self, x: f64) {
-        self.lo = self.lo.min(x);
-        self.best = self.best.max(x - self.lo);
+        self.lo = min_or_nan(self.lo, x);
+        self.best = max_or_nan(self.best, x - self.lo);
     }
-    /// The largest rise so far (0 for an empty or never-rising series).
+    /// The largest rise so far (0 for an empty or never-rising series, NaN once a NaN came).
     pub fn value(&self) -> f64 {
         self.best
     }
 }
 
-/// max over s ≤ t of x(t) − x(s) of a whole series.
+/// max over s ≤ t of x(t) − x(s) of a whole series: 0 for an empty series, NaN for a series
+/// with a NaN in it.
 pub fn max_rise(xs: impl IntoIterator<Item = f64>) -> f64 {
     let mut r = MaxRise::default();
     xs.into_iter().for_each(|x| r.push(x));
@@ -42,6 +56,11 @@ pub fn max_rise(xs: impl IntoIterator<Item = f64>) -> f64 {
 }
 
 /// Figures of one variant's run (written into `summary.json`).
+///
+/// Every maximum and minimum over the samples is NaN when a sample's value is NaN (written as
+/// `null`), so a diverged run fails every check on it. Of a run without samples, the maxima
+/// start at 0 except those of signed quantities (`max_tank_energy`,
+/// `max_total_energy_step_increase`, `max_energy_residual`: −∞) and the minima are +∞.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Summary {
     /// The variant's name.
@@ -62,13 +81,13 @@ pub struct Summary {
     pub max_deviation: f64,
     /// Whether the variant's tank is on.
     pub tank_enabled: bool,
-    /// min_t Σ S_t \[J\].
+    /// min_t Σ S_t \[J\] (+∞ without samples).
     pub min_tank_energy: f64,
-    /// max_t Σ S_t \[J\].
+    /// max_t Σ S_t \[J\] (−∞ without samples).
     pub max_tank_energy: f64,
     /// First time the tank is below S_min + band (where the valves close), if ever.
     pub tank_empty_at: Option<f64>,
-    /// max_k S_o(t_{k+1}) − S_o(t_k) \[J\].
+    /// max_k S_o(t_{k+1}) − S_o(t_k) \[J\] (−∞ with fewer than two samples).
     pub max_total_energy_step_increase: f64,
     /// max_t S_o(t) − min_{s ≤ t} S_o(s): how far S_o climbs back up \[J\].
     pub max_total_energy_rise: f64,
@@ -78,7 +97,7 @@ pub struct Summary {
     pub max_null_stiffness_departure: f64,
     /// Steps in which the tank flows were scaled to keep the tank in range (reference engine).
     pub limited_steps: usize,
-    /// max_t S_o(t) − S_o(0) − W_ext(t) \[J\].
+    /// max_t S_o(t) − S_o(0) − W_ext(t) \[J\] (−∞ without samples).
     pub max_energy_residual: f64,
     /// Port work of the pushes over the run \[J\].
     pub final_external_work_push: f64,
@@ -288,8 +307,8 @@ impl SummaryBuilder {
         for (i, p) in x.people.iter().enumerate().take(self.open.len()) {
             match (&mut self.open[i], p.in_contact) {
                 (Some(c), true) => {
-                    c.energy_transferred = c.energy_transferred.max(p.energy_transferred);
-                    c.peak_force = c.peak_force.max(p.contact_force);
+                    c.energy_transferred = max_or_nan(c.energy_transferred, p.energy_transferred);
+                    c.peak_force = max_or_nan(c.peak_force, p.contact_force);
                 }
                 (slot @ None, true) => {
                     let (name, region) = &self.people[i];
@@ -317,11 +336,14 @@ impl SummaryBuilder {
         let Some(c) = contact else { return };
         if let Some(t) = self.s.human_totals.as_mut() {
             t.contacts += 1;
-            t.over_energy_limit += (c.energy_onset.max(c.energy_transferred) > c.max_energy) as usize;
-            t.over_force_limit += (c.peak_force > c.max_force) as usize;
-            t.energy_onset_max = t.energy_onset_max.max(c.energy_onset);
-            t.energy_transferred_max = t.energy_transferred_max.max(c.energy_transferred);
-            t.force_max = t.force_max.max(c.peak_force);
+            // A contact is within its limits only if its figures are known to be: NaN counts
+            // as over.
+            let energy = max_or_nan(c.energy_onset, c.energy_transferred);
+            t.over_energy_limit += (energy.is_nan() || energy > c.max_energy) as usize;
+            t.over_force_limit += (c.peak_force.is_nan() || c.peak_force > c.max_force) as usize;
+            t.energy_onset_max = max_or_nan(t.energy_onset_max, c.energy_onset);
+            t.energy_transferred_max = max_or_nan(t.energy_transferred_max, c.energy_transferred);
+            t.force_max = max_or_nan(t.force_max, c.peak_force);
         }
         if self.s.human_contacts.len() < MAX_CONTACT_RECORDS {
             self.s.human_contacts.push(c);
@@ -348,28 +370,27 @@ impl SummaryBuilder {
         s.final_primary_error = d.primary_error;
         s.final_null_error = d.null_error;
         s.final_deviation = d.deviation;
-        s.max_deviation = s.max_deviation.max(d.deviation);
-        s.min_tank_energy = s.min_tank_energy.min(d.tank_energy);
-        s.max_tank_energy = s.max_tank_energy.max(d.tank_energy);
+        s.max_deviation = max_or_nan(s.max_deviation, d.deviation);
+        s.min_tank_energy = min_or_nan(s.min_tank_energy, d.tank_energy);
+        s.max_tank_energy = max_or_nan(s.max_tank_energy, d.tank_energy);
         if s.tank_enabled && s.tank_empty_at.is_none() && d.tank_energy < self.empty_level {
             s.tank_empty_at = Some(d.t);
         }
         if let Some(prev) = self.prev_total {
-            s.max_total_energy_step_increase = s.max_total_energy_step_increase.max(d.total_energy - prev);
+            s.max_total_energy_step_increase = max_or_nan(s.max_total_energy_step_increase, d.total_energy - prev);
         }
         self.prev_total = Some(d.total_energy);
         self.total_rise.push(d.total_energy);
-        s.max_primary_stiffness_departure = s
-            .max_primary_stiffness_departure
-            .max((d.primary_stiffness - d.primary_stiffness_desired).abs());
-        s.max_null_stiffness_departure = s
-            .max_null_stiffness_departure
-            .max((d.null_stiffness - d.null_stiffness_desired).abs());
-        s.max_energy_residual = s.max_energy_residual.max(l.energy_residual);
+        s.max_primary_stiffness_departure = max_or_nan(
+            s.max_primary_stiffness_departure,
+            (d.primary_stiffness - d.primary_stiffness_desired).abs(),
+        );
+        s.max_null_stiffness_departure = max_or_nan(s.max_null_stiffness_departure, (d.null_stiffness - d.null_stiffness_desired).abs());
+        s.max_energy_residual = max_or_nan(s.max_energy_residual, l.energy_residual);
         s.final_external_work_push = l.external_work_push;
         s.final_external_work_contact = l.external_work_contact;
-        s.max_push_force = s.max_push_force.max(l.push_force.norm());
-        s.max_contact_force = s.max_contact_force.max(l.contact_force.norm());
+        s.max_push_force = max_or_nan(s.max_push_force, l.push_force.norm());
+        s.max_contact_force = max_or_nan(s.max_contact_force, l.contact_force.norm());
         self.residual.push(l.energy_residual);
         self.engine.push(l.engine_residual);
         self.controller.push(l.energy_residual - l.engine_residual);
@@ -388,10 +409,10 @@ impl SummaryBuilder {
         }
         for (ls, l) in s.levels.iter_mut().zip(&d.levels) {
             ls.final_error = l.error;
-            ls.max_error = ls.max_error.max(l.error);
-            ls.min_conditioning = ls.min_conditioning.min(l.conditioning);
-            ls.max_stiffness_departure = ls.max_stiffness_departure.max((l.stiffness - l.stiffness_desired).abs());
-            ls.min_valve = ls.min_valve.min(l.valves[0].min(l.valves[1]));
+            ls.max_error = max_or_nan(ls.max_error, l.error);
+            ls.min_conditioning = min_or_nan(ls.min_conditioning, l.conditioning);
+            ls.max_stiffness_departure = max_or_nan(ls.max_stiffness_departure, (l.stiffness - l.stiffness_desired).abs());
+            ls.min_valve = min_or_nan(ls.min_valve, min_or_nan(l.valves[0], l.valves[1]));
         }
         self.samples += 1;
         if !x.people.is_empty() {
@@ -410,7 +431,8 @@ impl SummaryBuilder {
         }
     }
 
-    /// The summary of a run of `steps` periods in `wall_seconds`.
+    /// The summary of a run of `steps` periods in `wall_seconds` (the caller's measurement,
+    /// recorded as given).
     pub fn finish(mut self, steps: usize, wall_seconds: f64, limited_steps: usize) -> Summary {
         for i in 0..self.open.len() {
             let c = self.open[i].take();

@@ -445,10 +445,7 @@ fn check_rapier(
             ),
         ));
     }
-    let (lo, hi) = SOLVER_ITERATIONS_RANGE;
-    if !(lo..=hi).contains(&r.solver_iterations) {
-        return Err(loc.invalid("engine.solver_iterations", format!("{} is not in {lo}..={hi}", r.solver_iterations)));
-    }
+    crate::error::check_solver_iterations("solver_iterations", r.solver_iterations).map_err(|e| loc.nested("engine", e))?;
     r.arm.validate().map_err(|e| loc.nested("engine.arm", e))?;
     r.fault_reaction.validate().map_err(|e| loc.nested("engine.fault_reaction", e))?;
     if r.obstacles.len() > MAX_OBSTACLES {
@@ -469,6 +466,8 @@ fn check_rapier(
     let step = dt / r.substeps as f64;
     for (i, h) in r.humans.iter().enumerate() {
         h.validate().map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
+        h.check_name_distinct(r.humans[..i].iter())
+            .map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
         h.validate_for_step(step)
             .map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
     }

@@ -141,6 +141,7 @@ pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
             }
         }
     }
+    check_distinct(s)?;
     if !(1.0..=crate::limits::MAX_SWEEP_CASES as f64).contains(&count) {
         return Err(FieldError::new(
             "samples",
@@ -148,6 +149,46 @@ pub(super) fn check(s: &Sweep) -> Result<Vec<(Param, Vec<f64>)>, FieldError> {
         ));
     }
     Ok(grids)
+}
+
+/// Each thing varied once, each base scene and variant named once: a second entry for the same
+/// parameter overwrote the first in every case while `cases.csv` still recorded the first's value
+/// (and a second grid multiplied the cases for nothing).
+fn check_distinct(s: &Sweep) -> Result<(), FieldError> {
+    /// What an entry of `vary` sets: the same key twice is the same thing varied twice.
+    fn key(v: &Vary) -> (u8, usize, usize) {
+        match v {
+            Vary::PushSeed => (0, 0, 0),
+            Vary::Uniform { param, .. } | Vary::Grid { param, .. } => (1, *param as usize, 0),
+            Vary::ObstaclePose { obstacle, .. } => (2, *obstacle, 0),
+            Vary::HumanWaypoint { human, waypoint, .. } => (3, *human, *waypoint),
+        }
+    }
+    for (i, v) in s.vary.iter().enumerate() {
+        if let Some(j) = s.vary[..i].iter().position(|w| key(w) == key(v)) {
+            return Err(FieldError::new(
+                format!("vary[{i}]"),
+                format!("varies what vary[{j}] varies already (each thing is varied once)"),
+            ));
+        }
+    }
+    for (i, p) in s.scenes.iter().enumerate() {
+        if s.scenes[..i].contains(p) {
+            return Err(FieldError::new(
+                format!("scenes[{i}]"),
+                format!("'{}' is listed twice", crate::text::escape(&p.to_string_lossy())),
+            ));
+        }
+    }
+    for (i, v) in s.variants.iter().enumerate() {
+        if s.variants[..i].contains(v) {
+            return Err(FieldError::new(
+                format!("variants[{i}]"),
+                format!("'{}' is listed twice", crate::text::escape(v)),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks what the sweep varies against a base scene (obstacles and push trains it has,
@@ -248,8 +289,14 @@ impl Campaign {
         names
     }
 
-    /// Case `index` (< [`Campaign::len`]): the same for the same sweep whatever else runs.
-    pub fn case(&self, index: usize) -> Case {
+    /// Case `index`: the same for the same sweep whatever else runs; `None` past the last case
+    /// (`index` ≥ [`Campaign::len`]).
+    pub fn case(&self, index: usize) -> Option<Case> {
+        (index < self.len()).then(|| self.case_unchecked(index))
+    }
+
+    /// Case `index` < [`Campaign::len`].
+    fn case_unchecked(&self, index: usize) -> Case {
         let seed = SplitMix64(self.sweep.seed ^ (index as u64 + 1).wrapping_mul(0xD1B54A32D192ED03)).next_u64();
         let mut rng = SplitMix64(seed);
         // index = ((scene · G₁ + g₁) · G₂ + g₂ …) · samples + sample.

@@ -165,23 +165,41 @@ pub struct SweepError {
     pub reason: String,
 }
 
-/// A sweep checked and its base scenes loaded, ready to make cases.
+/// A sweep checked and its base scenes loaded, ready to make cases. Its parts are read through
+/// getters: a campaign is what [`Campaign::load`] checked (its name names the output folder, its
+/// grids and indices must fit its base scenes), so it cannot be edited into one it would refuse.
 #[derive(Clone, Debug)]
 pub struct Campaign {
-    /// The sweep file.
-    pub path: PathBuf,
-    /// The sweep as written.
-    pub sweep: Sweep,
-    /// Its base scenes, loaded and checked, in the order of `sweep.scenes`.
-    pub scenes: Vec<LoadedScene>,
-    /// A fingerprint of the sweep file and its base scenes' files: case files of another sweep
-    /// are never mixed in.
-    pub id: String,
+    path: PathBuf,
+    sweep: Sweep,
+    scenes: Vec<LoadedScene>,
+    id: String,
     /// The grid axes (their values) in the order of `vary`.
     grids: Vec<(Param, Vec<f64>)>,
 }
 
 impl Campaign {
+    /// The sweep file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The sweep as written.
+    pub fn sweep(&self) -> &Sweep {
+        &self.sweep
+    }
+
+    /// Its base scenes, loaded and checked, in the order of `sweep.scenes`.
+    pub fn scenes(&self) -> &[LoadedScene] {
+        &self.scenes
+    }
+
+    /// A fingerprint of the sweep file and its base scenes' files: case files of another sweep
+    /// are never mixed in.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
     /// Number of cases: base scenes × the grids' product × samples.
     pub fn len(&self) -> usize {
         self.scenes.len() * self.grids.iter().map(|(_, v)| v.len()).product::<usize>() * self.sweep.samples

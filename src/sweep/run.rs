@@ -246,7 +246,9 @@ pub fn run(
         .map_err(|e| err(out, format!("cannot start {jobs} threads: {e}")))?;
     pool.install(|| {
         todo.par_iter().for_each(|&k| {
-            let result = campaign.run_case(&campaign.case(k));
+            // k < len: every index of `todo` is a case.
+            let Some(case) = campaign.case(k) else { return };
+            let result = campaign.run_case(&case);
             let text = serde_json::to_string(&result).expect("plain data");
             if let Err(e) = write_atomic(&case_path(&dir, k), text.as_bytes()) {
                 failure.lock().expect("not poisoned").get_or_insert(e);
@@ -278,7 +280,9 @@ fn collect_cases(dir: &Path, identity: &Identity) -> Vec<CaseResult> {
 /// `cases.csv`, `summary.json` and the figure of the cases present; returns how many.
 fn write_results(dir: &Path, identity: &Identity) -> Result<usize, OutputError> {
     let all = collect_cases(dir, identity);
-    write_atomic(&dir.join("cases.csv"), cases_csv(&identity.columns, &all).as_bytes())?;
+    // Every case read back was checked against the columns (`read_case`).
+    let csv = cases_csv(&identity.columns, &all).map_err(|e| err(dir, e.to_string()))?;
+    write_atomic(&dir.join("cases.csv"), csv.as_bytes())?;
     let summary = super::run::summary_json(&all, identity.cases, &identity.id, &identity.sweep);
     write_atomic(
         &dir.join("summary.json"),
@@ -331,15 +335,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, OutputError> {
 /// Reruns case `index` with its full logs, figures and replay in `OUT/<sweep>_case_<index>/`;
 /// returns the case's rows (the same numbers as in `cases.csv`) and the folder.
 pub fn run_case_to_folder(campaign: &Campaign, index: usize, out: &Path) -> Result<(CaseResult, Option<PathBuf>), String> {
-    if index >= campaign.len() {
+    let Some(case) = campaign.case(index) else {
         return Err(format!(
             "{}: case {index}: the sweep has {} cases (0 to {})",
             crate::text::path(&campaign.path),
             campaign.len(),
             campaign.len().saturating_sub(1)
         ));
-    }
-    let case = campaign.case(index);
+    };
     let result = campaign.run_case(&case);
     let dir = match &case.scene {
         Ok(scene) => {
@@ -371,9 +374,12 @@ fn text_cell(s: &str) -> String {
     format!("\"{guard}{}\"", crate::text::escape(s).replace('"', "\"\""))
 }
 
-/// A CSV cell for a value or a name: as it is, unless it needs quoting.
+/// A CSV cell for a value or a name: as it is, unless it needs quoting (or, for text that a
+/// spreadsheet would read as a formula, the guard of [`text_cell`]; numbers stay as they are).
 fn value_cell(s: &str) -> String {
-    if s.bytes().all(|b| b.is_ascii_graphic() && b != b',' && b != b'"') {
+    if s.starts_with(['=', '+', '-', '@']) && s.parse::<f64>().is_err() {
+        text_cell(s)
+    } else if s.bytes().all(|b| b.is_ascii_graphic() && b != b',' && b != b'"') {
         s.to_string()
     } else {
         format!("\"{}\"", crate::text::escape(s).replace('"', "\"\""))
@@ -381,8 +387,22 @@ fn value_cell(s: &str) -> String {
 }
 
 /// One row per case and variant: the case, its seed and varied values (`columns`), then the
-/// figures.
-pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
+/// figures. A case whose values are not the `columns`, by name and in order, is refused (its
+/// rows would not fit the header).
+pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> Result<String, crate::FieldError> {
+    for (k, c) in all.iter().enumerate() {
+        if c.values.len() != columns.len() || c.values.iter().zip(columns).any(|((n, _), c)| n != c) {
+            return Err(crate::FieldError::new(
+                format!("all[{k}].values"),
+                format!(
+                    "case {} varies {} values that are not the {} columns",
+                    c.index,
+                    c.values.len(),
+                    columns.len()
+                ),
+            ));
+        }
+    }
     let mut out = String::from("case,seed");
     for n in columns {
         out += &format!(",{}", value_cell(n));
@@ -427,7 +447,7 @@ pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> String {
             out += "\n";
         }
     }
-    out
+    Ok(out)
 }
 
 /// Quantiles of a sample (nearest rank).

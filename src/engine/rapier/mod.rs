@@ -57,18 +57,11 @@ pub fn pose_of(iso: &nalgebra::Isometry3<f64>) -> Pose {
 /// lower end over [`crate::limits::MAX_SUBSTEPS`], a substep) and solver iterations outside
 /// [`crate::limits::SOLVER_ITERATIONS_RANGE`].
 pub fn new_world(gravity: Vector3<f64>, dt: f64, solver_iterations: usize) -> Result<PhysicsWorld, FieldError> {
-    use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
     for &g in gravity.iter() {
         crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
     }
-    crate::error::check_range("dt", dt, DT_RANGE.0 / MAX_SUBSTEPS as f64, DT_RANGE.1, " s")?;
-    let (lo, hi) = SOLVER_ITERATIONS_RANGE;
-    if !(lo..=hi).contains(&solver_iterations) {
-        return Err(FieldError::new(
-            "solver_iterations",
-            format!("{solver_iterations} is not in {lo}..={hi}"),
-        ));
-    }
+    crate::error::check_physics_step("dt", dt)?;
+    crate::error::check_solver_iterations("solver_iterations", solver_iterations)?;
     Ok(world_unchecked(gravity, dt, solver_iterations))
 }
 
@@ -334,7 +327,7 @@ impl Timing {
     /// Checks the period, the substeps and the constraint solver's iterations against
     /// [`crate::limits`] (every sampled plant: rapier and MuJoCo).
     pub fn validate(&self, solver_iterations: usize) -> Result<(), FieldError> {
-        use crate::limits::{DT_RANGE, MAX_SUBSTEPS, SOLVER_ITERATIONS_RANGE};
+        use crate::limits::{DT_RANGE, MAX_SUBSTEPS};
         crate::error::check_range("timing.dt", self.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
         if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
             return Err(FieldError::new(
@@ -342,14 +335,7 @@ impl Timing {
                 format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps),
             ));
         }
-        let (lo, hi) = SOLVER_ITERATIONS_RANGE;
-        if !(lo..=hi).contains(&solver_iterations) {
-            return Err(FieldError::new(
-                "solver_iterations",
-                format!("{solver_iterations} is not in {lo}..={hi}"),
-            ));
-        }
-        Ok(())
+        crate::error::check_solver_iterations("solver_iterations", solver_iterations)
     }
 }
 
@@ -417,10 +403,12 @@ impl RapierSim {
         &self.humans
     }
 
-    /// Adds a person (validated, at most [`crate::limits::MAX_PEOPLE`]); every arm's controller
-    /// watches it from the next period on. Returns its index; a refused person changes nothing.
+    /// Adds a person (validated, named apart from the others, at most
+    /// [`crate::limits::MAX_PEOPLE`]); every arm's controller watches it from the next period on.
+    /// Returns its index; a refused person changes nothing.
     pub fn add_human(&mut self, human: Human) -> Result<usize, FieldError> {
         human.validate()?;
+        human.check_name_distinct(self.humans.iter().map(|r| &r.human))?;
         human.validate_for_step(self.timing.dt / self.timing.substeps.max(1) as f64)?;
         if self.humans.len() >= crate::limits::MAX_PEOPLE {
             return Err(FieldError::new("humans", format!("at most {} people", crate::limits::MAX_PEOPLE)));
