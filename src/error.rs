@@ -88,3 +88,29 @@ pub(crate) fn check_direction(field: &str, d: &[f64; 3]) -> Result<nalgebra::Vec
         Err(FieldError::new(field, "must be a finite, non-zero direction"))
     }
 }
+
+/// `Ok` if a sampled plant may take `n` physics steps per control period: 1 to
+/// [`crate::limits::MAX_SUBSTEPS`] (a scene's `substeps`, a sampled plant's `Timing` and the bevy
+/// plugin's), else the reason.
+pub(crate) fn check_substeps(field: &str, n: usize) -> Result<(), FieldError> {
+    use crate::limits::MAX_SUBSTEPS;
+    if (1..=MAX_SUBSTEPS).contains(&n) {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("{n} is not in 1..={MAX_SUBSTEPS}")))
+    }
+}
+
+/// `Ok` if something commanded or scripted to move (a circle's target, a person's anchor) moves
+/// at most [`crate::limits::MAX_TARGET_SPEED`]; `what` names it in the reason.
+pub(crate) fn check_target_speed(field: &str, what: &str, speed: f64) -> Result<(), FieldError> {
+    let max = crate::limits::MAX_TARGET_SPEED;
+    if speed <= max {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("{what} would move at {} m/s; at most {max} m/s", crate::text::num(speed)),
+        ))
+    }
+}

@@ -55,6 +55,8 @@ pub const MAX_POSITION: f64 = 1e3;
 pub const LINK_RADIUS_RANGE: (f64, f64) = (1e-4, 1.0);
 /// Largest stiffness or damping entry, and largest stiffness-profile value \[SI\].
 pub const MAX_GAIN: f64 = 1e9;
+/// Shortest push, listed or drawn by a random train \[s\].
+pub const MIN_PUSH_DURATION: f64 = 1e-6;
 /// Largest push force \[N\].
 pub const MAX_FORCE: f64 = 1e5;
 /// Largest joint torque the rapier plant takes from code ([`crate::RapierArm::add_joint_torques`]):
@@ -133,8 +135,12 @@ pub fn table() -> Vec<Bound> {
             format!("1 to {MAX_NAME_CHARS} ASCII letters, digits, `_` or `-`"),
         ),
         b(
-            "names of a URDF's moving joints",
+            "names of a robot's moving joints (URDF or built in code), distinct",
             format!("1 to {MAX_JOINT_NAME_CHARS} characters, no space, comma, quote or control character"),
+        ),
+        b(
+            "names of a robot's frames (URDF links), distinct",
+            "1 character or more, no control character".to_string(),
         ),
         b("description and label", format!("{MAX_TEXT_CHARS} characters")),
         b("control period dt", range(DT_RANGE, "s")),
@@ -156,6 +162,10 @@ pub fn table() -> Vec<Bound> {
         b("link capsule radius", range(LINK_RADIUS_RANGE, "m")),
         b("stiffness and damping entries, profile values", format!("|x| ≤ {MAX_GAIN:e}")),
         b("push force", format!("0 to {MAX_FORCE:e} N")),
+        b(
+            "push duration (listed or drawn by a random train)",
+            format!("{MIN_PUSH_DURATION:e} s or more"),
+        ),
         b(
             "joint torque given to `RapierArm::add_joint_torques`",
             format!("|τ| ≤ {MAX_JOINT_TORQUE:e} N m"),

@@ -1,15 +1,18 @@
-//! Hostile values from code through campaigns, the CSV and output sinks, people and push trains,
-//! each with the contract it must keep: no panic, no file outside the output folder, a refusal
-//! that names the field, nothing silently ignored. (Found by an adversarial review.)
-#![cfg(all(feature = "sweep", feature = "rapier"))]
+//! Hostile values from code (and crafted files in the folders the crate reads back) through
+//! campaigns, the CSV and output sinks, people, push trains and profiles, each with the contract
+//! it must keep: no panic or hang, no file outside the output folder, a refusal that names the
+//! field, nothing silently ignored. (Found by adversarial reviews.)
 
 use passive_impedance::prelude::*;
-use passive_impedance::{Campaign, CsvWriter, RapierSim, Timing};
-use passive_impedance::{
-    CaseResult, CaseRow, FigureKind, OutputWriter, PushTrain, RunFeatures, RunInfo, RunSink, SummaryBuilder, cases_csv, csv_row_values,
-};
-use std::path::{Path, PathBuf};
+#[cfg(feature = "sweep")]
+use passive_impedance::{Campaign, CaseResult, CaseRow, cases_csv};
+use passive_impedance::{CsvWriter, FigureKind, OutputWriter, Recorder, RunFeatures, RunInfo, RunSink, SummaryBuilder, csv_row_values};
+#[cfg(any(feature = "sweep", feature = "rapier"))]
+use std::path::Path;
+#[cfg(feature = "sweep")]
+use std::path::PathBuf;
 
+#[cfg(feature = "sweep")]
 fn sweep_file(dir: &Path, name: &str, scenes: &[&str], body: &str) -> PathBuf {
     let scenes: Vec<String> = scenes
         .iter()
@@ -21,6 +24,7 @@ fn sweep_file(dir: &Path, name: &str, scenes: &[&str], body: &str) -> PathBuf {
     path
 }
 
+#[cfg(feature = "sweep")]
 fn refused_field(path: &Path) -> String {
     match Campaign::load(path) {
         Ok(c) => panic!("accepted a sweep of {} cases", c.len()),
@@ -28,6 +32,7 @@ fn refused_field(path: &Path) -> String {
     }
 }
 
+#[cfg(feature = "sweep")]
 #[test]
 fn a_campaign_varies_each_thing_once_and_names_each_scene_and_variant_once() {
     // A second entry for the same parameter overwrote the first in every case, while cases.csv
@@ -72,6 +77,7 @@ fn a_campaign_varies_each_thing_once_and_names_each_scene_and_variant_once() {
     assert_eq!(Campaign::load(ok).unwrap().len(), 2);
 }
 
+#[cfg(feature = "sweep")]
 #[test]
 fn a_case_past_the_last_is_none() {
     // case(1e9) of a two-case campaign returned a Case with index 1e9 that run_case ran.
@@ -94,6 +100,7 @@ fn a_case_past_the_last_is_none() {
     assert_eq!(c.id().len(), 16);
 }
 
+#[cfg(feature = "sweep")]
 fn row(variant: &str) -> CaseRow {
     CaseRow {
         variant: variant.into(),
@@ -110,6 +117,7 @@ fn row(variant: &str) -> CaseRow {
     }
 }
 
+#[cfg(feature = "sweep")]
 #[test]
 fn cases_csv_refuses_values_that_are_not_its_columns_and_guards_formulas() {
     // Three values under one column gave rows of 15 fields under a 13-field header.
@@ -191,6 +199,7 @@ fn an_end_without_a_begun_variant_is_refused() {
     assert!(!json.contains("ghost"), "{json}");
 }
 
+#[cfg(feature = "rapier")]
 fn hand(name: &str, path: Vec<PoseWaypoint>) -> Human {
     Human {
         name: name.into(),
@@ -206,6 +215,7 @@ fn hand(name: &str, path: Vec<PoseWaypoint>) -> Human {
     }
 }
 
+#[cfg(feature = "rapier")]
 fn at(t: f64, position: [f64; 3]) -> PoseWaypoint {
     PoseWaypoint {
         t,
@@ -214,6 +224,7 @@ fn at(t: f64, position: [f64; 3]) -> PoseWaypoint {
     }
 }
 
+#[cfg(feature = "rapier")]
 #[test]
 fn a_person_moves_no_faster_than_a_target_and_is_named_once() {
     // A path from 2 m to −998 m in 1 ms (10⁶ m/s) was accepted; streamed targets are held to
@@ -224,7 +235,7 @@ fn a_person_moves_no_faster_than_a_target_and_is_named_once() {
     let walking = hand("h", vec![at(0.0, [2.0, 2.0, 0.0]), at(1.0, [2.5, 2.0, 0.0])]);
     walking.validate().unwrap();
     // Two people of the same name could not be told apart in the records.
-    let mut sim = RapierSim::new(Vector3::zeros(), Timing { dt: 1e-3, substeps: 1 }, 4).unwrap();
+    let mut sim = passive_impedance::RapierSim::new(Vector3::zeros(), passive_impedance::Timing { dt: 1e-3, substeps: 1 }, 4).unwrap();
     sim.add_human(walking.clone()).unwrap();
     let e = sim.add_human(hand("h", vec![at(0.0, [-2.0, 2.0, 0.0])])).unwrap_err();
     assert_eq!(e.field, "name", "{e}");
@@ -232,11 +243,12 @@ fn a_person_moves_no_faster_than_a_target_and_is_named_once() {
     sim.add_human(hand("other", vec![at(0.0, [-2.0, 2.0, 0.0])])).unwrap();
 }
 
+#[cfg(feature = "rapier")]
 #[test]
 fn a_push_train_draws_no_push_shorter_than_a_push_may_be() {
     // duration (1e-300, 1e-300) was accepted, and every push it drew was then refused.
     let scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push_train.ron")).unwrap();
-    let mut train: PushTrain = scene.scene.engine.world().unwrap().random_pushes.clone().unwrap();
+    let mut train: passive_impedance::PushTrain = scene.scene.engine.world().unwrap().random_pushes.clone().unwrap();
     train.duration = (1e-300, 1e-300);
     assert_eq!(train.validate().unwrap_err().field, "duration");
     train.duration = (1e-6, 1e-3);
@@ -251,4 +263,158 @@ fn a_csv_header_refuses_joint_names_that_would_break_it() {
         let e = CsvWriter::new(Vec::new(), &RunFeatures::default(), &names).err().expect("refused");
         assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput, "{bad:?}: {e}");
     }
+}
+
+#[test]
+fn an_empty_piecewise_profile_is_refused_naming_its_samples() {
+    // It validated as the zero profile: a schedule that says nothing was accepted as one that
+    // says "no variation" (which is `Profile::Zero`).
+    let empty = Profile::PiecewiseLinear { samples: vec![] };
+    let e = empty.validate().unwrap_err();
+    assert_eq!(e.field, "samples", "{e}");
+    let mut p = ControllerParams {
+        primary: PrimaryTask {
+            coordinates: vec![Coordinate::X, Coordinate::Y],
+            target: vec![0.6, 0.7],
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let q0 = [2.36, -1.57, -0.79, -0.79];
+    p.null_space.target = q0.to_vec();
+    let model = std::sync::Arc::new(RobotModel::planar_4r());
+    Controller::new(model.clone(), p.clone(), &q0).expect("the same parameters with a zero profile");
+    p.null_space.stiffness.variable = empty;
+    let e = Controller::new(model, p, &q0).unwrap_err();
+    assert!(e.to_string().contains("samples"), "{e}");
+    // One sample is a constant profile, still accepted.
+    assert!(Profile::PiecewiseLinear { samples: vec![(0.0, 2.0)] }.validate().is_ok());
+}
+
+#[test]
+fn a_recorder_ends_the_variant_begun_last_once() {
+    // A second end overwrote the summary silently (the output writer refuses it).
+    let mut r = Recorder::new(info(RunFeatures::default()));
+    let s = SummaryBuilder::new("a", "a", false, 0.0).finish(0, 0.0, 0);
+    assert!(r.end_variant(&s).is_err(), "an end before any begin");
+    let v = passive_impedance::VariantInfo {
+        name: "a".into(),
+        label: "a".into(),
+    };
+    r.begin_variant(&v).unwrap();
+    r.end_variant(&s).unwrap();
+    assert!(r.end_variant(&s).is_err(), "a second end");
+    assert!(r.sample(&passive_impedance::Sample::zeros(4)).is_err(), "a sample after the end");
+}
+
+#[test]
+fn a_csv_header_refuses_a_joint_name_twice() {
+    let names = vec!["j0".to_string(), "j0".to_string()];
+    let e = CsvWriter::new(Vec::new(), &RunFeatures::default(), &names).err().expect("refused");
+    assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput, "{e}");
+}
+
+/// Runs `f` on a thread; `None` if it did not finish within `secs` (a hang).
+#[cfg(feature = "sweep")]
+fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) -> Option<T> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(secs)).ok()
+}
+
+#[cfg(feature = "sweep")]
+#[test]
+fn crafted_case_files_are_run_again_not_trusted_and_never_hang_the_figure() {
+    // A case file whose value was "inf", or whose tank minimum was f64::MAX, made the figure's
+    // axis reach infinity and the resumed run spin for good; a case without rows counted as
+    // complete (skipped forever, missing from cases.csv); a link to a file elsewhere was read.
+    type Edit = fn(&mut serde_json::Value);
+    let edits: [(&str, Edit); 5] = [
+        ("value inf", |v| v["values"][0][1] = "inf".into()),
+        ("value NaN", |v| v["values"][0][1] = "NaN".into()),
+        ("no rows", |v| v["rows"] = serde_json::json!([])),
+        ("negative wall time", |v| v["rows"][0]["wall_seconds"] = (-1.0).into()),
+        ("tank minimum f64::MAX", |v| v["rows"][0]["tank_min"] = f64::MAX.into()),
+    ];
+    for (what, edit) in edits {
+        let tmp = tempfile::tempdir().unwrap();
+        let body = "samples: 2, seed: 3, vary: [Uniform(param: Kappa, low: 0.1, high: 0.9)], duration: 0.02";
+        let c = Campaign::load(sweep_file(tmp.path(), "crafted", &["push_train.ron"], body)).unwrap();
+        let out = tmp.path().join("out");
+        let first = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();
+        let case0 = first.dir.join("cases").join("0000000.json");
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&case0).unwrap()).unwrap();
+        edit(&mut v);
+        std::fs::write(&case0, serde_json::to_string(&v).unwrap()).unwrap();
+        let report = within(120, move || {
+            passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).map(|r| (r.ran, r.present))
+        })
+        .unwrap_or_else(|| panic!("{what}: the resumed run did not finish in 120 s"));
+        let (ran, present) = report.unwrap();
+        if what == "tank minimum f64::MAX" {
+            // A finite number: kept, and the figure leaves it out instead of spinning.
+            assert_eq!((ran, present), (0, 2), "{what}");
+        } else {
+            assert_eq!((ran, present), (1, 2), "{what}: the crafted case is run again");
+        }
+    }
+    // A case file that is a link to one elsewhere is not the folder's own.
+    #[cfg(unix)]
+    {
+        let tmp = tempfile::tempdir().unwrap();
+        let c = Campaign::load(sweep_file(
+            tmp.path(),
+            "linked",
+            &["push_train.ron"],
+            "samples: 2, seed: 3, vary: [PushSeed], duration: 0.02",
+        ))
+        .unwrap();
+        let out = tmp.path().join("out");
+        let first = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();
+        let case0 = first.dir.join("cases").join("0000000.json");
+        let elsewhere = tmp.path().join("elsewhere.json");
+        std::fs::rename(&case0, &elsewhere).unwrap();
+        std::os::unix::fs::symlink(&elsewhere, &case0).unwrap();
+        let again = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();
+        assert_eq!(again.ran, 1, "the linked case is run again");
+    }
+}
+
+#[cfg(feature = "sweep")]
+#[test]
+fn two_paths_to_one_base_scene_are_refused() {
+    // "push_train.ron" and "../scenes/push_train.ron" named the same scene twice in the scene
+    // column.
+    let tmp = tempfile::tempdir().unwrap();
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let text = format!(
+        "Sweep(name: \"twice\", scenes: [{:?}, {:?}], samples: 1, seed: 1, vary: [PushSeed], duration: 0.02)",
+        scenes.join("push_train.ron"),
+        scenes.join("..").join("scenes").join("push_train.ron")
+    );
+    let path = tmp.path().join("twice.ron");
+    std::fs::write(&path, text).unwrap();
+    assert_eq!(refused_field(&path), "scenes[1]");
+}
+
+#[cfg(all(unix, feature = "rapier"))]
+#[test]
+fn a_linked_marker_does_not_make_a_users_folder_an_earlier_run() {
+    // A folder with a link named like the marker was replaced, and the user's files in it lost.
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap();
+    let mut short = scene.clone();
+    short.steps = 5;
+    let out = tmp.path().join("out");
+    // A real run's folder elsewhere, whose marker the link points to.
+    passive_impedance::run_scene_to_folder(&short, &tmp.path().join("real"), false).unwrap();
+    let mine = out.join(&short.scene.name);
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("thesis.tex"), "mine").unwrap();
+    let real_marker = tmp.path().join("real").join(&short.scene.name).join(passive_impedance::MARKER);
+    std::os::unix::fs::symlink(real_marker, mine.join(passive_impedance::MARKER)).unwrap();
+    assert!(passive_impedance::run_scene_to_folder(&short, &out, false).is_err());
+    assert_eq!(std::fs::read_to_string(mine.join("thesis.tex")).unwrap(), "mine");
 }

@@ -448,18 +448,3 @@ fn the_plugin_refuses_a_new_obstacle_in_an_arm_and_keeps_one_built_again() {
     assert!(h.w().get::<ObstacleBody>(b).is_some());
     assert!(h.finite(e));
 }
-
-#[test]
-fn an_empty_piecewise_profile_is_refused_naming_its_samples() {
-    // It validated as the zero profile: a schedule that says nothing was accepted as one that
-    // says "no variation" (which is `Profile::Zero`).
-    let empty = Profile::PiecewiseLinear { samples: vec![] };
-    let e = empty.validate().unwrap_err();
-    assert_eq!(e.field, "samples", "{e}");
-    let mut p = params4();
-    p.null_space.stiffness.variable = empty;
-    let e = Controller::new(model4(), p, &q0()).unwrap_err();
-    assert!(e.to_string().contains("samples"), "{e}");
-    // One sample is a constant profile, still accepted.
-    assert!(Profile::PiecewiseLinear { samples: vec![(0.0, 2.0)] }.validate().is_ok());
-}

@@ -170,6 +170,9 @@ fn summary_of_nan_samples_is_nan_not_a_finite_figure() {
     assert!(s.max_tank_energy.is_nan(), "{}", s.max_tank_energy);
     assert!(s.max_deviation.is_nan(), "{}", s.max_deviation);
     assert!(s.max_energy_residual.is_nan(), "{}", s.max_energy_residual);
+    // A tank whose energy is not a number is not known to hold anything: it counts as empty
+    // (so the claims that the tank never empties fail), from the first such sample.
+    assert_eq!(s.tank_empty_at, Some(1e-3), "{:?}", s.tank_empty_at);
     // The same series, finite: the figures of today.
     let s = log("quiet", true, 5, |k, s| s.control.deviation = k as f64).summary;
     assert_eq!((s.min_tank_energy, s.max_tank_energy, s.max_deviation), (1.0, 1.0, 4.0));

@@ -557,3 +557,116 @@ fn rapier_sim_refuses_a_mujoco_scene() {
     };
     assert!(e.to_string().contains("not a rapier scene"), "{e}");
 }
+
+fn scene_path(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)
+}
+
+/// MuJoCo holds no people yet: a scene made in code with people on MuJoCo is refused by the
+/// check every scene goes through, naming `engine.humans`, with the words `on_engine` refuses
+/// the move with; a checked scene changed to that afterwards is refused by `mujoco_sim` and by
+/// `simulate` (they ran it without its people: no contacts, where rapier has two).
+#[test]
+fn a_mujoco_scene_with_people_is_refused_by_the_one_check() {
+    let path = scene_path("panda_human_hand.ron");
+    let loaded = Scene::load(&path).unwrap();
+    let Engine::Rapier(world) = &loaded.scene.engine else {
+        panic!("panda_human_hand is a rapier scene")
+    };
+    assert!(!world.humans.is_empty());
+    let on_mujoco = Engine::Mujoco(Box::new(passive_impedance::MujocoParams {
+        integrator: MujocoIntegrator::Euler,
+        world: passive_impedance::RapierParams {
+            solver_iterations: 100,
+            ..(**world).clone()
+        },
+    }));
+    let mut scene = loaded.scene.clone();
+    scene.engine = on_mujoco.clone();
+    let e = scene.check(&path).expect_err("a MuJoCo scene with people was accepted");
+    println!("check: {e}");
+    assert_eq!(e.field, "engine.humans", "{e}");
+    assert!(e.reason.contains("MuJoCo cannot hold the scene's humans"), "{e}");
+    let moved = loaded.clone().on_engine(EngineKind::Mujoco).expect_err("moved with its people");
+    assert_eq!((moved.field.as_str(), moved.reason.as_str()), ("engine.humans", e.reason.as_str()));
+    // Changed after its check: the plant's check again where the MuJoCo world is built.
+    let mut changed = loaded.clone();
+    changed.scene.engine = on_mujoco;
+    let e = passive_impedance::mujoco_sim(&changed, &changed.variants[0].params).expect_err("built without its people");
+    assert!(e.to_string().contains("engine.humans"), "{e}");
+    let e = simulate(&changed).expect_err("ran without its people");
+    assert!(e.to_string().contains("engine.humans") && !e.to_string().contains('\n'), "{e}");
+}
+
+/// MuJoCo's M at a state too large for the model is refused as the crate's own is (f64::MAX on
+/// a slide joint made NaN entries that were returned as Ok).
+#[test]
+fn mujoco_mass_matrix_refuses_a_non_finite_result() {
+    use nalgebra::{Isometry3, Matrix3, Vector3};
+    let joints = vec![
+        Joint::prismatic("slide", Isometry3::identity(), Vector3::x()),
+        Joint::revolute("hinge", Isometry3::translation(0.3, 0.0, 0.0), Vector3::z()),
+    ];
+    let body = passive_impedance::Inertia {
+        mass: 1.0,
+        com: Vector3::new(0.15, 0.0, 0.0),
+        inertia: Matrix3::from_diagonal(&Vector3::new(1e-3, 2e-3, 2e-3)),
+    };
+    let frames = vec![passive_impedance::Frame {
+        name: "tip".into(),
+        body: Some(1),
+        placement: Isometry3::translation(0.3, 0.0, 0.0),
+    }];
+    let model = RobotModel::new(
+        "slide_hinge",
+        joints,
+        vec![body, body],
+        frames,
+        "tip",
+        Vector3::new(0.0, 0.0, -9.81),
+    )
+    .unwrap();
+    let q = [f64::MAX, 0.0];
+    let mut data = Data::new(&model);
+    let mine = dynamics::mass_matrix(&model, &mut data, &q).expect_err("the crate's M accepted it");
+    assert_eq!(mine, StateError::NonFiniteResult { what: "mass matrix" });
+    let theirs = mujoco_mass_matrix(&model, &q).expect_err("MuJoCo's M accepted it");
+    println!("{theirs}");
+    assert_eq!(theirs.to_string(), format!("q: {mine}"));
+    // The same model at a plain state is still the crate's M.
+    let q = [0.2, 0.7];
+    let mine = dynamics::mass_matrix(&model, &mut data, &q).unwrap().clone();
+    let theirs = DMatrix::from_row_slice(2, 2, &mujoco_mass_matrix(&model, &q).unwrap());
+    assert!((&theirs - &mine).norm() < 1e-12 * mine.norm());
+    // q is checked as dynamics::mass_matrix checks it.
+    assert!(mujoco_mass_matrix(&model, &[f64::NAN, 0.0]).is_err());
+    assert!(mujoco_mass_matrix(&model, &[0.0]).is_err());
+}
+
+/// An obstacle that overlaps a link where the arm starts is refused by MuJoCo as by the scene
+/// loader, in the same words, naming the obstacle (MuJoCo pushed it out with 17 kN).
+#[test]
+fn mujoco_refuses_an_obstacle_the_arm_starts_in() {
+    let path = scene_path("contact_wall_mujoco.ron");
+    let scene = Scene::load(&path).unwrap();
+    let mut spec = spec_of(&scene);
+    let base = spec.arm.options.base;
+    let inside = Obstacle::fixed(ObstacleShape::Ball { radius: 0.1 }, base);
+    spec.obstacles.push(inside.clone());
+    let k = spec.obstacles.len() - 1;
+    let e = MujocoSim::new(spec).expect_err("an obstacle inside the arm was accepted");
+    println!("MujocoSim::new: {e}");
+    let passive_impedance::MujocoError::Field(e) = e else {
+        panic!("{e}")
+    };
+    assert_eq!(e.field, format!("obstacles[{k}]"));
+    let mut file = scene.scene.clone();
+    file.engine.world_mut().unwrap().obstacles.push(inside);
+    let loader = file.check(&path).expect_err("the loader accepted it");
+    assert_eq!((loader.field, loader.reason), (format!("engine.obstacles[{k}]"), e.reason));
+    // Away from the arm, it is accepted.
+    let mut spec = spec_of(&scene);
+    spec.obstacles
+        .push(Obstacle::fixed(ObstacleShape::Ball { radius: 0.1 }, [3.0, 3.0, 0.0]));
+    assert!(MujocoSim::new(spec).is_ok());
+}

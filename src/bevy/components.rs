@@ -48,17 +48,12 @@ impl PassiveImpedanceParams {
     /// Checks every number against [`crate::limits`] (the same bounds as a scene's `dt`,
     /// `substeps`, `solver_iterations`, gravity and fault reaction).
     pub fn validate(&self) -> Result<(), FieldError> {
-        use crate::limits::{DT_RANGE, MAX_SUBSTEPS};
+        use crate::limits::DT_RANGE;
         for &g in self.gravity.iter() {
             crate::error::check_range("gravity", g, -1e3, 1e3, " m/s²")?;
         }
         crate::error::check_range("control_period", self.control_period, DT_RANGE.0, DT_RANGE.1, " s")?;
-        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
-            return Err(FieldError::new(
-                "substeps",
-                format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps),
-            ));
-        }
+        crate::error::check_substeps("substeps", self.substeps)?;
         crate::error::check_solver_iterations("solver_iterations", self.solver_iterations)?;
         self.fault_reaction.validate().map_err(|e| e.within("fault_reaction"))
     }

@@ -279,16 +279,7 @@ impl Trajectory {
                 }
                 crate::error::check_direction("normal", normal)?;
                 check_range("period", *period, 1e-3, MAX_TIME, " s")?;
-                let speed = 2.0 * std::f64::consts::PI * radius / period;
-                if speed > crate::limits::MAX_TARGET_SPEED {
-                    return Err(FieldError::new(
-                        "period",
-                        format!(
-                            "the circle's speed {speed:.3e} m/s is above {} m/s",
-                            crate::limits::MAX_TARGET_SPEED
-                        ),
-                    ));
-                }
+                crate::error::check_target_speed("period", "the circle's target", 2.0 * std::f64::consts::PI * radius / period)?;
                 check_range("phase", *phase, -MAX_ANGLE, MAX_ANGLE, " rad")?;
                 check_range("start", *start, -MAX_TIME, MAX_TIME, " s")?;
                 check_range("ramp", *ramp, 0.0, MAX_TIME, " s")

@@ -81,6 +81,12 @@ const OBSTACLE_BITS: &str = r#"contype="1" conaffinity="2""#;
 /// [`MjcfWorld::validate`] (the model checked its own numbers when it was built).
 pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> Result<String, FieldError> {
     world.validate()?;
+    Ok(validated_mjcf(model, world))
+}
+
+/// [`arm_mjcf`] of a world that passed [`MjcfWorld::validate`] (for a caller that had to check
+/// it before, so that it is checked once).
+pub(super) fn validated_mjcf(model: &RobotModel, world: &MjcfWorld) -> String {
     let g = model.gravity();
     let mut x = String::with_capacity(4096);
     let _ = writeln!(x, r#"<mujoco model="{}">"#, escape(model.name()));
@@ -114,7 +120,7 @@ pub fn arm_mjcf(model: &RobotModel, world: &MjcfWorld) -> Result<String, FieldEr
         x.push_str("    </body>\n");
     }
     x.push_str("  </worldbody>\n</mujoco>\n");
-    Ok(x)
+    x
 }
 
 /// The chain: one nested body per joint, placed at the joint's origin (the first one offset by

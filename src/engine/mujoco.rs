@@ -13,7 +13,7 @@
 
 use super::Sample;
 use super::ledger::EnergyLedger;
-use super::mjcf::{MjcfWorld, MujocoIntegrator, arm_mjcf};
+use super::mjcf::{MjcfWorld, MujocoIntegrator, arm_mjcf, validated_mjcf};
 use super::push::{HandForce, ResolvedPush};
 use super::rapier::{ArmFault, ArmSpec, ControlPhase, ExternalWrench, Timing, book_period};
 use super::scenery::{ArmParams, Obstacle};
@@ -115,7 +115,11 @@ fn quiet_mujoco() {
 
 impl MujocoSim {
     /// Writes the MJCF of the arm and its world, loads it into MuJoCo, sets (q0, q̇0) and builds
-    /// the controller.
+    /// the controller. Refused, before MuJoCo is given anything, for a spec that does not fit (the
+    /// timing, the arm's inputs, its MJCF world: [`MjcfWorld::validate`]) or an obstacle that
+    /// intersects a link of the arm at q0 (a contact that starts in penetration, which MuJoCo's
+    /// soft contact resolves with an arbitrary force: the scene loader's check, naming
+    /// `obstacles[i]`).
     pub fn new(spec: MujocoSpec) -> Result<Self, MujocoError> {
         let MujocoSpec {
             arm,
@@ -127,10 +131,6 @@ impl MujocoSim {
         quiet_mujoco();
         timing.validate(solver_iterations)?;
         arm.validate_inputs()?;
-        arm.options.validate()?;
-        for (i, o) in obstacles.iter().enumerate() {
-            o.validate().map_err(|e| e.within(&format!("obstacles[{i}]")))?;
-        }
         let ArmSpec {
             model,
             params,
@@ -141,6 +141,7 @@ impl MujocoSim {
             reaction,
         } = arm;
         model.check_vector("qd0", &qd0).map_err(|e| FieldError::new("qd0", e.to_string()))?;
+        // The controller checks q0 against the model.
         let controller = Controller::new(model.clone(), params, &q0)?;
         let world = MjcfWorld {
             arm: &options,
@@ -149,7 +150,9 @@ impl MujocoSim {
             integrator,
             iterations: solver_iterations,
         };
-        let xml = arm_mjcf(&model, &world)?;
+        world.validate()?;
+        super::rapier::check_initial_contact(&model, &options, &q0, &obstacles, &[])?;
+        let xml = validated_mjcf(&model, &world);
         let mj_model = MjModel::from_xml_string(&xml).map_err(load_error)?;
         let n = model.nq();
         if mj_model.ffi().nv as usize != n || mj_model.ffi().nq as usize != n {
@@ -377,7 +380,9 @@ fn load_error(e: impl std::fmt::Display) -> MujocoError {
 }
 
 /// MuJoCo's joint-space inertia `M(q)` (`mj_fullM` after `mj_forward`) of the MJCF written from
-/// `model`, row-major: the check that every engine runs the same chain.
+/// `model`, row-major: the check that every engine runs the same chain. Refused, as
+/// [`crate::dynamics::mass_matrix`] refuses it, for a `q` of another length or with an entry
+/// that is not finite, and for a state where M is not a finite number.
 pub fn mujoco_mass_matrix(model: &RobotModel, q: &[f64]) -> Result<Vec<f64>, MujocoError> {
     quiet_mujoco();
     let options = ArmParams::default();
@@ -388,13 +393,19 @@ pub fn mujoco_mass_matrix(model: &RobotModel, q: &[f64]) -> Result<Vec<f64>, Muj
         integrator: MujocoIntegrator::RK4,
         iterations: 100,
     };
+    // q is checked as the crate's dynamics check it (right length, finite entries), and so is
+    // the result: an entry of q that is finite but too large for the model gives a NaN M.
+    model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
     let m = MjModel::from_xml_string(&arm_mjcf(model, &world)?).map_err(load_error)?;
     let mut d = MjData::new(Box::new(m));
-    model.check_vector("q", q).map_err(|e| FieldError::new("q", e.to_string()))?;
     d.qpos_mut().copy_from_slice(q);
     d.forward();
     let n = model.nq();
     let mut out = vec![0.0; n * n];
     d.full_m(&mut out).map_err(|e| MujocoError::Load { reason: e.to_string() })?;
+    if out.iter().any(|x| !x.is_finite()) {
+        let e = crate::model::StateError::NonFiniteResult { what: "mass matrix" };
+        return Err(FieldError::new("q", e.to_string()).into());
+    }
     Ok(out)
 }

@@ -2,7 +2,7 @@
 //! smoothly the way a hand push does, and seeded random trains of them for stress runs.
 
 use crate::error::{FieldError, check_range};
-use crate::limits::{MAX_FORCE, MAX_POSITION, MAX_PUSHES, MAX_TIME};
+use crate::limits::{MAX_FORCE, MAX_POSITION, MAX_PUSHES, MAX_TIME, MIN_PUSH_DURATION};
 use crate::model::RobotModel;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -135,9 +135,6 @@ impl Push {
         Ok(resolved)
     }
 }
-
-/// The shortest push accepted \[s\], listed or drawn by a random train.
-const MIN_PUSH_DURATION: f64 = 1e-6;
 
 /// A point within ±[`MAX_POSITION`] on every axis.
 fn check_point(field: &str, p: &Vector3<f64>) -> Result<(), FieldError> {

@@ -205,13 +205,15 @@ impl Default for Tether {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Human {
-    /// Its name (1 to [`crate::limits::MAX_NAME_CHARS`] ASCII letters, digits, `_` or `-`).
+    /// Its name (1 to [`crate::limits::MAX_NAME_CHARS`] ASCII letters, digits, `_` or `-`), not
+    /// another person's of the same world.
     pub name: String,
     /// The body region: effective mass, stiffness, force and energy limits.
     pub region: crate::control::BodyRegion,
     /// Its shape (a ball, a capsule or a box), rotated by the first waypoint's roll/pitch/yaw.
     pub shape: ObstacleShape,
-    /// The anchor's waypoints (at least one), linear between them.
+    /// The anchor's waypoints (at least one), linear between them, at most
+    /// [`crate::limits::MAX_TARGET_SPEED`] apart per second.
     pub path: Vec<PoseWaypoint>,
     /// The tether to the anchor.
     #[serde(default)]
@@ -252,17 +254,7 @@ impl Human {
         // The anchor moves at the path's slope: no faster than a streamed or moving target.
         for (i, w) in self.path.windows(2).enumerate() {
             let d = (Vector3::from(w[1].position) - Vector3::from(w[0].position)).norm();
-            let speed = d / (w[1].t - w[0].t);
-            if speed > crate::limits::MAX_TARGET_SPEED {
-                return Err(FieldError::new(
-                    format!("path[{}]", i + 1),
-                    format!(
-                        "the anchor would move at {} m/s from the waypoint before; at most {} m/s",
-                        crate::text::num(speed),
-                        crate::limits::MAX_TARGET_SPEED
-                    ),
-                ));
-            }
+            crate::error::check_target_speed(&format!("path[{}]", i + 1), "the anchor", d / (w[1].t - w[0].t))?;
         }
         check_range("tether.stiffness", self.tether.stiffness, 0.0, crate::limits::MAX_GAIN, " N/m")?;
         if let Some(d) = self.tether.damping {

@@ -468,7 +468,7 @@ impl RobotModel {
         let mut names = std::collections::HashSet::with_capacity(joints.len());
         for j in &joints {
             if !joint_name_is_plain(&j.name) {
-                return Err(bad("joint", &j.name, "name", JOINT_NAME_RULE.into()));
+                return Err(bad("joint", &j.name, "name", joint_name_rule()));
             }
             if !names.insert(j.name.as_str()) {
                 return Err(bad("joint", &j.name, "name", "this name is used by another joint".into()));
@@ -716,8 +716,12 @@ pub enum StateError {
 }
 
 /// The rule for a moving joint's name, in words (it names CSV columns and MJCF joints).
-pub(crate) const JOINT_NAME_RULE: &str =
-    "a moving joint's name must be 1 to 128 characters without spaces, commas, quotes or control characters (it names CSV columns)";
+pub(crate) fn joint_name_rule() -> String {
+    format!(
+        "a moving joint's name must be 1 to {} characters without spaces, commas, quotes or control characters (it names CSV columns)",
+        crate::limits::MAX_JOINT_NAME_CHARS
+    )
+}
 
 /// A moving joint's name: 1 to [`crate::limits::MAX_JOINT_NAME_CHARS`] characters, none of them
 /// a control character, white space, `,` or `"` (the CSV header's separators and quotes). The
@@ -729,11 +733,11 @@ pub(crate) fn joint_name_is_plain(name: &str) -> bool {
 }
 
 /// The rule for a frame's name, in words.
-const FRAME_NAME_RULE: &str = "a frame's name must have at least one character and no control characters";
+pub(crate) const FRAME_NAME_RULE: &str = "a frame's name must have at least one character and no control characters";
 
 /// A frame's name (a URDF link's): not empty, no control characters (it is looked up by
 /// name and shown in messages and reports, one line each).
-fn frame_name_is_plain(name: &str) -> bool {
+pub(crate) fn frame_name_is_plain(name: &str) -> bool {
     !name.is_empty() && !name.chars().any(char::is_control)
 }
 

@@ -5,8 +5,8 @@
 //! content; then the chain from the root link to the tip, built without recursion.
 
 use super::{
-    Frame, Inertia, JOINT_NAME_RULE, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, joint_name_is_plain,
-    pose_from_xyz_rpy,
+    FRAME_NAME_RULE, Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, frame_name_is_plain,
+    joint_name_is_plain, joint_name_rule, pose_from_xyz_rpy,
 };
 use crate::limits::{MAX_DOF, MAX_URDF_BYTES, MAX_XML_DEPTH, MAX_XML_ELEMENTS};
 use crate::text::Position;
@@ -232,6 +232,11 @@ pub(super) fn from_urdf_str(xml: &str, tip: &str, file: &str) -> Result<RobotMod
     })?;
     check_joints(&robot, &index, file)?;
     for link in &robot.links {
+        // The model's rule for a frame's name, refused at the link's own line.
+        if !frame_name_is_plain(&link.name) {
+            let at = index.link_at(&link.name);
+            return Err(invalid(file, at, "link", &link.name, "name", FRAME_NAME_RULE.to_string()));
+        }
         link_inertia(link, &index, file)?;
     }
     Chain::new(&robot, &index, file, tip)?.build()
@@ -274,7 +279,7 @@ fn check_joints(robot: &urdf_rs::Robot, index: &XmlIndex, file: &str) -> Result<
         // Every moving joint of the file (on the chain or not) follows the model's rule, so a
         // file is refused at the joint's own line.
         if !matches!(j.joint_type, T::Fixed) && !joint_name_is_plain(&j.name) {
-            return Err(bad("name", JOINT_NAME_RULE.into()));
+            return Err(bad("name", joint_name_rule()));
         }
     }
     Ok(())

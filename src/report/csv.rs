@@ -44,14 +44,22 @@ pub struct CsvWriter<W: Write> {
 
 impl<W: Write> CsvWriter<W> {
     /// Writes the header; refused with `InvalidInput` for a level count no controller has
-    /// ([`RunFeatures::check`]) and for a joint name a model would refuse ([`RobotModel::new`]:
-    /// a comma, quote or line break would break the header).
+    /// ([`RunFeatures::check`]) and for joint names a model would refuse ([`RobotModel::new`]:
+    /// a comma, quote or line break would break the header; a name twice, two columns of one
+    /// name).
     ///
     /// [`RobotModel::new`]: crate::RobotModel::new
     pub fn new(mut out: W, features: &RunFeatures, joint_names: &[String]) -> io::Result<Self> {
         features.check().map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
-        if let Some(bad) = joint_names.iter().find(|n| !crate::model::joint_name_is_plain(n)) {
-            let reason = format!("joint name '{}': {}", crate::text::escape(bad), crate::model::JOINT_NAME_RULE);
+        for (i, n) in joint_names.iter().enumerate() {
+            let reason = if !crate::model::joint_name_is_plain(n) {
+                crate::model::joint_name_rule()
+            } else if joint_names[..i].contains(n) {
+                "the name of another joint (two columns of one name)".to_string()
+            } else {
+                continue;
+            };
+            let reason = format!("joint name '{}': {reason}", crate::text::escape(n));
             return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
         }
         writeln!(out, "{}", header(features, joint_names))?;

@@ -129,6 +129,8 @@ fn not_begun() -> io::Error {
 pub struct Recorder {
     /// What was recorded so far.
     pub run: SceneRun,
+    /// A variant is begun and not ended yet.
+    open: bool,
 }
 
 impl Recorder {
@@ -136,6 +138,7 @@ impl Recorder {
     pub fn new(info: RunInfo) -> Self {
         Self {
             run: SceneRun { info, logs: Vec::new() },
+            open: false,
         }
     }
 }
@@ -150,14 +153,19 @@ impl RunSink for Recorder {
             samples: Vec::with_capacity(room),
             summary: SummaryBuilder::new("", "", false, 0.0).finish(0, 0.0, 0),
         });
+        self.open = true;
         Ok(())
     }
     fn sample(&mut self, s: &Sample) -> io::Result<()> {
-        self.run.logs.last_mut().ok_or_else(not_begun)?.samples.push(s.clone());
+        let log = self.run.logs.last_mut().filter(|_| self.open).ok_or_else(not_begun)?;
+        log.samples.push(s.clone());
         Ok(())
     }
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
-        self.run.logs.last_mut().ok_or_else(not_begun)?.summary = summary.clone();
+        // The end of the variant begun last, once (as the output writer's).
+        let log = self.run.logs.last_mut().filter(|_| self.open).ok_or_else(not_begun)?;
+        log.summary = summary.clone();
+        self.open = false;
         Ok(())
     }
 }

@@ -40,6 +40,13 @@ pub(crate) fn unregister(staging: &Path) {
     }
 }
 
+/// A regular file, not a link: how a marker, a case file or `sweep.json` is recognised as the
+/// folder's own (a link to another folder's marker made a folder of the user's look like an
+/// earlier run's output, which a run then replaced).
+pub(crate) fn is_regular_file(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file())
+}
+
 /// The file every run's output folder carries.
 pub const MARKER: &str = ".passive-impedance-output";
 /// The file every campaign folder (`passive-impedance sweep`) carries instead: a run never
@@ -108,7 +115,7 @@ pub fn check_destination(dest: &Path, holds: Holds) -> Result<(), OutputError> {
         Err(e) => Err(err(dest, e.to_string())),
         Ok(m) if m.file_type().is_symlink() => Err(err(dest, "exists and is a link; it will not be replaced")),
         Ok(m) if !m.is_dir() => Err(err(dest, "exists and is not a folder; it will not be replaced")),
-        Ok(_) if dest.join(holds.other().marker()).is_file() => Err(err(
+        Ok(_) if is_regular_file(&dest.join(holds.other().marker())) => Err(err(
             dest,
             format!(
                 "holds {}, not {}; it will not be replaced: remove it or choose another --out",
@@ -116,7 +123,7 @@ pub fn check_destination(dest: &Path, holds: Holds) -> Result<(), OutputError> {
                 holds.what()
             ),
         )),
-        Ok(_) if !dest.join(marker).is_file() => Err(err(
+        Ok(_) if !is_regular_file(&dest.join(marker)) => Err(err(
             dest,
             format!("exists but was not written by passive-impedance (no {marker} in it); remove it or choose another --out"),
         )),

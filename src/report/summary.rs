@@ -19,7 +19,8 @@ pub(crate) fn min_or_nan(a: f64, b: f64) -> f64 {
 /// max over s ≤ t of x(t) − x(s), computed online: how far a series climbs back above its
 /// running minimum. Passivity holds from any start time, so for the residual
 /// `S_o − S_o(0) − W_ext` this is the energy made over any interval. It is 0 for an empty
-/// series and NaN from the first NaN on (a diverged series has no bound on what it made).
+/// series and NaN from the first NaN or infinite value on (a diverged series has no bound on what
+/// it made).
 #[derive(Clone, Copy, Debug)]
 pub struct MaxRise {
     lo: f64,
@@ -373,7 +374,8 @@ impl SummaryBuilder {
         s.max_deviation = max_or_nan(s.max_deviation, d.deviation);
         s.min_tank_energy = min_or_nan(s.min_tank_energy, d.tank_energy);
         s.max_tank_energy = max_or_nan(s.max_tank_energy, d.tank_energy);
-        if s.tank_enabled && s.tank_empty_at.is_none() && d.tank_energy < self.empty_level {
+        // A tank whose energy is not a number is not known to hold anything: empty.
+        if s.tank_enabled && s.tank_empty_at.is_none() && (d.tank_energy.is_nan() || d.tank_energy < self.empty_level) {
             s.tank_empty_at = Some(d.t);
         }
         if let Some(prev) = self.prev_total {

@@ -139,18 +139,33 @@ impl Engine {
         }
     }
 
+    /// Whether the plant can hold the world: MuJoCo holds no people yet (they are modelled on
+    /// rapier only), so a MuJoCo world with `humans` is refused, naming `humans`. The one check
+    /// of a scene's world against its plant: [`Scene::check`], [`Scene::load`],
+    /// [`Engine::on`] and `mujoco_sim` go through it.
+    pub fn check_plant(&self) -> Result<(), crate::error::FieldError> {
+        match self {
+            Engine::Mujoco(m) if !m.world.humans.is_empty() => Err(crate::error::FieldError::new(
+                "humans",
+                "MuJoCo cannot hold the scene's humans yet (people are modelled on rapier only)",
+            )),
+            _ => Ok(()),
+        }
+    }
+
     /// The same world on the engine `kind`: a sampled plant's world carries over (with the
-    /// other engine's default solver iterations, and MuJoCo's default integrator), the reference
-    /// engine has none, so a world with obstacles, pushes, stiffness commands or an armature
-    /// cannot move there (its substeps, base and fault reaction do not apply there: the
-    /// reference engine integrates the controller inside every RK4 stage and ends a run at a
-    /// fault).
-    pub fn on(&self, kind: EngineKind) -> Result<Engine, String> {
+    /// other engine's default solver iterations, and MuJoCo's default integrator) if the plant
+    /// can hold it ([`Engine::check_plant`]); the reference engine has none, so a world with
+    /// obstacles, pushes, stiffness commands or an armature cannot move there (its substeps,
+    /// base and fault reaction do not apply there: the reference engine integrates the
+    /// controller inside every RK4 stage and ends a run at a fault). The error's field is
+    /// within the engine (empty for the engine itself).
+    pub fn on(&self, kind: EngineKind) -> Result<Engine, crate::error::FieldError> {
         if kind == self.kind() {
             return Ok(self.clone());
         }
         let world = self.world().cloned();
-        Ok(match kind {
+        let engine = match kind {
             EngineKind::Reference => {
                 if let Some(w) = &world {
                     let what = [
@@ -162,8 +177,9 @@ impl Engine {
                         (!w.humans.is_empty(), "humans"),
                     ];
                     if let Some((_, what)) = what.iter().find(|(has, _)| *has) {
-                        return Err(format!(
-                            "the reference engine cannot model the scene's {what} (it has no world: run it on rapier or mujoco)"
+                        return Err(crate::error::FieldError::new(
+                            "",
+                            format!("the reference engine cannot model the scene's {what} (it has no world: run it on rapier or mujoco)"),
                         ));
                     }
                 }
@@ -173,9 +189,6 @@ impl Engine {
                 solver_iterations: four(),
                 ..world.unwrap_or_default()
             })),
-            EngineKind::Mujoco if world.as_ref().is_some_and(|w| !w.humans.is_empty()) => {
-                return Err("MuJoCo cannot hold the scene's humans yet (people are modelled on rapier only)".into());
-            }
             EngineKind::Mujoco => Engine::Mujoco(Box::new(MujocoParams {
                 integrator: crate::engine::mjcf::MujocoIntegrator::default(),
                 world: RapierParams {
@@ -183,7 +196,9 @@ impl Engine {
                     ..world.unwrap_or_default()
                 },
             })),
-        })
+        };
+        engine.check_plant()?;
+        Ok(engine)
     }
 }
 
@@ -526,13 +541,16 @@ impl LoadedScene {
         if kind == self.scene.engine.kind() {
             return Ok(self);
         }
-        let engine = self.scene.engine.on(kind).map_err(|reason| SceneError {
-            file: self.path.clone(),
-            at: Position::START,
-            field: "engine".into(),
-            reason,
-            kind: SceneErrorKind::Invalid,
-            robot: None,
+        let engine = self.scene.engine.on(kind).map_err(|e| {
+            let e = e.within("engine");
+            SceneError {
+                file: self.path.clone(),
+                at: Position::START,
+                field: e.field,
+                reason: e.reason,
+                kind: SceneErrorKind::Invalid,
+                robot: None,
+            }
         })?;
         self.scene.engine = engine;
         self.scene.name = format!("{}_{}", self.scene.name, kind.name());

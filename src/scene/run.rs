@@ -406,7 +406,8 @@ fn run_mujoco(scene: &LoadedScene, v: &VariantSpec, _sink: &mut dyn RunSink, _su
     })
 }
 
-/// The MuJoCo world of a scene: its obstacles and its arm with `params` and the scene's pushes.
+/// The MuJoCo world of a scene: its obstacles and its arm with `params` and the scene's pushes;
+/// refused for a world MuJoCo cannot hold ([`Engine::check_plant`]: people).
 #[cfg(feature = "mujoco")]
 pub fn mujoco_sim(
     scene: &LoadedScene,
@@ -416,6 +417,8 @@ pub fn mujoco_sim(
     let Engine::Mujoco(settings) = &scene.scene.engine else {
         return Err(crate::error::FieldError::new("engine", "not a MuJoCo scene").into());
     };
+    // A LoadedScene's fields may have changed since its check: the plant's check again.
+    scene.scene.engine.check_plant().map_err(|e| e.within("engine"))?;
     let w = &settings.world;
     MujocoSim::new(MujocoSpec {
         arm: arm_spec(scene, w, params),

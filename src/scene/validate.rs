@@ -56,6 +56,7 @@ pub(super) fn check(scene: Scene, src: &str, spans: &Spans, path: &Path) -> Resu
     check_gains_against_dt(&loc, &base, scene.dt)?;
     let variants = resolve_variants(&loc, &scene, &base, n)?;
     check_controller_at_start(&loc, &scene.robot, path, &model, &variants, &q0, &qd0)?;
+    scene.engine.check_plant().map_err(|e| loc.nested("engine", e))?;
     let pushes = match scene.engine.world() {
         None => Vec::new(),
         Some(r) => check_rapier(&loc, r, &model, (steps, scene.dt), &q0)?,
@@ -433,9 +434,7 @@ fn check_rapier(
     (steps, dt): (usize, f64),
     q0: &[f64],
 ) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
-    if !(1..=MAX_SUBSTEPS).contains(&r.substeps) {
-        return Err(loc.invalid("engine.substeps", format!("{} is not in 1..={MAX_SUBSTEPS}", r.substeps)));
-    }
+    crate::error::check_substeps("substeps", r.substeps).map_err(|e| loc.nested("engine", e))?;
     if steps as u64 * r.substeps as u64 > MAX_PHYSICS_STEPS {
         return Err(loc.invalid(
             "engine.substeps",
@@ -515,21 +514,7 @@ fn check_initial_contact(loc: &Locator, r: &super::RapierParams, model: &RobotMo
     let model = Arc::new(model.clone());
     // The people at their initial poses, as obstacles there.
     let people: Vec<_> = r.humans.iter().map(|h| h.as_obstacle()).collect();
-    let all: Vec<_> = r.obstacles.iter().chain(&people).cloned().collect();
-    match crate::engine::rapier::initial_contact(&model, &r.arm, q0, &all) {
-        Ok(None) => Ok(()),
-        Ok(Some((i, link))) => {
-            let field = match i.checked_sub(r.obstacles.len()) {
-                None => format!("engine.obstacles[{i}]"),
-                Some(k) => format!("engine.humans[{k}]"),
-            };
-            Err(loc.invalid(
-                &field,
-                format!("intersects the link '{link}' at the initial state (move it, or start the arm elsewhere)"),
-            ))
-        }
-        Err(e) => Err(loc.invalid("engine.arm", e.to_string())),
-    }
+    crate::engine::rapier::check_initial_contact(&model, &r.arm, q0, &r.obstacles, &people).map_err(|e| loc.nested("engine", e))
 }
 
 #[cfg(not(feature = "rapier"))]

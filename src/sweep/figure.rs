@@ -13,6 +13,9 @@ const COLORS: [RGBColor; 4] = [
 ];
 /// Values below this are drawn at it (log axis).
 const FLOOR: f64 = 1e-16;
+/// Points beyond this magnitude are not drawn: an axis must stay finite with its margins (a
+/// range to infinity never ends the search for its tick marks).
+const DRAWN: f64 = 1e300;
 
 /// The first varied value that is a number, its name.
 fn axis(all: &[CaseResult]) -> Option<(usize, String)> {
@@ -101,6 +104,7 @@ fn scatter<DB: DrawingBackend>(
                     .map(|t| (names.iter().position(|n| n == &r.variant).unwrap_or(0), x_of(c), t))
             })
         })
+        .filter(|p| p.1.abs() <= DRAWN && p.2.abs() <= DRAWN)
         .collect();
     let (x0, x1) = points
         .iter()

@@ -249,6 +249,12 @@ impl Campaign {
                 scene = scene.on_engine(kind).map_err(|e| located("engine", e.field_and_reason()))?;
             }
             cases::check_against_scene(&sweep, &scene).map_err(|e| located(&e.field, e.reason))?;
+            // The `scene` column tells the cases' base scenes apart by name (two paths to one
+            // file name it twice).
+            if let Some(j) = scenes.iter().position(|s: &LoadedScene| s.scene.name == scene.scene.name) {
+                let reason = format!("its scene '{}' is the scene of scenes[{j}] already", scene.scene.name);
+                return Err(located(&field, reason));
+            }
             fingerprint.write(scene_src.as_bytes());
             fingerprint.write(format!("{:?}", scene.model).as_bytes());
             check_duration(&sweep, &scene).map_err(|reason| located("duration", reason))?;

@@ -5,7 +5,7 @@
 
 use super::Campaign;
 use super::cases::{CaseResult, CaseRow};
-use crate::report::output::{Holds, OutputError, check_destination, err};
+use crate::report::output::{Holds, OutputError, check_destination, err, is_regular_file};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -140,11 +140,11 @@ fn create_folder(out: &Path, dir: &Path, identity: &Identity) -> Result<(), Outp
 /// `sweep.json` of a campaign folder, checked as input from anywhere: a campaign marker, a
 /// sweep name, a bounded number of cases, column names that are names.
 fn read_identity(dir: &Path) -> Result<Identity, OutputError> {
-    if !dir.join(Holds::Campaign.marker()).is_file() {
+    if !is_regular_file(&dir.join(Holds::Campaign.marker())) {
         return Err(err(dir, "not a campaign folder of passive-impedance sweep"));
     }
     let path = dir.join("sweep.json");
-    if !path.is_file() {
+    if !is_regular_file(&path) {
         return Err(err(&path, "not a campaign folder: no sweep.json file"));
     }
     let text = crate::model::read_bounded(&path, crate::limits::MAX_CAMPAIGN_FILE_BYTES)
@@ -195,21 +195,26 @@ fn case_path(dir: &Path, index: usize) -> PathBuf {
 /// is small: a larger one is not ours).
 fn read_case(dir: &Path, identity: &Identity, index: usize) -> Option<CaseResult> {
     let path = case_path(dir, index);
-    if !path.is_file() {
+    if !is_regular_file(&path) {
         return None;
     }
     let text = crate::model::read_bounded(&path, crate::limits::MAX_CAMPAIGN_FILE_BYTES).ok()?;
     let name = crate::report::output::is_identifier;
+    // A varied value is a finite number or a name that is not a number ("inf" is neither).
+    let value = |v: &str| v.parse::<f64>().map_or_else(|_| name(v), f64::is_finite);
     serde_json::from_str::<CaseResult>(&text).ok().filter(|c| {
         c.sweep_id == identity.id
             && c.index == index
-            && c.values.len() == identity.columns.len()
-            && c.values
-                .iter()
-                .zip(&identity.columns)
-                .all(|((n, v), c)| n == c && (name(v) || v.parse::<f64>().is_ok()))
-            && c.rows.iter().all(|r| name(&r.variant))
+            && fits_columns(&c.values, &identity.columns)
+            && c.values.iter().all(|(_, v)| value(v))
+            && !c.rows.is_empty()
+            && c.rows.iter().all(|r| name(&r.variant) && r.wall_seconds >= 0.0)
     })
+}
+
+/// The values of a case are the columns, by name and in order.
+fn fits_columns(values: &[(String, String)], columns: &[String]) -> bool {
+    values.len() == columns.len() && values.iter().zip(columns).all(|((n, _), c)| n == c)
 }
 
 /// Runs the cases of `shard` (`(I, N)`: the cases k with k mod N = I) that the folder does not
@@ -246,8 +251,7 @@ pub fn run(
         .map_err(|e| err(out, format!("cannot start {jobs} threads: {e}")))?;
     pool.install(|| {
         todo.par_iter().for_each(|&k| {
-            // k < len: every index of `todo` is a case.
-            let Some(case) = campaign.case(k) else { return };
+            let case = campaign.case(k).expect("every index of `todo` is below len");
             let result = campaign.run_case(&case);
             let text = serde_json::to_string(&result).expect("plain data");
             if let Err(e) = write_atomic(&case_path(&dir, k), text.as_bytes()) {
@@ -302,7 +306,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepReport, OutputError> {
     let identity = read_identity(first)?;
     for d in dirs {
         let other = read_identity(d)?;
-        if other.id != identity.id || other.columns != identity.columns {
+        // The same sweep, whatever path each shard ran it from.
+        let same =
+            (&other.name, &other.id, other.cases, &other.columns) == (&identity.name, &identity.id, identity.cases, &identity.columns);
+        if !same {
             return Err(err(d, format!("holds another sweep (id {}, not {})", other.id, identity.id)));
         }
     }
@@ -364,20 +371,23 @@ fn cell(x: Option<f64>) -> String {
     x.map_or_else(String::new, |x| x.to_string())
 }
 
-/// A CSV cell for text: quoted, quotes doubled, control characters escaped.
+/// The first characters that make a spreadsheet read a cell's text as a formula.
+const FORMULA_START: [char; 4] = ['=', '+', '-', '@'];
+
+/// A CSV cell for text: quoted, quotes doubled, control characters escaped, and guarded by a
+/// leading `'` where a spreadsheet would read it as a formula.
 fn text_cell(s: &str) -> String {
     if s.is_empty() {
         return String::new();
     }
-    // A leading `=`, `+`, `-` or `@` would make a spreadsheet read the text as a formula.
-    let guard = if s.starts_with(['=', '+', '-', '@']) { "'" } else { "" };
+    let guard = if s.starts_with(FORMULA_START) { "'" } else { "" };
     format!("\"{guard}{}\"", crate::text::escape(s).replace('"', "\"\""))
 }
 
 /// A CSV cell for a value or a name: as it is, unless it needs quoting (or, for text that a
 /// spreadsheet would read as a formula, the guard of [`text_cell`]; numbers stay as they are).
 fn value_cell(s: &str) -> String {
-    if s.starts_with(['=', '+', '-', '@']) && s.parse::<f64>().is_err() {
+    if s.starts_with(FORMULA_START) && !s.parse::<f64>().is_ok_and(f64::is_finite) {
         text_cell(s)
     } else if s.bytes().all(|b| b.is_ascii_graphic() && b != b',' && b != b'"') {
         s.to_string()
@@ -391,7 +401,7 @@ fn value_cell(s: &str) -> String {
 /// rows would not fit the header).
 pub fn cases_csv(columns: &[String], all: &[CaseResult]) -> Result<String, crate::FieldError> {
     for (k, c) in all.iter().enumerate() {
-        if c.values.len() != columns.len() || c.values.iter().zip(columns).any(|((n, _), c)| n != c) {
+        if !fits_columns(&c.values, columns) {
             return Err(crate::FieldError::new(
                 format!("all[{k}].values"),
                 format!(

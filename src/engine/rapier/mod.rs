@@ -327,14 +327,9 @@ impl Timing {
     /// Checks the period, the substeps and the constraint solver's iterations against
     /// [`crate::limits`] (every sampled plant: rapier and MuJoCo).
     pub fn validate(&self, solver_iterations: usize) -> Result<(), FieldError> {
-        use crate::limits::{DT_RANGE, MAX_SUBSTEPS};
+        use crate::limits::DT_RANGE;
         crate::error::check_range("timing.dt", self.dt, DT_RANGE.0, DT_RANGE.1, " s")?;
-        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
-            return Err(FieldError::new(
-                "timing.substeps",
-                format!("{} is not in 1..={MAX_SUBSTEPS}", self.substeps),
-            ));
-        }
+        crate::error::check_substeps("timing.substeps", self.substeps)?;
         crate::error::check_solver_iterations("solver_iterations", solver_iterations)
     }
 }
@@ -675,9 +670,37 @@ pub fn substeps(
     }
 }
 
-/// The first obstacle that intersects a link of an arm of `model` at `q0`, and the link: a
-/// contact at t = 0 starts with an arbitrary penetration that the solver resolves with an
-/// arbitrary impulse.
+/// Refuses a world where an obstacle or a person (as an obstacle at its initial pose)
+/// intersects a link of an arm of `model` at `q0`: a contact at t = 0 starts with an arbitrary
+/// penetration that the solver resolves with an arbitrary impulse (17 kN on MuJoCo). The one
+/// check of the scene loader and of every plant built from a spec of obstacles (rapier's own
+/// worlds test their colliders, [`RapierSim::add_arm`]); the error names `obstacles[i]`,
+/// `humans[k]` or, for an arm that cannot be built, `arm`.
+pub(crate) fn check_initial_contact(
+    model: &Arc<RobotModel>,
+    options: &ArmParams,
+    q0: &[f64],
+    obstacles: &[Obstacle],
+    people: &[Obstacle],
+) -> Result<(), FieldError> {
+    let all: Vec<Obstacle> = obstacles.iter().chain(people).cloned().collect();
+    match initial_contact(model, options, q0, &all) {
+        Ok(None) => Ok(()),
+        Ok(Some((i, link))) => {
+            let field = match i.checked_sub(obstacles.len()) {
+                None => format!("obstacles[{i}]"),
+                Some(k) => format!("humans[{k}]"),
+            };
+            Err(FieldError::new(
+                field,
+                format!("intersects the link '{link}' at the initial state (move it, or start the arm elsewhere)"),
+            ))
+        }
+        Err(e) => Err(FieldError::new("arm", e.to_string())),
+    }
+}
+
+/// The first obstacle that intersects a link of an arm of `model` at `q0`, and the link.
 pub fn initial_contact(
     model: &Arc<RobotModel>,
     options: &ArmParams,
