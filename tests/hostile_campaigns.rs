@@ -3,16 +3,18 @@
 //! it must keep: no panic or hang, no file outside the output folder, a refusal that names the
 //! field, nothing silently ignored. (Found by adversarial reviews.)
 
+#[cfg(all(feature = "sweep", feature = "rapier"))]
+use passive_impedance::Campaign;
 use passive_impedance::prelude::*;
 #[cfg(feature = "sweep")]
-use passive_impedance::{Campaign, CaseResult, CaseRow, cases_csv};
+use passive_impedance::{CaseResult, CaseRow, cases_csv};
 use passive_impedance::{CsvWriter, FigureKind, OutputWriter, Recorder, RunFeatures, RunInfo, RunSink, SummaryBuilder, csv_row_values};
-#[cfg(any(feature = "sweep", feature = "rapier"))]
+#[cfg(feature = "rapier")]
 use std::path::Path;
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 use std::path::PathBuf;
 
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 fn sweep_file(dir: &Path, name: &str, scenes: &[&str], body: &str) -> PathBuf {
     let scenes: Vec<String> = scenes
         .iter()
@@ -24,7 +26,7 @@ fn sweep_file(dir: &Path, name: &str, scenes: &[&str], body: &str) -> PathBuf {
     path
 }
 
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 fn refused_field(path: &Path) -> String {
     match Campaign::load(path) {
         Ok(c) => panic!("accepted a sweep of {} cases", c.len()),
@@ -32,7 +34,7 @@ fn refused_field(path: &Path) -> String {
     }
 }
 
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 #[test]
 fn a_campaign_varies_each_thing_once_and_names_each_scene_and_variant_once() {
     // A second entry for the same parameter overwrote the first in every case, while cases.csv
@@ -77,7 +79,7 @@ fn a_campaign_varies_each_thing_once_and_names_each_scene_and_variant_once() {
     assert_eq!(Campaign::load(ok).unwrap().len(), 2);
 }
 
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 #[test]
 fn a_case_past_the_last_is_none() {
     // case(1e9) of a two-case campaign returned a Case with index 1e9 that run_case ran.
@@ -315,7 +317,7 @@ fn a_csv_header_refuses_a_joint_name_twice() {
 }
 
 /// Runs `f` on a thread; `None` if it did not finish within `secs` (a hang).
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) -> Option<T> {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -324,7 +326,7 @@ fn within<T: Send + 'static>(secs: u64, f: impl FnOnce() -> T + Send + 'static) 
     rx.recv_timeout(std::time::Duration::from_secs(secs)).ok()
 }
 
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 #[test]
 fn crafted_case_files_are_run_again_not_trusted_and_never_hang_the_figure() {
     // A case file whose value was "inf", or whose tank minimum was f64::MAX, made the figure's
@@ -382,7 +384,7 @@ fn crafted_case_files_are_run_again_not_trusted_and_never_hang_the_figure() {
     }
 }
 
-#[cfg(feature = "sweep")]
+#[cfg(all(feature = "sweep", feature = "rapier"))]
 #[test]
 fn two_paths_to_one_base_scene_are_refused() {
     // "push_train.ron" and "../scenes/push_train.ron" named the same scene twice in the scene
@@ -417,4 +419,29 @@ fn a_linked_marker_does_not_make_a_users_folder_an_earlier_run() {
     std::os::unix::fs::symlink(real_marker, mine.join(passive_impedance::MARKER)).unwrap();
     assert!(passive_impedance::run_scene_to_folder(&short, &out, false).is_err());
     assert_eq!(std::fs::read_to_string(mine.join("thesis.tex")).unwrap(), "mine");
+}
+
+#[cfg(all(feature = "sweep", feature = "rapier"))]
+#[test]
+fn a_base_scene_named_like_a_number_keeps_its_cases() {
+    // The scene column holds a name: a scene named "inf" is a valid name, and its cases must be
+    // read back as complete (not run again on every resume).
+    let tmp = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push_train.ron")).unwrap();
+    let named = src.replacen("name: \"push_train\"", "name: \"inf\"", 1);
+    assert_ne!(named, src);
+    std::fs::write(tmp.path().join("inf.ron"), named).unwrap();
+    std::fs::write(tmp.path().join("push_train.ron"), src).unwrap();
+    let sweep = tmp.path().join("two.ron");
+    std::fs::write(
+        &sweep,
+        "Sweep(name: \"two\", scenes: [\"inf.ron\", \"push_train.ron\"], samples: 1, seed: 1, vary: [PushSeed], duration: 0.02)",
+    )
+    .unwrap();
+    let c = Campaign::load(&sweep).unwrap();
+    let out = tmp.path().join("out");
+    let first = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();
+    assert_eq!((first.ran, first.present), (2, 2));
+    let again = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();
+    assert_eq!((again.ran, again.present), (0, 2), "both cases are complete");
 }

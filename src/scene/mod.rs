@@ -162,6 +162,7 @@ impl Engine {
     /// within the engine (empty for the engine itself).
     pub fn on(&self, kind: EngineKind) -> Result<Engine, crate::error::FieldError> {
         if kind == self.kind() {
+            self.check_plant()?;
             return Ok(self.clone());
         }
         let world = self.world().cloned();

@@ -365,7 +365,13 @@ impl Campaign {
         if !self.sweep.variants.is_empty() {
             scene.variants.retain(|v| self.sweep.variants.contains(&v.name));
         }
-        let variants = scene.variants.iter().map(|v| v.name.clone()).collect();
+        // The loaded base scene's variants (a scene that lists none runs one named after it).
+        let variants = self.scenes[base]
+            .variants
+            .iter()
+            .map(|v| v.name.clone())
+            .filter(|n| self.sweep.variants.is_empty() || self.sweep.variants.contains(n))
+            .collect();
         let checked =
             Scene::check(scene, &self.scenes[base].path).map_err(|e| format!("the case's scene was refused: {}", e.field_and_reason()));
         Case {

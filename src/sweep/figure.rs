@@ -23,7 +23,7 @@ fn axis(all: &[CaseResult]) -> Option<(usize, String)> {
     first
         .values
         .iter()
-        .position(|(n, v)| n != "push_seed" && v.parse::<f64>().is_ok())
+        .position(|(n, v)| n != "push_seed" && n != "scene" && v.parse::<f64>().is_ok_and(f64::is_finite))
         .map(|k| (k, first.values[k].0.clone()))
 }
 

@@ -252,7 +252,10 @@ impl Campaign {
             // The `scene` column tells the cases' base scenes apart by name (two paths to one
             // file name it twice).
             if let Some(j) = scenes.iter().position(|s: &LoadedScene| s.scene.name == scene.scene.name) {
-                let reason = format!("its scene '{}' is the scene of scenes[{j}] already", scene.scene.name);
+                let reason = format!(
+                    "has the name '{}' of scenes[{j}] (the scene column tells base scenes apart by name: rename one)",
+                    scene.scene.name
+                );
                 return Err(located(&field, reason));
             }
             fingerprint.write(scene_src.as_bytes());

@@ -200,13 +200,14 @@ fn read_case(dir: &Path, identity: &Identity, index: usize) -> Option<CaseResult
     }
     let text = crate::model::read_bounded(&path, crate::limits::MAX_CAMPAIGN_FILE_BYTES).ok()?;
     let name = crate::report::output::is_identifier;
-    // A varied value is a finite number or a name that is not a number ("inf" is neither).
+    // A varied value is a finite number or a name that is not a number ("inf" is neither); the
+    // base scene's column holds its name, whatever it reads as.
     let value = |v: &str| v.parse::<f64>().map_or_else(|_| name(v), f64::is_finite);
     serde_json::from_str::<CaseResult>(&text).ok().filter(|c| {
         c.sweep_id == identity.id
             && c.index == index
             && fits_columns(&c.values, &identity.columns)
-            && c.values.iter().all(|(_, v)| value(v))
+            && c.values.iter().all(|(n, v)| if n == "scene" { name(v) } else { value(v) })
             && !c.rows.is_empty()
             && c.rows.iter().all(|r| name(&r.variant) && r.wall_seconds >= 0.0)
     })
