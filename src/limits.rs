@@ -55,6 +55,8 @@ pub const MAX_POSITION: f64 = 1e3;
 pub const LINK_RADIUS_RANGE: (f64, f64) = (1e-4, 1.0);
 /// Largest stiffness or damping entry, and largest stiffness-profile value \[SI\].
 pub const MAX_GAIN: f64 = 1e9;
+/// Most forces held on one arm at a time (`HandForce`s: a few hands or tools per link).
+pub const MAX_HAND_FORCES: usize = 64;
 /// Shortest push, listed or drawn by a random train \[s\].
 pub const MIN_PUSH_DURATION: f64 = 1e-6;
 /// Largest push force \[N\].
@@ -166,6 +168,7 @@ pub fn table() -> Vec<Bound> {
             "push duration (listed or drawn by a random train)",
             format!("{MIN_PUSH_DURATION:e} s or more"),
         ),
+        b("forces held on one arm at a time", MAX_HAND_FORCES.to_string()),
         b(
             "joint torque given to `RapierArm::add_joint_torques`",
             format!("|τ| ≤ {MAX_JOINT_TORQUE:e} N m"),

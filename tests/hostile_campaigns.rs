@@ -445,3 +445,20 @@ fn a_base_scene_named_like_a_number_keeps_its_cases() {
     let again = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();
     assert_eq!((again.ran, again.present), (0, 2), "both cases are complete");
 }
+
+#[cfg(feature = "rapier")]
+#[test]
+fn the_forces_held_on_an_arm_are_bounded_in_number() {
+    // 200 000 forces of 1e5 N each were accepted (each valid alone) and made the plant unstable.
+    let scene = Scene::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron")).unwrap();
+    let mut sim = passive_impedance::rapier_sim(&scene, &scene.variants[0].params).unwrap();
+    let hand = HandForce {
+        body: 3,
+        point: Vector3::new(0.1, 0.0, 0.0),
+        force: Vector3::new(0.0, 1.0, 0.0),
+    };
+    let max = passive_impedance::limits::MAX_HAND_FORCES;
+    let e = sim.set_hand_forces(0, vec![hand.clone(); max + 1]).unwrap_err();
+    assert_eq!(e.field, "hands", "{e}");
+    sim.set_hand_forces(0, vec![hand; max]).unwrap();
+}

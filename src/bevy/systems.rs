@@ -177,10 +177,7 @@ fn check_forces(n: usize, pushes: &[ResolvedPush], hands: &[HandForce]) -> Resul
     for (i, p) in pushes.iter().enumerate() {
         p.validate(n).map_err(|e| e.within(&format!("Pushes[{i}]")))?;
     }
-    for (i, h) in hands.iter().enumerate() {
-        h.validate(n).map_err(|e| e.within(&format!("HandForces[{i}]")))?;
-    }
-    Ok(())
+    HandForce::validate_all(hands, n, "HandForces")
 }
 
 /// The initial joint velocities an arm may start with (finite, within the controller's bound).

@@ -231,9 +231,7 @@ impl MujocoSim {
     /// Sets the forces held on the arm's links from the next period on (a drag), checked like
     /// [`crate::RapierSim::set_hand_forces`]; a refused set changes nothing.
     pub fn set_hand_forces(&mut self, hands: Vec<HandForce>) -> Result<(), FieldError> {
-        for (i, h) in hands.iter().enumerate() {
-            h.validate(self.model.nq()).map_err(|e| e.within(&format!("hands[{i}]")))?;
-        }
+        HandForce::validate_all(&hands, self.model.nq(), "hands")?;
         // Room for every point force now, not during a period.
         let forces = &mut self.wrench.forces;
         forces.reserve((hands.len() + self.pushes.len()).saturating_sub(forces.len()));

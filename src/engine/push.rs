@@ -177,6 +177,19 @@ impl ResolvedPush {
 }
 
 impl HandForce {
+    /// Checks the forces held on an arm of `bodies` links together: at most
+    /// [`crate::limits::MAX_HAND_FORCES`], each valid; fields are within `what` (`hands[1].force`).
+    pub(crate) fn validate_all(hands: &[HandForce], bodies: usize, what: &str) -> Result<(), FieldError> {
+        let max = crate::limits::MAX_HAND_FORCES;
+        if hands.len() > max {
+            return Err(FieldError::new(what, format!("{} forces; at most {max}", hands.len())));
+        }
+        for (i, h) in hands.iter().enumerate() {
+            h.validate(bodies).map_err(|e| e.within(&format!("{what}[{i}]")))?;
+        }
+        Ok(())
+    }
+
     /// Checks a held force for an arm of `bodies` links: the body exists, the point and the
     /// force are finite and within the limits ([`MAX_POSITION`], [`MAX_FORCE`]).
     pub fn validate(&self, bodies: usize) -> Result<(), FieldError> {

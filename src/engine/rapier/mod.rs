@@ -442,15 +442,14 @@ impl RapierSim {
     }
 
     /// Sets the forces held on arm `arm`'s links from the next period on (a drag), checked like
-    /// the plugin's `HandForces`; a refused set changes nothing.
+    /// the plugin's `HandForces` (at most [`crate::limits::MAX_HAND_FORCES`], each valid); a
+    /// refused set changes nothing.
     pub fn set_hand_forces(&mut self, arm: usize, hands: Vec<HandForce>) -> Result<(), FieldError> {
         let rig = self
             .arms
             .get_mut(arm)
             .ok_or_else(|| FieldError::new("arm", format!("no arm {arm}")))?;
-        for (i, h) in hands.iter().enumerate() {
-            h.validate(rig.plant.model.nq()).map_err(|e| e.within(&format!("hands[{i}]")))?;
-        }
+        HandForce::validate_all(&hands, rig.plant.model.nq(), "hands")?;
         rig.hands = hands;
         Ok(())
     }
