@@ -29,7 +29,6 @@ use super::law::{General, LawInput, LawScratch, NullGains, PrimaryGains, Rotatio
 use super::observer::MomentumObserver;
 use super::params::{ControllerParams, TaskFrame};
 use super::sampling::SampleMemory;
-use super::small::gemm_by_columns;
 use super::state::{ControllerState, FlowScales};
 use super::structure::{Shared, TaskRows};
 use super::tank::{EnergyTank, TankParams};
@@ -183,6 +182,9 @@ pub struct Controller {
     /// [`Controller::evaluate`] uses (the reference engine's step).
     actuation: Option<Actuation>,
     window_dt: f64,
+    /// The last period [`Controller::step`] checked the parameters' gains against (NaN before the
+    /// first): the parameters change only through a new controller, so one check per period length.
+    checked_dt: f64,
     /// The momentum observer (with `observer_gain`).
     observer: Option<Box<MomentumObserver>>,
     /// The commanded constant stiffnesses the applied ones move towards
@@ -210,6 +212,8 @@ struct Scratch {
     diag: Box<Diagnostics>,
     /// Δq = q − q⁻.
     dq: DVector<f64>,
+    /// Pᵀ = ZᵀN of the previous sample, where the re-base needs it (n × n).
+    pt: nalgebra::DMatrix<f64>,
     /// The targets of this evaluation.
     motion: TargetMotion,
     observer: Option<Box<MomentumObserver>>,
@@ -404,9 +408,10 @@ impl Controller {
             shared: Shared::new(&model, ma),
             law: LawScratch::new(n, n - ma),
             state: state.clone(),
-            memory: Box::new(SampleMemory::new(n).with_levels(ma - m, state_len, r - 2)),
+            memory: Box::new(SampleMemory::new(n, n - ma).with_levels(ma - m, state_len, r - 2)),
             diag: Box::new(Diagnostics::with_levels(n, r, state_len)),
             dq: DVector::zeros(n),
+            pt: nalgebra::DMatrix::zeros(n, n),
             motion,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
             null_cand: null.clone(),
@@ -429,10 +434,11 @@ impl Controller {
             level_gains,
             actuation: Actuation::new(&params.limits, &model),
             window_dt: MAX_CONTROL_DT,
+            checked_dt: f64::NAN,
             observer: params.observer_gain.map(|k| Box::new(MomentumObserver::new(n, k))),
             goal: Box::new(StiffnessGoal::of(&params, n, &scratch.level_cand)),
             evaluated: false,
-            memory: Box::new(SampleMemory::new(n).with_levels(ma - m, state_len, r - 2)),
+            memory: Box::new(SampleMemory::new(n, n - ma).with_levels(ma - m, state_len, r - 2)),
             diag: Box::new(Diagnostics::with_levels(n, r, state_len)),
             state,
             scratch,
@@ -858,7 +864,10 @@ impl Controller {
         if !(dt.is_finite() && dt > 0.0 && dt <= MAX_CONTROL_DT) {
             return Err(ControlError::TimeStep { dt });
         }
-        self.params.validate_against_dt(dt)?;
+        if dt.to_bits() != self.checked_dt.to_bits() {
+            self.params.validate_against_dt(dt)?;
+            self.checked_dt = dt;
+        }
         check_time(t)?;
         check_state(&self.model, q, qd)?;
         // From here the dynamics workspace is overwritten: valid again only if the step succeeds.
@@ -1469,7 +1478,7 @@ fn settle_previous_sample<const R: usize>(
     for i in 0..q.len() {
         s.dq[i] = q[i] - memory.q[i];
     }
-    memory.rebase_null_state(&mut s.state, &s.dq, params.null_space.drift_gain);
+    memory.rebase_null_state(&mut s.state, &s.dq, params.null_space.drift_gain, &mut s.pt);
     if let Some(h) = levels.0 {
         memory.levels.rebase(&h.levels, &mut s.state, &s.dq, memory.dt);
     }
@@ -1538,7 +1547,8 @@ fn record_observer(obs: &MomentumObserver, params: &ControllerParams, d: &mut Di
 fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage: f64, st: &ControllerState, q: &[f64], dt: f64) {
     mem.q.copy_from_slice(q);
     mem.null_state.copy_from(&st.null_state);
-    gemm_by_columns(&mut mem.pt, 1.0, &sh.zt, &sh.nmat, 0.0);
+    mem.zt.copy_from(&sh.zt);
+    mem.nmat.copy_from(&sh.nmat);
     mem.tau_c.copy_from(&d.law_torque);
     mem.tau_c -= &sh.data.gravity_torque;
     mem.tau_sat.copy_from(&d.torque);
