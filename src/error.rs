@@ -104,13 +104,18 @@ pub(crate) fn check_substeps(field: &str, n: usize) -> Result<(), FieldError> {
 /// `Ok` if something commanded or scripted to move (a circle's target, a person's anchor) moves
 /// at most [`crate::limits::MAX_TARGET_SPEED`]; `what` names it in the reason.
 pub(crate) fn check_target_speed(field: &str, what: &str, speed: f64) -> Result<(), FieldError> {
-    let max = crate::limits::MAX_TARGET_SPEED;
-    if speed <= max {
+    check_target_rate(field, what, speed, crate::limits::MAX_TARGET_SPEED, "m/s")
+}
+
+/// A commanded rate `rate` (a target's speed, turn rate or a joint target's speed) at most `max`
+/// `unit`; `what` names what would move, for the message.
+pub(crate) fn check_target_rate(field: &str, what: &str, rate: f64, max: f64, unit: &str) -> Result<(), FieldError> {
+    if rate <= max {
         Ok(())
     } else {
         Err(FieldError::new(
             field,
-            format!("{what} would move at {} m/s; at most {max} m/s", crate::text::num(speed)),
+            format!("{what} would move at {} {unit}; at most {max} {unit}", crate::text::num(rate)),
         ))
     }
 }

@@ -75,7 +75,8 @@ pub const MAX_RATE: f64 = 1e6;
 pub const MAX_GAIN_TIMES_DT: f64 = 1.0;
 /// Shortest interval between two waypoints of a trajectory \[s\].
 pub const MIN_WAYPOINT_GAP: f64 = 1e-3;
-/// Largest joint velocity the controller accepts as a measurement [rad/s or m/s].
+/// Largest joint velocity the controller accepts as a measurement, and the largest peak speed of
+/// a joint target on its waypoints [rad/s or m/s].
 pub const MAX_JOINT_SPEED: f64 = 1e3;
 /// How far beyond its position limits the controller accepts a joint measurement [rad or m].
 pub const JOINT_LIMIT_MARGIN: f64 = 1.0;
@@ -98,8 +99,8 @@ pub const MAX_SWEEP_SCENES: usize = 64;
 pub const MAX_SWEEP_COLUMNS: usize = 4096;
 /// Largest bookkeeping file of a campaign folder (`sweep.json`, a case file) \[bytes\].
 pub const MAX_CAMPAIGN_FILE_BYTES: usize = 1 << 20;
-/// Largest speed of a commanded target, streamed or on a circle, and of a person's anchor along its
-/// path [m/s, rad/s].
+/// Largest speed (and turn rate) of a commanded target, streamed, on a circle or at the peak of a
+/// waypoint segment, and of a person's anchor along its path [m/s, rad/s].
 pub const MAX_TARGET_SPEED: f64 = 1e3;
 /// Largest damping added at a singularity, relative to the mean eigenvalue of the task's Gram
 /// matrix (`singularity.max_damping`; the default is 0.01).
@@ -182,7 +183,7 @@ pub fn table() -> Vec<Bound> {
         b("drift, target and observer gains times dt", format!("≤ {MAX_GAIN_TIMES_DT}")),
         b("interval between waypoints", format!("≥ {MIN_WAYPOINT_GAP} s")),
         b(
-            "measured joint speed accepted by the controller",
+            "measured joint speed accepted by the controller; a joint trajectory's peak speed",
             format!("|q̇ᵢ| ≤ {MAX_JOINT_SPEED} rad/s (m/s)"),
         ),
         b(
@@ -208,7 +209,7 @@ pub fn table() -> Vec<Bound> {
         b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
         b("singularity damping (relative)", format!("0 to {MAX_SINGULARITY_DAMPING}")),
         b(
-            "commanded target speed (streamed, circle), a person's anchor",
+            "commanded target speed and turn rate (streamed, circle, waypoint segments' peak), a person's anchor",
             format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)"),
         ),
         b(

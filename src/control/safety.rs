@@ -64,16 +64,21 @@ impl BodyRegion {
     }
 
     /// Checks every number: the mass in [`crate::limits::BODY_MASS_RANGE`], the stiffness in
-    /// \[1, [`crate::limits::MAX_GAIN`]\] N/m, the force and the energy positive and finite.
+    /// \[1, [`crate::limits::MAX_GAIN`]\] N/m, the force positive and finite, and the energy
+    /// limit ([`Self::energy_limit`], given or derived) in \[1e-9, [`crate::limits::MAX_ENERGY`]\] J.
     pub fn validate(&self) -> Result<(), FieldError> {
         let (lo, hi) = crate::limits::BODY_MASS_RANGE;
         check_range("mass", self.mass, lo, hi, " kg")?;
         check_range("stiffness", self.stiffness, 1.0, crate::limits::MAX_GAIN, " N/m")?;
         check_range("max_force", self.max_force, 1e-3, crate::limits::MAX_FORCE, " N")?;
-        if let Some(e) = self.max_energy {
-            check_range("max_energy", e, 1e-9, crate::limits::MAX_ENERGY, " J")?;
-        }
-        Ok(())
+        // The limit in force, given or derived, within the bounds a given one is held to.
+        let field = if self.max_energy.is_some() { "max_energy" } else { "max_force" };
+        let unit = if self.max_energy.is_some() {
+            " J"
+        } else {
+            " J (the energy limit F_max²/(2k) without max_energy)"
+        };
+        check_range(field, self.energy_limit(), 1e-9, crate::limits::MAX_ENERGY, unit)
     }
 }
 

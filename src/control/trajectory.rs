@@ -9,7 +9,7 @@
 //! the target holds still.
 
 use crate::error::{FieldError, check_range};
-use crate::limits::{MAX_ANGLE, MAX_POSITION, MAX_SAMPLES, MAX_TIME, MIN_WAYPOINT_GAP};
+use crate::limits::{MAX_ANGLE, MAX_JOINT_SPEED, MAX_POSITION, MAX_SAMPLES, MAX_TARGET_SPEED, MAX_TIME, MIN_WAYPOINT_GAP};
 use nalgebra::{DVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -238,7 +238,7 @@ impl Trajectory {
     /// `rotations` whether waypoints may carry orientations.
     pub fn validate(&self, position_len: usize, rotations: bool) -> Result<(), FieldError> {
         match self {
-            Trajectory::Waypoints { points, .. } => {
+            Trajectory::Waypoints { points, interpolation } => {
                 check_waypoint_count(points.len())?;
                 for (i, w) in points.iter().enumerate() {
                     let f = |x: &str| format!("points[{i}].{x}");
@@ -254,6 +254,9 @@ impl Trajectory {
                         (Some(_), false) => return Err(FieldError::new(f("rpy"), "the task has no rotations")),
                         (Some(r), true) => r.iter().try_for_each(|&x| check_range(&f("rpy"), x, -MAX_ANGLE, MAX_ANGLE, ""))?,
                         _ => {}
+                    }
+                    if let Some(before) = i.checked_sub(1).map(|p| &points[p]) {
+                        check_pose_segment(i, before, w, *interpolation)?;
                     }
                 }
                 Ok(())
@@ -319,12 +322,19 @@ impl JointTrajectory {
 
     /// Checks the numbers against a robot with `n` joints.
     pub fn validate(&self, n: usize) -> Result<(), FieldError> {
-        let JointTrajectory::Waypoints { points, .. } = self;
+        let JointTrajectory::Waypoints { points, interpolation } = self;
         check_waypoint_count(points.len())?;
         for (i, w) in points.iter().enumerate() {
             let f = |x: &str| format!("points[{i}].{x}");
             check_waypoint_time(i, w.t, i.checked_sub(1).map(|p| points[p].t))?;
             check_waypoint_values(&f("q"), &w.q, n, || format!("the robot has {n} joints"), "")?;
+            if let Some(before) = i.checked_sub(1).map(|p| &points[p]) {
+                let peak = peak_rate(*interpolation) / (w.t - before.t);
+                for (j, (a, b)) in before.q.iter().zip(&w.q).enumerate() {
+                    let what = format!("joint {j}'s target");
+                    crate::error::check_target_rate(&f("q"), &what, peak * (b - a).abs(), MAX_JOINT_SPEED, "rad/s (m/s)")?;
+                }
+            }
         }
         Ok(())
     }
@@ -358,12 +368,43 @@ fn check_waypoint_values(field: &str, values: &[f64], len: usize, expected: impl
         .try_for_each(|&x| check_range(field, x, -MAX_POSITION, MAX_POSITION, unit))
 }
 
-/// Waypoint `i`'s time: in range, and at least `MIN_WAYPOINT_GAP` after the one before.
+/// The largest `ds/dτ` of an interpolation: 1 for a line, `30τ²(1 − τ)²` at τ = ½ for the
+/// minimum-jerk profile. A segment's peak speed is this times its distance over its duration.
+fn peak_rate(how: Interpolation) -> f64 {
+    match how {
+        Interpolation::Linear => 1.0,
+        Interpolation::MinimumJerk => 1.875,
+    }
+}
+
+/// The segment from `a` to waypoint `i` = `b`: its peak speed and (both with orientations)
+/// its peak turn rate at most [`MAX_TARGET_SPEED`], as a streamed target's.
+fn check_pose_segment(i: usize, a: &Waypoint, b: &Waypoint, how: Interpolation) -> Result<(), FieldError> {
+    let peak = peak_rate(how) / (b.t - a.t);
+    let distance: f64 = a.position.iter().zip(&b.position).map(|(x, y)| (y - x).powi(2)).sum::<f64>().sqrt();
+    crate::error::check_target_speed(&format!("points[{i}].position"), "the target", peak * distance)?;
+    if let (Some(ra), Some(rb)) = (a.rpy, b.rpy) {
+        let qa = UnitQuaternion::from_euler_angles(ra[0], ra[1], ra[2]);
+        let qb = UnitQuaternion::from_euler_angles(rb[0], rb[1], rb[2]);
+        let angle = (qb * qa.inverse()).angle();
+        crate::error::check_target_rate(
+            &format!("points[{i}].rpy"),
+            "the target's orientation",
+            peak * angle,
+            MAX_TARGET_SPEED,
+            "rad/s",
+        )?;
+    }
+    Ok(())
+}
+
+/// Waypoint `i`'s time: in range, and at least `MIN_WAYPOINT_GAP` after the one before (to a
+/// relative 1e-9, so that decimal times 1 ms apart, whose difference rounds below 1 ms, pass).
 fn check_waypoint_time(i: usize, t: f64, before: Option<f64>) -> Result<(), FieldError> {
     let field = format!("points[{i}].t");
     check_range(&field, t, -MAX_TIME, MAX_TIME, " s")?;
     match before {
-        Some(b) if t < b + MIN_WAYPOINT_GAP => Err(FieldError::new(
+        Some(b) if !(t - b >= MIN_WAYPOINT_GAP * (1.0 - 1e-9)) => Err(FieldError::new(
             field,
             format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
         )),

@@ -398,7 +398,10 @@ impl RapierArm {
     }
 
     /// The generalized force of the contacts of the last step, `Σ J_pᵀ f`, added into `tau`
-    /// (see the crate's ledger); refused for another world or other sizes.
+    /// (see the crate's ledger); `dt` is that step's length (the forces are its impulses over
+    /// `dt`). Refused for another world, other sizes, a `dt` that is not a physics step's
+    /// (a control period of [`crate::limits::DT_RANGE`] over at most
+    /// [`crate::limits::MAX_SUBSTEPS`] substeps) and a `tau` that is not finite.
     pub fn add_contact_torque(
         &self,
         world: &PhysicsWorld,
@@ -408,6 +411,11 @@ impl RapierArm {
         jp: &mut Matrix3xX<f64>,
     ) -> Result<ContactSum, ArmError> {
         self.fits(world, &[("data", data.nq()), ("tau", tau.len()), ("jp", jp.ncols())])?;
+        let (lo, hi) = crate::limits::DT_RANGE;
+        crate::error::check_range("dt", dt, lo / crate::limits::MAX_SUBSTEPS as f64, hi, " s")?;
+        if !crate::model::linalg::finite(tau) {
+            return Err(crate::error::FieldError::new("tau", "holds a number that is not finite").into());
+        }
         Ok(self.add_contact_torque_unchecked(world, Kinematics::Ready(data), dt, tau, jp))
     }
 

@@ -319,7 +319,8 @@ impl ArmRig {
 pub struct Timing {
     /// The control period \[s\].
     pub dt: f64,
-    /// Physics substeps per control period (0 counts as 1); each is `dt / substeps` long.
+    /// Physics substeps per control period (1 to [`crate::limits::MAX_SUBSTEPS`]); each is
+    /// `dt / substeps` long.
     pub substeps: usize,
 }
 
