@@ -132,9 +132,9 @@ fn waypoint_turns_and_joint_segments_are_bounded() {
         ],
     };
     p.primary.trajectory = Some(turn(3.0));
-    let err = Controller::new(panda.clone(), p.clone(), &pq0)
-        .err()
-        .expect("a 3 rad turn in 1 ms was accepted");
+    let Err(err) = Controller::new(panda.clone(), p.clone(), &pq0) else {
+        panic!("a 3 rad turn in 1 ms was accepted")
+    };
     assert!(err.to_string().contains("points[1].rpy"), "{err}");
     p.primary.trajectory = Some(turn(0.5)); // 0.5 rad in 1 ms: 937 rad/s at the peak
     Controller::new(panda, p, &pq0).expect("a turn within the bound");
@@ -151,9 +151,9 @@ fn waypoint_turns_and_joint_segments_are_bounded() {
     };
     let mut p = params4();
     p.null_space.trajectory = Some(joints(2.0)); // 2000 rad/s
-    let err = Controller::new(Arc::new(RobotModel::planar_4r()), p.clone(), &q0())
-        .err()
-        .expect("2000 rad/s accepted");
+    let Err(err) = Controller::new(Arc::new(RobotModel::planar_4r()), p.clone(), &q0()) else {
+        panic!("2000 rad/s accepted")
+    };
     assert!(err.to_string().contains("points[1].q"), "{err}");
     p.null_space.trajectory = Some(joints(0.5));
     Controller::new(Arc::new(RobotModel::planar_4r()), p, &q0()).expect("500 rad/s is within the bound");

@@ -116,12 +116,21 @@ pub struct ObstacleFailed(pub FieldError);
 
 /// The last valid values of an arm's inputs, the ones the systems apply (an invalid edit of
 /// [`ArmFaultReaction`], [`Pushes`] or [`HandForces`] is refused and reported, and these stay).
-#[derive(Component, Clone, Debug, Default)]
+/// Only the plugin makes one.
+#[derive(Component, Clone, Debug)]
 pub struct AcceptedInputs {
     pub(crate) reaction: FaultReaction,
+    /// Whether the reaction is the arm's own (its [`ArmFaultReaction`] was given or edited) or
+    /// follows the configuration's `fault_reaction`.
+    pub(crate) own_reaction: bool,
     pub(crate) pushes: Vec<ResolvedPush>,
     pub(crate) hands: Vec<HandForce>,
 }
+
+/// The plugin's own record of the parameters it accepted, which [`AcceptedParams`] shows: an
+/// app cannot name it, so a removed or replaced [`AcceptedParams`] is put back from it.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub(crate) struct AcceptedRecord(pub(crate) Option<PassiveImpedanceParams>);
 
 impl Default for PassiveImpedanceParams {
     fn default() -> Self {

@@ -62,7 +62,14 @@ impl PassiveImpedancePlugin {
                 ensure_resources,
                 check_params,
                 init_world,
-                (remove_despawned, spawn_obstacles, check_obstacle_poses, spawn_arms, check_inputs)
+                (
+                    remove_despawned,
+                    spawn_obstacles,
+                    check_obstacle_poses,
+                    spawn_arms,
+                    restore_runtime,
+                    check_inputs,
+                )
                     .chain()
                     .run_if(resources_ready),
             )
@@ -112,6 +119,7 @@ impl PassiveImpedancePlugin {
         world.init_resource::<SimClock>();
         world.init_resource::<BackendRegistry>();
         world.init_resource::<AcceptedParams>();
+        world.init_resource::<AcceptedRecord>();
         world.init_resource::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
     }
 }
@@ -137,9 +145,11 @@ impl Plugin for PassiveImpedancePlugin {
         app.init_resource::<SimClock>();
         app.init_resource::<BackendRegistry>();
         app.init_resource::<AcceptedParams>();
+        app.init_resource::<AcceptedRecord>();
         app.add_message::<PassiveImpedanceError>();
         if self.fixed {
             set_fixed_timestep(app);
+            app.add_systems(bevy_app::First, follow_fixed_timestep);
         }
         app.configure_sets(self.schedule, Self::sets());
         if self.default_system_setup {

@@ -11,8 +11,10 @@ use crate::engine::scenery::check_isometry;
 use crate::error::FieldError;
 use crate::model::Data;
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::Has;
 use bevy_transform::components::Transform;
 use nalgebra::{DVector, Isometry3, UnitQuaternion};
+use std::sync::Arc;
 
 /// The ordered system sets of one control period.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -58,13 +60,15 @@ fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<En
 
 /// Puts back the plugin's resources an app removed (the clock, the registry of what was built,
 /// the accepted parameters, the message queue), rebuilding the registry from the components,
-/// and reports each.
+/// and reports each. [`AcceptedParams`] removed or replaced is put back from the plugin's own
+/// record of what it accepted.
 #[allow(clippy::too_many_arguments)]
 pub fn ensure_resources(
     mut commands: Commands,
     clock: Option<Res<SimClock>>,
     registry: Option<Res<BackendRegistry>>,
     accepted: Option<Res<AcceptedParams>>,
+    record: Option<Res<AcceptedRecord>>,
     params: Option<Res<PassiveImpedanceParams>>,
     messages: Option<Res<bevy_ecs::message::Messages<PassiveImpedanceError>>>,
     arms: Query<(Entity, &RapierMultibody)>,
@@ -76,31 +80,54 @@ pub fn ensure_resources(
     }
     if clock.is_none() {
         commands.init_resource::<SimClock>();
-        missing.push("SimClock (the clock restarts at t = 0)");
+        missing.push(("SimClock", "was removed; the plugin put it back (the clock restarts at t = 0)"));
     }
     if registry.is_none() {
         let mut r = BackendRegistry::default();
         r.arms.extend(arms.iter().map(|(e, a)| (e, a.0.clone())));
         r.obstacles.extend(obstacles.iter().map(|(e, o)| (e, o.handle)));
         commands.insert_resource(r);
-        missing.push("BackendRegistry (rebuilt from the components)");
+        missing.push((
+            "BackendRegistry",
+            "was removed; the plugin put it back (rebuilt from the components)",
+        ));
     }
-    if accepted.is_none() {
-        commands.init_resource::<AcceptedParams>();
-        missing.push("AcceptedParams");
+    // The plugin's record (an app cannot name it; a bare world set up before it existed gets
+    // one from what AcceptedParams shows).
+    let truth = match &record {
+        Some(r) => r.0.clone(),
+        None => {
+            let shown = accepted.as_ref().and_then(|a| a.0.clone());
+            commands.insert_resource(AcceptedRecord(shown.clone()));
+            shown
+        }
+    };
+    match &accepted {
+        None => {
+            commands.insert_resource(AcceptedParams(truth.clone()));
+            missing.push(("AcceptedParams", "was removed; the plugin put back the parameters it accepted"));
+        }
+        Some(a) if a.0 != truth => {
+            commands.insert_resource(AcceptedParams(truth.clone()));
+            missing.push((
+                "AcceptedParams",
+                "was replaced; it is the plugin's record: the parameters it accepted are put back",
+            ));
+        }
+        Some(_) => {}
     }
     if params.is_none() {
-        commands.insert_resource(accepted.and_then(|a| a.0.clone()).unwrap_or_default());
-        missing.push("PassiveImpedanceParams (the accepted ones put back)");
+        commands.insert_resource(truth.unwrap_or_default());
+        missing.push(("PassiveImpedanceParams", "was removed; the plugin put back the accepted ones"));
     }
     if !missing.is_empty() {
         commands.queue(move |world: &mut World| {
             world.init_resource::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
             let mut m = world.resource_mut::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
-            for what in missing {
+            for (what, why) in missing {
                 m.write(PassiveImpedanceError {
                     entity: None,
-                    error: FieldError::new(what, "was removed; the plugin put it back").into(),
+                    error: FieldError::new(what, why).into(),
                 });
             }
         });
@@ -123,6 +150,7 @@ pub fn resources_ready(
 pub fn check_params(
     params: Res<PassiveImpedanceParams>,
     mut accepted: ResMut<AcceptedParams>,
+    mut record: ResMut<AcceptedRecord>,
     world: Option<Res<RapierWorld>>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
@@ -141,26 +169,82 @@ pub fn check_params(
             _ => Ok(()),
         });
     match verdict {
-        Ok(()) => accepted.0 = Some(params.clone()),
+        Ok(()) => {
+            accepted.0 = Some(params.clone());
+            record.0 = Some(params.clone());
+        }
         Err(e) => report(&mut messages, None, e),
     }
 }
 
+/// In the fixed schedule, `Time<Fixed>`'s timestep follows a valid control period until the
+/// world exists (after that the period cannot change): run in `First`, so that parameters
+/// edited in `Startup` or mended after an invalid value set the clock before the next fixed
+/// steps are counted.
+pub fn follow_fixed_timestep(
+    params: Res<PassiveImpedanceParams>,
+    world: Option<Res<RapierWorld>>,
+    time: Option<ResMut<bevy_time::Time<bevy_time::Fixed>>>,
+) {
+    if !params.is_changed() || world.is_some() || params.validate().is_err() {
+        return;
+    }
+    let period = std::time::Duration::from_secs_f64(params.control_period);
+    if let Some(mut time) = time
+        && time.timestep() != period
+    {
+        time.set_timestep(period);
+    }
+}
+
 /// Creates the rapier world from the accepted parameters if there is none (and none while no
-/// valid parameters were given).
-pub fn init_world(mut commands: Commands, world: Option<Res<RapierWorld>>, accepted: Res<AcceptedParams>) {
-    if let (None, Some(config)) = (world, accepted.0.as_ref()) {
+/// valid parameters were given). A world the app inserted is held to the configuration: other
+/// gravity or solver iterations are reported and set to the configuration's (the physics
+/// steps set its step length).
+pub fn init_world(
+    mut commands: Commands,
+    world: Option<ResMut<RapierWorld>>,
+    accepted: Res<AcceptedParams>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+) {
+    let Some(config) = accepted.0.as_ref() else { return };
+    let Some(mut world) = world else {
         let h = config.control_period / config.substeps.max(1) as f64;
         commands.insert_resource(RapierWorld(world_unchecked(config.gravity, h, config.solver_iterations)));
+        return;
+    };
+    if !world.is_added() {
+        return;
+    }
+    let (gravity, iterations) = (crate::engine::rapier::to_glam(&config.gravity), config.solver_iterations);
+    let w = &world.0;
+    if w.gravity != gravity || w.integration_parameters.num_solver_iterations != iterations {
+        let e = FieldError::new(
+            "RapierWorld",
+            format!(
+                "has gravity {:?} and {} solver iterations; set to the configuration's ({:?}, {iterations})",
+                w.gravity, w.integration_parameters.num_solver_iterations, config.gravity
+            ),
+        );
+        report(&mut messages, None, e);
+        let w = &mut world.0;
+        w.gravity = gravity;
+        w.integration_parameters.num_solver_iterations = iterations;
     }
 }
 
 /// The inputs of a new arm, checked: its fault reaction, pushes and hand forces.
-fn check_arm_inputs(n: usize, reaction: FaultReaction, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<AcceptedInputs, FieldError> {
+fn check_arm_inputs(
+    n: usize,
+    (reaction, own_reaction): (FaultReaction, bool),
+    pushes: &[ResolvedPush],
+    hands: &[HandForce],
+) -> Result<AcceptedInputs, FieldError> {
     reaction.validate().map_err(|e| e.within("ArmFaultReaction"))?;
     check_forces(n, pushes, hands)?;
     Ok(AcceptedInputs {
         reaction,
+        own_reaction,
         pushes: pushes.to_vec(),
         hands: hands.to_vec(),
     })
@@ -201,19 +285,21 @@ fn check_initial(n: usize, initial: &InitialJointState) -> Result<(), FieldError
 }
 
 /// Applies edits of a built arm's inputs that pass their checks; reports and ignores the rest
-/// (the arm keeps the last valid ones). A changed [`ArmControllerParams`] goes to
-/// [`crate::Controller::set_params`].
+/// (the arm keeps the last valid ones). A changed [`ArmControllerParams`] (or one removed and
+/// added again) goes to [`crate::Controller::set_params`]. An arm without its own
+/// [`ArmFaultReaction`] follows the configuration's `fault_reaction` when it changes.
 #[allow(clippy::type_complexity)]
 pub fn check_inputs(
     registry: Res<BackendRegistry>,
+    config: Res<AcceptedParams>,
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<(
         Entity,
-        &Arm,
+        Ref<Arm>,
         &mut AcceptedInputs,
         &mut ArmController,
         Option<Ref<ArmControllerParams>>,
-        Option<Ref<ArmFaultReaction>>,
+        Option<Mut<ArmFaultReaction>>,
         Option<Ref<Pushes>>,
         Option<Ref<HandForces>>,
         Ref<RapierMultibody>,
@@ -222,9 +308,10 @@ pub fn check_inputs(
     )>,
 ) {
     let (no_pushes, no_hands) = (Pushes::default(), HandForces::default());
-    for (entity, _arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial) in &mut arms {
+    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial) in &mut arms {
         // Read once, when the arm is built: a later change is reported, not applied.
         let spawn_only = [
+            ("Arm", arm.is_changed()),
             ("ArmParamsComponent", options.is_some_and(|o| o.is_changed())),
             ("InitialJointState", initial.is_some_and(|i| i.is_changed())),
         ];
@@ -243,12 +330,7 @@ pub fn check_inputs(
         let hands_changed = hands.as_ref().is_none_or(|r| r.is_changed());
         let pushes = pushes.as_deref().unwrap_or(&no_pushes);
         let hands = hands.as_deref().unwrap_or(&no_hands);
-        if let Some(reaction) = reaction.filter(|r| r.is_changed() && r.0 != accepted.reaction) {
-            match reaction.0.validate() {
-                Ok(()) => accepted.reaction = reaction.0,
-                Err(e) => report(&mut messages, Some(entity), e.within("ArmFaultReaction")),
-            }
-        }
+        follow_reaction(entity, &mut accepted, reaction, &config, &mut messages);
         if (pushes_changed || hands_changed) && (pushes.0 != accepted.pushes || hands.0 != accepted.hands) {
             match check_forces(n, &pushes.0, &hands.0) {
                 Ok(()) => {
@@ -258,9 +340,11 @@ pub fn check_inputs(
                 Err(e) => report(&mut messages, Some(entity), e),
             }
         }
+        // The parameters the arm was built with are applied already; a later change (or new
+        // parameters added after they were removed) goes to the running controller.
         if let Some(params) = params
             && params.is_changed()
-            && !params.is_added()
+            && !plant.is_added()
             && &params.0 != controller.0.params()
             && let Err(e) = controller.0.set_params(params.0.clone())
         {
@@ -269,15 +353,55 @@ pub fn check_inputs(
     }
 }
 
+/// The arm's fault reaction: an edited [`ArmFaultReaction`] that passes becomes the arm's own;
+/// an arm without one of its own takes the configuration's when it changes (shown in its
+/// component, which is then no edit of the app's).
+fn follow_reaction(
+    entity: Entity,
+    accepted: &mut AcceptedInputs,
+    reaction: Option<Mut<ArmFaultReaction>>,
+    config: &Res<AcceptedParams>,
+    messages: &mut MessageWriter<PassiveImpedanceError>,
+) {
+    let Some(mut reaction) = reaction else {
+        if config.is_changed() && !accepted.own_reaction {
+            accepted.reaction = config.get().fault_reaction;
+        }
+        return;
+    };
+    if reaction.is_changed() && reaction.0 != accepted.reaction {
+        match reaction.0.validate() {
+            Ok(()) => {
+                accepted.reaction = reaction.0;
+                accepted.own_reaction = true;
+            }
+            Err(e) => report(messages, Some(entity), e.within("ArmFaultReaction")),
+        }
+    } else if config.is_changed() && !accepted.own_reaction {
+        accepted.reaction = config.get().fault_reaction;
+        reaction.bypass_change_detection().0 = accepted.reaction;
+    }
+}
+
+/// The commands an app holds on an arm, handed to its controller again when the arm is built
+/// again (a replaced world): the held target and stiffness commands, and the schedule from its
+/// first command.
+type HeldCommands<'a> = (
+    Option<Mut<'a, TargetCommand>>,
+    Option<Mut<'a, StiffnessCommands>>,
+    Option<Mut<'a, StiffnessSchedule>>,
+);
+
 /// Builds every newly spawned arm: its multibody, controller and runtime components, and one
-/// child entity per link.
+/// child entity per link. An arm without [`ArmControllerParams`] is reported when it is
+/// spawned (it is built when they are added).
 #[allow(clippy::type_complexity)]
 pub fn spawn_arms(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
     config: Res<AcceptedParams>,
     mut registry: ResMut<BackendRegistry>,
-    arms: Query<
+    mut arms: Query<
         (
             Entity,
             Ref<Arm>,
@@ -287,16 +411,22 @@ pub fn spawn_arms(
             Option<&Pushes>,
             Option<&HandForces>,
             Option<&ArmFaultReaction>,
+            HeldCommands,
         ),
         (Without<RapierMultibody>, Without<ArmSpawnFailed>),
     >,
+    orphans: Query<Entity, (Added<Arm>, Without<ArmControllerParams>)>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
-    for (entity, arm, params, initial, options, pushes, hands, reaction) in &arms {
+    for entity in &orphans {
+        let e = FieldError::new("ArmControllerParams", "the arm has none; it is built when they are added");
+        report(&mut messages, Some(entity), e);
+    }
+    for (entity, arm, params, initial, options, pushes, hands, reaction, held) in &mut arms {
         let n = arm.model.nq();
         let initial = initial.cloned().unwrap_or_else(|| InitialJointState::at_rest(vec![0.0; n]));
         let options = options.map(|o| o.0.clone()).unwrap_or_default();
-        let reaction = reaction.map_or(config.get().fault_reaction, |r| r.0);
+        let reaction = (reaction.map_or(config.get().fault_reaction, |r| r.0), reaction.is_some());
         let no_pushes: &[ResolvedPush] = &[];
         let no_hands: &[HandForce] = &[];
         // A contact that would start in penetration (the scene loader's check): refused for a
@@ -327,6 +457,9 @@ pub fn spawn_arms(
             }
         };
         registry.arms.insert(entity, plant.clone());
+        if !first {
+            hand_over_again(held);
+        }
         let pushes = pushes.map_or(0, |p| p.0.len());
         let mut e = commands.entity(entity);
         e.insert((
@@ -343,7 +476,7 @@ pub fn spawn_arms(
             inputs,
             Transform::from_xyz(options.base[0] as f32, options.base[1] as f32, options.base[2] as f32),
         ));
-        e.insert_if_new((Pushes::default(), HandForces::default(), ArmFaultReaction(reaction)));
+        e.insert_if_new((Pushes::default(), HandForces::default(), ArmFaultReaction(reaction.0)));
         for body in 0..n {
             commands.spawn((
                 ArmLink { body },
@@ -353,6 +486,22 @@ pub fn spawn_arms(
             ));
         }
         commands.entity(entity).insert(RapierMultibody(plant));
+    }
+}
+
+/// Marks an arm's held commands changed, so that the control systems hand them to the arm's new
+/// controller; a schedule that passed its check starts again from its first command.
+fn hand_over_again((target, stiffness, schedule): HeldCommands) {
+    if let Some(mut t) = target {
+        t.set_changed();
+    }
+    if let Some(mut k) = stiffness {
+        k.set_changed();
+    }
+    if let Some(mut s) = schedule
+        && s.next != REFUSED_SCHEDULE
+    {
+        s.bypass_change_detection().next = 0;
     }
 }
 
@@ -405,7 +554,8 @@ pub fn spawn_obstacles(
 }
 
 /// Refuses an [`ObstaclePose`] that is not a finite pose within the limits (the obstacle stays
-/// at its last pose) and reports it; a later valid pose clears the refusal.
+/// at its last pose) and reports it; a later valid pose clears the refusal (not a refused
+/// collider's). A fixed obstacle given a pose is built again, kinematic, at the pose.
 #[allow(clippy::type_complexity)]
 pub fn check_obstacle_poses(
     mut commands: Commands,
@@ -413,7 +563,13 @@ pub fn check_obstacle_poses(
     mut registry: ResMut<BackendRegistry>,
     mut rw_mut: ResMut<RapierWorld>,
     built: Query<(Entity, &ObstacleBody, Ref<ObstacleCollider>)>,
-    obstacles: Query<(Entity, Ref<ObstaclePose>, Option<&ObstacleFailed>), With<ObstacleBody>>,
+    obstacles: Query<(
+        Entity,
+        Ref<ObstaclePose>,
+        Option<&ObstacleFailed>,
+        &ObstacleBody,
+        Ref<ObstacleCollider>,
+    )>,
 ) {
     for (entity, body, collider) in &built {
         if collider.is_changed() && !collider.is_added() {
@@ -444,18 +600,34 @@ pub fn check_obstacle_poses(
             commands.entity(entity).remove::<ObstacleBody>();
         }
     }
-    for (entity, pose, failed) in &obstacles {
-        if !pose.is_changed() {
+    for (entity, pose, failed, body, collider) in &obstacles {
+        if !pose.is_changed() || (collider.is_changed() && !collider.is_added()) {
             continue;
         }
+        // A refused collider stays refused until the collider is mended: a pose does not
+        // clear it (the refused collider's script would drive the obstacle).
+        let collider_refused = failed.is_some_and(|f| f.0.field.starts_with("ObstacleCollider"));
         match check_isometry("ObstaclePose", &pose.0) {
-            Ok(()) if failed.is_some() => {
+            Ok(()) if body.handle.body.is_none() && !collider_refused => {
+                // A fixed obstacle given a pose: built again as a kinematic one there.
+                body.handle.remove(&mut rw_mut.0);
+                let handle = collider.0.insert_kinematic(&mut rw_mut.0, &pose.0);
+                registry.obstacles.insert(entity, handle);
+                let mut e = commands.entity(entity);
+                e.insert((ObstacleBody { handle, pose: pose.0 }, transform_of(&pose.0)));
+                if failed.is_some() {
+                    e.remove::<ObstacleFailed>();
+                }
+            }
+            Ok(()) if failed.is_some() && !collider_refused => {
                 commands.entity(entity).remove::<ObstacleFailed>();
             }
             Ok(()) => {}
             Err(e) => {
                 report(&mut messages, Some(entity), e.clone());
-                commands.entity(entity).insert(ObstacleFailed(e));
+                if !collider_refused {
+                    commands.entity(entity).insert(ObstacleFailed(e));
+                }
             }
         }
     }
@@ -474,6 +646,8 @@ pub fn remove_despawned(
     mut arm_descriptions: RemovedComponents<Arm>,
     mut obstacle_descriptions: RemovedComponents<ObstacleCollider>,
     children: Query<&Children>,
+    live_arms: Query<(), With<Arm>>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
     for e in arm_descriptions.read() {
         if let Some(arm) = registry.arms.remove(&e) {
@@ -498,6 +672,18 @@ pub fn remove_despawned(
         }
     }
     for e in arms.read() {
+        // A live arm whose plant the app took off: the plugin's own is put back (its bodies
+        // are still in the world). Taken off by the plugin, the plant has left the registry.
+        if live_arms.contains(e)
+            && let Some(arm) = registry.arms.get(&e)
+        {
+            commands.entity(e).insert(RapierMultibody(arm.clone()));
+            messages.write(PassiveImpedanceError {
+                entity: Some(e),
+                error: FieldError::new("RapierMultibody", "was removed; it is the plugin's: put back").into(),
+            });
+            continue;
+        }
         if let Some(arm) = registry.arms.remove(&e) {
             // An arm whose bodies are not in this world (it was replaced) has nothing here.
             let _not_in_this_world = arm.remove(&mut rw.0);
@@ -508,6 +694,147 @@ pub fn remove_despawned(
             h.remove(&mut rw.0);
         }
     }
+}
+
+/// Which of an arm's runtime components the app removed.
+type Present = (
+    Has<ArmController>,
+    Has<JointState>,
+    Has<JointTorques>,
+    Has<ArmWrench>,
+    Has<ArmLedger>,
+    Has<ArmSample>,
+    Has<ArmScratch>,
+    Has<AcceptedInputs>,
+);
+
+/// Puts back the runtime components an app removed from a built arm (they are the plugin's:
+/// without them the arm would leave control silently), each rebuilt for the arm and reported:
+/// the joint state read from the plant, zero torques, fresh books (the ledger and sample
+/// restart), the inputs from the arm's input components, and the controller from its
+/// parameters at the present state (without parameters, the arm is taken down).
+#[allow(clippy::type_complexity)]
+pub fn restore_runtime(
+    mut commands: Commands,
+    mut rw: ResMut<RapierWorld>,
+    config: Res<AcceptedParams>,
+    mut registry: ResMut<BackendRegistry>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    arms: Query<
+        (
+            Entity,
+            &RapierMultibody,
+            Present,
+            Option<&ArmControllerParams>,
+            Option<&Pushes>,
+            Option<&HandForces>,
+            Option<&ArmFaultReaction>,
+        ),
+        With<Arm>,
+    >,
+) {
+    for (entity, arm, present, params, pushes, hands, reaction) in &arms {
+        let (controller, state, torques, wrench, ledger, sample, scratch, inputs) = present;
+        if controller && state && torques && wrench && ledger && sample && scratch && inputs {
+            continue;
+        }
+        let (plant, model) = (&arm.0, arm.0.model.clone());
+        let n = model.nq();
+        let mut e = commands.entity(entity);
+        let mut put_back = Vec::new();
+        let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
+        plant.read_state_unchecked(&rw.0, &mut q, &mut qd);
+        if !state {
+            e.insert(JointState {
+                q: DVector::from_column_slice(&q),
+                qd: DVector::from_column_slice(&qd),
+            });
+            put_back.push("JointState");
+        }
+        if !torques {
+            e.insert(JointTorques(DVector::zeros(n)));
+            put_back.push("JointTorques");
+        }
+        if !wrench {
+            e.insert(ArmWrench(ExternalWrench::new(&model, pushes.map_or(0, |p| p.0.len()))));
+            put_back.push("ArmWrench");
+        }
+        if !ledger {
+            e.insert(ArmLedger(EnergyLedger::new(n)));
+            put_back.push("ArmLedger (its books restart)");
+        }
+        if !sample {
+            e.insert(ArmSample(Sample::zeros(n)));
+            put_back.push("ArmSample");
+        }
+        if !scratch {
+            e.insert(ArmScratch(Data::new(&model)));
+            put_back.push("ArmScratch");
+        }
+        if !inputs {
+            let own = reaction.is_some();
+            let reaction = (reaction.map_or(config.get().fault_reaction, |r| r.0), own);
+            let no_pushes = Pushes::default();
+            let no_hands = HandForces::default();
+            let (p, h) = (pushes.unwrap_or(&no_pushes), hands.unwrap_or(&no_hands));
+            // Inputs that no longer pass (edited while refused) are not applied: none then.
+            let accepted = check_arm_inputs(n, reaction, &p.0, &h.0).unwrap_or_else(|_| AcceptedInputs {
+                reaction: reaction.0,
+                own_reaction: own,
+                pushes: Vec::new(),
+                hands: Vec::new(),
+            });
+            e.insert(accepted);
+            put_back.push("AcceptedInputs (from the arm's inputs)");
+        }
+        if !controller {
+            match rebuild_controller(&model, params, &q) {
+                Ok(c) => {
+                    e.insert(ArmController(c));
+                    put_back.push("ArmController (from its parameters at the present state)");
+                }
+                Err(err) => {
+                    report(&mut messages, Some(entity), err.clone());
+                    take_down(&mut commands, &mut rw, &mut registry, entity, err);
+                    continue;
+                }
+            }
+        }
+        for what in put_back {
+            report(
+                &mut messages,
+                Some(entity),
+                FieldError::new(what, "was removed; it is the plugin's: rebuilt and put back"),
+            );
+        }
+    }
+}
+
+/// A controller for the arm's model from its parameters at `q` (the arm's own, rebuilt).
+fn rebuild_controller(
+    model: &Arc<crate::model::RobotModel>,
+    params: Option<&ArmControllerParams>,
+    q: &[f64],
+) -> Result<Controller, FieldError> {
+    match params {
+        Some(p) => Controller::new(model.clone(), p.0.clone(), q),
+        None => Err(FieldError::new(
+            "ArmControllerParams",
+            "the arm has no parameters to rebuild its controller from",
+        )),
+    }
+}
+
+/// Takes a built arm down: its bodies leave the world, its runtime components the entity, and it
+/// carries [`ArmSpawnFailed`] with why.
+fn take_down(commands: &mut Commands, rw: &mut RapierWorld, registry: &mut BackendRegistry, entity: Entity, why: FieldError) {
+    if let Some(plant) = registry.arms.remove(&entity) {
+        let _not_in_this_world = plant.remove(&mut rw.0);
+    }
+    commands
+        .entity(entity)
+        .remove::<ArmRuntime>()
+        .insert(ArmSpawnFailed(SpawnError::Params(why)));
 }
 
 /// The forces of every push and hand at the period's time.
@@ -611,24 +938,11 @@ pub fn check_runtime(
             report(&mut messages, Some(entity), e.clone());
             let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
             arm.0.read_state_unchecked(&rw.0, &mut q, &mut qd);
-            let rebuilt = match params {
-                Some(p) => Controller::new(model.clone(), p.0.clone(), &q),
-                None => Err(FieldError::new(
-                    "ArmControllerParams",
-                    "the arm has no parameters to rebuild its controller from",
-                )),
-            };
-            match rebuilt {
+            match rebuild_controller(model, params, &q) {
                 Ok(c) => controller.0 = c,
                 Err(e) => {
                     report(&mut messages, Some(entity), e.clone());
-                    if let Some(plant) = registry.arms.remove(&entity) {
-                        let _not_in_this_world = plant.remove(&mut rw.0);
-                    }
-                    commands
-                        .entity(entity)
-                        .remove::<ArmRuntime>()
-                        .insert(ArmSpawnFailed(SpawnError::Params(e)));
+                    take_down(&mut commands, &mut rw, &mut registry, entity, e);
                 }
             }
         }

@@ -404,7 +404,7 @@ fn check_waypoint_time(i: usize, t: f64, before: Option<f64>) -> Result<(), Fiel
     let field = format!("points[{i}].t");
     check_range(&field, t, -MAX_TIME, MAX_TIME, " s")?;
     match before {
-        Some(b) if !(t - b >= MIN_WAYPOINT_GAP * (1.0 - 1e-9)) => Err(FieldError::new(
+        Some(b) if t - b < MIN_WAYPOINT_GAP * (1.0 - 1e-9) => Err(FieldError::new(
             field,
             format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
         )),
