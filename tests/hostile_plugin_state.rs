@@ -366,3 +366,68 @@ fn descriptions_edited_missing_or_added_again_are_handled() {
         "built once its parameters came"
     );
 }
+
+/// A kinematic obstacle whose pose is taken away stays where it is (it jumped 6 m in one period
+/// back to where it was spawned), and a moving obstacle's `Transform` follows it.
+#[test]
+fn a_kinematic_obstacle_without_its_pose_stays_and_its_transform_follows() {
+    let mut h = H::new(plugin_config());
+    h.spawn_arm([0.0; 3]);
+    let o = h
+        .w()
+        .spawn((
+            ObstacleCollider(ball(0.05, [3.0, 3.0, 0.0])),
+            ObstaclePose(Isometry3::translation(-3.0, 3.0, 0.0)),
+        ))
+        .id();
+    h.run(3);
+    h.w().get_mut::<ObstaclePose>(o).unwrap().0 = Isometry3::translation(-3.0, 3.5, 0.0);
+    h.run(2);
+    let t = h.app.world().get::<bevy_transform::components::Transform>(o).unwrap().translation;
+    assert!((t.y - 3.5).abs() < 1e-6, "Transform at {t:?}");
+    h.w().entity_mut(o).remove::<ObstaclePose>();
+    h.run(3);
+    let at = h.app.world().get::<ObstacleBody>(o).unwrap().pose.translation.vector;
+    assert!((at - Vector3::new(-3.0, 3.5, 0.0)).norm() < 1e-12, "the obstacle moved to {at:?}");
+}
+
+/// An arm whose `ArmFaultReaction` is taken away goes back to the configuration's reaction (a
+/// removed input is no input, as for pushes and hand forces).
+#[test]
+fn a_removed_fault_reaction_is_the_configurations_again() {
+    let run = |remove: bool| {
+        let mut cfg = plugin_config();
+        cfg.fault_reaction = FaultReaction::Float;
+        let mut h = H::new(cfg);
+        let e = h.spawn_arm([0.0; 3]);
+        h.w().entity_mut(e).insert(ArmFaultReaction(FaultReaction::Brake { damping: 5.0 }));
+        h.run(5);
+        if remove {
+            h.w().entity_mut(e).remove::<ArmFaultReaction>();
+        }
+        h.run(2);
+        let t = h.clock().t;
+        h.w().entity_mut(e).insert(ArmFaulted(ArmFault {
+            t,
+            error: ControlError::NonFinite { quantity: "forced" },
+        }));
+        h.run(5);
+        h.torque(e)
+    };
+    let float = {
+        let mut cfg = plugin_config();
+        cfg.fault_reaction = FaultReaction::Float;
+        let mut h = H::new(cfg);
+        let e = h.spawn_arm([0.0; 3]);
+        h.run(7);
+        let t = h.clock().t;
+        h.w().entity_mut(e).insert(ArmFaulted(ArmFault {
+            t,
+            error: ControlError::NonFinite { quantity: "forced" },
+        }));
+        h.run(5);
+        h.torque(e)
+    };
+    assert_ne!(run(false), float, "Brake and Float gave the same torques");
+    assert_eq!(run(true), float, "the removed reaction was kept");
+}

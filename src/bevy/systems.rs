@@ -354,8 +354,8 @@ pub fn check_inputs(
 }
 
 /// The arm's fault reaction: an edited [`ArmFaultReaction`] that passes becomes the arm's own;
-/// an arm without one of its own takes the configuration's when it changes (shown in its
-/// component, which is then no edit of the app's).
+/// an arm without one of its own (or whose component was removed) takes the configuration's,
+/// also when it changes (shown in its component, which is then no edit of the app's).
 fn follow_reaction(
     entity: Entity,
     accepted: &mut AcceptedInputs,
@@ -364,8 +364,10 @@ fn follow_reaction(
     messages: &mut MessageWriter<PassiveImpedanceError>,
 ) {
     let Some(mut reaction) = reaction else {
-        if config.is_changed() && !accepted.own_reaction {
+        // Taken away (the plugin gives every arm one): the configuration's again.
+        if config.is_changed() || accepted.own_reaction {
             accepted.reaction = config.get().fault_reaction;
+            accepted.own_reaction = false;
         }
         return;
     };
@@ -1087,6 +1089,14 @@ pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut arms: Query<ApplyQuery>) {
     }
 }
 
+/// An obstacle the physics phase moves (kinematic) and writes back.
+type MovingObstacle<'a> = (
+    &'a ObstacleCollider,
+    &'a mut ObstacleBody,
+    Option<&'a ObstaclePose>,
+    Option<&'a mut Transform>,
+);
+
 /// The physics substeps of one period: kinematic obstacles moved towards their next pose, and
 /// each arm's contact torque and port work summed.
 pub fn physics_step(
@@ -1094,7 +1104,7 @@ pub fn physics_step(
     config: Res<AcceptedParams>,
     clock: Res<SimClock>,
     mut arms: Query<(&RapierMultibody, &mut ArmWrench)>,
-    mut obstacles: Query<(&ObstacleCollider, &mut ObstacleBody, Option<&ObstaclePose>), Without<ObstacleFailed>>,
+    mut obstacles: Query<MovingObstacle, Without<ObstacleFailed>>,
 ) {
     let config = config.get();
     let subs = config.substeps.max(1);
@@ -1107,13 +1117,13 @@ pub fn physics_step(
         subs,
         |world, k, h| {
             let s = (k + 1) as f64 / subs as f64;
-            for (o, body, pose) in &obstacles {
+            for (o, body, pose, _) in &obstacles {
                 if body.handle.body.is_none() {
                     continue;
                 }
                 let next = match pose {
                     Some(p) => interpolate(&body.pose, &p.0, s),
-                    None => o.0.pose_at(clock.t + (k + 1) as f64 * h),
+                    None => scripted_pose(&o.0, body, clock.t + (k + 1) as f64 * h),
                 };
                 body.handle.set_next_pose(world, &next);
             }
@@ -1124,9 +1134,19 @@ pub fn physics_step(
             }
         },
     );
-    for (o, mut body, pose) in &mut obstacles {
-        body.pose = pose.map_or_else(|| o.0.pose_at(clock.t + config.control_period), |p| p.0);
+    for (o, mut body, pose, transform) in &mut obstacles {
+        let end = pose.map_or_else(|| scripted_pose(&o.0, &body, clock.t + config.control_period), |p| p.0);
+        body.pose = end;
+        if let Some(mut transform) = transform {
+            *transform = transform_of(&end);
+        }
     }
+}
+
+/// Where a kinematic obstacle without an [`ObstaclePose`] is at `t`: on its script, or, with no
+/// script (its pose was the app's and was taken away), where it is.
+fn scripted_pose(o: &crate::engine::rapier::Obstacle, body: &ObstacleBody, t: f64) -> Isometry3<f64> {
+    if o.script.is_empty() { body.pose } else { o.pose_at(t) }
 }
 
 fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
