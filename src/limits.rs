@@ -20,6 +20,12 @@ pub const MAX_XML_ELEMENTS: usize = 200_000;
 pub const MAX_DOF: usize = 32;
 /// Longest scene or variant name \[characters\] (they name files).
 pub const MAX_NAME_CHARS: usize = 64;
+/// Longest scene name \[characters\]: `<scene>_reference_compare` (another engine's run, compared)
+/// must still be a name.
+pub const MAX_SCENE_NAME_CHARS: usize = MAX_NAME_CHARS - "_reference_compare".len();
+/// Longest variant name \[characters\]: `<variant>_reference` (a comparison's variant) must still
+/// be a name.
+pub const MAX_VARIANT_NAME_CHARS: usize = MAX_NAME_CHARS - "_reference".len();
 /// Longest name of a moving joint of a URDF \[characters\] (it names CSV columns).
 pub const MAX_JOINT_NAME_CHARS: usize = 128;
 /// Longest free text (description, label) \[characters\].
@@ -134,8 +140,8 @@ pub fn table() -> Vec<Bound> {
         b("URDF elements", MAX_XML_ELEMENTS.to_string()),
         b("degrees of freedom of a robot", MAX_DOF.to_string()),
         b(
-            "scene and variant names",
-            format!("1 to {MAX_NAME_CHARS} ASCII letters, digits, `_` or `-`"),
+            "scene names (room for `_<engine>_compare`) and variant names (room for `_<engine>`)",
+            format!("1 to {MAX_SCENE_NAME_CHARS} and 1 to {MAX_VARIANT_NAME_CHARS} ASCII letters, digits, `_` or `-`"),
         ),
         b(
             "names of a robot's moving joints (URDF or built in code), distinct",

@@ -5,7 +5,7 @@
 //! is held to.
 
 use passive_impedance::prelude::*;
-use passive_impedance::{Interpolation, JointTrajectory, JointWaypoint, Trajectory, Waypoint};
+use passive_impedance::{EngineKind, Interpolation, JointTrajectory, JointWaypoint, RunError, Trajectory, Waypoint};
 
 fn params4() -> ControllerParams {
     ControllerParams {
@@ -243,4 +243,71 @@ fn a_derived_energy_limit_is_held_to_the_given_limits_bound() {
         max_energy: None,
     };
     hand.validate().expect("ISO/TS 15066's hand");
+}
+
+fn scene(name: &str) -> LoadedScene {
+    Scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/").to_string() + name).unwrap()
+}
+
+fn refused_field(s: &LoadedScene) -> String {
+    match simulate(s) {
+        Err(RunError::Scene { source, .. }) => source.field,
+        other => panic!("not refused as a scene: {:?}", other.map(|_| ())),
+    }
+}
+
+/// A scene changed in code after its check is held to the file's checks by the runners (they
+/// had run it): stiffness commands out of order or at NaN, pushes and commands on the reference
+/// engine (dropped silently), dt outside its range, a bad initial velocity (reported as a fault
+/// at t = 0, with a PARTIAL folder), a label beyond the text bound.
+#[test]
+fn a_scene_changed_in_code_is_held_to_the_files_checks() {
+    use passive_impedance::{ScheduledStiffness, StiffnessCommand};
+    let push = scene("push.ron");
+    let mut s = push.clone();
+    let k = |t: f64| ScheduledStiffness {
+        t,
+        level: 1,
+        command: StiffnessCommand::Translational(vec![300.0, 300.0]),
+    };
+    s.stiffness_commands = vec![k(f64::NAN)];
+    assert!(refused_field(&s).contains("t"));
+    s.stiffness_commands = vec![k(0.03), k(0.0)];
+    assert!(refused_field(&s).contains("commands[1].t"));
+    let reference = scene("paper_experiment_2.ron");
+    let mut s = reference.clone();
+    s.pushes = push.pushes.clone();
+    assert_eq!(refused_field(&s), "pushes");
+    let mut s = reference.clone();
+    s.stiffness_commands = vec![k(0.0)];
+    assert_eq!(refused_field(&s), "stiffness_commands");
+    for dt in [f64::NAN, 5e-324, 1e-9, 2.0] {
+        let mut s = reference.clone();
+        s.scene.dt = dt;
+        assert_eq!(refused_field(&s), "dt", "dt {dt}");
+    }
+    let mut s = reference.clone();
+    s.qd0[0] = f64::NAN;
+    assert_eq!(refused_field(&s), "initial.qd");
+    s.qd0 = vec![0.0; 2];
+    assert_eq!(refused_field(&s), "initial.qd");
+    let mut s = reference.clone();
+    s.variants[0].label = "L".repeat(5000);
+    assert_eq!(refused_field(&s), "variants[0].label");
+}
+
+/// A scene's name leaves room for the suffixes its outputs get (`<scene>_rapier`,
+/// `<scene>_compare`), so a name a file may have runs on every engine: 64 characters loaded and
+/// then failed on rapier, after the run, as an unsafe output name.
+#[test]
+fn a_scene_name_has_room_for_its_outputs_suffixes() {
+    let max = passive_impedance::limits::MAX_SCENE_NAME_CHARS;
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/paper_experiment_2.ron")).unwrap();
+    let old = text.split("name: \"").nth(1).unwrap().split('"').next().unwrap().to_string();
+    let named = |n: usize| text.replacen(&format!("name: \"{old}\""), &format!("name: \"{}\"", "s".repeat(n)), 1);
+    let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/named.ron"));
+    assert!(Scene::load_str(&named(max + 1), path).is_err(), "a name beyond {max} characters");
+    let s = Scene::load_str(&named(max), path).unwrap();
+    let on = s.on_engine(EngineKind::Rapier).unwrap();
+    assert!(format!("{}_compare", on.scene.name).len() <= passive_impedance::limits::MAX_NAME_CHARS);
 }

@@ -325,11 +325,11 @@ fn the_configurations_fault_reaction_reaches_running_arms() {
             error: ControlError::NonFinite { quantity: "forced" },
         }));
         h.run(5);
-        (h.torque(e), *h.app.world().get::<ArmFaultReaction>(e).unwrap())
+        (h.torque(e), h.app.world().get::<ArmFaultReaction>(e).copied())
     };
     let ((edited, shown), (unedited, _)) = (run(true), run(false));
     assert_ne!(edited, unedited, "the arm kept the old reaction");
-    assert_eq!(shown, ArmFaultReaction(FaultReaction::Brake { damping: 5.0 }));
+    assert_eq!(shown, None, "an arm without its own reaction gets no component");
 }
 
 /// A replaced `Arm` is reported (spawn-only, as `ArmParamsComponent`), an arm without
@@ -430,4 +430,106 @@ fn a_removed_fault_reaction_is_the_configurations_again() {
     };
     assert_ne!(run(false), float, "Brake and Float gave the same torques");
     assert_eq!(run(true), float, "the removed reaction was kept");
+}
+
+fn new_world() -> RapierWorld {
+    RapierWorld(passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4).unwrap())
+}
+
+fn links_of(h: &mut H, e: Entity) -> usize {
+    let mut q = h.w().query::<(&ArmLink, &ChildOf)>();
+    q.iter(h.app.world()).filter(|(_, c)| c.parent() == e).count()
+}
+
+/// A runtime component removed in the frame the app replaces the world: the arm is built again
+/// in the new world (this panicked: the put-back read the old plant in the new world), with one
+/// link entity per body (a rebuild had added a second set).
+#[test]
+fn removed_components_and_a_replaced_world_in_one_frame() {
+    for remove in [
+        |e: &mut EntityWorldMut| {
+            e.remove::<JointState>();
+        },
+        |e: &mut EntityWorldMut| {
+            e.remove::<ArmController>();
+        },
+        |e: &mut EntityWorldMut| {
+            e.remove::<(JointTorques, ArmWrench)>();
+        },
+    ] {
+        let mut h = H::new(plugin_config());
+        let e = h.spawn_arm([0.0; 3]);
+        h.run(10);
+        remove(&mut h.w().entity_mut(e));
+        h.w().insert_resource(new_world());
+        h.run(10);
+        assert!(
+            h.about(Some(e)).iter().any(|m| m.starts_with("RapierWorld")),
+            "{:?}",
+            h.about(Some(e))
+        );
+        assert!(h.plant_state(e).is_some_and(|(q, _)| q.iter().all(|x| x.is_finite())));
+        assert_eq!(links_of(&mut h, e), 4);
+    }
+}
+
+/// An obstacle of a replaced world is not removed through its stale handle from the new world,
+/// where the same handle names a collider of the app's own (it was deleted).
+#[test]
+fn an_obstacles_stale_handle_leaves_the_apps_collider() {
+    use passive_impedance::rapier3d_f64::prelude::*;
+    type Edit = fn(&mut World, Entity);
+    let edits: [Edit; 3] = [
+        |w, o| {
+            w.despawn(o);
+        },
+        |w, o| {
+            w.entity_mut(o).insert(ObstaclePose(Isometry3::translation(5.0, 6.0, 0.0)));
+        },
+        |w, o| {
+            w.entity_mut(o).insert(ObstacleCollider(ball(0.2, [5.0, 5.0, 0.0])));
+        },
+    ];
+    for edit in edits {
+        let mut h = H::new(plugin_config());
+        let o = h.w().spawn(ObstacleCollider(ball(0.1, [5.0, 5.0, 0.0]))).id();
+        h.run(3);
+        let mut w = new_world();
+        let ground = w.0.insert_collider(
+            ColliderBuilder::cuboid(10.0, 0.1, 10.0)
+                .translation(Vector::new(0.0, -5.0, 0.0))
+                .build(),
+            None,
+        );
+        assert_eq!(
+            ground,
+            h.app.world().get::<ObstacleBody>(o).unwrap().handle.collider,
+            "the test needs the same handle"
+        );
+        h.w().insert_resource(w);
+        edit(h.w(), o);
+        h.run(3);
+        assert!(
+            h.app.world().resource::<RapierWorld>().0.colliders.get(ground).is_some(),
+            "the app's collider was removed"
+        );
+    }
+}
+
+/// A link whose `Transform` the app removed keeps its `LinkPose` up to date (it froze).
+#[test]
+fn a_link_without_its_transform_keeps_its_pose() {
+    let mut h = H::new(plugin_config());
+    let e = h.spawn_arm([0.0; 3]);
+    h.run(5);
+    let mut q = h.w().query::<(Entity, &ArmLink, &ChildOf)>();
+    let link = q.iter(h.app.world()).find(|(_, l, c)| c.parent() == e && l.body == 3).unwrap().0;
+    h.w().entity_mut(link).remove::<bevy_transform::components::Transform>();
+    let before = h.app.world().get::<LinkPose>(link).unwrap().0;
+    h.run(100);
+    let after = h.app.world().get::<LinkPose>(link).unwrap().0;
+    assert!(
+        (after.translation.vector - before.translation.vector).norm() > 1e-3,
+        "the link pose froze"
+    );
 }

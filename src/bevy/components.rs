@@ -127,6 +127,11 @@ pub struct AcceptedInputs {
     pub(crate) hands: Vec<HandForce>,
 }
 
+/// Marks an arm the plugin has built once (it stays when the arm is built again in a replaced
+/// world): a first build checks the arm against the obstacles, and reads its descriptions.
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub(crate) struct WasBuilt;
+
 /// The plugin's own record of the parameters it accepted, which [`AcceptedParams`] shows: an
 /// app cannot name it, so a removed or replaced [`AcceptedParams`] is put back from it.
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
@@ -205,7 +210,8 @@ impl InitialJointState {
 #[derive(Component, Clone, Debug, Default, PartialEq)]
 pub struct ArmParamsComponent(pub ArmParams);
 
-/// The arm's reaction to a controller failure (default: the configuration's).
+/// The arm's own reaction to a controller failure. Without one, the arm follows the
+/// configuration's `fault_reaction` (also when it changes).
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct ArmFaultReaction(pub FaultReaction);
 

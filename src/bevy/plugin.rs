@@ -47,8 +47,9 @@ impl PassiveImpedancePlugin {
         self
     }
 
-    /// With `false`, adds no systems (the sets are still configured): place the systems of
-    /// [`Self::get_systems`] yourself.
+    /// With `false`, adds none of the period's systems (the sets are still configured): place
+    /// the systems of [`Self::get_systems`] yourself. In the fixed schedule the plugin still adds
+    /// its `follow_fixed_timestep` system to `First`.
     pub fn with_default_system_setup(mut self, enabled: bool) -> Self {
         self.default_system_setup = enabled;
         self

@@ -182,10 +182,12 @@ pub fn check_params(
 /// edited in `Startup` or mended after an invalid value set the clock before the next fixed
 /// steps are counted.
 pub fn follow_fixed_timestep(
-    params: Res<PassiveImpedanceParams>,
+    params: Option<Res<PassiveImpedanceParams>>,
     world: Option<Res<RapierWorld>>,
     time: Option<ResMut<bevy_time::Time<bevy_time::Fixed>>>,
 ) {
+    // Removed by the app: `ensure_resources` puts it back in the period's first set.
+    let Some(params) = params else { return };
     if !params.is_changed() || world.is_some() || params.validate().is_err() {
         return;
     }
@@ -219,11 +221,12 @@ pub fn init_world(
     let (gravity, iterations) = (crate::engine::rapier::to_glam(&config.gravity), config.solver_iterations);
     let w = &world.0;
     if w.gravity != gravity || w.integration_parameters.num_solver_iterations != iterations {
+        let (g, c) = (w.gravity, config.gravity);
         let e = FieldError::new(
             "RapierWorld",
             format!(
-                "has gravity {:?} and {} solver iterations; set to the configuration's ({:?}, {iterations})",
-                w.gravity, w.integration_parameters.num_solver_iterations, config.gravity
+                "has gravity [{}, {}, {}] m/s² and {} solver iterations; set to the configuration's ([{}, {}, {}] m/s², {iterations})",
+                g.x, g.y, g.z, w.integration_parameters.num_solver_iterations, c.x, c.y, c.z
             ),
         );
         report(&mut messages, None, e);
@@ -305,17 +308,20 @@ pub fn check_inputs(
         Ref<RapierMultibody>,
         Option<Ref<ArmParamsComponent>>,
         Option<Ref<InitialJointState>>,
+        Ref<WasBuilt>,
     )>,
 ) {
     let (no_pushes, no_hands) = (Pushes::default(), HandForces::default());
-    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial) in &mut arms {
+    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial, built) in &mut arms {
+        // Built this period: its descriptions were read just now.
+        let new = built.is_added();
         // Read once, when the arm is built: a later change is reported, not applied.
         let spawn_only = [
             ("Arm", arm.is_changed()),
             ("ArmParamsComponent", options.is_some_and(|o| o.is_changed())),
             ("InitialJointState", initial.is_some_and(|i| i.is_changed())),
         ];
-        for (what, _) in spawn_only.iter().filter(|(_, changed)| *changed && !plant.is_added()) {
+        for (what, _) in spawn_only.iter().filter(|(_, changed)| *changed && !new) {
             let e = FieldError::new(
                 *what,
                 "is read when the arm is built; this change is not applied (despawn the arm and spawn it again to use it)",
@@ -344,7 +350,7 @@ pub fn check_inputs(
         // parameters added after they were removed) goes to the running controller.
         if let Some(params) = params
             && params.is_changed()
-            && !plant.is_added()
+            && !new
             && &params.0 != controller.0.params()
             && let Err(e) = controller.0.set_params(params.0.clone())
         {
@@ -397,7 +403,7 @@ type HeldCommands<'a> = (
 /// Builds every newly spawned arm: its multibody, controller and runtime components, and one
 /// child entity per link. An arm without [`ArmControllerParams`] is reported when it is
 /// spawned (it is built when they are added).
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 pub fn spawn_arms(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
@@ -414,26 +420,30 @@ pub fn spawn_arms(
             Option<&HandForces>,
             Option<&ArmFaultReaction>,
             HeldCommands,
+            Has<WasBuilt>,
         ),
         (Without<RapierMultibody>, Without<ArmSpawnFailed>),
     >,
     orphans: Query<Entity, (Added<Arm>, Without<ArmControllerParams>)>,
+    children: Query<&Children>,
+    old_links: Query<(), With<ArmLink>>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
     for entity in &orphans {
         let e = FieldError::new("ArmControllerParams", "the arm has none; it is built when they are added");
         report(&mut messages, Some(entity), e);
     }
-    for (entity, arm, params, initial, options, pushes, hands, reaction, held) in &mut arms {
+    for (entity, arm, params, initial, options, pushes, hands, reaction, held, built_before) in &mut arms {
         let n = arm.model.nq();
         let initial = initial.cloned().unwrap_or_else(|| InitialJointState::at_rest(vec![0.0; n]));
         let options = options.map(|o| o.0.clone()).unwrap_or_default();
+        // Without an `ArmFaultReaction` of its own, the arm follows the configuration's.
         let reaction = (reaction.map_or(config.get().fault_reaction, |r| r.0), reaction.is_some());
         let no_pushes: &[ResolvedPush] = &[];
         let no_hands: &[HandForce] = &[];
         // A contact that would start in penetration (the scene loader's check): refused for a
         // new arm, before it is built; one built again in a replaced world is kept.
-        let first = arm.is_added();
+        let first = !built_before;
         let obstacles = registry.obstacles.values().map(|h| h.collider);
         let built = check_gravity(&rw.0, &arm.model).and_then(|_| {
             let inputs = check_arm_inputs(n, reaction, pushes.map_or(no_pushes, |p| &p.0), hands.map_or(no_hands, |h| &h.0))?;
@@ -478,7 +488,19 @@ pub fn spawn_arms(
             inputs,
             Transform::from_xyz(options.base[0] as f32, options.base[1] as f32, options.base[2] as f32),
         ));
-        e.insert_if_new((Pushes::default(), HandForces::default(), ArmFaultReaction(reaction.0)));
+        e.insert_if_new((Pushes::default(), HandForces::default()));
+        if first {
+            e.insert(WasBuilt);
+        }
+        // An arm built again (a replaced world, a take-down mended) replaces its old links.
+        for link in children
+            .get(entity)
+            .into_iter()
+            .flat_map(|c| c.iter())
+            .filter(|c| old_links.contains(*c))
+        {
+            commands.entity(link).despawn();
+        }
         for body in 0..n {
             commands.spawn((
                 ArmLink { body },
@@ -591,7 +613,7 @@ pub fn check_obstacle_poses(
             }
             continue;
         }
-        if rw_mut.0.colliders.get(body.handle.collider).is_none() {
+        if !body.handle.is_in(&rw_mut.0) {
             // The rapier world was replaced: the obstacle is built again in this one.
             report(
                 &mut messages,
@@ -611,12 +633,17 @@ pub fn check_obstacle_poses(
         let collider_refused = failed.is_some_and(|f| f.0.field.starts_with("ObstacleCollider"));
         match check_isometry("ObstaclePose", &pose.0) {
             Ok(()) if body.handle.body.is_none() && !collider_refused => {
-                // A fixed obstacle given a pose: built again as a kinematic one there.
+                // A fixed obstacle given a pose: built again as a kinematic one where it is,
+                // which then moves to the pose over the period (as any kinematic obstacle). One
+                // of a replaced world is built again by the loop above.
+                if !body.handle.is_in(&rw_mut.0) {
+                    continue;
+                }
                 body.handle.remove(&mut rw_mut.0);
-                let handle = collider.0.insert_kinematic(&mut rw_mut.0, &pose.0);
+                let handle = collider.0.insert_kinematic(&mut rw_mut.0, &body.pose);
                 registry.obstacles.insert(entity, handle);
                 let mut e = commands.entity(entity);
-                e.insert((ObstacleBody { handle, pose: pose.0 }, transform_of(&pose.0)));
+                e.insert(ObstacleBody { handle, pose: body.pose });
                 if failed.is_some() {
                     e.remove::<ObstacleFailed>();
                 }
@@ -637,63 +664,58 @@ pub fn check_obstacle_poses(
 
 /// Removes the bodies, joints and colliders of despawned arms and obstacles, and of entities
 /// whose description ([`Arm`], [`ObstacleCollider`]) was removed: their runtime components go
-/// too (an arm's link entities are despawned), so nothing is left behind in the rapier world.
+/// too (an arm's link entities are despawned), so nothing is left behind in the rapier world. A
+/// built arm whose [`RapierMultibody`] the app took off gets the plugin's own back. The registry
+/// is compared with the entities every period rather than read from removal events, which bevy
+/// drops after two app updates (a fixed schedule whose period spans more frames misses them).
 #[allow(clippy::too_many_arguments)]
 pub fn remove_despawned(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
     mut registry: ResMut<BackendRegistry>,
-    mut arms: RemovedComponents<RapierMultibody>,
-    mut obstacles: RemovedComponents<ObstacleBody>,
-    mut arm_descriptions: RemovedComponents<Arm>,
-    mut obstacle_descriptions: RemovedComponents<ObstacleCollider>,
+    arms: Query<(Has<Arm>, Has<RapierMultibody>)>,
+    obstacles: Query<(Has<ObstacleCollider>, Has<ObstacleBody>)>,
     children: Query<&Children>,
-    live_arms: Query<(), With<Arm>>,
+    mut built: Local<Vec<Entity>>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
-    for e in arm_descriptions.read() {
-        if let Some(arm) = registry.arms.remove(&e) {
-            // An arm whose bodies are not in this world (it was replaced) has nothing here.
-            let _not_in_this_world = arm.remove(&mut rw.0);
-        }
-        if let Ok(mut entity) = commands.get_entity(e) {
-            entity.remove::<ArmRuntime>();
-        }
-        if let Ok(links) = children.get(e) {
-            for link in links.iter() {
-                commands.entity(link).despawn();
+    built.clear();
+    built.extend(registry.arms.keys().copied());
+    for &e in built.iter() {
+        let state = arms.get(e);
+        if let Ok((true, has_plant)) = state {
+            if !has_plant {
+                // Taken off by the app (the plugin takes a plant out of the registry first).
+                commands.entity(e).insert(RapierMultibody(registry.arms[&e].clone()));
+                let error = FieldError::new("RapierMultibody", "was removed; it is the plugin's: put back").into();
+                messages.write(PassiveImpedanceError { entity: Some(e), error });
             }
-        }
-    }
-    for e in obstacle_descriptions.read() {
-        if let Some(h) = registry.obstacles.remove(&e) {
-            h.remove(&mut rw.0);
-        }
-        if let Ok(mut entity) = commands.get_entity(e) {
-            entity.remove::<ObstacleBody>();
-        }
-    }
-    for e in arms.read() {
-        // A live arm whose plant the app took off: the plugin's own is put back (its bodies
-        // are still in the world). Taken off by the plugin, the plant has left the registry.
-        if live_arms.contains(e)
-            && let Some(arm) = registry.arms.get(&e)
-        {
-            commands.entity(e).insert(RapierMultibody(arm.clone()));
-            messages.write(PassiveImpedanceError {
-                entity: Some(e),
-                error: FieldError::new("RapierMultibody", "was removed; it is the plugin's: put back").into(),
-            });
             continue;
         }
         if let Some(arm) = registry.arms.remove(&e) {
             // An arm whose bodies are not in this world (it was replaced) has nothing here.
             let _not_in_this_world = arm.remove(&mut rw.0);
         }
+        if state.is_ok() {
+            // Its `Arm` removed: the runtime and the links go.
+            commands.entity(e).remove::<ArmRuntime>();
+            for link in children.get(e).into_iter().flat_map(|c| c.iter()) {
+                commands.entity(link).despawn();
+            }
+        }
     }
-    for e in obstacles.read() {
+    built.clear();
+    built.extend(registry.obstacles.keys().copied());
+    for &e in built.iter() {
+        let state = obstacles.get(e);
+        if let Ok((true, true)) = state {
+            continue;
+        }
         if let Some(h) = registry.obstacles.remove(&e) {
             h.remove(&mut rw.0);
+        }
+        if let Ok((false, true)) = state {
+            commands.entity(e).remove::<ObstacleBody>();
         }
     }
 }
@@ -722,20 +744,36 @@ pub fn restore_runtime(
     config: Res<AcceptedParams>,
     mut registry: ResMut<BackendRegistry>,
     mut messages: MessageWriter<PassiveImpedanceError>,
-    arms: Query<
+    mut arms: Query<
         (
             Entity,
-            &RapierMultibody,
+            &mut RapierMultibody,
             Present,
             Option<&ArmControllerParams>,
             Option<&Pushes>,
             Option<&HandForces>,
             Option<&ArmFaultReaction>,
+            HeldCommands,
         ),
         With<Arm>,
     >,
 ) {
-    for (entity, arm, present, params, pushes, hands, reaction) in &arms {
+    for (entity, mut arm, present, params, pushes, hands, reaction, held) in &mut arms {
+        // The plugin's own plant, in this world, before anything is rebuilt on it (the later
+        // sets skip an arm that lacks a component, so this is where a replaced world is seen
+        // for every arm).
+        if !registry.arms.contains_key(&entity)
+            || !mend_plant(
+                entity,
+                arm.bypass_change_detection(),
+                &rw,
+                &mut registry,
+                &mut commands,
+                &mut messages,
+            )
+        {
+            continue;
+        }
         let (controller, state, torques, wrench, ledger, sample, scratch, inputs) = present;
         if controller && state && torques && wrench && ledger && sample && scratch && inputs {
             continue;
@@ -779,10 +817,11 @@ pub fn restore_runtime(
             let no_pushes = Pushes::default();
             let no_hands = HandForces::default();
             let (p, h) = (pushes.unwrap_or(&no_pushes), hands.unwrap_or(&no_hands));
-            // Inputs that no longer pass (edited while refused) are not applied: none then.
+            // Inputs that no longer pass (edited while refused) are not applied: none then, and
+            // the configuration's reaction.
             let accepted = check_arm_inputs(n, reaction, &p.0, &h.0).unwrap_or_else(|_| AcceptedInputs {
-                reaction: reaction.0,
-                own_reaction: own,
+                reaction: config.get().fault_reaction,
+                own_reaction: false,
                 pushes: Vec::new(),
                 hands: Vec::new(),
             });
@@ -793,6 +832,7 @@ pub fn restore_runtime(
             match rebuild_controller(&model, params, &q) {
                 Ok(c) => {
                     e.insert(ArmController(c));
+                    hand_over_again(held);
                     put_back.push("ArmController (from its parameters at the present state)");
                 }
                 Err(err) => {
@@ -810,6 +850,41 @@ pub fn restore_runtime(
             );
         }
     }
+}
+
+/// The arm's plant made the plugin's own again where the app swapped in another (reported), and
+/// whether it is in this world: if not (the world was replaced), the arm is built again in this
+/// one (reported) and false is returned.
+fn mend_plant(
+    entity: Entity,
+    arm: &mut RapierMultibody,
+    rw: &RapierWorld,
+    registry: &mut BackendRegistry,
+    commands: &mut Commands,
+    messages: &mut MessageWriter<PassiveImpedanceError>,
+) -> bool {
+    if let Some(built) = registry.arms.get(&entity)
+        && !built.is(&arm.0)
+    {
+        // Another arm's plant (a swapped or copied component): the arm's own is put back.
+        let e = FieldError::new(
+            "RapierMultibody",
+            "is not the plant the plugin built for this arm; its own is put back",
+        );
+        report(messages, Some(entity), e);
+        arm.0 = built.clone();
+    }
+    if arm.0.fits(&rw.0, &[]).is_ok() {
+        return true;
+    }
+    report(
+        messages,
+        Some(entity),
+        FieldError::new("RapierWorld", "the arm's bodies are not in the world; it is built again"),
+    );
+    registry.arms.remove(&entity);
+    commands.entity(entity).remove::<ArmRuntime>();
+    false
 }
 
 /// A controller for the arm's model from its parameters at `q` (the arm's own, rebuilt).
@@ -872,19 +947,15 @@ pub fn check_runtime(
     mut arms: Query<RuntimeQuery>,
 ) {
     for (entity, mut arm, mut s, mut tau, mut sample, mut wrench, mut ledger, mut controller, params) in &mut arms {
-        if let Some(built) = registry.arms.get(&entity)
-            && !built.is(&arm.0)
-        {
-            // Another arm's plant (a swapped or copied component): the arm's own is put back.
-            report(
-                &mut messages,
-                Some(entity),
-                FieldError::new(
-                    "RapierMultibody",
-                    "is not the plant the plugin built for this arm; its own is put back",
-                ),
-            );
-            arm.0 = built.clone();
+        if !mend_plant(
+            entity,
+            arm.bypass_change_detection(),
+            &rw,
+            &mut registry,
+            &mut commands,
+            &mut messages,
+        ) {
+            continue;
         }
         let model = &arm.0.model;
         let n = model.nq();
@@ -918,17 +989,6 @@ pub fn check_runtime(
                 format!("has another arm's size; rebuilt for this arm's {n} joints (it is the plugin's output)"),
             );
             report(&mut messages, Some(entity), e);
-        }
-        if arm.0.fits(&rw.0, &[]).is_err() {
-            // The rapier world was replaced: the arm is built again in this one.
-            report(
-                &mut messages,
-                Some(entity),
-                FieldError::new("RapierWorld", "the arm's bodies are not in the world; it is built again"),
-            );
-            registry.arms.remove(&entity);
-            commands.entity(entity).remove::<ArmRuntime>();
-            continue;
         }
         if controller.0.model().nq() != n {
             // Another model's controller: the arm's own is rebuilt from its parameters at the
@@ -1137,8 +1197,9 @@ pub fn physics_step(
     for (o, mut body, pose, transform) in &mut obstacles {
         let end = pose.map_or_else(|| scripted_pose(&o.0, &body, clock.t + config.control_period), |p| p.0);
         body.pose = end;
-        if let Some(mut transform) = transform {
-            *transform = transform_of(&end);
+        if let (Some(mut transform), Some(_)) = (transform, body.handle.body) {
+            // Kinematic ones move; a fixed one's Transform is left to the app after spawn.
+            transform.set_if_neq(transform_of(&end));
         }
     }
 }
@@ -1182,6 +1243,9 @@ pub fn ledger(
     }
 }
 
+/// A link's outputs: its pose and, if it has one, its `Transform`.
+type LinkOut<'a> = (Ref<'a, ArmLink>, &'a mut LinkPose, Option<Mut<'a, Transform>>);
+
 /// Writes every link's pose (the model's forward kinematics at the period's joint state, as the
 /// controller — or the fault reaction — computed it) into its [`LinkPose`] and, relative to the
 /// arm at its base, its `Transform`. A link whose [`ArmLink::body`] is not a body of its arm is
@@ -1189,12 +1253,12 @@ pub fn ledger(
 pub fn write_link_poses(
     mut messages: MessageWriter<PassiveImpedanceError>,
     arms: Query<(&RapierMultibody, &ArmController, &ArmScratch, &Children, Option<&ArmFaulted>)>,
-    mut links: Query<(Ref<ArmLink>, &mut LinkPose, &mut Transform)>,
+    mut links: Query<LinkOut>,
 ) {
     for (arm, c, scratch, children, faulted) in &arms {
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         for child in children.iter() {
-            if let Ok((link, mut pose, mut transform)) = links.get_mut(child) {
+            if let Ok((link, mut pose, transform)) = links.get_mut(child) {
                 if link.body >= data.nq() {
                     if link.is_changed() {
                         let e = FieldError::new(
@@ -1206,7 +1270,9 @@ pub fn write_link_poses(
                     continue;
                 }
                 let local = data.body_placement_at(link.body);
-                *transform = transform_of(&local);
+                if let Some(mut transform) = transform {
+                    *transform = transform_of(&local);
+                }
                 pose.0 = arm.0.world_pose(local);
             }
         }

@@ -67,9 +67,16 @@ impl ScheduledStiffness {
         Ok(())
     }
 
-    /// [`Self::check_time`] for every command of `schedule` (fields `commands[i].t`).
-    #[cfg(feature = "bevy")]
+    /// At most [`crate::limits::MAX_SAMPLES`] commands (field `commands`), and
+    /// [`Self::check_time`] for each (fields `commands[i].t`).
     pub(crate) fn check_order(schedule: &[ScheduledStiffness]) -> Result<(), crate::error::FieldError> {
+        let max = crate::limits::MAX_SAMPLES;
+        if schedule.len() > max {
+            return Err(crate::error::FieldError::new(
+                "commands",
+                format!("{} commands; at most {max}", schedule.len()),
+            ));
+        }
         let mut previous = None;
         for (i, s) in schedule.iter().enumerate() {
             if let Err(e) = Self::check_time("t", s.t, previous) {

@@ -329,10 +329,12 @@ impl JointTrajectory {
             check_waypoint_time(i, w.t, i.checked_sub(1).map(|p| points[p].t))?;
             check_waypoint_values(&f("q"), &w.q, n, || format!("the robot has {n} joints"), "")?;
             if let Some(before) = i.checked_sub(1).map(|p| &points[p]) {
+                // The fastest joint of the segment (the message is formed only for a refusal).
                 let peak = peak_rate(*interpolation) / (w.t - before.t);
-                for (j, (a, b)) in before.q.iter().zip(&w.q).enumerate() {
+                let rates = before.q.iter().zip(&w.q).map(|(a, b)| peak * (b - a).abs());
+                if let Some((j, rate)) = rates.enumerate().find(|(_, r)| *r > MAX_JOINT_SPEED) {
                     let what = format!("joint {j}'s target");
-                    crate::error::check_target_rate(&f("q"), &what, peak * (b - a).abs(), MAX_JOINT_SPEED, "rad/s (m/s)")?;
+                    crate::error::check_target_rate(&f("q"), &what, rate, MAX_JOINT_SPEED, "rad/s (m/s)")?;
                 }
             }
         }
@@ -398,13 +400,14 @@ fn check_pose_segment(i: usize, a: &Waypoint, b: &Waypoint, how: Interpolation) 
     Ok(())
 }
 
-/// Waypoint `i`'s time: in range, and at least `MIN_WAYPOINT_GAP` after the one before (to a
-/// relative 1e-9, so that decimal times 1 ms apart, whose difference rounds below 1 ms, pass).
+/// Waypoint `i`'s time: in range, and at least `MIN_WAYPOINT_GAP` after the one before, to
+/// the rounding of the times (so that decimal times 1 ms apart, whose difference rounds below
+/// 1 ms, pass): a few ulps of the larger time.
 fn check_waypoint_time(i: usize, t: f64, before: Option<f64>) -> Result<(), FieldError> {
     let field = format!("points[{i}].t");
     check_range(&field, t, -MAX_TIME, MAX_TIME, " s")?;
     match before {
-        Some(b) if t - b < MIN_WAYPOINT_GAP * (1.0 - 1e-9) => Err(FieldError::new(
+        Some(b) if t - b < MIN_WAYPOINT_GAP - 4.0 * f64::EPSILON * t.abs().max(b.abs()).max(1.0) => Err(FieldError::new(
             field,
             format!("waypoint times must increase by at least {MIN_WAYPOINT_GAP} s"),
         )),

@@ -179,6 +179,7 @@ impl ResolvedPush {
 impl HandForce {
     /// Checks the forces held on an arm of `bodies` links together: at most
     /// [`crate::limits::MAX_HAND_FORCES`], each valid; fields are within `what` (`hands[1].force`).
+    #[cfg_attr(not(any(feature = "rapier", feature = "mujoco")), allow(dead_code))]
     pub(crate) fn validate_all(hands: &[HandForce], bodies: usize, what: &str) -> Result<(), FieldError> {
         let max = crate::limits::MAX_HAND_FORCES;
         if hands.len() > max {

@@ -96,14 +96,7 @@ fn check_runnable(scene: &LoadedScene) -> Result<(), RunError> {
         )));
     }
     for (i, v) in scene.variants.iter().enumerate() {
-        if !crate::report::output::is_identifier(&v.name) {
-            let reason = format!(
-                "'{}' is not a name of 1 to {} letters, digits, '_' or '-' (it names the variant's CSV file)",
-                Escaped(&v.name),
-                crate::limits::MAX_NAME_CHARS
-            );
-            return Err(refuse(FieldError::new(format!("variants[{i}].name"), reason)));
-        }
+        super::validate::check_variant_name(&format!("variants[{i}].name"), &v.name).map_err(refuse)?;
         if scene.variants[..i].iter().any(|w| w.name == v.name) {
             let reason = format!("'{}' is the name of an earlier variant", v.name);
             return Err(refuse(FieldError::new(format!("variants[{i}].name"), reason)));
@@ -115,7 +108,7 @@ fn check_runnable(scene: &LoadedScene) -> Result<(), RunError> {
             format!("{} periods; give 1 to {MAX_STEPS}", scene.steps),
         )));
     }
-    Ok(())
+    super::validate::check_resolved(scene).map_err(refuse)
 }
 
 /// What every variant of this scene's run shares.

@@ -138,17 +138,104 @@ fn stiffness_command(s: &super::StiffnessStep, p: &ControllerParams, n: usize) -
 }
 
 fn check_texts(loc: &Locator, scene: &Scene) -> Result<(), SceneError> {
-    if !is_identifier(&scene.name) {
-        return Err(loc.invalid(
-            "name",
-            format!(
-                "'{}' must be 1 to {MAX_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names the output folder)",
-                scene.name
-            ),
-        ));
-    }
+    check_scene_name(&scene.name).map_err(|e| loc.invalid(&e.field, e.reason))?;
     if scene.description.chars().count() > MAX_TEXT_CHARS {
         return Err(loc.invalid("description", format!("longer than {MAX_TEXT_CHARS} characters")));
+    }
+    Ok(())
+}
+
+/// A scene's name: it names the output folder, also with the suffix of another engine
+/// (`<scene>_reference`) and of a comparison (`<scene>_reference_compare`), so at most
+/// [`MAX_SCENE_NAME_CHARS`].
+fn check_scene_name(name: &str) -> Result<(), FieldError> {
+    if is_identifier(name) && name.chars().count() <= MAX_SCENE_NAME_CHARS {
+        return Ok(());
+    }
+    let reason = format!(
+        "'{}' must be 1 to {MAX_SCENE_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names the output folder)",
+        crate::text::Escaped(name)
+    );
+    Err(FieldError::new("name", reason))
+}
+
+/// A variant's name: it names a CSV file, also as `<variant>_<engine>` in a comparison, so at
+/// most [`MAX_VARIANT_NAME_CHARS`].
+pub(crate) fn check_variant_name(field: &str, name: &str) -> Result<(), FieldError> {
+    if is_identifier(name) && name.chars().count() <= MAX_VARIANT_NAME_CHARS {
+        return Ok(());
+    }
+    let reason = format!(
+        "'{}' must be 1 to {MAX_VARIANT_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names a CSV file)",
+        crate::text::Escaped(name)
+    );
+    Err(FieldError::new(field, reason))
+}
+
+/// What a run reads of a scene made or changed in code after its check, held to a file's
+/// checks (the one check of both): the scene's name, the variants' labels, `dt`, the initial
+/// state in SI units, and the pushes and stiffness commands, which only a sampled plant's
+/// world has. The runners read these resolved fields, not the scene as written: to change the
+/// world's pushes or commands, change the scene and check it again.
+pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
+    check_scene_name(&s.scene.name)?;
+    for (i, v) in s.variants.iter().enumerate() {
+        if v.label.chars().count() > MAX_TEXT_CHARS {
+            return Err(FieldError::new(
+                format!("variants[{i}].label"),
+                format!("longer than {MAX_TEXT_CHARS} characters"),
+            ));
+        }
+    }
+    let dt = s.scene.dt;
+    crate::error::check_range("dt", dt, DT_RANGE.0, DT_RANGE.1, " s")?;
+    check_initial_si(&s.model, &s.q0, &s.qd0)?;
+    if s.scene.engine.world().is_none() {
+        for (field, given) in [("pushes", s.pushes.len()), ("stiffness_commands", s.stiffness_commands.len())] {
+            if given > 0 {
+                let reason = format!("{given} given: the reference engine models none (run the scene on rapier)");
+                return Err(FieldError::new(field, reason));
+            }
+        }
+        return Ok(());
+    }
+    if s.pushes.len() > MAX_PUSHES {
+        return Err(FieldError::new(
+            "pushes",
+            format!("{} pushes; at most {MAX_PUSHES}", s.pushes.len()),
+        ));
+    }
+    for (i, p) in s.pushes.iter().enumerate() {
+        p.validate(s.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
+    }
+    crate::control::ScheduledStiffness::check_order(&s.stiffness_commands).map_err(|e| e.within("stiffness_commands"))
+}
+
+/// An initial state in SI units: the model's length, finite, within the joints' limits ± the
+/// margin and the speed bound (the scene loader's rule, for a file and for code).
+fn check_initial_si(model: &RobotModel, q0: &[f64], qd0: &[f64]) -> Result<(), FieldError> {
+    let n = model.nq();
+    for (field, v) in [("initial.q", q0), ("initial.qd", qd0)] {
+        if v.len() != n {
+            let reason = format!("has {} entries, the robot '{}' has {n} joints", v.len(), model.name());
+            return Err(FieldError::new(field, reason));
+        }
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(FieldError::new(field, format!("{} is not a finite number", num(*x))));
+        }
+    }
+    for (i, (j, &x)) in model.joints().iter().zip(q0).enumerate() {
+        let (lo, hi) = (j.limits.lower - JOINT_LIMIT_MARGIN, j.limits.upper + JOINT_LIMIT_MARGIN);
+        if !(lo..=hi).contains(&x) || x.abs() > MAX_JOINT_POSITION {
+            let reason = format!(
+                "joint {i} ('{}') at {x} is beyond its limits [{}, {}] by more than {JOINT_LIMIT_MARGIN}",
+                j.name, j.limits.lower, j.limits.upper
+            );
+            return Err(FieldError::new("initial.q", reason));
+        }
+    }
+    if let Some(x) = qd0.iter().find(|x| x.abs() > MAX_JOINT_SPEED) {
+        return Err(FieldError::new("initial.qd", format!("{} is beyond ±{MAX_JOINT_SPEED}", num(*x))));
     }
     Ok(())
 }
@@ -225,38 +312,17 @@ fn to_si(scene: &Scene, model: &RobotModel, v: &[f64]) -> Vec<f64> {
 /// accepts (see [`crate::limits::JOINT_LIMIT_MARGIN`], [`crate::limits::MAX_JOINT_SPEED`]).
 fn initial_state(loc: &Locator, scene: &Scene, model: &RobotModel) -> Result<(Vec<f64>, Vec<f64>), SceneError> {
     let n = model.nq();
-    let joint_vec = |field: &str, v: &[f64]| -> Result<Vec<f64>, SceneError> {
-        if v.len() != n {
-            return Err(loc.invalid(
-                field,
-                format!("has {} entries, the robot '{}' has {n} joints", v.len(), model.name()),
-            ));
-        }
-        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-            return Err(loc.invalid(field, format!("{} is not a finite number", num(*x))));
-        }
-        Ok(to_si(scene, model, v))
-    };
-    let q0 = joint_vec("initial.q", &scene.initial.q)?;
-    for (i, (j, &x)) in model.joints().iter().zip(&q0).enumerate() {
-        let (lo, hi) = (j.limits.lower - JOINT_LIMIT_MARGIN, j.limits.upper + JOINT_LIMIT_MARGIN);
-        if !(lo..=hi).contains(&x) || x.abs() > MAX_JOINT_POSITION {
-            return Err(loc.invalid(
-                "initial.q",
-                format!(
-                    "joint {i} ('{}') at {x} is beyond its limits [{}, {}] by more than {JOINT_LIMIT_MARGIN}",
-                    j.name, j.limits.lower, j.limits.upper
-                ),
-            ));
-        }
+    // Lengths first (the conversion pairs values with joints), then the one rule in SI units.
+    let lengths = [
+        ("initial.q", scene.initial.q.len()),
+        ("initial.qd", scene.initial.qd.as_ref().map_or(n, Vec::len)),
+    ];
+    if let Some((field, len)) = lengths.into_iter().find(|(_, len)| *len != n) {
+        return Err(loc.invalid(field, format!("has {len} entries, the robot '{}' has {n} joints", model.name())));
     }
-    let qd0 = match &scene.initial.qd {
-        Some(v) => joint_vec("initial.qd", v)?,
-        None => vec![0.0; n],
-    };
-    if let Some(x) = qd0.iter().find(|x| x.abs() > MAX_JOINT_SPEED) {
-        return Err(loc.invalid("initial.qd", format!("{} is beyond ±{MAX_JOINT_SPEED}", num(*x))));
-    }
+    let q0 = to_si(scene, model, &scene.initial.q);
+    let qd0 = scene.initial.qd.as_ref().map_or_else(|| vec![0.0; n], |v| to_si(scene, model, v));
+    check_initial_si(model, &q0, &qd0).map_err(|e| loc.invalid(&e.field, e.reason))?;
     Ok((q0, qd0))
 }
 
@@ -360,15 +426,7 @@ fn resolve_variants(loc: &Locator, scene: &Scene, base: &ControllerParams, n: us
     let mut out = Vec::with_capacity(list.len());
     for (i, v) in list.iter().enumerate() {
         let field = |f: &str| format!("variants[{i}].{f}");
-        if !is_identifier(&v.name) {
-            return Err(loc.invalid(
-                &field("name"),
-                format!(
-                    "'{}' must be 1 to {MAX_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names a CSV file)",
-                    v.name
-                ),
-            ));
-        }
+        check_variant_name(&field("name"), &v.name).map_err(|e| loc.invalid(&e.field, e.reason))?;
         if list[..i].iter().any(|o| o.name == v.name) {
             return Err(loc.invalid(&field("name"), format!("'{}' is used twice", v.name)));
         }

@@ -15,8 +15,7 @@ impl Obstacle {
         let pose = pose_of(&self.pose_at(0.0));
         let builder = ColliderBuilder::new(self.shape.shape()).friction(self.friction).restitution(0.0);
         if self.script.is_empty() {
-            let collider = world.insert_collider(builder.position(pose).build(), None);
-            ObstacleHandle { collider, body: None }
+            ObstacleHandle::fixed(world, builder.position(pose).build())
         } else {
             ObstacleHandle::kinematic(world, builder.build(), pose)
         }
@@ -38,24 +37,56 @@ impl Obstacle {
     }
 }
 
-/// An obstacle in the world: its collider and, for a kinematic one, its body.
+/// An obstacle in the world: its collider and, for a kinematic one, its body. The collider's
+/// `user_data` holds the obstacle's mark, which [`ObstacleHandle::is_in`] and
+/// [`ObstacleHandle::remove`] check: another world's collider under the same handle (a world
+/// replaced) is not this obstacle's.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ObstacleHandle {
     /// The obstacle's collider.
     pub collider: ColliderHandle,
     /// Its kinematic body; `None` for a fixed obstacle (a collider without a body).
     pub body: Option<RigidBodyHandle>,
+    /// This obstacle's mark, also in its collider's `user_data`.
+    mark: u128,
+}
+
+/// Marks of the obstacles inserted in this process (one each; arms count apart).
+static OBSTACLES_INSERTED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+fn next_mark() -> u128 {
+    // The high bit tells obstacles' marks from arms'.
+    (1 << 127) | u128::from(OBSTACLES_INSERTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
 }
 
 impl ObstacleHandle {
     /// A kinematic (position-based) body at `pose` carrying `collider`.
-    pub fn kinematic(world: &mut PhysicsWorld, collider: Collider, pose: Pose) -> Self {
+    pub fn kinematic(world: &mut PhysicsWorld, mut collider: Collider, pose: Pose) -> Self {
+        let mark = next_mark();
+        collider.user_data = mark;
         let body = world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose).build());
         let collider = world.insert_collider(collider, Some(body));
         ObstacleHandle {
             collider,
             body: Some(body),
+            mark,
         }
+    }
+
+    /// A fixed obstacle: `collider` without a body.
+    fn fixed(world: &mut PhysicsWorld, mut collider: Collider) -> Self {
+        let mark = next_mark();
+        collider.user_data = mark;
+        ObstacleHandle {
+            collider: world.insert_collider(collider, None),
+            body: None,
+            mark,
+        }
+    }
+
+    /// Whether the obstacle is in `world` (its collider there, with its mark).
+    pub fn is_in(&self, world: &PhysicsWorld) -> bool {
+        world.colliders.get(self.collider).is_some_and(|c| c.user_data == self.mark)
     }
 
     /// Moves a kinematic obstacle to `pose` over the next physics step (rapier gives it the
@@ -71,8 +102,12 @@ impl ObstacleHandle {
         }
     }
 
-    /// Removes the obstacle from the world.
+    /// Removes the obstacle from the world; nothing where it is not in `world` (another
+    /// world's collider under its handle is left alone).
     pub fn remove(&self, world: &mut PhysicsWorld) {
+        if !self.is_in(world) {
+            return;
+        }
         match self.body {
             Some(b) => {
                 world.remove_body(b);
