@@ -308,6 +308,8 @@ fn a_scene_name_has_room_for_its_outputs_suffixes() {
     let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/named.ron"));
     assert!(Scene::load_str(&named(max + 1), path).is_err(), "a name beyond {max} characters");
     let s = Scene::load_str(&named(max), path).unwrap();
-    let on = s.on_engine(EngineKind::Rapier).unwrap();
+    let mut on = s.on_engine(EngineKind::Rapier).unwrap();
     assert!(format!("{}_compare", on.scene.name).len() <= passive_impedance::limits::MAX_NAME_CHARS);
+    on.steps = 5;
+    simulate(&on).expect("the renamed scene runs");
 }

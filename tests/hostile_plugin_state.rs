@@ -533,3 +533,22 @@ fn a_link_without_its_transform_keeps_its_pose() {
         "the link pose froze"
     );
 }
+
+/// An arm whose `Arm` is removed loses its links but not the app's own children, and an `Arm`
+/// added again is a new arm: built, with one set of links, and no spawn-only report.
+#[test]
+fn an_arm_removed_and_added_again_is_a_new_arm() {
+    let mut h = H::new(plugin_config());
+    let e = h.spawn_arm([0.0; 3]);
+    h.run(3);
+    let mine = h.w().spawn(ChildOf(e)).id();
+    h.w().entity_mut(e).remove::<Arm>();
+    h.run(2);
+    assert_eq!(links_of(&mut h, e), 0);
+    assert!(h.app.world().get_entity(mine).is_ok(), "the app's child was despawned");
+    h.msgs.clear();
+    h.w().entity_mut(e).insert(Arm::new(model4()));
+    h.run(2);
+    assert_eq!(links_of(&mut h, e), 4);
+    assert!(h.about(Some(e)).is_empty(), "{:?}", h.about(Some(e)));
+}

@@ -370,7 +370,7 @@ fn follow_reaction(
     messages: &mut MessageWriter<PassiveImpedanceError>,
 ) {
     let Some(mut reaction) = reaction else {
-        // Taken away (the plugin gives every arm one): the configuration's again.
+        // None of its own (or taken away): the configuration's.
         if config.is_changed() || accepted.own_reaction {
             accepted.reaction = config.get().fault_reaction;
             accepted.own_reaction = false;
@@ -444,13 +444,21 @@ pub fn spawn_arms(
         // A contact that would start in penetration (the scene loader's check): refused for a
         // new arm, before it is built; one built again in a replaced world is kept.
         let first = !built_before;
-        let obstacles = registry.obstacles.values().map(|h| h.collider);
+        // Only this world's (a stale handle of a replaced world may name an app's collider).
+        let obstacles: Vec<_> = registry.obstacles.values().filter(|h| h.is_in(&rw.0)).map(|h| h.collider).collect();
         let built = check_gravity(&rw.0, &arm.model).and_then(|_| {
             let inputs = check_arm_inputs(n, reaction, pushes.map_or(no_pushes, |p| &p.0), hands.map_or(no_hands, |h| &h.0))?;
             check_initial(n, &initial)?;
             let controller = Controller::new(arm.model.clone(), params.0.clone(), &initial.q)?;
             if first
-                && let Some((_, body)) = RapierArm::would_touch(&rw.0, obstacles, arm.model.clone(), &options, &initial.q, &initial.qd)?
+                && let Some((_, body)) = RapierArm::would_touch(
+                    &rw.0,
+                    obstacles.iter().copied(),
+                    arm.model.clone(),
+                    &options,
+                    &initial.q,
+                    &initial.qd,
+                )?
             {
                 return Err(SpawnError::Params(FieldError::new(
                     "InitialJointState",
@@ -675,7 +683,7 @@ pub fn remove_despawned(
     mut registry: ResMut<BackendRegistry>,
     arms: Query<(Has<Arm>, Has<RapierMultibody>)>,
     obstacles: Query<(Has<ObstacleCollider>, Has<ObstacleBody>)>,
-    children: Query<&Children>,
+    links: Query<(Entity, &ChildOf), With<ArmLink>>,
     mut built: Local<Vec<Entity>>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
@@ -697,11 +705,16 @@ pub fn remove_despawned(
             let _not_in_this_world = arm.remove(&mut rw.0);
         }
         if state.is_ok() {
-            // Its `Arm` removed: the runtime and the links go.
-            commands.entity(e).remove::<ArmRuntime>();
-            for link in children.get(e).into_iter().flat_map(|c| c.iter()) {
-                commands.entity(link).despawn();
-            }
+            // Its `Arm` removed: the runtime goes (and the mark of a build: an `Arm` added later
+            // is a new arm).
+            commands.entity(e).remove::<(ArmRuntime, WasBuilt)>();
+        }
+    }
+    // The links of an entity that is no longer an arm (despawned, its `Arm` removed, also after
+    // a take-down) go; the app's own children stay.
+    for (link, parent) in &links {
+        if !arms.get(parent.parent()).is_ok_and(|(arm, _)| arm) {
+            commands.entity(link).despawn();
         }
     }
     built.clear();
@@ -818,10 +831,11 @@ pub fn restore_runtime(
             let no_hands = HandForces::default();
             let (p, h) = (pushes.unwrap_or(&no_pushes), hands.unwrap_or(&no_hands));
             // Inputs that no longer pass (edited while refused) are not applied: none then, and
-            // the configuration's reaction.
+            // the arm's own reaction only if it passes (else the configuration's).
+            let valid_own = own && reaction.0.validate().is_ok();
             let accepted = check_arm_inputs(n, reaction, &p.0, &h.0).unwrap_or_else(|_| AcceptedInputs {
-                reaction: config.get().fault_reaction,
-                own_reaction: false,
+                reaction: if valid_own { reaction.0 } else { config.get().fault_reaction },
+                own_reaction: valid_own,
                 pushes: Vec::new(),
                 hands: Vec::new(),
             });

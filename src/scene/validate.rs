@@ -178,7 +178,15 @@ pub(crate) fn check_variant_name(field: &str, name: &str) -> Result<(), FieldErr
 /// world has. The runners read these resolved fields, not the scene as written: to change the
 /// world's pushes or commands, change the scene and check it again.
 pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
-    check_scene_name(&s.scene.name)?;
+    // The name it runs under may carry a suffix the crate added (`_<engine>`, `_case_<K>`):
+    // an output name, not the scene file's shorter one.
+    if !is_identifier(&s.scene.name) {
+        let reason = format!(
+            "'{}' must be 1 to {MAX_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names the output folder)",
+            crate::text::Escaped(&s.scene.name)
+        );
+        return Err(FieldError::new("name", reason));
+    }
     for (i, v) in s.variants.iter().enumerate() {
         if v.label.chars().count() > MAX_TEXT_CHARS {
             return Err(FieldError::new(
@@ -214,16 +222,25 @@ pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
 /// An initial state in SI units: the model's length, finite, within the joints' limits ± the
 /// margin and the speed bound (the scene loader's rule, for a file and for code).
 fn check_initial_si(model: &RobotModel, q0: &[f64], qd0: &[f64]) -> Result<(), FieldError> {
+    check_initial_q(model, q0)?;
+    check_initial_qd(model, qd0)
+}
+
+/// `field` has the model's length and finite entries.
+fn check_joint_values(model: &RobotModel, field: &str, v: &[f64]) -> Result<(), FieldError> {
     let n = model.nq();
-    for (field, v) in [("initial.q", q0), ("initial.qd", qd0)] {
-        if v.len() != n {
-            let reason = format!("has {} entries, the robot '{}' has {n} joints", v.len(), model.name());
-            return Err(FieldError::new(field, reason));
-        }
-        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-            return Err(FieldError::new(field, format!("{} is not a finite number", num(*x))));
-        }
+    if v.len() != n {
+        let reason = format!("has {} entries, the robot '{}' has {n} joints", v.len(), model.name());
+        return Err(FieldError::new(field, reason));
     }
+    match v.iter().find(|x| !x.is_finite()) {
+        Some(x) => Err(FieldError::new(field, format!("{} is not a finite number", num(*x)))),
+        None => Ok(()),
+    }
+}
+
+fn check_initial_q(model: &RobotModel, q0: &[f64]) -> Result<(), FieldError> {
+    check_joint_values(model, "initial.q", q0)?;
     for (i, (j, &x)) in model.joints().iter().zip(q0).enumerate() {
         let (lo, hi) = (j.limits.lower - JOINT_LIMIT_MARGIN, j.limits.upper + JOINT_LIMIT_MARGIN);
         if !(lo..=hi).contains(&x) || x.abs() > MAX_JOINT_POSITION {
@@ -234,10 +251,15 @@ fn check_initial_si(model: &RobotModel, q0: &[f64], qd0: &[f64]) -> Result<(), F
             return Err(FieldError::new("initial.q", reason));
         }
     }
-    if let Some(x) = qd0.iter().find(|x| x.abs() > MAX_JOINT_SPEED) {
-        return Err(FieldError::new("initial.qd", format!("{} is beyond ±{MAX_JOINT_SPEED}", num(*x))));
-    }
     Ok(())
+}
+
+fn check_initial_qd(model: &RobotModel, qd0: &[f64]) -> Result<(), FieldError> {
+    check_joint_values(model, "initial.qd", qd0)?;
+    match qd0.iter().find(|x| x.abs() > MAX_JOINT_SPEED) {
+        Some(x) => Err(FieldError::new("initial.qd", format!("{} is beyond ±{MAX_JOINT_SPEED}", num(*x)))),
+        None => Ok(()),
+    }
 }
 
 fn load_robot(loc: &Locator, robot: &RobotSpec, path: &Path) -> Result<RobotModel, SceneError> {
@@ -309,20 +331,26 @@ fn to_si(scene: &Scene, model: &RobotModel, v: &[f64]) -> Vec<f64> {
 }
 
 /// The initial state in SI units: the robot's length, finite, within the bounds the controller
-/// accepts (see [`crate::limits::JOINT_LIMIT_MARGIN`], [`crate::limits::MAX_JOINT_SPEED`]).
+/// accepts (see [`crate::limits::JOINT_LIMIT_MARGIN`], [`crate::limits::MAX_JOINT_SPEED`]);
+/// q first, then q̇ (each length before the conversion, which pairs values with joints).
 fn initial_state(loc: &Locator, scene: &Scene, model: &RobotModel) -> Result<(Vec<f64>, Vec<f64>), SceneError> {
     let n = model.nq();
-    // Lengths first (the conversion pairs values with joints), then the one rule in SI units.
-    let lengths = [
-        ("initial.q", scene.initial.q.len()),
-        ("initial.qd", scene.initial.qd.as_ref().map_or(n, Vec::len)),
-    ];
-    if let Some((field, len)) = lengths.into_iter().find(|(_, len)| *len != n) {
-        return Err(loc.invalid(field, format!("has {len} entries, the robot '{}' has {n} joints", model.name())));
-    }
+    let at = |e: FieldError| loc.invalid(&e.field, e.reason);
+    let length = |field: &str, len: usize| match len == n {
+        true => Ok(()),
+        false => Err(loc.invalid(field, format!("has {len} entries, the robot '{}' has {n} joints", model.name()))),
+    };
+    length("initial.q", scene.initial.q.len())?;
     let q0 = to_si(scene, model, &scene.initial.q);
-    let qd0 = scene.initial.qd.as_ref().map_or_else(|| vec![0.0; n], |v| to_si(scene, model, v));
-    check_initial_si(model, &q0, &qd0).map_err(|e| loc.invalid(&e.field, e.reason))?;
+    check_initial_q(model, &q0).map_err(at)?;
+    let qd0 = match &scene.initial.qd {
+        Some(v) => {
+            length("initial.qd", v.len())?;
+            to_si(scene, model, v)
+        }
+        None => vec![0.0; n],
+    };
+    check_initial_qd(model, &qd0).map_err(at)?;
     Ok((q0, qd0))
 }
 
