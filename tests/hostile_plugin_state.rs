@@ -552,3 +552,26 @@ fn an_arm_removed_and_added_again_is_a_new_arm() {
     assert_eq!(links_of(&mut h, e), 4);
     assert!(h.about(Some(e)).is_empty(), "{:?}", h.about(Some(e)));
 }
+
+/// An entity given a copy of another arm's plant is not driven through it (both would have
+/// driven one multibody): the copy is reported and removed, and the arm is built from its own
+/// description.
+#[test]
+fn a_copied_plant_is_not_driven_twice() {
+    let mut h = H::new(plugin_config());
+    let a = h.spawn_arm([0.0; 3]);
+    h.run(3);
+    let plant = h.app.world().get::<RapierMultibody>(a).unwrap().clone();
+    let b = h.w().spawn((arm_bundle([2.0, 0.0, 0.0]), plant)).id();
+    h.run(3);
+    assert!(
+        h.about(Some(b))
+            .iter()
+            .any(|m| m.starts_with("RapierMultibody: is another arm's plant")),
+        "{:?}",
+        h.about(Some(b))
+    );
+    let multibodies = h.app.world().resource::<RapierWorld>().0.multibody_joints.multibodies().count();
+    assert_eq!(multibodies, 2, "the copy's arm has a multibody of its own");
+    assert_eq!(links_of(&mut h, b), 4);
+}

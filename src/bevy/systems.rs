@@ -308,13 +308,13 @@ pub fn check_inputs(
         Ref<RapierMultibody>,
         Option<Ref<ArmParamsComponent>>,
         Option<Ref<InitialJointState>>,
-        Ref<WasBuilt>,
     )>,
 ) {
     let (no_pushes, no_hands) = (Pushes::default(), HandForces::default());
-    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial, built) in &mut arms {
-        // Built this period: its descriptions were read just now.
-        let new = built.is_added();
+    for (entity, arm, mut accepted, mut controller, params, reaction, pushes, hands, plant, options, initial) in &mut arms {
+        // A controller built this period (a build, or one put back): the descriptions and the
+        // parameters were read just now.
+        let new = controller.is_added();
         // Read once, when the arm is built: a later change is reported, not applied.
         let spawn_only = [
             ("Arm", arm.is_changed()),
@@ -477,9 +477,8 @@ pub fn spawn_arms(
             }
         };
         registry.arms.insert(entity, plant.clone());
-        if !first {
-            hand_over_again(held);
-        }
+        // A new controller: the commands the app holds are handed to it (again).
+        hand_over_again(held);
         let pushes = pushes.map_or(0, |p| p.0.len());
         let mut e = commands.entity(entity);
         e.insert((
@@ -684,6 +683,7 @@ pub fn remove_despawned(
     arms: Query<(Has<Arm>, Has<RapierMultibody>)>,
     obstacles: Query<(Has<ObstacleCollider>, Has<ObstacleBody>)>,
     links: Query<(Entity, &ChildOf), With<ArmLink>>,
+    unbuilt: Query<Entity, (With<WasBuilt>, Without<Arm>)>,
     mut built: Local<Vec<Entity>>,
     mut messages: MessageWriter<PassiveImpedanceError>,
 ) {
@@ -711,11 +711,14 @@ pub fn remove_despawned(
         }
     }
     // The links of an entity that is no longer an arm (despawned, its `Arm` removed, also after
-    // a take-down) go; the app's own children stay.
+    // a take-down) go, and so does its mark of a build; the app's own children stay.
     for (link, parent) in &links {
         if !arms.get(parent.parent()).is_ok_and(|(arm, _)| arm) {
             commands.entity(link).despawn();
         }
+    }
+    for e in &unbuilt {
+        commands.entity(e).remove::<WasBuilt>();
     }
     built.clear();
     built.extend(registry.obstacles.keys().copied());
@@ -775,16 +778,25 @@ pub fn restore_runtime(
         // The plugin's own plant, in this world, before anything is rebuilt on it (the later
         // sets skip an arm that lacks a component, so this is where a replaced world is seen
         // for every arm).
-        if !registry.arms.contains_key(&entity)
-            || !mend_plant(
-                entity,
-                arm.bypass_change_detection(),
-                &rw,
-                &mut registry,
-                &mut commands,
-                &mut messages,
-            )
-        {
+        if !registry.arms.contains_key(&entity) {
+            // Not an arm the plugin built (a copy of another's plant, which both would drive):
+            // the copy goes, and the arm is built from its own description.
+            let e = FieldError::new(
+                "RapierMultibody",
+                "is another arm's plant (the plugin built none here): removed; the arm is built from its own description",
+            );
+            report(&mut messages, Some(entity), e);
+            commands.entity(entity).remove::<ArmRuntime>();
+            continue;
+        }
+        if !mend_plant(
+            entity,
+            arm.bypass_change_detection(),
+            &rw,
+            &mut registry,
+            &mut commands,
+            &mut messages,
+        ) {
             continue;
         }
         let (controller, state, torques, wrench, ledger, sample, scratch, inputs) = present;
@@ -922,9 +934,10 @@ fn take_down(commands: &mut Commands, rw: &mut RapierWorld, registry: &mut Backe
     if let Some(plant) = registry.arms.remove(&entity) {
         let _not_in_this_world = plant.remove(&mut rw.0);
     }
+    // Built again once mended, where it starts: a first build then, checked against the obstacles.
     commands
         .entity(entity)
-        .remove::<ArmRuntime>()
+        .remove::<(ArmRuntime, WasBuilt)>()
         .insert(ArmSpawnFailed(SpawnError::Params(why)));
 }
 
