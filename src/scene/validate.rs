@@ -145,31 +145,30 @@ fn check_texts(loc: &Locator, scene: &Scene) -> Result<(), SceneError> {
     Ok(())
 }
 
+/// A name that names a file or folder (`names`, for the message): ASCII letters, digits, `_`
+/// or `-`, 1 to `max` characters.
+fn check_name(field: &str, name: &str, max: usize, names: &str) -> Result<(), FieldError> {
+    if is_identifier(name) && name.chars().count() <= max {
+        return Ok(());
+    }
+    let reason = format!(
+        "'{}' must be 1 to {max} ASCII letters, digits, '_' or '-' (it names {names})",
+        crate::text::Escaped(name)
+    );
+    Err(FieldError::new(field, reason))
+}
+
 /// A scene's name: it names the output folder, also with the suffix of another engine
 /// (`<scene>_reference`) and of a comparison (`<scene>_reference_compare`), so at most
 /// [`MAX_SCENE_NAME_CHARS`].
 fn check_scene_name(name: &str) -> Result<(), FieldError> {
-    if is_identifier(name) && name.chars().count() <= MAX_SCENE_NAME_CHARS {
-        return Ok(());
-    }
-    let reason = format!(
-        "'{}' must be 1 to {MAX_SCENE_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names the output folder)",
-        crate::text::Escaped(name)
-    );
-    Err(FieldError::new("name", reason))
+    check_name("name", name, MAX_SCENE_NAME_CHARS, "the output folder")
 }
 
 /// A variant's name: it names a CSV file, also as `<variant>_<engine>` in a comparison, so at
 /// most [`MAX_VARIANT_NAME_CHARS`].
 pub(crate) fn check_variant_name(field: &str, name: &str) -> Result<(), FieldError> {
-    if is_identifier(name) && name.chars().count() <= MAX_VARIANT_NAME_CHARS {
-        return Ok(());
-    }
-    let reason = format!(
-        "'{}' must be 1 to {MAX_VARIANT_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names a CSV file)",
-        crate::text::Escaped(name)
-    );
-    Err(FieldError::new(field, reason))
+    check_name(field, name, MAX_VARIANT_NAME_CHARS, "a CSV file")
 }
 
 /// What a run reads of a scene made or changed in code after its check, held to a file's
@@ -180,13 +179,7 @@ pub(crate) fn check_variant_name(field: &str, name: &str) -> Result<(), FieldErr
 pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
     // The name it runs under may carry a suffix the crate added (`_<engine>`, `_case_<K>`):
     // an output name, not the scene file's shorter one.
-    if !is_identifier(&s.scene.name) {
-        let reason = format!(
-            "'{}' must be 1 to {MAX_NAME_CHARS} ASCII letters, digits, '_' or '-' (it names the output folder)",
-            crate::text::Escaped(&s.scene.name)
-        );
-        return Err(FieldError::new("name", reason));
-    }
+    check_name("name", &s.scene.name, MAX_NAME_CHARS, "the output folder")?;
     for (i, v) in s.variants.iter().enumerate() {
         if v.label.chars().count() > MAX_TEXT_CHARS {
             return Err(FieldError::new(
