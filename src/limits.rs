@@ -28,6 +28,9 @@ pub const MAX_SCENE_NAME_CHARS: usize = MAX_NAME_CHARS - "_reference_compare".le
 pub const MAX_VARIANT_NAME_CHARS: usize = MAX_NAME_CHARS - "_reference".len();
 /// Longest name of a moving joint of a URDF \[characters\] (it names CSV columns).
 pub const MAX_JOINT_NAME_CHARS: usize = 128;
+/// Longest name of a robot's frame (a URDF link) \[characters\]: a pushed link's name, which a
+/// push train copies into each of its pushes.
+pub const MAX_FRAME_NAME_CHARS: usize = 1024;
 /// Longest free text (description, label) \[characters\].
 pub const MAX_TEXT_CHARS: usize = 4096;
 /// Control period range \[s\].
@@ -149,7 +152,7 @@ pub fn table() -> Vec<Bound> {
         ),
         b(
             "names of a robot's frames (URDF links), distinct",
-            "1 character or more, no control character".to_string(),
+            format!("1 to {MAX_FRAME_NAME_CHARS} characters, no control character"),
         ),
         b("description and label", format!("{MAX_TEXT_CHARS} characters")),
         b("control period dt", range(DT_RANGE, "s")),

@@ -1119,19 +1119,15 @@ impl Controller {
     /// `tau_ext`: `q̈ = M⁻¹ (τ + τ_ext − C q̇ − g)` (reuses the factorised M).
     pub fn plant_acceleration(&mut self, tau_ext: Option<&[f64]>, qdd: &mut DVector<f64>) -> Result<(), ControlError> {
         let n = self.model.nq();
-        for (what, got) in [("tau_ext", tau_ext.map_or(n, |t| t.len())), ("qdd", qdd.len())] {
-            if got != n {
-                return Err(ControlError::Length { what, expected: n, got });
-            }
-        }
-        if let Some(index) = tau_ext.and_then(|t| t.iter().position(|x| !(x.is_finite() && x.abs() <= crate::limits::MAX_GAIN))) {
-            return Err(ControlError::OutOfRange {
-                what: "tau_ext",
-                index,
-                value: tau_ext.map_or(0.0, |t| t[index]),
-                lower: -crate::limits::MAX_GAIN,
-                upper: crate::limits::MAX_GAIN,
+        if qdd.len() != n {
+            return Err(ControlError::Length {
+                what: "qdd",
+                expected: n,
+                got: qdd.len(),
             });
+        }
+        if let Some(t) = tau_ext {
+            check_external_torque(n, t)?;
         }
         if !self.evaluated {
             return Err(ControlError::State {
@@ -1149,6 +1145,28 @@ impl Controller {
                 quantity: "plant acceleration",
             }),
         }
+    }
+}
+
+/// An external joint torque the plant may take: one entry per joint, each finite and within
+/// ±[`crate::limits::MAX_GAIN`] N m.
+pub(crate) fn check_external_torque(n: usize, tau_ext: &[f64]) -> Result<(), ControlError> {
+    if tau_ext.len() != n {
+        return Err(ControlError::Length {
+            what: "tau_ext",
+            expected: n,
+            got: tau_ext.len(),
+        });
+    }
+    match tau_ext.iter().position(|x| !(x.is_finite() && x.abs() <= crate::limits::MAX_GAIN)) {
+        Some(index) => Err(ControlError::OutOfRange {
+            what: "tau_ext",
+            index,
+            value: tau_ext[index],
+            lower: -crate::limits::MAX_GAIN,
+            upper: crate::limits::MAX_GAIN,
+        }),
+        None => Ok(()),
     }
 }
 

@@ -251,8 +251,39 @@ impl Diagnostics {
         d
     }
 
-    /// Copies another record without allocating.
+    /// The record's vectors, each one entry per joint (the levels' torques included).
+    fn joint_vectors(&self) -> impl Iterator<Item = usize> + '_ {
+        let own = [
+            &self.torque,
+            &self.null_state_rate,
+            &self.null_target_rate,
+            &self.law_torque,
+            &self.external_torque_estimate,
+        ];
+        own.into_iter().chain(self.levels.iter().map(|l| &l.torque)).map(|v| v.len())
+    }
+
+    /// Both records have the same vectors, of the same lengths.
+    fn same_layout(&self, other: &Diagnostics) -> bool {
+        self.level_state_rate.len() == other.level_state_rate.len()
+            && self.levels.len() == other.levels.len()
+            && self.joint_vectors().eq(other.joint_vectors())
+    }
+
+    /// Every per-joint vector of the record has `n` entries.
+    // Read by the plugin (feature `bevy`).
+    #[cfg_attr(not(feature = "bevy"), allow(dead_code))]
+    pub(crate) fn fits(&self, n: usize) -> bool {
+        self.joint_vectors().all(|len| len == n)
+    }
+
+    /// Copies another record; without allocating when both have the same layout (a record of
+    /// another robot or another number of levels takes the other's layout, which allocates).
     pub fn copy_from(&mut self, other: &Diagnostics) {
+        if !self.same_layout(other) {
+            self.clone_from(other);
+            return;
+        }
         let mut torque = std::mem::replace(&mut self.torque, DVector::zeros(0));
         let mut rate = std::mem::replace(&mut self.null_state_rate, DVector::zeros(0));
         let mut target_rate = std::mem::replace(&mut self.null_target_rate, DVector::zeros(0));
@@ -260,11 +291,6 @@ impl Diagnostics {
         let mut estimate = std::mem::replace(&mut self.external_torque_estimate, DVector::zeros(0));
         let mut level_rate = std::mem::replace(&mut self.level_state_rate, DVector::zeros(0));
         let mut levels = std::mem::take(&mut self.levels);
-        // A record made for another number of levels takes the layout once (it allocates then).
-        if level_rate.len() != other.level_state_rate.len() || levels.len() != other.levels.len() {
-            level_rate = other.level_state_rate.clone();
-            levels = other.levels.clone();
-        }
         level_rate.copy_from(&other.level_state_rate);
         for (a, b) in levels.iter_mut().zip(&other.levels) {
             a.copy_from(b);

@@ -549,8 +549,8 @@ fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), FieldErr
         Some(w) => w.clone(),
         None => vec![1.0; 3],
     };
-    if w.iter().any(|x| !x.is_finite() || x.abs() > crate::limits::MAX_GAIN) {
-        return Err(err(format!("{field}.weights"), "entries must be finite"));
+    for &x in &w {
+        crate::error::check_within(&format!("{field}.weights"), x, crate::limits::MAX_GAIN)?;
     }
     let wd = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(w));
     // The constant part on its own first, so that its own fault is named as its.
@@ -569,11 +569,23 @@ fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), FieldErr
         if !is_symmetric(&total) {
             return Err(err(format!("{field}.constant"), "is not symmetric"));
         }
-        let e = total.symmetric_eigenvalues().min();
+        let eigenvalues = total.symmetric_eigenvalues();
+        let e = eigenvalues.min();
         if e < -1e-12 * (1.0 + kc.abs().max()) {
             return Err(err(
                 format!("{field}.variable"),
                 format!("the rotational stiffness would have the eigenvalue {e:.3e} < 0"),
+            ));
+        }
+        // The translational stiffness's bound, on the largest eigenvalue.
+        let high = eigenvalues.max();
+        if high > crate::limits::MAX_GAIN {
+            return Err(err(
+                format!("{field}.variable"),
+                format!(
+                    "the rotational stiffness would reach the eigenvalue {high:e}, beyond the limit of {:e}",
+                    crate::limits::MAX_GAIN
+                ),
             ));
         }
     }

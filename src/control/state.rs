@@ -33,8 +33,17 @@ pub struct ControllerState {
 }
 
 impl ControllerState {
-    /// Copies another state without allocating.
+    /// Copies another state; without allocating when both have the same layout (a state of
+    /// another robot or another number of levels takes the other's layout, which allocates).
     pub fn copy_from(&mut self, other: &ControllerState) {
+        let same = self.null_state.len() == other.null_state.len()
+            && self.null_target.len() == other.null_target.len()
+            && self.applied_torque.len() == other.applied_torque.len()
+            && self.level_state.len() == other.level_state.len();
+        if !same {
+            self.clone_from(other);
+            return;
+        }
         self.null_state.copy_from(&other.null_state);
         self.tank = other.tank;
         self.unpaid_energy = other.unpaid_energy;
@@ -43,11 +52,7 @@ impl ControllerState {
         self.null_target.copy_from(&other.null_target);
         self.applied_torque.copy_from(&other.applied_torque);
         self.saturation_energy = other.saturation_energy;
-        if self.level_state.len() == other.level_state.len() {
-            self.level_state.copy_from(&other.level_state);
-        } else {
-            self.level_state = other.level_state.clone();
-        }
+        self.level_state.copy_from(&other.level_state);
     }
 
     pub(crate) fn first_non_finite(&self) -> Option<&'static str> {

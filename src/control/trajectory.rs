@@ -270,6 +270,13 @@ impl Trajectory {
                 start,
                 ramp,
             } => {
+                if position_len == 0 {
+                    // Its motion would be ignored: a rotations-only task has no position.
+                    return Err(FieldError::new(
+                        "center",
+                        "the task has no position coordinates for a circle to move",
+                    ));
+                }
                 for &x in center {
                     check_range("center", x, -MAX_POSITION, MAX_POSITION, " m")?;
                 }

@@ -132,6 +132,14 @@ impl Sample {
         self.control.t
     }
 
+    /// Every per-joint vector of the sample (its state, τ_ext, the controller's record) has `n`
+    /// entries.
+    // Read by the plugin (feature `bevy`).
+    #[cfg_attr(not(feature = "bevy"), allow(dead_code))]
+    pub(crate) fn fits(&self, n: usize) -> bool {
+        self.q.len() == n && self.qd.len() == n && self.tau_ext.len() == n && self.control.fits(n)
+    }
+
     /// The first quantity of the sample that is not finite, naming what diverged.
     pub fn first_non_finite(&self) -> Option<String> {
         for (what, v) in [("q", &self.q), ("qd", &self.qd), ("external torque", &self.tau_ext)] {

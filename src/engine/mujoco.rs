@@ -130,7 +130,7 @@ impl MujocoSim {
         } = spec;
         quiet_mujoco();
         timing.validate(solver_iterations)?;
-        arm.validate_inputs()?;
+        arm.validate_inputs(timing.dt)?;
         let ArmSpec {
             model,
             params,

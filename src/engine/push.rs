@@ -176,6 +176,26 @@ impl ResolvedPush {
     }
 }
 
+impl ResolvedPush {
+    /// Checks a push for a plant sampled every `dt` (the engines read a push's force once, at
+    /// the start of each control period): it must last at least two periods, or it would act in
+    /// one sample at most, or in none.
+    pub fn check_period(&self, dt: f64) -> Result<(), FieldError> {
+        if self.duration >= 2.0 * dt {
+            return Ok(());
+        }
+        let num = crate::text::num;
+        Err(FieldError::new(
+            "duration",
+            format!(
+                "{} s is shorter than two control periods ({} s): the force is read once per period, so the push would be lost",
+                num(self.duration),
+                num(2.0 * dt)
+            ),
+        ))
+    }
+}
+
 impl HandForce {
     /// Checks the forces held on an arm of `bodies` links together: at most
     /// [`crate::limits::MAX_HAND_FORCES`], each valid; fields are within `what` (`hands[1].force`).
@@ -221,6 +241,10 @@ impl PushTrain {
         }
         if self.links.len() > 1000 {
             return Err(FieldError::new("links", "more than 1000 links"));
+        }
+        // Each push the train draws holds a copy of its link's name.
+        if let Some(i) = self.links.iter().position(|l| !crate::model::frame_name_is_plain(l)) {
+            return Err(FieldError::new(format!("links[{i}]"), crate::model::frame_name_rule()));
         }
         check_range("reach", self.reach, 0.0, MAX_POSITION, " m")?;
         check_range("start", self.start, 0.0, MAX_TIME, " s")?;

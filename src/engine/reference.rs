@@ -167,6 +167,8 @@ impl ReferenceSimulator {
     /// Evaluates controller and plant at the current state without stepping (for the last
     /// sample of a run).
     pub fn observe(&mut self) -> Result<&Sample, ControlError> {
+        // `tau_ext` is the app's to set: held to the bounds a step holds it to.
+        crate::control::check_external_torque(self.q.len(), self.tau_ext.as_slice())?;
         self.start_state.copy_from(self.controller.state());
         let d = self
             .controller

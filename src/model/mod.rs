@@ -172,7 +172,8 @@ pub enum JointKind {
     Prismatic,
 }
 
-/// Position, velocity and effort limits of a joint (infinite where the source gives none).
+/// Position, velocity and effort limits of a joint (infinite where the source gives none; a
+/// velocity or effort limit is > 0).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct JointLimits {
     /// Lower position limit [rad, or m for a prismatic joint].
@@ -196,7 +197,7 @@ impl JointLimits {
 }
 
 /// One moving joint of the chain.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Joint {
     /// The joint's name (from the URDF).
     pub name: String,
@@ -282,11 +283,16 @@ impl Inertia {
         }
     }
 
-    /// The sum of two rigid bodies expressed in the same frame (parallel-axis theorem).
+    /// The sum of two rigid bodies expressed in the same frame (parallel-axis theorem). Two
+    /// massless bodies add their rotational inertias (a flywheel's: the same about every point).
     pub fn combined(&self, other: &Inertia) -> Inertia {
         let m = self.mass + other.mass;
         if m <= 0.0 {
-            return Inertia::ZERO;
+            return Inertia {
+                mass: 0.0,
+                com: Vector3::zeros(),
+                inertia: self.inertia + other.inertia,
+            };
         }
         let c = (self.com * self.mass + other.com * other.mass) / m;
         let shift = |i: &Inertia| {
@@ -302,7 +308,7 @@ impl Inertia {
 }
 
 /// A named frame rigidly attached to a body of the chain (every URDF link becomes one).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
     /// The frame's name (the URDF link's name).
     pub name: String,
@@ -339,6 +345,21 @@ impl std::fmt::Debug for RobotModel {
             .field("gravity", &self.gravity)
             .field("excluded_joints", &self.excluded_joints)
             .finish()
+    }
+}
+
+/// Two models are equal when their own parts are (name, joints, bodies, frames, tip, gravity,
+/// the joints left out): the same robot, to the bit.
+impl PartialEq for RobotModel {
+    fn eq(&self, other: &Self) -> bool {
+        // The derived constants are the joints' again.
+        self.name == other.name
+            && self.joints == other.joints
+            && self.bodies == other.bodies
+            && self.frames == other.frames
+            && self.tip == other.tip
+            && self.gravity == other.gravity
+            && self.excluded_joints == other.excluded_joints
     }
 }
 
@@ -478,7 +499,7 @@ impl RobotModel {
         let mut names = std::collections::HashSet::with_capacity(frames.len());
         for f in &frames {
             if !frame_name_is_plain(&f.name) {
-                return Err(bad("frame", &f.name, "name", FRAME_NAME_RULE.into()));
+                return Err(bad("frame", &f.name, "name", frame_name_rule()));
             }
             if !names.insert(f.name.as_str()) {
                 return Err(bad("frame", &f.name, "name", "this name is used by another frame".into()));
@@ -733,12 +754,18 @@ pub(crate) fn joint_name_is_plain(name: &str) -> bool {
 }
 
 /// The rule for a frame's name, in words.
-pub(crate) const FRAME_NAME_RULE: &str = "a frame's name must have at least one character and no control characters";
+pub(crate) fn frame_name_rule() -> String {
+    format!(
+        "a frame's name must have 1 to {} characters and no control characters",
+        crate::limits::MAX_FRAME_NAME_CHARS
+    )
+}
 
-/// A frame's name (a URDF link's): not empty, no control characters (it is looked up by
-/// name and shown in messages and reports, one line each).
+/// A frame's name (a URDF link's, a pushed link's): 1 to
+/// [`crate::limits::MAX_FRAME_NAME_CHARS`] characters, no control characters (it is looked up
+/// by name and shown in messages and reports, one line each).
 pub(crate) fn frame_name_is_plain(name: &str) -> bool {
-    !name.is_empty() && !name.chars().any(char::is_control)
+    (1..=crate::limits::MAX_FRAME_NAME_CHARS).contains(&name.chars().count()) && !name.chars().any(char::is_control)
 }
 
 /// Checks a joint's numbers; returns the field and the reason.
@@ -757,8 +784,15 @@ fn check_joint(j: &Joint) -> Result<(), (&'static str, String)> {
             format!("lower {} and upper {} are not a range of positions", l.lower, l.upper),
         ));
     }
-    if l.velocity.is_nan() || l.velocity < 0.0 || l.effort.is_nan() || l.effort < 0.0 {
-        return Err(("limit", "velocity and effort limits must be ≥ 0".into()));
+    // The explicit torque limits' rule (> 0); a URDF's 0, "not given", is loaded as ∞.
+    if !(l.velocity > 0.0 && l.effort > 0.0) {
+        return Err((
+            "limit",
+            format!(
+                "velocity {} and effort {} must be > 0 (infinite where there is no limit)",
+                l.velocity, l.effort
+            ),
+        ));
     }
     Ok(())
 }

@@ -5,7 +5,7 @@
 //! content; then the chain from the root link to the tip, built without recursion.
 
 use super::{
-    FRAME_NAME_RULE, Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, frame_name_is_plain,
+    Frame, Inertia, Joint, JointKind, JointLimits, ModelError, RobotModel, STANDARD_GRAVITY, frame_name_is_plain, frame_name_rule,
     joint_name_is_plain, joint_name_rule, pose_from_xyz_rpy,
 };
 use crate::limits::{MAX_DOF, MAX_URDF_BYTES, MAX_XML_DEPTH, MAX_XML_ELEMENTS};
@@ -235,7 +235,7 @@ pub(super) fn from_urdf_str(xml: &str, tip: &str, file: &str) -> Result<RobotMod
         // The model's rule for a frame's name, refused at the link's own line.
         if !frame_name_is_plain(&link.name) {
             let at = index.link_at(&link.name);
-            return Err(invalid(file, at, "link", &link.name, "name", FRAME_NAME_RULE.to_string()));
+            return Err(invalid(file, at, "link", &link.name, "name", frame_name_rule()));
         }
         link_inertia(link, &index, file)?;
     }

@@ -173,8 +173,8 @@ pub(crate) fn check_variant_name(field: &str, name: &str) -> Result<(), FieldErr
 
 /// What a run reads of a scene made or changed in code after its check, held to a file's
 /// checks (the one check of both): the scene's name, the variants' labels, `dt`, the initial
-/// state in SI units, and the pushes and stiffness commands, which only a sampled plant's
-/// world has. The runners read these resolved fields, not the scene as written: to change the
+/// state in SI units, a sampled plant's world (as the loader checks it), and the pushes and
+/// stiffness commands, which only such a world has. The runners read these resolved fields, not the scene as written: to change the
 /// world's pushes or commands, change the scene and check it again.
 pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
     // The name it runs under may carry a suffix the crate added (`_<engine>`, `_case_<K>`):
@@ -191,7 +191,7 @@ pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
     let dt = s.scene.dt;
     crate::error::check_range("dt", dt, DT_RANGE.0, DT_RANGE.1, " s")?;
     check_initial_si(&s.model, &s.q0, &s.qd0)?;
-    if s.scene.engine.world().is_none() {
+    let Some(world) = s.scene.engine.world() else {
         for (field, given) in [("pushes", s.pushes.len()), ("stiffness_commands", s.stiffness_commands.len())] {
             if given > 0 {
                 let reason = format!("{given} given: the reference engine models none (run the scene on rapier)");
@@ -199,7 +199,10 @@ pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
             }
         }
         return Ok(());
-    }
+    };
+    // The world as it now is (its substeps against the run's length, its obstacles, people and
+    // arm): the file's check. Its pushes are resolved again only to be checked.
+    check_world(world, &s.model, (s.steps, dt), &s.q0)?;
     if s.pushes.len() > MAX_PUSHES {
         return Err(FieldError::new(
             "pushes",
@@ -207,7 +210,9 @@ pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
         ));
     }
     for (i, p) in s.pushes.iter().enumerate() {
-        p.validate(s.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
+        p.validate(s.model.nq())
+            .and_then(|()| p.check_period(dt))
+            .map_err(|e| e.within(&format!("pushes[{i}]")))?;
     }
     crate::control::ScheduledStiffness::check_order(&s.stiffness_commands).map_err(|e| e.within("stiffness_commands"))
 }
@@ -513,9 +518,21 @@ fn check_rapier(
     (steps, dt): (usize, f64),
     q0: &[f64],
 ) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
-    crate::error::check_substeps("substeps", r.substeps).map_err(|e| loc.nested("engine", e))?;
+    check_world(r, model, (steps, dt), q0).map_err(|e| loc.invalid(&e.field, e.reason))
+}
+
+/// A sampled plant's world (rapier's or MuJoCo's) for a run of `steps` periods of `dt`, and its
+/// pushes resolved on the model: the one check of a scene file's world and of one changed in
+/// code (field names from the scene's root).
+fn check_world(
+    r: &super::RapierParams,
+    model: &RobotModel,
+    (steps, dt): (usize, f64),
+    q0: &[f64],
+) -> Result<Vec<crate::engine::push::ResolvedPush>, FieldError> {
+    crate::error::check_substeps("substeps", r.substeps).map_err(|e| e.within("engine"))?;
     if steps as u64 * r.substeps as u64 > MAX_PHYSICS_STEPS {
-        return Err(loc.invalid(
+        return Err(FieldError::new(
             "engine.substeps",
             format!(
                 "{steps} periods × {} substeps is more than {MAX_PHYSICS_STEPS} physics steps",
@@ -523,82 +540,80 @@ fn check_rapier(
             ),
         ));
     }
-    crate::error::check_solver_iterations("solver_iterations", r.solver_iterations).map_err(|e| loc.nested("engine", e))?;
-    r.arm.validate().map_err(|e| loc.nested("engine.arm", e))?;
-    r.fault_reaction.validate().map_err(|e| loc.nested("engine.fault_reaction", e))?;
+    crate::error::check_solver_iterations("solver_iterations", r.solver_iterations).map_err(|e| e.within("engine"))?;
+    r.arm.validate().map_err(|e| e.within("engine.arm"))?;
+    r.fault_reaction.validate().map_err(|e| e.within("engine.fault_reaction"))?;
     if r.obstacles.len() > MAX_OBSTACLES {
-        return Err(loc.invalid(
+        return Err(FieldError::new(
             "engine.obstacles",
             format!("{} obstacles; at most {MAX_OBSTACLES}", r.obstacles.len()),
         ));
     }
     for (i, o) in r.obstacles.iter().enumerate() {
-        o.validate().map_err(|e| loc.nested(&format!("engine.obstacles[{i}]"), e))?;
+        o.validate().map_err(|e| e.within(&format!("engine.obstacles[{i}]")))?;
     }
     if r.humans.len() > crate::limits::MAX_PEOPLE {
-        return Err(loc.invalid(
+        return Err(FieldError::new(
             "engine.humans",
             format!("{} people; at most {}", r.humans.len(), crate::limits::MAX_PEOPLE),
         ));
     }
     let step = dt / r.substeps as f64;
     for (i, h) in r.humans.iter().enumerate() {
-        h.validate().map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
+        h.validate().map_err(|e| e.within(&format!("engine.humans[{i}]")))?;
         h.check_name_distinct(r.humans[..i].iter())
-            .map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
-        h.validate_for_step(step)
-            .map_err(|e| loc.nested(&format!("engine.humans[{i}]"), e))?;
+            .map_err(|e| e.within(&format!("engine.humans[{i}]")))?;
+        h.validate_for_step(step).map_err(|e| e.within(&format!("engine.humans[{i}]")))?;
     }
     if !r.humans.is_empty() {
-        r.arm.check_for_people().map_err(|e| loc.nested("engine", e))?;
+        r.arm.check_for_people().map_err(|e| e.within("engine"))?;
     }
-    let pushes = resolve_pushes(loc, r, model)?;
-    check_initial_contact(loc, r, model, q0)?;
+    let pushes = resolve_pushes(r, model, dt)?;
+    check_initial_contact(r, model, q0)?;
     Ok(pushes)
 }
 
-fn resolve_pushes(
-    loc: &Locator,
-    r: &super::RapierParams,
-    model: &RobotModel,
-) -> Result<Vec<crate::engine::push::ResolvedPush>, SceneError> {
+/// The world's pushes, listed and drawn, resolved on the model and checked for a plant sampled
+/// every `dt`.
+fn resolve_pushes(r: &super::RapierParams, model: &RobotModel, dt: f64) -> Result<Vec<crate::engine::push::ResolvedPush>, FieldError> {
+    let sampled = |p: &crate::engine::push::Push| p.resolve(model).and_then(|r| r.check_period(dt).map(|()| r));
     let random = match &r.random_pushes {
         Some(train) => {
-            train.validate().map_err(|e| loc.nested("engine.random_pushes", e))?;
+            train.validate().map_err(|e| e.within("engine.random_pushes"))?;
             train.count
         }
         None => 0,
     };
     if r.pushes.len() + random > MAX_PUSHES {
-        return Err(loc.invalid(
+        return Err(FieldError::new(
             "engine.pushes",
             format!("{} pushes in all; at most {MAX_PUSHES}", r.pushes.len() + random),
         ));
     }
     let mut out = Vec::with_capacity(r.pushes.len() + random);
     for (i, p) in r.pushes.iter().enumerate() {
-        out.push(p.resolve(model).map_err(|e| loc.nested(&format!("engine.pushes[{i}]"), e))?);
+        out.push(sampled(p).map_err(|e| e.within(&format!("engine.pushes[{i}]")))?);
     }
     if let Some(train) = &r.random_pushes {
-        let list = train.pushes().map_err(|e| loc.nested("engine.random_pushes", e))?;
+        let list = train.pushes().map_err(|e| e.within("engine.random_pushes"))?;
         for p in list {
-            out.push(p.resolve(model).map_err(|e| loc.nested("engine.random_pushes", e))?);
+            out.push(sampled(&p).map_err(|e| e.within("engine.random_pushes"))?);
         }
     }
     Ok(out)
 }
 
 #[cfg(feature = "rapier")]
-fn check_initial_contact(loc: &Locator, r: &super::RapierParams, model: &RobotModel, q0: &[f64]) -> Result<(), SceneError> {
+fn check_initial_contact(r: &super::RapierParams, model: &RobotModel, q0: &[f64]) -> Result<(), FieldError> {
     let model = Arc::new(model.clone());
     // The people at their initial poses, as obstacles there.
     let people: Vec<_> = r.humans.iter().map(|h| h.as_obstacle()).collect();
-    crate::engine::rapier::check_initial_contact(&model, &r.arm, q0, &r.obstacles, &people).map_err(|e| loc.nested("engine", e))
+    crate::engine::rapier::check_initial_contact(&model, &r.arm, q0, &r.obstacles, &people).map_err(|e| e.within("engine"))
 }
 
 #[cfg(not(feature = "rapier"))]
-fn check_initial_contact(loc: &Locator, _r: &super::RapierParams, _model: &RobotModel, _q0: &[f64]) -> Result<(), SceneError> {
-    Err(loc.invalid(
+fn check_initial_contact(_r: &super::RapierParams, _model: &RobotModel, _q0: &[f64]) -> Result<(), FieldError> {
+    Err(FieldError::new(
         "engine",
         "this build has no rapier engine (it was built without the `rapier` feature)",
     ))

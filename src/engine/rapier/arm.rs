@@ -329,8 +329,11 @@ impl RapierArm {
     /// Reads q and q̇ from the multibody.
     pub(crate) fn read_state_unchecked(&self, world: &PhysicsWorld, q: &mut [f64], qd: &mut [f64]) {
         for i in 0..self.joints.len() {
-            let (mb, link_id) = world.multibody_joints.get(self.joints[i]).expect("the arm's joints exist");
-            let link = mb.link(link_id).expect("link");
+            // A joint not in `world` (checked by `fits`) is not read.
+            let Some((mb, link_id)) = world.multibody_joints.get(self.joints[i]) else {
+                continue;
+            };
+            let Some(link) = mb.link(link_id) else { continue };
             q[i] = link.joint().coords()[self.coord[i]];
             qd[i] = mb.generalized_velocity()[link.assembly_id()];
         }
@@ -432,37 +435,38 @@ impl RapierArm {
     /// Adds the joint torques τ as generalized forces: `+τ_i a_i` on link i, `−τ_i a_i` on its
     /// parent (world axes from the last model kinematics in `data`, which must be at the
     /// current q).
+    /// A link not in `world` (checked by `fits`) gets nothing.
     pub(crate) fn add_joint_torques_unchecked(&self, world: &mut PhysicsWorld, data: &Data, tau: &[f64]) {
         for i in 0..self.links.len() {
             let s = &data.motion_subspace[i];
+            let parent = i.checked_sub(1).map(|p| self.links[p]);
             if self.model.joints()[i].is_rotational() {
                 let t = to_glam(&(s.ang * tau[i]));
-                world.bodies.get_mut(self.links[i]).expect("link").add_torque(t, true);
-                if i > 0 {
-                    world.bodies.get_mut(self.links[i - 1]).expect("link").add_torque(-t, true);
+                if let Some(b) = world.bodies.get_mut(self.links[i]) {
+                    b.add_torque(t, true);
+                }
+                if let Some(b) = parent.and_then(|p| world.bodies.get_mut(p)) {
+                    b.add_torque(-t, true);
                 }
             } else {
                 let f = to_glam(&(s.lin * tau[i]));
                 let p = to_glam(&(data.body_position[i] + self.base));
-                world.bodies.get_mut(self.links[i]).expect("link").add_force_at_point(f, p, true);
-                if i > 0 {
-                    world
-                        .bodies
-                        .get_mut(self.links[i - 1])
-                        .expect("link")
-                        .add_force_at_point(-f, p, true);
+                if let Some(b) = world.bodies.get_mut(self.links[i]) {
+                    b.add_force_at_point(f, p, true);
+                }
+                if let Some(b) = parent.and_then(|p| world.bodies.get_mut(p)) {
+                    b.add_force_at_point(-f, p, true);
                 }
             }
         }
     }
 
     /// Adds a force (world frame, N) at a world point of body `body`.
+    /// A link not in `world` (checked by `fits`) gets nothing.
     pub(crate) fn add_force_at_point_unchecked(&self, world: &mut PhysicsWorld, body: usize, point: &Vector3<f64>, force: &Vector3<f64>) {
-        world
-            .bodies
-            .get_mut(self.links[body])
-            .expect("link")
-            .add_force_at_point(to_glam(force), to_glam(point), true);
+        if let Some(b) = world.bodies.get_mut(self.links[body]) {
+            b.add_force_at_point(to_glam(force), to_glam(point), true);
+        }
     }
 
     /// The generalized force of the contacts of the last step, `Σ J_pᵀ f` over the contact

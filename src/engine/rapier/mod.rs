@@ -242,9 +242,10 @@ pub struct ArmSpec {
 }
 
 impl ArmSpec {
-    /// Checks what every plant checks of the arm's inputs before building anything: the fault
-    /// reaction and the pushes (at most [`crate::limits::MAX_PUSHES`], each on a link).
-    pub fn validate_inputs(&self) -> Result<(), FieldError> {
+    /// Checks what every plant checks of the arm's inputs before building anything, for a
+    /// plant sampled every `dt`: the fault reaction and the pushes (at most
+    /// [`crate::limits::MAX_PUSHES`], each on a link, each at least two periods long).
+    pub fn validate_inputs(&self, dt: f64) -> Result<(), FieldError> {
         self.reaction.validate().map_err(|e| e.within("reaction"))?;
         if self.pushes.len() > crate::limits::MAX_PUSHES {
             return Err(FieldError::new(
@@ -253,7 +254,9 @@ impl ArmSpec {
             ));
         }
         for (i, p) in self.pushes.iter().enumerate() {
-            p.validate(self.model.nq()).map_err(|e| e.within(&format!("pushes[{i}]")))?;
+            p.validate(self.model.nq())
+                .and_then(|()| p.check_period(dt))
+                .map_err(|e| e.within(&format!("pushes[{i}]")))?;
         }
         Ok(())
     }
@@ -455,7 +458,8 @@ impl RapierSim {
         Ok(())
     }
 
-    /// Adds a push on arm `arm`, checked like a scene's; a refused push changes nothing.
+    /// Adds a push on arm `arm`, checked like a scene's (at least two control periods long); a
+    /// refused push changes nothing.
     pub fn add_push(&mut self, arm: usize, push: ResolvedPush) -> Result<(), FieldError> {
         let rig = self
             .arms
@@ -464,17 +468,26 @@ impl RapierSim {
         if rig.pushes.len() >= crate::limits::MAX_PUSHES {
             return Err(FieldError::new("pushes", format!("at most {} pushes", crate::limits::MAX_PUSHES)));
         }
-        push.validate(rig.plant.model.nq()).map_err(|e| e.within("push"))?;
+        push.validate(rig.plant.model.nq())
+            .and_then(|()| push.check_period(self.timing.dt))
+            .map_err(|e| e.within("push"))?;
         rig.pushes.push(push);
         rig.wrench = ExternalWrench::new(&rig.plant.model, rig.pushes.len());
         Ok(())
     }
 
-    /// Adds an obstacle (validated); returns its index. Refused where it would intersect an
+    /// Adds an obstacle (validated, at most [`crate::limits::MAX_OBSTACLES`] of them, a scene's
+    /// bound); returns its index. Refused where it would intersect an
     /// arm's link (a contact that starts in penetration, which the solver resolves with an
     /// arbitrary impulse: the scene loader's check).
     pub fn add_obstacle(&mut self, obstacle: Obstacle) -> Result<usize, FieldError> {
         obstacle.validate()?;
+        if self.obstacles.len() >= crate::limits::MAX_OBSTACLES {
+            return Err(FieldError::new(
+                "obstacles",
+                format!("at most {} obstacles", crate::limits::MAX_OBSTACLES),
+            ));
+        }
         for (i, a) in self.arms.iter().enumerate() {
             if let Some(body) = obstacle.intersecting_link(&self.world, &a.plant) {
                 return Err(FieldError::new(
@@ -493,7 +506,7 @@ impl RapierSim {
     /// arm's bodies are removed again.
     pub fn add_arm(&mut self, spec: ArmSpec) -> Result<usize, SpawnError> {
         check_gravity(&self.world, &spec.model)?;
-        spec.validate_inputs()?;
+        spec.validate_inputs(self.timing.dt)?;
         let mut controller = Controller::new(spec.model.clone(), spec.params, &spec.q0)?;
         if !self.humans.is_empty() {
             spec.options.check_for_people()?;

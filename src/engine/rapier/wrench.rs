@@ -65,6 +65,13 @@ impl ExternalWrench {
         }
     }
 
+    /// Made for an arm of `n` joints, and its point forces act on bodies of such an arm.
+    // Read by the plugin (feature `bevy`).
+    #[cfg_attr(not(feature = "bevy"), allow(dead_code))]
+    pub(crate) fn fits(&self, n: usize) -> bool {
+        self.tau_push.len() == n && self.data.nq() == n && self.forces.iter().all(|f| f.0 < n)
+    }
+
     /// The forces of every push and hand force at time `t`.
     pub(crate) fn collect_forces(&mut self, t: f64, pushes: &[ResolvedPush], hands: &[HandForce]) {
         self.forces.clear();
