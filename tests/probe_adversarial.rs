@@ -1932,7 +1932,8 @@ fn cases() -> Vec<(&'static str, fn())> {
     });
     c("plugin_sim_clock_t_nan_with_scripted_obstacle", || {
         // SimClock { t: NaN } for one period with a scripted obstacle in the world: no panic;
-        // the controller refuses the time (reported), the obstacle stays finite.
+        // the clock is the plugin's count of periods, put back (reported), the obstacle stays
+        // finite.
         let mut h = Harness::new(plugin_config());
         let e = h.spawn_arm(BASES[0]);
         h.world_mut()
@@ -1941,7 +1942,8 @@ fn cases() -> Vec<(&'static str, fn())> {
         h.world_mut().resource_mut::<SimClock>().t = f64::NAN;
         h.run(3);
         arm_finite(h.world(), e, "t = NaN");
-        h.assert_message(Some(e), "t = NaN");
+        h.assert_message(None, "t = NaN");
+        assert!(h.world().resource::<SimClock>().t.is_finite());
     });
 
     v

@@ -116,9 +116,13 @@ pub struct ObstacleFailed(pub FieldError);
 
 /// The last valid values of an arm's inputs, the ones the systems apply (an invalid edit of
 /// [`ArmFaultReaction`], [`Pushes`] or [`HandForces`] is refused and reported, and these stay).
-/// Only the plugin makes one.
+/// Only the plugin makes one, for one arm: one copied to another arm is replaced (reported).
 #[derive(Component, Clone, Debug)]
 pub struct AcceptedInputs {
+    /// The arm they were accepted for.
+    pub(crate) owner: Entity,
+    /// The pushes and hand forces last refused (reported once, not every period they stay).
+    pub(crate) refused: Option<(Vec<ResolvedPush>, Vec<HandForce>)>,
     pub(crate) reaction: FaultReaction,
     /// Whether the reaction is the arm's own (its [`ArmFaultReaction`] was given or edited) or
     /// follows the configuration's `fault_reaction`.
@@ -131,6 +135,11 @@ pub struct AcceptedInputs {
 /// world): a first build checks the arm against the obstacles, and reads its descriptions.
 #[derive(Component, Clone, Copy, Debug, Default)]
 pub(crate) struct WasBuilt;
+
+/// The plugin's own count of periods, which [`SimClock`] shows: an app cannot name it, so an
+/// edited or removed clock is put back from it.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct ClockRecord(pub(crate) SimClock);
 
 /// The plugin's own record of the parameters it accepted, which [`AcceptedParams`] shows: an
 /// app cannot name it, so a removed or replaced [`AcceptedParams`] is put back from it.
@@ -154,7 +163,8 @@ impl Default for PassiveImpedanceParams {
 #[derive(Resource)]
 pub struct RapierWorld(pub PhysicsWorld);
 
-/// Simulated time at the start of the next control period, and periods done.
+/// Simulated time at the start of the next control period, and periods done. The plugin's: an
+/// edit is reported and undone (its time drives the pushes, trajectories and schedules).
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
 pub struct SimClock {
     /// Simulated time at the start of the next control period \[s\] (`ticks` times the period).
@@ -168,7 +178,9 @@ pub struct SimClock {
 #[derive(Resource, Default)]
 pub struct BackendRegistry {
     pub arms: HashMap<Entity, RapierArm>,
-    pub obstacles: HashMap<Entity, ObstacleHandle>,
+    /// Each obstacle as the plugin built and last moved it (its [`ObstacleBody`] is put back
+    /// from here).
+    pub obstacles: HashMap<Entity, ObstacleBody>,
 }
 
 /// Spawns an arm: its robot model.

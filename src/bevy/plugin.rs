@@ -65,6 +65,7 @@ impl PassiveImpedancePlugin {
                 init_world,
                 (
                     remove_despawned,
+                    restore_obstacles,
                     spawn_obstacles,
                     check_obstacle_poses,
                     spawn_arms,
@@ -118,6 +119,7 @@ impl PassiveImpedancePlugin {
             world.insert_resource(config);
         }
         world.init_resource::<SimClock>();
+        world.init_resource::<ClockRecord>();
         world.init_resource::<BackendRegistry>();
         world.init_resource::<AcceptedParams>();
         world.init_resource::<AcceptedRecord>();
@@ -144,6 +146,7 @@ impl Plugin for PassiveImpedancePlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<PassiveImpedanceParams>();
         app.init_resource::<SimClock>();
+        app.init_resource::<ClockRecord>();
         app.init_resource::<BackendRegistry>();
         app.init_resource::<AcceptedParams>();
         app.init_resource::<AcceptedRecord>();

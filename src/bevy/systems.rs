@@ -65,7 +65,7 @@ fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<En
 #[allow(clippy::too_many_arguments)]
 pub fn ensure_resources(
     mut commands: Commands,
-    clock: Option<Res<SimClock>>,
+    (clock, clock_record): (Option<Res<SimClock>>, Option<Res<ClockRecord>>),
     registry: Option<Res<BackendRegistry>>,
     accepted: Option<Res<AcceptedParams>>,
     record: Option<Res<AcceptedRecord>>,
@@ -78,14 +78,30 @@ pub fn ensure_resources(
     if messages.is_none() {
         commands.init_resource::<bevy_ecs::message::Messages<PassiveImpedanceError>>();
     }
-    if clock.is_none() {
-        commands.init_resource::<SimClock>();
-        missing.push(("SimClock", "was removed; the plugin put it back (the clock restarts at t = 0)"));
+    // The plugin's count of periods (a bare world set up before it existed takes the clock's).
+    let count = match (&clock_record, &clock) {
+        (Some(r), _) => r.0,
+        (None, c) => {
+            let c = c.as_deref().copied().unwrap_or_default();
+            commands.insert_resource(ClockRecord(c));
+            c
+        }
+    };
+    match &clock {
+        None => {
+            commands.insert_resource(count);
+            missing.push(("SimClock", "was removed; the plugin put it back at its own count of periods"));
+        }
+        Some(c) if **c != count => {
+            commands.insert_resource(count);
+            missing.push(("SimClock", "was changed; it is the plugin's count of periods: put back"));
+        }
+        Some(_) => {}
     }
     if registry.is_none() {
         let mut r = BackendRegistry::default();
         r.arms.extend(arms.iter().map(|(e, a)| (e, a.0.clone())));
-        r.obstacles.extend(obstacles.iter().map(|(e, o)| (e, o.handle)));
+        r.obstacles.extend(obstacles.iter().map(|(e, o)| (e, *o)));
         commands.insert_resource(r);
         missing.push((
             "BackendRegistry",
@@ -138,10 +154,10 @@ pub fn ensure_resources(
 pub fn resources_ready(
     world: Option<Res<RapierWorld>>,
     clock: Option<Res<SimClock>>,
-    registry: Option<Res<BackendRegistry>>,
+    (registry, clock_record): (Option<Res<BackendRegistry>>, Option<Res<ClockRecord>>),
     accepted: Option<Res<AcceptedParams>>,
 ) -> bool {
-    world.is_some() && clock.is_some() && registry.is_some() && accepted.is_some()
+    world.is_some() && clock.is_some() && clock_record.is_some() && registry.is_some() && accepted.is_some()
 }
 
 /// Accepts a changed [`PassiveImpedanceParams`] if it is valid and, once the world exists,
@@ -178,31 +194,46 @@ pub fn check_params(
 }
 
 /// In the fixed schedule, `Time<Fixed>`'s timestep follows a valid control period until the
-/// world exists (after that the period cannot change): run in `First`, so that parameters
-/// edited in `Startup` or mended after an invalid value set the clock before the next fixed
-/// steps are counted.
+/// world exists, and is then held to the accepted period (which cannot change): an app's other
+/// timestep is reported and set back, so that simulated time follows the app's clock. Run in
+/// `First`, so that parameters edited in `Startup` or mended after an invalid value set the
+/// clock before the next fixed steps are counted.
 pub fn follow_fixed_timestep(
     params: Option<Res<PassiveImpedanceParams>>,
-    world: Option<Res<RapierWorld>>,
+    (world, accepted): (Option<Res<RapierWorld>>, Option<Res<AcceptedParams>>),
     time: Option<ResMut<bevy_time::Time<bevy_time::Fixed>>>,
+    messages: Option<ResMut<bevy_ecs::message::Messages<PassiveImpedanceError>>>,
 ) {
-    // Removed by the app: `ensure_resources` puts it back in the period's first set.
-    let Some(params) = params else { return };
-    if !params.is_changed() || world.is_some() || params.validate().is_err() {
+    let Some(mut time) = time else { return };
+    let running = world.is_some().then(|| accepted.as_ref().and_then(|a| a.0.as_ref())).flatten();
+    let period = match (running, params) {
+        (Some(accepted), _) => accepted.control_period,
+        // Removed by the app: `ensure_resources` puts it back in the period's first set.
+        (None, Some(p)) if p.is_changed() && p.validate().is_ok() => p.control_period,
+        _ => return,
+    };
+    let period = std::time::Duration::from_secs_f64(period);
+    if time.timestep() == period {
         return;
     }
-    let period = std::time::Duration::from_secs_f64(params.control_period);
-    if let Some(mut time) = time
-        && time.timestep() != period
-    {
-        time.set_timestep(period);
+    if let (Some(_), Some(mut m)) = (running, messages) {
+        let why = format!(
+            "Time<Fixed>'s timestep was {} s; set back to the control period {} s",
+            time.timestep().as_secs_f64(),
+            period.as_secs_f64()
+        );
+        m.write(PassiveImpedanceError {
+            entity: None,
+            error: FieldError::new("Time<Fixed>", why).into(),
+        });
     }
+    time.set_timestep(period);
 }
 
 /// Creates the rapier world from the accepted parameters if there is none (and none while no
-/// valid parameters were given). A world the app inserted is held to the configuration: other
-/// gravity or solver iterations are reported and set to the configuration's (the physics
-/// steps set its step length).
+/// valid parameters were given). The world is held to the configuration, one the app inserted
+/// or edited too: other gravity or solver iterations are reported and set to the
+/// configuration's (the physics steps set its step length).
 pub fn init_world(
     mut commands: Commands,
     world: Option<ResMut<RapierWorld>>,
@@ -215,9 +246,8 @@ pub fn init_world(
         commands.insert_resource(RapierWorld(world_unchecked(config.gravity, h, config.solver_iterations)));
         return;
     };
-    if !world.is_added() {
-        return;
-    }
+    // Every period (an edit after it was inserted is held to the configuration too): three
+    // numbers compared.
     let (gravity, iterations) = (crate::engine::rapier::to_glam(&config.gravity), config.solver_iterations);
     let w = &world.0;
     if w.gravity != gravity || w.integration_parameters.num_solver_iterations != iterations {
@@ -236,16 +266,19 @@ pub fn init_world(
     }
 }
 
-/// The inputs of a new arm, checked: its fault reaction, pushes and hand forces.
+/// The inputs of a new arm `owner` of `n` links sampled every `dt`, checked: its fault
+/// reaction, pushes and hand forces.
 fn check_arm_inputs(
-    n: usize,
+    (owner, n, dt): (Entity, usize, f64),
     (reaction, own_reaction): (FaultReaction, bool),
     pushes: &[ResolvedPush],
     hands: &[HandForce],
 ) -> Result<AcceptedInputs, FieldError> {
     reaction.validate().map_err(|e| e.within("ArmFaultReaction"))?;
-    check_forces(n, pushes, hands)?;
+    check_forces(n, dt, pushes, hands)?;
     Ok(AcceptedInputs {
+        owner,
+        refused: None,
         reaction,
         own_reaction,
         pushes: pushes.to_vec(),
@@ -253,8 +286,8 @@ fn check_arm_inputs(
     })
 }
 
-/// Pushes and hand forces for an arm of `n` links.
-fn check_forces(n: usize, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<(), FieldError> {
+/// Pushes and hand forces for an arm of `n` links, sampled every control period `dt`.
+fn check_forces(n: usize, dt: f64, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<(), FieldError> {
     if pushes.len() > crate::limits::MAX_PUSHES {
         return Err(FieldError::new(
             "Pushes",
@@ -262,7 +295,9 @@ fn check_forces(n: usize, pushes: &[ResolvedPush], hands: &[HandForce]) -> Resul
         ));
     }
     for (i, p) in pushes.iter().enumerate() {
-        p.validate(n).map_err(|e| e.within(&format!("Pushes[{i}]")))?;
+        p.validate(n)
+            .and_then(|()| p.check_period(dt))
+            .map_err(|e| e.within(&format!("Pushes[{i}]")))?;
     }
     HandForce::validate_all(hands, n, "HandForces")
 }
@@ -337,13 +372,21 @@ pub fn check_inputs(
         let pushes = pushes.as_deref().unwrap_or(&no_pushes);
         let hands = hands.as_deref().unwrap_or(&no_hands);
         follow_reaction(entity, &mut accepted, reaction, &config, &mut messages);
-        if (pushes_changed || hands_changed) && (pushes.0 != accepted.pushes || hands.0 != accepted.hands) {
-            match check_forces(n, &pushes.0, &hands.0) {
+        let edited = (pushes_changed || hands_changed) && (pushes.0 != accepted.pushes || hands.0 != accepted.hands);
+        // Inputs refused before and still there (a removed one counts as changed every period)
+        // were reported once.
+        let refused_before = accepted.refused.as_ref().is_some_and(|(p, h)| *p == pushes.0 && *h == hands.0);
+        if edited && !refused_before {
+            match check_forces(n, config.get().control_period, &pushes.0, &hands.0) {
                 Ok(()) => {
                     accepted.pushes.clone_from(&pushes.0);
                     accepted.hands.clone_from(&hands.0);
+                    accepted.refused = None;
                 }
-                Err(e) => report(&mut messages, Some(entity), e),
+                Err(e) => {
+                    report(&mut messages, Some(entity), e);
+                    accepted.refused = Some((pushes.0.clone(), hands.0.clone()));
+                }
             }
         }
         // The parameters the arm was built with are applied already; a later change (or new
@@ -445,9 +488,20 @@ pub fn spawn_arms(
         // new arm, before it is built; one built again in a replaced world is kept.
         let first = !built_before;
         // Only this world's (a stale handle of a replaced world may name an app's collider).
-        let obstacles: Vec<_> = registry.obstacles.values().filter(|h| h.is_in(&rw.0)).map(|h| h.collider).collect();
+        let obstacles: Vec<_> = registry
+            .obstacles
+            .values()
+            .filter(|o| o.handle.is_in(&rw.0))
+            .map(|o| o.handle.collider)
+            .collect();
         let built = check_gravity(&rw.0, &arm.model).and_then(|_| {
-            let inputs = check_arm_inputs(n, reaction, pushes.map_or(no_pushes, |p| &p.0), hands.map_or(no_hands, |h| &h.0))?;
+            let arm_of = (entity, n, config.get().control_period);
+            let inputs = check_arm_inputs(
+                arm_of,
+                reaction,
+                pushes.map_or(no_pushes, |p| &p.0),
+                hands.map_or(no_hands, |h| &h.0),
+            )?;
             check_initial(n, &initial)?;
             let controller = Controller::new(arm.model.clone(), params.0.clone(), &initial.q)?;
             if first
@@ -579,7 +633,7 @@ pub fn spawn_obstacles(
             Some(p) => o.0.insert_kinematic(&mut rw.0, &p.0),
             None => o.0.insert(&mut rw.0),
         };
-        registry.obstacles.insert(entity, handle);
+        registry.obstacles.insert(entity, ObstacleBody { handle, pose });
         commands.entity(entity).insert((ObstacleBody { handle, pose }, transform_of(&pose)));
     }
 }
@@ -648,9 +702,10 @@ pub fn check_obstacle_poses(
                 }
                 body.handle.remove(&mut rw_mut.0);
                 let handle = collider.0.insert_kinematic(&mut rw_mut.0, &body.pose);
-                registry.obstacles.insert(entity, handle);
+                let rebuilt = ObstacleBody { handle, pose: body.pose };
+                registry.obstacles.insert(entity, rebuilt);
                 let mut e = commands.entity(entity);
-                e.insert(ObstacleBody { handle, pose: body.pose });
+                e.insert(rebuilt);
                 if failed.is_some() {
                     e.remove::<ObstacleFailed>();
                 }
@@ -724,15 +779,50 @@ pub fn remove_despawned(
     built.extend(registry.obstacles.keys().copied());
     for &e in built.iter() {
         let state = obstacles.get(e);
-        if let Ok((true, true)) = state {
+        if let Ok((true, _)) = state {
+            // Still an obstacle (a removed `ObstacleBody` is put back by `restore_obstacles`).
             continue;
         }
-        if let Some(h) = registry.obstacles.remove(&e) {
-            h.remove(&mut rw.0);
+        if let Some(o) = registry.obstacles.remove(&e) {
+            o.handle.remove(&mut rw.0);
         }
         if let Ok((false, true)) = state {
             commands.entity(e).remove::<ObstacleBody>();
         }
+    }
+}
+
+/// An entity that is, or claims to be, an obstacle: its description, or a body.
+type ObstacleLike = Or<(With<ObstacleCollider>, With<ObstacleBody>)>;
+
+/// Puts back the plugin's [`ObstacleBody`] of every built obstacle where the app removed it,
+/// replaced it with another obstacle's or edited its pose (it is the plugin's record of the
+/// obstacle in the world, which moves from that pose), and takes one away from an entity the
+/// plugin built no obstacle for (a copy, whose handle would move another's body); each is
+/// reported.
+pub fn restore_obstacles(
+    mut commands: Commands,
+    registry: Res<BackendRegistry>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+    mut obstacles: Query<(Entity, Option<&mut ObstacleBody>), ObstacleLike>,
+) {
+    for (entity, body) in &mut obstacles {
+        let why = match (registry.obstacles.get(&entity), body) {
+            (Some(own), None) => {
+                commands.entity(entity).insert(*own);
+                "was removed; it is the plugin's: put back"
+            }
+            (Some(own), Some(mut body)) if *body != *own => {
+                *body.bypass_change_detection() = *own;
+                "was changed; it is the plugin's record of the obstacle in the world: put back"
+            }
+            (None, Some(_)) => {
+                commands.entity(entity).remove::<ObstacleBody>();
+                "is another obstacle's (the plugin built none here): removed"
+            }
+            _ => continue,
+        };
+        report(&mut messages, Some(entity), FieldError::new("ObstacleBody", why));
     }
 }
 
@@ -770,11 +860,12 @@ pub fn restore_runtime(
             Option<&HandForces>,
             Option<&ArmFaultReaction>,
             HeldCommands,
+            Option<&AcceptedInputs>,
         ),
         With<Arm>,
     >,
 ) {
-    for (entity, mut arm, present, params, pushes, hands, reaction, held) in &mut arms {
+    for (entity, mut arm, present, params, pushes, hands, reaction, held, accepted) in &mut arms {
         // The plugin's own plant, in this world, before anything is rebuilt on it (the later
         // sets skip an arm that lacks a component, so this is where a replaced world is seen
         // for every arm).
@@ -800,7 +891,9 @@ pub fn restore_runtime(
             continue;
         }
         let (controller, state, torques, wrench, ledger, sample, scratch, inputs) = present;
-        if controller && state && torques && wrench && ledger && sample && scratch && inputs {
+        // Another arm's (a copied component): its inputs were checked for that arm.
+        let foreign = accepted.is_some_and(|a| a.owner != entity);
+        if controller && state && torques && wrench && ledger && sample && scratch && inputs && !foreign {
             continue;
         }
         let (plant, model) = (&arm.0, arm.0.model.clone());
@@ -836,7 +929,7 @@ pub fn restore_runtime(
             e.insert(ArmScratch(Data::new(&model)));
             put_back.push("ArmScratch");
         }
-        if !inputs {
+        if !inputs || foreign {
             let own = reaction.is_some();
             let reaction = (reaction.map_or(config.get().fault_reaction, |r| r.0), own);
             let no_pushes = Pushes::default();
@@ -845,14 +938,22 @@ pub fn restore_runtime(
             // Inputs that no longer pass (edited while refused) are not applied: none then, and
             // the arm's own reaction only if it passes (else the configuration's).
             let valid_own = own && reaction.0.validate().is_ok();
-            let accepted = check_arm_inputs(n, reaction, &p.0, &h.0).unwrap_or_else(|_| AcceptedInputs {
+            let arm_of = (entity, n, config.get().control_period);
+            let accepted = check_arm_inputs(arm_of, reaction, &p.0, &h.0).unwrap_or_else(|_| AcceptedInputs {
+                owner: entity,
+                refused: None,
                 reaction: if valid_own { reaction.0 } else { config.get().fault_reaction },
                 own_reaction: valid_own,
                 pushes: Vec::new(),
                 hands: Vec::new(),
             });
             e.insert(accepted);
-            put_back.push("AcceptedInputs (from the arm's inputs)");
+            if foreign {
+                let why = "was another arm's; it is the plugin's: rebuilt from this arm's inputs";
+                report(&mut messages, Some(entity), FieldError::new("AcceptedInputs", why));
+            } else {
+                put_back.push("AcceptedInputs (from the arm's inputs)");
+            }
         }
         if !controller {
             match rebuild_controller(&model, params, &q) {
@@ -959,6 +1060,7 @@ type RuntimeQuery<'a> = (
     &'a mut ArmWrench,
     &'a mut ArmLedger,
     &'a mut ArmController,
+    &'a mut ArmScratch,
     Option<&'a ArmControllerParams>,
 );
 
@@ -973,7 +1075,7 @@ pub fn check_runtime(
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<RuntimeQuery>,
 ) {
-    for (entity, mut arm, mut s, mut tau, mut sample, mut wrench, mut ledger, mut controller, params) in &mut arms {
+    for (entity, mut arm, mut s, mut tau, mut sample, mut wrench, mut ledger, mut controller, mut scratch, params) in &mut arms {
         if !mend_plant(
             entity,
             arm.bypass_change_detection(),
@@ -998,17 +1100,22 @@ pub fn check_runtime(
             tau.0 = DVector::zeros(n);
             replaced.push("JointTorques");
         }
-        if sample.0.q.len() != n || sample.0.qd.len() != n || sample.0.control.torque.len() != n {
+        if !sample.0.fits(n) {
             sample.0 = Sample::zeros(n);
             replaced.push("ArmSample");
         }
-        if wrench.0.tau_push.len() != n {
+        if !wrench.0.fits(n) {
             wrench.0 = ExternalWrench::new(model, 0);
             replaced.push("ArmWrench");
         }
         if ledger.0.nq() != n {
             ledger.0 = EnergyLedger::new(n);
             replaced.push("ArmLedger");
+        }
+        if scratch.0.nq() != n {
+            // Read by the fault reaction only: checked before it is needed.
+            scratch.0 = Data::new(model);
+            replaced.push("ArmScratch");
         }
         for what in replaced {
             let e = FieldError::new(
@@ -1017,12 +1124,16 @@ pub fn check_runtime(
             );
             report(&mut messages, Some(entity), e);
         }
-        if controller.0.model().nq() != n {
+        let theirs = controller.0.model();
+        if !Arc::ptr_eq(theirs, model) && **theirs != **model {
             // Another model's controller: the arm's own is rebuilt from its parameters at the
             // arm's present state (or, if they do not fit there, the arm is taken down).
             let e = FieldError::new(
                 "ArmController",
-                format!("was made for a model with {} joints; the arm has {n}", controller.0.model().nq()),
+                match theirs.nq() {
+                    m if m != n => format!("was made for a model with {m} joints; the arm has {n}"),
+                    _ => format!("was made for another robot model ('{}'), not the arm's", theirs.name()),
+                },
             );
             report(&mut messages, Some(entity), e.clone());
             let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
@@ -1061,9 +1172,10 @@ type ControlQuery<'a> = (
 /// The runtime parts of an arm the apply phase works on.
 #[allow(clippy::type_complexity)]
 type ApplyQuery<'a> = (
+    Entity,
     &'a RapierMultibody,
     &'a ArmController,
-    &'a JointTorques,
+    &'a mut JointTorques,
     &'a mut ArmWrench,
     &'a ArmScratch,
     Option<&'a ArmFaulted>,
@@ -1168,16 +1280,52 @@ pub fn control(
 }
 
 /// Resets the user forces, applies the joint torques and the point forces (with the
-/// kinematics of this period's q: the controller's, or the fault reaction's).
-pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut arms: Query<ApplyQuery>) {
-    for (arm, c, tau, mut w, scratch, faulted) in &mut arms {
+/// kinematics of this period's q: the controller's, or the fault reaction's). A torque an app's
+/// system changed after the control set into one that is not one per joint, finite, within
+/// ±[`crate::limits::MAX_JOINT_TORQUE`], is reported and replaced in [`JointTorques`] by the
+/// controller's (under the fault reaction, by none); a wrench or workspace replaced there by
+/// another arm's is reported and the arm gets no force this period.
+pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut messages: MessageWriter<PassiveImpedanceError>, mut arms: Query<ApplyQuery>) {
+    for (entity, arm, c, mut tau, mut w, scratch, faulted) in &mut arms {
+        let n = arm.0.model.nq();
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
+        if data.nq() != n || !w.0.fits(n) {
+            let e = FieldError::new("ArmWrench", "was replaced during the period by another arm's; no force this period");
+            report(&mut messages, Some(entity), e);
+            arm.0.reset_forces(&mut rw.0);
+            continue;
+        }
+        if let Err(e) = check_applied(&tau.0, n) {
+            let what = if faulted.is_some() { "no torque" } else { "the controller's" };
+            let e = FieldError::new(e.field, format!("{}; {what} is applied this period", e.reason));
+            report(&mut messages, Some(entity), e);
+            tau.0 = match faulted {
+                Some(_) => DVector::zeros(n),
+                None => c.0.torque().clone(),
+            };
+        }
         w.0.apply(&mut rw.0, &arm.0, data, tau.0.as_slice());
+    }
+}
+
+/// A joint torque the plant takes: one per joint, finite, within ±[`crate::limits::MAX_JOINT_TORQUE`].
+fn check_applied(tau: &DVector<f64>, n: usize) -> Result<(), FieldError> {
+    if tau.len() != n {
+        return Err(FieldError::new(
+            "JointTorques",
+            format!("has {} entries, the arm has {n} joints", tau.len()),
+        ));
+    }
+    let bound = crate::limits::MAX_JOINT_TORQUE;
+    match tau.iter().position(|x| !(x.is_finite() && x.abs() <= bound)) {
+        Some(i) => crate::error::check_within(&format!("JointTorques[{i}]"), tau[i], bound),
+        None => Ok(()),
     }
 }
 
 /// An obstacle the physics phase moves (kinematic) and writes back.
 type MovingObstacle<'a> = (
+    Entity,
     &'a ObstacleCollider,
     &'a mut ObstacleBody,
     Option<&'a ObstaclePose>,
@@ -1188,6 +1336,7 @@ type MovingObstacle<'a> = (
 /// each arm's contact torque and port work summed.
 pub fn physics_step(
     mut rw: ResMut<RapierWorld>,
+    mut registry: ResMut<BackendRegistry>,
     config: Res<AcceptedParams>,
     clock: Res<SimClock>,
     mut arms: Query<(&RapierMultibody, &mut ArmWrench)>,
@@ -1195,8 +1344,13 @@ pub fn physics_step(
 ) {
     let config = config.get();
     let subs = config.substeps.max(1);
+    // A wrench an app's system replaced by another arm's since the apply set (reported there,
+    // or in the next period's check) sums nothing.
+    let fits = |arm: &RapierMultibody, w: &ArmWrench| w.0.fits(arm.0.model.nq());
     for (arm, mut w) in &mut arms {
-        w.0.begin_substeps(&rw.0, &arm.0);
+        if fits(arm, &w) {
+            w.0.begin_substeps(&rw.0, &arm.0);
+        }
     }
     substeps(
         &mut rw.0,
@@ -1204,7 +1358,7 @@ pub fn physics_step(
         subs,
         |world, k, h| {
             let s = (k + 1) as f64 / subs as f64;
-            for (o, body, pose, _) in &obstacles {
+            for (_, o, body, pose, _) in &obstacles {
                 if body.handle.body.is_none() {
                     continue;
                 }
@@ -1217,13 +1371,18 @@ pub fn physics_step(
         },
         |world, h| {
             for (arm, mut w) in &mut arms {
-                w.0.after_substep(world, &arm.0, h, subs);
+                if fits(arm, &w) {
+                    w.0.after_substep(world, &arm.0, h, subs);
+                }
             }
         },
     );
-    for (o, mut body, pose, transform) in &mut obstacles {
+    for (entity, o, mut body, pose, transform) in &mut obstacles {
         let end = pose.map_or_else(|| scripted_pose(&o.0, &body, clock.t + config.control_period), |p| p.0);
         body.pose = end;
+        if let Some(own) = registry.obstacles.get_mut(&entity) {
+            own.pose = end;
+        }
         if let (Some(mut transform), Some(_)) = (transform, body.handle.body) {
             // Kinematic ones move; a fixed one's Transform is left to the app after spawn.
             transform.set_if_neq(transform_of(&end));
@@ -1247,7 +1406,9 @@ fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64>
 #[allow(clippy::type_complexity)]
 pub fn ledger(
     clock: Res<SimClock>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<(
+        Entity,
         &ArmController,
         &JointState,
         &JointTorques,
@@ -1259,7 +1420,20 @@ pub fn ledger(
         Option<&mut ArmLog>,
     )>,
 ) {
-    for (c, s, tau, w, mut l, mut sample, mut scratch, faulted, log) in &mut arms {
+    for (entity, c, s, tau, w, mut l, mut sample, mut scratch, faulted, log) in &mut arms {
+        let n = c.0.model().nq();
+        let fits = [s.q.len(), s.qd.len(), tau.0.len(), l.0.nq(), scratch.0.nq()]
+            .iter()
+            .all(|&len| len == n);
+        if !(fits && w.0.fits(n) && sample.0.fits(n) && check_applied(&tau.0, n).is_ok()) {
+            // Changed by an app's system since the period's checks: the books skip this period.
+            let e = FieldError::new(
+                "ArmLedger",
+                "the arm's state, torque or books were replaced during the period; it is not booked",
+            );
+            report(&mut messages, Some(entity), e);
+            continue;
+        }
         let sample = &mut sample.0;
         sample.q.copy_from(&s.q);
         sample.qd.copy_from(&s.qd);
@@ -1306,10 +1480,30 @@ pub fn write_link_poses(
     }
 }
 
-/// Advances the clock by one control period.
-pub fn advance_clock(mut clock: ResMut<SimClock>, config: Res<AcceptedParams>) {
-    clock.ticks = clock.ticks.saturating_add(1);
-    clock.t = clock.ticks as f64 * config.get().control_period;
+/// Advances the clock by one control period, from the plugin's own count (an edit made during
+/// the period is reported and undone).
+pub fn advance_clock(
+    mut clock: ResMut<SimClock>,
+    mut record: ResMut<ClockRecord>,
+    config: Res<AcceptedParams>,
+    mut messages: MessageWriter<PassiveImpedanceError>,
+) {
+    if *clock != record.0 {
+        report(
+            &mut messages,
+            None,
+            FieldError::new(
+                "SimClock",
+                "was changed during the period; it is the plugin's count of periods: put back",
+            ),
+        );
+    }
+    let ticks = record.0.ticks.saturating_add(1);
+    record.0 = SimClock {
+        t: ticks as f64 * config.get().control_period,
+        ticks,
+    };
+    *clock = record.0;
 }
 
 /// A `Transform` (f32) from an f64 pose.
