@@ -218,7 +218,7 @@ pub fn table() -> Vec<Bound> {
         b("roll, pitch, yaw and phase angles", format!("|angle| ≤ {MAX_ANGLE} rad")),
         b("singularity damping (relative)", format!("0 to {MAX_SINGULARITY_DAMPING}")),
         b(
-            "commanded target speed and turn rate (streamed, circle, waypoint segments' peak), a person's anchor",
+            "commanded target speed and turn rate (streamed, circle, waypoint segments' peak), a person's anchor, a kinematic obstacle's script segments and `ObstaclePose` moves",
             format!("≤ {MAX_TARGET_SPEED} m/s (rad/s)"),
         ),
         b(

@@ -366,3 +366,51 @@ fn an_obstacles_body_is_the_plugins() {
         h.about(Some(stray))
     );
 }
+
+/// A kinematic obstacle moves at a target's speed at most: an `ObstaclePose` farther than that
+/// from where it is in one period is refused (it stays), as a script segment that fast is (an
+/// obstacle had been moved 10 m in one period).
+#[test]
+fn obstacle_moves_are_held_to_the_target_speed() {
+    let mut h = H::new(plugin_config());
+    h.spawn_arm([0.0; 3]);
+    let o = h
+        .w()
+        .spawn((
+            ObstacleCollider(ball(0.05, [3.0, 3.0, 0.0])),
+            ObstaclePose(Isometry3::translation(3.0, 3.0, 0.0)),
+        ))
+        .id();
+    h.run(3);
+    h.w().entity_mut(o).insert(ObstaclePose(Isometry3::translation(13.0, 3.0, 0.0)));
+    h.run(2);
+    assert!(
+        h.about(Some(o)).iter().any(|m| m.contains("would move at")),
+        "{:?}",
+        h.about(Some(o))
+    );
+    let at = h.app.world().get::<ObstacleBody>(o).unwrap().pose.translation.vector;
+    assert!((at.x - 3.0).abs() < 1e-12, "{at:?}");
+    h.w().entity_mut(o).insert(ObstaclePose(Isometry3::translation(3.5, 3.0, 0.0)));
+    h.run(2);
+    assert!(h.app.world().get::<ObstacleFailed>(o).is_none());
+    let mut fast = ball(0.05, [3.0, 3.0, 0.0]);
+    fast.script = vec![
+        PoseWaypoint {
+            t: 0.0,
+            position: [3.0, 3.0, 0.0],
+            rpy: [0.0; 3],
+        },
+        PoseWaypoint {
+            t: 1e-3,
+            position: [13.0, 3.0, 0.0],
+            rpy: [0.0; 3],
+        },
+    ];
+    assert!(fast.validate().unwrap_err().reason.contains("would move at"));
+    fast.script[1].position = [3.5, 3.0, 0.0];
+    fast.script[1].rpy = [0.0, 0.0, 3.0];
+    assert!(fast.validate().unwrap_err().reason.contains("rotation"));
+    fast.script[1].rpy = [0.0; 3];
+    fast.validate().expect("500 m/s");
+}

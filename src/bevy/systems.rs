@@ -7,7 +7,7 @@ use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
 use crate::engine::push::{HandForce, ResolvedPush};
 use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, SpawnError, book_period, check_gravity, substeps, world_unchecked};
-use crate::engine::scenery::check_isometry;
+use crate::engine::scenery::{check_isometry, check_pose_rate};
 use crate::error::FieldError;
 use crate::model::Data;
 use bevy_ecs::prelude::*;
@@ -638,12 +638,14 @@ pub fn spawn_obstacles(
     }
 }
 
-/// Refuses an [`ObstaclePose`] that is not a finite pose within the limits (the obstacle stays
-/// at its last pose) and reports it; a later valid pose clears the refusal (not a refused
+/// Refuses an [`ObstaclePose`] that is not a finite pose within the limits, or farther from
+/// where the obstacle is than a target may move in one period (the obstacle stays at its last
+/// pose), and reports it; a later valid pose clears the refusal (not a refused
 /// collider's). A fixed obstacle given a pose is built again, kinematic, at the pose.
 #[allow(clippy::type_complexity)]
 pub fn check_obstacle_poses(
     mut commands: Commands,
+    config: Res<AcceptedParams>,
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut registry: ResMut<BackendRegistry>,
     mut rw_mut: ResMut<RapierWorld>,
@@ -692,7 +694,11 @@ pub fn check_obstacle_poses(
         // A refused collider stays refused until the collider is mended: a pose does not
         // clear it (the refused collider's script would drive the obstacle).
         let collider_refused = failed.is_some_and(|f| f.0.field.starts_with("ObstacleCollider"));
-        match check_isometry("ObstaclePose", &pose.0) {
+        // Reached over one period from where the obstacle is, at a target's speed at most.
+        let period = config.get().control_period;
+        let checked = check_isometry("ObstaclePose", &pose.0)
+            .and_then(|()| check_pose_rate("ObstaclePose", "the obstacle", (&body.pose, &pose.0), period));
+        match checked {
             Ok(()) if body.handle.body.is_none() && !collider_refused => {
                 // A fixed obstacle given a pose: built again as a kinematic one where it is,
                 // which then moves to the pose over the period (as any kinematic obstacle). One
