@@ -176,7 +176,7 @@ pub fn table() -> Vec<Bound> {
         b("push force", format!("0 to {MAX_FORCE:e} N")),
         b(
             "push duration (listed or drawn by a random train)",
-            format!("{MIN_PUSH_DURATION:e} s or more"),
+            format!("{MIN_PUSH_DURATION:e} s or more, and at least two control periods (a push's force is read once per period)"),
         ),
         b("forces held on one arm at a time", MAX_HAND_FORCES.to_string()),
         b(

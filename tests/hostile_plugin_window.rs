@@ -411,6 +411,27 @@ fn obstacle_moves_are_held_to_the_target_speed() {
     fast.script[1].position = [3.5, 3.0, 0.0];
     fast.script[1].rpy = [0.0, 0.0, 3.0];
     assert!(fast.validate().unwrap_err().reason.contains("rotation"));
+    // Roll, pitch and yaw move in a straight line: 0 to 2π of yaw in 1 ms spins at 6.3e3
+    // rad/s, though the two ends are the same rotation.
+    fast.script[1].rpy = [0.0, 0.0, std::f64::consts::TAU];
+    assert!(fast.validate().unwrap_err().reason.contains("rotation"));
     fast.script[1].rpy = [0.0; 3];
     fast.validate().expect("500 m/s");
+}
+
+/// A clock the app set before the first period is the plugin's count from there (it was reset
+/// to 0 and reported as an edit).
+#[test]
+fn an_apps_clock_before_the_first_period_is_kept() {
+    let mut app = App::new();
+    app.insert_resource(plugin_config());
+    app.insert_resource(SimClock { t: 0.5, ticks: 500 });
+    app.add_plugins(PassiveImpedancePlugin::default().in_schedule(Update));
+    app.finish();
+    app.cleanup();
+    let mut h = H { app, msgs: Vec::new() };
+    h.spawn_arm([0.0; 3]);
+    h.run(3);
+    assert_eq!(h.app.world().resource::<SimClock>().ticks, 503);
+    assert!(h.about(None).is_empty(), "{:?}", h.about(None));
 }

@@ -297,3 +297,98 @@ fn a_circle_on_a_task_without_position_is_refused() {
     circle.validate(2, false).expect("a position task");
     let _ = Interpolation::Linear;
 }
+
+fn run_info(samples: usize) -> passive_impedance::RunInfo {
+    passive_impedance::RunInfo {
+        scene: "hostile".into(),
+        figure: passive_impedance::FigureKind::Tracking,
+        joint_names: (0..4).map(|i| format!("j{i}")).collect(),
+        features: Default::default(),
+        samples,
+        replay: None,
+    }
+}
+
+/// A variant's end takes its own summary only, and a run without a fault ends every variant it
+/// began (summary.json listed a variant without a CSV and left out the one that had one); a
+/// recorder told of `usize::MAX` samples reserves room for a bounded number (it asked for 10⁷
+/// samples, about 10 GB, before the first).
+#[test]
+fn sinks_take_each_variants_own_summary() {
+    use passive_impedance::{OutputWriter, Recorder, RunSink, SummaryBuilder, VariantInfo};
+    let v = |name: &str| VariantInfo {
+        name: name.into(),
+        label: name.into(),
+    };
+    let summary = |name: &str| SummaryBuilder::new(name, name, false, 0.0).finish(1, 0.0, 0);
+    let tmp = tempfile::tempdir().unwrap();
+    let mut w = OutputWriter::new(run_info(10), tmp.path()).unwrap();
+    w.begin_variant(&v("a")).unwrap();
+    w.sample(&Sample::zeros(4)).unwrap();
+    let e = w.end_variant(&summary("ghost")).unwrap_err();
+    assert!(e.to_string().contains("'ghost' cannot end variant 'a'"), "{e}");
+    let e = w.finish(None).unwrap_err();
+    assert!(e.reason.contains("begun and not ended"), "{e}");
+
+    let tmp = tempfile::tempdir().unwrap();
+    let mut w = OutputWriter::new(run_info(10), tmp.path()).unwrap();
+    w.begin_variant(&v("a")).unwrap();
+    w.sample(&Sample::zeros(4)).unwrap();
+    // A run cut short by a fault ends with its variant open: PARTIAL.
+    let dir = w.finish(Some("diverged")).unwrap();
+    assert!(dir.join("PARTIAL").exists());
+
+    let mut r = Recorder::new(run_info(usize::MAX));
+    r.begin_variant(&v("a")).unwrap();
+    assert!(r.run.logs[0].samples.capacity() <= 1 << 16);
+    r.sample(&Sample::zeros(4)).unwrap();
+    assert!(r.end_variant(&summary("b")).is_err());
+    r.end_variant(&summary("a")).unwrap();
+}
+
+/// A new fixed target given to `set_params` is reached through the tank (the paper's law had
+/// used it at once: the spring's energy jumped unpaid, and with `debit_sampling` off was never
+/// counted): the internal target starts where the old one was and moves at the target gain,
+/// which must then be > 0; the stored energy does not jump.
+#[test]
+fn set_params_moves_a_new_target_through_the_tank() {
+    let (q, qd) = (q0(), [0.0; 4]);
+    let mut c = Controller::new(Arc::new(RobotModel::planar_4r()), params4(), &q).unwrap();
+    for k in 0..5 {
+        c.step(k as f64 * 1e-3, &q, &qd, 1e-3).unwrap();
+    }
+    let before = c.diagnostics().total_energy;
+    let mut p = params4();
+    p.primary.target[0] += 0.5;
+    p.null_space.target[1] = 0.3;
+    let mut frozen = p.clone();
+    frozen.primary.target_gain = 0.0;
+    let e = c.set_params(frozen).unwrap_err().to_string();
+    assert!(e.contains("primary.target_gain"), "{e}");
+    c.set_params(p).expect("a new target");
+    let d = c.step(5e-3, &q, &qd, 1e-3).unwrap().clone();
+    // The spring's storage moves by the tank's payment only (one step of the internal target).
+    assert!((d.total_energy - before).abs() < 1e-2, "S_o {before} → {}", d.total_energy);
+    let x1 = c.state().primary_target;
+    assert!(
+        (x1.x - 0.6).abs() < 0.5 * 5.0 * 1e-3 + 1e-9 && x1.x > 0.6,
+        "the internal target {x1:?}"
+    );
+    for k in 6..3000 {
+        c.step(k as f64 * 1e-3, &q, &qd, 1e-3).unwrap();
+    }
+    assert!((c.state().primary_target.x - 1.1).abs() < 1e-3, "{:?}", c.state().primary_target);
+}
+
+/// A random train's shortest duration is held to two control periods before anything is drawn
+/// (drawn pushes were refused or not by the luck of the seed).
+#[test]
+fn a_trains_shortest_push_is_held_to_two_periods() {
+    let mut s = scene("push_train.ron");
+    let w = s.scene.engine.world_mut().unwrap();
+    let train = w.random_pushes.as_mut().unwrap();
+    train.duration = (5e-4, 0.2);
+    let e = refused(&s);
+    assert_eq!(e.field, "engine.random_pushes.duration", "{e}");
+    assert!(e.reason.contains("two control periods"), "{e}");
+}

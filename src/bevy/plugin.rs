@@ -119,7 +119,6 @@ impl PassiveImpedancePlugin {
             world.insert_resource(config);
         }
         world.init_resource::<SimClock>();
-        world.init_resource::<ClockRecord>();
         world.init_resource::<BackendRegistry>();
         world.init_resource::<AcceptedParams>();
         world.init_resource::<AcceptedRecord>();
@@ -146,7 +145,6 @@ impl Plugin for PassiveImpedancePlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<PassiveImpedanceParams>();
         app.init_resource::<SimClock>();
-        app.init_resource::<ClockRecord>();
         app.init_resource::<BackendRegistry>();
         app.init_resource::<AcceptedParams>();
         app.init_resource::<AcceptedRecord>();

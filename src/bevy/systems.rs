@@ -7,7 +7,7 @@ use crate::engine::Sample;
 use crate::engine::ledger::EnergyLedger;
 use crate::engine::push::{HandForce, ResolvedPush};
 use crate::engine::rapier::{ControlPhase, ExternalWrench, RapierArm, SpawnError, book_period, check_gravity, substeps, world_unchecked};
-use crate::engine::scenery::{check_isometry, check_pose_rate};
+use crate::engine::scenery::{check_isometry, check_obstacle_rate};
 use crate::error::FieldError;
 use crate::model::Data;
 use bevy_ecs::prelude::*;
@@ -60,7 +60,7 @@ fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<En
 
 /// Puts back the plugin's resources an app removed (the clock, the registry of what was built,
 /// the accepted parameters, the message queue), rebuilding the registry from the components,
-/// and reports each. [`AcceptedParams`] removed or replaced is put back from the plugin's own
+/// and undoes an edit of the clock (the plugin's count of periods); reports each. [`AcceptedParams`] removed or replaced is put back from the plugin's own
 /// record of what it accepted.
 #[allow(clippy::too_many_arguments)]
 pub fn ensure_resources(
@@ -246,7 +246,7 @@ pub fn init_world(
         commands.insert_resource(RapierWorld(world_unchecked(config.gravity, h, config.solver_iterations)));
         return;
     };
-    // Every period (an edit after it was inserted is held to the configuration too): three
+    // Every period (an edit after it was inserted is held to the configuration too): four
     // numbers compared.
     let (gravity, iterations) = (crate::engine::rapier::to_glam(&config.gravity), config.solver_iterations);
     let w = &world.0;
@@ -288,17 +288,7 @@ fn check_arm_inputs(
 
 /// Pushes and hand forces for an arm of `n` links, sampled every control period `dt`.
 fn check_forces(n: usize, dt: f64, pushes: &[ResolvedPush], hands: &[HandForce]) -> Result<(), FieldError> {
-    if pushes.len() > crate::limits::MAX_PUSHES {
-        return Err(FieldError::new(
-            "Pushes",
-            format!("{} pushes; at most {}", pushes.len(), crate::limits::MAX_PUSHES),
-        ));
-    }
-    for (i, p) in pushes.iter().enumerate() {
-        p.validate(n)
-            .and_then(|()| p.check_period(dt))
-            .map_err(|e| e.within(&format!("Pushes[{i}]")))?;
-    }
+    crate::engine::push::check_pushes("Pushes", pushes, n, dt)?;
     HandForce::validate_all(hands, n, "HandForces")
 }
 
@@ -376,6 +366,10 @@ pub fn check_inputs(
         // Inputs refused before and still there (a removed one counts as changed every period)
         // were reported once.
         let refused_before = accepted.refused.as_ref().is_some_and(|(p, h)| *p == pushes.0 && *h == hands.0);
+        if !edited && (pushes_changed || hands_changed) && accepted.refused.is_some() {
+            // Back to the accepted inputs: a refused value given again is reported again.
+            accepted.refused = None;
+        }
         if edited && !refused_before {
             match check_forces(n, config.get().control_period, &pushes.0, &hands.0) {
                 Ok(()) => {
@@ -595,6 +589,7 @@ fn hand_over_again((target, stiffness, schedule): HeldCommands) {
 #[allow(clippy::type_complexity)]
 pub fn spawn_obstacles(
     mut commands: Commands,
+    clock: Res<SimClock>,
     mut rw: ResMut<RapierWorld>,
     mut registry: ResMut<BackendRegistry>,
     obstacles: Query<(Entity, Ref<ObstacleCollider>, Option<&ObstaclePose>), (Without<ObstacleBody>, Without<ObstacleFailed>)>,
@@ -615,7 +610,8 @@ pub fn spawn_obstacles(
         }
         // A contact that would start in penetration (the scene loader's check, for arms built):
         // refused for a new obstacle; one built again (edited, or in a replaced world) is kept.
-        let pose = user_pose.map_or_else(|| o.0.pose_at(0.0), |p| p.0);
+        // Where its script has it now (one built again mid-run does not start over).
+        let pose = user_pose.map_or_else(|| o.0.pose_at(clock.t), |p| p.0);
         if o.is_added() {
             let (at, shape) = (crate::engine::rapier::pose_of(&pose), o.0.shape.shape());
             let mut arms = registry.arms.iter();
@@ -696,8 +692,13 @@ pub fn check_obstacle_poses(
         let collider_refused = failed.is_some_and(|f| f.0.field.starts_with("ObstacleCollider"));
         // Reached over one period from where the obstacle is, at a target's speed at most.
         let period = config.get().control_period;
-        let checked = check_isometry("ObstaclePose", &pose.0)
-            .and_then(|()| check_pose_rate("ObstaclePose", "the obstacle", (&body.pose, &pose.0), period));
+        // It turns along the shortest way (slerp).
+        let (from, to) = (&body.pose, &pose.0);
+        let step = (
+            (to.translation.vector - from.translation.vector).norm(),
+            from.rotation.angle_to(&to.rotation),
+        );
+        let checked = check_isometry("ObstaclePose", &pose.0).and_then(|()| check_obstacle_rate("ObstaclePose", step, period));
         match checked {
             Ok(()) if body.handle.body.is_none() && !collider_refused => {
                 // A fixed obstacle given a pose: built again as a kinematic one where it is,
@@ -1072,8 +1073,9 @@ type RuntimeQuery<'a> = (
 
 /// Makes the plugin's own runtime components of every arm whole again where the app replaced
 /// one with a value of another size (they are the engine's outputs and books; a replaced one
-/// is rebuilt for the arm and reported), and refuses a running controller made for another
-/// model (the arm faults; its fault reaction holds it).
+/// is rebuilt for the arm and reported), and replaces a controller made for another robot model
+/// by the arm's own, rebuilt from its parameters at the present state (reported; without
+/// parameters that fit there, the arm is taken down).
 pub fn check_runtime(
     mut commands: Commands,
     mut rw: ResMut<RapierWorld>,
@@ -1287,16 +1289,19 @@ pub fn control(
 
 /// Resets the user forces, applies the joint torques and the point forces (with the
 /// kinematics of this period's q: the controller's, or the fault reaction's). A torque an app's
-/// system changed after the control set into one that is not one per joint, finite, within
-/// ±[`crate::limits::MAX_JOINT_TORQUE`], is reported and replaced in [`JointTorques`] by the
-/// controller's (under the fault reaction, by none); a wrench or workspace replaced there by
-/// another arm's is reported and the arm gets no force this period.
+/// system changed after the control set into one that is not one finite number per joint is
+/// reported and replaced in [`JointTorques`] by the controller's (under the fault reaction, by
+/// none); a wrench or kinematics workspace replaced there by another arm's is reported and the
+/// arm gets no force this period.
 pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut messages: MessageWriter<PassiveImpedanceError>, mut arms: Query<ApplyQuery>) {
     for (entity, arm, c, mut tau, mut w, scratch, faulted) in &mut arms {
         let n = arm.0.model.nq();
         let data = if faulted.is_some() { &scratch.0 } else { c.0.dynamics() };
         if data.nq() != n || !w.0.fits(n) {
-            let e = FieldError::new("ArmWrench", "was replaced during the period by another arm's; no force this period");
+            let e = FieldError::new(
+                "ArmWrench",
+                "the wrench or the kinematics workspace was replaced during the period by another arm's; no force this period",
+            );
             report(&mut messages, Some(entity), e);
             arm.0.reset_forces(&mut rw.0);
             continue;
@@ -1314,7 +1319,8 @@ pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut messages: MessageWriter<Pa
     }
 }
 
-/// A joint torque the plant takes: one per joint, finite, within ±[`crate::limits::MAX_JOINT_TORQUE`].
+/// A joint torque the plant can take: one per joint, each finite (the controller's and the
+/// fault reaction's own bounds are theirs; this catches what an app's system wrote).
 fn check_applied(tau: &DVector<f64>, n: usize) -> Result<(), FieldError> {
     if tau.len() != n {
         return Err(FieldError::new(
@@ -1322,9 +1328,11 @@ fn check_applied(tau: &DVector<f64>, n: usize) -> Result<(), FieldError> {
             format!("has {} entries, the arm has {n} joints", tau.len()),
         ));
     }
-    let bound = crate::limits::MAX_JOINT_TORQUE;
-    match tau.iter().position(|x| !(x.is_finite() && x.abs() <= bound)) {
-        Some(i) => crate::error::check_within(&format!("JointTorques[{i}]"), tau[i], bound),
+    match tau.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(FieldError::new(
+            format!("JointTorques[{i}]"),
+            format!("{} is not a finite number", tau[i]),
+        )),
         None => Ok(()),
     }
 }

@@ -599,11 +599,30 @@ impl Controller {
     /// internal targets, the memory of the last sample). Checked like [`Controller::new`]; the
     /// task's coordinates, frame and tank layout cannot change (respawn for that), and the
     /// tank must hold an energy the new bounds accept; nor can the middle levels' frames,
-    /// coordinates and targets. A changed constant stiffness is a
+    /// coordinates and targets. A new primary or null-space target is reached through the tank:
+    /// the general law's internal target moves there at the level's `target_gain` (which must
+    /// then be > 0), so the spring's energy never jumps unpaid. A changed constant stiffness is a
     /// commanded one ([`Controller::set_stiffness`]): a raise is applied as far as the tank
     /// pays the spring energy it adds. A refused edit changes nothing.
     pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ControlError> {
         let old = &self.params;
+        // The paper's law uses a fixed target as it is: a new one would change the spring's
+        // energy unpaid. The general law takes it instead: its internal target moves there at
+        // the target gain, paid by the tank (so the gain must move it).
+        let moved = [
+            ("primary", old.primary.target != params.primary.target, params.primary.target_gain),
+            (
+                "null_space",
+                old.null_space.target != params.null_space.target,
+                params.null_space.target_gain,
+            ),
+        ];
+        for (level, changed, gain) in moved {
+            if changed && gain <= 0.0 {
+                let why = "is 0: a new target is reached by moving the internal target at this gain (through the tank), so it must be > 0";
+                return Err(FieldError::new(format!("{level}.target_gain"), why).into());
+            }
+        }
         for (field, same) in [
             ("primary.coordinates", old.primary.coordinates == params.primary.coordinates),
             ("primary.frame", old.primary.frame == params.primary.frame),
@@ -640,7 +659,7 @@ impl Controller {
         fresh.diag.clone_from(&self.diag);
         fresh.targets.streamed = self.targets.streamed;
         fresh.targets.null_streamed.clone_from(&self.targets.null_streamed);
-        fresh.general |= self.general;
+        fresh.general |= self.general || moved.iter().any(|m| m.1);
         fresh.window_dt = self.window_dt;
         if let (Some(new), Some(old)) = (fresh.observer.as_mut(), self.observer.as_ref()) {
             let gain = new.gain;

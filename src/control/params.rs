@@ -539,8 +539,9 @@ fn check_rate(field: &str, x: f64) -> Result<(), FieldError> {
     crate::error::check_range(field, x, 0.0, crate::limits::MAX_RATE, " 1/s")
 }
 
-/// A 3 × 3 rotational stiffness: K_c + k(t)·diag(w) symmetric positive semi-definite for every
-/// value k(t) takes (checked at its extremes: the set of such k is an interval).
+/// A 3 × 3 rotational stiffness: K_c + k(t)·diag(w) symmetric positive semi-definite, its
+/// largest eigenvalue at most [`crate::limits::MAX_GAIN`], for every value k(t) takes (checked
+/// at its extremes: the set of such k is an interval, and both bounds are convex in k).
 fn check_rotational_stiffness(field: &str, s: &Stiffness) -> Result<(), FieldError> {
     let kc = s.constant.to_matrix(3).map_err(|e| e.within(&format!("{field}.constant")))?;
     s.variable.validate().map_err(|e| e.within(&format!("{field}.variable")))?;

@@ -196,6 +196,21 @@ impl ResolvedPush {
     }
 }
 
+/// The pushes on one arm of `bodies` links sampled every `dt` (a scene's, an [`crate::ArmSpec`]'s,
+/// the plugin's): at most [`MAX_PUSHES`], each valid and at least two periods long; `field`
+/// names the list.
+pub(crate) fn check_pushes(field: &str, pushes: &[ResolvedPush], bodies: usize, dt: f64) -> Result<(), FieldError> {
+    if pushes.len() > MAX_PUSHES {
+        return Err(FieldError::new(field, format!("{} pushes; at most {MAX_PUSHES}", pushes.len())));
+    }
+    for (i, p) in pushes.iter().enumerate() {
+        p.validate(bodies)
+            .and_then(|()| p.check_period(dt))
+            .map_err(|e| e.within(&format!("{field}[{i}]")))?;
+    }
+    Ok(())
+}
+
 impl HandForce {
     /// Checks the forces held on an arm of `bodies` links together: at most
     /// [`crate::limits::MAX_HAND_FORCES`], each valid; fields are within `what` (`hands[1].force`).
@@ -280,6 +295,23 @@ impl PushTrain {
             return Err(FieldError::new("plane", "the two directions must not be parallel"));
         }
         Ok(())
+    }
+
+    /// Checks the train for a plant sampled every `dt`: every push it can draw lasts at least
+    /// two periods (see [`ResolvedPush::check_period`]), whatever the seed.
+    pub(crate) fn check_period(&self, dt: f64) -> Result<(), FieldError> {
+        if self.duration.0 >= 2.0 * dt {
+            return Ok(());
+        }
+        let num = crate::text::num;
+        Err(FieldError::new(
+            "duration",
+            format!(
+                "the shortest, {} s, is shorter than two control periods ({} s): the force is read once per period, so a push would be lost",
+                num(self.duration.0),
+                num(2.0 * dt)
+            ),
+        ))
     }
 
     /// The pushes of the train (deterministic for a seed).

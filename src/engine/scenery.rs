@@ -170,26 +170,23 @@ fn check_script(field: &str, script: &[PoseWaypoint]) -> Result<(), FieldError> 
             return Err(FieldError::new(format!("{at}.t"), "waypoint times must increase"));
         }
         if let Some(before) = i.checked_sub(1).map(|p| &script[p]) {
-            let pose = |w: &PoseWaypoint| crate::model::pose_from_xyz_rpy(w.position, w.rpy);
-            check_pose_rate(&at, "the obstacle", (&pose(before), &pose(w)), w.t - before.t)?;
+            // The script moves roll, pitch and yaw in a straight line: the angular speed is at
+            // most the sum of their rates (each a turn about a unit axis).
+            let distance = (Vector3::from(w.position) - Vector3::from(before.position)).norm();
+            let angle: f64 = w.rpy.iter().zip(&before.rpy).map(|(a, b)| (a - b).abs()).sum();
+            check_obstacle_rate(&at, (distance, angle), w.t - before.t)?;
         }
     }
     Ok(())
 }
 
-/// A move from one pose to another in `dt` at most [`crate::limits::MAX_TARGET_SPEED`] m/s and
-/// rad/s (a target's bound): a kinematic obstacle's script segment, or an app's next pose of it.
-pub(crate) fn check_pose_rate(field: &str, what: &str, (from, to): (&Isometry3<f64>, &Isometry3<f64>), dt: f64) -> Result<(), FieldError> {
-    let distance = (to.translation.vector - from.translation.vector).norm();
-    crate::error::check_target_speed(field, what, distance / dt)?;
-    let angle = from.rotation.angle_to(&to.rotation);
-    crate::error::check_target_rate(
-        field,
-        &format!("{what}'s rotation"),
-        angle / dt,
-        crate::limits::MAX_TARGET_SPEED,
-        "rad/s",
-    )
+/// A kinematic obstacle's move of `distance` m and `angle` rad in `dt` at most
+/// [`crate::limits::MAX_TARGET_SPEED`] m/s and rad/s (a target's bound): a script segment, or
+/// an app's next pose of it.
+pub(crate) fn check_obstacle_rate(field: &str, (distance, angle): (f64, f64), dt: f64) -> Result<(), FieldError> {
+    crate::error::check_target_speed(field, "the obstacle", distance / dt)?;
+    let max = crate::limits::MAX_TARGET_SPEED;
+    crate::error::check_target_rate(field, "the obstacle's rotation", angle / dt, max, "rad/s")
 }
 
 /// The spring-damper that holds a person's body region to its anchor (the person's own arm).

@@ -419,8 +419,10 @@ impl RobotModel {
     /// `frames` must contain a frame named `tip`; `bodies[i]` is the inertia of the body moved by
     /// `joints[i]`, in that joint's frame. Joint names follow the URDF loader's rule (1 to
     /// [`crate::limits::MAX_JOINT_NAME_CHARS`] characters without white space, commas, quotes
-    /// or control characters: they name CSV columns) and frame names are not empty and have no
-    /// control characters; no two joints, and no two frames, share a name.
+    /// or control characters: they name CSV columns) and frame names have 1 to
+    /// [`crate::limits::MAX_FRAME_NAME_CHARS`] characters and no control characters; no two
+    /// joints, and no two frames, share a name. A joint's velocity and effort limits are > 0
+    /// (infinite where there is none).
     pub fn new(
         name: impl Into<String>,
         joints: Vec<Joint>,

@@ -117,6 +117,18 @@ impl SceneRun {
     }
 }
 
+/// A variant's summary given at the end of another variant.
+fn not_its_summary(summary: &Summary, begun: &str) -> io::Error {
+    io::Error::new(
+        io::ErrorKind::InvalidInput,
+        format!(
+            "the summary of variant '{}' cannot end variant '{}'",
+            crate::text::escape(&summary.variant),
+            crate::text::escape(begun)
+        ),
+    )
+}
+
 /// A sample or the end of a variant before its `begin_variant`.
 fn not_begun() -> io::Error {
     io::Error::new(
@@ -145,8 +157,9 @@ impl Recorder {
 
 impl RunSink for Recorder {
     fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
-        // Room for the run's samples, up to the most a run may have.
-        let room = self.run.info.samples.min(crate::limits::MAX_STEPS as usize + 1);
+        // Room for the run's samples, up to 2¹⁶ (a `RunInfo` may promise far more than it
+        // brings: the rest grows as the samples come).
+        let room = self.run.info.samples.min(1 << 16);
         self.run.logs.push(VariantLog {
             name: v.name.clone(),
             label: v.label.clone(),
@@ -164,6 +177,9 @@ impl RunSink for Recorder {
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
         // The end of the variant begun last, once (as the output writer's).
         let log = self.run.logs.last_mut().filter(|_| self.open).ok_or_else(not_begun)?;
+        if summary.variant != log.name {
+            return Err(not_its_summary(summary, &log.name));
+        }
         log.summary = summary.clone();
         self.open = false;
         Ok(())
@@ -208,8 +224,13 @@ impl OutputWriter {
     }
 
     /// Writes `summary.json` (with `fault` when the run ended at one, and then a `PARTIAL`
-    /// file) and the figure, and moves the folder into place.
+    /// file) and the figure, and moves the folder into place. A run without a fault must have
+    /// ended every variant it began (a CSV without its summary is not a complete run).
     pub fn finish(mut self, fault: Option<&str>) -> Result<PathBuf, OutputError> {
+        if let (None, true, Some(open)) = (fault, self.csv.is_some(), self.begun.last()) {
+            let reason = format!("variant '{}' was begun and not ended (end_variant)", crate::text::escape(open));
+            return Err(self.io_error(io::Error::new(io::ErrorKind::InvalidInput, reason)));
+        }
         if let Some(w) = self.csv.take() {
             w.finish().map_err(|e| self.io_error(e))?;
         }
@@ -278,7 +299,12 @@ impl RunSink for OutputWriter {
         Ok(())
     }
     fn end_variant(&mut self, summary: &Summary) -> io::Result<()> {
-        // The end of the variant begun last, once: a summary without its CSV is refused.
+        // The end of the variant begun last, once, with its own summary: a summary without its
+        // CSV is refused.
+        let begun = self.begun.last().filter(|_| self.csv.is_some()).ok_or_else(not_begun)?;
+        if summary.variant != *begun {
+            return Err(not_its_summary(summary, begun));
+        }
         let w = self.csv.take().ok_or_else(not_begun)?;
         self.summaries.push(summary.clone());
         w.finish().map(|_| ())

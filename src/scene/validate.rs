@@ -203,17 +203,7 @@ pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
     // The world as it now is (its substeps against the run's length, its obstacles, people and
     // arm): the file's check. Its pushes are resolved again only to be checked.
     check_world(world, &s.model, (s.steps, dt), &s.q0)?;
-    if s.pushes.len() > MAX_PUSHES {
-        return Err(FieldError::new(
-            "pushes",
-            format!("{} pushes; at most {MAX_PUSHES}", s.pushes.len()),
-        ));
-    }
-    for (i, p) in s.pushes.iter().enumerate() {
-        p.validate(s.model.nq())
-            .and_then(|()| p.check_period(dt))
-            .map_err(|e| e.within(&format!("pushes[{i}]")))?;
-    }
+    crate::engine::push::check_pushes("pushes", &s.pushes, s.model.nq(), dt)?;
     crate::control::ScheduledStiffness::check_order(&s.stiffness_commands).map_err(|e| e.within("stiffness_commands"))
 }
 
@@ -579,7 +569,10 @@ fn resolve_pushes(r: &super::RapierParams, model: &RobotModel, dt: f64) -> Resul
     let sampled = |p: &crate::engine::push::Push| p.resolve(model).and_then(|r| r.check_period(dt).map(|()| r));
     let random = match &r.random_pushes {
         Some(train) => {
-            train.validate().map_err(|e| e.within("engine.random_pushes"))?;
+            train
+                .validate()
+                .and_then(|()| train.check_period(dt))
+                .map_err(|e| e.within("engine.random_pushes"))?;
             train.count
         }
         None => 0,

@@ -247,18 +247,7 @@ impl ArmSpec {
     /// [`crate::limits::MAX_PUSHES`], each on a link, each at least two periods long).
     pub fn validate_inputs(&self, dt: f64) -> Result<(), FieldError> {
         self.reaction.validate().map_err(|e| e.within("reaction"))?;
-        if self.pushes.len() > crate::limits::MAX_PUSHES {
-            return Err(FieldError::new(
-                "pushes",
-                format!("{} pushes; at most {}", self.pushes.len(), crate::limits::MAX_PUSHES),
-            ));
-        }
-        for (i, p) in self.pushes.iter().enumerate() {
-            p.validate(self.model.nq())
-                .and_then(|()| p.check_period(dt))
-                .map_err(|e| e.within(&format!("pushes[{i}]")))?;
-        }
-        Ok(())
+        crate::engine::push::check_pushes("pushes", &self.pushes, self.model.nq(), dt)
     }
 }
 
