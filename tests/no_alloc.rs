@@ -152,15 +152,23 @@ fn reference_simulator_step_allocates_nothing() {
     }
 }
 
-/// The ECS systems of a pushed arm (without logging) allocate nothing; rapier's own world step
-/// does, and is counted for the record.
+/// The ECS systems of a pushed arm (without logging) allocate nothing, also with a kinematic
+/// obstacle the app moves every period; rapier's own world step does, and is counted for the
+/// record.
 #[test]
 fn ecs_tick_allocations() {
     use passive_impedance::prelude::*;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push.ron");
     let loaded = passive_impedance::Scene::load(&path).unwrap();
     let (mut world, mut schedule, _) = scene_world(&loaded, &loaded.variants[0].params, &[], false).unwrap();
-    for _ in 0..1100 {
+    // A kinematic obstacle the app moves every period (its pose is checked every period).
+    let ball = Obstacle::fixed(ObstacleShape::Ball { radius: 0.05 }, [3.0, 3.0, 0.0]);
+    let o = world.spawn((ObstacleCollider(ball), ObstaclePose(Isometry3::translation(3.0, 3.0, 0.0)))).id();
+    let move_it = |world: &mut bevy_ecs::world::World, k: usize| {
+        world.get_mut::<ObstaclePose>(o).unwrap().0 = Isometry3::translation(3.0, 3.0 + 1e-4 * (k % 100) as f64, 0.0);
+    };
+    for k in 0..1100 {
+        move_it(&mut world, k);
         schedule.run(&mut world); // warm up, into the first push (t = 1 s)
     }
     // The arm's own systems, without the physics step, must not allocate.
@@ -172,10 +180,12 @@ fn ecs_tick_allocations() {
     }
     ours.run(&mut world);
     let arm_systems = allocations(|| {
-        for _ in 0..100 {
+        for k in 0..100 {
+            move_it(&mut world, k);
             ours.run(&mut world);
         }
     });
+    assert!(world.get::<ObstacleFailed>(o).is_none(), "{:?}", world.get::<ObstacleFailed>(o));
     let physics_only = allocations(|| {
         for _ in 0..100 {
             world.resource_mut::<RapierWorld>().0.step();
