@@ -163,7 +163,9 @@ fn ecs_tick_allocations() {
     let (mut world, mut schedule, _) = scene_world(&loaded, &loaded.variants[0].params, &[], false).unwrap();
     // A kinematic obstacle the app moves every period (its pose is checked every period).
     let ball = Obstacle::fixed(ObstacleShape::Ball { radius: 0.05 }, [3.0, 3.0, 0.0]);
-    let o = world.spawn((ObstacleCollider(ball), ObstaclePose(Isometry3::translation(3.0, 3.0, 0.0)))).id();
+    let o = world
+        .spawn((ObstacleCollider(ball), ObstaclePose(Isometry3::translation(3.0, 3.0, 0.0))))
+        .id();
     let move_it = |world: &mut bevy_ecs::world::World, k: usize| {
         world.get_mut::<ObstaclePose>(o).unwrap().0 = Isometry3::translation(3.0, 3.0 + 1e-4 * (k % 100) as f64, 0.0);
     };
