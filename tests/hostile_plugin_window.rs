@@ -76,6 +76,7 @@ enum Poke {
     #[default]
     Nothing,
     NanTorque,
+    HugeTorque,
     ShortTorque,
     NewWorld,
 }
@@ -84,6 +85,7 @@ fn poke(mode: Res<Poke>, mut torques: Query<&mut JointTorques>, mut commands: Co
     match *mode {
         Poke::Nothing => {}
         Poke::NanTorque => torques.iter_mut().for_each(|mut t| t.0[0] = f64::NAN),
+        Poke::HugeTorque => torques.iter_mut().for_each(|mut t| t.0[0] = 1e200),
         Poke::ShortTorque => torques.iter_mut().for_each(|mut t| t.0 = DVector::zeros(1)),
         Poke::NewWorld => {
             let w = passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4).unwrap();
@@ -231,7 +233,7 @@ fn a_push_shorter_than_two_periods_is_refused_by_the_plugin() {
 /// panicked) and the arm built again in it.
 #[test]
 fn changes_between_the_sets_are_refused_or_survived() {
-    for mode in [Poke::NanTorque, Poke::ShortTorque] {
+    for mode in [Poke::NanTorque, Poke::HugeTorque, Poke::ShortTorque] {
         let mut h = H::new(plugin_config());
         let e = h.spawn_arm([0.0; 3]);
         h.run(5);

@@ -338,8 +338,20 @@ fn sinks_take_each_variants_own_summary() {
     let dir = w.finish(Some("diverged")).unwrap();
     assert!(dir.join("PARTIAL").exists());
 
+    // A second variant begun while one is open is refused (the first's CSV was closed without
+    // its summary, and the run then finished as complete).
+    let tmp = tempfile::tempdir().unwrap();
+    let mut w = OutputWriter::new(run_info(10), tmp.path()).unwrap();
+    w.begin_variant(&v("a")).unwrap();
+    assert!(w.begin_variant(&v("b")).unwrap_err().to_string().contains("'a' is still open"));
+    w.end_variant(&summary("a")).unwrap();
+    w.begin_variant(&v("b")).unwrap();
+    w.end_variant(&summary("b")).unwrap();
+    w.finish(None).expect("every variant ended");
+
     let mut r = Recorder::new(run_info(usize::MAX));
     r.begin_variant(&v("a")).unwrap();
+    assert!(r.begin_variant(&v("b")).is_err());
     assert!(r.run.logs[0].samples.capacity() <= 1 << 16);
     r.sample(&Sample::zeros(4)).unwrap();
     assert!(r.end_variant(&summary("b")).is_err());
@@ -365,7 +377,13 @@ fn set_params_moves_a_new_target_through_the_tank() {
     frozen.primary.target_gain = 0.0;
     let e = c.set_params(frozen).unwrap_err().to_string();
     assert!(e.contains("primary.target_gain"), "{e}");
+    // A state set since holds other internal targets, which the paper's law ignored: the
+    // general law starts from the fixed ones all the same.
+    let mut set = c.state().clone();
+    set.primary_target.x += 0.3;
+    c.set_state(&set).unwrap();
     c.set_params(p).expect("a new target");
+    assert_eq!(c.state().primary_target.x, 0.6);
     let d = c.step(5e-3, &q, &qd, 1e-3).unwrap().clone();
     // The spring's storage moves by the tank's payment only (one step of the internal target).
     assert!((d.total_energy - before).abs() < 1e-2, "S_o {before} → {}", d.total_energy);

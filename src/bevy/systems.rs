@@ -1306,7 +1306,8 @@ pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut messages: MessageWriter<Pa
             arm.0.reset_forces(&mut rw.0);
             continue;
         }
-        if let Err(e) = check_applied(&tau.0, n) {
+        let own = faulted.is_none().then(|| c.0.torque());
+        if let Err(e) = check_applied(&tau.0, n, own) {
             let what = if faulted.is_some() { "no torque" } else { "the controller's" };
             let e = FieldError::new(e.field, format!("{}; {what} is applied this period", e.reason));
             report(&mut messages, Some(entity), e);
@@ -1319,21 +1320,24 @@ pub fn apply_torques(mut rw: ResMut<RapierWorld>, mut messages: MessageWriter<Pa
     }
 }
 
-/// A joint torque the plant can take: one per joint, each finite (the controller's and the
-/// fault reaction's own bounds are theirs; this catches what an app's system wrote).
-fn check_applied(tau: &DVector<f64>, n: usize) -> Result<(), FieldError> {
+/// A joint torque the plant can take: one finite number per joint, and within
+/// ±[`crate::limits::MAX_JOINT_TORQUE`] (the bound of [`crate::RapierArm::add_joint_torques`])
+/// unless it is `own`, the controller's own torque (held to its own bounds).
+fn check_applied(tau: &DVector<f64>, n: usize, own: Option<&DVector<f64>>) -> Result<(), FieldError> {
     if tau.len() != n {
         return Err(FieldError::new(
             "JointTorques",
             format!("has {} entries, the arm has {n} joints", tau.len()),
         ));
     }
-    match tau.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(FieldError::new(
+    let bound = crate::limits::MAX_JOINT_TORQUE;
+    match tau.iter().position(|x| !(x.is_finite() && x.abs() <= bound)) {
+        Some(i) if !tau[i].is_finite() => Err(FieldError::new(
             format!("JointTorques[{i}]"),
             format!("{} is not a finite number", tau[i]),
         )),
-        None => Ok(()),
+        Some(i) if own != Some(tau) => crate::error::check_within(&format!("JointTorques[{i}]"), tau[i], bound),
+        _ => Ok(()),
     }
 }
 
@@ -1439,7 +1443,7 @@ pub fn ledger(
         let fits = [s.q.len(), s.qd.len(), tau.0.len(), l.0.nq(), scratch.0.nq()]
             .iter()
             .all(|&len| len == n);
-        if !(fits && w.0.fits(n) && sample.0.fits(n) && check_applied(&tau.0, n).is_ok()) {
+        if !(fits && w.0.fits(n) && sample.0.fits(n) && check_applied(&tau.0, n, (faulted.is_none()).then(|| c.0.torque())).is_ok()) {
             // Changed by an app's system since the period's checks: the books skip this period.
             let e = FieldError::new(
                 "ArmLedger",

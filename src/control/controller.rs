@@ -617,9 +617,12 @@ impl Controller {
                 params.null_space.target_gain,
             ),
         ];
+        let switch = !self.general && moved.iter().any(|m| m.1);
         for (level, changed, gain) in moved {
-            if changed && gain <= 0.0 {
-                let why = "is 0: a new target is reached by moving the internal target at this gain (through the tank), so it must be > 0";
+            if switch && changed && gain <= 0.0 {
+                let why = format!(
+                    "is {gain}: a new target is reached by moving the internal target at this gain (through the tank), so it must be > 0"
+                );
                 return Err(FieldError::new(format!("{level}.target_gain"), why).into());
             }
         }
@@ -655,11 +658,18 @@ impl Controller {
             check_controller_state(&self.model, &fresh.params.tank, &self.state, true, fresh.levels.as_deref())?;
         }
         fresh.state.clone_from(&self.state);
+        if switch {
+            // The general law's internal targets start at the fixed ones the paper's law used (a
+            // state set since may hold others, which that law ignored).
+            fresh.state.primary_target = self.targets.fixed.position;
+            fresh.state.primary_orientation = *self.targets.fixed.orientation.quaternion();
+            fresh.state.null_target.copy_from(&self.targets.null_fixed);
+        }
         fresh.memory.clone_from(&self.memory);
         fresh.diag.clone_from(&self.diag);
         fresh.targets.streamed = self.targets.streamed;
         fresh.targets.null_streamed.clone_from(&self.targets.null_streamed);
-        fresh.general |= self.general || moved.iter().any(|m| m.1);
+        fresh.general |= self.general || switch;
         fresh.window_dt = self.window_dt;
         if let (Some(new), Some(old)) = (fresh.observer.as_mut(), self.observer.as_ref()) {
             let gain = new.gain;

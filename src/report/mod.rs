@@ -157,6 +157,13 @@ impl Recorder {
 
 impl RunSink for Recorder {
     fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
+        if let Some(open) = self.run.logs.last().filter(|_| self.open) {
+            let reason = format!(
+                "variant '{}' is still open: end it first (end_variant)",
+                crate::text::escape(&open.name)
+            );
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
+        }
         // Room for the run's samples, up to 2¹⁶ (a `RunInfo` may promise far more than it
         // brings: the rest grows as the samples come).
         let room = self.run.info.samples.min(1 << 16);
@@ -227,8 +234,9 @@ impl OutputWriter {
     /// file) and the figure, and moves the folder into place. A run without a fault must have
     /// ended every variant it began (a CSV without its summary is not a complete run).
     pub fn finish(mut self, fault: Option<&str>) -> Result<PathBuf, OutputError> {
-        if let (None, true, Some(open)) = (fault, self.csv.is_some(), self.begun.last()) {
-            let reason = format!("variant '{}' was begun and not ended (end_variant)", crate::text::escape(open));
+        if fault.is_none() && self.summaries.len() != self.begun.len() {
+            let open = self.begun.last().map_or(String::new(), |v| crate::text::escape(v));
+            let reason = format!("variant '{open}' was begun and not ended (end_variant)");
             return Err(self.io_error(io::Error::new(io::ErrorKind::InvalidInput, reason)));
         }
         if let Some(w) = self.csv.take() {
@@ -271,10 +279,11 @@ impl RunSink for OutputWriter {
             );
             return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
         }
-        self.begun.push(v.name.clone());
-        if let Some(w) = self.csv.take() {
-            w.finish()?;
+        if let Some(open) = self.csv.as_ref().and(self.begun.last()) {
+            let reason = format!("variant '{}' is still open: end it first (end_variant)", crate::text::escape(open));
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
         }
+        self.begun.push(v.name.clone());
         let f = std::fs::File::create(self.staging.path().join(format!("{}.csv", v.name)))?;
         self.csv = Some(csv::CsvWriter::new(
             BufWriter::with_capacity(1 << 16, f),
