@@ -335,8 +335,9 @@ pub struct ObstacleCollider(pub Obstacle);
 
 /// A kinematic obstacle's pose set by the app: the obstacle moves there over the next period
 /// (pushing what it meets), at most [`crate::limits::MAX_TARGET_SPEED`] m/s and rad/s away (a
-/// farther pose is refused and reported). Without it, a scripted obstacle follows its script and one without
-/// a script stays where it is. Given to a fixed obstacle, it makes it kinematic.
+/// farther pose is refused and reported). Without it, a scripted obstacle follows its script
+/// and one without a script stays where it is. Given to a fixed obstacle, it makes it
+/// kinematic.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct ObstaclePose(pub Isometry3<f64>);
 

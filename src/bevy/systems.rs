@@ -60,8 +60,9 @@ fn report(messages: &mut MessageWriter<PassiveImpedanceError>, entity: Option<En
 
 /// Puts back the plugin's resources an app removed (the clock, the registry of what was built,
 /// the accepted parameters, the message queue), rebuilding the registry from the components,
-/// and undoes an edit of the clock (the plugin's count of periods); reports each. [`AcceptedParams`] removed or replaced is put back from the plugin's own
-/// record of what it accepted.
+/// and undoes an edit of the clock (the plugin's count of periods); reports each.
+/// [`AcceptedParams`] removed or replaced is put back from the plugin's own record of what it
+/// accepted.
 #[allow(clippy::too_many_arguments)]
 pub fn ensure_resources(
     mut commands: Commands,

@@ -181,19 +181,22 @@ impl ResolvedPush {
     /// the start of each control period): it must last at least two periods, or it would act in
     /// one sample at most, or in none.
     pub fn check_period(&self, dt: f64) -> Result<(), FieldError> {
-        if self.duration >= 2.0 * dt {
-            return Ok(());
+        match under_two_periods(self.duration, dt) {
+            Some((d, two)) => Err(FieldError::new(
+                "duration",
+                format!(
+                    "{d} s is shorter than two control periods ({two} s): the force is read once per period, so the push would be lost"
+                ),
+            )),
+            None => Ok(()),
         }
-        let num = crate::text::num;
-        Err(FieldError::new(
-            "duration",
-            format!(
-                "{} s is shorter than two control periods ({} s): the force is read once per period, so the push would be lost",
-                num(self.duration),
-                num(2.0 * dt)
-            ),
-        ))
     }
+}
+
+/// The rule of [`ResolvedPush::check_period`]: a push of `duration` read once per period `dt`
+/// must last two periods. `Some` (the duration and two periods, formatted) where it does not.
+fn under_two_periods(duration: f64, dt: f64) -> Option<(String, String)> {
+    (duration < 2.0 * dt).then(|| (crate::text::num(duration), crate::text::num(2.0 * dt)))
 }
 
 /// The pushes on one arm of `bodies` links sampled every `dt` (a scene's, an [`crate::ArmSpec`]'s,
@@ -300,18 +303,15 @@ impl PushTrain {
     /// Checks the train for a plant sampled every `dt`: every push it can draw lasts at least
     /// two periods (see [`ResolvedPush::check_period`]), whatever the seed.
     pub(crate) fn check_period(&self, dt: f64) -> Result<(), FieldError> {
-        if self.duration.0 >= 2.0 * dt {
-            return Ok(());
+        match under_two_periods(self.duration.0, dt) {
+            Some((d, two)) => Err(FieldError::new(
+                "duration",
+                format!(
+                    "the shortest, {d} s, is shorter than two control periods ({two} s): the force is read once per period, so a push would be lost"
+                ),
+            )),
+            None => Ok(()),
         }
-        let num = crate::text::num;
-        Err(FieldError::new(
-            "duration",
-            format!(
-                "the shortest, {} s, is shorter than two control periods ({} s): the force is read once per period, so a push would be lost",
-                num(self.duration.0),
-                num(2.0 * dt)
-            ),
-        ))
     }
 
     /// The pushes of the train (deterministic for a seed).

@@ -129,6 +129,12 @@ fn not_its_summary(summary: &Summary, begun: &str) -> io::Error {
     )
 }
 
+/// A variant begun while `open` is not ended yet.
+fn still_open(open: &str) -> io::Error {
+    let reason = format!("variant '{}' is still open: end it first (end_variant)", crate::text::escape(open));
+    io::Error::new(io::ErrorKind::InvalidInput, reason)
+}
+
 /// A sample or the end of a variant before its `begin_variant`.
 fn not_begun() -> io::Error {
     io::Error::new(
@@ -158,11 +164,7 @@ impl Recorder {
 impl RunSink for Recorder {
     fn begin_variant(&mut self, v: &VariantInfo) -> io::Result<()> {
         if let Some(open) = self.run.logs.last().filter(|_| self.open) {
-            let reason = format!(
-                "variant '{}' is still open: end it first (end_variant)",
-                crate::text::escape(&open.name)
-            );
-            return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
+            return Err(still_open(&open.name));
         }
         // Room for the run's samples, up to 2¹⁶ (a `RunInfo` may promise far more than it
         // brings: the rest grows as the samples come).
@@ -280,8 +282,7 @@ impl RunSink for OutputWriter {
             return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
         }
         if let Some(open) = self.csv.as_ref().and(self.begun.last()) {
-            let reason = format!("variant '{}' is still open: end it first (end_variant)", crate::text::escape(open));
-            return Err(io::Error::new(io::ErrorKind::InvalidInput, reason));
+            return Err(still_open(open));
         }
         self.begun.push(v.name.clone());
         let f = std::fs::File::create(self.staging.path().join(format!("{}.csv", v.name)))?;

@@ -139,8 +139,13 @@ fn stiffness_command(s: &super::StiffnessStep, p: &ControllerParams, n: usize) -
 
 fn check_texts(loc: &Locator, scene: &Scene) -> Result<(), SceneError> {
     check_scene_name(&scene.name).map_err(|e| loc.invalid(&e.field, e.reason))?;
-    if scene.description.chars().count() > MAX_TEXT_CHARS {
-        return Err(loc.invalid("description", format!("longer than {MAX_TEXT_CHARS} characters")));
+    check_text("description", &scene.description).map_err(|e| loc.invalid(&e.field, e.reason))
+}
+
+/// Free text (a description, a label): at most [`MAX_TEXT_CHARS`] characters.
+fn check_text(field: &str, text: &str) -> Result<(), FieldError> {
+    if text.chars().count() > MAX_TEXT_CHARS {
+        return Err(FieldError::new(field, format!("longer than {MAX_TEXT_CHARS} characters")));
     }
     Ok(())
 }
@@ -174,19 +179,15 @@ pub(crate) fn check_variant_name(field: &str, name: &str) -> Result<(), FieldErr
 /// What a run reads of a scene made or changed in code after its check, held to a file's
 /// checks (the one check of both): the scene's name, the variants' labels, `dt`, the initial
 /// state in SI units, a sampled plant's world (as the loader checks it), and the pushes and
-/// stiffness commands, which only such a world has. The runners read these resolved fields, not the scene as written: to change the
-/// world's pushes or commands, change the scene and check it again.
+/// stiffness commands, which only such a world has. The runners read these resolved fields,
+/// not the scene as written: to change the world's pushes or commands, change the scene and
+/// check it again.
 pub(crate) fn check_resolved(s: &LoadedScene) -> Result<(), FieldError> {
     // The name it runs under may carry a suffix the crate added (`_<engine>`, `_case_<K>`):
     // an output name, not the scene file's shorter one.
     check_name("name", &s.scene.name, MAX_NAME_CHARS, "the output folder")?;
     for (i, v) in s.variants.iter().enumerate() {
-        if v.label.chars().count() > MAX_TEXT_CHARS {
-            return Err(FieldError::new(
-                format!("variants[{i}].label"),
-                format!("longer than {MAX_TEXT_CHARS} characters"),
-            ));
-        }
+        check_text(&format!("variants[{i}].label"), &v.label)?;
     }
     let dt = s.scene.dt;
     crate::error::check_range("dt", dt, DT_RANGE.0, DT_RANGE.1, " s")?;
@@ -446,9 +447,7 @@ fn resolve_variants(loc: &Locator, scene: &Scene, base: &ControllerParams, n: us
         if list[..i].iter().any(|o| o.name == v.name) {
             return Err(loc.invalid(&field("name"), format!("'{}' is used twice", v.name)));
         }
-        if v.label.chars().count() > MAX_TEXT_CHARS {
-            return Err(loc.invalid(&field("label"), format!("longer than {MAX_TEXT_CHARS} characters")));
-        }
+        check_text(&field("label"), &v.label).map_err(|e| loc.invalid(&e.field, e.reason))?;
         let mut p = base.clone();
         apply_override(&mut p, v);
         p.validate(n).map_err(|e| {
