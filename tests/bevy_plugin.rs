@@ -8,10 +8,10 @@ use bevy_ecs::prelude::*;
 use bevy_time::{TimePlugin, TimeUpdateStrategy};
 use bevy_transform::TransformPlugin;
 use bevy_transform::components::Transform;
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{DMatrix, Isometry3, Vector3};
 use passive_impedance::RobotModel;
 use passive_impedance::Scene;
-use passive_impedance::dynamics::{forward_kinematics, gravity_torque, kinetic_energy};
+use passive_impedance::dynamics::{forward_kinematics, gravity_torque, kinetic_energy, mass_matrix};
 use passive_impedance::prelude::*;
 use passive_impedance::{ControlError, ControllerParams, FaultReaction};
 use passive_impedance::{Obstacle, ObstacleShape};
@@ -247,7 +247,11 @@ fn a_fault_is_recorded_and_each_reaction_is_applied() {
             let tau = world.get::<JointTorques>(arm).unwrap().0.clone();
             let mut want = gravity_torque(&model, &mut data, state.q.as_slice()).unwrap().clone();
             if let FaultReaction::Brake { damping } = reaction {
-                want -= &state.qd * damping;
+                // The implicit damper: −D (M + hD)⁻¹ M q̇, by nalgebra's LU.
+                let m = mass_matrix(&model, &mut data, state.q.as_slice()).unwrap().clone();
+                let shifted = &m + DMatrix::identity(4, 4) * (damping * s.scene.dt);
+                let qd_after = shifted.lu().solve(&(&m * &state.qd)).unwrap();
+                want -= qd_after * damping;
             }
             assert!(
                 (&tau - &want).abs().max() < 1e-9,

@@ -221,3 +221,42 @@ fn a_detected_collision_brakes_the_arm_and_the_run_goes_on() {
     // The braking reaction is passive on the kinetic energy: the ledger does not climb.
     assert!(v.summary.max_controller_residual_window <= 1e-9 + v.summary.unpaid_energy);
 }
+
+/// A brake of any damping stops the arm: the Panda's wrist is light, so with the damper held
+/// over the period (`−D q̇`) 30 N m s/rad already diverged (h·D·λ_max(M⁻¹) > 2), and 1e5 in a
+/// few periods. Discretised implicitly, every damping brakes the arm after the collision: the
+/// run completes, the kinetic energy falls, and the stronger brake holds the arm stiller.
+#[test]
+fn a_brake_of_any_damping_stops_the_panda() {
+    let mut rest = Vec::new();
+    for damping in [0.5, 30.0, 1e3, 1e5, passive_impedance::limits::MAX_GAIN] {
+        let mut scene = shipped("panda_limits_push.ron");
+        scene.variants.truncate(1);
+        scene.steps = 1800;
+        for v in &mut scene.variants {
+            v.params.collision = Some(CollisionDetection {
+                threshold: 15.0,
+                reaction: Some(FaultReaction::Brake { damping }),
+            });
+        }
+        let run = simulate(&scene).unwrap_or_else(|e| panic!("D = {damping}: {e}"));
+        let v = &run.logs[0];
+        let at = v.summary.collision_at.expect("a push is detected");
+        let after: Vec<&Sample> = v.samples.iter().filter(|s| s.t() > at + 0.05).collect();
+        assert!(
+            after.len() > 200 && after.iter().all(|s| s.fault),
+            "D = {damping}: braking after {at} s"
+        );
+        let mut data = passive_impedance::Data::new(&scene.model);
+        let ke: Vec<f64> = after
+            .iter()
+            .map(|s| passive_impedance::dynamics::kinetic_energy(&scene.model, &mut data, s.q.as_slice(), s.qd.as_slice()).unwrap())
+            .collect();
+        assert!(ke.iter().all(|k| k.is_finite()), "D = {damping}: kinetic energy not finite");
+        let (first, last) = (ke[0], ke[ke.len() - 1]);
+        eprintln!("D = {damping:e} N m s/rad: kinetic energy {first:.3e} J → {last:.3e} J after the brake");
+        assert!(last < 0.5 * first.max(1e-6) + 1e-9, "D = {damping}: {first} → {last}");
+        rest.push(last);
+    }
+    assert!(rest[3] <= rest[0], "the strong brake holds the arm less still: {rest:?}");
+}

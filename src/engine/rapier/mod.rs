@@ -159,7 +159,7 @@ impl ControlPhase<'_> {
             }
         }
         let model = self.controller.model().clone();
-        self.reaction().torque(&model, self.reaction_data, q, qd, torque);
+        self.reaction().torque(&model, self.reaction_data, q, qd, dt, torque);
         true
     }
 
