@@ -288,6 +288,76 @@ fn a_fault_is_recorded_and_each_reaction_is_applied() {
     }
 }
 
+/// A collision fault cleared after the brake: control resumes without re-tripping the
+/// collision flag (the observer had read the momentum the brake changed as an external torque
+/// of 577 N m), without energy on the books (the springs, stretched by the motion under the
+/// brake, had been booked as 486 J the tank could not pay). The arm is held where the brake
+/// left it and moves back towards its target as far as the tank pays: 2 m away, the 15.7 J in
+/// the tank take it about 0.8 m, and the non-passive rest would need energy the tank has not.
+#[test]
+fn a_cleared_collision_resumes_control_passively() {
+    use passive_impedance::CollisionDetection;
+    let s = push_scene();
+    let mut params = s.variants[0].params.clone();
+    params.collision = Some(CollisionDetection {
+        threshold: 5.0,
+        reaction: Some(FaultReaction::Brake { damping: 0.5 }),
+    });
+    let (mut world, mut schedule, entities) = scene_world(&s, &params, &[], false).unwrap();
+    let arm = entities[0];
+    schedule.run(&mut world);
+    // The first push alone (link3, 25 N from 1.0 s for 0.4 s): it trips the flag, then nothing.
+    let first = world.get::<Pushes>(arm).unwrap().0[0].clone();
+    world.entity_mut(arm).insert(Pushes(vec![first]));
+    for _ in 1..2500 {
+        schedule.run(&mut world);
+    }
+    let fault = world.get::<ArmFaulted>(arm).expect("the push trips the collision flag").0.clone();
+    assert!(matches!(fault.error, ControlError::Collision { .. }) && fault.t < 1.2, "{fault:?}");
+    let sample = |w: &World| w.get::<ArmSample>(arm).unwrap().0.clone();
+    let before = sample(&world);
+    world.entity_mut(arm).remove::<ArmFaulted>();
+    let (mut worst_r, mut residual_rise, mut errors) = (0.0f64, 0.0f64, Vec::new());
+    for _ in 0..2000 {
+        schedule.run(&mut world);
+        let now = sample(&world);
+        assert!(
+            world.get::<ArmFaulted>(arm).is_none(),
+            "re-faulted at t = {}: {:?}",
+            now.t(),
+            world.get::<ArmFaulted>(arm)
+        );
+        worst_r = worst_r.max(now.control.external_torque_estimate.norm());
+        residual_rise = residual_rise.max(now.ledger.energy_residual - before.ledger.energy_residual);
+        errors.push(now.control.primary_error);
+    }
+    let after = sample(&world);
+    let tank = |smp: &passive_impedance::Sample| smp.control.total_energy - smp.control.kinetic_energy;
+    eprintln!(
+        "resumed at 2.5 s: largest ‖r‖ {worst_r:.3} N m, residual rise {residual_rise:.2e} J, primary error {:.3} m → {:.3} m, unpaid {:.2e} J, S_o {:.3} J → {:.3} J",
+        errors[0], errors[1999], after.control.unpaid_energy, before.control.total_energy, after.control.total_energy
+    );
+    assert!(worst_r < 1.0, "the observer read {worst_r} N m with no push");
+    assert!(
+        after.control.unpaid_energy - before.control.unpaid_energy < 1e-9,
+        "unpaid energy booked"
+    );
+    assert!(residual_rise < 1e-3, "the ledger made {residual_rise} J");
+    assert!(after.control.total_energy < before.control.total_energy, "the storage rose");
+    assert!(
+        errors[1999] < 0.8 * errors[0],
+        "the arm did not move back: {} → {}",
+        errors[0],
+        errors[1999]
+    );
+    let spent = world.get::<ArmController>(arm).unwrap().0.state().tank.energy[0];
+    assert!(
+        spent < params.tank.s_min + params.tank.band,
+        "the tank was not spent on it: {spent} J (S_c {})",
+        tank(&after)
+    );
+}
+
 /// An arm whose model's gravity is not the world's is not built, and says why.
 #[test]
 fn gravity_is_checked_at_spawn() {

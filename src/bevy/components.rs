@@ -308,9 +308,11 @@ pub struct ArmSample(pub Sample);
 #[derive(Component, Clone, Default)]
 pub struct ArmLog(pub Vec<Sample>);
 
-/// A dynamics workspace for the arm's fault reaction and its link poses.
+/// A dynamics workspace for the arm's fault reaction and its link poses, and whether the arm
+/// ran its fault reaction in the last period (its controller then resumes with
+/// [`crate::Controller::resume`] once the fault is cleared).
 #[derive(Component, Clone)]
-pub struct ArmScratch(pub Data);
+pub struct ArmScratch(pub Data, pub(crate) bool);
 
 /// The controller failed: when, and why. The arm is under its fault reaction until this is
 /// removed.

@@ -540,7 +540,7 @@ pub fn spawn_arms(
             ArmWrench(ExternalWrench::new(&arm.model, pushes)),
             ArmLedger(EnergyLedger::new(n)),
             ArmSample(Sample::zeros(n)),
-            ArmScratch(Data::new(&arm.model)),
+            ArmScratch(Data::new(&arm.model), false),
             inputs,
             Transform::from_xyz(options.base[0] as f32, options.base[1] as f32, options.base[2] as f32),
         ));
@@ -934,7 +934,7 @@ pub fn restore_runtime(
             put_back.push("ArmSample");
         }
         if !scratch {
-            e.insert(ArmScratch(Data::new(&model)));
+            e.insert(ArmScratch(Data::new(&model), false));
             put_back.push("ArmScratch");
         }
         if !inputs || foreign {
@@ -1274,17 +1274,31 @@ pub fn control(
     for (entity, mut c, s, mut tau, reaction, mut scratch, faulted) in &mut arms {
         let mut fault = faulted.map(|f| f.0.clone());
         let was_faulted = fault.is_some();
+        if scratch.1 && !was_faulted {
+            resume(&mut c.0, s, &mut tau.0);
+        }
         let mut phase = ControlPhase {
             controller: &mut c.0,
             fault: &mut fault,
             reaction: reaction.reaction,
             reaction_data: &mut scratch.0,
         };
-        phase.run(clock.t, s.q.as_slice(), s.qd.as_slice(), config.get().control_period, &mut tau.0);
+        scratch.1 = phase.run(clock.t, s.q.as_slice(), s.qd.as_slice(), config.get().control_period, &mut tau.0);
         if let (false, Some(f)) = (was_faulted, fault) {
             report(&mut messages, Some(entity), f.error.clone());
             commands.entity(entity).insert(ArmFaulted(f));
         }
+    }
+}
+
+/// A cleared fault: the controller takes the arm over from the torque the reaction held (none
+/// if an app left [`JointTorques`] without one finite entry per joint). A state the controller
+/// refuses is left to its step, which reports it.
+fn resume(c: &mut Controller, s: &JointState, held: &mut DVector<f64>) {
+    let (q, qd) = (s.q.as_slice(), s.qd.as_slice());
+    if c.resume(q, qd, held.as_slice()).is_err() && crate::control::check_measured_state(c.model(), q, qd).is_ok() {
+        *held = DVector::zeros(c.model().nq());
+        let _ = c.resume(q, qd, held.as_slice());
     }
 }
 

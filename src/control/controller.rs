@@ -796,6 +796,67 @@ impl Controller {
         self.state.copy_from(state);
         Ok(())
     }
+    /// Takes the arm over again at (q, q̇) after the plant ran without this controller (under a
+    /// fault reaction, or paused), before the next [`Controller::step`]. The springs do not
+    /// snap back: a spring stretched by the motion since would release energy that nothing paid
+    /// for. Instead the arm is held where it is, and the targets are reached through the tank:
+    ///
+    /// - the internal targets (the general law's, `controller.md`, "Moving targets") start at
+    ///   the tip pose at q and at x̂₂ = q, and move to the commanded ones at the levels'
+    ///   `target_gain` as the tank pays (with a gain of 0 the arm holds the pose it resumed at);
+    /// - the period since the last step is closed as one in which the controller held no
+    ///   torque: a rise of the controller storage over it (the middle levels' springs, which
+    ///   have no internal target) is debited from the tank;
+    /// - the momentum observer restarts at the arm's momentum (r = 0), so the momentum the
+    ///   reaction changed is not read as a collision;
+    /// - `held` is the torque the motors hold now (the reaction's), from which the torque-rate
+    ///   limit ramps.
+    ///
+    /// Refused, with nothing changed, for a state a step would refuse or unless `held` has one
+    /// finite entry per joint.
+    pub fn resume(&mut self, q: &[f64], qd: &[f64], held: &[f64]) -> Result<(), ControlError> {
+        check_state(&self.model, q, qd)?;
+        if let Some(index) = held.iter().position(|x| !x.is_finite()) {
+            return Err(ControlError::NotFinite {
+                what: "held",
+                index,
+                value: held[index],
+            });
+        }
+        if held.len() != q.len() {
+            return Err(ControlError::Length {
+                what: "held",
+                expected: q.len(),
+                got: held.len(),
+            });
+        }
+        let data = &mut self.scratch.energy.data;
+        crate::model::dynamics::forward_kinematics(&self.model, data, q, None);
+        self.state.primary_target = data.tip_placement.translation.vector;
+        self.state.primary_orientation = *data.tip_placement.rotation.quaternion();
+        let m = &mut self.memory;
+        if m.valid {
+            // The next step re-bases x̂₂ = x̂₂⁻ + ((1 − α)Pᵀ + αI)Δq + αhρ(q⁻ − x̂₂⁻): with
+            // x̂₂⁻ = q⁻ and α = 1 that is q⁻ + (q − q⁻), the internal null-space target's bits.
+            m.null_state.copy_from(&m.q);
+            m.alpha = 1.0;
+            m.tau_c.fill(0.0);
+            m.tau_sat.fill(0.0);
+            for i in 0..q.len() {
+                self.state.null_target[i] = m.q[i] + (q[i] - m.q[i]);
+            }
+        } else {
+            self.state.null_state.copy_from_slice(q);
+            self.state.null_target.copy_from_slice(q);
+        }
+        if let Some(o) = self.observer.as_mut() {
+            o.restart();
+        }
+        self.state.applied_torque.copy_from_slice(held);
+        self.general = true;
+        Ok(())
+    }
+
     /// The period of the rate limits' window for [`Controller::evaluate`] (the reference
     /// engine's step; [`Controller::step`] uses its own `dt`).
     pub(crate) fn set_window_dt(&mut self, dt: f64) {

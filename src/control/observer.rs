@@ -91,6 +91,11 @@ impl MomentumObserver {
         self.beta.copy_from(&self.beta_now);
     }
 
+    /// Forgets the samples so far: the next update sets p(0) again, with r = 0.
+    pub fn restart(&mut self) {
+        self.started = false;
+    }
+
     /// Copies another observer's state without allocating.
     pub fn copy_from(&mut self, other: &Self) {
         self.gain = other.gain;
