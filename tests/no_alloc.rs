@@ -454,3 +454,64 @@ fn controller_step_with_a_person_allocates_nothing() {
     });
     assert_eq!(capsule, 0, "{capsule} allocations in {steps} steps with a capsule person");
 }
+
+/// A faulted arm's periods allocate nothing either: the Panda braking (the implicit damper
+/// factorises M + hD every period) after its collision flag fired, through the rapier engine and
+/// through the ECS systems.
+#[test]
+fn fault_reaction_periods_allocate_nothing() {
+    use passive_impedance::prelude::*;
+    use passive_impedance::{CollisionDetection, FaultReaction};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/panda_limits_push.ron");
+    let loaded = passive_impedance::Scene::load(&path).unwrap();
+    let mut params = loaded.variants[0].params.clone();
+    params.collision = Some(CollisionDetection {
+        threshold: 15.0,
+        reaction: Some(FaultReaction::Brake { damping: 30.0 }),
+    });
+    let mut sim = passive_impedance::rapier_sim(&loaded, &params).unwrap();
+    for _ in 0..1000 {
+        sim.step();
+    }
+    let unfaulted = allocations(|| {
+        for _ in 0..100 {
+            sim.step();
+        }
+    });
+    for _ in 0..200 {
+        sim.step();
+    }
+    assert!(sim.arms()[0].fault().is_some(), "the push at 1.2 s trips the flag");
+    let engine = allocations(|| {
+        for _ in 0..100 {
+            sim.step();
+        }
+    });
+    let (mut world, mut schedule, entities) = scene_world(&loaded, &params, &[], false).unwrap();
+    for _ in 0..1300 {
+        schedule.run(&mut world);
+    }
+    assert!(world.get::<ArmFaulted>(entities[0]).is_some());
+    let mut ours = bevy_ecs::schedule::Schedule::default();
+    ours.configure_sets(PassiveImpedancePlugin::sets());
+    use PassiveImpedanceSet::*;
+    for set in [SyncBackend, ExternalForces, ReadState, Control, ApplyTorques, Ledger, Writeback] {
+        ours.add_systems(PassiveImpedancePlugin::get_systems(set));
+    }
+    ours.run(&mut world);
+    let ecs = allocations(|| {
+        for _ in 0..100 {
+            ours.run(&mut world);
+        }
+    });
+    eprintln!(
+        "allocations in 100 periods: engine {unfaulted} controlled, {engine} faulted (physics included); ECS arm systems faulted {ecs}"
+    );
+    assert_eq!(ecs, 0, "the ECS arm systems allocate under the reaction");
+    // The engine's periods allocate only in rapier's own step (its contact pairs), the same
+    // under the reaction as under control.
+    assert!(
+        engine <= unfaulted,
+        "the engine's faulted periods allocate more than its controlled ones: {engine} > {unfaulted}"
+    );
+}
