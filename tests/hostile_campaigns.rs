@@ -61,6 +61,19 @@ fn a_campaign_varies_each_thing_once_and_names_each_scene_and_variant_once() {
             "scenes[1]",
         ),
         (
+            // no_refill sets κ = 0 itself: its rows had shown the sweep's κ.
+            "kappa_a_variant_sets",
+            &one[..],
+            "samples: 1, seed: 1, vary: [PushSeed, Grid(param: Kappa, values: [0.2, 0.4])], duration: 0.02",
+            "vary[1]",
+        ),
+        (
+            "kappa_a_selected_variant_sets",
+            &one[..],
+            "samples: 1, seed: 1, variants: [\"tank_off\", \"no_refill\"], vary: [Uniform(param: Kappa, low: 0.1, high: 0.9)], duration: 0.02",
+            "vary[0]",
+        ),
+        (
             "variant_twice",
             &one[..],
             "samples: 1, seed: 1, vary: [PushSeed], variants: [\"refill\", \"refill\"], duration: 0.02",
@@ -74,7 +87,7 @@ fn a_campaign_varies_each_thing_once_and_names_each_scene_and_variant_once() {
         tmp.path(),
         "two_axes",
         &one,
-        "samples: 1, seed: 1, vary: [Grid(param: Kappa, values: [0.2, 0.4]), Uniform(param: SMax, low: 2.0, high: 3.0)], duration: 0.02",
+        "samples: 1, seed: 1, variants: [\"refill\"], vary: [Grid(param: Kappa, values: [0.2, 0.4]), Uniform(param: SMax, low: 2.0, high: 3.0)], duration: 0.02",
     );
     assert_eq!(Campaign::load(ok).unwrap().len(), 2);
 }
@@ -342,7 +355,7 @@ fn crafted_case_files_are_run_again_not_trusted_and_never_hang_the_figure() {
     ];
     for (what, edit) in edits {
         let tmp = tempfile::tempdir().unwrap();
-        let body = "samples: 2, seed: 3, vary: [Uniform(param: Kappa, low: 0.1, high: 0.9)], duration: 0.02";
+        let body = "samples: 2, seed: 3, variants: [\"refill\"], vary: [Uniform(param: Kappa, low: 0.1, high: 0.9)], duration: 0.02";
         let c = Campaign::load(sweep_file(tmp.path(), "crafted", &["push_train.ron"], body)).unwrap();
         let out = tmp.path().join("out");
         let first = passive_impedance::run_sweep(&c, &out, 1, (0, 1), &|_| {}).unwrap();

@@ -9,7 +9,7 @@ use std::process::Command;
 fn sweep_file(dir: &Path, samples: usize) -> PathBuf {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/push_train.ron");
     let text = format!(
-        "Sweep(\n    name: \"small\",\n    scenes: [{scene:?}],\n    samples: {samples},\n    seed: 11,\n    vary: [PushSeed, Uniform(param: PrimaryStiffnessAmplitude, low: 10.0, high: 60.0), Grid(param: Kappa, values: [0.3, 0.8])],\n    duration: 0.4,\n)\n"
+        "Sweep(\n    name: \"small\",\n    scenes: [{scene:?}],\n    samples: {samples},\n    seed: 11,\n    variants: [\"refill\", \"tank_off\"],\n    vary: [PushSeed, Uniform(param: PrimaryStiffnessAmplitude, low: 10.0, high: 60.0), Grid(param: Kappa, values: [0.3, 0.8])],\n    duration: 0.4,\n)\n"
     );
     let path = dir.join("small.ron");
     std::fs::write(&path, text).unwrap();
@@ -49,13 +49,13 @@ fn threads_shards_and_reruns_give_the_same_rows() {
     let two = run(&campaign, &tmp.path().join("two"), 2, (0, 1), &none).unwrap();
     assert_eq!((one.ran, two.ran, one.present), (8, 8, 8));
     let reference = rows(&one.dir);
-    assert_eq!(reference.len(), 8 * 3);
+    assert_eq!(reference.len(), 8 * 2);
     assert_eq!(rows(&two.dir), reference, "1 and 2 threads");
     // Four shards, each in its own folder, merged.
     let shards: Vec<PathBuf> = (0..4)
         .map(|i| run(&campaign, &tmp.path().join(format!("shard{i}")), 1, (i, 4), &none).unwrap().dir)
         .collect();
-    assert!(shards.iter().all(|d| rows(d).len() == 2 * 3));
+    assert!(shards.iter().all(|d| rows(d).len() == 2 * 2));
     let merged = merge(&shards, &tmp.path().join("merged")).unwrap();
     assert_eq!(rows(&merged.dir), reference, "four shards merged");
     // Half the case files lost: the rerun redoes exactly those.
@@ -91,7 +91,7 @@ fn rerunning_one_case_reproduces_its_row_and_writes_its_logs() {
     let theirs: Vec<String> = reference.iter().filter(|r| r.starts_with("3,")).cloned().collect();
     assert_eq!(mine, theirs);
     let dir = dir.unwrap();
-    for f in ["refill.csv", "no_refill.csv", "tank_off.csv", "summary.json"] {
+    for f in ["refill.csv", "tank_off.csv", "summary.json"] {
         assert!(dir.join(f).is_file(), "{f}");
     }
     // The command line does the same, and refuses a case out of range with one line.
@@ -164,7 +164,7 @@ fn bad_sweeps_and_foreign_folders_are_refused() {
         ),
         (
             "no such variant",
-            good.replace("duration: 0.4,", "duration: 0.4, variants: [\"nope\"],"),
+            good.replace("variants: [\"refill\", \"tank_off\"]", "variants: [\"nope\"]"),
             "variants[0]",
         ),
     ] {

@@ -251,6 +251,7 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
             _ => {}
         }
     }
+    check_variants_keep_the_values(s, scene)?;
     for (i, name) in s.variants.iter().enumerate() {
         if scene.variant(name).is_none() {
             return Err(FieldError::new(
@@ -260,6 +261,43 @@ pub(super) fn check_against_scene(s: &Sweep, scene: &LoadedScene) -> Result<(), 
         }
     }
     Ok(())
+}
+
+/// A varied parameter that a selected variant sets itself is refused: that variant runs its own
+/// value, and its rows in `cases.csv` would show the sweep's.
+fn check_variants_keep_the_values(s: &Sweep, scene: &LoadedScene) -> Result<(), FieldError> {
+    let selected = scene
+        .scene
+        .variants
+        .iter()
+        .filter(|v| s.variants.is_empty() || s.variants.contains(&v.name));
+    for v in selected {
+        for (i, vary) in s.vary.iter().enumerate() {
+            let (Vary::Uniform { param, .. } | Vary::Grid { param, .. }) = vary else {
+                continue;
+            };
+            if let Some(field) = set_by_variant(*param, v) {
+                let why = format!(
+                    "variant '{}' of the base scene sets {field} itself, so its rows would show the sweep's {} while it ran its own: select the variants that do not (variants: [...])",
+                    crate::text::escape(&v.name),
+                    param.column()
+                );
+                return Err(FieldError::new(format!("vary[{i}]"), why));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The field of `v` that replaces what `param` sets, if it has one.
+fn set_by_variant(param: Param, v: &crate::scene::Variant) -> Option<&'static str> {
+    match param {
+        Param::Kappa => v.tank.kappa.map(|_| "tank.kappa"),
+        Param::TankInitial => v.tank.initial.map(|_| "tank.initial"),
+        Param::PrimaryStiffnessAmplitude | Param::PrimaryStiffnessOmega => v.primary_variable.as_ref().map(|_| "primary_variable"),
+        Param::NullStiffnessAmplitude | Param::NullStiffnessOmega => v.null_variable.as_ref().map(|_| "null_variable"),
+        Param::PrimaryDamping | Param::NullDamping | Param::SMax | Param::Dt | Param::TargetSpeed => None,
+    }
 }
 
 impl Campaign {
