@@ -263,45 +263,65 @@ fn a_brake_of_any_damping_stops_the_panda() {
 
 /// `Controller::resume` at a state the arm reached without the controller: refused with nothing
 /// changed for a bad torque or state; accepted, the next step starts with both springs at rest
-/// (the internal targets at the tip and at q), books no sampling debit for the gap, and its
-/// observer reads no collision from the momentum the arm gained meanwhile.
+/// (the internal targets at the tip and at q) and the middle levels' springs as they were (their
+/// internal states held), books no sampling debit for the gap, and its observer reads no
+/// collision from the momentum the arm gained meanwhile. The 4R arm of push.ron and the Panda of
+/// panda_three_levels.ron (a third level on its elbow).
 #[test]
 fn resume_starts_the_springs_at_rest_and_books_nothing_for_the_gap() {
-    let scene = shipped("push.ron");
-    let mut params = scene.variants[0].params.clone();
-    params.observer_gain = Some(50.0);
-    let mut c = passive_impedance::Controller::new(scene.model.clone(), params, &scene.q0).unwrap();
-    let dt = scene.scene.dt;
-    let (q0, qd0) = (scene.q0.clone(), vec![0.0; 4]);
-    for k in 0..10 {
-        c.step(k as f64 * dt, &q0, &qd0, dt).unwrap();
+    for (name, offset) in [("push.ron", 0.3), ("panda_three_levels.ron", 0.15)] {
+        let scene = shipped(name);
+        let mut params = scene.variants[0].params.clone();
+        params.observer_gain = Some(50.0);
+        let mut c = passive_impedance::Controller::new(scene.model.clone(), params, &scene.q0).unwrap();
+        let (dt, n) = (scene.scene.dt, scene.q0.len());
+        let (q0, qd0) = (scene.q0.clone(), vec![0.0; n]);
+        for k in 0..10 {
+            c.step(k as f64 * dt, &q0, &qd0, dt).unwrap();
+        }
+        let levels_before = c.diagnostics().level_spring_energy;
+        let saved = c.state().clone();
+        // The arm moved away and gained speed while the controller did not run.
+        let q: Vec<f64> = q0.iter().map(|x| x + offset).collect();
+        let qd: Vec<f64> = (0..n).map(|i| 0.5 - 0.15 * i as f64).collect();
+        let mut far = q.clone();
+        far[0] = 99.0;
+        for (held, q, what) in [
+            (vec![0.0; n - 1], q.clone(), "a torque of n − 1 entries"),
+            (
+                (0..n).map(|i| if i == 1 { f64::NAN } else { 0.0 }).collect(),
+                q.clone(),
+                "a NaN torque",
+            ),
+            (vec![0.0; n], far, "q beyond the joint limits"),
+        ] {
+            assert!(c.resume(&q, &qd, &held).is_err(), "{name}: {what} was accepted");
+            assert_eq!(c.state().null_state, saved.null_state, "{name}: {what}: the state changed");
+            assert_eq!(c.state().applied_torque, saved.applied_torque, "{name}: {what}: the state changed");
+        }
+        let held: Vec<f64> = (0..n).map(|i| 0.5 * i as f64 - 1.0).collect();
+        c.resume(&q, &qd, &held).unwrap();
+        assert_eq!(c.state().applied_torque.as_slice(), held.as_slice());
+        let d = c.step(1.0, &q, &qd, dt).unwrap();
+        eprintln!(
+            "{name}: resumed {offset} rad away: spring energies {:.1e} J, {:.1e} J, levels {:.3e} J (before {:.3e} J), debit {:.1e} J, ‖r‖ {:.1e} N m",
+            d.primary_spring_energy,
+            d.null_spring_energy,
+            d.level_spring_energy,
+            levels_before,
+            d.sampling_debit,
+            d.external_torque_estimate.norm()
+        );
+        assert!(
+            d.primary_spring_energy.abs() < 1e-12 && d.null_spring_energy.abs() < 1e-12,
+            "{name}"
+        );
+        assert!(
+            (d.level_spring_energy - levels_before).abs() <= 1e-9 * (1.0 + levels_before),
+            "{name}: the middle levels' springs moved"
+        );
+        assert_eq!(d.sampling_debit, 0.0, "{name}");
+        assert!(d.external_torque_estimate.norm() < 1e-9, "{name}: {}", d.external_torque_estimate);
+        assert!(c.state().unpaid_energy <= saved.unpaid_energy, "{name}");
     }
-    let saved = c.state().clone();
-    // The arm moved away and gained speed while the controller did not run.
-    let q: Vec<f64> = q0.iter().map(|x| x + 0.3).collect();
-    let qd = vec![0.5, -0.4, 0.3, 0.2];
-    for (held, q, what) in [
-        (vec![0.0; 3], q.clone(), "a torque of 3 entries"),
-        (vec![0.0, f64::NAN, 0.0, 0.0], q.clone(), "a NaN torque"),
-        (vec![0.0; 4], vec![0.0, 0.0, 0.0, 99.0], "q beyond the joint limits"),
-    ] {
-        assert!(c.resume(&q, &qd, &held).is_err(), "{what} was accepted");
-        assert_eq!(c.state().null_state, saved.null_state, "{what}: the state changed");
-        assert_eq!(c.state().applied_torque, saved.applied_torque, "{what}: the state changed");
-    }
-    let held = [1.0, -2.0, 0.5, 0.0];
-    c.resume(&q, &qd, &held).unwrap();
-    assert_eq!(c.state().applied_torque.as_slice(), &held);
-    let d = c.step(1.0, &q, &qd, dt).unwrap();
-    eprintln!(
-        "resumed 0.3 rad away at 0.5 rad/s: spring energies {:.1e} J and {:.1e} J, debit {:.1e} J, ‖r‖ {:.1e} N m",
-        d.primary_spring_energy,
-        d.null_spring_energy,
-        d.sampling_debit,
-        d.external_torque_estimate.norm()
-    );
-    assert!(d.primary_spring_energy.abs() < 1e-12 && d.null_spring_energy.abs() < 1e-12);
-    assert_eq!(d.sampling_debit, 0.0);
-    assert!(d.external_torque_estimate.norm() < 1e-9, "{}", d.external_torque_estimate);
-    assert!(c.state().unpaid_energy <= saved.unpaid_energy);
 }

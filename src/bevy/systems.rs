@@ -869,11 +869,12 @@ pub fn restore_runtime(
             Option<&ArmFaultReaction>,
             HeldCommands,
             Option<&AcceptedInputs>,
+            Has<ArmFaulted>,
         ),
         With<Arm>,
     >,
 ) {
-    for (entity, mut arm, present, params, pushes, hands, reaction, held, accepted) in &mut arms {
+    for (entity, mut arm, present, params, pushes, hands, reaction, held, accepted, faulted) in &mut arms {
         // The plugin's own plant, in this world, before anything is rebuilt on it (the later
         // sets skip an arm that lacks a component, so this is where a replaced world is seen
         // for every arm).
@@ -934,7 +935,8 @@ pub fn restore_runtime(
             put_back.push("ArmSample");
         }
         if !scratch {
-            e.insert(ArmScratch(Data::new(&model), false));
+            // Under its reaction the arm resumes once the fault is cleared.
+            e.insert(ArmScratch(Data::new(&model), faulted));
             put_back.push("ArmScratch");
         }
         if !inputs || foreign {
@@ -1292,14 +1294,14 @@ pub fn control(
 }
 
 /// A cleared fault: the controller takes the arm over from the torque the reaction held (none
-/// if an app left [`JointTorques`] without one finite entry per joint). A state the controller
-/// refuses is left to its step, which reports it.
+/// if an app left in [`JointTorques`] what [`check_applied`] refuses).
 fn resume(c: &mut Controller, s: &JointState, held: &mut DVector<f64>) {
-    let (q, qd) = (s.q.as_slice(), s.qd.as_slice());
-    if c.resume(q, qd, held.as_slice()).is_err() && crate::control::check_measured_state(c.model(), q, qd).is_ok() {
-        *held = DVector::zeros(c.model().nq());
-        let _ = c.resume(q, qd, held.as_slice());
+    let (q, qd, n) = (s.q.as_slice(), s.qd.as_slice(), c.model().nq());
+    if check_applied(held, n, None).is_err() {
+        *held = DVector::zeros(n);
     }
+    // A state the controller refuses is left to its step, which reports it.
+    let _ = c.resume(q, qd, held.as_slice());
 }
 
 /// Resets the user forces, applies the joint torques and the point forces (with the

@@ -619,7 +619,7 @@ impl Controller {
         ];
         let switch = !self.general && moved.iter().any(|m| m.1);
         for (level, changed, gain) in moved {
-            if switch && changed && gain <= 0.0 {
+            if changed && gain <= 0.0 {
                 let why = format!(
                     "is {gain}: a new target is reached by moving the internal target at this gain (through the tank), so it must be > 0"
                 );
@@ -842,13 +842,18 @@ impl Controller {
             m.alpha = 1.0;
             m.tau_c.fill(0.0);
             m.tau_sat.fill(0.0);
+            m.levels.hold();
             for i in 0..q.len() {
                 self.state.null_target[i] = m.q[i] + (q[i] - m.q[i]);
             }
-        } else {
-            self.state.null_state.copy_from_slice(q);
+        } else if let Some(h) = self.levels.as_deref() {
+            // No books to close: the middle levels start at their frames, as at construction.
+            h.initial_state(&self.model, q, &mut self.state.level_state);
+        }
+        if !m.valid {
             self.state.null_target.copy_from_slice(q);
         }
+        self.state.null_state.copy_from_slice(q);
         if let Some(o) = self.observer.as_mut() {
             o.restart();
         }

@@ -886,6 +886,14 @@ impl LevelMemory {
         }
     }
 
+    /// Holds the internal states over a gap in which the controller did not run: the next
+    /// re-base leaves each x̂_i where it was (B = 0, x⁻ = x̂⁻), so its spring keeps the energy
+    /// it had, and the drift reconciles it with its frame from there.
+    pub fn hold(&mut self) {
+        self.b.fill(0.0);
+        self.x.copy_from(&self.state);
+    }
+
     /// Re-bases the internal states of `st` on the displacement `dq` over the period `dt`.
     pub fn rebase(&self, levels: &[Level], st: &mut ControllerState, dq: &DVector<f64>, dt: f64) {
         let mut row = 0;

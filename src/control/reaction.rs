@@ -18,8 +18,9 @@ pub enum FaultReaction {
     /// Gravity compensation and joint damping D (N m s/rad, N s/m), discretised implicitly
     /// over the sampling period h: `τ = g(q) − D q̇⁺` with `q̇⁺ = (M + hD)⁻¹ M q̇`, the velocity
     /// the damper leaves at the end of the period (backward Euler, as MuJoCo's implicit
-    /// integrator treats joint damping). The arm brakes, stably for every D: each mode of M
-    /// with inertia μ keeps the fraction μ/(μ + hD) of its velocity per period. (The damper
+    /// integrator treats joint damping). The arm brakes, stably for every D on a plant at
+    /// least half as heavy as the model (the engines' arms are the model, plus armature): each
+    /// mode of M with inertia μ keeps the fraction μ/(μ + hD) of its velocity per period. (The damper
     /// `−D q̇` held over h is stable only for h·D·λ_max(M⁻¹) < 2: 30 N m s/rad flung the Panda,
     /// whose wrist is light, off to infinity.) As h → 0 this is `−D q̇`.
     Brake {

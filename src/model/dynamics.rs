@@ -128,7 +128,9 @@ impl Data {
     pub fn tau(&self) -> &DVector<f64> {
         &self.tau
     }
-    /// The acceleration of the last [`forward_dynamics`](crate::dynamics::forward_dynamics).
+    /// The acceleration of the last [`forward_dynamics`](crate::dynamics::forward_dynamics)
+    /// (after a braking [`FaultReaction::torque`](crate::FaultReaction::torque), its velocity
+    /// at the end of the period, `q̇⁺ = (M + hD)⁻¹ M q̇`).
     pub fn qdd(&self) -> &DVector<f64> {
         &self.qdd
     }
@@ -151,7 +153,8 @@ impl Data {
     pub fn jacobian_dot_qd(&self) -> &Vector6<f64> {
         &self.jacobian_dot_qd
     }
-    /// The Cholesky factor of M (lower triangle), after [`forward_dynamics`](crate::dynamics::forward_dynamics).
+    /// The Cholesky factor of M (lower triangle), after [`forward_dynamics`](crate::dynamics::forward_dynamics)
+    /// (after a braking [`FaultReaction::torque`](crate::FaultReaction::torque), that of M + hD).
     pub fn mass_matrix_cholesky(&self) -> &DMatrix<f64> {
         &self.mass_matrix_cholesky
     }

@@ -203,6 +203,8 @@ pub fn book_period(
         let model = controller.model();
         let (q, qd) = (sample.q.as_slice(), sample.qd.as_slice());
         let d = &mut sample.control;
+        // A collision flag stops the arm in the period the controller stepped and raised it.
+        let stepped_now = d.t == t;
         let ke = kinetic_energy(model, data, q, qd);
         crate::model::dynamics::gravity_torque(model, data, q);
         d.t = t;
@@ -210,6 +212,12 @@ pub fn book_period(
         d.kinetic_energy = ke;
         d.torque.copy_from(torque);
         d.law_torque.copy_from(torque);
+        // The observer does not run under the reaction: no estimate after the period the fault
+        // came in (the last one, held, would book r·Δq of work every period).
+        if !stepped_now {
+            d.external_torque_estimate.fill(0.0);
+            d.collision = false;
+        }
     }
     let gravity = if faulted {
         &data.gravity_torque
