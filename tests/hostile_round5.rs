@@ -298,6 +298,39 @@ fn a_circle_on_a_task_without_position_is_refused() {
     let _ = Interpolation::Linear;
 }
 
+/// A streamed target with a target gain of 0 is refused (the internal target follows a streamed
+/// one at that gain: it was accepted and never reached), and nothing changes; with a gain the
+/// same commands are taken.
+#[test]
+fn streamed_targets_need_a_gain_that_moves_them() {
+    let q = q0();
+    let mut p = params4();
+    p.primary.target_gain = 0.0;
+    p.null_space.target_gain = 0.0;
+    let mut c = Controller::new(Arc::new(RobotModel::planar_4r()), p, &q).unwrap();
+    let command = PoseCommand {
+        position: nalgebra::Vector3::new(0.5, 0.5, 0.0),
+        velocity: nalgebra::Vector3::zeros(),
+        orientation: nalgebra::UnitQuaternion::identity(),
+        angular_velocity: nalgebra::Vector3::zeros(),
+    };
+    let before = c.primary_command(0.0);
+    let e = c.set_primary_target(command).unwrap_err().to_string();
+    assert!(e.contains("primary.target_gain"), "{e}");
+    let e = c.set_null_target(&q, &[0.0; 4]).unwrap_err().to_string();
+    assert!(e.contains("null_space.target_gain"), "{e}");
+    let e = c.set_targets(Some(command), Some((&q, &[0.0; 4]))).unwrap_err().to_string();
+    assert!(e.contains("primary.target_gain"), "{e}");
+    assert_eq!(
+        c.primary_command(0.0).position,
+        before.position,
+        "a refused command changed the target"
+    );
+    let mut c = Controller::new(Arc::new(RobotModel::planar_4r()), params4(), &q).unwrap();
+    c.set_targets(Some(command), Some((&q, &[0.0; 4]))).expect("with a gain");
+    assert_eq!(c.primary_command(0.0).position, command.position);
+}
+
 fn run_info(samples: usize) -> passive_impedance::RunInfo {
     passive_impedance::RunInfo {
         scene: "hostile".into(),

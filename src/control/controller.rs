@@ -481,17 +481,20 @@ impl Controller {
 
     /// Streams the primary task's commanded target (world frame; for a task in the world frame
     /// only the task's translational axes of the position count). It holds until the next
-    /// command and replaces the task's trajectory; the internal target follows it as the tank
-    /// allows.
+    /// command and replaces the task's trajectory; the internal target follows it at the
+    /// task's `target_gain` as the tank allows (refused for a gain of 0, which would never
+    /// move it).
     pub fn set_primary_target(&mut self, command: PoseCommand) -> Result<(), ControlError> {
         command.validate().map_err(|e| e.within("primary_target"))?;
+        streamed_target_moves("primary", self.params.primary.target_gain)?;
         self.targets.streamed = Some(command);
         self.general = true;
         Ok(())
     }
 
     /// Streams the null-space task's commanded joint target and its velocity (held until the
-    /// next command; it replaces the task's trajectory).
+    /// next command; it replaces the task's trajectory; refused for a `target_gain` of 0, as
+    /// [`Controller::set_primary_target`]).
     pub fn set_null_target(&mut self, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
         self.check_null_target(q, qd)?;
         match &mut self.targets.null_streamed {
@@ -510,6 +513,7 @@ impl Controller {
     pub fn set_targets(&mut self, primary: Option<PoseCommand>, null: Option<(&[f64], &[f64])>) -> Result<(), ControlError> {
         if let Some(p) = &primary {
             p.validate().map_err(|e| e.within("primary_target"))?;
+            streamed_target_moves("primary", self.params.primary.target_gain)?;
         }
         if let Some((q, qd)) = null {
             self.check_null_target(q, qd)?;
@@ -534,11 +538,12 @@ impl Controller {
                 });
             }
         }
-        // The joint target within the joints' limits ± the margin a measurement may have.
-        check_state(&self.model, q, &vec![0.0; n]).map_err(|e| ControlError::State {
+        // The joint target within the joints' limits ± the margin a measurement may have (its
+        // velocity is within MAX_JOINT_SPEED = MAX_POSITION already).
+        check_state(&self.model, q, qd).map_err(|e| ControlError::State {
             reason: format!("null target: {e}"),
         })?;
-        Ok(())
+        streamed_target_moves("null_space", self.params.null_space.target_gain)
     }
 
     /// Commands a level's constant stiffness while the controller runs (online impedance). The
@@ -1240,6 +1245,21 @@ impl Controller {
                 quantity: "plant acceleration",
             }),
         }
+    }
+}
+
+/// A streamed target is reached by moving the internal target at the level's gain: a gain of 0
+/// would never move it.
+fn streamed_target_moves(level: &str, gain: f64) -> Result<(), ControlError> {
+    match gain > 0.0 {
+        true => Ok(()),
+        false => Err(FieldError::new(
+            format!("{level}.target_gain"),
+            format!(
+                "is {gain}: a streamed target is reached by moving the internal target at this gain (through the tank), so it must be > 0"
+            ),
+        )
+        .into()),
     }
 }
 

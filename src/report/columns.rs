@@ -268,7 +268,7 @@ pub static COLUMNS: &[Column] = &[
         When::Observer,
         "collision",
         "",
-        "1 while ‖r‖ of the momentum observer is above the collision threshold",
+        "1 while ‖r‖ of the momentum observer is above the collision threshold (0 under a fault reaction after the period it began)",
         |s| s.control.collision as u8 as f64,
     ),
     scalar_when(
@@ -315,7 +315,7 @@ pub static COLUMNS: &[Column] = &[
         When::Observer,
         "tau_ext_est",
         "N m",
-        "the momentum observer's estimate r of the external joint torque (from the samples up to t)",
+        "the momentum observer's estimate r of the external joint torque (from the samples up to t; 0 under a fault reaction after the period it began)",
         |s, i| s.control.external_torque_estimate[i],
     ),
     scalar_when(

@@ -278,8 +278,9 @@ fn check_variants_keep_the_values(s: &Sweep, scene: &LoadedScene) -> Result<(), 
             };
             if let Some(field) = set_by_variant(*param, v) {
                 let why = format!(
-                    "variant '{}' of the base scene sets {field} itself, so its rows would show the sweep's {} while it ran its own: select the variants that do not (variants: [...])",
+                    "variant '{}' of base scene '{}' sets {field} itself, so its rows would show the sweep's {} while it ran its own: select the variants that do not (variants: [...])",
                     crate::text::escape(&v.name),
+                    crate::text::escape(&scene.scene.name),
                     param.column()
                 );
                 return Err(FieldError::new(format!("vary[{i}]"), why));
