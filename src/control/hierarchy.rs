@@ -333,7 +333,7 @@ impl Hierarchy {
         }
         self.stack_conditioning(primary_w);
         self.null_space_base(sh, sp);
-        super::structure::null_space_projection(sh)?;
+        super::structure::null_space_projection(sh, None)?;
         let qdv = DVectorView::from_slice(qd, qd.len());
         sh.vn.gemv(1.0, &sh.nmat, &qdv, 0.0);
         sh.v2.gemv(1.0, &sh.zt, &sh.vn, 0.0);

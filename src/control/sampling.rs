@@ -199,7 +199,12 @@ mod tests {
             for drift_gain in [2.0, -0.0] {
                 m.rebase_null_state(&mut st, &dq, drift_gain, &mut pt);
                 let want = rebase_with_product(&m, &dq, drift_gain);
-                let bits = |v: &DVector<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                // Any NaN equals any NaN: the bits of a NaN that arithmetic makes are unspecified.
+                let bits = |v: &DVector<f64>| {
+                    v.iter()
+                        .map(|x| if x.is_nan() { u64::MAX } else { x.to_bits() })
+                        .collect::<Vec<_>>()
+                };
                 assert_eq!(
                     bits(&st.null_state),
                     bits(&want),

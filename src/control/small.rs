@@ -2,8 +2,9 @@
 //! forms for R = 3 that position tasks have always used, so that their results are unchanged
 //! to the last bit, and LU for the full-pose R = 6.
 
+use crate::model::linalg::{gemm_slice, gemv_tr_slice};
 use nalgebra::constraint::{AreMultipliable, DimEq, ShapeConstraint};
-use nalgebra::{Dim, Matrix, Matrix3, Matrix6, SMatrix, Storage, StorageMut, U1};
+use nalgebra::{Dim, Dyn, IsContiguous, Matrix, Matrix3, Matrix6, SMatrix, Storage, StorageMut, U1};
 
 /// `g⁻¹`, or `None` if `g` is singular.
 pub(crate) fn inverse<const R: usize>(g: &SMatrix<f64, R, R>) -> Option<SMatrix<f64, R, R>> {
@@ -207,9 +208,9 @@ fn cholesky6_inverse(l: &[[f64; 6]; 6]) -> [[f64; 6]; 6] {
 }
 
 /// `y = α a b + β y`, column by column (`yⱼ = α a bⱼ + β yⱼ`): nalgebra's own `gemm` for sizes up
-/// to 5, to the last bit, but never through matrixmultiply, which allocates packing buffers once
-/// every dimension exceeds 5 (a 7-joint arm with a six-row task, or any arm with more than eight
-/// joints).
+/// to 5, to the last bit (each column through [`gemv_slice`], nalgebra's `gemv` term by term),
+/// but never through matrixmultiply, which allocates packing buffers once every dimension
+/// exceeds 5 (a 7-joint arm with a six-row task, or any arm with more than eight joints).
 #[inline]
 pub(crate) fn gemm_by_columns<R1, C1, R2, C2, R3, C3, S1, S2, S3>(
     y: &mut Matrix<f64, R1, C1, S1>,
@@ -224,14 +225,49 @@ pub(crate) fn gemm_by_columns<R1, C1, R2, C2, R3, C3, S1, S2, S3>(
     C2: Dim,
     R3: Dim,
     C3: Dim,
-    S1: StorageMut<f64, R1, C1>,
-    S2: Storage<f64, R2, C2>,
-    S3: Storage<f64, R3, C3>,
+    S1: StorageMut<f64, R1, C1> + IsContiguous,
+    S2: Storage<f64, R2, C2> + IsContiguous,
+    S3: Storage<f64, R3, C3> + IsContiguous,
     ShapeConstraint: DimEq<R1, R2> + AreMultipliable<R2, C2, R3, U1>,
 {
     assert_eq!(y.ncols(), b.ncols(), "gemm: dimensions mismatch");
-    for j in 0..y.ncols() {
-        y.column_mut(j).gemv(alpha, a, &b.column(j), beta);
+    assert!(y.nrows() == a.nrows() && a.ncols() == b.nrows(), "gemm: dimensions mismatch");
+    let (rows, inner) = (y.nrows(), b.nrows());
+    gemm_slice(y.as_mut_slice(), alpha, a.as_slice(), b.as_slice(), beta, rows, inner);
+}
+
+/// `y = α aᵀ b + β y`, column by column (`yⱼ = α aᵀ bⱼ + β yⱼ`), as nalgebra's `gemm_tr` for a
+/// dynamic number of rows of `a` and `b` (its general dot product, [`dot_slice`]), to the bit.
+#[inline]
+pub(crate) fn gemm_tr_by_columns<R1, C1, C2, C3, S1, S2, S3>(
+    y: &mut Matrix<f64, R1, C1, S1>,
+    alpha: f64,
+    a: &Matrix<f64, Dyn, C2, S2>,
+    b: &Matrix<f64, Dyn, C3, S3>,
+    beta: f64,
+) where
+    R1: Dim,
+    C1: Dim,
+    C2: Dim,
+    C3: Dim,
+    S1: StorageMut<f64, R1, C1> + IsContiguous,
+    S2: Storage<f64, Dyn, C2> + IsContiguous,
+    S3: Storage<f64, Dyn, C3> + IsContiguous,
+{
+    assert!(
+        a.nrows() == b.nrows() && y.shape() == (a.ncols(), b.ncols()),
+        "gemm_tr: dimensions mismatch"
+    );
+    let (rows, inner) = (y.nrows(), b.nrows());
+    if rows == 0 || inner == 0 {
+        // Empty dot products (nalgebra's +0), or nothing to write.
+        y.iter_mut()
+            .for_each(|v| *v = if beta == 0.0 { alpha * 0.0 } else { alpha * 0.0 + beta * *v });
+        return;
+    }
+    let a = a.as_slice();
+    for (yj, bj) in y.as_mut_slice().chunks_exact_mut(rows).zip(b.as_slice().chunks_exact(inner)) {
+        gemv_tr_slice(yj, alpha, a, bj, beta);
     }
 }
 

@@ -11,9 +11,9 @@
 use super::ControlError;
 use super::hierarchy::Hierarchy;
 use super::params::SingularityParams;
-use super::small::{damped_spd_inverse, gemm_by_columns};
+use super::small::{damped_spd_inverse, gemm_by_columns, gemm_tr_by_columns};
 use crate::model::dynamics::compute_all_terms;
-use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix};
+use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, gemv_slice};
 use crate::model::{Data, RobotModel};
 use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -45,6 +45,7 @@ pub(crate) struct Shared {
     pub tau_d: DVector<f64>,
     /// Columns of J₁ outside the split (the identity block of Zᵀ).
     pub not_split: Vec<usize>,
+
     pub task_conditioning: f64,
     pub split_conditioning: f64,
 }
@@ -171,7 +172,10 @@ impl<const R: usize> TaskRows<R> {
         self.task_position(&sh.data);
         let lambda_x = self.task_inertia(sh, sp);
         self.null_space_base(sh, sp);
-        null_space_projection(sh)?;
+        let mut split = [0; R];
+        split[..self.m].copy_from_slice(&self.candidate[..self.m]);
+        split[..self.m].sort_unstable();
+        null_space_projection(sh, Some(&split[..self.m]))?;
         self.velocities(sh, qd);
         self.decoupling(sh, &lambda_x);
         Ok(())
@@ -359,34 +363,37 @@ impl<const R: usize> TaskRows<R> {
 
     /// ẋ₁ = J₁ q̇, v_n = N q̇, v₂ = Zᵀ v_n, ξ = q̇ − v₂.
     fn velocities(&mut self, sh: &mut Shared, qd: &[f64]) {
-        let qdv = DVectorView::from_slice(qd, qd.len());
-        self.xd1 = SVector::zeros();
-        self.xd1.gemv(1.0, &self.j1, &qdv, 0.0);
-        sh.vn.gemv(1.0, &sh.nmat, &qdv, 0.0);
-        sh.v2.gemv(1.0, &sh.zt, &sh.vn, 0.0);
-        sh.xi.copy_from(&qdv);
-        sh.xi -= &sh.v2;
+        gemv_slice(self.xd1.as_mut_slice(), 1.0, self.j1.as_slice(), qd, 0.0);
+        gemv_slice(sh.vn.as_mut_slice(), 1.0, sh.nmat.as_slice(), qd, 0.0);
+        gemv_slice(sh.v2.as_mut_slice(), 1.0, sh.zt.as_slice(), sh.vn.as_slice(), 0.0);
+        for ((xi, qdi), v2i) in sh.xi.iter_mut().zip(qd).zip(&sh.v2) {
+            *xi = qdi - v2i;
+        }
     }
 
     /// τ_d = J₁ᵀ μ_xn v_n − Nᵀ μ_xnᵀ ẋ₁ with μ_xn = Λ_x (J₁ M⁻¹ C − J̇₁) Zᵀ: the skew form of
     /// the coupling blocks of μ_e (μ_nx = −μ_xnᵀ), which does no work for any μ_xn.
     fn decoupling(&mut self, sh: &mut Shared, lambda_x: &SMatrix<f64, R, R>) {
-        self.a.gemm_tr(1.0, &self.y, &sh.data.coriolis_matrix, 0.0);
+        gemm_tr_by_columns(&mut self.a, 1.0, &self.y, &sh.data.coriolis_matrix, 0.0);
         self.a -= &self.j1dot;
         gemm_by_columns(&mut self.az, 1.0, &self.a, &sh.zt, 0.0);
         gemm_by_columns(&mut self.mu, 1.0, lambda_x, &self.az, 0.0);
         let mut mu_vn = SVector::<f64, R>::zeros();
-        mu_vn.gemv(1.0, &self.mu, &sh.vn, 0.0);
+        gemv_slice(mu_vn.as_mut_slice(), 1.0, self.mu.as_slice(), sh.vn.as_slice(), 0.0);
         sh.tau_d.gemv_tr(1.0, &self.j1, &mu_vn, 0.0);
         sh.mu_t_xd1.gemv_tr(1.0, &self.mu, &self.xd1, 0.0);
         sh.tau_d.gemv_tr(-1.0, &sh.nmat, &sh.mu_t_xd1, 1.0);
     }
 }
 
-/// Λ_n = Z M Zᵀ (factorised) and N = Λ_n⁻¹ Z M.
-pub(crate) fn null_space_projection(sh: &mut Shared) -> Result<(), ControlError> {
+/// Λ_n = Z M Zᵀ (factorised) and N = Λ_n⁻¹ Z M. `split`: the columns a of J₁ in increasing
+/// order when Zᵀ has the form `[−J_a^# J_b ; I]` (every other entry an exact zero).
+pub(crate) fn null_space_projection(sh: &mut Shared, split: Option<&[usize]>) -> Result<(), ControlError> {
     let r = sh.zt.ncols();
-    sh.zm.gemm_tr(1.0, &sh.zt, &sh.data.mass_matrix, 0.0);
+    match split {
+        Some(split) if sh.zt.nrows() < 8 => z_times_mass(sh, split),
+        _ => gemm_tr_by_columns(&mut sh.zm, 1.0, &sh.zt, &sh.data.mass_matrix, 0.0),
+    }
     gemm_by_columns(&mut sh.chol_ln, 1.0, &sh.zm, &sh.zt, 0.0);
     cholesky_in_place(&mut sh.chol_ln, r).map_err(|e| ControlError::NullSpaceInertia {
         pivot: e.pivot,
@@ -395,6 +402,59 @@ pub(crate) fn null_space_projection(sh: &mut Shared) -> Result<(), ControlError>
     sh.nmat.copy_from(&sh.zm);
     cholesky_solve_matrix(&sh.chol_ln, &mut sh.nmat);
     Ok(())
+}
+
+/// `Z M`, entry by entry the dot products `(Zᵀ)ᵢ · Mₖ` of nalgebra's `gemm_tr` (from +0, term
+/// by term in increasing row, for fewer than 8 rows), without the terms of the exact zeros of
+/// Zᵀ: a sum from +0 is never −0, so adding `+0 · Mⱼₖ` (±0, M finite: its Cholesky factor
+/// exists) leaves it unchanged, and `1 · Mⱼₖ` is `Mⱼₖ`. The same bits, with m + 1 terms of n.
+/// Row i of ZM is summed as a whole, `Σⱼ Zᵀⱼᵢ Mⱼ`, along the columns Mⱼ (= rows: CRBA fills M
+/// symmetric to the bit).
+fn z_times_mass(sh: &mut Shared, split: &[usize]) {
+    let n = sh.zt.nrows();
+    let (m, zt, unit) = (sh.data.mass_matrix.as_slice(), sh.zt.as_slice(), sh.not_split.as_slice());
+    let zm = sh.zm.as_mut_slice();
+    match n {
+        1 => z_times_mass_fixed::<1>(m, zt, unit, split, zm),
+        2 => z_times_mass_fixed::<2>(m, zt, unit, split, zm),
+        3 => z_times_mass_fixed::<3>(m, zt, unit, split, zm),
+        4 => z_times_mass_fixed::<4>(m, zt, unit, split, zm),
+        5 => z_times_mass_fixed::<5>(m, zt, unit, split, zm),
+        6 => z_times_mass_fixed::<6>(m, zt, unit, split, zm),
+        7 => z_times_mass_fixed::<7>(m, zt, unit, split, zm),
+        _ => unreachable!("fewer than 8 joints"),
+    }
+}
+
+#[inline(always)]
+fn z_times_mass_fixed<const N: usize>(m: &[f64], zt: &[f64], unit: &[usize], split: &[usize], zm: &mut [f64]) {
+    let r = unit.len();
+    let cols: [&[f64; N]; N] = std::array::from_fn(|j| m[j * N..j * N + N].try_into().expect("N × N"));
+    for (i, (zti, &u)) in zt.chunks_exact(N).zip(unit).enumerate() {
+        let zti: &[f64; N] = zti.try_into().expect("N rows");
+        let mut acc = [0.0; N];
+        let mut add = |j: usize| {
+            let (c, mj) = (zti[j], cols[j]);
+            for (a, x) in acc.iter_mut().zip(mj) {
+                *a += c * x;
+            }
+        };
+        // The rows of column i that are not exact zeros, in increasing order: the split and u.
+        let mut placed = false;
+        for &a in split {
+            if !placed && u < a {
+                add(u);
+                placed = true;
+            }
+            add(a);
+        }
+        if !placed {
+            add(u);
+        }
+        for (k, a) in acc.iter().enumerate() {
+            zm[k * r + i] = *a;
+        }
+    }
 }
 
 /// The m-element subsets of 0..n in lexicographic order, without allocating.
@@ -453,6 +513,62 @@ impl Combinations {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Z M without the exact zeros of Zᵀ equals nalgebra's `gemm_tr` over all of it to the bit,
+    /// for every split of every size up to 7 joints, with zeros of both signs in M and in the
+    /// split block.
+    #[test]
+    fn z_times_mass_equals_the_full_product_to_the_bit() {
+        let mut rng = crate::rng::SplitMix64(3);
+        let pick = |rng: &mut crate::rng::SplitMix64| match rng.next_u64() % 6 {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.range((-2.0, 2.0)),
+        };
+        for n in 2..8 {
+            for m in 1..n {
+                for _ in 0..30 {
+                    let mut mass = DMatrix::zeros(n, n);
+                    for i in 0..n {
+                        for j in 0..=i {
+                            let x = pick(&mut rng);
+                            mass[(i, j)] = x;
+                            mass[(j, i)] = x;
+                        }
+                    }
+                    let mut split: Vec<usize> = (0..n).collect();
+                    for i in (1..n).rev() {
+                        split.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+                    }
+                    let (split, unit) = split.split_at(m);
+                    let mut sorted = split.to_vec();
+                    sorted.sort_unstable();
+                    let r = n - m;
+                    let mut zt = DMatrix::zeros(n, r);
+                    for (k, &u) in unit.iter().enumerate() {
+                        zt[(u, k)] = 1.0;
+                        for &a in split {
+                            zt[(a, k)] = pick(&mut rng);
+                        }
+                    }
+                    let mut want = DMatrix::zeros(r, n);
+                    want.gemm_tr(1.0, &zt, &mass, 0.0);
+                    let mut got = DMatrix::zeros(r, n);
+                    match n {
+                        2 => z_times_mass_fixed::<2>(mass.as_slice(), zt.as_slice(), unit, &sorted, got.as_mut_slice()),
+                        3 => z_times_mass_fixed::<3>(mass.as_slice(), zt.as_slice(), unit, &sorted, got.as_mut_slice()),
+                        4 => z_times_mass_fixed::<4>(mass.as_slice(), zt.as_slice(), unit, &sorted, got.as_mut_slice()),
+                        5 => z_times_mass_fixed::<5>(mass.as_slice(), zt.as_slice(), unit, &sorted, got.as_mut_slice()),
+                        6 => z_times_mass_fixed::<6>(mass.as_slice(), zt.as_slice(), unit, &sorted, got.as_mut_slice()),
+                        _ => z_times_mass_fixed::<7>(mass.as_slice(), zt.as_slice(), unit, &sorted, got.as_mut_slice()),
+                    }
+                    let bits = |x: &DMatrix<f64>| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got), bits(&want), "n {n}, split {split:?}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn combinations_in_lexicographic_order() {
         let mut c = combinations(2, 4);
