@@ -2,7 +2,7 @@
 //! forms for R = 3 that position tasks have always used, so that their results are unchanged
 //! to the last bit, and LU for the full-pose R = 6.
 
-use crate::model::linalg::{gemm_slice, gemv_tr_slice};
+use crate::model::linalg::{gemm_slice, gemm_tr_slice};
 use nalgebra::constraint::{AreMultipliable, DimEq, ShapeConstraint};
 use nalgebra::{Dim, Dyn, IsContiguous, Matrix, Matrix3, Matrix6, SMatrix, Storage, StorageMut, U1};
 
@@ -258,17 +258,10 @@ pub(crate) fn gemm_tr_by_columns<R1, C1, C2, C3, S1, S2, S3>(
         a.nrows() == b.nrows() && y.shape() == (a.ncols(), b.ncols()),
         "gemm_tr: dimensions mismatch"
     );
-    let (rows, inner) = (y.nrows(), b.nrows());
-    if rows == 0 || inner == 0 {
-        // Empty dot products (nalgebra's +0), or nothing to write.
-        y.iter_mut()
-            .for_each(|v| *v = if beta == 0.0 { alpha * 0.0 } else { alpha * 0.0 + beta * *v });
+    if y.nrows() == 0 {
         return;
     }
-    let a = a.as_slice();
-    for (yj, bj) in y.as_mut_slice().chunks_exact_mut(rows).zip(b.as_slice().chunks_exact(inner)) {
-        gemv_tr_slice(yj, alpha, a, bj, beta);
-    }
+    gemm_tr_slice(y.as_mut_slice(), alpha, a.as_slice(), b.as_slice(), beta, b.nrows());
 }
 
 #[cfg(test)]

@@ -275,35 +275,22 @@ impl<const R: usize> TaskRows<R> {
     /// minor of rows 1, 2 computed once instead of once per candidate.
     fn choose_split_by_minors(&mut self, n: usize) {
         let current = self.split_determinant(&self.split);
-        let cols = self.j1.as_slice();
-        let (row0, minors) = self.minors.split_at_mut(n);
-        for (x, col) in row0.iter_mut().zip(cols.chunks_exact(R)) {
-            *x = col[0];
+        let mut committed = [0; 3];
+        committed.copy_from_slice(&self.split[..3]);
+        let (cols, best) = (self.j1.as_slice(), (current, committed));
+        let (d, abc) = match n {
+            3 => best_split_by_minors::<3>(cols, best),
+            4 => best_split_by_minors::<4>(cols, best),
+            5 => best_split_by_minors::<5>(cols, best),
+            6 => best_split_by_minors::<6>(cols, best),
+            7 => best_split_by_minors::<7>(cols, best),
+            8 => best_split_by_minors::<8>(cols, best),
+            _ => best_split_by_minors_dyn(cols, n, &mut self.minors, best),
+        };
+        self.candidate = self.split;
+        if d > 2.0 * current {
+            self.candidate[..3].copy_from_slice(&abc);
         }
-        for (b, row) in minors.chunks_exact_mut(n).enumerate() {
-            let (r1b, r2b) = (cols[b * R + 1], cols[b * R + 2]);
-            for (p, col) in row.iter_mut().zip(cols.chunks_exact(R)).skip(b + 1) {
-                *p = r1b * col[2] - r2b * col[1];
-            }
-        }
-        let (row0, minors) = (&*row0, &*minors);
-        let mut best = (current, self.split);
-        for a in 0..n {
-            let pa = &minors[a * n..a * n + n];
-            for b in a + 1..n {
-                let pb = &minors[b * n..b * n + n];
-                let (ja, jb, pab) = (row0[a], row0[b], pa[b]);
-                let tail = pb[b + 1..].iter().zip(&pa[b + 1..]).zip(&row0[b + 1..]);
-                for (c, ((pbc, pac), jc)) in tail.enumerate() {
-                    let d = (ja * pbc - jb * pac + jc * pab).abs();
-                    if d > best.0 {
-                        best.0 = d;
-                        best.1[..3].copy_from_slice(&[a, b, b + 1 + c]);
-                    }
-                }
-            }
-        }
-        self.candidate = if best.0 > 2.0 * current { best.1 } else { self.split };
     }
 
     /// Y = M⁻¹J₁ᵀ and Λ_x = (J₁M⁻¹J₁ᵀ + λI)⁻¹, λ > 0 only near singularities.
@@ -384,6 +371,65 @@ impl<const R: usize> TaskRows<R> {
         sh.mu_t_xd1.gemv_tr(1.0, &self.mu, &self.xd1, 0.0);
         sh.tau_d.gemv_tr(-1.0, &sh.nmat, &sh.mu_t_xd1, 1.0);
     }
+}
+
+/// [`best_split_by_minors`] for any number of joints n, with its minors in `minors` (row 0 of
+/// J₁, then `P(b, c)` at `n·b + c`).
+fn best_split_by_minors_dyn(cols: &[f64], n: usize, minors: &mut [f64], mut best: (f64, [usize; 3])) -> (f64, [usize; 3]) {
+    let (row0, minors) = minors.split_at_mut(n);
+    for (x, col) in row0.iter_mut().zip(cols.chunks_exact(3)) {
+        *x = col[0];
+    }
+    for (b, row) in minors.chunks_exact_mut(n).enumerate() {
+        let (r1b, r2b) = (cols[b * 3 + 1], cols[b * 3 + 2]);
+        for (p, col) in row.iter_mut().zip(cols.chunks_exact(3)).skip(b + 1) {
+            *p = r1b * col[2] - r2b * col[1];
+        }
+    }
+    let (row0, minors) = (&*row0, &*minors);
+    for a in 0..n {
+        let pa = &minors[a * n..a * n + n];
+        for b in a + 1..n {
+            let pb = &minors[b * n..b * n + n];
+            let (ja, jb, pab) = (row0[a], row0[b], pa[b]);
+            let tail = pb[b + 1..].iter().zip(&pa[b + 1..]).zip(&row0[b + 1..]);
+            for (c, ((pbc, pac), jc)) in tail.enumerate() {
+                let d = (ja * pbc - jb * pac + jc * pab).abs();
+                if d > best.0 {
+                    best = (d, [a, b, b + 1 + c]);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The best of the C(N, 3) splits of a three-row J₁ (`j`: column-major, 3 × N) against `best`
+/// (the committed one): the first largest `|J₁[0,a]P(b,c) − J₁[0,b]P(a,c) + J₁[0,c]P(a,b)|` in
+/// the order a < b < c, exactly as [`TaskRows::choose_split_by_minors`] forms it, unrolled.
+#[inline(always)]
+fn best_split_by_minors<const N: usize>(j: &[f64], mut best: (f64, [usize; 3])) -> (f64, [usize; 3]) {
+    // A copy of a known size: the indexing below needs no bounds checks (N ≤ 8).
+    let j: [f64; 24] = std::array::from_fn(|k| if k < 3 * N { j[k] } else { 0.0 });
+    let row0: [f64; N] = std::array::from_fn(|c| j[3 * c]);
+    let mut p = [[0.0; N]; N];
+    for b in 0..N {
+        let (r1b, r2b) = (j[3 * b + 1], j[3 * b + 2]);
+        for c in b + 1..N {
+            p[b][c] = r1b * j[3 * c + 2] - r2b * j[3 * c + 1];
+        }
+    }
+    for a in 0..N {
+        for b in a + 1..N {
+            for c in b + 1..N {
+                let d = (row0[a] * p[b][c] - row0[b] * p[a][c] + row0[c] * p[a][b]).abs();
+                if d > best.0 {
+                    best = (d, [a, b, c]);
+                }
+            }
+        }
+    }
+    best
 }
 
 /// Λ_n = Z M Zᵀ (factorised) and N = Λ_n⁻¹ Z M. `split`: the columns a of J₁ in increasing
@@ -513,6 +559,40 @@ impl Combinations {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The unrolled split search is the general one: the same determinant bits and the same
+    /// choice, for 3 to 8 joints, with ties (repeated and zero columns) among the candidates.
+    #[test]
+    fn unrolled_split_search_equals_the_general_one() {
+        fn check<const N: usize>(rng: &mut crate::rng::SplitMix64) {
+            let mut j = vec![0.0; 3 * N];
+            for x in j.iter_mut() {
+                *x = match rng.next_u64() % 6 {
+                    0 => 0.0,
+                    1 => 1.0,
+                    _ => rng.range((-1.0, 1.0)),
+                };
+            }
+            if N > 3 && rng.next_u64() % 2 == 0 {
+                let (a, b) = j.split_at_mut(3);
+                b[..3].copy_from_slice(a);
+            }
+            let start = (rng.range((0.0, 0.3)), [0, 1, 2]);
+            let mut minors = vec![0.0; N + N * N];
+            let want = best_split_by_minors_dyn(&j, N, &mut minors, start);
+            let got = best_split_by_minors::<N>(&j, start);
+            assert_eq!((got.0.to_bits(), got.1), (want.0.to_bits(), want.1), "{N} joints");
+        }
+        let mut rng = crate::rng::SplitMix64(5);
+        for _ in 0..200 {
+            check::<3>(&mut rng);
+            check::<4>(&mut rng);
+            check::<5>(&mut rng);
+            check::<6>(&mut rng);
+            check::<7>(&mut rng);
+            check::<8>(&mut rng);
+        }
+    }
 
     /// Z M without the exact zeros of Zᵀ equals nalgebra's `gemm_tr` over all of it to the bit,
     /// for every split of every size up to 7 joints, with zeros of both signs in M and in the

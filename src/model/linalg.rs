@@ -91,34 +91,43 @@ fn gemm_body(y: &mut [f64], rows: usize, alpha: f64, a: &[f64], b: &[f64], beta:
     }
 }
 
-/// `y ← α Aᵀ x + β y` (`A` column-major, `x.len()` rows, `y.len()` columns), as nalgebra's
-/// `gemv_tr`: `yⱼ = α (Aⱼ · x) + β yⱼ` with nalgebra's dot product ([`dot_body`]).
+/// `Y ← α Aᵀ B + β Y` (column-major; `A` is `inner × p`, `B` is `inner × k`, `Y` is `p × k`),
+/// as nalgebra's `gemm_tr` forms it: `Yᵢⱼ = α (Aᵢ · Bⱼ) + β Yᵢⱼ` (`Y` not read when β = 0) with
+/// nalgebra's dot product ([`dot_body`]), to the bit; one dispatch on the size for the whole
+/// product.
 #[inline]
-pub(crate) fn gemv_tr_slice(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
-    let rows = x.len();
-    assert_eq!(a.len(), rows * y.len(), "gemv_tr: dimensions mismatch");
-    if rows == 0 {
-        // Every dot product is the empty sum, +0.
-        for yj in y.iter_mut() {
-            *yj = if beta == 0.0 { alpha * 0.0 } else { alpha * 0.0 + beta * *yj };
-        }
+pub(crate) fn gemm_tr_slice(y: &mut [f64], alpha: f64, a: &[f64], b: &[f64], beta: f64, inner: usize) {
+    let p = if inner == 0 { 0 } else { a.len() / inner };
+    assert!(
+        p * inner == a.len() && (p == 0 || y.len().is_multiple_of(p)),
+        "gemm_tr: dimensions mismatch"
+    );
+    if p == 0 || inner == 0 {
+        // Empty dot products (nalgebra's +0), or nothing to write.
+        y.iter_mut()
+            .for_each(|v| *v = if beta == 0.0 { alpha * 0.0 } else { alpha * 0.0 + beta * *v });
         return;
     }
-    by_size!(rows, gemv_tr_fixed(y, alpha, a, x, beta), gemv_tr_body(y, alpha, a, x, beta))
-}
-
-/// [`gemv_tr_slice`] with `N` rows: every dot product unrolled.
-#[inline(always)]
-fn gemv_tr_fixed<const N: usize>(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
-    let x: &[f64; N] = x.try_into().expect("N rows");
-    gemv_tr_body(y, alpha, a, x, beta)
+    assert_eq!(b.len(), inner * (y.len() / p), "gemm_tr: dimensions mismatch");
+    by_size!(
+        inner,
+        gemm_tr_fixed(y, alpha, a, b, beta, p),
+        gemm_tr_body(y, alpha, a, b, beta, p, inner)
+    )
 }
 
 #[inline(always)]
-fn gemv_tr_body(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: f64) {
-    for (yj, c) in y.iter_mut().zip(a.chunks_exact(x.len())) {
-        let d = dot_body(c, x);
-        *yj = if beta == 0.0 { alpha * d } else { alpha * d + beta * *yj };
+fn gemm_tr_fixed<const N: usize>(y: &mut [f64], alpha: f64, a: &[f64], b: &[f64], beta: f64, p: usize) {
+    gemm_tr_body(y, alpha, a, b, beta, p, N)
+}
+
+#[inline(always)]
+fn gemm_tr_body(y: &mut [f64], alpha: f64, a: &[f64], b: &[f64], beta: f64, p: usize, inner: usize) {
+    for (yj, bj) in y.chunks_exact_mut(p).zip(b.chunks_exact(inner)) {
+        for (yij, ai) in yj.iter_mut().zip(a.chunks_exact(inner)) {
+            let d = dot_body(ai, bj);
+            *yij = if beta == 0.0 { alpha * d } else { alpha * d + beta * *yij };
+        }
     }
 }
 
@@ -339,7 +348,7 @@ mod tests {
         a.len() == b.len() && a.iter().zip(b).all(|(x, y)| bits(x) == bits(y))
     }
 
-    /// The slice kernels are nalgebra's `gemv`, `gemm` and `gemv_tr` to the bit, for every
+    /// The slice kernels are nalgebra's `gemv`, `gemm` and `gemm_tr` to the bit, for every
     /// size the dispatch unrolls and beyond (the eight-sum dot products from 8 rows on).
     #[test]
     fn kernels_equal_nalgebra_to_the_bit() {
@@ -357,15 +366,15 @@ mod tests {
                     let mut got = y0.clone();
                     gemm_slice(got.as_mut_slice(), alpha, a.as_slice(), b.as_slice(), beta, rows, inner);
                     assert!(same_bits(got.as_slice(), want.as_slice()), "gemm {rows} x {inner}, {alpha} {beta}");
-                    let x = DVector::from_vec(entries(&mut rng, rows));
-                    let y1 = DVector::from_vec(entries(&mut rng, inner));
-                    let mut want = y1.clone();
-                    want.gemv_tr(alpha, &a, &x, beta);
-                    let mut got = y1.clone();
-                    gemv_tr_slice(got.as_mut_slice(), alpha, a.as_slice(), x.as_slice(), beta);
+                    let c = DMatrix::from_vec(rows, 2, entries(&mut rng, rows * 2));
+                    let y2 = DMatrix::from_vec(inner, 2, entries(&mut rng, inner * 2));
+                    let mut want = y2.clone();
+                    want.gemm_tr(alpha, &a, &c, beta);
+                    let mut got = y2.clone();
+                    gemm_tr_slice(got.as_mut_slice(), alpha, a.as_slice(), c.as_slice(), beta, rows);
                     assert!(
                         same_bits(got.as_slice(), want.as_slice()),
-                        "gemv_tr {rows} x {inner}, {alpha} {beta}"
+                        "gemm_tr {rows} x {inner}, {alpha} {beta}"
                     );
                 }
             }
