@@ -573,7 +573,7 @@ mod tests {
                     _ => rng.range((-1.0, 1.0)),
                 };
             }
-            if N > 3 && rng.next_u64() % 2 == 0 {
+            if N > 3 && rng.next_u64().is_multiple_of(2) {
                 let (a, b) = j.split_at_mut(3);
                 b[..3].copy_from_slice(a);
             }

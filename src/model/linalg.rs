@@ -97,7 +97,7 @@ fn gemm_body(y: &mut [f64], rows: usize, alpha: f64, a: &[f64], b: &[f64], beta:
 /// product.
 #[inline]
 pub(crate) fn gemm_tr_slice(y: &mut [f64], alpha: f64, a: &[f64], b: &[f64], beta: f64, inner: usize) {
-    let p = if inner == 0 { 0 } else { a.len() / inner };
+    let p = a.len().checked_div(inner).unwrap_or(0);
     assert!(
         p * inner == a.len() && (p == 0 || y.len().is_multiple_of(p)),
         "gemm_tr: dimensions mismatch"
