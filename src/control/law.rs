@@ -23,6 +23,7 @@ use super::params::{ControllerParams, TaskFrame};
 use super::state::{ControllerState, FlowScales};
 use super::structure::{Shared, TaskRows};
 use super::targets::{TargetMotion, quaternion_rate};
+use crate::model::linalg::{gemm_tr_slice, gemv_slice};
 use nalgebra::{DMatrix, DVector, DVectorView, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// The primary task's gains in task-row space (rows past m zero; rotation rows carry no
@@ -80,7 +81,7 @@ impl StoredEnergy {
         (k2c, x2err): (&DVector<f64>, &DVector<f64>),
         tank: f64,
     ) -> Self {
-        momentum.gemv(1.0, m, &qd, 0.0);
+        gemv_slice(momentum.as_mut_slice(), 1.0, m.as_slice(), qd.as_slice(), 0.0);
         let mut null_spring = 0.0;
         for i in 0..x2err.len() {
             null_spring += 0.5 * k2c[i] * x2err[i].powi(2);
@@ -317,7 +318,7 @@ impl<const R: usize> LawInput<'_, R> {
             }
         }
         let diss1 = rows.xd1.dot(&(g.d1 * rows.xd1));
-        ls.damper2.gemv(1.0, &ng.d2, &sh.v2, 0.0);
+        gemv_slice(ls.damper2.as_mut_slice(), 1.0, ng.d2.as_slice(), sh.v2.as_slice(), 0.0);
         let diss2 = sh.v2.dot(&ls.damper2);
         let target = [self.primary_target_flow(&x1err, &rotation), ut2];
         UnitPowers {
@@ -401,10 +402,11 @@ impl<const R: usize> LawInput<'_, R> {
         for i in 0..ls.force2.len() {
             ls.force2[i] = -(ng.k2c[i] + v.gamma * p.k2 * ng.k2w[i]) * ls.x2err[i] - ls.damper2[i];
         }
-        ls.zf2.gemv_tr(1.0, &sh.zt, &ls.force2, 0.0);
-        d.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 1.0);
+        let (n, r) = sh.zt.shape();
+        gemm_tr_slice(ls.zf2.as_mut_slice(), 1.0, sh.zt.as_slice(), ls.force2.as_slice(), 0.0, n);
+        gemm_tr_slice(d.torque.as_mut_slice(), 1.0, sh.nmat.as_slice(), ls.zf2.as_slice(), 1.0, r);
         if let Some(posture) = d.levels.last_mut() {
-            posture.torque.gemv_tr(1.0, &sh.nmat, &ls.zf2, 0.0);
+            gemm_tr_slice(posture.torque.as_mut_slice(), 1.0, sh.nmat.as_slice(), ls.zf2.as_slice(), 0.0, r);
         }
         d.torque += &sh.data.gravity_torque;
         d.null_state_rate.copy_from(&sh.v2);

@@ -13,7 +13,7 @@ use super::hierarchy::Hierarchy;
 use super::params::SingularityParams;
 use super::small::{damped_spd_inverse, gemm_by_columns, gemm_tr_by_columns};
 use crate::model::dynamics::compute_all_terms;
-use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, gemv_slice};
+use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, gemm_tr_slice, gemv_slice};
 use crate::model::{Data, RobotModel};
 use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -369,7 +369,8 @@ impl<const R: usize> TaskRows<R> {
         gemv_slice(mu_vn.as_mut_slice(), 1.0, self.mu.as_slice(), sh.vn.as_slice(), 0.0);
         sh.tau_d.gemv_tr(1.0, &self.j1, &mu_vn, 0.0);
         sh.mu_t_xd1.gemv_tr(1.0, &self.mu, &self.xd1, 0.0);
-        sh.tau_d.gemv_tr(-1.0, &sh.nmat, &sh.mu_t_xd1, 1.0);
+        let r = sh.nmat.nrows();
+        gemm_tr_slice(sh.tau_d.as_mut_slice(), -1.0, sh.nmat.as_slice(), sh.mu_t_xd1.as_slice(), 1.0, r);
     }
 }
 
