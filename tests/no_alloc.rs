@@ -174,12 +174,7 @@ fn ecs_tick_allocations() {
         schedule.run(&mut world); // warm up, into the first push (t = 1 s)
     }
     // The arm's own systems, without the physics step, must not allocate.
-    let mut ours = bevy_ecs::schedule::Schedule::default();
-    ours.configure_sets(PassiveImpedancePlugin::sets());
-    use PassiveImpedanceSet::*;
-    for set in [SyncBackend, ExternalForces, ReadState, Control, ApplyTorques, Ledger, Writeback] {
-        ours.add_systems(PassiveImpedancePlugin::get_systems(set));
-    }
+    let mut ours = arm_systems_schedule();
     ours.run(&mut world);
     let arm_systems = allocations(|| {
         for k in 0..100 {
@@ -492,12 +487,7 @@ fn fault_reaction_periods_allocate_nothing() {
         schedule.run(&mut world);
     }
     assert!(world.get::<ArmFaulted>(entities[0]).is_some());
-    let mut ours = bevy_ecs::schedule::Schedule::default();
-    ours.configure_sets(PassiveImpedancePlugin::sets());
-    use PassiveImpedanceSet::*;
-    for set in [SyncBackend, ExternalForces, ReadState, Control, ApplyTorques, Ledger, Writeback] {
-        ours.add_systems(PassiveImpedancePlugin::get_systems(set));
-    }
+    let mut ours = arm_systems_schedule();
     ours.run(&mut world);
     let ecs = allocations(|| {
         for _ in 0..100 {
@@ -514,4 +504,17 @@ fn fault_reaction_periods_allocate_nothing() {
         engine <= unfaulted,
         "the engine's faulted periods allocate more than its controlled ones: {engine} > {unfaulted}"
     );
+}
+
+/// The plugin's arm systems in their sets, without the physics step: what a period runs beyond
+/// rapier's own step.
+fn arm_systems_schedule() -> bevy_ecs::schedule::Schedule {
+    use PassiveImpedanceSet::*;
+    use passive_impedance::prelude::*;
+    let mut ours = bevy_ecs::schedule::Schedule::default();
+    ours.configure_sets(PassiveImpedancePlugin::sets());
+    for set in [SyncBackend, ExternalForces, ReadState, Control, ApplyTorques, Ledger, Writeback] {
+        ours.add_systems(PassiveImpedancePlugin::get_systems(set));
+    }
+    ours
 }

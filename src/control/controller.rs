@@ -821,20 +821,7 @@ impl Controller {
     /// finite entry per joint.
     pub fn resume(&mut self, q: &[f64], qd: &[f64], held: &[f64]) -> Result<(), ControlError> {
         check_state(&self.model, q, qd)?;
-        if let Some(index) = held.iter().position(|x| !x.is_finite()) {
-            return Err(ControlError::NotFinite {
-                what: "held",
-                index,
-                value: held[index],
-            });
-        }
-        if held.len() != q.len() {
-            return Err(ControlError::Length {
-                what: "held",
-                expected: q.len(),
-                got: held.len(),
-            });
-        }
+        check_joint_values(q.len(), "held", held)?;
         let data = &mut self.scratch.energy.data;
         crate::model::dynamics::forward_kinematics(&self.model, data, q, None);
         self.state.primary_target = data.tip_placement.translation.vector;
@@ -851,11 +838,11 @@ impl Controller {
             for i in 0..q.len() {
                 self.state.null_target[i] = m.q[i] + (q[i] - m.q[i]);
             }
-        } else if let Some(h) = self.levels.as_deref() {
+        } else {
             // No books to close: the middle levels start at their frames, as at construction.
-            h.initial_state(&self.model, q, &mut self.state.level_state);
-        }
-        if !m.valid {
+            if let Some(h) = self.levels.as_deref() {
+                h.initial_state(&self.model, q, &mut self.state.level_state);
+            }
             self.state.null_target.copy_from_slice(q);
         }
         self.state.null_state.copy_from_slice(q);
@@ -1303,27 +1290,31 @@ fn check_time(t: f64) -> Result<(), ControlError> {
     }
 }
 
+/// One value per joint (`n`), each finite.
+fn check_joint_values(n: usize, what: &'static str, v: &[f64]) -> Result<(), ControlError> {
+    if v.len() != n {
+        return Err(ControlError::Length {
+            what,
+            expected: n,
+            got: v.len(),
+        });
+    }
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(ControlError::NotFinite {
+            what,
+            index,
+            value: v[index],
+        }),
+        None => Ok(()),
+    }
+}
+
 /// A measured state the controller accepts: the model's length, finite, each position within
 /// its joint's limits ± [`JOINT_LIMIT_MARGIN`] (and |q| ≤ [`MAX_JOINT_POSITION`]), each speed
 /// within ± [`MAX_JOINT_SPEED`].
 pub(crate) fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
-    let n = model.nq();
-    for (what, v) in [("q", q), ("qd", qd)] {
-        if v.len() != n {
-            return Err(ControlError::Length {
-                what,
-                expected: n,
-                got: v.len(),
-            });
-        }
-        if let Some(index) = v.iter().position(|x| !x.is_finite()) {
-            return Err(ControlError::NotFinite {
-                what,
-                index,
-                value: v[index],
-            });
-        }
-    }
+    check_joint_values(model.nq(), "q", q)?;
+    check_joint_values(model.nq(), "qd", qd)?;
     for (index, (j, &x)) in model.joints().iter().zip(q).enumerate() {
         let lower = (j.limits.lower - JOINT_LIMIT_MARGIN).max(-MAX_JOINT_POSITION);
         let upper = (j.limits.upper + JOINT_LIMIT_MARGIN).min(MAX_JOINT_POSITION);

@@ -53,12 +53,15 @@ impl FaultReaction {
             tau.fill(0.0);
             return;
         }
-        let braking = match *self {
-            FaultReaction::Brake { damping } if damping > 0.0 => implicit_damper_velocity(model, data, q, qd, damping * dt),
-            _ => false,
+        // The damping of a brake whose q̇⁺ is in data.qdd.
+        let brake = match *self {
+            FaultReaction::Brake { damping } if damping > 0.0 => {
+                implicit_damper_velocity(model, data, q, qd, damping * dt).then_some(damping)
+            }
+            _ => None,
         };
         tau.copy_from(gravity_torque(model, data, q));
-        if let (true, FaultReaction::Brake { damping }) = (braking, self) {
+        if let Some(damping) = brake {
             for i in 0..tau.len() {
                 tau[i] -= damping * data.qdd[i];
             }
