@@ -208,7 +208,7 @@ fn cholesky6_inverse(l: &[[f64; 6]; 6]) -> [[f64; 6]; 6] {
 }
 
 /// `y = α a b + β y`, column by column (`yⱼ = α a bⱼ + β yⱼ`): nalgebra's own `gemm` for sizes up
-/// to 5, to the last bit (each column through [`gemv_slice`], nalgebra's `gemv` term by term),
+/// to 5, to the last bit (each column through the slice kernel of nalgebra's `gemv`, term by term),
 /// but never through matrixmultiply, which allocates packing buffers once every dimension
 /// exceeds 5 (a 7-joint arm with a six-row task, or any arm with more than eight joints).
 #[inline]
@@ -237,7 +237,7 @@ pub(crate) fn gemm_by_columns<R1, C1, R2, C2, R3, C3, S1, S2, S3>(
 }
 
 /// `y = α aᵀ b + β y`, column by column (`yⱼ = α aᵀ bⱼ + β yⱼ`), as nalgebra's `gemm_tr` for a
-/// dynamic number of rows of `a` and `b` (its general dot product, [`dot_slice`]), to the bit.
+/// dynamic number of rows of `a` and `b` (its general dot product, from +0), to the bit.
 #[inline]
 pub(crate) fn gemm_tr_by_columns<R1, C1, C2, C3, S1, S2, S3>(
     y: &mut Matrix<f64, R1, C1, S1>,

@@ -45,7 +45,6 @@ pub(crate) struct Shared {
     pub tau_d: DVector<f64>,
     /// Columns of J₁ outside the split (the identity block of Zᵀ).
     pub not_split: Vec<usize>,
-
     pub task_conditioning: f64,
     pub split_conditioning: f64,
 }
@@ -98,9 +97,9 @@ pub(crate) struct TaskRows<const R: usize> {
     /// one this evaluation made (committed with its result).
     pub split: [usize; R],
     pub candidate: [usize; R],
-    /// For a three-row task: row 0 of J₁ (n), then the 2 × 2 minors
-    /// `P(b, c) = J₁[1,b]J₁[2,c] − J₁[2,b]J₁[1,c]` of rows 1, 2 (n × n, entry `n·b + c`, filled
-    /// for b < c), shared by the C(n, 3) split candidates.
+    /// For a three-row task of more than 8 joints (fewer search on the stack): row 0 of J₁ (n),
+    /// then the 2 × 2 minors `P(b, c) = J₁[1,b]J₁[2,c] − J₁[2,b]J₁[1,c]` of rows 1, 2 (n × n,
+    /// entry `n·b + c`, filled for b < c), shared by the C(n, 3) split candidates.
     minors: Vec<f64>,
 }
 
@@ -127,7 +126,7 @@ impl<const R: usize> TaskRows<R> {
             xd1: SVector::zeros(),
             split,
             candidate: split,
-            minors: if R == 3 && sel.len() == 3 {
+            minors: if R == 3 && sel.len() == 3 && n > 8 {
                 vec![0.0; n + n * n]
             } else {
                 Vec::new()

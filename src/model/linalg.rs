@@ -39,7 +39,8 @@ pub(crate) fn gemv_slice(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64], beta: 
 }
 
 /// `Y ← α A B + β Y` (column-major; `A` is `rows × inner`, `B` is `inner × k`), each column
-/// of `Y` by [`gemv_slice`]: nalgebra's `gemm` column by column, to the bit.
+/// of `Y` term by term as [`gemv_slice`] describes: nalgebra's `gemm` column by column, to the bit.
+/// The shapes are the caller's to keep consistent (they are asserted where they can be read).
 #[inline]
 pub(crate) fn gemm_slice(y: &mut [f64], alpha: f64, a: &[f64], b: &[f64], beta: f64, rows: usize, inner: usize) {
     if rows == 0 {
@@ -222,6 +223,10 @@ fn cholesky_fixed<const N: usize>(s: &mut [f64], ld: usize) -> Result<(), NotPos
         }
         let d = l[j][j];
         if d.is_nan() || d <= 0.0 || d.is_infinite() {
+            // Left as the indexed form leaves it: the columns before the pivot factored.
+            for (k, c) in l.iter().enumerate().take(j) {
+                s[k * ld..k * ld + N].copy_from_slice(c);
+            }
             return Err(NotPositiveDefinite { pivot: j, value: d });
         }
         let d = d.sqrt();
@@ -381,7 +386,9 @@ mod tests {
         }
     }
 
-    /// The unrolled factorisation and solves equal the indexed forms of any size to the bit.
+    /// The unrolled factorisation and solves (1 to 8 unknowns) equal the indexed forms to the
+    /// bit, also in what a failed factorisation leaves; every size, 9 to 12 too, equals
+    /// nalgebra's Cholesky to rounding.
     #[test]
     fn unrolled_cholesky_equals_the_indexed_form() {
         let mut rng = crate::rng::SplitMix64(11);
@@ -393,6 +400,9 @@ mod tests {
                 cholesky_in_place(&mut fixed, n).unwrap();
                 cholesky_dyn(indexed.as_mut_slice(), n, n).unwrap();
                 assert!(same_bits(fixed.as_slice(), indexed.as_slice()), "factor {n}");
+                let reference = nalgebra::Cholesky::new(spd.clone()).unwrap().l();
+                let scale = reference.abs().max();
+                assert!((&fixed - &reference).abs().max() <= 1e-12 * scale, "factor {n} against nalgebra");
                 let rhs = DMatrix::from_vec(n, 4, entries(&mut rng, n * 4)).map(|x| if x.is_finite() { x } else { 0.5 });
                 let mut got = rhs.clone();
                 cholesky_solve_matrix(&fixed, &mut got);
@@ -402,10 +412,13 @@ mod tests {
                 }
                 assert!(same_bits(got.as_slice(), want.as_slice()), "solve {n}");
             }
-            let mut bad = DMatrix::<f64>::identity(n, n);
+            let mut bad = DMatrix::<f64>::identity(n, n) * 4.0;
             bad[(n - 1, n - 1)] = -1.0;
+            let mut bad_indexed = bad.clone();
             let err = cholesky_in_place(&mut bad, n).unwrap_err();
             assert_eq!((err.pivot, err.value), (n - 1, -1.0));
+            assert!(cholesky_dyn(bad_indexed.as_mut_slice(), n, n).is_err());
+            assert!(same_bits(bad.as_slice(), bad_indexed.as_slice()), "failed factor {n}");
         }
     }
 
