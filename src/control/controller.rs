@@ -36,7 +36,7 @@ use super::targets::{TargetMotion, Targets};
 use super::trajectory::PoseCommand;
 use crate::error::FieldError;
 use crate::limits::{JOINT_LIMIT_MARGIN, MAX_CONTROL_DT, MAX_CONTROL_TIME, MAX_JOINT_POSITION, MAX_JOINT_SPEED};
-use crate::model::linalg::cholesky_solve_matrix;
+use crate::model::linalg::{cholesky_solve_matrix, difference};
 use crate::model::{Data, RobotModel};
 use nalgebra::{DVector, Matrix3, SMatrix, SVector, UnitQuaternion};
 use std::sync::Arc;
@@ -1669,14 +1669,12 @@ fn record_observer(obs: &MomentumObserver, params: &ControllerParams, d: &mut Di
 
 /// Remembers what the next sample needs to settle this one.
 fn remember_sample(mem: &mut SampleMemory, sh: &Shared, d: &Diagnostics, storage: f64, st: &ControllerState, q: &[f64], dt: f64) {
-    mem.q.copy_from_slice(q);
-    mem.null_state.copy_from(&st.null_state);
-    mem.zt.copy_from(&sh.zt);
-    mem.nmat.copy_from(&sh.nmat);
-    mem.tau_c.copy_from(&d.law_torque);
-    mem.tau_c -= &sh.data.gravity_torque;
-    mem.tau_sat.copy_from(&d.torque);
-    mem.tau_sat -= &d.law_torque;
+    mem.q.as_mut_slice().copy_from_slice(q);
+    mem.null_state.as_mut_slice().copy_from_slice(st.null_state.as_slice());
+    mem.zt.as_mut_slice().copy_from_slice(sh.zt.as_slice());
+    mem.nmat.as_mut_slice().copy_from_slice(sh.nmat.as_slice());
+    difference(mem.tau_c.as_mut_slice(), d.law_torque.as_slice(), sh.data.gravity_torque.as_slice());
+    difference(mem.tau_sat.as_mut_slice(), d.torque.as_slice(), d.law_torque.as_slice());
     mem.alpha = d.alpha;
     mem.dt = dt;
     mem.storage = storage;

@@ -181,9 +181,6 @@ impl LevelRecord {
     }
 }
 
-/// The record's scalars and vectors by name.
-type Quantities<'a> = ([(&'static str, f64); 30], [(&'static str, &'a [f64]); 9]);
-
 impl Diagnostics {
     /// An empty record for a robot with `n` joints.
     pub fn zeros(n: usize) -> Self {
@@ -312,62 +309,51 @@ impl Diagnostics {
         };
     }
 
-    /// Every number of the record by name: the one list that [`Self::all_finite`] and
-    /// [`Self::first_non_finite`] read.
-    fn quantities(&self) -> Quantities<'_> {
-        (
-            [
-                ("tank_rate", self.tank_rate[0]),
-                ("tank_rate", self.tank_rate[1]),
-                ("tank_fill", self.tank_fill[0]),
-                ("tank_fill", self.tank_fill[1]),
-                ("tank_drain", self.tank_drain[0]),
-                ("tank_drain", self.tank_drain[1]),
-                ("primary_error", self.primary_error),
-                ("null_error", self.null_error),
-                ("deviation", self.deviation),
-                ("kinetic_energy", self.kinetic_energy),
-                ("primary_spring_energy", self.primary_spring_energy),
-                ("null_spring_energy", self.null_spring_energy),
-                ("total_energy", self.total_energy),
-                ("sigma", self.sigma),
-                ("gamma", self.gamma),
-                ("alpha", self.alpha),
-                ("dissipation", self.dissipation[0]),
-                ("dissipation", self.dissipation[1]),
-                ("stiffness_power", self.stiffness_power[0]),
-                ("stiffness_power", self.stiffness_power[1]),
-                ("projection_power", self.projection_power),
-                ("orientation_error", self.orientation_error),
-                ("target_lag", self.target_lag),
-                ("target_lag_rotation", self.target_lag_rotation),
-                ("null_target_lag", self.null_target_lag),
-                ("target_power", self.target_power[0]),
-                ("target_power", self.target_power[1]),
-                ("saturation_power", self.saturation_power),
-                ("saturation_energy", self.saturation_energy),
-                ("level_spring_energy", self.level_spring_energy),
-            ],
-            [
-                ("torque", self.torque.as_slice()),
-                ("null_state_rate", self.null_state_rate.as_slice()),
-                ("null_target_rate", self.null_target_rate.as_slice()),
-                ("target_rate", self.target_rate.as_slice()),
-                ("target_angular_rate", self.target_angular_rate.as_slice()),
-                ("target_quaternion_rate", self.target_quaternion_rate.coords.as_slice()),
-                ("law_torque", self.law_torque.as_slice()),
-                ("external_torque_estimate", self.external_torque_estimate.as_slice()),
-                ("level_state_rate", self.level_state_rate.as_slice()),
-            ],
-        )
+    /// Calls `f` with every number of the record, by its field's name: the one list that
+    /// [`Self::all_finite`] and [`Self::first_non_finite`] read (the levels' records apart).
+    #[inline(always)]
+    fn for_each_number(&self, mut f: impl FnMut(&'static str, &[f64])) {
+        use std::slice;
+        f("tank_rate", &self.tank_rate);
+        f("tank_fill", &self.tank_fill);
+        f("tank_drain", &self.tank_drain);
+        f("primary_error", slice::from_ref(&self.primary_error));
+        f("null_error", slice::from_ref(&self.null_error));
+        f("deviation", slice::from_ref(&self.deviation));
+        f("kinetic_energy", slice::from_ref(&self.kinetic_energy));
+        f("primary_spring_energy", slice::from_ref(&self.primary_spring_energy));
+        f("null_spring_energy", slice::from_ref(&self.null_spring_energy));
+        f("total_energy", slice::from_ref(&self.total_energy));
+        f("sigma", slice::from_ref(&self.sigma));
+        f("gamma", slice::from_ref(&self.gamma));
+        f("alpha", slice::from_ref(&self.alpha));
+        f("dissipation", &self.dissipation);
+        f("stiffness_power", &self.stiffness_power);
+        f("projection_power", slice::from_ref(&self.projection_power));
+        f("orientation_error", slice::from_ref(&self.orientation_error));
+        f("target_lag", slice::from_ref(&self.target_lag));
+        f("target_lag_rotation", slice::from_ref(&self.target_lag_rotation));
+        f("null_target_lag", slice::from_ref(&self.null_target_lag));
+        f("target_power", &self.target_power);
+        f("saturation_power", slice::from_ref(&self.saturation_power));
+        f("saturation_energy", slice::from_ref(&self.saturation_energy));
+        f("level_spring_energy", slice::from_ref(&self.level_spring_energy));
+        f("torque", self.torque.as_slice());
+        f("null_state_rate", self.null_state_rate.as_slice());
+        f("null_target_rate", self.null_target_rate.as_slice());
+        f("target_rate", self.target_rate.as_slice());
+        f("target_angular_rate", self.target_angular_rate.as_slice());
+        f("target_quaternion_rate", self.target_quaternion_rate.coords.as_slice());
+        f("law_torque", self.law_torque.as_slice());
+        f("external_torque_estimate", self.external_torque_estimate.as_slice());
+        f("level_state_rate", self.level_state_rate.as_slice());
     }
 
     /// True if every number of the record is finite (branch-free passes over its numbers).
     pub fn all_finite(&self) -> bool {
-        let (scalars, vectors) = self.quantities();
-        let values = scalars.map(|(_, x)| x);
-        let levels = self.levels.iter().fold(true, |ok, l| ok & l.all_finite());
-        vectors.iter().fold(finite(&values) & levels, |ok, (_, v)| ok & finite(v))
+        let mut ok = self.levels.iter().fold(true, |ok, l| ok & l.all_finite());
+        self.for_each_number(|_, xs| ok &= finite(xs));
+        ok
     }
 
     /// The first quantity of the record (its field's name) that is not a finite number, if any.
@@ -375,10 +361,12 @@ impl Diagnostics {
         if self.all_finite() {
             return None;
         }
-        let (scalars, vectors) = self.quantities();
-        let scalar = scalars.iter().find(|(_, x)| !x.is_finite()).map(|(name, _)| *name);
-        scalar
-            .or_else(|| vectors.iter().find(|(_, v)| !finite(v)).map(|(name, _)| *name))
-            .or_else(|| self.levels.iter().any(|l| !l.all_finite()).then_some("levels"))
+        let mut first = None;
+        self.for_each_number(|name, xs| {
+            if first.is_none() && !finite(xs) {
+                first = Some(name);
+            }
+        });
+        first.or_else(|| self.levels.iter().any(|l| !l.all_finite()).then_some("levels"))
     }
 }

@@ -205,7 +205,7 @@ impl<const R: usize> LawInput<'_, R> {
         scales: FlowScales,
         d: &mut Diagnostics,
     ) {
-        d.torque.copy_from(&self.sh.tau_d);
+        d.torque.as_mut_slice().copy_from_slice(self.sh.tau_d.as_slice());
         let p = self.unit_powers(ls, t, q, st);
         let v = self.valves_and_flows(&p, st, scales, d);
         self.torque(ls, &p, &v, d);
@@ -291,26 +291,28 @@ impl<const R: usize> LawInput<'_, R> {
     fn unit_powers(&self, ls: &mut LawScratch, t: f64, q: &[f64], st: &ControllerState) -> UnitPowers<R> {
         let (rows, g, ng, sh) = (self.rows, self.primary, self.null, self.sh);
         let n = q.len();
-        let qv = DVectorView::from_slice(q, n);
         let x1err = self.primary_error();
         let k1 = self.params.primary.stiffness.variable.value(t);
         let k2 = self.params.null_space.stiffness.variable.value(t);
         let k1d = g.k1w * k1;
-        ls.x2err.copy_from(&st.null_state);
-        ls.x2err -= if self.general.is_some() { &st.null_target } else { &ng.x2d };
-        ls.coupling.copy_from(&qv);
-        ls.coupling -= &st.null_state;
-        ls.coupling *= self.params.null_space.drift_gain;
-        ls.coupling += &sh.xi;
         let rotation = self.rotation(t);
         let mut u1 = rows.xd1.dot(&k1d.component_mul(&x1err));
         if let Some(r) = &rotation {
             u1 -= rows.xd1.dot(&r.variable);
         }
+        // x̃₂ = x̂₂ − x̂₂d, w₃ = ρ(x₂ − x̂₂) + ξ, and the flows u₂ = Σ v₂ K₂w k₂ x̃₂,
+        // u₃ = −Σ w₃ K₂c x̃₂, in one pass.
+        let target = if self.general.is_some() { &st.null_target } else { &ng.x2d };
+        let rho = self.params.null_space.drift_gain;
+        let (x2err, coupling) = (&mut ls.x2err.as_mut_slice()[..n], &mut ls.coupling.as_mut_slice()[..n]);
+        let (xs, xt, xi) = (&st.null_state.as_slice()[..n], &target.as_slice()[..n], &sh.xi.as_slice()[..n]);
+        let (v2, k2w, k2c) = (&sh.v2.as_slice()[..n], &ng.k2w.as_slice()[..n], &ng.k2c.as_slice()[..n]);
         let (mut u2, mut u3, mut ut2) = (0.0, 0.0, 0.0);
         for i in 0..n {
-            u2 += sh.v2[i] * ng.k2w[i] * k2 * ls.x2err[i];
-            u3 -= ls.coupling[i] * ng.k2c[i] * ls.x2err[i];
+            x2err[i] = xs[i] - xt[i];
+            coupling[i] = (q[i] - xs[i]) * rho + xi[i];
+            u2 += v2[i] * k2w[i] * k2 * x2err[i];
+            u3 -= coupling[i] * k2c[i] * x2err[i];
         }
         if let Some(gp) = &self.general {
             for i in 0..n {
@@ -399,8 +401,11 @@ impl<const R: usize> LawInput<'_, R> {
         if let Some(level1) = d.levels.first_mut() {
             level1.torque.gemv_tr(1.0, &rows.j1, &f1, 0.0);
         }
-        for i in 0..ls.force2.len() {
-            ls.force2[i] = -(ng.k2c[i] + v.gamma * p.k2 * ng.k2w[i]) * ls.x2err[i] - ls.damper2[i];
+        let n = ls.force2.len();
+        let (k2c, k2w) = (&ng.k2c.as_slice()[..n], &ng.k2w.as_slice()[..n]);
+        let (x2err, damper2) = (&ls.x2err.as_slice()[..n], &ls.damper2.as_slice()[..n]);
+        for (i, f) in ls.force2.as_mut_slice().iter_mut().enumerate() {
+            *f = -(k2c[i] + v.gamma * p.k2 * k2w[i]) * x2err[i] - damper2[i];
         }
         let (n, r) = sh.zt.shape();
         gemm_tr_slice(ls.zf2.as_mut_slice(), 1.0, sh.zt.as_slice(), ls.force2.as_slice(), 0.0, n);
@@ -408,9 +413,20 @@ impl<const R: usize> LawInput<'_, R> {
         if let Some(posture) = d.levels.last_mut() {
             gemm_tr_slice(posture.torque.as_mut_slice(), 1.0, sh.nmat.as_slice(), ls.zf2.as_slice(), 0.0, r);
         }
-        d.torque += &sh.data.gravity_torque;
-        d.null_state_rate.copy_from(&sh.v2);
-        d.null_state_rate.axpy(v.alpha, &ls.coupling, 1.0);
+        // τ += g; dx̂₂/dt = α w₃ + v₂ (nalgebra's axpy, term for term).
+        let (g, v2, w3) = (
+            &sh.data.gravity_torque.as_slice()[..n],
+            &sh.v2.as_slice()[..n],
+            &ls.coupling.as_slice()[..n],
+        );
+        for (i, (tau, rate)) in d.torque.as_mut_slice()[..n]
+            .iter_mut()
+            .zip(&mut d.null_state_rate.as_mut_slice()[..n])
+            .enumerate()
+        {
+            *tau += g[i];
+            *rate = v.alpha * w3[i] + v2[i];
+        }
         if let Some(gp) = &self.general {
             let mo = gp.motion;
             d.target_rate = mo.nu_p * v.target[0];

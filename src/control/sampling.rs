@@ -65,15 +65,23 @@ impl SampleMemory {
     /// [`Self::projection_term_is_void`]).
     pub fn rebase_null_state(&self, st: &mut ControllerState, dq: &DVector<f64>, drift_gain: f64, pt: &mut DMatrix<f64>) {
         let a = self.alpha;
-        st.null_state.copy_from(&self.null_state);
+        st.null_state.as_mut_slice().copy_from_slice(self.null_state.as_slice());
         if !self.projection_term_is_void(dq) {
             gemm_by_columns(pt, 1.0, &self.zt, &self.nmat, 0.0);
             st.null_state.gemv(1.0 - a, pt, dq, 1.0);
         }
-        st.null_state.axpy(a, dq, 1.0);
+        // nalgebra's axpy, `a·Δq + x̂₂`, then the drift term, entry by entry.
         let h_rho = a * self.dt * drift_gain;
-        for i in 0..st.null_state.len() {
-            st.null_state[i] += h_rho * (self.q[i] - self.null_state[i]);
+        let (x, dq, q, x0) = (
+            st.null_state.as_mut_slice(),
+            dq.as_slice(),
+            self.q.as_slice(),
+            self.null_state.as_slice(),
+        );
+        assert!(x.len() == dq.len() && dq.len() == q.len() && q.len() == x0.len());
+        for i in 0..x.len() {
+            x[i] += a * dq[i];
+            x[i] += h_rho * (q[i] - x0[i]);
         }
     }
 
@@ -83,7 +91,7 @@ impl SampleMemory {
     /// zero added to y leaves it unchanged unless y is −0 (`−0 + +0 = +0`).
     fn projection_term_is_void(&self, dq: &DVector<f64>) -> bool {
         const BOUND: f64 = 1e100;
-        let bounded = |xs: &[f64]| xs.iter().all(|x| x.abs() < BOUND);
+        let bounded = |xs: &[f64]| xs.iter().fold(true, |ok, x| ok & (x.abs() < BOUND));
         self.alpha == 1.0
             && !self.null_state.iter().any(|y| *y == 0.0 && y.is_sign_negative())
             && crate::model::linalg::finite(dq.as_slice())

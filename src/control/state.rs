@@ -44,15 +44,15 @@ impl ControllerState {
             self.clone_from(other);
             return;
         }
-        self.null_state.copy_from(&other.null_state);
+        self.null_state.as_mut_slice().copy_from_slice(other.null_state.as_slice());
         self.tank = other.tank;
         self.unpaid_energy = other.unpaid_energy;
         self.primary_target = other.primary_target;
         self.primary_orientation = other.primary_orientation;
-        self.null_target.copy_from(&other.null_target);
-        self.applied_torque.copy_from(&other.applied_torque);
+        self.null_target.as_mut_slice().copy_from_slice(other.null_target.as_slice());
+        self.applied_torque.as_mut_slice().copy_from_slice(other.applied_torque.as_slice());
         self.saturation_energy = other.saturation_energy;
-        self.level_state.copy_from(&other.level_state);
+        self.level_state.as_mut_slice().copy_from_slice(other.level_state.as_slice());
     }
 
     pub(crate) fn first_non_finite(&self) -> Option<&'static str> {

@@ -13,7 +13,7 @@ use super::hierarchy::Hierarchy;
 use super::params::SingularityParams;
 use super::small::{damped_spd_inverse, gemm_by_columns, gemm_tr_by_columns};
 use crate::model::dynamics::compute_all_terms;
-use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, gemm_tr_slice, gemv_slice};
+use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, difference, gemm_tr_slice, gemv_slice};
 use crate::model::{Data, RobotModel};
 use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -152,7 +152,7 @@ impl<const R: usize> TaskRows<R> {
             None => self.select_rows(&sh.data),
             Some((r, nu)) => self.select_rotated_rows(&sh.data, r, nu),
         }
-        sh.chol_m.copy_from(&sh.data.mass_matrix);
+        sh.chol_m.as_mut_slice().copy_from_slice(sh.data.mass_matrix.as_slice());
         cholesky_in_place(&mut sh.chol_m, model.nq()).map_err(|e| ControlError::MassMatrix {
             pivot: e.pivot,
             value: e.value,
@@ -182,11 +182,13 @@ impl<const R: usize> TaskRows<R> {
 
     /// J₁ and J̇₁: the task rows of the tip Jacobian and of its derivative.
     fn select_rows(&mut self, data: &Data) {
-        let n = data.nq();
-        for (row, &c) in self.sel.iter().enumerate().take(self.m) {
-            for j in 0..n {
-                self.j1[(row, j)] = data.jacobian[(c, j)];
-                self.j1dot[(row, j)] = data.jacobian_dot[(c, j)];
+        let (jac, jac_dot) = (data.jacobian.as_slice(), data.jacobian_dot.as_slice());
+        let (j1, j1dot) = (self.j1.as_mut_slice(), self.j1dot.as_mut_slice());
+        // Column j of J₁ holds rows `sel` of column j of J (6 rows).
+        for (j, (col, col_dot)) in j1.chunks_exact_mut(R).zip(j1dot.chunks_exact_mut(R)).enumerate() {
+            for (row, &c) in self.sel.iter().enumerate().take(self.m) {
+                col[row] = jac[j * 6 + c];
+                col_dot[row] = jac_dot[j * 6 + c];
             }
         }
     }
@@ -295,9 +297,10 @@ impl<const R: usize> TaskRows<R> {
     /// Y = M⁻¹J₁ᵀ and Λ_x = (J₁M⁻¹J₁ᵀ + λI)⁻¹, λ > 0 only near singularities.
     fn task_inertia(&mut self, sh: &mut Shared, sp: &SingularityParams) -> SMatrix<f64, R, R> {
         let n = sh.data.nq();
-        for i in 0..R {
-            for j in 0..n {
-                self.y[(j, i)] = self.j1[(i, j)];
+        let j1 = self.j1.as_slice();
+        for (i, col) in self.y.as_mut_slice().chunks_exact_mut(n).enumerate() {
+            for (j, y) in col.iter_mut().enumerate() {
+                *y = j1[j * R + i];
             }
         }
         cholesky_solve_matrix(&sh.chol_m, &mut self.y);
@@ -335,14 +338,16 @@ impl<const R: usize> TaskRows<R> {
         let (gram_inv, w) = damped_spd_inverse(&gram, m, sp.threshold, sp.max_damping);
         sh.split_conditioning = w;
         let ja_pinv = gram_inv * ja.transpose();
-        sh.zt.fill(0.0);
-        for kk in 0..n - m {
+        let zt = sh.zt.as_mut_slice();
+        zt.fill(0.0);
+        let j1 = self.j1.as_slice();
+        for (kk, zk) in zt.chunks_exact_mut(n).enumerate() {
             let col = sh.not_split[kk];
-            sh.zt[(col, kk)] = 1.0;
-            let jb = SVector::<f64, R>::from_fn(|i, _| if i < m { self.j1[(i, col)] } else { 0.0 });
+            zk[col] = 1.0;
+            let jb = SVector::<f64, R>::from_fn(|i, _| if i < m { j1[col * R + i] } else { 0.0 });
             let x = ja_pinv * jb;
             for i in 0..m {
-                sh.zt[(split[i], kk)] = -x[i];
+                zk[split[i]] = -x[i];
             }
         }
     }
@@ -352,16 +357,16 @@ impl<const R: usize> TaskRows<R> {
         gemv_slice(self.xd1.as_mut_slice(), 1.0, self.j1.as_slice(), qd, 0.0);
         gemv_slice(sh.vn.as_mut_slice(), 1.0, sh.nmat.as_slice(), qd, 0.0);
         gemv_slice(sh.v2.as_mut_slice(), 1.0, sh.zt.as_slice(), sh.vn.as_slice(), 0.0);
-        for ((xi, qdi), v2i) in sh.xi.iter_mut().zip(qd).zip(&sh.v2) {
-            *xi = qdi - v2i;
-        }
+        difference(sh.xi.as_mut_slice(), qd, sh.v2.as_slice());
     }
 
     /// τ_d = J₁ᵀ μ_xn v_n − Nᵀ μ_xnᵀ ẋ₁ with μ_xn = Λ_x (J₁ M⁻¹ C − J̇₁) Zᵀ: the skew form of
     /// the coupling blocks of μ_e (μ_nx = −μ_xnᵀ), which does no work for any μ_xn.
     fn decoupling(&mut self, sh: &mut Shared, lambda_x: &SMatrix<f64, R, R>) {
         gemm_tr_by_columns(&mut self.a, 1.0, &self.y, &sh.data.coriolis_matrix, 0.0);
-        self.a -= &self.j1dot;
+        for (a, jd) in self.a.as_mut_slice().iter_mut().zip(self.j1dot.as_slice()) {
+            *a -= jd;
+        }
         gemm_by_columns(&mut self.az, 1.0, &self.a, &sh.zt, 0.0);
         gemm_by_columns(&mut self.mu, 1.0, lambda_x, &self.az, 0.0);
         let mut mu_vn = SVector::<f64, R>::zeros();
@@ -445,7 +450,7 @@ pub(crate) fn null_space_projection(sh: &mut Shared, split: Option<&[usize]>) ->
         pivot: e.pivot,
         value: e.value,
     })?;
-    sh.nmat.copy_from(&sh.zm);
+    sh.nmat.as_mut_slice().copy_from_slice(sh.zm.as_slice());
     cholesky_solve_matrix(&sh.chol_ln, &mut sh.nmat);
     Ok(())
 }

@@ -11,6 +11,16 @@ pub(crate) fn finite(xs: &[f64]) -> bool {
     !xs.iter().fold(false, |bad, x| bad | (x.to_bits() & EXP == EXP))
 }
 
+/// `out = a − b` entry by entry (the same operation as nalgebra's `a - b`, without its
+/// iterator and shape bookkeeping).
+#[inline]
+pub(crate) fn difference(out: &mut [f64], a: &[f64], b: &[f64]) {
+    assert!(out.len() == a.len() && a.len() == b.len(), "difference: lengths differ");
+    for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
+        *o = x - y;
+    }
+}
+
 /// Calls `$fixed::<N>(args)` for a size `N = $n` from 1 to 8, whose loops the compiler unrolls
 /// whole, and `$dynamic` for any other size. Both run the same operations in the same order.
 macro_rules! by_size {
