@@ -984,7 +984,7 @@ impl Controller {
             )?;
             let levels = levels.as_deref();
             let lv = (levels, level_gains.as_slice());
-            let (debit, unpaid) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q, lv);
+            let (debit, unpaid, springs) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q, lv);
             s.state.unpaid_energy += unpaid;
             let mut cand = Candidate {
                 primary: gains.clone(),
@@ -1039,7 +1039,12 @@ impl Controller {
                 s.diag.null_stiffness_desired += goal.k2c[0] - null.k2c[0];
                 record_commanded_levels(&mut s.diag, goal, level_gains, levels);
             }
-            let storage = controller_storage(&law, null, &s.state, params, t);
+            // S_c at this sample: the springs as the settlement found them unless the gains
+            // moved since, the tank after its debit.
+            let storage = match springs {
+                Some(v) if !goal.pending => v + s.state.tank.total(&params.tank),
+                _ => controller_storage(&law, null, &s.state, params, t),
+            };
             remember_sample(&mut s.memory, &s.shared, &s.diag, storage, &s.state, q, dt);
             if let Some(h) = levels {
                 s.memory.levels.remember(h, &s.diag, &s.state);
@@ -1554,6 +1559,11 @@ impl<'a> TaskRefs<'a> {
 /// Controller storage `S_c = ½x̃₁ᵀK₁c x̃₁ (+ 2εᵀK_oc ε) + ½x̃₂ᵀK₂c x̃₂ + S_t` at the evaluated
 /// structure and the state `st`.
 fn controller_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &ControllerState, params: &ControllerParams, t: f64) -> f64 {
+    spring_storage(law, null, st, t) + st.tank.total(&params.tank)
+}
+
+/// The springs' part of [`controller_storage`]: `S_c − S_t`.
+fn spring_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &ControllerState, t: f64) -> f64 {
     let (rows, g) = (law.rows, law.primary);
     let mut v = 0.0;
     match &law.general {
@@ -1577,11 +1587,13 @@ fn controller_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &
             v += level_storage(l, g, st);
         }
     }
-    v + st.tank.total(&params.tank)
+    v
 }
 
 /// Closes the books of the last sampling period on the displacement measured now (see
-/// [`SampleMemory`]); returns the energy debited and what the tank could not pay.
+/// [`SampleMemory`]); returns the energy debited, what the tank could not pay, and the springs'
+/// storage at the re-based state where it was needed (for the sample's own books, when the
+/// gains stay as they are).
 #[allow(clippy::too_many_arguments)]
 fn settle_previous_sample<const R: usize>(
     s: &mut Scratch,
@@ -1595,9 +1607,9 @@ fn settle_previous_sample<const R: usize>(
     t: f64,
     q: &[f64],
     levels: (Option<&Hierarchy>, &[LevelGains]),
-) -> (f64, f64) {
+) -> (f64, f64, Option<f64>) {
     if !memory.valid {
-        return (0.0, 0.0);
+        return (0.0, 0.0, None);
     }
     for i in 0..q.len() {
         s.dq[i] = q[i] - memory.q[i];
@@ -1616,7 +1628,7 @@ fn settle_previous_sample<const R: usize>(
         }
     }
     if !tank.enabled || !tank.debit_sampling {
-        return (0.0, unpaid);
+        return (0.0, unpaid, None);
     }
     let law = task.law(
         rows,
@@ -1627,9 +1639,10 @@ fn settle_previous_sample<const R: usize>(
         &s.motion,
         level_law(levels.0, levels.1, params),
     );
-    let storage = controller_storage(&law, null, &s.state, params, t);
+    let springs = spring_storage(&law, null, &s.state, t);
+    let storage = springs + s.state.tank.total(tank);
     let (debit, owed) = memory.debit_delivered_energy(&mut s.state, params, storage, &s.dq);
-    (debit, owed + unpaid)
+    (debit, owed + unpaid, Some(springs))
 }
 
 /// τ_a from the law's torque in `d` (see [`super::actuation`]): `d.law_torque` keeps τ_law,

@@ -424,17 +424,44 @@ fn best_split_by_minors<const N: usize>(j: &[f64], mut best: (f64, [usize; 3])) 
             p[b][c] = r1b * j[3 * c + 2] - r2b * j[3 * c + 1];
         }
     }
+    // Every determinant first (free of branches, so the compiler can pair them), then the
+    // first largest in the same order.
+    let mut dets = [0.0; 56];
+    let mut k = 0;
     for a in 0..N {
         for b in a + 1..N {
             for c in b + 1..N {
-                let d = (row0[a] * p[b][c] - row0[b] * p[a][c] + row0[c] * p[a][b]).abs();
-                if d > best.0 {
-                    best = (d, [a, b, c]);
-                }
+                dets[k] = (row0[a] * p[b][c] - row0[b] * p[a][c] + row0[c] * p[a][b]).abs();
+                k += 1;
             }
         }
     }
+    let mut first = None;
+    for (k, &d) in dets[..k].iter().enumerate() {
+        if d > best.0 {
+            best.0 = d;
+            first = Some(k);
+        }
+    }
+    if let Some(first) = first {
+        best.1 = nth_split::<N>(first);
+    }
     best
+}
+
+/// The `k`-th split a < b < c of N columns in lexicographic order.
+#[inline(always)]
+fn nth_split<const N: usize>(mut k: usize) -> [usize; 3] {
+    for a in 0..N {
+        for b in a + 1..N {
+            let count = N - b - 1;
+            if k < count {
+                return [a, b, b + 1 + k];
+            }
+            k -= count;
+        }
+    }
+    unreachable!("split index out of range")
 }
 
 /// Λ_n = Z M Zᵀ (factorised) and N = Λ_n⁻¹ Z M. `split`: the columns a of J₁ in increasing

@@ -192,13 +192,27 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> Result<(), NotPositi
 /// [`cholesky_in_place`] of any size: `d = A_jj − Σₖ L_jk²`, `L_ij = (A_ij − Σₖ L_ik L_jk) / √d`,
 /// the sums in increasing k (column-major, `A[(i, k)] = s[k·ld + i]`).
 fn cholesky_dyn(s: &mut [f64], ld: usize, n: usize) -> Result<(), NotPositiveDefinite> {
+    cholesky_body(s, ld, n)
+}
+
+/// [`cholesky_dyn`] for `N × N`: the same code with the size known, which the compiler unrolls
+/// (the same operations in the same order, so the same bits).
+#[inline(always)]
+fn cholesky_fixed<const N: usize>(s: &mut [f64], ld: usize) -> Result<(), NotPositiveDefinite> {
+    cholesky_body(s, ld, N)
+}
+
+#[inline(always)]
+fn cholesky_body(s: &mut [f64], ld: usize, n: usize) -> Result<(), NotPositiveDefinite> {
+    assert!(n == 0 || (n - 1) * ld + n <= s.len(), "cholesky: sizes");
     for j in 0..n {
         let mut d = s[j * ld + j];
         for k in 0..j {
             let v = s[k * ld + j];
             d -= v * v;
         }
-        if d.is_nan() || d <= 0.0 || d.is_infinite() {
+        // Positive and finite (a NaN fails the first comparison).
+        if !(d > 0.0 && d < f64::INFINITY) {
             return Err(NotPositiveDefinite { pivot: j, value: d });
         }
         let d = d.sqrt();
@@ -211,45 +225,6 @@ fn cholesky_dyn(s: &mut [f64], ld: usize, n: usize) -> Result<(), NotPositiveDef
             s[j * ld + i] = t / d;
         }
         s[j * ld..j * ld + j].fill(0.0);
-    }
-    Ok(())
-}
-
-/// [`cholesky_dyn`] for `N × N`, on a copy in registers and on the stack: the same operations
-/// in the same order (each `A_ij` takes its terms in increasing k), so the same bits.
-#[inline(always)]
-fn cholesky_fixed<const N: usize>(s: &mut [f64], ld: usize) -> Result<(), NotPositiveDefinite> {
-    // l[k][i] = A(i, k).
-    let mut l = [[0.0; N]; N];
-    for (k, c) in l.iter_mut().enumerate() {
-        c.copy_from_slice(&s[k * ld..k * ld + N]);
-    }
-    for j in 0..N {
-        for k in 0..j {
-            let ljk = l[k][j];
-            for i in j..N {
-                l[j][i] -= l[k][i] * ljk;
-            }
-        }
-        let d = l[j][j];
-        if d.is_nan() || d <= 0.0 || d.is_infinite() {
-            // Left as the indexed form leaves it: the columns before the pivot factored.
-            for (k, c) in l.iter().enumerate().take(j) {
-                s[k * ld..k * ld + N].copy_from_slice(c);
-            }
-            return Err(NotPositiveDefinite { pivot: j, value: d });
-        }
-        let d = d.sqrt();
-        l[j][j] = d;
-        for i in j + 1..N {
-            l[j][i] /= d;
-        }
-        for i in 0..j {
-            l[j][i] = 0.0;
-        }
-    }
-    for (k, c) in l.iter().enumerate() {
-        s[k * ld..k * ld + N].copy_from_slice(c);
     }
     Ok(())
 }
@@ -323,8 +298,48 @@ where
     }
     let (a, ld) = (l.as_slice(), l.nrows());
     assert!(n <= ld && n <= l.ncols(), "cholesky_solve_matrix: sizes");
-    for col in b.as_mut_slice().chunks_exact_mut(n) {
-        by_size!(n, solve_fixed(a, ld, col), solve_dyn(a, ld, col))
+    by_size!(n, solve_columns_fixed(a, ld, b.as_mut_slice()), {
+        for col in b.as_mut_slice().chunks_exact_mut(n) {
+            solve_dyn(a, ld, col)
+        }
+    })
+}
+
+/// [`solve_fixed`] for every column of `b` (`N` rows), two columns at a time side by side (each
+/// lane runs exactly the operations of [`solve_fixed`], so the same bits; the compiler pairs the
+/// lanes).
+#[inline(always)]
+fn solve_columns_fixed<const N: usize>(a: &[f64], ld: usize, b: &mut [f64]) {
+    let cols: [&[f64]; N] = std::array::from_fn(|k| &a[k * ld..k * ld + N]);
+    let mut pairs = b.chunks_exact_mut(2 * N);
+    for pair in &mut pairs {
+        let mut z = [[0.0; 2]; N];
+        for (i, zi) in z.iter_mut().enumerate() {
+            *zi = [pair[i], pair[N + i]];
+        }
+        for i in 0..N {
+            let mut s = z[i];
+            for k in 0..i {
+                s[0] -= cols[k][i] * z[k][0];
+                s[1] -= cols[k][i] * z[k][1];
+            }
+            z[i] = [s[0] / cols[i][i], s[1] / cols[i][i]];
+        }
+        for i in (0..N).rev() {
+            let mut s = z[i];
+            for k in i + 1..N {
+                s[0] -= cols[i][k] * z[k][0];
+                s[1] -= cols[i][k] * z[k][1];
+            }
+            z[i] = [s[0] / cols[i][i], s[1] / cols[i][i]];
+        }
+        for (i, zi) in z.iter().enumerate() {
+            (pair[i], pair[N + i]) = (zi[0], zi[1]);
+        }
+    }
+    let rest = pairs.into_remainder();
+    if !rest.is_empty() {
+        solve_fixed::<N>(a, ld, rest);
     }
 }
 
