@@ -1566,21 +1566,23 @@ fn controller_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &
 fn spring_storage<const R: usize>(law: &LawInput<R>, null: &NullGains, st: &ControllerState, t: f64) -> f64 {
     let (rows, g) = (law.rows, law.primary);
     let mut v = 0.0;
-    match &law.general {
+    let target = match &law.general {
         None => {
             for i in 0..rows.m {
                 v += 0.5 * g.k1c[i] * (rows.x1[i] - g.x1d[i]).powi(2);
             }
-            for i in 0..st.null_state.len() {
-                v += 0.5 * null.k2c[i] * (st.null_state[i] - null.x2d[i]).powi(2);
-            }
+            &null.x2d
         }
         Some(_) => {
             v += law.primary_storage(t);
-            for i in 0..st.null_state.len() {
-                v += 0.5 * null.k2c[i] * (st.null_state[i] - st.null_target[i]).powi(2);
-            }
+            &st.null_target
         }
+    };
+    // ½ x̃₂ᵀ K₂c x̃₂, term by term.
+    let n = st.null_state.len();
+    let (k2c, x2d) = (&null.k2c.as_slice()[..n], &target.as_slice()[..n]);
+    for (i, x2) in st.null_state.as_slice().iter().enumerate() {
+        v += 0.5 * k2c[i] * (x2 - x2d[i]).powi(2);
     }
     if let Some(ll) = &law.levels {
         for (l, g) in ll.h.levels.iter().zip(ll.gains) {

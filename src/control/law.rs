@@ -83,8 +83,8 @@ impl StoredEnergy {
     ) -> Self {
         gemv_slice(momentum.as_mut_slice(), 1.0, m.as_slice(), qd.as_slice(), 0.0);
         let mut null_spring = 0.0;
-        for i in 0..x2err.len() {
-            null_spring += 0.5 * k2c[i] * x2err[i].powi(2);
+        for (k, x) in k2c.as_slice()[..x2err.len()].iter().zip(x2err.as_slice()) {
+            null_spring += 0.5 * k * x.powi(2);
         }
         Self {
             kinetic: 0.5 * qd.dot(momentum),
@@ -456,9 +456,11 @@ impl<const R: usize> LawInput<'_, R> {
         d.primary_position = nalgebra::Vector3::from_fn(|i, _| if i < R { rows.x1[i] } else { 0.0 });
         d.primary_error = p.x1err.norm();
         let (mut null_err2, mut dev2) = (0.0, 0.0);
-        for i in 0..q.len() {
+        let n = q.len();
+        let (q_d, x2) = (&q_d.as_slice()[..n], &st.null_state.as_slice()[..n]);
+        for i in 0..n {
             null_err2 += (q[i] - q_d[i]).powi(2);
-            dev2 += (q[i] - st.null_state[i]).powi(2);
+            dev2 += (q[i] - x2[i]).powi(2);
         }
         d.null_error = null_err2.sqrt();
         d.deviation = dev2.sqrt();

@@ -93,7 +93,11 @@ impl SampleMemory {
         const BOUND: f64 = 1e100;
         let bounded = |xs: &[f64]| xs.iter().fold(true, |ok, x| ok & (x.abs() < BOUND));
         self.alpha == 1.0
-            && !self.null_state.iter().any(|y| *y == 0.0 && y.is_sign_negative())
+            && !self
+                .null_state
+                .as_slice()
+                .iter()
+                .fold(false, |neg, y| neg | (y.to_bits() == (-0.0f64).to_bits()))
             && crate::model::linalg::finite(dq.as_slice())
             && bounded(self.zt.as_slice())
             && bounded(self.nmat.as_slice())
