@@ -967,7 +967,8 @@ impl Controller {
             targets: &self.targets,
             general: self.general,
         };
-        let mut committed = ([0.0; 6], self.rotation.clone());
+        // What a pending stiffness transition reached this step (committed with the step).
+        let mut committed = ([0.0; 6], None);
         let (mut levels, level_gains) = (self.levels.as_deref_mut(), &self.level_gains);
         let mut safety = self.safety.as_deref_mut();
         with_primary!(&mut self.primary, |rows, gains| {
@@ -986,11 +987,12 @@ impl Controller {
             let lv = (levels, level_gains.as_slice());
             let (debit, unpaid, springs) = settle_previous_sample(s, memory, params, actuation, rows, gains, null, &task, t, q, lv);
             s.state.unpaid_energy += unpaid;
-            let mut cand = Candidate {
-                primary: gains.clone(),
-                rotation: task.rotation.cloned(),
-            };
-            if goal.pending {
+            // The step's gains: the applied ones, or those of a pending stiffness transition.
+            let cand = goal.pending.then(|| {
+                let mut cand = Candidate {
+                    primary: gains.clone(),
+                    rotation: task.rotation.cloned(),
+                };
                 let law = task.law(rows, gains, null, &s.shared, params, &s.motion, level_law(lv.0, lv.1, params));
                 transition(
                     goal,
@@ -1002,16 +1004,13 @@ impl Controller {
                     &mut s.null_cand,
                     &mut s.level_cand,
                 );
-            }
-            let (gains, null, level_gains) = if goal.pending {
-                (&cand.primary, &s.null_cand, s.level_cand.as_slice())
-            } else {
-                (gains, null, level_gains.as_slice())
+                cand
+            });
+            let (gains, null, level_gains, rotation) = match &cand {
+                Some(c) => (&c.primary, &s.null_cand, s.level_cand.as_slice(), c.rotation.as_ref()),
+                None => (gains, null, level_gains.as_slice(), task.rotation),
             };
-            let task = TaskRefs {
-                rotation: cand.rotation.as_ref(),
-                ..task
-            };
+            let task = TaskRefs { rotation, ..task };
             let law = task.law(
                 rows,
                 gains,
@@ -1055,10 +1054,10 @@ impl Controller {
                 return Err(ControlError::NonFinite { quantity });
             }
             rows.split = rows.candidate;
-            for i in 0..gains.k1c.len() {
-                committed.0[i] = gains.k1c[i];
+            if let Some(c) = cand {
+                committed.0[..c.primary.k1c.len()].copy_from_slice(c.primary.k1c.as_slice());
+                committed.1 = c.rotation;
             }
-            committed.1 = cand.rotation;
         });
         if let Some(h) = self.levels.as_deref_mut() {
             h.commit();

@@ -338,6 +338,7 @@ impl<const R: usize> TaskRows<R> {
         let (gram_inv, w) = damped_spd_inverse(&gram, m, sp.threshold, sp.max_damping);
         sh.split_conditioning = w;
         let ja_pinv = gram_inv * ja.transpose();
+        debug_assert_eq!(sh.zt.ncols(), n - m, "Zᵀ: one column per joint outside the split");
         let zt = sh.zt.as_mut_slice();
         zt.fill(0.0);
         let j1 = self.j1.as_slice();

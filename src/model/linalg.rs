@@ -286,8 +286,9 @@ pub fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     cholesky_solve_slice(l, n, b.as_mut_slice());
 }
 
-/// Solves `L Lᵀ X = B` in place (`B` is `n × k`, any column count type), column by column
-/// through exactly the operations of [`cholesky_solve_slice`] (the same bits).
+/// Solves `L Lᵀ X = B` in place (`B` is `n × k`, any column count type): each column through
+/// exactly the operations of [`cholesky_solve_slice`] (the same bits; up to 8 unknowns, two
+/// columns side by side).
 pub fn cholesky_solve_matrix<C: Dim>(l: &DMatrix<f64>, b: &mut OMatrix<f64, Dyn, C>)
 where
     nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<Dyn, C>,
