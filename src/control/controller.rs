@@ -1612,9 +1612,7 @@ fn settle_previous_sample<const R: usize>(
     if !memory.valid {
         return (0.0, 0.0, None);
     }
-    for i in 0..q.len() {
-        s.dq[i] = q[i] - memory.q[i];
-    }
+    difference(s.dq.as_mut_slice(), q, memory.q.as_slice());
     memory.rebase_null_state(&mut s.state, &s.dq, params.null_space.drift_gain, &mut s.pt);
     if let Some(h) = levels.0 {
         memory.levels.rebase(&h.levels, &mut s.state, &s.dq, memory.dt);

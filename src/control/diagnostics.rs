@@ -181,6 +181,35 @@ impl LevelRecord {
     }
 }
 
+/// A field of the record as the numbers it holds.
+trait Numbers {
+    fn numbers(&self) -> &[f64];
+}
+
+impl Numbers for f64 {
+    fn numbers(&self) -> &[f64] {
+        std::slice::from_ref(self)
+    }
+}
+
+impl<const N: usize> Numbers for [f64; N] {
+    fn numbers(&self) -> &[f64] {
+        self
+    }
+}
+
+impl<R: nalgebra::Dim, S: nalgebra::RawStorage<f64, R> + nalgebra::IsContiguous> Numbers for nalgebra::Matrix<f64, R, nalgebra::U1, S> {
+    fn numbers(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+impl Numbers for Quaternion<f64> {
+    fn numbers(&self) -> &[f64] {
+        self.coords.as_slice()
+    }
+}
+
 impl Diagnostics {
     /// An empty record for a robot with `n` joints.
     pub fn zeros(n: usize) -> Self {
@@ -313,40 +342,44 @@ impl Diagnostics {
     /// [`Self::all_finite`] and [`Self::first_non_finite`] read (the levels' records apart).
     #[inline(always)]
     fn for_each_number(&self, mut f: impl FnMut(&'static str, &[f64])) {
-        use std::slice;
-        f("tank_rate", &self.tank_rate);
-        f("tank_fill", &self.tank_fill);
-        f("tank_drain", &self.tank_drain);
-        f("primary_error", slice::from_ref(&self.primary_error));
-        f("null_error", slice::from_ref(&self.null_error));
-        f("deviation", slice::from_ref(&self.deviation));
-        f("kinetic_energy", slice::from_ref(&self.kinetic_energy));
-        f("primary_spring_energy", slice::from_ref(&self.primary_spring_energy));
-        f("null_spring_energy", slice::from_ref(&self.null_spring_energy));
-        f("total_energy", slice::from_ref(&self.total_energy));
-        f("sigma", slice::from_ref(&self.sigma));
-        f("gamma", slice::from_ref(&self.gamma));
-        f("alpha", slice::from_ref(&self.alpha));
-        f("dissipation", &self.dissipation);
-        f("stiffness_power", &self.stiffness_power);
-        f("projection_power", slice::from_ref(&self.projection_power));
-        f("orientation_error", slice::from_ref(&self.orientation_error));
-        f("target_lag", slice::from_ref(&self.target_lag));
-        f("target_lag_rotation", slice::from_ref(&self.target_lag_rotation));
-        f("null_target_lag", slice::from_ref(&self.null_target_lag));
-        f("target_power", &self.target_power);
-        f("saturation_power", slice::from_ref(&self.saturation_power));
-        f("saturation_energy", slice::from_ref(&self.saturation_energy));
-        f("level_spring_energy", slice::from_ref(&self.level_spring_energy));
-        f("torque", self.torque.as_slice());
-        f("null_state_rate", self.null_state_rate.as_slice());
-        f("null_target_rate", self.null_target_rate.as_slice());
-        f("target_rate", self.target_rate.as_slice());
-        f("target_angular_rate", self.target_angular_rate.as_slice());
-        f("target_quaternion_rate", self.target_quaternion_rate.coords.as_slice());
-        f("law_torque", self.law_torque.as_slice());
-        f("external_torque_estimate", self.external_torque_estimate.as_slice());
-        f("level_state_rate", self.level_state_rate.as_slice());
+        macro_rules! each {
+            ($($field:ident),* $(,)?) => { $(f(stringify!($field), Numbers::numbers(&self.$field));)* };
+        }
+        each!(
+            tank_rate,
+            tank_fill,
+            tank_drain,
+            primary_error,
+            null_error,
+            deviation,
+            kinetic_energy,
+            primary_spring_energy,
+            null_spring_energy,
+            total_energy,
+            sigma,
+            gamma,
+            alpha,
+            dissipation,
+            stiffness_power,
+            projection_power,
+            orientation_error,
+            target_lag,
+            target_lag_rotation,
+            null_target_lag,
+            target_power,
+            saturation_power,
+            saturation_energy,
+            level_spring_energy,
+            torque,
+            null_state_rate,
+            null_target_rate,
+            target_rate,
+            target_angular_rate,
+            target_quaternion_rate,
+            law_torque,
+            external_torque_estimate,
+            level_state_rate,
+        );
     }
 
     /// True if every number of the record is finite (branch-free passes over its numbers).

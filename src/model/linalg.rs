@@ -191,19 +191,8 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> Result<(), NotPositi
 
 /// [`cholesky_in_place`] of any size: `d = A_jj − Σₖ L_jk²`, `L_ij = (A_ij − Σₖ L_ik L_jk) / √d`,
 /// the sums in increasing k (column-major, `A[(i, k)] = s[k·ld + i]`).
+#[inline(always)]
 fn cholesky_dyn(s: &mut [f64], ld: usize, n: usize) -> Result<(), NotPositiveDefinite> {
-    cholesky_body(s, ld, n)
-}
-
-/// [`cholesky_dyn`] for `N × N`: the same code with the size known, which the compiler unrolls
-/// (the same operations in the same order, so the same bits).
-#[inline(always)]
-fn cholesky_fixed<const N: usize>(s: &mut [f64], ld: usize) -> Result<(), NotPositiveDefinite> {
-    cholesky_body(s, ld, N)
-}
-
-#[inline(always)]
-fn cholesky_body(s: &mut [f64], ld: usize, n: usize) -> Result<(), NotPositiveDefinite> {
     assert!(n == 0 || (n - 1) * ld + n <= s.len(), "cholesky: sizes");
     for j in 0..n {
         let mut d = s[j * ld + j];
@@ -227,6 +216,13 @@ fn cholesky_body(s: &mut [f64], ld: usize, n: usize) -> Result<(), NotPositiveDe
         s[j * ld..j * ld + j].fill(0.0);
     }
     Ok(())
+}
+
+/// [`cholesky_dyn`] for `N × N`: the same code with the size known, which the compiler unrolls
+/// (the same operations in the same order, so the same bits).
+#[inline(always)]
+fn cholesky_fixed<const N: usize>(s: &mut [f64], ld: usize) -> Result<(), NotPositiveDefinite> {
+    cholesky_dyn(s, ld, N)
 }
 
 /// Solves `L Lᵀ x = b` in place for one right-hand side, with `L` from [`cholesky_in_place`].
