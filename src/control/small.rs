@@ -39,6 +39,48 @@ pub(crate) fn det_by_elimination<const R: usize>(a: &mut [[f64; R]; R], m: usize
     eliminate::<R>(a, m)
 }
 
+/// Solves `a x = b` for the leading `m × m` block by the elimination of
+/// [`det_by_elimination`] (the same operations on `a`, so the same determinant to the bit),
+/// carrying `b` along and substituting back into it: returns det a, and `b[..m]` holds x
+/// (unchanged entries if det a = 0).
+pub(crate) fn solve_by_elimination<const R: usize>(a: &mut [[f64; R]; R], b: &mut [f64; R], m: usize) -> f64 {
+    let mut det = 1.0;
+    for k in 0..m {
+        let mut p = k;
+        for i in k + 1..m {
+            if a[i][k].abs() > a[p][k].abs() {
+                p = i;
+            }
+        }
+        if a[p][k] == 0.0 {
+            return 0.0;
+        }
+        if p != k {
+            a.swap(p, k);
+            b.swap(p, k);
+            det = -det;
+        }
+        let pivot = a[k][k];
+        det *= pivot;
+        let inv = 1.0 / pivot;
+        for i in k + 1..m {
+            let f = a[i][k] * inv;
+            for j in k + 1..m {
+                a[i][j] -= f * a[k][j];
+            }
+            b[i] -= f * b[k];
+        }
+    }
+    for k in (0..m).rev() {
+        let mut s = b[k];
+        for j in k + 1..m {
+            s -= a[k][j] * b[j];
+        }
+        b[k] = s / a[k][k];
+    }
+    det
+}
+
 #[inline(always)]
 fn eliminate<const R: usize>(a: &mut [[f64; R]; R], m: usize) -> f64 {
     let mut det = 1.0;

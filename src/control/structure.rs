@@ -257,6 +257,16 @@ impl<const R: usize> TaskRows<R> {
         if R == 3 && self.m == 3 {
             return self.choose_split_by_minors(n);
         }
+        let by_cramer = if self.m > 3 && n == self.m + 1 {
+            self.split_by_cramer()
+        } else {
+            None
+        };
+        self.candidate = by_cramer.unwrap_or_else(|| self.search_split(n));
+    }
+
+    /// The split of [`Self::choose_split`], each candidate's determinant by elimination.
+    fn search_split(&self, n: usize) -> [usize; R] {
         let current = self.split_determinant(&self.split);
         let mut best = (current, self.split);
         let mut cand = [0usize; R];
@@ -267,7 +277,46 @@ impl<const R: usize> TaskRows<R> {
                 best = (d, cand);
             }
         }
-        self.candidate = if best.0 > 2.0 * current { best.1 } else { self.split };
+        if best.0 > 2.0 * current { best.1 } else { self.split }
+    }
+
+    /// [`Self::choose_split`] with one joint more than task rows (a full-pose task on a 7-joint
+    /// arm): each other candidate is the committed split J_a with one of its columns c traded
+    /// for the remaining column b, and by Cramer's rule `|det| = |det J_a| |y_c|` with
+    /// `J_a y = b`. One elimination with a right-hand side thus replaces the m + 2 determinants
+    /// of the search; `|det J_a|` is the search's own to the bit (the same elimination), the
+    /// others agree with it to rounding, so the choice is the search's but where two
+    /// candidates tie to rounding. `None` (the search decides) if J_a is singular or not finite.
+    fn split_by_cramer(&self) -> Option<[usize; R]> {
+        let m = self.m;
+        let other = (0..=m).find(|j| !self.split[..m].contains(j))?;
+        let (mut a, mut b) = ([[0.0; R]; R], [0.0; R]);
+        for (r, (row, rhs)) in a.iter_mut().zip(&mut b).enumerate().take(m) {
+            for (x, &col) in row.iter_mut().zip(&self.split).take(m) {
+                *x = self.j1[(r, col)];
+            }
+            *rhs = self.j1[(r, other)];
+        }
+        let det = super::small::solve_by_elimination(&mut a, &mut b, m);
+        let current = det.abs();
+        if !(current > 0.0 && current < f64::INFINITY) {
+            return None;
+        }
+        // The search's order (lexicographic subsets): the candidate without column m first,
+        // down to the one without column 0; the committed split itself never beats itself.
+        let mut best = (current, self.split);
+        for missing in (0..=m).rev().filter(|&x| x != other) {
+            let c = self.split[..m].iter().position(|&s| s == missing)?;
+            let d = (det * b[c]).abs();
+            if d > best.0 {
+                let mut cand = [0usize; R];
+                for (slot, j) in cand.iter_mut().zip((0..=m).filter(|&j| j != missing)) {
+                    *slot = j;
+                }
+                best = (d, cand);
+            }
+        }
+        Some(if best.0 > 2.0 * current { best.1 } else { self.split })
     }
 
     /// [`Self::choose_split`] for three rows: `|det J_a|` of the columns a < b < c by the
@@ -625,6 +674,53 @@ mod tests {
             check::<7>(&mut rng);
             check::<8>(&mut rng);
         }
+    }
+
+    /// The split by Cramer's rule (one joint more than rows) makes the search's choice: on
+    /// random Jacobians of 4 to 6 rows, from every committed split, with one column nearly a
+    /// multiple of another (ill-conditioned candidates) in a third of them; and it leaves a
+    /// singular or non-finite committed split to the search.
+    #[test]
+    fn split_by_cramer_equals_the_search() {
+        let mut rng = crate::rng::SplitMix64(11);
+        let mut decided = 0;
+        for m in 4..=6 {
+            let n = m + 1;
+            let mut rows = TaskRows::<6>::new(&(0..m).collect::<Vec<_>>(), n);
+            for trial in 0..300 {
+                for x in rows.j1.iter_mut() {
+                    *x = rng.range((-1.0, 1.0));
+                }
+                if trial % 3 == 0 {
+                    let (a, b) = ((rng.next_u64() % n as u64) as usize, (rng.next_u64() % n as u64) as usize);
+                    let scale = rng.range((-2.0, 2.0));
+                    for r in 0..6 {
+                        rows.j1[(r, b)] = scale * rows.j1[(r, a)] + 1e-9 * rows.j1[(r, b)];
+                    }
+                }
+                for missing in 0..n {
+                    let mut split = [0; 6];
+                    for (slot, j) in split.iter_mut().zip((0..n).filter(|&j| j != missing)) {
+                        *slot = j;
+                    }
+                    rows.split = split;
+                    let search = rows.search_split(n);
+                    if let Some(got) = rows.split_by_cramer() {
+                        assert_eq!(got, search, "m = {m}, trial {trial}, split without {missing}");
+                        decided += 1;
+                    }
+                }
+            }
+            // A committed split with a zero column (singular) and one with a NaN go to the search.
+            rows.split = [0, 1, 2, 3, 4, 5];
+            for bad in [0.0, f64::NAN] {
+                for r in 0..6 {
+                    rows.j1[(r, 0)] = bad;
+                }
+                assert_eq!(rows.split_by_cramer(), None, "m = {m}, column 0 = {bad}");
+            }
+        }
+        assert!(decided > 5000, "{decided}");
     }
 
     /// Z M without the exact zeros of Zᵀ equals nalgebra's `gemm_tr` over all of it to the bit,
