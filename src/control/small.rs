@@ -42,7 +42,7 @@ pub(crate) fn det_by_elimination<const R: usize>(a: &mut [[f64; R]; R], m: usize
 /// Solves `a x = b` for the leading `m × m` block by the elimination of
 /// [`det_by_elimination`] (the same operations on `a`, so the same determinant to the bit),
 /// carrying `b` along and substituting back into it: returns det a, and `b[..m]` holds x
-/// (unchanged entries if det a = 0).
+/// (`b` is unspecified if det a = 0).
 pub(crate) fn solve_by_elimination<const R: usize>(a: &mut [[f64; R]; R], b: &mut [f64; R], m: usize) -> f64 {
     let mut det = 1.0;
     for k in 0..m {

@@ -13,7 +13,7 @@ use super::hierarchy::Hierarchy;
 use super::params::SingularityParams;
 use super::small::{damped_spd_inverse, gemm_by_columns, gemm_tr_by_columns};
 use crate::model::dynamics::compute_all_terms;
-use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, difference, gemm_tr_slice, gemv_slice};
+use crate::model::linalg::{cholesky_in_place, cholesky_solve_matrix, difference, gemm_slice, gemm_tr_slice, gemv_slice};
 use crate::model::{Data, RobotModel};
 use nalgebra::{Const, DMatrix, DVector, DVectorView, Dyn, OMatrix, SMatrix, SVector, UnitQuaternion, Vector3};
 
@@ -286,7 +286,8 @@ impl<const R: usize> TaskRows<R> {
     /// `J_a y = b`. One elimination with a right-hand side thus replaces the m + 2 determinants
     /// of the search; `|det J_a|` is the search's own to the bit (the same elimination), the
     /// others agree with it to rounding, so the choice is the search's but where two
-    /// candidates tie to rounding. `None` (the search decides) if J_a is singular or not finite.
+    /// candidates, or the best one and 2 |det J_a|, agree to rounding. `None` (the search
+    /// decides) where that could fail: |det J_a| zero, subnormal or not finite, or y not finite.
     fn split_by_cramer(&self) -> Option<[usize; R]> {
         let m = self.m;
         let other = (0..=m).find(|j| !self.split[..m].contains(j))?;
@@ -299,7 +300,8 @@ impl<const R: usize> TaskRows<R> {
         }
         let det = super::small::solve_by_elimination(&mut a, &mut b, m);
         let current = det.abs();
-        if !(current > 0.0 && current < f64::INFINITY) {
+        let finite = b[..m].iter().all(|y| y.is_finite());
+        if !((f64::MIN_POSITIVE..f64::INFINITY).contains(&current) && finite) {
             return None;
         }
         // The search's order (lexicographic subsets): the candidate without column m first,
@@ -380,13 +382,18 @@ impl<const R: usize> TaskRows<R> {
                 ja[(rr, c)] = self.j1[(rr, col)];
             }
         }
-        let mut gram = ja.transpose() * ja;
+        // J_aᵀJ_a and (J_aᵀJ_a + λI)⁻¹J_aᵀ through nalgebra's gemm term by term (the same bits as
+        // its `*`, without the generic product's call).
+        let jat = ja.transpose();
+        let mut gram = SMatrix::<f64, R, R>::zeros();
+        gemm_slice(gram.as_mut_slice(), 1.0, jat.as_slice(), ja.as_slice(), 0.0, R, R);
         for i in m..R {
             gram[(i, i)] = 1.0;
         }
         let (gram_inv, w) = damped_spd_inverse(&gram, m, sp.threshold, sp.max_damping);
         sh.split_conditioning = w;
-        let ja_pinv = gram_inv * ja.transpose();
+        let mut ja_pinv = SMatrix::<f64, R, R>::zeros();
+        gemm_slice(ja_pinv.as_mut_slice(), 1.0, gram_inv.as_slice(), jat.as_slice(), 0.0, R, R);
         debug_assert_eq!(sh.zt.ncols(), n - m, "Zᵀ: one column per joint outside the split");
         let zt = sh.zt.as_mut_slice();
         zt.fill(0.0);
@@ -395,7 +402,8 @@ impl<const R: usize> TaskRows<R> {
             let col = sh.not_split[kk];
             zk[col] = 1.0;
             let jb = SVector::<f64, R>::from_fn(|i, _| if i < m { j1[col * R + i] } else { 0.0 });
-            let x = ja_pinv * jb;
+            let mut x = SVector::<f64, R>::zeros();
+            gemv_slice(x.as_mut_slice(), 1.0, ja_pinv.as_slice(), jb.as_slice(), 0.0);
             for i in 0..m {
                 zk[split[i]] = -x[i];
             }
@@ -683,7 +691,7 @@ mod tests {
     #[test]
     fn split_by_cramer_equals_the_search() {
         let mut rng = crate::rng::SplitMix64(11);
-        let mut decided = 0;
+        let (mut decided, mut switched) = (0, 0);
         for m in 4..=6 {
             let n = m + 1;
             let mut rows = TaskRows::<6>::new(&(0..m).collect::<Vec<_>>(), n);
@@ -708,7 +716,11 @@ mod tests {
                     if let Some(got) = rows.split_by_cramer() {
                         assert_eq!(got, search, "m = {m}, trial {trial}, split without {missing}");
                         decided += 1;
+                        switched += usize::from(got != split);
                     }
+                    // The step's own entry takes the fast path or the search, with the same result.
+                    rows.choose_split(n);
+                    assert_eq!(rows.candidate, search, "m = {m}, trial {trial}, choose_split");
                 }
             }
             // A committed split with a zero column (singular) and one with a NaN go to the search.
@@ -720,7 +732,52 @@ mod tests {
                 assert_eq!(rows.split_by_cramer(), None, "m = {m}, column 0 = {bad}");
             }
         }
-        assert!(decided > 5000, "{decided}");
+        assert!(decided > 5000 && switched > 1000, "{decided} decided, {switched} switched");
+    }
+
+    /// Exact ties go to the first candidate in the search's order, as in the search; a committed
+    /// split with a subnormal pivot (y overflows) is left to the search.
+    #[test]
+    fn split_by_cramer_ties_and_tiny_pivots() {
+        let mut rows = TaskRows::<6>::new(&[0, 1, 2, 3], 5);
+        // J_a = diag(¼, ¼, 1, 1), b = (1, 1, 0, 0): dropping column 0 or 1 both give |det| 1/4.
+        for (j, col) in [
+            [0.25, 0.0, 0.0, 0.0],
+            [0.0, 0.25, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [1.0, 1.0, 0.0, 0.0],
+        ]
+        .iter()
+        .enumerate()
+        {
+            for (r, &x) in col.iter().enumerate() {
+                rows.j1[(r, j)] = x;
+            }
+        }
+        rows.split = [0, 1, 2, 3, 0, 0];
+        assert_eq!(rows.search_split(5), [0, 2, 3, 4, 0, 0]);
+        assert_eq!(rows.split_by_cramer(), Some([0, 2, 3, 4, 0, 0]));
+        // det J_a = 1e-310: y = J_a⁻¹ b overflows; the search picks [0, 1, 3, 4] (|det| 2).
+        let eps = 1e-310;
+        rows.j1.fill(0.0);
+        for (j, col) in [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 2.0, eps],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+        .iter()
+        .enumerate()
+        {
+            for (r, &x) in col.iter().enumerate() {
+                rows.j1[(r, j)] = x;
+            }
+        }
+        assert_eq!(rows.split_by_cramer(), None);
+        rows.choose_split(5);
+        assert_eq!(rows.candidate, [0, 1, 3, 4, 0, 0]);
     }
 
     /// Z M without the exact zeros of Zᵀ equals nalgebra's `gemm_tr` over all of it to the bit,
