@@ -33,6 +33,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("planar_4r", "paper_experiment_2.ron", |_| {}),
     ];
     let only = std::env::args().nth(2);
+    if let Some(o) = &only
+        && !cases.iter().any(|c| c.0 == o)
+    {
+        let labels: Vec<&str> = cases.iter().map(|c| c.0).collect();
+        return Err(format!("no case `{o}`: the cases are {}", labels.join(", ")).into());
+    }
     for (label, scene, change) in cases.into_iter().filter(|c| only.as_deref().is_none_or(|o| o == c.0)) {
         let (dynamics, step) = interleaved(scene, change, rounds.max(1))?;
         println!("{label} ({scene}), {rounds} rounds of {BLOCK} calls each:");

@@ -1,9 +1,15 @@
 //! One ECS tick against the bare rapier step on the same world, timed in the same loop as
 //! `benches/ecs.rs` does (the bare step re-applies the forces the tick left, then steps; then one
 //! tick), for the Panda (`scenes/panda_push.ron`) and the 4R arm with its momentum observer
-//! (`scenes/push.ron`). Prints the fastest, the 10th-percentile and the median time of each and
-//! their ratios. On a shared machine criterion's medians of the two move by tens of per cent
+//! (`scenes/push.ron`). Prints the fastest, the 10th-percentile and the median time of each
+//! (sorted apart, so the fastest tick and the fastest bare step may come from different pairs)
+//! and their ratios. On a shared machine criterion's medians of the two move by tens of per cent
 //! between runs; the low quantiles of the interleaved pairs move by a few.
+//!
+//! As in the benchmark, the world takes two physics steps per pair (the tick's forces held over
+//! the bare one), so the states are those of a run at half the control rate; after the first
+//! second (run untimed) the pairs go on past the scene's pushes, so most are of an arm holding
+//! its posture.
 //!
 //!     cargo run --release --example tick_ratio [-- PAIRS]
 

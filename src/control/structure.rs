@@ -285,8 +285,9 @@ impl<const R: usize> TaskRows<R> {
     /// for the remaining column b, and by Cramer's rule `|det| = |det J_a| |y_c|` with
     /// `J_a y = b`. One elimination with a right-hand side thus replaces the m + 2 determinants
     /// of the search; `|det J_a|` is the search's own to the bit (the same elimination), the
-    /// others agree with it to rounding, so the choice is the search's but where two
-    /// candidates, or the best one and 2 |det J_a|, agree to rounding. `None` (the search
+    /// others agree with the search's to about cond(J_a)·ε relative (J_a is the committed split,
+    /// within a factor 2 of the best conditioned), so the choice is the search's but where two
+    /// candidates, or the best one and 2 |det J_a|, agree that closely. `None` (the search
     /// decides) where that could fail: |det J_a| zero, subnormal or not finite, or y not finite.
     fn split_by_cramer(&self) -> Option<[usize; R]> {
         let m = self.m;
@@ -382,8 +383,8 @@ impl<const R: usize> TaskRows<R> {
                 ja[(rr, c)] = self.j1[(rr, col)];
             }
         }
-        // J_aᵀJ_a and (J_aᵀJ_a + λI)⁻¹J_aᵀ through nalgebra's gemm term by term (the same bits as
-        // its `*`, without the generic product's call).
+        // J_aᵀJ_a and (J_aᵀJ_a + λI)⁻¹J_aᵀ through the crate's kernel that does nalgebra's gemm
+        // term by term (the same bits as nalgebra's `*`, without its generic product's call).
         let jat = ja.transpose();
         let mut gram = SMatrix::<f64, R, R>::zeros();
         gemm_slice(gram.as_mut_slice(), 1.0, jat.as_slice(), ja.as_slice(), 0.0, R, R);
