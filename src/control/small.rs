@@ -32,11 +32,12 @@ pub(crate) fn determinant<const R: usize>(g: &SMatrix<f64, R, R>) -> f64 {
 /// pivoting, in place (for the split candidates of a full-pose task: a plain array kernel,
 /// about three times faster than a general LU with its permutation record).
 pub(crate) fn det_by_elimination<const R: usize>(a: &mut [[f64; R]; R], m: usize) -> f64 {
+    let mut no_rhs = [0.0; R];
     if m == R {
         // Loop bounds known at compile time: unrolled, without bounds checks.
-        return eliminate::<R>(a, R);
+        return eliminate::<R, false>(a, &mut no_rhs, R);
     }
-    eliminate::<R>(a, m)
+    eliminate::<R, false>(a, &mut no_rhs, m)
 }
 
 /// Solves `a x = b` for the leading `m × m` block by the elimination of
@@ -44,32 +45,9 @@ pub(crate) fn det_by_elimination<const R: usize>(a: &mut [[f64; R]; R], m: usize
 /// carrying `b` along and substituting back into it: returns det a, and `b[..m]` holds x
 /// (`b` is unspecified if det a = 0).
 pub(crate) fn solve_by_elimination<const R: usize>(a: &mut [[f64; R]; R], b: &mut [f64; R], m: usize) -> f64 {
-    let mut det = 1.0;
-    for k in 0..m {
-        let mut p = k;
-        for i in k + 1..m {
-            if a[i][k].abs() > a[p][k].abs() {
-                p = i;
-            }
-        }
-        if a[p][k] == 0.0 {
-            return 0.0;
-        }
-        if p != k {
-            a.swap(p, k);
-            b.swap(p, k);
-            det = -det;
-        }
-        let pivot = a[k][k];
-        det *= pivot;
-        let inv = 1.0 / pivot;
-        for i in k + 1..m {
-            let f = a[i][k] * inv;
-            for j in k + 1..m {
-                a[i][j] -= f * a[k][j];
-            }
-            b[i] -= f * b[k];
-        }
+    let det = eliminate::<R, true>(a, b, m);
+    if det == 0.0 {
+        return det;
     }
     for k in (0..m).rev() {
         let mut s = b[k];
@@ -81,8 +59,11 @@ pub(crate) fn solve_by_elimination<const R: usize>(a: &mut [[f64; R]; R], b: &mu
     det
 }
 
+/// Gaussian elimination with partial pivoting of the leading `m × m` block of `a` to upper
+/// triangular form, returning its determinant (0 at the first zero pivot); with `RHS`, the
+/// row operations are applied to `b` as well.
 #[inline(always)]
-fn eliminate<const R: usize>(a: &mut [[f64; R]; R], m: usize) -> f64 {
+fn eliminate<const R: usize, const RHS: bool>(a: &mut [[f64; R]; R], b: &mut [f64; R], m: usize) -> f64 {
     let mut det = 1.0;
     for k in 0..m {
         let mut p = k;
@@ -96,6 +77,9 @@ fn eliminate<const R: usize>(a: &mut [[f64; R]; R], m: usize) -> f64 {
         }
         if p != k {
             a.swap(p, k);
+            if RHS {
+                b.swap(p, k);
+            }
             det = -det;
         }
         let pivot = a[k][k];
@@ -105,6 +89,9 @@ fn eliminate<const R: usize>(a: &mut [[f64; R]; R], m: usize) -> f64 {
             let f = a[i][k] * inv;
             for j in k + 1..m {
                 a[i][j] -= f * a[k][j];
+            }
+            if RHS {
+                b[i] -= f * b[k];
             }
         }
     }
