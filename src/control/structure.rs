@@ -286,9 +286,10 @@ impl<const R: usize> TaskRows<R> {
     /// `J_a y = b`. One elimination with a right-hand side thus replaces the m + 2 determinants
     /// of the search; `|det J_a|` is the search's own to the bit (the same elimination), the
     /// others agree with the search's to about cond(J_a)·ε relative (J_a is the committed split,
-    /// within a factor 2 of the best conditioned), so the choice is the search's but where two
-    /// candidates, or the best one and 2 |det J_a|, agree that closely. `None` (the search
-    /// decides) where that could fail: |det J_a| zero, subnormal or not finite, or y not finite.
+    /// whose |det| is at least half the best candidate's), so the choice is the search's but
+    /// where two candidates, or the best one and 2 |det J_a|, agree that closely. `None` (the
+    /// search decides) where that could fail: |det J_a| zero, subnormal or not finite, or y not
+    /// finite.
     fn split_by_cramer(&self) -> Option<[usize; R]> {
         let m = self.m;
         let other = (0..=m).find(|j| !self.split[..m].contains(j))?;
