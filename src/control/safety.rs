@@ -212,6 +212,11 @@ pub(crate) struct SafetyLayer {
 /// How far the queries look \[m\]: a person farther away is logged at this distance.
 const HORIZON: f64 = 1e4;
 
+/// `‖J_pᵀu‖ / ‖J_p‖` at or below which a point is taken not to move along `u`: rounding leaves
+/// about 1e-13 there (positions within ±[`crate::limits::MAX_POSITION`] against lever arms of
+/// order 1 m), a direction the arm can move along by one nanometre per metre is above it.
+const IMMOBILE_DIRECTION: f64 = 1e-9;
+
 impl SafetyLayer {
     /// For an arm of `model` with link capsules of `radius`, watching `people` (each unplaced,
     /// so logged at the horizon and acting on nothing, until its first motion).
@@ -434,11 +439,17 @@ impl SafetyLayer {
         }
     }
 
-    /// `w = J_pᵀ u`, `y = M⁻¹ w`, `m_R = 1 / (wᵀ y)` and the arm's closing speed `wᵀ q̇`.
+    /// `w = J_pᵀ u`, `y = M⁻¹ w`, `m_R = 1 / (wᵀ y)` and the arm's closing speed `wᵀ q̇`. A
+    /// direction the point cannot move along (`‖w‖` at rounding level against `‖J_p‖`, as on a
+    /// planar arm touched across its plane) has `w = 0` and `m_R = ∞`: rounding noise in `w`
+    /// would otherwise give a finite m_R whose damper pushes along a random direction.
     fn effective_mass(&mut self, data: &Data, chol_m: &DMatrix<f64>, qd: &[f64], r: &mut PersonRecord) {
         let n = self.w.len();
         data.point_jacobian_at(r.link, &r.point, &mut self.jp);
         self.w.gemv_tr(1.0, &self.jp, &r.normal, 0.0);
+        if self.w.norm() <= IMMOBILE_DIRECTION * self.jp.norm() {
+            self.w.fill(0.0);
+        }
         self.y.copy_from(&self.w);
         cholesky_solve_slice(chol_m, n, self.y.as_mut_slice());
         let inverse = self.w.dot(&self.y);
