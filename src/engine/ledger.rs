@@ -11,6 +11,7 @@
 
 use super::LedgerEntry;
 use crate::control::Diagnostics;
+use crate::error::FieldError;
 use nalgebra::{DVector, Vector3};
 
 /// What one period did to the arm from outside: port work and forces.
@@ -71,7 +72,8 @@ impl EnergyLedger {
 
     /// Books the start of period k: the controller's record `d` at `q`, the torque `held` over
     /// the period and the gravity torque `gravity` at `q`, and what the period did from outside;
-    /// refused (the books unchanged) when a vector is not of the books' length.
+    /// refused (the books unchanged) when a vector is not of the books' length or a number is
+    /// not finite (one NaN would stay in the running sums for good).
     pub fn book(
         &mut self,
         d: &Diagnostics,
@@ -93,6 +95,7 @@ impl EnergyLedger {
                 format!("has {len} entries; the books are for {n} joints"),
             ));
         }
+        check_finite_inputs(d, q, held, gravity, period)?;
         Ok(self.book_unchecked(d, q, held, gravity, period))
     }
 
@@ -144,5 +147,32 @@ impl EnergyLedger {
     /// W_ext of the pushes and of the contacts booked so far \[J\].
     pub fn external_work(&self) -> (f64, f64) {
         (self.work_push, self.work_contact)
+    }
+}
+
+/// The inputs of [`EnergyLedger::book`] are finite numbers, else the first that is not.
+fn check_finite_inputs(
+    d: &Diagnostics,
+    q: &[f64],
+    held: &DVector<f64>,
+    gravity: &DVector<f64>,
+    period: &PeriodWork,
+) -> Result<(), FieldError> {
+    let not_finite = |field: String, x: f64| Err(FieldError::new(field, format!("{} is not a finite number", crate::text::num(x))));
+    for (what, v) in [("q", q), ("held", held.as_slice()), ("gravity", gravity.as_slice())] {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return not_finite(format!("{what}[{i}]"), v[i]);
+        }
+    }
+    if let Some(what) = d.first_non_finite() {
+        return Err(FieldError::new(format!("d.{what}"), "is not a finite number"));
+    }
+    let vectors = [&period.push_force, &period.contact_force, &period.push_point, &period.contact_point];
+    let numbers = [period.push, period.contact]
+        .into_iter()
+        .chain(vectors.into_iter().flat_map(|v| v.iter().copied()));
+    match numbers.into_iter().find(|x| !x.is_finite()) {
+        Some(x) => not_finite("period".to_string(), x),
+        None => Ok(()),
     }
 }
