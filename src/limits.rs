@@ -62,7 +62,9 @@ pub const OBSTACLE_SIZE_RANGE: (f64, f64) = (1e-4, 100.0);
 pub const MAX_POSITION: f64 = 1e3;
 /// Radius of the capsules generated along the links \[m\].
 pub const LINK_RADIUS_RANGE: (f64, f64) = (1e-4, 1.0);
-/// Largest stiffness or damping entry, and largest stiffness-profile value \[SI\].
+/// Largest stiffness or damping entry, largest stiffness-profile value, and largest joint torque
+/// the controller takes (an external one, the one the motors hold on resuming, a restored
+/// state's applied one) \[SI\].
 pub const MAX_GAIN: f64 = 1e9;
 /// Most forces held on one arm at a time (`HandForce`s: a few hands or tools per link).
 pub const MAX_HAND_FORCES: usize = 64;
@@ -183,6 +185,10 @@ pub fn table() -> Vec<Bound> {
             "joint torque given to `RapierArm::add_joint_torques`",
             format!("|τ| ≤ {MAX_JOINT_TORQUE:e} N m"),
         ),
+        b(
+            "joint torque given to the controller (external, held on resuming, a restored state's applied torque)",
+            format!("|τ| ≤ {MAX_GAIN:e} N m"),
+        ),
         b("tank energies (S_min, band, S_max, initial)", format!("0 to {MAX_ENERGY:e} J")),
         b("times (onsets, durations, profile times)", format!("|t| ≤ {MAX_TIME:e} s")),
         b(
@@ -192,12 +198,14 @@ pub fn table() -> Vec<Bound> {
         b("drift, target and observer gains times dt", format!("≤ {MAX_GAIN_TIMES_DT}")),
         b("interval between waypoints", format!("≥ {MIN_WAYPOINT_GAP} s")),
         b(
-            "measured joint speed accepted by the controller; a joint trajectory's peak speed",
+            "joint speed accepted by the controller (measured) and by the rapier plant (spawned or set); a joint trajectory's peak speed",
             format!("|q̇ᵢ| ≤ {MAX_JOINT_SPEED} rad/s (m/s)"),
         ),
         b(
-            "measured joint position accepted by the controller",
-            format!("within the joint's limits ± {JOINT_LIMIT_MARGIN} rad (m), |qᵢ| ≤ {MAX_JOINT_POSITION:e}"),
+            "joint position accepted by the controller (measured), and by the rapier plant (spawned or set)",
+            format!(
+                "within the joint's limits ± {JOINT_LIMIT_MARGIN} rad (m), |qᵢ| ≤ {MAX_JOINT_POSITION:e}; the plant |qᵢ| ≤ {MAX_JOINT_POSITION:e}"
+            ),
         ),
         b(
             "controller time and step",

@@ -35,7 +35,7 @@ use super::tank::{EnergyTank, TankParams};
 use super::targets::{TargetMotion, Targets};
 use super::trajectory::PoseCommand;
 use crate::error::FieldError;
-use crate::limits::{JOINT_LIMIT_MARGIN, MAX_CONTROL_DT, MAX_CONTROL_TIME, MAX_JOINT_POSITION, MAX_JOINT_SPEED};
+use crate::limits::{JOINT_LIMIT_MARGIN, MAX_CONTROL_DT, MAX_CONTROL_TIME, MAX_JOINT_POSITION};
 use crate::model::linalg::{cholesky_solve_matrix, difference};
 use crate::model::{Data, RobotModel};
 use nalgebra::{DVector, Matrix3, SMatrix, SVector, UnitQuaternion};
@@ -71,10 +71,10 @@ pub enum ControlError {
     },
     /// An entry is outside its accepted range: a position outside its joint's limits ±
     /// [`crate::limits::JOINT_LIMIT_MARGIN`], a speed beyond ±[`crate::limits::MAX_JOINT_SPEED`],
-    /// or an external torque beyond ±[`crate::limits::MAX_GAIN`].
+    /// or an external or held torque beyond ±[`crate::limits::MAX_GAIN`].
     #[error("measured {what}[{index}] = {value:e} is outside the accepted range [{lower:e}, {upper:e}]")]
     OutOfRange {
-        /// The vector's name (`"q"`, `"qd"` or `"tau_ext"`).
+        /// The vector's name (`"q"`, `"qd"`, `"tau_ext"` or `"held"`).
         what: &'static str,
         /// The joint's index.
         index: usize,
@@ -356,7 +356,9 @@ fn check_joint_targets(model: &RobotModel, params: &ControllerParams) -> Result<
 
 impl Controller {
     /// Builds the controller for `model`, with x̂₂ = `q0`, the tank at its initial energy and
-    /// the internal targets at the commanded ones.
+    /// the internal targets at the commanded ones. Refused for parameters that do not fit the
+    /// model, a `q0` a step would refuse, and a robot the controller cannot run at `q0` (the
+    /// field `robot`: a robot without masses, whose mass matrix is singular).
     pub fn new(model: Arc<RobotModel>, params: ControllerParams, q0: &[f64]) -> Result<Self, FieldError> {
         let n = model.nq();
         params.validate(n)?;
@@ -447,7 +449,25 @@ impl Controller {
             model,
         };
         controller.check_level_rank(q0)?;
+        controller.check_runs_at(q0)?;
         Ok(controller)
+    }
+
+    /// Refuses a robot the controller cannot run at q0 (one without masses, whose M is not
+    /// positive definite there; masses so small that the torque overflows): an evaluation at
+    /// (q0, 0) of a copy, so nothing of this controller changes. The scene files' rule at load
+    /// (the field `robot`), for code.
+    fn check_runs_at(&self, q0: &[f64]) -> Result<(), FieldError> {
+        let mut probe = self.clone();
+        let state = probe.state.clone();
+        let zeros = vec![0.0; self.model.nq()];
+        match probe.evaluate(0.0, q0, &zeros, &state, FlowScales::ONE) {
+            Ok(_) => Ok(()),
+            Err(e) => Err(FieldError::new(
+                "robot",
+                format!("the controller cannot run at the initial state: {e}"),
+            )),
+        }
     }
 
     /// Refuses a middle level that loses rank against the levels above it wherever the arm is
@@ -818,10 +838,11 @@ impl Controller {
     ///   limit ramps.
     ///
     /// Refused, with nothing changed, for a state a step would refuse or unless `held` has one
-    /// finite entry per joint.
+    /// finite entry per joint within ±[`crate::limits::MAX_GAIN`] N m (the bound of a state that
+    /// [`Controller::set_state`] restores).
     pub fn resume(&mut self, q: &[f64], qd: &[f64], held: &[f64]) -> Result<(), ControlError> {
         check_state(&self.model, q, qd)?;
-        check_joint_values(q.len(), "held", held)?;
+        check_torque(q.len(), "held", held)?;
         let data = &mut self.scratch.energy.data;
         crate::model::dynamics::forward_kinematics(&self.model, data, q, None);
         self.state.primary_target = data.tip_placement.translation.vector;
@@ -1257,23 +1278,35 @@ fn streamed_target_moves(level: &str, gain: f64) -> Result<(), ControlError> {
 /// An external joint torque the plant may take: one entry per joint, each finite and within
 /// ±[`crate::limits::MAX_GAIN`] N m.
 pub(crate) fn check_external_torque(n: usize, tau_ext: &[f64]) -> Result<(), ControlError> {
-    if tau_ext.len() != n {
+    check_torque(n, "tau_ext", tau_ext)
+}
+
+/// A joint torque (`what`: an external one, or the one the motors hold): one entry per joint,
+/// each finite and within ±[`crate::limits::MAX_GAIN`] N m, the bound of a restored state's
+/// applied torque.
+fn check_torque(n: usize, what: &'static str, tau: &[f64]) -> Result<(), ControlError> {
+    if tau.len() != n {
         return Err(ControlError::Length {
-            what: "tau_ext",
+            what,
             expected: n,
-            got: tau_ext.len(),
+            got: tau.len(),
         });
     }
-    match tau_ext.iter().position(|x| !(x.is_finite() && x.abs() <= crate::limits::MAX_GAIN)) {
+    match tau.iter().position(|x| !torque_in_range(*x)) {
         Some(index) => Err(ControlError::OutOfRange {
-            what: "tau_ext",
+            what,
             index,
-            value: tau_ext[index],
+            value: tau[index],
             lower: -crate::limits::MAX_GAIN,
             upper: crate::limits::MAX_GAIN,
         }),
         None => Ok(()),
     }
+}
+
+/// A torque entry within the bound of [`check_torque`] (and finite).
+fn torque_in_range(x: f64) -> bool {
+    x.is_finite() && x.abs() <= crate::limits::MAX_GAIN
 }
 
 /// Flow scales of an evaluation: each in [0, 1] (a valve can only close a flow).
@@ -1294,54 +1327,34 @@ fn check_time(t: f64) -> Result<(), ControlError> {
     }
 }
 
-/// One value per joint (`n`), each finite.
-fn check_joint_values(n: usize, what: &'static str, v: &[f64]) -> Result<(), ControlError> {
-    if v.len() != n {
-        return Err(ControlError::Length {
-            what,
-            expected: n,
-            got: v.len(),
-        });
-    }
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(ControlError::NotFinite {
-            what,
-            index,
-            value: v[index],
-        }),
-        None => Ok(()),
-    }
+/// A measured state the controller accepts: [`RobotModel::check_state`], the one rule.
+pub(crate) fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
+    model.check_state(q, qd).map_err(ControlError::from)
 }
 
-/// A measured state the controller accepts: the model's length, finite, each position within
-/// its joint's limits ± [`JOINT_LIMIT_MARGIN`] (and |q| ≤ [`MAX_JOINT_POSITION`]), each speed
-/// within ± [`MAX_JOINT_SPEED`].
-pub(crate) fn check_state(model: &RobotModel, q: &[f64], qd: &[f64]) -> Result<(), ControlError> {
-    check_joint_values(model.nq(), "q", q)?;
-    check_joint_values(model.nq(), "qd", qd)?;
-    for (index, (j, &x)) in model.joints().iter().zip(q).enumerate() {
-        let lower = (j.limits.lower - JOINT_LIMIT_MARGIN).max(-MAX_JOINT_POSITION);
-        let upper = (j.limits.upper + JOINT_LIMIT_MARGIN).min(MAX_JOINT_POSITION);
-        if !(lower..=upper).contains(&x) {
-            return Err(ControlError::OutOfRange {
-                what: "q",
+impl From<crate::model::StateError> for ControlError {
+    /// A measured state the model refuses, as the controller reports it.
+    fn from(e: crate::model::StateError) -> Self {
+        use crate::model::StateError as S;
+        match e {
+            S::Length { what, expected, got } => ControlError::Length { what, expected, got },
+            S::NotFinite { what, index, value } => ControlError::NotFinite { what, index, value },
+            S::OutOfRange {
+                what,
                 index,
-                value: x,
+                value,
                 lower,
                 upper,
-            });
+            } => ControlError::OutOfRange {
+                what,
+                index,
+                value,
+                lower,
+                upper,
+            },
+            S::NonFiniteResult { what } => ControlError::NonFinite { quantity: what },
         }
     }
-    if let Some(index) = qd.iter().position(|x| x.abs() > MAX_JOINT_SPEED) {
-        return Err(ControlError::OutOfRange {
-            what: "qd",
-            index,
-            value: qd[index],
-            lower: -MAX_JOINT_SPEED,
-            upper: MAX_JOINT_SPEED,
-        });
-    }
-    Ok(())
 }
 
 /// A controller state given by a caller: x̂₂ of the model's length, everything finite, and with
@@ -1450,7 +1463,7 @@ fn check_state_bounds(model: &RobotModel, st: &ControllerState, strict: bool) ->
     if strict {
         crate::control::check_unit_quaternion("the internal primary orientation", &st.primary_orientation)?;
     }
-    if st.applied_torque.iter().any(|x| x.abs() > MAX_GAIN) {
+    if !st.applied_torque.iter().all(|x| torque_in_range(*x)) {
         return bad(format!("the applied torque is beyond ±{MAX_GAIN:e}"));
     }
     if !(0.0..=MAX_ENERGY).contains(&st.unpaid_energy) {

@@ -704,6 +704,49 @@ impl RobotModel {
         }
         Ok(())
     }
+
+    /// Checks a joint state (q, q̇) given by a user or measured, as the controller accepts it:
+    /// the model's length, finite entries, each position within its joint's limits ±
+    /// [`JOINT_LIMIT_MARGIN`](crate::limits::JOINT_LIMIT_MARGIN) (and within
+    /// ±[`MAX_JOINT_POSITION`](crate::limits::MAX_JOINT_POSITION)), each speed within
+    /// ±[`MAX_JOINT_SPEED`](crate::limits::MAX_JOINT_SPEED). The one rule of the states the
+    /// controller and the scene files accept.
+    pub fn check_state(&self, q: &[f64], qd: &[f64]) -> Result<(), StateError> {
+        self.check_state_within(["q", "qd"], q, qd, true)
+    }
+
+    /// [`Self::check_state`] with the two vectors' names (`q0`, `qd0`...), and with
+    /// `joint_limits` false the bounds of a plant's state: any position within
+    /// ±[`MAX_JOINT_POSITION`](crate::limits::MAX_JOINT_POSITION) (a plant can be driven past its
+    /// limits, which the controller then reports as a fault), speeds as for the controller.
+    pub(crate) fn check_state_within(&self, names: [&'static str; 2], q: &[f64], qd: &[f64], joint_limits: bool) -> Result<(), StateError> {
+        use crate::limits::{JOINT_LIMIT_MARGIN, MAX_JOINT_POSITION, MAX_JOINT_SPEED};
+        self.check_vector(names[0], q)?;
+        self.check_vector(names[1], qd)?;
+        let out = |what, index, value, (lower, upper)| {
+            Err(StateError::OutOfRange {
+                what,
+                index,
+                value,
+                lower,
+                upper,
+            })
+        };
+        for (index, (j, &x)) in self.joints().iter().zip(q).enumerate() {
+            let (lower, upper) = match joint_limits {
+                true => (j.limits.lower - JOINT_LIMIT_MARGIN, j.limits.upper + JOINT_LIMIT_MARGIN),
+                false => (-MAX_JOINT_POSITION, MAX_JOINT_POSITION),
+            };
+            let (lower, upper) = (lower.max(-MAX_JOINT_POSITION), upper.min(MAX_JOINT_POSITION));
+            if !(lower..=upper).contains(&x) {
+                return out(names[0], index, x, (lower, upper));
+            }
+        }
+        match qd.iter().position(|x| x.abs() > MAX_JOINT_SPEED) {
+            Some(index) => out(names[1], index, qd[index], (-MAX_JOINT_SPEED, MAX_JOINT_SPEED)),
+            None => Ok(()),
+        }
+    }
 }
 
 /// A state vector that does not fit the model.
@@ -729,6 +772,20 @@ pub enum StateError {
         index: usize,
         /// Its value.
         value: f64,
+    },
+    /// An entry is outside its accepted range ([`RobotModel::check_state`]).
+    #[error("{what}[{index}] = {value:e} is outside the accepted range [{lower:e}, {upper:e}]")]
+    OutOfRange {
+        /// The vector's name (`q`, `qd`...).
+        what: &'static str,
+        /// Index of the first entry out of range.
+        index: usize,
+        /// Its value (rad or m; rad/s or m/s).
+        value: f64,
+        /// The lowest accepted value, in the same unit.
+        lower: f64,
+        /// The highest accepted value, in the same unit.
+        upper: f64,
     },
     /// The result is not a finite number at this state (inputs too large for the model).
     #[error("the {what} is not a finite number at this state")]

@@ -487,7 +487,11 @@ fn check_controller_at_start(
     };
     let model = Arc::new(model.clone());
     for v in variants {
-        let mut c = Controller::new(model.clone(), v.params.clone(), q0).map_err(|e| loc.nested("controller", e))?;
+        // A robot the controller cannot run at q0 is the robot's fault, not the controller's.
+        let mut c = Controller::new(model.clone(), v.params.clone(), q0).map_err(|e| match e.field == "robot" {
+            true => loc.error("robot", format!("{source}{}", e.reason), SceneErrorKind::Robot),
+            false => loc.nested("controller", e),
+        })?;
         let state = c.state().clone();
         if let Err(e) = c.evaluate(0.0, q0, qd0, &state, FlowScales::ONE) {
             return Err(loc.error(

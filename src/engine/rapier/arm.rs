@@ -37,7 +37,10 @@ pub enum ArmError {
     /// An option of the arm ([`ArmParams`]) is out of range.
     #[error("{0}")]
     Field(#[from] crate::error::FieldError),
-    /// A joint state (`q0`, `qd0`, `q`, `qd`) does not fit the model.
+    /// A joint state (`q0`, `qd0`, `q`, `qd`) does not fit the model, or is beyond the bounds of
+    /// a plant's state: |q| ≤ [`crate::limits::MAX_JOINT_POSITION`] and |q̇| ≤
+    /// [`crate::limits::MAX_JOINT_SPEED`] (past its limits the plant may go: the controller
+    /// reports that as a fault).
     #[error("{field}: {}", crate::text::Escaped(&source.to_string()))]
     State {
         /// The argument (`q0`, `qd0`, `q` or `qd`).
@@ -46,6 +49,19 @@ pub enum ArmError {
         #[source]
         source: StateError,
     },
+}
+
+impl ArmError {
+    /// A joint state the model refuses, under the name of the argument it names.
+    fn state(source: StateError) -> Self {
+        let field = match &source {
+            StateError::Length { what, .. }
+            | StateError::NotFinite { what, .. }
+            | StateError::OutOfRange { what, .. }
+            | StateError::NonFiniteResult { what } => *what,
+        };
+        ArmError::State { field, source }
+    }
 }
 
 /// The arm in a rapier world: its bodies, joints and colliders, and the model it was built
@@ -118,15 +134,10 @@ impl RapierArm {
     /// Builds the multibody: a fixed root at `options.base`, one joint per DOF with the model's
     /// axes and origins, each link with exactly the model's mass, centre of mass and inertia
     /// (colliders have density 0), capsules along the links, damping zeroed, sleeping off; then
-    /// sets (q0, q̇0).
+    /// sets (q0, q̇0), which must be within a plant's bounds (see [`ArmError::State`]).
     pub fn spawn(world: &mut PhysicsWorld, model: Arc<RobotModel>, options: &ArmParams, q0: &[f64], qd0: &[f64]) -> Result<Self, ArmError> {
         options.validate()?;
-        model
-            .check_vector("q0", q0)
-            .map_err(|source| ArmError::State { field: "q0", source })?;
-        model
-            .check_vector("qd0", qd0)
-            .map_err(|source| ArmError::State { field: "qd0", source })?;
+        model.check_state_within(["q0", "qd0"], q0, qd0, false).map_err(ArmError::state)?;
         let n = model.nq();
         let base = Vector3::from(options.base);
         let mark = u128::from(ARMS_SPAWNED.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
@@ -236,14 +247,10 @@ impl RapierArm {
         mb.link(link).expect("link").assembly_id()
     }
 
-    /// Sets the joint positions and velocities (forward kinematics and body poses updated).
+    /// Sets the joint positions and velocities (forward kinematics and body poses updated);
+    /// refused beyond a plant's bounds (see [`ArmError::State`]), the plant unchanged.
     pub fn set_state(&self, world: &mut PhysicsWorld, q: &[f64], qd: &[f64]) -> Result<(), ArmError> {
-        self.model
-            .check_vector("q", q)
-            .map_err(|source| ArmError::State { field: "q", source })?;
-        self.model
-            .check_vector("qd", qd)
-            .map_err(|source| ArmError::State { field: "qd", source })?;
+        self.model.check_state_within(["q", "qd"], q, qd, false).map_err(ArmError::state)?;
         let n = self.model.nq();
         let mut current = vec![0.0; n];
         let mut dummy = vec![0.0; n];

@@ -1,0 +1,254 @@
+//! Values from code that the crate took and then carried into a run (the sixth adversarial
+//! round): a held torque beyond the bound of a restored state, a person touching a planar arm
+//! across its plane (rounding noise as a direction), plant states beyond the bounds the
+//! controller accepts, NaN booked into the energy ledger, and a robot without masses built in
+//! code. Each is now refused where it enters, with nothing changed, or (the person) handled as
+//! the direction the arm cannot move along that it is.
+
+use passive_impedance::prelude::*;
+use passive_impedance::{ArmError, EnergyLedger, Inertia, PeriodWork, RapierArm, SpawnError, StateError};
+use std::sync::Arc;
+
+fn model4() -> Arc<RobotModel> {
+    Arc::new(RobotModel::planar_4r())
+}
+
+fn params4() -> ControllerParams {
+    ControllerParams {
+        primary: PrimaryTask {
+            coordinates: vec![Coordinate::X, Coordinate::Y],
+            target: vec![0.6, 0.7],
+            stiffness: Stiffness::constant(100.0),
+            damping: Gain::Isotropic(5.0),
+            ..Default::default()
+        },
+        null_space: NullSpaceTask {
+            target: vec![90f64.to_radians(), 0.0, 0.0, 0.0],
+            stiffness: Stiffness::constant(20.0),
+            damping: Gain::Isotropic(1.0),
+            ..Default::default()
+        },
+        tank: TankParams {
+            initial: 20.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+fn q0() -> Vec<f64> {
+    [135.0f64, -90.0, -45.0, -45.0].map(f64::to_radians).to_vec()
+}
+
+fn spec(qd0: Vec<f64>) -> ArmSpec {
+    ArmSpec {
+        model: model4(),
+        params: params4(),
+        q0: q0(),
+        qd0,
+        options: ArmParams::default(),
+        pushes: vec![],
+        reaction: FaultReaction::default(),
+    }
+}
+
+/// `resume` holds `held` to the bound `set_state` holds a restored applied torque to (1e300 was
+/// taken, and the next step's rate limit ramped from it: 1e300 N m inside `Ok`).
+#[test]
+fn resume_refuses_a_held_torque_beyond_the_state_bound() {
+    let mut params = params4();
+    params.limits = TorqueLimits {
+        effort: None,
+        rate: Some(JointValues::Uniform(1000.0)),
+        settle: true,
+    };
+    let mut c = Controller::new(model4(), params, &q0()).unwrap();
+    c.step(0.0, &q0(), &[0.0; 4], 1e-3).unwrap();
+    let before = c.state().clone();
+    for held in [1e300, -2e9, f64::INFINITY, f64::NAN] {
+        let e = c.resume(&q0(), &[0.0; 4], &[0.0, held, 0.0, 0.0]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ControlError::OutOfRange {
+                    what: "held",
+                    index: 1,
+                    ..
+                }
+            ),
+            "{held}: {e}"
+        );
+        assert_eq!(c.state(), &before, "{held}: the refused resume changed the state");
+    }
+    // At the bound it is taken, the state stays one `set_state` restores, and the step that
+    // follows ramps from it at the rate limit (1000 N m/s over 1 ms: 1 N m).
+    c.resume(&q0(), &[0.0; 4], &[0.0, 1e9, 0.0, 0.0]).unwrap();
+    c.set_state(&c.state().clone()).unwrap();
+    let tau = c.step(1e-3, &q0(), &[0.0; 4], 1e-3).unwrap().torque.clone();
+    assert!((tau[1] - (1e9 - 1.0)).abs() <= 1e-6, "tau[1] = {}", tau[1]);
+}
+
+/// A person touching the planar arm from above: the contact normal is −z up to rounding, so
+/// `J_pᵀu` is rounding noise. The point cannot move along u: m_R = ∞, no damper and no yield,
+/// the torque is the one without the person (it had differed by up to 111 N m, along a
+/// direction set by the noise).
+#[test]
+fn a_person_across_a_planar_arms_plane_leaves_the_torque_alone() {
+    let mut params = params4();
+    params.safety = Some(SafetyParams::default());
+    let hand = BodyRegion {
+        mass: 0.6,
+        stiffness: 75_000.0,
+        max_force: 280.0,
+        max_energy: None,
+    };
+    let mut data = Data::new(&model4());
+    passive_impedance::dynamics::forward_kinematics(&model4(), &mut data, &q0(), None).unwrap();
+    for body in 0..4 {
+        for qd in [[1.0; 4], [-1.0; 4], [0.3, -0.7, 1.1, -0.2]] {
+            let (mut with, mut without) = (
+                Controller::new(model4(), params.clone(), &q0()).unwrap(),
+                Controller::new(model4(), params.clone(), &q0()).unwrap(),
+            );
+            with.watch_people(0.03, &[(hand.clone(), ObstacleShape::Ball { radius: 0.05 })])
+                .unwrap();
+            let at = data.body_placement(body).unwrap().translation.vector + Vector3::new(0.0, 0.0, 0.06);
+            with.set_person_motion(0, &Isometry3::translation(at.x, at.y, at.z), &Vector3::zeros())
+                .unwrap();
+            let a = with.step(0.0, &q0(), &qd, 1e-3).unwrap().torque.clone();
+            let b = without.step(0.0, &q0(), &qd, 1e-3).unwrap().torque.clone();
+            let r = with.people()[0];
+            assert!(r.distance < 0.05, "body {body}: the person is {} m away, not touching", r.distance);
+            assert!(r.normal.z.abs() > 1.0 - 1e-12, "body {body}: normal {:?}", r.normal);
+            assert_eq!(r.effective_mass, f64::INFINITY, "body {body}, qd {qd:?}");
+            assert_eq!((r.damping, r.yield_force), (0.0, 0.0), "body {body}, qd {qd:?}");
+            let moved = (&a - &b).amax();
+            assert!(moved <= 1e-12, "body {body}, qd {qd:?}: torque moved by {moved:e} N m");
+        }
+    }
+}
+
+/// `RapierSim::add_arm` holds `qd0` to the controller's speed bound (5e3 rad/s was taken; the
+/// first period faulted and q reached 1e218 in 20 periods), as the plugin's `InitialJointState`
+/// check does; nothing is added.
+#[test]
+fn add_arm_refuses_an_initial_speed_the_controller_would_refuse() {
+    let mut sim = RapierSim::new(Vector3::new(0.0, -9.81, 0.0), Timing { dt: 1e-3, substeps: 1 }, 4).unwrap();
+    for qd in [5e3, -1e300] {
+        let e = sim.add_arm(spec(vec![qd, 0.0, 0.0, 0.0])).unwrap_err();
+        match &e {
+            SpawnError::Arm(ArmError::State {
+                field: "qd0",
+                source: StateError::OutOfRange { index: 0, .. },
+            }) => {}
+            other => panic!("{qd}: {other}"),
+        }
+        assert!(sim.arms().is_empty(), "{qd}: an arm was added");
+    }
+    sim.add_arm(spec(vec![1e3, 0.0, 0.0, 0.0])).unwrap();
+}
+
+/// `RapierArm::spawn` and `set_state` take only a plant's states: positions within ±1e6 and
+/// speeds within ±1e3 (1e300 was taken, and in the plugin the arm then faulted for good); a
+/// refused `set_state` leaves the plant. Past its joints' limits the plant may go (the
+/// controller reports that as a fault: `tests/bevy_plugin.rs`).
+#[test]
+fn the_rapier_plant_refuses_states_no_arm_can_be_in() {
+    let mut world = passive_impedance::new_rapier_world(Vector3::new(0.0, -9.81, 0.0), 1e-3, 4).unwrap();
+    let opts = ArmParams::default();
+    let far = {
+        let mut q = q0();
+        q[2] = 2e6;
+        q
+    };
+    let e = RapierArm::spawn(&mut world, model4(), &opts, &far, &[0.0; 4]).unwrap_err();
+    assert!(matches!(e, ArmError::State { field: "q0", .. }), "{e}");
+    let e = RapierArm::spawn(&mut world, model4(), &opts, &q0(), &[0.0, 0.0, 0.0, 1e300]).unwrap_err();
+    assert!(matches!(e, ArmError::State { field: "qd0", .. }), "{e}");
+    let arm = RapierArm::spawn(&mut world, model4(), &opts, &q0(), &[0.0; 4]).unwrap();
+    let mut before = (vec![0.0; 4], vec![0.0; 4]);
+    arm.read_state(&world, &mut before.0, &mut before.1).unwrap();
+    for (q, qd, field) in [
+        (vec![1e300; 4], vec![0.0; 4], "q"),
+        (q0(), vec![1e300; 4], "qd"),
+        (q0(), vec![0.0, -1001.0, 0.0, 0.0], "qd"),
+    ] {
+        let e = arm.set_state(&mut world, &q, &qd).unwrap_err();
+        assert!(matches!(e, ArmError::State { field: f, .. } if f == field), "{e}");
+        let mut now = (vec![0.0; 4], vec![0.0; 4]);
+        arm.read_state(&world, &mut now.0, &mut now.1).unwrap();
+        assert_eq!(now, before, "a refused set_state moved the plant");
+    }
+    let mut past_limit = q0();
+    past_limit[3] = model4().joints()[3].limits.upper + 1.5;
+    arm.set_state(&mut world, &past_limit, &[0.0, 1e3, 0.0, 0.0]).unwrap();
+}
+
+/// One call of `EnergyLedger::book` (record, q, held, gravity, period) and the field it names.
+type Booking<'a> = (
+    &'a Diagnostics,
+    &'a [f64],
+    &'a DVector<f64>,
+    &'a DVector<f64>,
+    &'a PeriodWork,
+    &'a str,
+);
+
+/// `EnergyLedger::book` refuses a number that is not finite, with the books unchanged (a NaN q
+/// and an infinite held torque were booked, and the engine residual stayed NaN for good).
+#[test]
+fn the_ledger_refuses_numbers_that_are_not_finite() {
+    let d = Diagnostics::zeros(4);
+    let (q, held, g) = (q0(), DVector::from_element(4, 0.5), DVector::zeros(4));
+    let work = PeriodWork::default();
+    let (mut ledger, mut reference) = (EnergyLedger::new(4), EnergyLedger::new(4));
+    ledger.book(&d, &q, &held, &g, &work).unwrap();
+    reference.book(&d, &q, &held, &g, &work).unwrap();
+    let mut nan_d = Diagnostics::zeros(4);
+    nan_d.kinetic_energy = f64::NAN;
+    let nan_work = PeriodWork {
+        contact: f64::INFINITY,
+        ..Default::default()
+    };
+    let bad_q = [f64::NAN; 4];
+    let bad_held = DVector::from_element(4, f64::INFINITY);
+    let cases: [Booking; 5] = [
+        (&d, &bad_q, &held, &g, &work, "q[0]"),
+        (&d, &q, &bad_held, &g, &work, "held[0]"),
+        (&d, &q, &held, &bad_held, &work, "gravity[0]"),
+        (&nan_d, &q, &held, &g, &work, "d.kinetic_energy"),
+        (&d, &q, &held, &g, &nan_work, "period"),
+    ];
+    for (d, q, held, g, work, field) in cases {
+        let e = ledger.book(d, q, held, g, work).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+    }
+    let mut moved = q.clone();
+    moved[1] += 0.01;
+    let a = ledger.book(&d, &moved, &held, &g, &work).unwrap();
+    let b = reference.book(&d, &moved, &held, &g, &work).unwrap();
+    assert_eq!(a, b, "a refused booking changed the books");
+    assert!(a.engine_residual.is_finite());
+}
+
+/// A robot without masses built in code is refused when its controller is built, under the
+/// field `robot`, as a scene file's is at load (it had been taken by `Controller::new`,
+/// `ReferenceSimulator::new` and `RapierSim::add_arm`, and failed at the first step); the model
+/// itself stays valid (it can be printed or inspected).
+#[test]
+fn a_robot_without_masses_is_refused_when_its_controller_is_built() {
+    let m = RobotModel::planar_4r();
+    let tip = m.tip().name.clone();
+    for mass in [0.0, 1e-300] {
+        let bodies = vec![Inertia::point_mass(mass, Vector3::new(0.1, 0.0, 0.0)); 4];
+        let model = Arc::new(RobotModel::new("massless", m.joints().to_vec(), bodies, m.frames().to_vec(), &tip, m.gravity()).unwrap());
+        let e = Controller::new(model.clone(), params4(), &q0()).unwrap_err();
+        assert_eq!(e.field, "robot", "{mass}: {e}");
+        assert!(e.reason.contains("cannot run at the initial state"), "{mass}: {e}");
+        let mut sim = RapierSim::new(model.gravity(), Timing { dt: 1e-3, substeps: 1 }, 4).unwrap();
+        let mut s = spec(vec![0.0; 4]);
+        s.model = model.clone();
+        assert!(sim.add_arm(s).is_err(), "{mass}: add_arm took it");
+        assert!(sim.arms().is_empty());
+    }
+}
