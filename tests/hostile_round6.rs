@@ -68,14 +68,7 @@ fn resume_refuses_a_held_torque_beyond_the_state_bound() {
     for held in [1e300, -2e9, f64::INFINITY, f64::NAN] {
         let e = c.resume(&q0(), &[0.0; 4], &[0.0, held, 0.0, 0.0]).unwrap_err();
         assert!(
-            matches!(
-                e,
-                ControlError::OutOfRange {
-                    what: "held",
-                    index: 1,
-                    ..
-                }
-            ),
+            matches!(&e, ControlError::State { reason } if reason.starts_with("held[1] = ")),
             "{held}: {e}"
         );
         assert_eq!(c.state(), &before, "{held}: the refused resume changed the state");
@@ -119,13 +112,76 @@ fn a_person_across_a_planar_arms_plane_leaves_the_torque_alone() {
             let b = without.step(0.0, &q0(), &qd, 1e-3).unwrap().torque.clone();
             let r = with.people()[0];
             assert!(r.distance < 0.05, "body {body}: the person is {} m away, not touching", r.distance);
-            assert!(r.normal.z.abs() > 1.0 - 1e-12, "body {body}: normal {:?}", r.normal);
+            assert!(
+                r.normal.x.abs().max(r.normal.y.abs()) <= 1e-12,
+                "body {body}: normal {:?}",
+                r.normal
+            );
             assert_eq!(r.effective_mass, f64::INFINITY, "body {body}, qd {qd:?}");
             assert_eq!((r.damping, r.yield_force), (0.0, 0.0), "body {body}, qd {qd:?}");
             let moved = (&a - &b).amax();
             assert!(moved <= 1e-12, "body {body}, qd {qd:?}: torque moved by {moved:e} N m");
         }
     }
+}
+
+/// The same person moved a micrometre within the plane tilts the normal by about 1e-5: a real
+/// direction, however stiff, which keeps a finite effective mass, equal to an independent
+/// `1/(wᵀM⁻¹w)` from the model's M and a finite-difference point Jacobian.
+#[test]
+fn a_slightly_tilted_contact_keeps_a_finite_effective_mass() {
+    let mut params = params4();
+    params.safety = Some(SafetyParams::default());
+    let hand = BodyRegion {
+        mass: 0.6,
+        stiffness: 75_000.0,
+        max_force: 280.0,
+        max_energy: None,
+    };
+    let model = model4();
+    let mut data = Data::new(&model);
+    passive_impedance::dynamics::forward_kinematics(&model, &mut data, &q0(), None).unwrap();
+    let (a, b) = (
+        data.body_placement(1).unwrap().translation.vector,
+        data.body_placement(2).unwrap().translation.vector,
+    );
+    // Above the middle of link 2, moved 1 µm in the plane across the link.
+    let along = (b - a).normalize();
+    let across = Vector3::new(-along.y, along.x, 0.0);
+    let at = 0.5 * (a + b) + across * 1e-6 + Vector3::new(0.0, 0.0, 0.06);
+    let mut c = Controller::new(model.clone(), params, &q0()).unwrap();
+    c.watch_people(0.03, &[(hand, ObstacleShape::Ball { radius: 0.05 })]).unwrap();
+    c.set_person_motion(0, &Isometry3::translation(at.x, at.y, at.z), &Vector3::zeros())
+        .unwrap();
+    c.step(0.0, &q0(), &[0.3, -0.7, 1.1, -0.2], 1e-3).unwrap();
+    let r = c.people()[0];
+    let tilt = r.normal.x.hypot(r.normal.y);
+    assert!((1e-6..1e-4).contains(&tilt), "tilt {tilt:e}");
+    assert!(r.effective_mass.is_finite(), "m_R = {}", r.effective_mass);
+    // Independently: w = J_pᵀu by central differences of the point fixed in its link.
+    let link_pose = |q: &[f64]| {
+        let mut d = Data::new(&model);
+        passive_impedance::dynamics::forward_kinematics(&model, &mut d, q, None).unwrap();
+        d.body_placement(r.link).unwrap()
+    };
+    let local = link_pose(&q0()).inverse() * nalgebra::Point3::from(r.point);
+    let mut w = DVector::zeros(4);
+    for k in 0..4 {
+        let (mut up, mut down) = (q0(), q0());
+        up[k] += 1e-6;
+        down[k] -= 1e-6;
+        let v = ((link_pose(&up) * local) - (link_pose(&down) * local)) / 2e-6;
+        w[k] = v.dot(&r.normal);
+    }
+    let mut m = Data::new(&model);
+    let mass = passive_impedance::dynamics::mass_matrix(&model, &mut m, &q0()).unwrap().clone();
+    let want = 1.0 / (w.transpose() * mass.try_inverse().unwrap() * &w)[(0, 0)];
+    let rel = (r.effective_mass - want).abs() / want;
+    assert!(
+        rel < 1e-3,
+        "m_R = {:e}, independently {want:e} ({rel:e} relative)",
+        r.effective_mass
+    );
 }
 
 /// `RapierSim::add_arm` holds `qd0` to the controller's speed bound (5e3 rad/s was taken; the
@@ -217,7 +273,7 @@ fn the_ledger_refuses_numbers_that_are_not_finite() {
         (&d, &q, &bad_held, &g, &work, "held[0]"),
         (&d, &q, &held, &bad_held, &work, "gravity[0]"),
         (&nan_d, &q, &held, &g, &work, "d.kinetic_energy"),
-        (&d, &q, &held, &g, &nan_work, "period"),
+        (&d, &q, &held, &g, &nan_work, "period.contact"),
     ];
     for (d, q, held, g, work, field) in cases {
         let e = ledger.book(d, q, held, g, work).unwrap_err();
@@ -244,7 +300,7 @@ fn a_robot_without_masses_is_refused_when_its_controller_is_built() {
         let model = Arc::new(RobotModel::new("massless", m.joints().to_vec(), bodies, m.frames().to_vec(), &tip, m.gravity()).unwrap());
         let e = Controller::new(model.clone(), params4(), &q0()).unwrap_err();
         assert_eq!(e.field, "robot", "{mass}: {e}");
-        assert!(e.reason.contains("cannot run at the initial state"), "{mass}: {e}");
+        assert!(e.reason.contains("cannot run at the state it starts from"), "{mass}: {e}");
         let mut sim = RapierSim::new(model.gravity(), Timing { dt: 1e-3, substeps: 1 }, 4).unwrap();
         let mut s = spec(vec![0.0; 4]);
         s.model = model.clone();

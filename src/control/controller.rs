@@ -71,10 +71,10 @@ pub enum ControlError {
     },
     /// An entry is outside its accepted range: a position outside its joint's limits ±
     /// [`crate::limits::JOINT_LIMIT_MARGIN`], a speed beyond ±[`crate::limits::MAX_JOINT_SPEED`],
-    /// or an external or held torque beyond ±[`crate::limits::MAX_GAIN`].
+    /// or an external torque beyond ±[`crate::limits::MAX_GAIN`].
     #[error("measured {what}[{index}] = {value:e} is outside the accepted range [{lower:e}, {upper:e}]")]
     OutOfRange {
-        /// The vector's name (`"q"`, `"qd"`, `"tau_ext"` or `"held"`).
+        /// The vector's name (`"q"`, `"qd"` or `"tau_ext"`).
         what: &'static str,
         /// The joint's index.
         index: usize,
@@ -354,6 +354,10 @@ fn check_joint_targets(model: &RobotModel, params: &ControllerParams) -> Result<
     Ok(())
 }
 
+/// Why a robot is refused that the controller cannot evaluate where it starts (the field `robot`
+/// of [`Controller::new`], and of a scene at load).
+pub(crate) const CANNOT_RUN: &str = "the controller cannot run at the state it starts from";
+
 impl Controller {
     /// Builds the controller for `model`, with x̂₂ = `q0`, the tank at its initial energy and
     /// the internal targets at the commanded ones. Refused for parameters that do not fit the
@@ -463,10 +467,7 @@ impl Controller {
         let zeros = vec![0.0; self.model.nq()];
         match probe.evaluate(0.0, q0, &zeros, &state, FlowScales::ONE) {
             Ok(_) => Ok(()),
-            Err(e) => Err(FieldError::new(
-                "robot",
-                format!("the controller cannot run at the initial state: {e}"),
-            )),
+            Err(e) => Err(FieldError::new("robot", format!("{CANNOT_RUN}: {e}"))),
         }
     }
 
@@ -842,7 +843,7 @@ impl Controller {
     /// [`Controller::set_state`] restores).
     pub fn resume(&mut self, q: &[f64], qd: &[f64], held: &[f64]) -> Result<(), ControlError> {
         check_state(&self.model, q, qd)?;
-        check_torque(q.len(), "held", held)?;
+        check_held_torque(q.len(), held)?;
         let data = &mut self.scratch.energy.data;
         crate::model::dynamics::forward_kinematics(&self.model, data, q, None);
         self.state.primary_target = data.tip_placement.translation.vector;
@@ -1278,25 +1279,18 @@ fn streamed_target_moves(level: &str, gain: f64) -> Result<(), ControlError> {
 /// An external joint torque the plant may take: one entry per joint, each finite and within
 /// ±[`crate::limits::MAX_GAIN`] N m.
 pub(crate) fn check_external_torque(n: usize, tau_ext: &[f64]) -> Result<(), ControlError> {
-    check_torque(n, "tau_ext", tau_ext)
-}
-
-/// A joint torque (`what`: an external one, or the one the motors hold): one entry per joint,
-/// each finite and within ±[`crate::limits::MAX_GAIN`] N m, the bound of a restored state's
-/// applied torque.
-fn check_torque(n: usize, what: &'static str, tau: &[f64]) -> Result<(), ControlError> {
-    if tau.len() != n {
+    if tau_ext.len() != n {
         return Err(ControlError::Length {
-            what,
+            what: "tau_ext",
             expected: n,
-            got: tau.len(),
+            got: tau_ext.len(),
         });
     }
-    match tau.iter().position(|x| !torque_in_range(*x)) {
+    match tau_ext.iter().position(|x| !torque_in_range(*x)) {
         Some(index) => Err(ControlError::OutOfRange {
-            what,
+            what: "tau_ext",
             index,
-            value: tau[index],
+            value: tau_ext[index],
             lower: -crate::limits::MAX_GAIN,
             upper: crate::limits::MAX_GAIN,
         }),
@@ -1304,7 +1298,29 @@ fn check_torque(n: usize, what: &'static str, tau: &[f64]) -> Result<(), Control
     }
 }
 
-/// A torque entry within the bound of [`check_torque`] (and finite).
+/// The torque the motors hold when the controller takes over ([`Controller::resume`]): one entry
+/// per joint, each within the bound of a restored state's applied torque.
+fn check_held_torque(n: usize, held: &[f64]) -> Result<(), ControlError> {
+    if held.len() != n {
+        return Err(ControlError::Length {
+            what: "held",
+            expected: n,
+            got: held.len(),
+        });
+    }
+    match held.iter().position(|x| !torque_in_range(*x)) {
+        Some(i) => Err(ControlError::State {
+            reason: format!(
+                "held[{i}] = {} N m is not a finite number within ±{:e} N m (the bound of an applied torque)",
+                crate::text::num(held[i]),
+                crate::limits::MAX_GAIN
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// A torque entry that is finite and within ±[`crate::limits::MAX_GAIN`] N m.
 fn torque_in_range(x: f64) -> bool {
     x.is_finite() && x.abs() <= crate::limits::MAX_GAIN
 }

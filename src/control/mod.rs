@@ -30,8 +30,8 @@ mod targets;
 pub(crate) mod trajectory;
 
 pub use actuation::{EffortLimits, JointValues, TorqueLimits};
+pub(crate) use controller::{CANNOT_RUN, check_external_torque, check_state as check_measured_state};
 pub use controller::{ControlError, Controller};
-pub(crate) use controller::{check_external_torque, check_state as check_measured_state};
 pub use diagnostics::{Diagnostics, LevelRecord};
 pub use impedance::{ScheduledStiffness, StiffnessCommand};
 pub use observer::CollisionDetection;

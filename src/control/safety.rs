@@ -212,9 +212,13 @@ pub(crate) struct SafetyLayer {
 /// How far the queries look \[m\]: a person farther away is logged at this distance.
 const HORIZON: f64 = 1e4;
 
-/// `‖J_pᵀu‖ / ‖J_p‖` at or below which a point is taken not to move along `u`: rounding leaves
-/// about 1e-13 there (positions within ±[`crate::limits::MAX_POSITION`] against lever arms of
-/// order 1 m), a direction the arm can move along by one nanometre per metre is above it.
+/// `‖J_pᵀu‖ / ‖J_p‖` at or below which a point is taken not to move along `u`. Rounding leaves
+/// about `1e-16 · |p|` over the lever arms in `J_p` and over the gap in a normal `u` found by
+/// parry's GJK (a ball's is exact): far below for positions within
+/// ±[`crate::limits::MAX_POSITION`] and millimetre levers and gaps, though a gap under 0.1 mm at
+/// 1e3 m from the origin can reach it. A direction the arm can move along by a nanometre per
+/// metre of its reach is above it. Just above, `m_R ≈ 1/‖w‖²` is real and very large: the damper
+/// then brakes the point's approach in one period, as it should.
 const IMMOBILE_DIRECTION: f64 = 1e-9;
 
 impl SafetyLayer {
@@ -439,21 +443,19 @@ impl SafetyLayer {
         }
     }
 
-    /// `w = J_pᵀ u`, `y = M⁻¹ w`, `m_R = 1 / (wᵀ y)` and the arm's closing speed `wᵀ q̇`. A
-    /// direction the point cannot move along (`‖w‖` at rounding level against `‖J_p‖`, as on a
-    /// planar arm touched across its plane) has `w = 0` and `m_R = ∞`: rounding noise in `w`
-    /// would otherwise give a finite m_R whose damper pushes along a random direction.
+    /// `w = J_pᵀ u`, `y = M⁻¹ w`, `m_R = 1 / (wᵀ y)` and the arm's closing speed `wᵀ q̇`. Along a
+    /// direction the point cannot move (`‖w‖ ≤ IMMOBILE_DIRECTION · ‖J_p‖`, as on a planar
+    /// arm touched across its plane) `m_R = ∞`, so no damper and no yield: `w` there is rounding
+    /// noise, whose finite `m_R ≈ 1/‖w‖²` would brake (or yield along) a direction the noise chose.
     fn effective_mass(&mut self, data: &Data, chol_m: &DMatrix<f64>, qd: &[f64], r: &mut PersonRecord) {
         let n = self.w.len();
         data.point_jacobian_at(r.link, &r.point, &mut self.jp);
         self.w.gemv_tr(1.0, &self.jp, &r.normal, 0.0);
-        if self.w.norm() <= IMMOBILE_DIRECTION * self.jp.norm() {
-            self.w.fill(0.0);
-        }
         self.y.copy_from(&self.w);
         cholesky_solve_slice(chol_m, n, self.y.as_mut_slice());
         let inverse = self.w.dot(&self.y);
-        r.effective_mass = if inverse > 0.0 { 1.0 / inverse } else { f64::INFINITY };
+        let mobile = self.w.norm() > IMMOBILE_DIRECTION * self.jp.norm();
+        r.effective_mass = if inverse > 0.0 && mobile { 1.0 / inverse } else { f64::INFINITY };
         r.robot_speed = self.w.iter().zip(qd).map(|(w, v)| w * v).sum();
     }
 

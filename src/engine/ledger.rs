@@ -167,12 +167,21 @@ fn check_finite_inputs(
     if let Some(what) = d.first_non_finite() {
         return Err(FieldError::new(format!("d.{what}"), "is not a finite number"));
     }
-    let vectors = [&period.push_force, &period.contact_force, &period.push_point, &period.contact_point];
-    let numbers = [period.push, period.contact]
-        .into_iter()
-        .chain(vectors.into_iter().flat_map(|v| v.iter().copied()));
-    match numbers.into_iter().find(|x| !x.is_finite()) {
-        Some(x) => not_finite("period".to_string(), x),
-        None => Ok(()),
+    for (what, x) in [("push", period.push), ("contact", period.contact)] {
+        if !x.is_finite() {
+            return not_finite(format!("period.{what}"), x);
+        }
     }
+    let vectors = [
+        ("push_force", &period.push_force),
+        ("contact_force", &period.contact_force),
+        ("push_point", &period.push_point),
+        ("contact_point", &period.contact_point),
+    ];
+    for (what, v) in vectors {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return not_finite(format!("period.{what}[{i}]"), v[i]);
+        }
+    }
+    Ok(())
 }

@@ -140,8 +140,10 @@ impl MujocoSim {
             pushes,
             reaction,
         } = arm;
-        model.check_vector("qd0", &qd0).map_err(|e| FieldError::new("qd0", e.to_string()))?;
-        // The controller checks q0 against the model.
+        // A plant's state, as on rapier (the controller checks q0 against the joints' limits).
+        model
+            .check_state_within(["q0", "qd0"], &q0, &qd0, false)
+            .map_err(|e| FieldError::new(e.what(), e.to_string()))?;
         let controller = Controller::new(model.clone(), params, &q0)?;
         let world = MjcfWorld {
             arm: &options,

@@ -709,8 +709,8 @@ impl RobotModel {
     /// the model's length, finite entries, each position within its joint's limits ±
     /// [`JOINT_LIMIT_MARGIN`](crate::limits::JOINT_LIMIT_MARGIN) (and within
     /// ±[`MAX_JOINT_POSITION`](crate::limits::MAX_JOINT_POSITION)), each speed within
-    /// ±[`MAX_JOINT_SPEED`](crate::limits::MAX_JOINT_SPEED). The one rule of the states the
-    /// controller and the scene files accept.
+    /// ±[`MAX_JOINT_SPEED`](crate::limits::MAX_JOINT_SPEED): the states the controller accepts
+    /// (a scene's initial state is held to the same bounds at load).
     pub fn check_state(&self, q: &[f64], qd: &[f64]) -> Result<(), StateError> {
         self.check_state_within(["q", "qd"], q, qd, true)
     }
@@ -793,6 +793,18 @@ pub enum StateError {
         /// The quantity.
         what: &'static str,
     },
+}
+
+impl StateError {
+    /// The name of the refused vector (`q`, `qd0`, `tau`...; for a result, the quantity).
+    pub fn what(&self) -> &'static str {
+        match self {
+            StateError::Length { what, .. }
+            | StateError::NotFinite { what, .. }
+            | StateError::OutOfRange { what, .. }
+            | StateError::NonFiniteResult { what } => what,
+        }
+    }
 }
 
 /// The rule for a moving joint's name, in words (it names CSV columns and MJCF joints).

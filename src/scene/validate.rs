@@ -496,7 +496,7 @@ fn check_controller_at_start(
         if let Err(e) = c.evaluate(0.0, q0, qd0, &state, FlowScales::ONE) {
             return Err(loc.error(
                 "robot",
-                format!("{source}the controller cannot run at the initial state: {e}"),
+                format!("{source}{}: {e}", crate::control::CANNOT_RUN),
                 SceneErrorKind::Robot,
             ));
         }

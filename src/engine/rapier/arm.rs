@@ -54,13 +54,10 @@ pub enum ArmError {
 impl ArmError {
     /// A joint state the model refuses, under the name of the argument it names.
     fn state(source: StateError) -> Self {
-        let field = match &source {
-            StateError::Length { what, .. }
-            | StateError::NotFinite { what, .. }
-            | StateError::OutOfRange { what, .. }
-            | StateError::NonFiniteResult { what } => *what,
-        };
-        ArmError::State { field, source }
+        ArmError::State {
+            field: source.what(),
+            source,
+        }
     }
 }
 
