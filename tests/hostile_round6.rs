@@ -308,3 +308,93 @@ fn a_robot_without_masses_is_refused_when_its_controller_is_built() {
         assert!(sim.arms().is_empty());
     }
 }
+
+/// A lowered stiffness is applied at once even while a raise commanded with it waits for the
+/// tank (one λ for the net change had frozen every lowering: the primary stayed at 100 N/m, 10
+/// commanded, with the tank empty). The raise takes what the lowering releases and nothing more:
+/// the controller makes no energy (S_c + S_t does not rise over the transition).
+#[test]
+fn a_lowering_is_applied_at_once_while_a_raise_waits_for_the_tank() {
+    let mut p = params4();
+    p.tank.initial = p.tank.s_min;
+    let (q, qd) = (q0(), vec![0.0; 4]);
+    let mut c = Controller::new(model4(), p, &q).unwrap();
+    for k in 0..3 {
+        c.step(k as f64 * 1e-3, &q, &qd, 1e-3).unwrap();
+    }
+    let before = c.diagnostics().total_energy;
+    c.set_stiffness(2, StiffnessCommand::Joint(vec![200.0; 4])).unwrap();
+    c.set_stiffness(1, StiffnessCommand::Translational(vec![10.0; 2])).unwrap();
+    let mut storage = Vec::new();
+    for k in 3..10 {
+        let d = c.step(k as f64 * 1e-3, &q, &qd, 1e-3).unwrap();
+        storage.push(d.total_energy);
+    }
+    let d = c.diagnostics();
+    assert_eq!(d.primary_stiffness, 10.0, "the lowering waited: {}", d.primary_stiffness);
+    assert!(
+        d.null_stiffness > 20.0 && d.null_stiffness < 200.0,
+        "the raise: {} (the lowering's release pays part of it, the empty tank nothing)",
+        d.null_stiffness
+    );
+    for s in storage {
+        assert!(s <= before + 1e-9, "S_o rose: {s} > {before}");
+    }
+    // One command lowering one axis and raising the other: the same.
+    let mut p = params4();
+    p.tank.initial = p.tank.s_min;
+    let mut c = Controller::new(model4(), p, &q).unwrap();
+    c.step(0.0, &q, &qd, 1e-3).unwrap();
+    c.set_stiffness(1, StiffnessCommand::Translational(vec![10.0, 900.0])).unwrap();
+    c.step(1e-3, &q, &qd, 1e-3).unwrap();
+    let x = c.diagnostics().primary_stiffness;
+    assert_eq!(x, 10.0, "primary_stiffness logs the first row: {x}");
+}
+
+/// `set_params` holds a streamed target's gain > 0, as `set_primary_target` does (a gain of 0
+/// was taken and the stream was never reached), and refuses a new target there, which the
+/// stream replaces (it had been taken and ignored).
+#[test]
+fn set_params_keeps_a_held_stream_reachable() {
+    let (q, qd) = (q0(), vec![0.0; 4]);
+    let mut c = Controller::new(model4(), params4(), &q).unwrap();
+    c.step(0.0, &q, &qd, 1e-3).unwrap();
+    let cmd = PoseCommand::at_rest(Vector3::new(0.5, 0.8, 0.0), UnitQuaternion::identity());
+    c.set_primary_target(cmd).unwrap();
+    let mut p = c.params().clone();
+    p.primary.target_gain = 0.0;
+    let e = c.set_params(p).unwrap_err().to_string();
+    assert!(e.contains("primary.target_gain") && e.contains("streamed"), "{e}");
+    let mut p = c.params().clone();
+    p.primary.target = vec![0.3, 0.9];
+    let e = c.set_params(p).unwrap_err().to_string();
+    assert!(e.contains("primary.target") && e.contains("stream the new target"), "{e}");
+    c.set_null_target(&[1.5, 0.1, 0.0, 0.0], &[0.0; 4]).unwrap();
+    let mut p = c.params().clone();
+    p.null_space.target_gain = 0.0;
+    let e = c.set_params(p).unwrap_err().to_string();
+    assert!(e.contains("null_space.target_gain"), "{e}");
+    // Other edits still pass.
+    let mut p = c.params().clone();
+    p.primary.damping = Gain::Isotropic(6.0);
+    c.set_params(p).unwrap();
+}
+
+/// `OutputWriter::new` refuses a run whose joint names do not fit its replay's model (a
+/// 4-name run with the Panda's replay panicked in the replay's kinematics at the first row),
+/// with nothing created.
+#[test]
+fn an_output_writer_refuses_joint_names_its_replay_cannot_draw() {
+    let s = Scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/panda_three_levels.ron")).unwrap();
+    let mut info = passive_impedance::run_info(&s);
+    assert!(info.replay.is_some());
+    info.joint_names.truncate(4);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let e = match passive_impedance::OutputWriter::new(info, &out) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("taken"),
+    };
+    assert!(e.contains("4 joint names") && e.contains("7 joints"), "{e}");
+    assert!(!out.exists(), "the refused writer created {}", out.display());
+}

@@ -197,7 +197,10 @@ impl Arm {
     }
 }
 
-/// The arm's controller parameters.
+/// The arm's controller parameters. An edit goes to [`crate::Controller::set_params`]. The
+/// stiffness commands ([`StiffnessCommands`], [`StiffnessSchedule`]) write the constant
+/// stiffnesses they commanded back here, unmarked as changed, so that editing another parameter
+/// later keeps them; after a refused edit the component is left as the app set it until then.
 #[derive(Component, Clone, Debug)]
 pub struct ArmControllerParams(pub ControllerParams);
 
@@ -258,7 +261,10 @@ pub struct StiffnessCommands(pub Vec<(usize, crate::control::StiffnessCommand)>)
 
 /// A scripted sequence of stiffness commands (a rapier scene's `stiffness_commands`): each is
 /// handed to the controller before the first period starting at or after `t − dt/2`; `next`
-/// counts those handed over. A refused command is reported and skipped.
+/// counts those handed over (0 for a new schedule: commands replaced in place keep it, so the
+/// first `next` of them count as handed over). A refused command is reported and skipped; a
+/// `next` past the commands is reported, and nothing of the schedule is handed over until it
+/// changes.
 #[derive(Component, Clone, Debug, Default, PartialEq)]
 pub struct StiffnessSchedule {
     /// The commands, in time order.

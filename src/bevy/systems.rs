@@ -1193,7 +1193,8 @@ type ApplyQuery<'a> = (
 );
 
 /// Hands changed target commands to the controllers; a command a controller refuses (not finite,
-/// wrong length) records an [`ArmFaulted`].
+/// wrong length, a target gain of 0) is reported as a [`PassiveImpedanceError`] message and
+/// changes nothing (the arm keeps its last accepted targets).
 pub fn stream_targets(
     mut messages: MessageWriter<PassiveImpedanceError>,
     mut arms: Query<(Entity, &mut ArmController, Ref<TargetCommand>)>,
@@ -1209,12 +1210,15 @@ pub fn stream_targets(
     }
 }
 
-/// Hands changed stiffness commands to the controllers; a refused command is reported.
+/// Hands changed stiffness commands to the controllers; a refused command is reported. The
+/// arm's [`ArmControllerParams`] then hold the commanded constant stiffnesses (unmarked as
+/// changed), so that a later edit of another parameter keeps them instead of undoing them.
+#[allow(clippy::type_complexity)]
 pub fn command_stiffness(
     mut messages: MessageWriter<PassiveImpedanceError>,
-    mut arms: Query<(Entity, &mut ArmController, Ref<StiffnessCommands>)>,
+    mut arms: Query<(Entity, &mut ArmController, Ref<StiffnessCommands>, Option<Mut<ArmControllerParams>>)>,
 ) {
-    for (entity, mut c, cmd) in &mut arms {
+    for (entity, mut c, cmd, params) in &mut arms {
         if !cmd.is_changed() {
             continue;
         }
@@ -1223,6 +1227,15 @@ pub fn command_stiffness(
                 report(&mut messages, Some(entity), error);
             }
         }
+        keep_commanded(&c.0, params);
+    }
+}
+
+/// The controller's parameters (with the stiffnesses commanded online) into the arm's
+/// [`ArmControllerParams`], without marking them changed (they are no edit of the app's).
+fn keep_commanded(c: &Controller, params: Option<Mut<ArmControllerParams>>) {
+    if let Some(mut p) = params {
+        p.bypass_change_detection().0.clone_from(c.params());
     }
 }
 
@@ -1230,18 +1243,20 @@ pub fn command_stiffness(
 const REFUSED_SCHEDULE: usize = usize::MAX;
 
 /// Hands the scheduled stiffness commands that are due to the controllers. A schedule whose
-/// times are not in [0, MAX_TIME] s and in order is reported when it is added or changed (or
-/// its arm is built), and none of it is handed over (its `next` is set to `usize::MAX`) until
-/// it is changed into one that passes, which then starts from its first command.
+/// times are not in [0, MAX_TIME] s and in order, or whose `next` is past its commands, is
+/// reported when it is added or changed (or its arm is built), and none of it is handed over
+/// (its `next` is set to `usize::MAX`) until it is changed into one that passes, which then
+/// starts from its first command.
+#[allow(clippy::type_complexity)]
 pub fn scheduled_stiffness(
     clock: Res<SimClock>,
     config: Res<AcceptedParams>,
     mut messages: MessageWriter<PassiveImpedanceError>,
-    mut arms: Query<(Entity, &mut ArmController, &mut StiffnessSchedule)>,
+    mut arms: Query<(Entity, &mut ArmController, &mut StiffnessSchedule, Option<Mut<ArmControllerParams>>)>,
 ) {
     use crate::control::ScheduledStiffness;
     let half = 0.5 * config.get().control_period;
-    for (entity, mut c, mut schedule) in &mut arms {
+    for (entity, mut c, mut schedule, params) in &mut arms {
         // Checked when it changes, and when its arm is built (it may be older than the arm).
         if schedule.is_changed() || c.is_added() {
             let schedule = schedule.bypass_change_detection();
@@ -1252,14 +1267,27 @@ pub fn scheduled_stiffness(
             }
             if schedule.next == REFUSED_SCHEDULE {
                 schedule.next = 0; // refused before, mended in place
+            } else if schedule.next > schedule.commands.len() {
+                let reason = format!(
+                    "is {}, past the schedule's {} commands (it counts those handed over: 0 for a new schedule)",
+                    schedule.next,
+                    schedule.commands.len()
+                );
+                report(&mut messages, Some(entity), FieldError::new("StiffnessSchedule.next", reason));
+                schedule.next = REFUSED_SCHEDULE;
+                continue;
             }
         }
         // Advancing `next` is the plugin's own bookkeeping, not a change of the schedule.
         let StiffnessSchedule { commands, next } = schedule.bypass_change_detection();
+        let handed = *next;
         while let Some(s) = crate::control::ScheduledStiffness::next_due(commands, next, clock.t, half) {
             if let Err(error) = c.0.set_stiffness(s.level, s.command.clone()) {
                 report(&mut messages, Some(entity), error);
             }
+        }
+        if *next != handed {
+            keep_commanded(&c.0, params);
         }
     }
 }

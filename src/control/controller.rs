@@ -627,7 +627,9 @@ impl Controller {
     /// tank must hold an energy the new bounds accept; nor can the middle levels' frames,
     /// coordinates and targets. A new primary or null-space target is reached through the tank:
     /// the general law's internal target moves there at the level's `target_gain` (which must
-    /// then be > 0), so the spring's energy never jumps unpaid. A changed constant stiffness is a
+    /// then be > 0), so the spring's energy never jumps unpaid. While a streamed target is held
+    /// ([`Controller::set_primary_target`], [`Controller::set_null_target`]) it replaces the
+    /// parameters' one: a new target there is refused, and the gain must stay > 0. A changed constant stiffness is a
     /// commanded one ([`Controller::set_stiffness`]): a raise is applied as far as the tank
     /// pays the spring energy it adds. A refused edit changes nothing.
     pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ControlError> {
@@ -636,18 +638,30 @@ impl Controller {
         // energy unpaid. The general law takes it instead: its internal target moves there at
         // the target gain, paid by the tank (so the gain must move it).
         let moved = [
-            ("primary", old.primary.target != params.primary.target, params.primary.target_gain),
+            (
+                "primary",
+                old.primary.target != params.primary.target,
+                self.targets.streamed.is_some(),
+                params.primary.target_gain,
+            ),
             (
                 "null_space",
                 old.null_space.target != params.null_space.target,
+                self.targets.null_streamed.is_some(),
                 params.null_space.target_gain,
             ),
         ];
         let switch = !self.general && moved.iter().any(|m| m.1);
-        for (level, changed, gain) in moved {
-            if changed && gain <= 0.0 {
+        for (level, changed, streamed, gain) in moved {
+            // A held stream replaces the parameters' target: a new one would be ignored.
+            if changed && streamed {
+                let why = "a streamed target is held, which replaces this one: stream the new target instead";
+                return Err(FieldError::new(format!("{level}.target"), why).into());
+            }
+            if (changed || streamed) && gain <= 0.0 {
+                let what = if streamed { "a streamed" } else { "a new" };
                 let why = format!(
-                    "is {gain}: a new target is reached by moving the internal target at this gain (through the tank), so it must be > 0"
+                    "is {gain}: {what} target is reached by moving the internal target at this gain (through the tank), so it must be > 0"
                 );
                 return Err(FieldError::new(format!("{level}.target_gain"), why).into());
             }

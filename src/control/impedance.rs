@@ -7,8 +7,11 @@
 //! profile. The tank pays it: a step applies `K + λ(K' − K)` with `λ = min(1, (S_t − S_min)/ΔV)`
 //! and debits `λ ΔV`, so `S_o` does not jump; what it could not pay is applied at later steps as
 //! the tank refills (the log shows `*_stiffness` against `*_stiffness_desired`). Lowering a
-//! stiffness (`ΔV ≤ 0`) releases spring energy; it is applied at once and dissipated, adding
-//! nothing.
+//! stiffness (`ΔV ≤ 0`) releases spring energy; it is applied at once. Each spring's change
+//! counts on its own (a task row, the rotational spring, a joint, a middle level): the lowerings
+//! are applied at once and what they release pays the raises first, which together take
+//! `λ = min(1, (S_t − S_min + ΔV₋)/ΔV₊)` of their change, so a raise the tank cannot pay never
+//! holds back a lowering commanded with it.
 
 use super::hierarchy::{LevelGains, storage_change};
 use super::law::{LawInput, NullGains, PrimaryGains, RotationalGains};
@@ -181,32 +184,54 @@ pub(crate) fn transition<const R: usize>(
 ) -> f64 {
     let (applied, null) = (law.primary, law.null);
     let x1err = law.primary_error();
-    let mut dv = 0.0;
-    for i in 0..R {
-        dv += 0.5 * (goal.k1c[i] - applied.k1c[i]) * x1err[i] * x1err[i];
-    }
-    if let (Some(r), Some(gp)) = (rotation, &law.general) {
-        let (eta, eps) = orientation::error_quaternion(&gp.motion.orientation, &gp.tip.1);
-        dv += orientation::spring(eta, &eps, &(goal.k_oc - r.k_c)).0;
-    }
-    for i in 0..null.k2c.len() {
+    let applied_levels = law.levels.as_ref().map_or(&[][..], |l| l.gains);
+    // ΔV of each spring's change (a row, the rotational spring, a joint, a middle level), their
+    // sum and the raises' and the lowerings' parts.
+    let row = |i: usize| 0.5 * (goal.k1c[i] - applied.k1c[i]) * x1err[i] * x1err[i];
+    let turn = match (rotation, &law.general) {
+        (Some(r), Some(gp)) => {
+            let (eta, eps) = orientation::error_quaternion(&gp.motion.orientation, &gp.tip.1);
+            Some(orientation::spring(eta, &eps, &(goal.k_oc - r.k_c)).0)
+        }
+        _ => None,
+    };
+    let joint = |i: usize| {
         let target = if law.general.is_some() { st.null_target[i] } else { null.x2d[i] };
         let e = st.null_state[i] - target;
-        dv += 0.5 * (goal.k2c[i] - null.k2c[i]) * e * e;
-    }
-    let applied_levels = law.levels.as_ref().map_or(&[][..], |l| l.gains);
+        0.5 * (goal.k2c[i] - null.k2c[i]) * e * e
+    };
+    let mut levels = [0.0; crate::limits::MAX_LEVELS];
     if let Some(ll) = &law.levels {
-        for ((l, a), g) in ll.h.levels.iter().zip(applied_levels).zip(&goal.levels) {
-            dv += storage_change(l, a, g, st);
+        for (((dv, l), a), g) in levels.iter_mut().zip(ll.h.levels.iter()).zip(applied_levels).zip(&goal.levels) {
+            *dv = storage_change(l, a, g, st);
+        }
+    }
+    let terms = (0..R)
+        .map(row)
+        .chain(turn)
+        .chain((0..null.k2c.len()).map(joint))
+        .chain(levels[..applied_levels.len()].iter().copied());
+    let (mut dv, mut raised, mut released) = (0.0, 0.0, 0.0);
+    for x in terms {
+        dv += x;
+        if x > 0.0 {
+            raised += x;
+        } else {
+            released -= x;
         }
     }
     let tank = &params.tank;
     let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
-    let lambda = if tank.enabled && dv > 0.0 { (available / dv).min(1.0) } else { 1.0 };
-    let paid = if tank.enabled && dv > 0.0 {
-        (lambda * dv).min(available)
+    // The raises' share: all of them when the tank (with what the lowerings release) pays.
+    let lambda = if tank.enabled && dv > 0.0 && available < dv {
+        ((available + released) / raised).min(1.0)
     } else {
-        0.0
+        1.0
+    };
+    let paid = match tank.enabled && dv > 0.0 {
+        true if lambda >= 1.0 => dv.min(available),
+        true => (lambda * raised - released).clamp(0.0, available),
+        false => 0.0,
     };
     if paid > 0.0 {
         st.tank.debit(tank, paid);
@@ -215,29 +240,25 @@ pub(crate) fn transition<const R: usize>(
             *e = e.max(tank.s_min);
         }
     }
-    let towards = |a: f64, g: f64| if lambda >= 1.0 { g } else { a + lambda * (g - a) };
+    // A lowering (ΔV ≤ 0) at once, a raise by λ.
+    let share = |dv: f64| if dv > 0.0 { lambda } else { 1.0 };
+    let towards = |a: f64, g: f64, l: f64| if l >= 1.0 { g } else { a + l * (g - a) };
     for i in 0..R {
-        cand.primary.k1c[i] = towards(applied.k1c[i], goal.k1c[i]);
+        cand.primary.k1c[i] = towards(applied.k1c[i], goal.k1c[i], share(row(i)));
     }
     if let (Some(c), Some(r)) = (cand.rotation.as_mut(), rotation) {
-        c.k_c = if lambda >= 1.0 {
-            goal.k_oc
-        } else {
-            r.k_c + (goal.k_oc - r.k_c) * lambda
-        };
+        let l = share(turn.unwrap_or(0.0));
+        c.k_c = if l >= 1.0 { goal.k_oc } else { r.k_c + (goal.k_oc - r.k_c) * l };
     }
     for i in 0..null.k2c.len() {
-        null_cand.k2c[i] = towards(null.k2c[i], goal.k2c[i]);
+        null_cand.k2c[i] = towards(null.k2c[i], goal.k2c[i], share(joint(i)));
     }
-    for ((c, a), g) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels) {
+    for (((c, a), g), dv) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels).zip(levels) {
+        let l = share(dv);
         for i in 0..c.k_c.len() {
-            c.k_c[i] = towards(a.k_c[i], g.k_c[i]);
+            c.k_c[i] = towards(a.k_c[i], g.k_c[i], l);
         }
-        c.k_oc = if lambda >= 1.0 {
-            g.k_oc
-        } else {
-            a.k_oc + (g.k_oc - a.k_oc) * lambda
-        };
+        c.k_oc = if l >= 1.0 { g.k_oc } else { a.k_oc + (g.k_oc - a.k_oc) * l };
     }
     paid
 }

@@ -210,8 +210,20 @@ pub struct OutputWriter {
 }
 
 impl OutputWriter {
-    /// Prepares `out/<scene>/` (checked before the run starts).
+    /// Prepares `out/<scene>/` (checked before the run starts). Refused, with nothing created,
+    /// when the replay's model has another number of joints than the run's joint names (its
+    /// rows could not be drawn).
     pub fn new(info: RunInfo, out: &Path) -> Result<Self, OutputError> {
+        if let Some(r) = info.replay.as_ref().filter(|r| r.model.nq() != info.joint_names.len()) {
+            return Err(OutputError {
+                path: out.to_path_buf(),
+                reason: format!(
+                    "the run has {} joint names and its replay's model {} joints",
+                    info.joint_names.len(),
+                    r.model.nq()
+                ),
+            });
+        }
         let staging = Staging::new(out, &info.scene)?;
         Ok(Self {
             #[cfg(feature = "plot")]
