@@ -398,3 +398,42 @@ fn an_output_writer_refuses_joint_names_its_replay_cannot_draw() {
     assert!(e.contains("4 joint names") && e.contains("7 joints"), "{e}");
     assert!(!out.exists(), "the refused writer created {}", out.display());
 }
+
+/// A middle level's rows count one by one too: lowering one row of a translational level while
+/// its other row and the joint posture are raised with the tank empty applies the lowering at
+/// once (the level had been one term, frozen by its own raise).
+#[test]
+fn a_middle_levels_lowered_row_is_applied_at_once() {
+    let s = Scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/panda_three_levels.ron")).unwrap();
+    let (model, q0) = (s.model.clone(), s.q0.clone());
+    let mut data = Data::new(&model);
+    passive_impedance::dynamics::forward_kinematics(&model, &mut data, &q0, None).unwrap();
+    let frame = model.frames().iter().position(|f| f.name == "panda_link4").unwrap();
+    let at = data.frame_placement(&model, frame).unwrap().translation.vector;
+    let mut p = s.variants[0].params.clone();
+    p.levels = vec![TaskLevel {
+        frame: Some("panda_link4".to_string()),
+        coordinates: vec![Coordinate::X, Coordinate::Z],
+        // 5 cm off, so that both rows' springs are stretched.
+        target: vec![at.x + 0.05, at.z - 0.05],
+        stiffness: Some(Stiffness::constant(200.0)),
+        damping: Some(Gain::Isotropic(5.0)),
+        orientation: None,
+        rotational_stiffness: None,
+        rotational_damping: None,
+        drift_gain: 0.0,
+    }];
+    p.tank.initial = p.tank.s_min;
+    let qd = vec![0.0; 7];
+    let mut c = Controller::new(model.clone(), p, &q0).unwrap();
+    c.step(0.0, &q0, &qd, 1e-3).unwrap();
+    c.set_stiffness(2, StiffnessCommand::Translational(vec![10.0, 900.0])).unwrap();
+    c.set_stiffness(3, StiffnessCommand::Joint(vec![200.0; 7])).unwrap();
+    let before = c.diagnostics().total_energy;
+    for k in 1..6 {
+        let d = c.step(k as f64 * 1e-3, &q0, &qd, 1e-3).unwrap();
+        assert!(d.total_energy <= before + 1e-9, "S_o rose: {} > {before}", d.total_energy);
+    }
+    let level = &c.diagnostics().levels[1]; // [0] is the primary task, level 1
+    assert_eq!(level.stiffness, 10.0, "the lowered row waited: {}", level.stiffness);
+}

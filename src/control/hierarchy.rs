@@ -714,6 +714,21 @@ pub(crate) fn storage_change(l: &Level, from: &LevelGains, to: &LevelGains, st: 
     spring_energy(l, st, |i| to.k_c[i] - from.k_c[i], &(to.k_oc - from.k_oc))
 }
 
+/// The parts of [`storage_change`]: each translational row's `½Δkᵢx̃ᵢ²` into `rows` (zeros past
+/// the level's rows), and the rotational spring's change as the result (0 without one).
+pub(crate) fn storage_change_parts(l: &Level, from: &LevelGains, to: &LevelGains, st: &ControllerState, rows: &mut [f64; 3]) -> f64 {
+    let (x, r) = internal(l, st);
+    *rows = [0.0; 3];
+    for (i, v) in rows.iter_mut().enumerate().take(l.mt) {
+        *v = 0.5 * (to.k_c[i] - from.k_c[i]) * (x[i] - l.x_d[i]).powi(2);
+    }
+    if !l.rot {
+        return 0.0;
+    }
+    let (eta, eps) = orientation::error_quaternion(&l.r_d, &r);
+    orientation::spring(eta, &eps, &(to.k_oc - from.k_oc)).0
+}
+
 /// The quaternion stored as (w, i, j, k) at `at` of a state vector.
 fn quaternion_at(v: &DVector<f64>, at: usize) -> Quaternion<f64> {
     let c = v.fixed_rows::<4>(at);

@@ -4,16 +4,21 @@
 //! Raising a spring's constant stiffness from `K` to `K'` at the error `x̃` stores
 //! `ΔV = ½ x̃ᵀ(K' − K)x̃` (translations and joints) or `ΔV = 2εᵀ(K'_o − K_o)ε` (the rotational
 //! spring) that the controller did not have: a non-passive action like the variable part of a
-//! profile. The tank pays it: a step applies `K + λ(K' − K)` with `λ = min(1, (S_t − S_min)/ΔV)`
-//! and debits `λ ΔV`, so `S_o` does not jump; what it could not pay is applied at later steps as
-//! the tank refills (the log shows `*_stiffness` against `*_stiffness_desired`). Lowering a
-//! stiffness (`ΔV ≤ 0`) releases spring energy; it is applied at once. Each spring's change
-//! counts on its own (a task row, the rotational spring, a joint, a middle level): the lowerings
-//! are applied at once and what they release pays the raises first, which together take
-//! `λ = min(1, (S_t − S_min + ΔV₋)/ΔV₊)` of their change, so a raise the tank cannot pay never
-//! holds back a lowering commanded with it.
+//! profile. The tank pays it, so `S_o` does not jump; what it cannot pay is applied at later
+//! steps as the tank refills (the log shows `*_stiffness` against `*_stiffness_desired`).
+//!
+//! Each spring counts on its own: a row of a Cartesian level (the primary task's or a middle
+//! level's), a rotational spring (its 3 × 3 change as one), a joint. A lowering (`ΔV < 0` at the
+//! present error, or a lower stiffness where the spring is at rest) is applied at once, and what
+//! the lowerings release, `ΔV₋ ≥ 0`, pays the raises first. The raises, `ΔV₊`, take the share
+//! `λ = min(1, (S + ΔV₋)/ΔV₊)` of their change, where `S = Σⱼ max(S_t,j − S_min, 0)` is what the
+//! tanks hold above their floor, and the tank is debited `λΔV₊ − ΔV₋` (nothing when
+//! `ΔV₊ ≤ ΔV₋`: the surplus is dissipated). So a raise the tank cannot pay never holds back a
+//! lowering commanded with it, and the springs' storage never rises by more than the tank pays.
+//! Without a lowering this is `λ = min(1, S/ΔV)` on every change. With the tank off every
+//! change is applied at once.
 
-use super::hierarchy::{LevelGains, storage_change};
+use super::hierarchy::{LevelGains, storage_change, storage_change_parts};
 use super::law::{LawInput, NullGains, PrimaryGains, RotationalGains};
 use super::orientation;
 use super::params::ControllerParams;
@@ -185,8 +190,7 @@ pub(crate) fn transition<const R: usize>(
     let (applied, null) = (law.primary, law.null);
     let x1err = law.primary_error();
     let applied_levels = law.levels.as_ref().map_or(&[][..], |l| l.gains);
-    // ΔV of each spring's change (a row, the rotational spring, a joint, a middle level), their
-    // sum and the raises' and the lowerings' parts.
+    // ΔV of each spring's change at the present error: a task row, the rotational spring, a joint.
     let row = |i: usize| 0.5 * (goal.k1c[i] - applied.k1c[i]) * x1err[i] * x1err[i];
     let turn = match (rotation, &law.general) {
         (Some(r), Some(gp)) => {
@@ -200,38 +204,56 @@ pub(crate) fn transition<const R: usize>(
         let e = st.null_state[i] - target;
         0.5 * (goal.k2c[i] - null.k2c[i]) * e * e
     };
+    // Each middle level: its ΔV (one term of the sum ΔV, whose order stays the same), its parts.
     let mut levels = [0.0; crate::limits::MAX_LEVELS];
+    let mut parts = [([0.0; 3], 0.0); crate::limits::MAX_LEVELS];
     if let Some(ll) = &law.levels {
-        for (((dv, l), a), g) in levels.iter_mut().zip(ll.h.levels.iter()).zip(applied_levels).zip(&goal.levels) {
+        let each = levels
+            .iter_mut()
+            .zip(&mut parts)
+            .zip(ll.h.levels.iter())
+            .zip(applied_levels)
+            .zip(&goal.levels);
+        for ((((dv, (rows, turn)), l), a), g) in each {
             *dv = storage_change(l, a, g, st);
+            *turn = storage_change_parts(l, a, g, st, rows);
         }
     }
-    let terms = (0..R)
+    let nl = applied_levels.len().min(crate::limits::MAX_LEVELS);
+    let dv: f64 = (0..R)
         .map(row)
         .chain(turn)
         .chain((0..null.k2c.len()).map(joint))
-        .chain(levels[..applied_levels.len()].iter().copied());
-    let (mut dv, mut raised, mut released) = (0.0, 0.0, 0.0);
-    for x in terms {
-        dv += x;
-        if x > 0.0 {
-            raised += x;
-        } else {
+        .chain(levels.iter().take(nl).copied())
+        .fold(0.0, |s, x| s + x);
+    // The raises' and the lowerings' parts, spring by spring (a level's rows one by one).
+    let fine = (0..R)
+        .map(row)
+        .chain(turn)
+        .chain((0..null.k2c.len()).map(joint))
+        .chain(parts.iter().take(nl).flat_map(|(rows, turn)| rows.iter().copied().chain([*turn])));
+    let (mut raised, mut released) = (0.0, 0.0);
+    for x in fine {
+        if x < 0.0 {
             released -= x;
+        } else {
+            raised += x;
         }
     }
     let tank = &params.tank;
     let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
-    // The raises' share: all of them when the tank (with what the lowerings release) pays.
-    let lambda = if tank.enabled && dv > 0.0 && available < dv {
-        ((available + released) / raised).min(1.0)
-    } else {
-        1.0
+    let short = tank.enabled && dv > 0.0 && available < dv;
+    // The raises' share: all of them when the tank pays; else what the tank and the lowerings'
+    // release pay (without a lowering, the old λ = S/ΔV to the bit).
+    let lambda = match (short, released == 0.0) {
+        (false, _) => 1.0,
+        (true, true) => (available / dv).min(1.0),
+        (true, false) => ((available + released) / raised).min(1.0),
     };
-    let paid = match tank.enabled && dv > 0.0 {
-        true if lambda >= 1.0 => dv.min(available),
-        true => (lambda * raised - released).clamp(0.0, available),
-        false => 0.0,
+    let paid = match (tank.enabled && dv > 0.0, lambda >= 1.0 || released == 0.0) {
+        (false, _) => 0.0,
+        (true, true) => (lambda * dv).min(available),
+        (true, false) => (lambda * raised - released).clamp(0.0, available),
     };
     if paid > 0.0 {
         st.tank.debit(tank, paid);
@@ -240,24 +262,25 @@ pub(crate) fn transition<const R: usize>(
             *e = e.max(tank.s_min);
         }
     }
-    // A lowering (ΔV ≤ 0) at once, a raise by λ.
-    let share = |dv: f64| if dv > 0.0 { lambda } else { 1.0 };
+    // A lowering at once (ΔV < 0, or a lower stiffness where the spring is at rest), a raise by λ.
+    let share = |dv: f64, lower: bool| if dv < 0.0 || (dv == 0.0 && lower) { 1.0 } else { lambda };
     let towards = |a: f64, g: f64, l: f64| if l >= 1.0 { g } else { a + l * (g - a) };
+    let scalar = |a: f64, g: f64, dv: f64| towards(a, g, share(dv, g < a));
     for i in 0..R {
-        cand.primary.k1c[i] = towards(applied.k1c[i], goal.k1c[i], share(row(i)));
+        cand.primary.k1c[i] = scalar(applied.k1c[i], goal.k1c[i], row(i));
     }
     if let (Some(c), Some(r)) = (cand.rotation.as_mut(), rotation) {
-        let l = share(turn.unwrap_or(0.0));
+        let l = share(turn.unwrap_or(0.0), false);
         c.k_c = if l >= 1.0 { goal.k_oc } else { r.k_c + (goal.k_oc - r.k_c) * l };
     }
     for i in 0..null.k2c.len() {
-        null_cand.k2c[i] = towards(null.k2c[i], goal.k2c[i], share(joint(i)));
+        null_cand.k2c[i] = scalar(null.k2c[i], goal.k2c[i], joint(i));
     }
-    for (((c, a), g), dv) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels).zip(levels) {
-        let l = share(dv);
+    for (((c, a), g), (rows, turn)) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels).zip(parts) {
         for i in 0..c.k_c.len() {
-            c.k_c[i] = towards(a.k_c[i], g.k_c[i], l);
+            c.k_c[i] = scalar(a.k_c[i], g.k_c[i], rows.get(i).copied().unwrap_or(0.0));
         }
+        let l = share(turn, false);
         c.k_oc = if l >= 1.0 { g.k_oc } else { a.k_oc + (g.k_oc - a.k_oc) * l };
     }
     paid
