@@ -40,6 +40,16 @@ fn q0() -> Vec<f64> {
     [135.0f64, -90.0, -45.0, -45.0].map(f64::to_radians).to_vec()
 }
 
+/// ISO/TS 15066's hand: 0.6 kg, 75 N/mm, 280 N.
+fn hand() -> BodyRegion {
+    BodyRegion {
+        mass: 0.6,
+        stiffness: 75_000.0,
+        max_force: 280.0,
+        max_energy: None,
+    }
+}
+
 fn spec(qd0: Vec<f64>) -> ArmSpec {
     ArmSpec {
         model: model4(),
@@ -89,12 +99,7 @@ fn resume_refuses_a_held_torque_beyond_the_state_bound() {
 fn a_person_across_a_planar_arms_plane_leaves_the_torque_alone() {
     let mut params = params4();
     params.safety = Some(SafetyParams::default());
-    let hand = BodyRegion {
-        mass: 0.6,
-        stiffness: 75_000.0,
-        max_force: 280.0,
-        max_energy: None,
-    };
+    let hand = hand();
     let mut data = Data::new(&model4());
     passive_impedance::dynamics::forward_kinematics(&model4(), &mut data, &q0(), None).unwrap();
     for body in 0..4 {
@@ -132,12 +137,7 @@ fn a_person_across_a_planar_arms_plane_leaves_the_torque_alone() {
 fn a_slightly_tilted_contact_keeps_a_finite_effective_mass() {
     let mut params = params4();
     params.safety = Some(SafetyParams::default());
-    let hand = BodyRegion {
-        mass: 0.6,
-        stiffness: 75_000.0,
-        max_force: 280.0,
-        max_energy: None,
-    };
+    let hand = hand();
     let model = model4();
     let mut data = Data::new(&model);
     passive_impedance::dynamics::forward_kinematics(&model, &mut data, &q0(), None).unwrap();

@@ -629,9 +629,9 @@ impl Controller {
     /// the general law's internal target moves there at the level's `target_gain` (which must
     /// then be > 0), so the spring's energy never jumps unpaid. While a streamed target is held
     /// ([`Controller::set_primary_target`], [`Controller::set_null_target`]) it replaces the
-    /// parameters' one: a new target there is refused, and the gain must stay > 0. A changed constant stiffness is a
-    /// commanded one ([`Controller::set_stiffness`]): a raise is applied as far as the tank
-    /// pays the spring energy it adds. A refused edit changes nothing.
+    /// parameters' one: a new target there is refused, and the gain must stay > 0. A changed
+    /// constant stiffness is a commanded one ([`Controller::set_stiffness`]): a raise is applied
+    /// as far as the tank pays the spring energy it adds. A refused edit changes nothing.
     pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ControlError> {
         let old = &self.params;
         // The paper's law uses a fixed target as it is: a new one would change the spring's

@@ -709,24 +709,23 @@ pub(crate) fn level_storage(l: &Level, g: &LevelGains, st: &ControllerState) -> 
     spring_energy(l, st, |i| g.k_c[i], &g.k_oc)
 }
 
-/// The change of storage if the constant stiffnesses went from `from` to `to` at `st`.
-pub(crate) fn storage_change(l: &Level, from: &LevelGains, to: &LevelGains, st: &ControllerState) -> f64 {
-    spring_energy(l, st, |i| to.k_c[i] - from.k_c[i], &(to.k_oc - from.k_oc))
-}
-
-/// The parts of [`storage_change`]: each translational row's `½Δkᵢx̃ᵢ²` into `rows` (zeros past
-/// the level's rows), and the rotational spring's change as the result (0 without one).
-pub(crate) fn storage_change_parts(l: &Level, from: &LevelGains, to: &LevelGains, st: &ControllerState, rows: &mut [f64; 3]) -> f64 {
+/// The change of storage if the constant stiffnesses went from `from` to `to` at `st`, and its
+/// parts: each translational row's `½Δkᵢx̃ᵢ²` into `rows` (zeros past the level's rows) and the
+/// rotational spring's change (0 without one). The sum in [`spring_energy`]'s order.
+pub(crate) fn storage_change(l: &Level, from: &LevelGains, to: &LevelGains, st: &ControllerState, rows: &mut [f64; 3]) -> (f64, f64) {
     let (x, r) = internal(l, st);
     *rows = [0.0; 3];
-    for (i, v) in rows.iter_mut().enumerate().take(l.mt) {
-        *v = 0.5 * (to.k_c[i] - from.k_c[i]) * (x[i] - l.x_d[i]).powi(2);
+    let mut v = 0.0;
+    for (i, part) in rows.iter_mut().enumerate().take(l.mt) {
+        *part = 0.5 * (to.k_c[i] - from.k_c[i]) * (x[i] - l.x_d[i]).powi(2);
+        v += *part;
     }
     if !l.rot {
-        return 0.0;
+        return (v, 0.0);
     }
     let (eta, eps) = orientation::error_quaternion(&l.r_d, &r);
-    orientation::spring(eta, &eps, &(to.k_oc - from.k_oc)).0
+    let turn = orientation::spring(eta, &eps, &(to.k_oc - from.k_oc)).0;
+    (v + turn, turn)
 }
 
 /// The quaternion stored as (w, i, j, k) at `at` of a state vector.

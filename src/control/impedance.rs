@@ -18,7 +18,7 @@
 //! Without a lowering this is `λ = min(1, S/ΔV)` on every change. With the tank off every
 //! change is applied at once.
 
-use super::hierarchy::{LevelGains, storage_change, storage_change_parts};
+use super::hierarchy::{LevelGains, storage_change};
 use super::law::{LawInput, NullGains, PrimaryGains, RotationalGains};
 use super::orientation;
 use super::params::ControllerParams;
@@ -204,41 +204,32 @@ pub(crate) fn transition<const R: usize>(
         let e = st.null_state[i] - target;
         0.5 * (goal.k2c[i] - null.k2c[i]) * e * e
     };
-    // Each middle level: its ΔV (one term of the sum ΔV, whose order stays the same), its parts.
-    let mut levels = [0.0; crate::limits::MAX_LEVELS];
-    let mut parts = [([0.0; 3], 0.0); crate::limits::MAX_LEVELS];
+    // Each middle level's ΔV and its parts (rows, rotational spring).
+    let mut levels = [(0.0, [0.0; 3], 0.0); crate::limits::MAX_LEVELS];
     if let Some(ll) = &law.levels {
-        let each = levels
-            .iter_mut()
-            .zip(&mut parts)
-            .zip(ll.h.levels.iter())
-            .zip(applied_levels)
-            .zip(&goal.levels);
-        for ((((dv, (rows, turn)), l), a), g) in each {
-            *dv = storage_change(l, a, g, st);
-            *turn = storage_change_parts(l, a, g, st, rows);
+        let each = levels.iter_mut().zip(ll.h.levels.iter()).zip(applied_levels).zip(&goal.levels);
+        for ((((total, rows, turn), l), a), g) in each {
+            (*total, *turn) = storage_change(l, a, g, st, rows);
         }
     }
-    let nl = applied_levels.len().min(crate::limits::MAX_LEVELS);
-    let dv: f64 = (0..R)
-        .map(row)
-        .chain(turn)
-        .chain((0..null.k2c.len()).map(joint))
-        .chain(levels.iter().take(nl).copied())
-        .fold(0.0, |s, x| s + x);
-    // The raises' and the lowerings' parts, spring by spring (a level's rows one by one).
-    let fine = (0..R)
-        .map(row)
-        .chain(turn)
-        .chain((0..null.k2c.len()).map(joint))
-        .chain(parts.iter().take(nl).flat_map(|(rows, turn)| rows.iter().copied().chain([*turn])));
-    let (mut raised, mut released) = (0.0, 0.0);
-    for x in fine {
+    let levels = &levels[..applied_levels.len().min(crate::limits::MAX_LEVELS)];
+    // ΔV in its order (rows, rotation, joints, levels); the raises' and the lowerings' parts
+    // spring by spring (a level's rows one by one).
+    let (mut dv, mut raised, mut released) = (0.0, 0.0, 0.0);
+    let mut book = |x: f64| {
         if x < 0.0 {
             released -= x;
         } else {
             raised += x;
         }
+    };
+    for x in (0..R).map(row).chain(turn).chain((0..null.k2c.len()).map(joint)) {
+        dv += x;
+        book(x);
+    }
+    for (total, rows, turn) in levels {
+        dv += total;
+        rows.iter().chain([turn]).for_each(|&x| book(x));
     }
     let tank = &params.tank;
     let available: f64 = st.tank.energy[..tank.count()].iter().map(|e| (e - tank.s_min).max(0.0)).sum();
@@ -276,11 +267,11 @@ pub(crate) fn transition<const R: usize>(
     for i in 0..null.k2c.len() {
         null_cand.k2c[i] = scalar(null.k2c[i], goal.k2c[i], joint(i));
     }
-    for (((c, a), g), (rows, turn)) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels).zip(parts) {
+    for (((c, a), g), (_, rows, turn)) in level_cand.iter_mut().zip(applied_levels).zip(&goal.levels).zip(levels) {
         for i in 0..c.k_c.len() {
             c.k_c[i] = scalar(a.k_c[i], g.k_c[i], rows.get(i).copied().unwrap_or(0.0));
         }
-        let l = share(turn, false);
+        let l = share(*turn, false);
         c.k_oc = if l >= 1.0 { g.k_oc } else { a.k_oc + (g.k_oc - a.k_oc) * l };
     }
     paid
